@@ -1,0 +1,6 @@
+//! Subcommands of the `slave` binary. Each submodule owns one subcommand's arguments and runner.
+
+pub mod hir;
+pub mod plan;
+pub mod run;
+pub mod splice;

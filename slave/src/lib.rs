@@ -1,0 +1,15 @@
+//! The vehicle side of the teleoperation stack.
+//!
+//! - [`bicycle`]: kinematic bicycle model (eq. 15) and RK4.
+//! - [`trajectory`]: time-stamped trajectories shared by planner, splicer and control.
+//! - [`hir`]: human intention recognition (Gaussian HMM, Baum-Welch, BIC, online decoding).
+//! - [`planner`]: hybrid A* warm start, corridor, minimum-time OCP solved by SQP on clarabel, verifier.
+//! - [`splice`]: temporary goal, connectors and the integrated trajectory; the think worker.
+//! - [`cli`]: the subcommands of the `slave` binary.
+
+pub mod bicycle;
+pub mod cli;
+pub mod hir;
+pub mod planner;
+pub mod splice;
+pub mod trajectory;

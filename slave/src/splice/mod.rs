@@ -1,0 +1,1 @@
+//! (module owned by the splice issue)
