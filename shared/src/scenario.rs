@@ -283,7 +283,10 @@ impl Scenario {
             }
             let check_pose = |p: Pose, what: &str| -> Result<Pose, ScenarioError> {
                 if !(p.x.is_finite() && p.y.is_finite() && p.theta.is_finite()) {
-                    return Err(invalid(format!("{cname}.{what}"), "non-finite value".into()));
+                    return Err(invalid(
+                        format!("{cname}.{what}"),
+                        "non-finite value".into(),
+                    ));
                 }
                 if !b.contains(p.x, p.y) {
                     return Err(invalid(
@@ -304,15 +307,16 @@ impl Scenario {
             }
             if let Some(t0) = rc.t0_s {
                 if !t0.is_finite() || t0 < 0.0 {
-                    return Err(invalid(format!("{cname}.t0_s"), format!("must be >= 0, got {t0}")));
+                    return Err(invalid(
+                        format!("{cname}.t0_s"),
+                        format!("must be >= 0, got {t0}"),
+                    ));
                 }
             }
             let mut obstacles = Vec::new();
             for (oi, ro) in rc.obstacles.iter().enumerate() {
                 let oname = format!("{cname}.obstacles[{oi}]");
-                obstacles.push(
-                    Self::obstacle_from_raw(ro).map_err(|m| invalid(oname, m))?,
-                );
+                obstacles.push(Self::obstacle_from_raw(ro).map_err(|m| invalid(oname, m))?);
             }
             cases.push(Case {
                 id: rc.id,
@@ -350,7 +354,10 @@ impl Scenario {
             v.pop();
         }
         if v.len() < 3 {
-            return Err(format!("a polygon needs at least 3 distinct vertices, got {}", v.len()));
+            return Err(format!(
+                "a polygon needs at least 3 distinct vertices, got {}",
+                v.len()
+            ));
         }
         let area = signed_area(&v);
         if area.abs() < 1e-9 {
@@ -427,7 +434,10 @@ mod tests {
         let e = Scenario::parse(text, "bad.toml".into()).unwrap_err();
         let msg = e.to_string();
         assert!(msg.starts_with("bad.toml:3:"), "{msg}");
-        assert!(msg.contains("x_max") || msg.contains("invalid type"), "{msg}");
+        assert!(
+            msg.contains("x_max") || msg.contains("invalid type"),
+            "{msg}"
+        );
     }
 
     #[test]

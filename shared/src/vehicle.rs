@@ -81,7 +81,12 @@ impl VehicleParams {
         let back = -self.rear_overhang_m;
         let front = self.wheelbase_m + self.front_overhang_m;
         let half_w = self.width_m / 2.0;
-        let local = [[back, -half_w], [front, -half_w], [front, half_w], [back, half_w]];
+        let local = [
+            [back, -half_w],
+            [front, -half_w],
+            [front, half_w],
+            [back, half_w],
+        ];
         local.map(|[lx, ly]| [x_m + lx * c - ly * s, y_m + lx * s + ly * c])
     }
 
@@ -99,7 +104,9 @@ impl VehicleParams {
         ];
         for (name, value) in fields {
             if !value.is_finite() || value <= 0.0 {
-                return Err(format!("vehicle.{name} must be finite and > 0, got {value}"));
+                return Err(format!(
+                    "vehicle.{name} must be finite and > 0, got {value}"
+                ));
             }
         }
         if self.phi_max_rad >= std::f64::consts::FRAC_PI_2 {

@@ -131,14 +131,20 @@ impl Trajectory {
         let mut lines = text.lines().enumerate();
         match lines.next() {
             Some((_, h)) if h.trim() == CSV_HEADER => {}
-            _ => return Err(format!("{}:1: expected header {CSV_HEADER}", path.display())),
+            _ => {
+                return Err(format!(
+                    "{}:1: expected header {CSV_HEADER}",
+                    path.display()
+                ))
+            }
         }
         let mut samples = Vec::new();
         for (i, line) in lines {
             if line.trim().is_empty() {
                 continue;
             }
-            let vals: Result<Vec<f64>, _> = line.split(',').map(|f| f.trim().parse::<f64>()).collect();
+            let vals: Result<Vec<f64>, _> =
+                line.split(',').map(|f| f.trim().parse::<f64>()).collect();
             let vals = vals.map_err(|e| format!("{}:{}: {e}", path.display(), i + 1))?;
             if vals.len() != 8 || vals.iter().any(|v| !v.is_finite()) {
                 return Err(format!(
@@ -162,6 +168,22 @@ impl Trajectory {
     }
 }
 
+impl Trajectory {
+    /// A copy with every time shifted by `dt_s`.
+    pub fn shifted(&self, dt_s: f64) -> Self {
+        Self {
+            samples: self
+                .samples
+                .iter()
+                .map(|s| TrajectorySample {
+                    t_s: s.t_s + dt_s,
+                    ..*s
+                })
+                .collect(),
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -170,8 +192,17 @@ mod tests {
     fn interpolates_and_round_trips_csv() {
         let t = Trajectory {
             samples: vec![
-                TrajectorySample { t_s: 0.0, x_m: 0.0, ..Default::default() },
-                TrajectorySample { t_s: 1.0, x_m: 2.0, v_mps: 1.0, ..Default::default() },
+                TrajectorySample {
+                    t_s: 0.0,
+                    x_m: 0.0,
+                    ..Default::default()
+                },
+                TrajectorySample {
+                    t_s: 1.0,
+                    x_m: 2.0,
+                    v_mps: 1.0,
+                    ..Default::default()
+                },
             ],
         };
         let m = t.sample_at(0.25).unwrap();
@@ -183,18 +214,5 @@ mod tests {
         assert_eq!(Trajectory::read_csv(&p).unwrap(), t);
         std::fs::write(&p, format!("{CSV_HEADER}\n1,2,x,4,5,6,7,8\n")).unwrap();
         assert!(Trajectory::read_csv(&p).unwrap_err().contains(":2:"));
-    }
-}
-
-impl Trajectory {
-    /// A copy with every time shifted by `dt_s`.
-    pub fn shifted(&self, dt_s: f64) -> Self {
-        Self {
-            samples: self
-                .samples
-                .iter()
-                .map(|s| TrajectorySample { t_s: s.t_s + dt_s, ..*s })
-                .collect(),
-        }
     }
 }
