@@ -56,6 +56,7 @@ fn encode_raw(
     header: &Header,
     message: &Message,
     raw: &mut [u8; MAX_RAW_FRAME_LEN],
+    crc_xor: u32,
 ) -> Result<usize, EncodeError> {
     message.validate()?;
     raw[0] = header.version;
@@ -68,7 +69,7 @@ fn encode_raw(
             })?
             .len();
     let body_len = HEADER_LEN + payload_len;
-    let crc = crc32c(&raw[..body_len]);
+    let crc = crc32c(&raw[..body_len]) ^ crc_xor;
     raw[body_len..body_len + CRC_LEN].copy_from_slice(&crc.to_le_bytes());
     Ok(body_len + CRC_LEN)
 }
@@ -81,8 +82,19 @@ pub fn encode_frame(
     message: &Message,
     out: &mut [u8],
 ) -> Result<usize, EncodeError> {
+    encode_frame_with_crc_xor(header, message, out, 0)
+}
+
+/// Like [`encode_frame`], but XORs `crc_xor` into the CRC trailer: a non-zero value produces a
+/// frame every receiver must reject. For fault injection (the joystick emulator) and tests.
+pub fn encode_frame_with_crc_xor(
+    header: &Header,
+    message: &Message,
+    out: &mut [u8],
+    crc_xor: u32,
+) -> Result<usize, EncodeError> {
     let mut raw = [0u8; MAX_RAW_FRAME_LEN];
-    let raw_len = encode_raw(header, message, &mut raw)?;
+    let raw_len = encode_raw(header, message, &mut raw, crc_xor)?;
     let needed = cobs::max_encoding_length(raw_len) + 2;
     if out.len() < needed {
         return Err(EncodeError::BufferTooSmall {
@@ -158,7 +170,7 @@ mod tests {
 
     fn raw_of(frame: &Frame) -> ([u8; MAX_RAW_FRAME_LEN], usize) {
         let mut raw = [0u8; MAX_RAW_FRAME_LEN];
-        let n = encode_raw(&frame.header, &frame.message, &mut raw).unwrap();
+        let n = encode_raw(&frame.header, &frame.message, &mut raw, 0).unwrap();
         (raw, n)
     }
 
@@ -211,6 +223,16 @@ mod tests {
                 supported: 1
             })
         );
+    }
+
+    #[test]
+    fn crc_xor_produces_a_rejected_frame() {
+        let mut out = [0u8; MAX_WIRE_FRAME_LEN];
+        let f = sample();
+        let n = encode_frame_with_crc_xor(&f.header, &f.message, &mut out, 0x0000_0100).unwrap();
+        let mut d = crate::FrameDecoder::new();
+        let r: Option<Result<Frame, FrameError>> = d.feed(&out[..n]).next();
+        assert!(matches!(r, Some(Err(FrameError::Crc { .. }))));
     }
 
     #[test]

@@ -28,7 +28,7 @@ pub mod message;
 
 pub use decoder::{DecoderStats, FrameDecoder};
 pub use error::{EncodeError, FrameError};
-pub use frame::{decode_raw, encode_frame, Frame, Header};
+pub use frame::{decode_raw, encode_frame, encode_frame_with_crc_xor, Frame, Header};
 pub use message::{
     ClearFaults, Config, FaultReport, ForceSample, Hello, Message, PositionCommand, Role,
 };

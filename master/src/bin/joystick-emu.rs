@@ -1,0 +1,184 @@
+//! `joystick-emu`: the haptic joystick emulator on a pseudo-terminal.
+//!
+//! Prints the device path the host should open on the first line of stdout (and the path again
+//! after every reconnect), streams ForceSamples, applies PositionCommands, injects the requested
+//! faults and writes a summary JSON at the end. Example:
+//!
+//! ```text
+//! joystick-emu --link /tmp/joy0 --csv forces.csv --duration-s 10 --summary-json emu.json
+//! master --joystick serial:/tmp/joy0 ...
+//! ```
+
+use std::io::Write;
+use std::path::PathBuf;
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
+
+use anyhow::{bail, Context, Result};
+use clap::Parser;
+use firmware_proto::Config;
+use master::emulator::{self, DeviceSpec, EmulatorConfig, EndpointSpec, FaultPlan, ForceProfile};
+
+/// Haptic joystick emulator (device side of firmware-proto/PROTOCOL.md) on a pty.
+#[derive(Debug, Parser)]
+#[command(name = "joystick-emu", version)]
+struct Args {
+    /// Keep a symlink at this path pointing at the current pty slave (re-pointed on replug).
+    #[arg(long)]
+    link: Option<PathBuf>,
+    /// Use an existing serial device instead of a pty (PATH or PATH@BAUD).
+    #[arg(long, conflicts_with = "link")]
+    device: Option<String>,
+    /// Force CSV `t,f1,f2` (s, N, N); linear interpolation, last row held.
+    #[arg(long, conflicts_with = "profile")]
+    csv: Option<PathBuf>,
+    /// Scripted profile: `constant:F1,F2` or `sine:A1,A2,FREQ_HZ` (default constant:0,0).
+    #[arg(long)]
+    profile: Option<String>,
+    /// Stop after this many seconds (default: until SIGINT/SIGTERM).
+    #[arg(long)]
+    duration_s: Option<f64>,
+    /// Write the run summary JSON here.
+    #[arg(long)]
+    summary_json: Option<PathBuf>,
+    /// Log every PositionCommand received as CSV here.
+    #[arg(long)]
+    command_log: Option<PathBuf>,
+    /// ForceSample rate, Hz.
+    #[arg(long, default_value_t = 50)]
+    rate_hz: u16,
+    /// Servo time constant, s.
+    #[arg(long, default_value_t = 0.05)]
+    servo_tau_s: f64,
+    /// Device host-watchdog timeout, ms.
+    #[arg(long, default_value_t = 500)]
+    host_timeout_ms: u16,
+    /// Protocol version the emulated firmware speaks (to test a mismatch).
+    #[arg(long, default_value_t = firmware_proto::PROTOCOL_VERSION)]
+    protocol_version: u8,
+    /// Garbage bytes per second written between frames.
+    #[arg(long, default_value_t = 0.0)]
+    garbage_bytes_per_s: f64,
+    /// Probability a frame is dropped.
+    #[arg(long, default_value_t = 0.0)]
+    drop_prob: f64,
+    /// Probability a frame is sent with a corrupted CRC.
+    #[arg(long, default_value_t = 0.0)]
+    corrupt_crc_prob: f64,
+    /// Transmitter stall start, s (with --stall-for-s).
+    #[arg(long, requires = "stall_for_s")]
+    stall_at_s: Option<f64>,
+    /// Transmitter stall length, s.
+    #[arg(long, requires = "stall_at_s")]
+    stall_for_s: Option<f64>,
+    /// Unplug at this time, s (with --reconnect-after-s).
+    #[arg(long, requires = "reconnect_after_s")]
+    disconnect_at_s: Option<f64>,
+    /// Plug in again this many seconds after the unplug (new pty, symlink re-pointed).
+    #[arg(long, requires = "disconnect_at_s")]
+    reconnect_after_s: Option<f64>,
+    /// Seed of the fault injector.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+}
+
+fn probability(name: &str, p: f64) -> Result<f64> {
+    if !(0.0..=1.0).contains(&p) {
+        bail!("--{name} must be in [0, 1], got {p}");
+    }
+    Ok(p)
+}
+
+fn main() -> Result<()> {
+    let args = Args::parse();
+    let endpoint = match &args.device {
+        Some(spec) => {
+            let s: master::serial_source::SerialSpec = spec.parse()?;
+            EndpointSpec::Device {
+                path: s.path,
+                baud: s.baud,
+            }
+        }
+        None => EndpointSpec::Pty {
+            link: args.link.clone(),
+        },
+    };
+    let profile = match (&args.csv, &args.profile) {
+        (Some(csv), _) => ForceProfile::from_csv_file(csv)?,
+        (None, Some(p)) => ForceProfile::parse(p)?,
+        (None, None) => ForceProfile::Constant {
+            f1_n: 0.0,
+            f2_n: 0.0,
+        },
+    };
+    let config = Config {
+        sample_rate_hz: args.rate_hz,
+        host_timeout_ms: args.host_timeout_ms,
+        ..Config::default()
+    };
+    firmware_proto::Message::Config(config)
+        .validate()
+        .context("--rate-hz / --host-timeout-ms")?;
+    if !args.garbage_bytes_per_s.is_finite() || args.garbage_bytes_per_s < 0.0 {
+        bail!("--garbage-bytes-per-s must be >= 0");
+    }
+    let positive = |name: &str, v: Option<f64>| -> Result<Option<f64>> {
+        match v {
+            Some(x) if !x.is_finite() || x < 0.0 => bail!("--{name} must be >= 0, got {x}"),
+            other => Ok(other),
+        }
+    };
+    let stall = match (
+        positive("stall-at-s", args.stall_at_s)?,
+        positive("stall-for-s", args.stall_for_s)?,
+    ) {
+        (Some(a), Some(b)) => Some((a, b)),
+        _ => None,
+    };
+    let disconnect = match (
+        positive("disconnect-at-s", args.disconnect_at_s)?,
+        positive("reconnect-after-s", args.reconnect_after_s)?,
+    ) {
+        (Some(a), Some(b)) => Some((a, b)),
+        _ => None,
+    };
+    let emu = EmulatorConfig {
+        endpoint,
+        profile,
+        device: DeviceSpec {
+            protocol_version: args.protocol_version,
+            min_protocol_version: args.protocol_version,
+            servo_tau_s: args.servo_tau_s,
+            config,
+            ..DeviceSpec::default()
+        },
+        faults: FaultPlan {
+            garbage_bytes_per_s: args.garbage_bytes_per_s,
+            drop_prob: probability("drop-prob", args.drop_prob)?,
+            corrupt_crc_prob: probability("corrupt-crc-prob", args.corrupt_crc_prob)?,
+            stall,
+            disconnect,
+            seed: args.seed,
+        },
+        duration_s: args.duration_s,
+        command_log: args.command_log.clone(),
+    };
+    let stop = Arc::new(AtomicBool::new(false));
+    {
+        let stop = Arc::clone(&stop);
+        ctrlc::set_handler(move || stop.store(true, std::sync::atomic::Ordering::Relaxed))
+            .context("installing the SIGINT/SIGTERM handler")?;
+    }
+    let summary = emulator::run(&emu, &stop, |path| {
+        let mut out = std::io::stdout().lock();
+        let _ = writeln!(out, "{}", path.display());
+        let _ = out.flush();
+    })?;
+    let json = serde_json::to_string_pretty(&summary)?;
+    match &args.summary_json {
+        Some(p) => std::fs::write(p, json + "\n")
+            .with_context(|| format!("writing the summary to {}", p.display()))?,
+        None => eprintln!("{json}"),
+    }
+    Ok(())
+}
