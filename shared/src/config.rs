@@ -1,0 +1,576 @@
+//! Run configuration shared by both processes (serde + TOML, unknown fields rejected):
+//! vehicle (Table 1 of the paper), admittance and cue gains k_F / k_P, loop rates, the delay
+//! profile of each link direction, link capacity and safety timeouts.
+//!
+//! Every error names where it comes from: the file and the line (when the TOML parser or the key
+//! lookup knows it) and the dotted field, e.g.
+//! `run.toml:12: delay.master_to_slave.loss: must be in [0, 1], got 1.5`.
+//!
+//! Example (every table and field is optional; defaults are shown):
+//! ```toml
+//! seed = 1
+//! [gains]
+//! k_f1_mps_per_n = 0.1      # axis 1: speed reference per newton
+//! k_f2_rad_per_n = 0.0283   # axis 2: steering-angle reference per newton
+//! k_p1_per_mps = 0.3333     # axis 1 cue position per m/s of vehicle speed
+//! k_p2_per_rad = 1.1765     # axis 2 cue position per rad of steering angle
+//! force_limit_n = 100.0     # |F| above this (or NaN) is rejected
+//! [rates]
+//! master_hz = 50.0
+//! slave_hz = 50.0
+//! receive_poll_hz = 1000.0  # how often the slave looks for due commands
+//! [delay.master_to_slave]
+//! delay_ms = 0.0
+//! jitter_ms = 0.0
+//! jitter = "uniform"        # or "normal"
+//! loss = 0.0
+//! allow_reorder = false
+//! [delay.slave_to_master]
+//! delay_ms = 0.0
+//! [link]
+//! max_delay_ms = 1000.0
+//! [timeouts]
+//! command_timeout_ms = 250.0   # default: 250 + largest master->slave delay
+//! state_timeout_ms = 250.0     # default: 250 + largest slave->master delay
+//! ```
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::clock::ms_to_ns;
+use crate::delay_line::DelayProfile;
+use crate::link::LinkConfig;
+use crate::scenario::line_of_offset;
+use crate::vehicle::VehicleParams;
+
+/// Admittance (v_r = k_F F) and haptic-cue (P_r = k_P v) gains of the paper's eq. (1), per axis.
+///
+/// Axis 1 is longitudinal: force f1 -> speed reference, vehicle speed v -> cue position p1.
+/// Axis 2 is steering: force f2 -> steering-angle reference, steering angle phi -> cue p2.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Gains {
+    /// k_F on axis 1: speed reference per newton, (m/s)/N.
+    pub k_f1_mps_per_n: f64,
+    /// k_F on axis 2: steering-angle reference per newton, rad/N.
+    pub k_f2_rad_per_n: f64,
+    /// k_P on axis 1: normalised joystick position per m/s of vehicle speed.
+    pub k_p1_per_mps: f64,
+    /// k_P on axis 2: normalised joystick position per rad of steering angle.
+    pub k_p2_per_rad: f64,
+    /// Largest accepted |force| per axis, N; larger or non-finite readings are rejected.
+    pub force_limit_n: f64,
+}
+
+impl Default for Gains {
+    /// 30 N gives the Table 1 limits (3 m/s, 0.85 rad); the cue spans [-1, 1] over them.
+    fn default() -> Self {
+        let v = VehicleParams::default();
+        Self {
+            k_f1_mps_per_n: v.v_max_mps / 30.0,
+            k_f2_rad_per_n: v.phi_max_rad / 30.0,
+            k_p1_per_mps: 1.0 / v.v_max_mps,
+            k_p2_per_rad: 1.0 / v.phi_max_rad,
+            force_limit_n: 100.0,
+        }
+    }
+}
+
+/// Loop rates.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Rates {
+    /// Master hard-rate loop, Hz.
+    pub master_hz: f64,
+    /// Slave control loop, Hz.
+    pub slave_hz: f64,
+    /// How often the slave drains its subscriber and delay line between control ticks, Hz.
+    pub receive_poll_hz: f64,
+}
+
+impl Default for Rates {
+    fn default() -> Self {
+        Self {
+            master_hz: 50.0,
+            slave_hz: 50.0,
+            receive_poll_hz: 1_000.0,
+        }
+    }
+}
+
+impl Rates {
+    /// Master period, ns.
+    pub fn master_period_ns(&self) -> u64 {
+        (1e9 / self.master_hz).round() as u64
+    }
+    /// Slave period, ns.
+    pub fn slave_period_ns(&self) -> u64 {
+        (1e9 / self.slave_hz).round() as u64
+    }
+    /// Slave receive-poll period, ns.
+    pub fn receive_poll_period_ns(&self) -> u64 {
+        (1e9 / self.receive_poll_hz).round() as u64
+    }
+}
+
+/// Delay profile of each link direction (applied at the receiving side).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct DelayConfig {
+    /// Operator commands, applied by the slave.
+    pub master_to_slave: DelayProfile,
+    /// Vehicle states, applied by the master.
+    pub slave_to_master: DelayProfile,
+}
+
+/// Safety timeouts (defaults depend on the delay, see [`Config::command_timeout_ms`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct Timeouts {
+    /// Operator commands older than this make the slave brake to a stop, ms.
+    pub command_timeout_ms: Option<f64>,
+    /// Vehicle states older than this make the master raise a fault and cue neutral, ms.
+    pub state_timeout_ms: Option<f64>,
+}
+
+/// Base of the default timeouts, ms (the configured delay is added).
+pub const DEFAULT_TIMEOUT_BASE_MS: f64 = 250.0;
+
+/// The whole run configuration.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    /// Seed of every random draw (delay lines, scripted noise).
+    pub seed: u64,
+    /// The vehicle (Table 1).
+    pub vehicle: VehicleParams,
+    /// Gains.
+    pub gains: Gains,
+    /// Rates.
+    pub rates: Rates,
+    /// Delay per direction.
+    pub delay: DelayConfig,
+    /// Link capacity.
+    pub link: LinkConfig,
+    /// Timeouts.
+    pub timeouts: Timeouts,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Self {
+            seed: 1,
+            vehicle: VehicleParams::default(),
+            gains: Gains::default(),
+            rates: Rates::default(),
+            delay: DelayConfig::default(),
+            link: LinkConfig::default(),
+            timeouts: Timeouts::default(),
+        }
+    }
+}
+
+/// Why a configuration could not be used.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("cannot read config file {path}: {source}")]
+    Read {
+        /// File.
+        path: PathBuf,
+        /// Cause.
+        source: std::io::Error,
+    },
+    /// Malformed TOML, unknown field or wrong type.
+    #[error("{path}:{line}: {message}")]
+    Parse {
+        /// File.
+        path: PathBuf,
+        /// 1-based line (0 when unknown).
+        line: usize,
+        /// Parser message (names the field).
+        message: String,
+    },
+    /// A value is out of range.
+    #[error("{origin}{}: {field}: {message}", line.map(|l| format!(":{l}")).unwrap_or_default())]
+    Invalid {
+        /// The file, or `command line`.
+        origin: String,
+        /// 1-based line of the field, when known.
+        line: Option<usize>,
+        /// Dotted field, e.g. `delay.master_to_slave.loss`, or the flag, e.g. `--loss`.
+        field: String,
+        /// What is wrong.
+        message: String,
+    },
+}
+
+/// Command-line overrides; delay, jitter and loss apply to both directions.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Overrides {
+    /// `--delay-ms`.
+    pub delay_ms: Option<f64>,
+    /// `--jitter-ms`.
+    pub jitter_ms: Option<f64>,
+    /// `--loss`.
+    pub loss: Option<f64>,
+    /// `--seed`.
+    pub seed: Option<u64>,
+}
+
+impl Config {
+    /// Loads and validates a TOML file.
+    pub fn load(path: impl AsRef<Path>) -> Result<Self, ConfigError> {
+        let path = path.as_ref().to_path_buf();
+        let text = std::fs::read_to_string(&path).map_err(|source| ConfigError::Read {
+            path: path.clone(),
+            source,
+        })?;
+        Self::parse(&text, &path)
+    }
+
+    /// Parses and validates TOML text; `path` is used in messages only.
+    pub fn parse(text: &str, path: &Path) -> Result<Self, ConfigError> {
+        let cfg: Config = toml::from_str(text).map_err(|e| ConfigError::Parse {
+            path: path.to_path_buf(),
+            line: e.span().map(|s| line_of_offset(text, s.start)).unwrap_or(0),
+            message: e.message().trim().to_string(),
+        })?;
+        cfg.validate()
+            .map_err(|(field, message)| ConfigError::Invalid {
+                origin: path.display().to_string(),
+                line: find_key_line(text, &field),
+                field,
+                message,
+            })?;
+        Ok(cfg)
+    }
+
+    /// Applies command-line overrides (each checked first, named by its flag), then re-validates.
+    pub fn apply_overrides(&mut self, o: &Overrides) -> Result<(), ConfigError> {
+        let cli_err = |field: &str, message: String| ConfigError::Invalid {
+            origin: "command line".into(),
+            line: None,
+            field: field.into(),
+            message,
+        };
+        if let Some(d) = o.delay_ms {
+            if !d.is_finite() || d < 0.0 {
+                return Err(cli_err(
+                    "--delay-ms",
+                    format!("must be finite and >= 0, got {d}"),
+                ));
+            }
+            self.delay.master_to_slave.delay_ms = d;
+            self.delay.slave_to_master.delay_ms = d;
+        }
+        if let Some(j) = o.jitter_ms {
+            if !j.is_finite() || j < 0.0 {
+                return Err(cli_err(
+                    "--jitter-ms",
+                    format!("must be finite and >= 0, got {j}"),
+                ));
+            }
+            self.delay.master_to_slave.jitter_ms = j;
+            self.delay.slave_to_master.jitter_ms = j;
+        }
+        if let Some(l) = o.loss {
+            if !l.is_finite() || !(0.0..=1.0).contains(&l) {
+                return Err(cli_err("--loss", format!("must be in [0, 1], got {l}")));
+            }
+            self.delay.master_to_slave.loss = l;
+            self.delay.slave_to_master.loss = l;
+        }
+        if let Some(s) = o.seed {
+            self.seed = s;
+        }
+        self.validate()
+            .map_err(|(field, message)| cli_err(&field, message))
+    }
+
+    /// Checks every range; returns the dotted field and the problem.
+    pub fn validate(&self) -> Result<(), (String, String)> {
+        self.vehicle.validate().map_err(|m| {
+            let field = m.split_whitespace().next().unwrap_or("vehicle").to_string();
+            (field, m)
+        })?;
+        let g = &self.gains;
+        for (name, v, min) in [
+            ("gains.k_f1_mps_per_n", g.k_f1_mps_per_n, f64::MIN_POSITIVE),
+            ("gains.k_f2_rad_per_n", g.k_f2_rad_per_n, f64::MIN_POSITIVE),
+            ("gains.k_p1_per_mps", g.k_p1_per_mps, 0.0),
+            ("gains.k_p2_per_rad", g.k_p2_per_rad, 0.0),
+            ("gains.force_limit_n", g.force_limit_n, f64::MIN_POSITIVE),
+        ] {
+            if !v.is_finite() || v < min {
+                return Err((name.into(), format!("must be finite and >= {min}, got {v}")));
+            }
+        }
+        let r = &self.rates;
+        for (name, v) in [
+            ("rates.master_hz", r.master_hz),
+            ("rates.slave_hz", r.slave_hz),
+        ] {
+            if !v.is_finite() || v <= 0.0 || v > 1_000.0 {
+                return Err((name.into(), format!("must be in (0, 1000], got {v}")));
+            }
+        }
+        if !r.receive_poll_hz.is_finite()
+            || r.receive_poll_hz < r.slave_hz
+            || r.receive_poll_hz > 20_000.0
+        {
+            return Err((
+                "rates.receive_poll_hz".into(),
+                format!(
+                    "must be in [rates.slave_hz = {}, 20000], got {}",
+                    r.slave_hz, r.receive_poll_hz
+                ),
+            ));
+        }
+        self.link
+            .validate()
+            .map_err(|(f, m)| (format!("link.{f}"), m))?;
+        for (dir, p) in [
+            ("master_to_slave", &self.delay.master_to_slave),
+            ("slave_to_master", &self.delay.slave_to_master),
+        ] {
+            p.validate()
+                .map_err(|(f, m)| (format!("delay.{dir}.{f}"), m))?;
+            if p.max_delay_ms() > self.link.max_delay_ms {
+                return Err((
+                    format!("delay.{dir}.delay_ms"),
+                    format!(
+                        "delay + jitter spread = {} ms exceeds link.max_delay_ms = {} ms",
+                        p.max_delay_ms(),
+                        self.link.max_delay_ms
+                    ),
+                ));
+            }
+        }
+        for (name, v) in [
+            (
+                "timeouts.command_timeout_ms",
+                self.timeouts.command_timeout_ms,
+            ),
+            ("timeouts.state_timeout_ms", self.timeouts.state_timeout_ms),
+        ] {
+            if let Some(v) = v {
+                if !v.is_finite() || v <= 0.0 {
+                    return Err((name.into(), format!("must be finite and > 0, got {v}")));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Command timeout: configured, or 250 ms + the largest master -> slave delay.
+    pub fn command_timeout_ms(&self) -> f64 {
+        self.timeouts
+            .command_timeout_ms
+            .unwrap_or(DEFAULT_TIMEOUT_BASE_MS + self.delay.master_to_slave.max_delay_ms())
+    }
+
+    /// State timeout: configured, or 250 ms + the largest slave -> master delay.
+    pub fn state_timeout_ms(&self) -> f64 {
+        self.timeouts
+            .state_timeout_ms
+            .unwrap_or(DEFAULT_TIMEOUT_BASE_MS + self.delay.slave_to_master.max_delay_ms())
+    }
+
+    /// [`Config::command_timeout_ms`] in ns.
+    pub fn command_timeout_ns(&self) -> u64 {
+        ms_to_ns(self.command_timeout_ms())
+    }
+
+    /// [`Config::state_timeout_ms`] in ns.
+    pub fn state_timeout_ns(&self) -> u64 {
+        ms_to_ns(self.state_timeout_ms())
+    }
+}
+
+/// 1-based line where the dotted `field` (e.g. `delay.master_to_slave.loss`) is assigned in
+/// `text`, found by tracking `[table]` headers; `None` when it is not written in the file.
+pub fn find_key_line(text: &str, field: &str) -> Option<usize> {
+    let (table, key) = match field.rsplit_once('.') {
+        Some((t, k)) => (t, k),
+        None => ("", field),
+    };
+    let mut current = String::new();
+    for (i, raw) in text.lines().enumerate() {
+        let line = raw.split('#').next().unwrap_or("").trim();
+        if line.starts_with('[') && line.ends_with(']') {
+            current = line
+                .trim_matches(|c| c == '[' || c == ']')
+                .trim()
+                .to_string();
+            continue;
+        }
+        if let Some((k, _)) = line.split_once('=') {
+            let k = k.trim();
+            let full = if current.is_empty() {
+                k.to_string()
+            } else {
+                format!("{current}.{k}")
+            };
+            if full == field || (current == table && k == key) {
+                return Some(i + 1);
+            }
+        }
+    }
+    None
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(text: &str) -> Result<Config, ConfigError> {
+        Config::parse(text, Path::new("run.toml"))
+    }
+
+    #[test]
+    fn empty_file_gives_defaults_and_defaults_are_valid() {
+        let c = parse("").unwrap();
+        assert_eq!(c, Config::default());
+        assert_eq!(c.rates.master_period_ns(), 20_000_000);
+        assert!((c.command_timeout_ms() - 250.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn full_file_parses() {
+        let text = r#"
+seed = 7
+[gains]
+k_f1_mps_per_n = 0.2
+[delay.master_to_slave]
+delay_ms = 100.0
+jitter_ms = 5.0
+jitter = "normal"
+loss = 0.1
+[delay.slave_to_master]
+delay_ms = 40.0
+[timeouts]
+state_timeout_ms = 500.0
+"#;
+        let c = parse(text).unwrap();
+        assert_eq!(c.seed, 7);
+        assert_eq!(c.gains.k_f1_mps_per_n, 0.2);
+        assert_eq!(
+            c.delay.master_to_slave.jitter,
+            crate::delay_line::JitterKind::Normal
+        );
+        // Default command timeout = 250 + 100 + 3 x 5 (normal jitter spread).
+        assert!((c.command_timeout_ms() - 365.0).abs() < 1e-9);
+        assert!((c.state_timeout_ms() - 500.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn malformed_toml_names_file_and_line() {
+        let e = parse("seed = 1\n[gains]\nk_f1_mps_per_n = = 3\n").unwrap_err();
+        let msg = e.to_string();
+        assert!(msg.starts_with("run.toml:3:"), "{msg}");
+    }
+
+    #[test]
+    fn unknown_field_names_file_line_and_field() {
+        let e = parse("[rates]\nmaster_hz = 50.0\nmaster_hertz = 40.0\n").unwrap_err();
+        let msg = e.to_string();
+        assert!(msg.starts_with("run.toml:3:"), "{msg}");
+        assert!(msg.contains("master_hertz"), "{msg}");
+    }
+
+    #[test]
+    fn out_of_range_values_name_file_line_and_field() {
+        let e = parse("seed = 1\n\n[delay.master_to_slave]\ndelay_ms = 10.0\nloss = 1.5\n")
+            .unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "run.toml:5: delay.master_to_slave.loss: must be in [0, 1], got 1.5"
+        );
+        let e = parse("[delay.slave_to_master]\ndelay_ms = -3.0\n").unwrap_err();
+        assert!(
+            e.to_string()
+                .starts_with("run.toml:2: delay.slave_to_master.delay_ms"),
+            "{e}"
+        );
+        let e = parse("[rates]\nmaster_hz = 0.0\n").unwrap_err();
+        assert!(
+            e.to_string().starts_with("run.toml:2: rates.master_hz"),
+            "{e}"
+        );
+        let e = parse("[delay.master_to_slave]\ndelay_ms = 2000.0\n").unwrap_err();
+        assert!(e.to_string().contains("exceeds link.max_delay_ms"), "{e}");
+        let e = parse("[vehicle]\nwheelbase_m = -2.8\nfront_overhang_m = 0.96\nrear_overhang_m = 0.929\nwidth_m = 1.942\nv_max_mps = 3.0\na_max_mps2 = 2.0\nphi_max_rad = 0.85\nomega_max_radps = 0.7\n").unwrap_err();
+        assert!(
+            e.to_string().starts_with("run.toml:2: vehicle.wheelbase_m"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn overrides_apply_to_both_directions_and_are_checked() {
+        let mut c = Config::default();
+        c.apply_overrides(&Overrides {
+            delay_ms: Some(100.0),
+            loss: Some(0.2),
+            seed: Some(9),
+            ..Overrides::default()
+        })
+        .unwrap();
+        assert_eq!(c.delay.master_to_slave.delay_ms, 100.0);
+        assert_eq!(c.delay.slave_to_master.delay_ms, 100.0);
+        assert_eq!(c.delay.slave_to_master.loss, 0.2);
+        assert_eq!(c.seed, 9);
+        assert!((c.command_timeout_ms() - 350.0).abs() < 1e-9);
+        for (o, flag) in [
+            (
+                Overrides {
+                    delay_ms: Some(-1.0),
+                    ..Default::default()
+                },
+                "--delay-ms",
+            ),
+            (
+                Overrides {
+                    jitter_ms: Some(f64::NAN),
+                    ..Default::default()
+                },
+                "--jitter-ms",
+            ),
+            (
+                Overrides {
+                    loss: Some(1.2),
+                    ..Default::default()
+                },
+                "--loss",
+            ),
+        ] {
+            let e = Config::default().apply_overrides(&o).unwrap_err();
+            assert!(
+                e.to_string().starts_with(&format!("command line: {flag}:")),
+                "{e}"
+            );
+        }
+        let e = Config::default()
+            .apply_overrides(&Overrides {
+                delay_ms: Some(5_000.0),
+                ..Default::default()
+            })
+            .unwrap_err();
+        assert!(
+            e.to_string().contains("delay.master_to_slave.delay_ms"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn key_lines_are_found_per_table() {
+        let text =
+            "seed = 3\n[delay.master_to_slave]\nloss = 0.1\n[delay.slave_to_master]\nloss = 2\n";
+        assert_eq!(find_key_line(text, "seed"), Some(1));
+        assert_eq!(find_key_line(text, "delay.master_to_slave.loss"), Some(3));
+        assert_eq!(find_key_line(text, "delay.slave_to_master.loss"), Some(5));
+        assert_eq!(find_key_line(text, "gains.k_f1_mps_per_n"), None);
+    }
+}
