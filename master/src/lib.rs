@@ -1,5 +1,17 @@
 //! The operator side of the teleoperation stack.
 //!
 //! - [`force_source`]: the seam between the 50 Hz loop and the joystick (scripted, serial, operator).
+//! - [`haptics`]: admittance v_r = k_F F and haptic cue P_r = k_P v (eq. 1), per axis.
+//! - [`core`]: the master's per-cycle step function (pure; used by the binary and the simulation).
+//! - [`scripted`]: scripted force profiles (constant, steps, sine, CSV).
+//! - [`joystick`]: the `--joystick SPEC` syntax and opening of force sources.
+//! - [`rt`]: absolute-deadline scheduling with skip-and-count, SCHED_FIFO / mlockall.
+//! - [`cli`]: the `master` binary's options and runner.
 
+pub mod cli;
+pub mod core;
 pub mod force_source;
+pub mod haptics;
+pub mod joystick;
+pub mod rt;
+pub mod scripted;

@@ -1,6 +1,14 @@
-//! The `master` binary (filled in by the foundation issue).
+//! The `master` binary: the operator side's 50 Hz hard-rate loop (see `master::cli`).
 
-fn main() {
-    eprintln!("master: not built yet");
-    std::process::exit(1);
+use clap::Parser;
+
+fn main() -> std::process::ExitCode {
+    let args = master::cli::Args::parse();
+    match master::cli::run(args) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("master: error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
 }

@@ -118,7 +118,7 @@ pub fn validate_prefix(prefix: &str) -> Result<(), IpcError> {
 /// The iceoryx2 configuration for a run prefix (all files of the run start with it).
 pub fn iox_config(prefix: &str) -> Result<Config, IpcError> {
     validate_prefix(prefix)?;
-    let mut config = Config::global_config().clone();
+    let mut config = Config::default();
     config.global.prefix =
         FileName::new(prefix.as_bytes()).map_err(|e| IpcError::InvalidPrefix {
             prefix: prefix.to_string(),
