@@ -79,6 +79,9 @@ pub struct MasterSummary {
     pub core: MasterCoreStats,
     /// The effective configuration.
     pub config: Config,
+    /// Serial joystick link statistics (`--joystick serial:...` only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub joystick_link: Option<crate::serial_source::LinkStats>,
 }
 
 /// Runs the master until `--duration-s` passes or SIGINT/SIGTERM.
@@ -199,6 +202,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         realtime_fifo,
         core: core.stats(),
         config,
+        joystick_link: source.link_stats(),
     };
     if let Some(path) = &args.common.summary_json {
         let json = serde_json::to_string_pretty(&summary)?;

@@ -51,4 +51,9 @@ pub trait ForceSource {
     fn read(&mut self, now_ns: u64) -> ForceReading;
     /// Hands the haptic cue to the joystick.
     fn send_cue(&mut self, cue: HapticCue, now_ns: u64);
+    /// Link statistics of a device-backed source (the serial joystick); `None` otherwise.
+    /// Not called inside the hard-rate loop.
+    fn link_stats(&self) -> Option<crate::serial_source::LinkStats> {
+        None
+    }
 }

@@ -5,7 +5,8 @@
 //! - `scripted:steps:T=F1,F2;T=F1,F2;...` - piecewise constant from each time T (s);
 //! - `scripted:sine:A1,A2,FREQ_HZ` - sines of amplitude A1, A2 (N);
 //! - `scripted:csv:PATH` - CSV rows `t,f1,f2` (linear interpolation);
-//! - `serial:PATH` - the serial haptic joystick (or its emulator's pty; firmware-proto issue).
+//! - `serial:PATH[@BAUD]` - the serial haptic joystick (`/dev/ttyACM0`, `/dev/ttyUSB0@230400`, or the
+//!   emulator's pty or symlink; see [`crate::serial_source`] and `firmware-proto/PROTOCOL.md`).
 
 use std::path::PathBuf;
 
@@ -45,6 +46,12 @@ pub enum JoystickError {
     /// The CSV file is invalid.
     #[error(transparent)]
     Csv(#[from] CsvProfileError),
+    /// The serial spec is invalid.
+    #[error(transparent)]
+    SerialSpec(#[from] crate::serial_source::SerialSpecError),
+    /// The serial source could not be started.
+    #[error(transparent)]
+    SerialStart(#[from] crate::serial_source::SerialSourceError),
     /// The source kind is not available in this build.
     #[error("--joystick {spec:?}: {message}")]
     Unavailable {
@@ -169,10 +176,13 @@ impl JoystickSpec {
                     },
                 )?))
             }
-            JoystickSpec::Serial(path) => Err(JoystickError::Unavailable {
-                spec: format!("serial:{}", path.display()),
-                message: "the serial joystick source is not part of this build yet".into(),
-            }),
+            JoystickSpec::Serial(path) => {
+                let spec: crate::serial_source::SerialSpec = path.to_string_lossy().parse()?;
+                let config = crate::serial_source::SerialSourceConfig::new(spec);
+                Ok(Box::new(crate::serial_source::SerialForceSource::start(
+                    config,
+                )?))
+            }
         }
     }
 }

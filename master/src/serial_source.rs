@@ -216,6 +216,10 @@ impl SerialForceSource {
 }
 
 impl ForceSource for SerialForceSource {
+    fn link_stats(&self) -> Option<LinkStats> {
+        Some(SerialForceSource::link_stats(self))
+    }
+
     fn read(&mut self, now_ns: u64) -> ForceReading {
         let s = self.newest.latest();
         self.last_sample = s;
