@@ -20,7 +20,7 @@ use shared::stats::{CycleLog, CycleRecord, PercentilesMs, PercentilesUs, UsHisto
 
 use crate::core::{MasterCore, MasterCoreStats};
 use crate::joystick::JoystickSpec;
-use crate::rt::{enable_realtime, Periodic};
+use shared::rt::{enable_realtime, Periodic};
 
 /// Operator side of the haptic shared-control teleoperation stack.
 #[derive(Debug, clap::Parser)]

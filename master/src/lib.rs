@@ -5,7 +5,7 @@
 //! - [`core`]: the master's per-cycle step function (pure; used by the binary and the simulation).
 //! - [`scripted`]: scripted force profiles (constant, steps, sine, CSV).
 //! - [`joystick`]: the `--joystick SPEC` syntax and opening of force sources.
-//! - [`rt`]: absolute-deadline scheduling with skip-and-count, SCHED_FIFO / mlockall.
+//! - [`rt`]: re-export of `shared::rt` (absolute deadlines, skip-and-count, SCHED_FIFO / mlockall).
 //! - [`cli`]: the `master` binary's options and runner.
 
 pub mod cli;
@@ -13,5 +13,5 @@ pub mod core;
 pub mod force_source;
 pub mod haptics;
 pub mod joystick;
-pub mod rt;
+pub use shared::rt;
 pub mod scripted;

@@ -9,6 +9,7 @@
 //! - [`clock`]: the `Clock` trait, the real monotonic clock and the simulated clock.
 //! - [`delay_line`]: the seeded delay / jitter / loss line that holds received samples.
 //! - [`ipc`]: iceoryx2 node, zero-copy sender, delayed receiver, dead-node cleanup.
+//! - [`rt`]: absolute-deadline loop schedule (skip-and-count), SCHED_FIFO / mlockall.
 //! - [`stats`]: allocation-free histograms and per-cycle logs for the summaries.
 //! - [`cli`]: command-line options both binaries share.
 
@@ -20,6 +21,7 @@ pub mod delay_line;
 pub mod ipc;
 pub mod link;
 pub mod messages;
+pub mod rt;
 pub mod scenario;
 pub mod stats;
 pub mod vehicle;

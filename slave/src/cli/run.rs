@@ -1,10 +1,236 @@
-//! The `run` subcommand of the `slave` binary (filled in by its issue).
+//! The default mode of the `slave` binary: the vehicle side's 50 Hz loop over iceoryx2.
+//!
+//! Between control ticks the loop wakes at the receive-poll rate (default 1 kHz) and at the
+//! release time of the next held command, so commands leave the delay line when they are due
+//! (the measured command age is the injected delay, not the delay rounded up to a tick). Each
+//! tick runs [`SlaveCore::step`] with the newest delivered command and publishes the
+//! [`VehicleState`].
 
-/// Arguments of the `run` subcommand.
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
+use anyhow::Context;
+use serde::Serialize;
+use shared::cli::CommonArgs;
+use shared::clock::{Clock, MonotonicClock, NS_PER_S};
+use shared::config::Config;
+use shared::ipc::IpcNode;
+use shared::link::{link_qos, OPERATOR_COMMAND_SERVICE, VEHICLE_STATE_SERVICE};
+use shared::messages::{OperatorCommand, VehicleState};
+use shared::rt::{enable_realtime, Periodic};
+use shared::scenario::{Pose, Scenario};
+use shared::stats::{PercentilesMs, PercentilesUs, UsHistogram};
+
+use crate::control_loop::{SlaveCore, SlaveCoreStats};
+
+/// Arguments of the default (`run`) mode.
 #[derive(Debug, clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// Options shared with the master.
+    #[command(flatten)]
+    pub common: CommonArgs,
+    /// Scenario file (the `scenarios/paper.toml` format): start pose and obstacles.
+    #[arg(long, value_name = "FILE")]
+    pub scenario: Option<PathBuf>,
+    /// Case id within the scenario file.
+    #[arg(long, value_name = "N", default_value_t = 1, requires = "scenario")]
+    pub case: u32,
+    /// Request SCHED_FIFO and mlockall (warns and continues if refused).
+    #[arg(long)]
+    pub realtime: bool,
+}
 
-/// Runs the `run` subcommand.
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("the run subcommand is not built yet")
+/// Final pose in the summary.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct FinalPose {
+    /// x, m.
+    pub x: f64,
+    /// y, m.
+    pub y: f64,
+    /// Heading, rad.
+    pub theta: f64,
+}
+
+/// The slave's summary JSON (fields of issue 2, plus extras).
+#[derive(Debug, Clone, Serialize)]
+pub struct SlaveSummary {
+    /// Control cycles run.
+    pub cycles: u64,
+    /// Commands delivered by the delay line.
+    pub commands_received: u64,
+    /// Commands lost (injected loss + sequence gaps + overflow).
+    pub commands_lost: u64,
+    /// Age of each command when the delay line delivered it, ms.
+    pub command_age_ms: PercentilesMs,
+    /// Pose at exit.
+    pub final_pose: FinalPose,
+    /// Path length driven, m.
+    pub distance_m: f64,
+    /// Times the vehicle started braking because commands went stale.
+    pub stops_for_stale_link: u64,
+    /// Commands taken from the subscriber (before injected loss).
+    pub commands_arrived: u64,
+    /// Commands dropped because the delay line was full.
+    pub commands_overflow_dropped: u64,
+    /// Times the master's sequence restarted.
+    pub master_restarts: u64,
+    /// Control-tick lateness, us.
+    pub lateness_us: PercentilesUs,
+    /// Skipped control periods.
+    pub missed_periods: u64,
+    /// Send or receive errors.
+    pub link_errors: u64,
+    /// Dead iceoryx2 nodes cleaned up by this process.
+    pub dead_nodes_cleaned: u64,
+    /// Scenario file and case, if any.
+    pub scenario: Option<String>,
+    /// Case id.
+    pub case: Option<u32>,
+    /// Obstacles of the case.
+    pub obstacles: usize,
+    /// Core counters.
+    pub core: SlaveCoreStats,
+    /// The effective configuration.
+    pub config: Config,
+}
+
+/// Runs the slave until `--duration-s` passes or SIGINT/SIGTERM.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let config = args.common.load_config()?;
+    let (start, obstacles) = match &args.scenario {
+        Some(path) => {
+            let sc = Scenario::load(path)?;
+            let case = sc.case(args.case)?;
+            (case.start, case.obstacles.len())
+        }
+        None => (
+            Pose {
+                x: 0.0,
+                y: 0.0,
+                theta: 0.0,
+            },
+            0,
+        ),
+    };
+    let stop = Arc::new(AtomicBool::new(false));
+    {
+        let stop = stop.clone();
+        ctrlc::set_handler(move || stop.store(true, Ordering::SeqCst))
+            .context("installing the SIGINT/SIGTERM handler")?;
+    }
+    let node = IpcNode::new(&args.common.iox_prefix, "slave")?;
+    let mut dead_nodes_cleaned = node.cleanup_dead_nodes().cleaned;
+    let mut receiver = node.receiver::<OperatorCommand>(
+        OPERATOR_COMMAND_SERVICE,
+        &link_qos(&config.link, config.rates.master_hz),
+        config.delay.master_to_slave,
+        config.seed ^ 0x5eed_0001,
+    )?;
+    let mut sender = node.sender::<VehicleState>(
+        VEHICLE_STATE_SERVICE,
+        &link_qos(&config.link, config.rates.slave_hz),
+    )?;
+    if args.realtime {
+        for w in enable_realtime(80).warnings {
+            eprintln!("slave: warning: {w}");
+        }
+    }
+
+    let clock = MonotonicClock;
+    let period_ns = config.rates.slave_period_ns();
+    let poll_ns = config.rates.receive_poll_period_ns();
+    let mut core = SlaveCore::new(&config, start);
+    let mut age = UsHistogram::new();
+    let mut lateness = UsHistogram::new();
+    let mut link_errors = 0u64;
+    let mut last_cleanup_ns = 0u64;
+    let mut pending: Option<OperatorCommand> = None;
+
+    let start_ns = clock.now_ns() + period_ns;
+    let end_ns = args.common.duration_ns().map(|d| start_ns + d);
+    let mut sched = Periodic::new(start_ns, period_ns);
+    let mut next_poll_ns = clock.now_ns();
+    while !stop.load(Ordering::Relaxed) {
+        let tick_ns = sched.next_deadline_ns();
+        if end_ns.is_some_and(|e| tick_ns >= e) {
+            break;
+        }
+        let mut wake_ns = tick_ns.min(next_poll_ns);
+        if let Some(r) = receiver.next_release_ns() {
+            wake_ns = wake_ns.min(r);
+        }
+        clock.sleep_until_ns(wake_ns);
+        let now_ns = clock.now_ns();
+        if now_ns >= next_poll_ns {
+            if receiver.pump().is_err() {
+                link_errors += 1;
+            }
+            next_poll_ns = now_ns + poll_ns;
+        }
+        while let Some(r) = receiver.pop_due(now_ns) {
+            let c = *r.item.payload();
+            age.record_ns(now_ns.saturating_sub(c.stamp_ns));
+            pending = Some(c);
+        }
+        if now_ns < tick_ns {
+            continue;
+        }
+        let wake = sched.on_wake(now_ns);
+        if end_ns.is_some_and(|e| wake.deadline_ns >= e) {
+            break;
+        }
+        lateness.record_ns(wake.lateness_ns);
+        let state = core.step(now_ns, pending.take().as_ref());
+        if sender.send(state).is_err() {
+            link_errors += 1;
+        }
+        // A stale master may have crashed: clean its iceoryx2 resources, at most once a second.
+        if core.is_stale() && now_ns.saturating_sub(last_cleanup_ns) >= NS_PER_S {
+            last_cleanup_ns = now_ns;
+            dead_nodes_cleaned += node.cleanup_dead_nodes().cleaned;
+        }
+    }
+
+    let rx = receiver.stats();
+    let s = core.state();
+    let summary = SlaveSummary {
+        cycles: core.stats().cycles,
+        commands_received: rx.delay_line.released,
+        commands_lost: rx.lost(),
+        command_age_ms: age.percentiles_ms(),
+        final_pose: FinalPose {
+            x: s.x_m,
+            y: s.y_m,
+            theta: s.theta_rad,
+        },
+        distance_m: core.stats().distance_m,
+        stops_for_stale_link: core.stats().stops_for_stale_link,
+        commands_arrived: rx.received,
+        commands_overflow_dropped: rx.delay_line.overflow_dropped,
+        master_restarts: rx.peer_restarts,
+        lateness_us: lateness.percentiles_us(),
+        missed_periods: sched.missed_total(),
+        link_errors,
+        dead_nodes_cleaned,
+        scenario: args.scenario.as_ref().map(|p| p.display().to_string()),
+        case: args.scenario.as_ref().map(|_| args.case),
+        obstacles,
+        core: core.stats(),
+        config,
+    };
+    if let Some(path) = &args.common.summary_json {
+        let json = serde_json::to_string_pretty(&summary)?;
+        std::fs::write(path, json).with_context(|| format!("writing {}", path.display()))?;
+    }
+    eprintln!(
+        "slave: {} cycles, {} commands received, {} lost, age p50 {} ms, distance {:.2} m, {} stale stops",
+        summary.cycles,
+        summary.commands_received,
+        summary.commands_lost,
+        summary.command_age_ms.p50,
+        summary.distance_m,
+        summary.stops_for_stale_link
+    );
+    Ok(())
 }
