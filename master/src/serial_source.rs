@@ -343,6 +343,15 @@ mod tests {
 
     impl Emu {
         fn start(link: PathBuf, faults: FaultPlan, duration_s: f64) -> Self {
+            Self::start_with(link, faults, duration_s, DeviceSpec::default())
+        }
+
+        fn start_with(
+            link: PathBuf,
+            faults: FaultPlan,
+            duration_s: f64,
+            device: DeviceSpec,
+        ) -> Self {
             let stop = Arc::new(AtomicBool::new(false));
             let config = EmulatorConfig {
                 endpoint: EndpointSpec::Pty {
@@ -352,7 +361,7 @@ mod tests {
                     f1_n: 12.5,
                     f2_n: -3.0,
                 },
-                device: DeviceSpec::default(),
+                device,
                 faults,
                 duration_s: Some(duration_s),
                 command_log: None,
@@ -496,6 +505,36 @@ mod tests {
         assert_eq!(stats.reconnects, 1, "{stats:?}");
         assert_eq!(stats.handshakes, 2, "{stats:?}");
         assert_eq!(summary.injected.reconnects, 1);
+    }
+
+    #[test]
+    fn a_device_of_another_protocol_version_is_reported_and_never_fresh() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let link = dir.path().join("joy");
+        let device = DeviceSpec {
+            protocol_version: 2,
+            min_protocol_version: 2,
+            ..DeviceSpec::default()
+        };
+        let emu = Emu::start_with(link.clone(), FaultPlan::default(), 30.0, device);
+        let mut src = source(&link);
+        let readings = run_loop(&mut src, 40, HapticCue::default());
+        let stats = src.link_stats();
+        drop(src);
+        let summary = emu.finish();
+        assert!(stats.version_mismatches >= 1, "{stats:?}");
+        assert_eq!(stats.handshakes, 0, "{stats:?}");
+        assert!(readings[10..]
+            .iter()
+            .all(|r| r.status & status::DEVICE_FAULT != 0 && r.f1_n == 0.0));
+        assert_eq!(
+            summary.samples_sent, 0,
+            "the device must not stream without a session"
+        );
+        assert_ne!(
+            summary.faults_latched & firmware_proto::message::fault::VERSION_MISMATCH,
+            0
+        );
     }
 
     #[test]

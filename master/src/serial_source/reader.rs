@@ -186,7 +186,6 @@ pub(super) fn run(
     let mut ever_opened = false;
     let mut reported_absent = false;
     let mut buf = [0u8; 512];
-    shared.version_ok.store(true, Ordering::Relaxed);
     while !shared.stop.load(Ordering::Relaxed) {
         let mut port = match open(&config) {
             Ok(port) => port,
@@ -206,6 +205,8 @@ pub(super) fn run(
         reported_absent = false;
         tracing::info!(path = %config.spec.path.display(), "joystick port open");
         decoder.reset();
+        // a (re)plugged device is judged by its own Hello
+        shared.version_ok.store(true, Ordering::Relaxed);
         hand_over_write_fd(&port, &shared);
         shared.connected.store(true, Ordering::Relaxed);
         let mut session = Session {
