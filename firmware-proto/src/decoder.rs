@@ -190,6 +190,7 @@ mod tests {
                 flags: 0,
                 echo_seq: seq,
                 echo_t_us: 1,
+                echo_hold_us: 2,
             }),
             &mut out,
         )

@@ -42,7 +42,7 @@ pub const HEADER_LEN: usize = 13;
 /// Length of the CRC trailer.
 pub const CRC_LEN: usize = 4;
 
-/// Largest postcard-encoded message accepted (the largest message today is 25 bytes).
+/// Largest postcard-encoded message accepted (the largest message today, PositionCommand, is 30 bytes).
 pub const MAX_PAYLOAD_LEN: usize = 32;
 
 /// Largest raw (un-stuffed) frame: header + payload + CRC.

@@ -67,7 +67,7 @@ pub struct ForceSample {
 pub mod command_flags {
     /// The host is in a fault state (stale joystick or vehicle state): go to neutral.
     pub const NEUTRAL: u8 = 1 << 0;
-    /// The host has no valid sample to echo; `echo_seq`/`echo_t_us` are zero.
+    /// The host has no valid sample to echo; the `echo_*` fields are zero.
     pub const NO_ECHO: u8 = 1 << 1;
     /// All bits defined by protocol version 1.
     pub const ALL: u8 = NEUTRAL | NO_ECHO;
@@ -86,6 +86,9 @@ pub struct PositionCommand {
     pub echo_seq: u32,
     /// `t_us` of that sample (device clock), for round-trip measurement at the device.
     pub echo_t_us: u64,
+    /// How long the host held that sample before sending this command, us (saturating at
+    /// `u32::MAX`): the device subtracts it to separate link latency from host loop phase.
+    pub echo_hold_us: u32,
 }
 
 /// Latched/active fault bits of [`FaultReport`].
@@ -308,6 +311,7 @@ mod tests {
             flags: 0,
             echo_seq: 0,
             echo_t_us: 0,
+            echo_hold_us: 0,
         });
         assert_eq!(m.validate().unwrap_err().field, "position_command.p1");
     }

@@ -43,15 +43,17 @@ fn message() -> impl Strategy<Value = Message> {
             position(),
             0u8..=command_flags::ALL,
             any::<u32>(),
-            any::<u64>()
+            any::<u64>(),
+            any::<u32>()
         )
-            .prop_map(|(p1, p2, flags, echo_seq, echo_t_us)| {
+            .prop_map(|(p1, p2, flags, echo_seq, echo_t_us, echo_hold_us)| {
                 Message::PositionCommand(PositionCommand {
                     p1,
                     p2,
                     flags,
                     echo_seq,
                     echo_t_us,
+                    echo_hold_us,
                 })
             }),
         Just(Message::Heartbeat),

@@ -87,6 +87,7 @@ fn position_command() {
             flags: 0,
             echo_seq: 42,
             echo_t_us: 840_000,
+            echo_hold_us: 12_000,
         }),
         POSITION_COMMAND,
     );
@@ -118,6 +119,6 @@ const DEVICE_HELLO: &str =
     "00 02 01 01 01 01 03 dc 05 01 01 01 01 01 01 0f 01 01 01 01 02 03 84 86 88 08 7f fa cf dd 00";
 const FORCE_SAMPLE: &str =
     "00 03 01 2a 01 01 04 40 d1 0c 01 01 01 01 02 01 01 03 48 41 01 03 40 c0 05 cb e3 3d f0 00";
-const POSITION_COMMAND: &str = "00 04 01 2c 01 01 04 80 8d 5b 01 01 01 01 02 02 01 01 02 3f 01 03 80 be 09 2a c0 a2 33 01 69 2c 23 00";
+const POSITION_COMMAND: &str = "00 04 01 2c 01 01 04 80 8d 5b 01 01 01 01 02 02 01 01 02 3f 01 03 80 be 0b 2a c0 a2 33 e0 5d d8 cd e5 6e 00";
 const HEARTBEAT: &str = "00 03 01 01 01 01 04 40 42 0f 01 01 01 01 06 03 0d ec 9c 0b 00";
 const CONFIG: &str = "00 03 01 02 01 01 01 01 01 01 01 01 01 01 03 05 32 01 03 c8 42 01 09 80 3f f4 03 f5 f3 d2 2b 00";

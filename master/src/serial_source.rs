@@ -284,6 +284,11 @@ impl ForceSource for SerialForceSource {
             flags,
             echo_seq: if s.rx_ns == 0 { 0 } else { s.seq },
             echo_t_us: if s.rx_ns == 0 { 0 } else { s.t_us },
+            echo_hold_us: if s.rx_ns == 0 {
+                0
+            } else {
+                (now_ns.saturating_sub(s.rx_ns) / 1000).min(u64::from(u32::MAX)) as u32
+            },
         });
         let seq = self.shared.tx_seq.fetch_add(1, Ordering::Relaxed);
         let mut buf = [0u8; MAX_WIRE_FRAME_LEN];

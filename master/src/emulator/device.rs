@@ -58,6 +58,8 @@ pub struct CommandRecord {
     pub echo_seq: u32,
     /// Round trip of the echoed sample, us, if this is the first echo of that sample.
     pub rtt_us: Option<u64>,
+    /// The same round trip minus the host's hold time (`echo_hold_us`): link + processing, us.
+    pub link_rtt_us: Option<u64>,
     /// Axis 1 servo position after applying, normalised.
     pub pos1: f64,
     /// Axis 2 servo position after applying, normalised.
@@ -279,6 +281,7 @@ impl DeviceModel {
                 rtt_us = Some(now_us - c.echo_t_us);
             }
         }
+        let link_rtt_us = rtt_us.map(|r| r.saturating_sub(u64::from(c.echo_hold_us)));
         let (pos1, pos2) = self.positions();
         self.command_log.push(CommandRecord {
             t_us: now_us,
@@ -288,6 +291,7 @@ impl DeviceModel {
             flags: c.flags,
             echo_seq: c.echo_seq,
             rtt_us,
+            link_rtt_us,
             pos1,
             pos2,
         });
@@ -400,6 +404,7 @@ mod tests {
             flags,
             echo_seq,
             echo_t_us,
+            echo_hold_us: 1_000,
         })
     }
 
@@ -453,6 +458,7 @@ mod tests {
         assert!((p1 - 0.5).abs() < 1e-3, "servo at {p1}");
         assert_eq!(d.command_log.len(), 2);
         assert_eq!(d.command_log[0].rtt_us, Some(5_000));
+        assert_eq!(d.command_log[0].link_rtt_us, Some(4_000));
         assert_eq!(d.command_log[1].rtt_us, None);
     }
 

@@ -92,8 +92,11 @@ pub struct EmulatorSummary {
     pub commands_received: u64,
     /// Commands with the NEUTRAL flag.
     pub neutral_commands: u64,
-    /// Cue round trip.
+    /// Cue round trip (sample taken -> cue echoing it received), us.
     pub cue_round_trip_us: RoundTripUs,
+    /// The round trip minus the host's hold time of the sample (waiting for its loop tick):
+    /// the two pty/serial hops plus decoding and encoding, us.
+    pub link_round_trip_us: RoundTripUs,
     /// Faults injected.
     pub injected: InjectedFaults,
     /// Device counters.
@@ -144,6 +147,16 @@ impl Tx {
     }
 }
 
+fn round_trip(h: &Histogram<u64>) -> RoundTripUs {
+    RoundTripUs {
+        count: h.len(),
+        p50: h.value_at_quantile(0.5),
+        p99: h.value_at_quantile(0.99),
+        max: h.max(),
+        mean: h.mean(),
+    }
+}
+
 /// Runs the emulator until `duration_s` or `stop`. `on_path` is called with the host path when
 /// the line is first opened and after every reconnect.
 pub fn run(
@@ -158,13 +171,18 @@ pub fn run(
                 source,
             };
             let mut w = std::io::BufWriter::new(std::fs::File::create(p).map_err(err)?);
-            writeln!(w, "t_us,seq,p1,p2,flags,echo_seq,rtt_us,pos1,pos2").map_err(err)?;
+            writeln!(
+                w,
+                "t_us,seq,p1,p2,flags,echo_seq,rtt_us,link_rtt_us,pos1,pos2"
+            )
+            .map_err(err)?;
             Some((w, p.clone()))
         }
         None => None,
     };
     let mut rtt = Histogram::<u64>::new_with_bounds(1, 60_000_000, 3)
         .map_err(|e| EmulatorError::Histogram(e.to_string()))?;
+    let mut link_rtt = rtt.clone();
     let mut faults = FaultInjector::new(config.faults.clone());
     let mut device = DeviceModel::new(config.device.clone());
     let mut line = Some(Endpoint::open(&config.endpoint)?);
@@ -281,12 +299,24 @@ pub fn run(
             if let Some(us) = r.rtt_us {
                 let _ = rtt.record(us.clamp(1, 60_000_000));
             }
+            if let Some(us) = r.link_rtt_us {
+                let _ = link_rtt.record(us.clamp(1, 60_000_000));
+            }
             if let Some((w, p)) = log.as_mut() {
-                let rtt_text = r.rtt_us.map(|v| v.to_string()).unwrap_or_default();
+                let text = |v: Option<u64>| v.map(|v| v.to_string()).unwrap_or_default();
                 writeln!(
                     w,
-                    "{},{},{},{},{},{},{},{:.6},{:.6}",
-                    r.t_us, r.seq, r.p1, r.p2, r.flags, r.echo_seq, rtt_text, r.pos1, r.pos2
+                    "{},{},{},{},{},{},{},{},{:.6},{:.6}",
+                    r.t_us,
+                    r.seq,
+                    r.p1,
+                    r.p2,
+                    r.flags,
+                    r.echo_seq,
+                    text(r.rtt_us),
+                    text(r.link_rtt_us),
+                    r.pos1,
+                    r.pos2
                 )
                 .map_err(|source| EmulatorError::CommandLog {
                     path: p.display().to_string(),
@@ -314,13 +344,8 @@ pub fn run(
         samples_sent: device.counters.samples,
         commands_received: device.counters.commands,
         neutral_commands: device.counters.neutral_commands,
-        cue_round_trip_us: RoundTripUs {
-            count: rtt.len(),
-            p50: rtt.value_at_quantile(0.5),
-            p99: rtt.value_at_quantile(0.99),
-            max: rtt.max(),
-            mean: rtt.mean(),
-        },
+        cue_round_trip_us: round_trip(&rtt),
+        link_round_trip_us: round_trip(&link_rtt),
         injected: faults.injected,
         device: device.counters,
         tx_bytes_refused: tx.refused,
