@@ -69,6 +69,8 @@ pub struct MasterSummary {
     pub faults: u64,
     /// Cycles with neutral cue (stale or no state yet).
     pub stale_cycles: u64,
+    /// The vehicle state was stale (fault raised) at exit.
+    pub stale_at_exit: bool,
     /// Send or receive errors.
     pub link_errors: u64,
     /// Dead iceoryx2 nodes cleaned up by this process.
@@ -194,6 +196,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         state_age_ms: age.percentiles_ms(),
         faults: core.stats().faults,
         stale_cycles: core.stats().stale_cycles,
+        stale_at_exit: core.is_stale(),
         link_errors,
         dead_nodes_cleaned,
         realtime_fifo,

@@ -11,7 +11,7 @@ pub const DEFAULT_IOX_PREFIX: &str = "hsc_";
 #[derive(Debug, Clone, clap::Args)]
 pub struct CommonArgs {
     /// Run this many seconds, then exit 0 (default: until SIGINT/SIGTERM).
-    #[arg(long, value_name = "T")]
+    #[arg(long, value_name = "T", allow_negative_numbers = true)]
     pub duration_s: Option<f64>,
     /// Write the run summary as JSON to this file at exit.
     #[arg(long, value_name = "PATH")]

@@ -47,11 +47,11 @@ pub struct LinkQos {
     pub subscriber_max_buffer_size: usize,
     /// Samples delivered to late joiners (0: a restarted peer never sees stale history).
     pub history_size: usize,
-    /// Publishers (2: a restarted peer can connect before the dead one is cleaned up).
+    /// Publishers (a restarted peer can connect before the dead one is cleaned up).
     pub max_publishers: usize,
-    /// Subscribers (2, for the same reason).
+    /// Subscribers (the peer, a restarted peer, monitors such as recorders and test probes).
     pub max_subscribers: usize,
-    /// Nodes (4: two live peers, two dead ones awaiting cleanup).
+    /// Nodes (live peers, monitors, dead nodes awaiting cleanup).
     pub max_nodes: usize,
     /// Samples a publisher may loan at once.
     pub publisher_max_loaned_samples: usize,
@@ -80,9 +80,9 @@ pub fn link_qos(link: &LinkConfig, rate_hz: f64) -> LinkQos {
         subscriber_max_borrowed_samples: held + 1,
         subscriber_max_buffer_size: held,
         history_size: 0,
-        max_publishers: 2,
-        max_subscribers: 2,
-        max_nodes: 4,
+        max_publishers: 4,
+        max_subscribers: 4,
+        max_nodes: 8,
         publisher_max_loaned_samples: 2,
         enable_safe_overflow: true,
     }
