@@ -171,6 +171,63 @@ impl Drop for Proc {
     }
 }
 
+/// Follows the slave's `VehicleState` stream from the test process (a real iceoryx2 subscriber
+/// with the link's QoS and no injected delay).
+pub struct StateProbe {
+    _node: shared::ipc::IpcNode,
+    rx: shared::ipc::LinkReceiver<shared::messages::VehicleState>,
+    last: Option<shared::messages::VehicleState>,
+}
+
+impl StateProbe {
+    /// Subscribes under `prefix`.
+    pub fn new(prefix: &str) -> anyhow::Result<Self> {
+        let node = shared::ipc::IpcNode::new(prefix, "probe")?;
+        let c = shared::config::Config::default();
+        let rx = node.receiver(
+            shared::link::VEHICLE_STATE_SERVICE,
+            &shared::link::link_qos(&c.link, c.rates.slave_hz),
+            shared::delay_line::DelayProfile::default(),
+            0,
+        )?;
+        Ok(Self {
+            _node: node,
+            rx,
+            last: None,
+        })
+    }
+
+    /// Polls until `pred` holds for the newest state or `timeout` passes.
+    pub fn wait_for(
+        &mut self,
+        timeout: Duration,
+        pred: impl Fn(&shared::messages::VehicleState) -> bool,
+    ) -> anyhow::Result<shared::messages::VehicleState> {
+        let t0 = Instant::now();
+        loop {
+            self.rx.pump()?;
+            while let Some(r) = self.rx.pop_due(u64::MAX) {
+                self.last = Some(*r.item.payload());
+            }
+            if let Some(s) = self.last.filter(|s| pred(s)) {
+                return Ok(s);
+            }
+            if t0.elapsed() > timeout {
+                bail!(
+                    "condition not reached within {timeout:?}; last state {:?}",
+                    self.last
+                );
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+
+    /// Waits until the slave publishes (its command subscriber exists by then).
+    pub fn wait_until_slave_runs(prefix: &str, timeout: Duration) -> anyhow::Result<()> {
+        Self::new(prefix)?.wait_for(timeout, |_| true).map(|_| ())
+    }
+}
+
 /// Reads a summary JSON file.
 pub fn read_json(path: &Path) -> anyhow::Result<serde_json::Value> {
     let text =

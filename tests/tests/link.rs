@@ -7,20 +7,16 @@
 
 use std::time::{Duration, Instant};
 
-use shared::config::Config;
-use shared::delay_line::DelayProfile;
-use shared::ipc::{IpcNode, LinkReceiver};
-use shared::link::{link_qos, VEHICLE_STATE_SERVICE};
-use shared::messages::{vehicle_fault, VehicleState};
-use tests::{num, run_to_end, TestEnv};
+use shared::messages::vehicle_fault;
+use tests::{num, run_to_end, StateProbe as Probe, TestEnv};
 
 const T: Duration = Duration::from_secs(60);
 
 #[test]
 fn commands_and_states_flow_both_ways() -> anyhow::Result<()> {
     let env = TestEnv::new("flow")?;
-    let mut slave = env.spawn("slave", "slave", &["--duration-s", "6"])?;
-    std::thread::sleep(Duration::from_millis(500));
+    let mut slave = env.spawn("slave", "slave", &["--duration-s", "8"])?;
+    Probe::wait_until_slave_runs(&env.prefix, Duration::from_secs(15))?;
     let mut master = env.spawn(
         "master",
         "master",
@@ -52,9 +48,9 @@ fn delay_100ms_gives_command_age_p50_of_100ms() -> anyhow::Result<()> {
     let mut slave = env.spawn(
         "slave",
         "slave",
-        &["--duration-s", "6", "--delay-ms", "100"],
+        &["--duration-s", "8", "--delay-ms", "100"],
     )?;
-    std::thread::sleep(Duration::from_millis(500));
+    Probe::wait_until_slave_runs(&env.prefix, Duration::from_secs(15))?;
     let mut master = env.spawn(
         "master",
         "master",
@@ -92,9 +88,9 @@ fn loss_20_percent_is_counted() -> anyhow::Result<()> {
     let mut slave = env.spawn(
         "slave",
         "slave",
-        &["--duration-s", "8", "--loss", "0.2", "--seed", "7"],
+        &["--duration-s", "10", "--loss", "0.2", "--seed", "7"],
     )?;
-    std::thread::sleep(Duration::from_millis(500));
+    Probe::wait_until_slave_runs(&env.prefix, Duration::from_secs(15))?;
     let mut master = env.spawn(
         "master",
         "master",
@@ -115,56 +111,6 @@ fn loss_20_percent_is_counted() -> anyhow::Result<()> {
     let s_lost = num(&m, "/states_lost")?;
     assert!(s_lost > 0.0, "the state direction is lossy too: {m}");
     Ok(())
-}
-
-/// Follows the slave's VehicleState stream from the test process (a real iceoryx2 subscriber).
-struct Probe {
-    _node: IpcNode,
-    rx: LinkReceiver<VehicleState>,
-    last: Option<VehicleState>,
-}
-
-impl Probe {
-    fn new(prefix: &str) -> anyhow::Result<Self> {
-        let node = IpcNode::new(prefix, "probe")?;
-        let c = Config::default();
-        let rx = node.receiver::<VehicleState>(
-            VEHICLE_STATE_SERVICE,
-            &link_qos(&c.link, c.rates.slave_hz),
-            DelayProfile::default(),
-            0,
-        )?;
-        Ok(Self {
-            _node: node,
-            rx,
-            last: None,
-        })
-    }
-
-    /// Polls until `pred` holds for the newest state or `timeout` passes.
-    fn wait_for(
-        &mut self,
-        timeout: Duration,
-        pred: impl Fn(&VehicleState) -> bool,
-    ) -> anyhow::Result<VehicleState> {
-        let t0 = Instant::now();
-        loop {
-            self.rx.pump()?;
-            while let Some(r) = self.rx.pop_due(u64::MAX) {
-                self.last = Some(*r.item.payload());
-            }
-            if let Some(s) = self.last.filter(|s| pred(s)) {
-                return Ok(s);
-            }
-            if t0.elapsed() > timeout {
-                anyhow::bail!(
-                    "condition not reached within {timeout:?}; last state {:?}",
-                    self.last
-                );
-            }
-            std::thread::sleep(Duration::from_millis(10));
-        }
-    }
 }
 
 #[test]
