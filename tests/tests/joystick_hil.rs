@@ -11,30 +11,41 @@
 //! Needs the binaries: `cargo build --workspace --bins` first.
 
 use std::io::{BufRead, BufReader};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use serde_json::Value;
 
 fn bin(name: &str) -> PathBuf {
-    // target/debug/deps/joystick_hil-HASH -> target/debug/NAME
-    let exe = std::env::current_exe().expect("current exe");
-    let dir = exe
-        .parent()
-        .and_then(Path::parent)
-        .expect("target directory");
-    let p = dir.join(name);
-    assert!(
-        p.exists(),
-        "{} not built: run `cargo build --workspace --bins` first",
-        p.display()
-    );
-    p
+    tests::bin_path(name).unwrap_or_else(|e| panic!("{e:#}"))
 }
 
-fn prefix(test: &str) -> String {
-    format!("hil{}_{}_", std::process::id(), test)
+/// A unique iceoryx2 prefix, its files removed when dropped.
+struct Prefix(String);
+
+impl Prefix {
+    fn new(test: &str) -> Self {
+        Self(tests::unique_prefix(test))
+    }
+}
+
+impl Drop for Prefix {
+    fn drop(&mut self) {
+        tests::remove_iox_files(&self.0);
+    }
+}
+
+impl std::ops::Deref for Prefix {
+    type Target = str;
+    fn deref(&self) -> &str {
+        &self.0
+    }
+}
+
+fn wait_for_slave(prefix: &str) {
+    tests::StateProbe::wait_until_slave_runs(prefix, Duration::from_secs(20))
+        .unwrap_or_else(|e| panic!("slave did not start publishing: {e:#}"));
 }
 
 /// A child process that is killed if the test fails before waiting for it.
@@ -219,9 +230,10 @@ fn csv_forces_reach_the_slave_and_the_cue_returns_to_the_emulator() {
     let run = Run::new();
     let csv = run.path("forces.csv");
     std::fs::write(&csv, "t,f1,f2\n0,15,0\n4.0,15,0\n4.02,24,0\n").expect("csv");
-    let pre = prefix("csv");
+    let pre = Prefix::new("hil_csv");
     let emu = run.emulator(9.0, &["--csv", csv.to_str().expect("utf-8 path")]);
     let slave = run.slave(&pre, 8.5);
+    wait_for_slave(&pre);
     let master = run.master(&pre, 7.5);
     master.wait(Duration::from_secs(30));
     slave.wait(Duration::from_secs(30));
@@ -250,7 +262,7 @@ fn csv_forces_reach_the_slave_and_the_cue_returns_to_the_emulator() {
 #[test]
 fn garbage_and_crc_errors_are_counted_while_the_master_keeps_50_hz() {
     let run = Run::new();
-    let pre = prefix("garbage");
+    let pre = Prefix::new("hil_garbage");
     let emu = run.emulator(
         8.0,
         &[
@@ -267,6 +279,7 @@ fn garbage_and_crc_errors_are_counted_while_the_master_keeps_50_hz() {
         ],
     );
     let slave = run.slave(&pre, 7.0);
+    wait_for_slave(&pre);
     let master = run.master(&pre, 6.0);
     master.wait(Duration::from_secs(30));
     slave.wait(Duration::from_secs(30));
@@ -298,7 +311,7 @@ fn garbage_and_crc_errors_are_counted_while_the_master_keeps_50_hz() {
 #[test]
 fn unplugging_the_joystick_stops_the_vehicle_and_replugging_recovers() {
     let run = Run::new();
-    let pre = prefix("unplug");
+    let pre = Prefix::new("hil_unplug");
     // up 0..3.5 s, unplugged 3.5..6.0 s (new pty, symlink re-pointed), up again until 11 s
     let emu = run.emulator(
         11.0,
@@ -312,7 +325,18 @@ fn unplugging_the_joystick_stops_the_vehicle_and_replugging_recovers() {
         ],
     );
     let slave = run.slave(&pre, 10.5);
+    wait_for_slave(&pre);
     let master = run.master(&pre, 10.0);
+    // watch the vehicle itself: it drives, stops while the joystick is unplugged, drives again
+    let mut probe = tests::StateProbe::new(&pre).expect("state probe");
+    let wait = |probe: &mut tests::StateProbe, what: &str, pred: fn(f64) -> bool| {
+        probe
+            .wait_for(Duration::from_secs(12), |s| pred(s.v_mps))
+            .unwrap_or_else(|e| panic!("vehicle never {what}: {e:#}"));
+    };
+    wait(&mut probe, "reached 1.5 m/s", |v| (v - 1.5).abs() < 0.05);
+    wait(&mut probe, "stopped", |v| v.abs() < 1e-3);
+    wait(&mut probe, "drove again", |v| (v - 1.5).abs() < 0.05);
     master.wait(Duration::from_secs(40));
     slave.wait(Duration::from_secs(40));
     emu.wait(Duration::from_secs(40));
@@ -330,9 +354,11 @@ fn unplugging_the_joystick_stops_the_vehicle_and_replugging_recovers() {
     let rows = run.commands();
     let before = median_p1(&rows, 2.5, 3.5);
     assert!((before - 0.5).abs() < 0.06, "cue before unplug: {before}");
+    // (the emulator checks its unplug time once per loop pass, at most 50 ms apart)
+    let while_unplugged: Vec<_> = rows.iter().filter(|r| r.0 >= 3.55 && r.0 < 6.0).collect();
     assert!(
-        rows.iter().all(|r| r.0 < 3.5 || r.0 >= 6.0),
-        "no command can arrive while unplugged"
+        while_unplugged.is_empty(),
+        "no command can arrive while unplugged: {while_unplugged:?}"
     );
     // the first cue after replug is the vehicle at rest: it stopped while the joystick was gone
     let first_after = rows
