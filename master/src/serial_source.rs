@@ -357,6 +357,16 @@ mod tests {
             duration_s: f64,
             device: DeviceSpec,
         ) -> Self {
+            Self::start_full(link, faults, duration_s, device, None)
+        }
+
+        fn start_full(
+            link: PathBuf,
+            faults: FaultPlan,
+            duration_s: f64,
+            device: DeviceSpec,
+            phase_lead_us: Option<u64>,
+        ) -> Self {
             let stop = Arc::new(AtomicBool::new(false));
             let config = EmulatorConfig {
                 endpoint: EndpointSpec::Pty {
@@ -370,6 +380,7 @@ mod tests {
                 faults,
                 duration_s: Some(duration_s),
                 command_log: None,
+                phase_lead_us,
             };
             let s = Arc::clone(&stop);
             let handle = std::thread::spawn(move || emulator::run(&config, &s, |_| {}));
@@ -399,8 +410,18 @@ mod tests {
 
     /// A 50 Hz loop on absolute deadlines for `cycles`; returns the readings.
     fn run_loop(src: &mut SerialForceSource, cycles: usize, cue: HapticCue) -> Vec<ForceReading> {
+        run_loop_from(src, monotonic_ns(), cycles, cue)
+    }
+
+    /// The same loop with its first deadline 20 ms after `start_ns`.
+    fn run_loop_from(
+        src: &mut SerialForceSource,
+        start_ns: u64,
+        cycles: usize,
+        cue: HapticCue,
+    ) -> Vec<ForceReading> {
         let mut out = Vec::with_capacity(cycles);
-        let mut next = monotonic_ns();
+        let mut next = start_ns;
         for _ in 0..cycles {
             next += 20_000_000;
             let now = monotonic_ns();
@@ -446,6 +467,41 @@ mod tests {
         );
         assert!(summary.cue_round_trip_us.count >= 40, "{summary:?}");
         assert!(summary.cue_round_trip_us.p50 <= 40_000, "{summary:?}");
+    }
+
+    #[test]
+    fn a_phase_aligned_device_cuts_the_sample_age() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let link = dir.path().join("joy");
+        let emu = Emu::start_full(
+            link.clone(),
+            FaultPlan::default(),
+            30.0,
+            DeviceSpec::default(),
+            Some(3_000),
+        );
+        let mut src = source(&link);
+        // find when samples arrive, then tick 1 ms before each arrival: unaligned, every sample
+        // would wait ~19 ms for the loop
+        let first = (0..200)
+            .find_map(|_| {
+                std::thread::sleep(Duration::from_millis(5));
+                let r = src.read(monotonic_ns());
+                (r.status == status::OK).then_some(r.stamp_ns)
+            })
+            .expect("a first sample");
+        let start = first + 20_000_000 - 1_000_000;
+        // let the device lock on (1 ms per period at most), then measure
+        let _ = run_loop_from(&mut src, start, 40, HapticCue::default());
+        let before = src.link_stats().sample_age_ms.count;
+        let _ = run_loop_from(&mut src, start + 40 * 20_000_000, 60, HapticCue::default());
+        let stats = src.link_stats();
+        drop(src);
+        let summary = emu.finish();
+        assert!(stats.sample_age_ms.count >= before + 50, "{stats:?}");
+        // free-running, the age is anywhere in 0..20 ms; locked, about the 3 ms lead
+        assert!(stats.sample_age_ms.p50 < 8.0, "{stats:?}");
+        assert!(summary.link_round_trip_us.p50 < summary.cue_round_trip_us.p50 + 1);
     }
 
     #[test]

@@ -77,6 +77,10 @@ struct Args {
     /// Plug in again this many seconds after the unplug (new pty, symlink re-pointed).
     #[arg(long, requires = "disconnect_at_s")]
     reconnect_after_s: Option<f64>,
+    /// Align the sample clock so samples arrive this long before the host's loop tick
+    /// (estimated from its commands); cuts the sample's wait in the host. Off by default.
+    #[arg(long)]
+    phase_lead_ms: Option<f64>,
     /// Seed of the fault injector.
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -162,6 +166,8 @@ fn main() -> Result<()> {
         },
         duration_s: args.duration_s,
         command_log: args.command_log.clone(),
+        phase_lead_us: positive("phase-lead-ms", args.phase_lead_ms)?
+            .map(|ms| (ms * 1000.0) as u64),
     };
     let stop = Arc::new(AtomicBool::new(false));
     {

@@ -33,6 +33,27 @@ pub struct EmulatorConfig {
     pub duration_s: Option<f64>,
     /// Write every received command as CSV here.
     pub command_log: Option<PathBuf>,
+    /// Phase alignment (PROTOCOL.md section 5): shift the sample clock so samples arrive this
+    /// long before the host's loop tick, estimated from the arrival of its commands, us.
+    pub phase_lead_us: Option<u64>,
+}
+
+/// Largest sample-clock correction per received command, us (keeps the sample rate within 5 %).
+const MAX_PHASE_STEP_US: f64 = 1_000.0;
+
+/// The correction of the next sample time that moves it toward `lead_us` before the host tick
+/// that follows a command received at `cmd_us`: a proportional phase-locked loop, wrapped to
+/// half a period, step-limited.
+pub fn phase_correction_us(cmd_us: u64, next_tick_us: u64, period_us: u64, lead_us: u64) -> i64 {
+    let period = period_us.max(1) as i64;
+    let desired = cmd_us as i64 + period - (lead_us as i64 % period);
+    let mut e = (desired - next_tick_us as i64) % period;
+    if e > period / 2 {
+        e -= period;
+    } else if e <= -period / 2 {
+        e += period;
+    }
+    (e as f64 * 0.25).clamp(-MAX_PHASE_STEP_US, MAX_PHASE_STEP_US) as i64
 }
 
 /// Why a run failed.
@@ -296,6 +317,11 @@ pub fn run(
         }
         // record round trips and the log of new commands
         for r in &device.command_log[logged..] {
+            if let Some(lead) = config.phase_lead_us {
+                let step =
+                    phase_correction_us(r.t_us, next_tick_us, device.sample_period_us(), lead);
+                next_tick_us = next_tick_us.saturating_add_signed(step);
+            }
             if let Some(us) = r.rtt_us {
                 let _ = rtt.record(us.clamp(1, 60_000_000));
             }
@@ -354,4 +380,22 @@ pub fn run(
         final_positions: device.positions(),
         faults_latched: latched,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn phase_loop_moves_the_sample_toward_the_lead_and_wraps() {
+        // host ticks at 0, 20, 40 ms (commands arrive then); we want samples 3 ms before a tick
+        // next sample planned at 30 ms, desired 37 ms: +7 ms error, step 1.75 ms clamped to 1 ms
+        assert_eq!(phase_correction_us(20_000, 30_000, 20_000, 3_000), 1_000);
+        // already aligned: no correction
+        assert_eq!(phase_correction_us(20_000, 37_000, 20_000, 3_000), 0);
+        // 2 ms late relative to the desired phase: step back by a quarter
+        assert_eq!(phase_correction_us(20_000, 39_000, 20_000, 3_000), -500);
+        // an error of most of a period wraps to a small one the other way
+        assert_eq!(phase_correction_us(20_000, 56_000, 20_000, 3_000), 250);
+    }
 }
