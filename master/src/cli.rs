@@ -16,7 +16,9 @@ use shared::config::Config;
 use shared::ipc::IpcNode;
 use shared::link::{link_qos, OPERATOR_COMMAND_SERVICE, VEHICLE_STATE_SERVICE};
 use shared::messages::{OperatorCommand, VehicleState};
-use shared::stats::{CycleLog, CycleRecord, PercentilesMs, PercentilesUs, UsHistogram};
+use shared::stats::{
+    CycleLog, CycleRecord, Event, EventLog, PercentilesMs, PercentilesUs, UsHistogram,
+};
 
 use crate::core::{MasterCore, MasterCoreStats};
 use crate::joystick::JoystickSpec;
@@ -77,6 +79,8 @@ pub struct MasterSummary {
     pub dead_nodes_cleaned: u64,
     /// SCHED_FIFO was granted.
     pub realtime_fifo: bool,
+    /// Fault transitions and cleanups, in order.
+    pub events: Vec<Event>,
     /// Core counters.
     pub core: MasterCoreStats,
     /// The effective configuration.
@@ -131,6 +135,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut core = MasterCore::new(&config);
     let mut link_errors = 0u64;
     let mut last_cleanup_ns = 0u64;
+    let mut events = EventLog::with_capacity(1_024);
+    let mut was_stale = false;
+    let mut had_state = false;
 
     let start_ns = clock.now_ns() + period_ns;
     let end_ns = args.common.duration_ns().map(|d| start_ns + d);
@@ -165,10 +172,31 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             link_errors += 1;
         }
         source.send_cue(cue, now_ns);
+        let t_s = now_ns.saturating_sub(start_ns) as f64 * 1e-9;
+        if !had_state && core.last_state().is_some() {
+            had_state = true;
+            events.push(t_s, "first_state", cmd.seq);
+        }
+        if core.is_stale() != was_stale {
+            was_stale = core.is_stale();
+            events.push(
+                t_s,
+                if was_stale {
+                    "state_stale_fault"
+                } else {
+                    "state_recovered"
+                },
+                cmd.seq,
+            );
+        }
         // A stale peer may have crashed: clean its iceoryx2 resources, at most once a second.
         if core.is_stale() && now_ns.saturating_sub(last_cleanup_ns) >= NS_PER_S {
             last_cleanup_ns = now_ns;
-            dead_nodes_cleaned += node.cleanup_dead_nodes().cleaned;
+            let cleaned = node.cleanup_dead_nodes().cleaned;
+            if cleaned > 0 {
+                events.push(t_s, "dead_nodes_cleaned", cleaned);
+            }
+            dead_nodes_cleaned += cleaned;
         }
 
         let work_ns = clock.now_ns().saturating_sub(now_ns);
@@ -200,6 +228,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         link_errors,
         dead_nodes_cleaned,
         realtime_fifo,
+        events: events.events().to_vec(),
         core: core.stats(),
         config,
     };
@@ -216,6 +245,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             ));
         }
         std::fs::write(path, out).with_context(|| format!("writing {}", path.display()))?;
+    }
+    for e in &summary.events {
+        eprintln!("master: t = {:.3} s: {} ({})", e.t_s, e.event, e.value);
     }
     eprintln!(
         "master: {} cycles, {} missed, lateness p99 {} us, {} commands sent, {} states received, {} faults",

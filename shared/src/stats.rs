@@ -143,6 +143,56 @@ impl CycleLog {
     }
 }
 
+/// One entry of an [`EventLog`]: a state change of a loop (fault raised or cleared, cleanup).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Event {
+    /// Seconds since the loop started.
+    pub t_s: f64,
+    /// What happened, e.g. `state_stale`.
+    pub event: &'static str,
+    /// An associated count or id (0 when none).
+    pub value: u64,
+}
+
+/// A fixed-capacity event log filled inside a hard-rate loop (no allocation, no I/O) and
+/// printed or written after the loop ends.
+#[derive(Debug, Clone)]
+pub struct EventLog {
+    events: Vec<Event>,
+    capacity: usize,
+    dropped: u64,
+}
+
+impl EventLog {
+    /// Preallocates room for `capacity` events.
+    pub fn with_capacity(capacity: usize) -> Self {
+        Self {
+            events: Vec::with_capacity(capacity),
+            capacity,
+            dropped: 0,
+        }
+    }
+
+    /// Records an event if room is left, else counts it as dropped.
+    pub fn push(&mut self, t_s: f64, event: &'static str, value: u64) {
+        if self.events.len() < self.capacity {
+            self.events.push(Event { t_s, event, value });
+        } else {
+            self.dropped += 1;
+        }
+    }
+
+    /// The recorded events.
+    pub fn events(&self) -> &[Event] {
+        &self.events
+    }
+
+    /// Events that did not fit.
+    pub fn dropped(&self) -> u64 {
+        self.dropped
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -161,6 +211,24 @@ mod tests {
         assert!((h.percentiles_ms().p50 - 0.5).abs() < 0.002);
         h.record_ns(u64::MAX);
         assert_eq!(h.len(), 1001, "huge values saturate instead of failing");
+    }
+
+    #[test]
+    fn event_log_keeps_the_first_events_and_counts_the_rest() {
+        let mut log = EventLog::with_capacity(2);
+        log.push(0.5, "a", 1);
+        log.push(1.0, "b", 0);
+        log.push(2.0, "c", 0);
+        assert_eq!(log.events().len(), 2);
+        assert_eq!(
+            log.events()[0],
+            Event {
+                t_s: 0.5,
+                event: "a",
+                value: 1
+            }
+        );
+        assert_eq!(log.dropped(), 1);
     }
 
     #[test]

@@ -20,7 +20,7 @@ use shared::link::{link_qos, OPERATOR_COMMAND_SERVICE, VEHICLE_STATE_SERVICE};
 use shared::messages::{OperatorCommand, VehicleState};
 use shared::rt::{enable_realtime, Periodic};
 use shared::scenario::{Pose, Scenario};
-use shared::stats::{PercentilesMs, PercentilesUs, UsHistogram};
+use shared::stats::{Event, EventLog, PercentilesMs, PercentilesUs, UsHistogram};
 
 use crate::control_loop::{SlaveCore, SlaveCoreStats};
 
@@ -89,6 +89,8 @@ pub struct SlaveSummary {
     pub case: Option<u32>,
     /// Obstacles of the case.
     pub obstacles: usize,
+    /// Link transitions and cleanups, in order.
+    pub events: Vec<Event>,
     /// Core counters.
     pub core: SlaveCoreStats,
     /// The effective configuration.
@@ -146,6 +148,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut link_errors = 0u64;
     let mut last_cleanup_ns = 0u64;
     let mut pending: Option<OperatorCommand> = None;
+    let mut events = EventLog::with_capacity(1_024);
+    let mut was_stale = false;
+    let mut restarts_seen = 0u64;
 
     let start_ns = clock.now_ns() + period_ns;
     let end_ns = args.common.duration_ns().map(|d| start_ns + d);
@@ -185,10 +190,32 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         if sender.send(state).is_err() {
             link_errors += 1;
         }
+        let t_s = now_ns.saturating_sub(start_ns) as f64 * 1e-9;
+        if core.is_stale() != was_stale {
+            was_stale = core.is_stale();
+            events.push(
+                t_s,
+                if was_stale {
+                    "command_stale_braking"
+                } else {
+                    "command_recovered"
+                },
+                state.seq,
+            );
+        }
+        let restarts = receiver.stats().peer_restarts;
+        if restarts != restarts_seen {
+            restarts_seen = restarts;
+            events.push(t_s, "master_restarted", restarts);
+        }
         // A stale master may have crashed: clean its iceoryx2 resources, at most once a second.
         if core.is_stale() && now_ns.saturating_sub(last_cleanup_ns) >= NS_PER_S {
             last_cleanup_ns = now_ns;
-            dead_nodes_cleaned += node.cleanup_dead_nodes().cleaned;
+            let cleaned = node.cleanup_dead_nodes().cleaned;
+            if cleaned > 0 {
+                events.push(t_s, "dead_nodes_cleaned", cleaned);
+            }
+            dead_nodes_cleaned += cleaned;
         }
     }
 
@@ -216,12 +243,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         scenario: args.scenario.as_ref().map(|p| p.display().to_string()),
         case: args.scenario.as_ref().map(|_| args.case),
         obstacles,
+        events: events.events().to_vec(),
         core: core.stats(),
         config,
     };
     if let Some(path) = &args.common.summary_json {
         let json = serde_json::to_string_pretty(&summary)?;
         std::fs::write(path, json).with_context(|| format!("writing {}", path.display()))?;
+    }
+    for e in &summary.events {
+        eprintln!("slave: t = {:.3} s: {} ({})", e.t_s, e.event, e.value);
     }
     eprintln!(
         "slave: {} cycles, {} commands received, {} lost, age p50 {} ms, distance {:.2} m, {} stale stops",
