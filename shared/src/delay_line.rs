@@ -473,4 +473,57 @@ mod tests {
             DelayLineError::ZeroCapacity(0)
         );
     }
+
+    proptest::proptest! {
+        #[test]
+        fn accounting_and_ordering_hold_for_any_profile(
+            delay_ms in 0.0f64..300.0,
+            jitter_ms in 0.0f64..50.0,
+            normal in proptest::bool::ANY,
+            loss in 0.0f64..=1.0,
+            reorder in proptest::bool::ANY,
+            capacity in 1usize..40,
+            seed in proptest::num::u64::ANY,
+            gaps_ms in proptest::collection::vec(0u64..40, 1..300),
+        ) {
+            let p = DelayProfile {
+                delay_ms,
+                jitter_ms,
+                jitter: if normal { JitterKind::Normal } else { JitterKind::Uniform },
+                loss,
+                allow_reorder: reorder,
+            };
+            let mut line = DelayLine::new(p, capacity, seed).unwrap();
+            let mut stamp = 0u64;
+            let mut out: Vec<(u64, u64, u64)> = Vec::new();
+            for (i, g) in gaps_ms.iter().enumerate() {
+                stamp += g * MS;
+                line.push(i as u64, stamp);
+                proptest::prop_assert!(line.len() <= capacity);
+                while let Some(r) = line.pop_due(stamp) {
+                    proptest::prop_assert!(r.release_ns <= stamp);
+                    out.push((r.item, r.stamp_ns, r.release_ns));
+                }
+            }
+            let held = line.len() as u64;
+            while let Some(r) = line.pop_due(u64::MAX) {
+                out.push((r.item, r.stamp_ns, r.release_ns));
+            }
+            let s = line.stats();
+            proptest::prop_assert_eq!(s.pushed, gaps_ms.len() as u64);
+            proptest::prop_assert_eq!(s.released + s.lost + s.overflow_dropped, s.pushed);
+            proptest::prop_assert!(held <= capacity as u64);
+            let spread_ns = p.max_delay_ms() * 1e6 + 1.0;
+            for w in out.windows(2) {
+                proptest::prop_assert!(w[1].2 >= w[0].2, "release times never decrease");
+                if !reorder {
+                    proptest::prop_assert!(w[1].0 > w[0].0, "no reordering unless allowed");
+                }
+            }
+            for &(_, st, rel) in &out {
+                proptest::prop_assert!(rel >= st);
+                proptest::prop_assert!((rel - st) as f64 <= spread_ns);
+            }
+        }
+    }
 }
