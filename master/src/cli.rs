@@ -67,7 +67,7 @@ pub struct MasterSummary {
     pub states_lost: u64,
     /// Age of each delivered state at the cycle that used it, ms.
     pub state_age_ms: PercentilesMs,
-    /// Fault onsets (state went stale after being fresh).
+    /// Fault onsets (state went stale after being fresh, or the joystick faulted).
     pub faults: u64,
     /// Cycles with neutral cue (stale or no state yet).
     pub stale_cycles: u64,
@@ -137,6 +137,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut last_cleanup_ns = 0u64;
     let mut events = EventLog::with_capacity(1_024);
     let mut was_stale = false;
+    let mut was_joystick_fault = false;
     let mut had_state = false;
 
     let start_ns = clock.now_ns() + period_ns;
@@ -188,6 +189,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 },
                 cmd.seq,
             );
+        }
+        if core.is_joystick_faulted() != was_joystick_fault {
+            was_joystick_fault = core.is_joystick_faulted();
+            let what = if was_joystick_fault {
+                "joystick_fault"
+            } else {
+                "joystick_recovered"
+            };
+            events.push(t_s, what, force.status as u64);
         }
         // A stale peer may have crashed: clean its iceoryx2 resources, at most once a second.
         if core.is_stale() && now_ns.saturating_sub(last_cleanup_ns) >= NS_PER_S {

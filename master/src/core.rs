@@ -17,8 +17,12 @@ pub struct MasterCoreStats {
     pub commands: u64,
     /// Vehicle states handed to the core.
     pub states_received: u64,
-    /// Times the state went stale after having been fresh (fault onsets).
+    /// Fault onsets: state-stale onsets plus joystick-fault onsets.
     pub faults: u64,
+    /// Times the state went stale after having been fresh.
+    pub state_faults: u64,
+    /// Times the force source went from valid to faulted (non-OK status or rejected value).
+    pub joystick_faults: u64,
     /// Cycles with a stale state or no state yet (neutral cue).
     pub stale_cycles: u64,
     /// Force readings rejected (non-OK status, non-finite or above the force limit).
@@ -33,6 +37,7 @@ pub struct MasterCore {
     seq: u64,
     last_state: Option<VehicleState>,
     stale: bool,
+    joystick_fault: bool,
     stats: MasterCoreStats,
 }
 
@@ -50,6 +55,7 @@ impl MasterCore {
             seq: 0,
             last_state: None,
             stale: false,
+            joystick_fault: false,
             stats: MasterCoreStats::default(),
         }
     }
@@ -81,6 +87,7 @@ impl MasterCore {
                 self.stats.stale_cycles += 1;
                 if !self.stale {
                     self.stats.faults += 1;
+                    self.stats.state_faults += 1;
                 }
                 self.stale = true;
                 NEUTRAL_CUE
@@ -92,7 +99,15 @@ impl MasterCore {
         };
         let limit = self.gains.force_limit_n;
         let valid = |f: f64| f.is_finite() && f.abs() <= limit;
-        let (f1, f2, js) = if force.status == status::OK && valid(force.f1_n) && valid(force.f2_n) {
+        let joystick_ok = force.status == status::OK && valid(force.f1_n) && valid(force.f2_n);
+        if !joystick_ok && !self.joystick_fault {
+            self.stats.faults += 1;
+            self.stats.joystick_faults += 1;
+        }
+        self.joystick_fault = !joystick_ok;
+        // A faulted joystick gets the neutral cue too (no motion feedback on a bad device).
+        let cue = if joystick_ok { cue } else { NEUTRAL_CUE };
+        let (f1, f2, js) = if joystick_ok {
             (force.f1_n, force.f2_n, joystick_status::OK)
         } else {
             self.stats.rejected_forces += 1;
@@ -122,6 +137,11 @@ impl MasterCore {
     /// True while the vehicle state is stale (a fault is raised).
     pub fn is_stale(&self) -> bool {
         self.stale
+    }
+
+    /// True while the force source is faulted (the last reading was rejected).
+    pub fn is_joystick_faulted(&self) -> bool {
+        self.joystick_fault
     }
 
     /// Age of the newest vehicle state at `now_ns`, ns.
@@ -214,6 +234,7 @@ mod tests {
     #[test]
     fn invalid_forces_are_rejected_to_zero() {
         let mut c = core();
+        c.step(0, force(0.0, 0.0), Some(&state(0, 1.5, 0.0)));
         for (f, bit) in [
             (force(f64::NAN, 0.0), joystick_status::REJECTED),
             (force(0.0, 1e6), joystick_status::REJECTED),
@@ -225,11 +246,22 @@ mod tests {
                 joystick_status::STALE,
             ),
         ] {
-            let (cmd, _) = c.step(0, f, None);
+            let (cmd, cue) = c.step(1, f, None);
+            assert_eq!(cue, NEUTRAL_CUE, "faulted joystick gets the neutral cue");
             assert_eq!((cmd.f1_n, cmd.speed_ref_mps), (0.0, 0.0));
             assert_ne!(cmd.joystick_status & bit, 0);
             assert_ne!(cmd.master_faults & master_fault::JOYSTICK, 0);
         }
         assert_eq!(c.stats().rejected_forces, 3);
+        assert_eq!(
+            c.stats().joystick_faults,
+            1,
+            "one onset for three bad readings in a row"
+        );
+        assert!(c.is_joystick_faulted());
+        let (cmd, cue) = c.step(2, force(1.0, 0.0), None);
+        assert_eq!(cmd.master_faults, 0);
+        assert!(cue.p1 > 0.0, "recovers with the next valid reading");
+        assert!(!c.is_joystick_faulted());
     }
 }
