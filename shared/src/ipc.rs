@@ -374,3 +374,106 @@ impl<T: Debug + ZeroCopySend + Stamped + 'static> LinkReceiver<T> {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::clock::{Clock, MonotonicClock, NS_PER_S};
+    use crate::link::{link_qos, LinkConfig};
+    use crate::messages::OperatorCommand;
+
+    fn prefix(name: &str) -> String {
+        format!("hsct_unit_{name}_{}_", std::process::id())
+    }
+
+    fn remove_files(prefix: &str) {
+        if let Ok(entries) = std::fs::read_dir("/dev/shm") {
+            for e in entries.flatten() {
+                if e.file_name().to_string_lossy().starts_with(prefix) {
+                    let _ = std::fs::remove_file(e.path());
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn receiver_holds_real_samples_up_to_capacity_and_counts_overflow() {
+        let p = prefix("hold");
+        {
+            let node = IpcNode::new(&p, "unit").unwrap();
+            let qos = link_qos(&LinkConfig::default(), 50.0);
+            let profile = DelayProfile {
+                delay_ms: 1_000.0,
+                ..DelayProfile::default()
+            };
+            let mut rx = node
+                .receiver::<OperatorCommand>("unit/cmd", &qos, profile, 1)
+                .unwrap();
+            let mut tx = node.sender::<OperatorCommand>("unit/cmd", &qos).unwrap();
+            let now = MonotonicClock.now_ns();
+            let cap = qos.delay_line_capacity() as u64;
+            let n = cap + 21;
+            for seq in 0..n {
+                let reached = tx
+                    .send(OperatorCommand {
+                        seq,
+                        stamp_ns: now,
+                        ..Default::default()
+                    })
+                    .unwrap();
+                assert_eq!(reached, 1);
+                // Holding `cap` samples never exceeds the subscriber's borrow limit.
+                rx.pump().unwrap();
+            }
+            let st = rx.stats();
+            assert_eq!(st.received, n);
+            assert_eq!(st.delay_line.overflow_dropped, 21);
+            assert_eq!(st.lost(), 21);
+            assert!(
+                rx.pop_due(now + NS_PER_S - 1).is_none(),
+                "held until stamp + delay"
+            );
+            let seqs: Vec<u64> =
+                std::iter::from_fn(|| rx.pop_due(now + NS_PER_S).map(|r| r.item.payload().seq))
+                    .collect();
+            assert_eq!(
+                seqs,
+                (21..n).collect::<Vec<_>>(),
+                "the oldest were dropped, order kept"
+            );
+            assert_eq!(node.count_dead_nodes(), 0);
+        }
+        remove_files(&p);
+    }
+
+    #[test]
+    fn incompatible_qos_and_bad_names_are_errors_naming_the_service() {
+        let p = prefix("qos");
+        {
+            let node = IpcNode::new(&p, "unit").unwrap();
+            let qos = link_qos(&LinkConfig::default(), 50.0);
+            let _tx = node.sender::<OperatorCommand>("unit/qos", &qos).unwrap();
+            let bigger = link_qos(
+                &LinkConfig {
+                    max_delay_ms: 5_000.0,
+                    ..LinkConfig::default()
+                },
+                50.0,
+            );
+            let e = node
+                .sender::<OperatorCommand>("unit/qos", &bigger)
+                .unwrap_err();
+            assert!(matches!(e, IpcError::Service { .. }), "{e:?}");
+            assert!(e.to_string().contains("unit/qos"), "{e}");
+        }
+        assert!(matches!(
+            IpcNode::new("bad/prefix", "x"),
+            Err(IpcError::InvalidPrefix { .. })
+        ));
+        assert!(matches!(
+            IpcNode::new("", "x"),
+            Err(IpcError::InvalidPrefix { .. })
+        ));
+        remove_files(&p);
+    }
+}
