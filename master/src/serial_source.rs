@@ -599,6 +599,36 @@ mod tests {
     }
 
     #[test]
+    fn a_stalled_device_is_stale_while_connected_and_fresh_again_after() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let link = dir.path().join("joy");
+        let faults = FaultPlan {
+            stall: Some((1.0, 0.6)),
+            ..FaultPlan::default()
+        };
+        let emu = Emu::start(link.clone(), faults, 30.0);
+        let mut src = source(&link);
+        // 0..1 s streaming, 1..1.6 s silent, then streaming again until 2.4 s
+        let readings = run_loop(&mut src, 120, HapticCue::default());
+        let stats = src.link_stats();
+        drop(src);
+        let summary = emu.finish();
+        assert!(summary.injected.stalled_frames >= 25, "{summary:?}");
+        let stale_connected = readings
+            .iter()
+            .filter(|r| r.status == status::STALE && r.f1_n == 0.0)
+            .count();
+        // 0.6 s of silence minus the 100 ms stale timeout: about 25 stale cycles, link still up
+        assert!(
+            stale_connected >= 15,
+            "{stale_connected} stale cycles: {stats:?}"
+        );
+        assert!(readings[105..].iter().all(|r| r.status == status::OK));
+        assert_eq!(stats.disconnects, 0);
+        assert!(stats.stale_cycles >= 15);
+    }
+
+    #[test]
     fn absent_port_is_stale_and_disconnected() {
         let dir = tempfile::tempdir().expect("tempdir");
         let mut src = source(&dir.path().join("nothing-here"));

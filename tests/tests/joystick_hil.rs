@@ -299,6 +299,8 @@ fn garbage_and_crc_errors_are_counted_while_the_master_keeps_50_hz() {
     assert!(u(link, &["resyncs"]) >= u(link, &["crc_errors"]), "{link}");
     assert!(u(link, &["bytes_discarded"]) >= 5_000, "{link}");
     assert!(u(link, &["frames_ok"]) >= 200, "{link}");
+    // dropped and corrupted frames leave gaps in the device's sequence numbers
+    assert!(u(link, &["frames_lost"]) >= 5, "{link}");
     let e = run.json("emu.json");
     assert!(u(&e, &["injected", "garbage_bytes"]) >= 10_000, "{e}");
     // the forces still get through and the vehicle answers: cue ~0.5 at the end
