@@ -136,11 +136,20 @@ impl DeviceModel {
         }
     }
 
-    /// Power-on or replug: session closed, decoder reset, one unsolicited Hello.
+    /// Power-on or replug: session closed, configuration and faults back to their power-on
+    /// state, decoder reset, servos relaxed, one unsolicited Hello.
     pub fn boot(&mut self, now_us: u64, out: &mut Vec<Message>) {
         self.session = false;
+        self.config = self.spec.config;
+        self.latched = 0;
+        self.active = 0;
+        self.reported = None;
+        self.last_echo_seq = None;
         self.decoder.reset();
         self.host_timed_out = false;
+        for s in &mut self.servos {
+            s.command(0.0, 1.0);
+        }
         self.last_hello_us = Some(now_us);
         out.push(self.hello());
     }
@@ -481,6 +490,27 @@ mod tests {
         // the next host frame clears the active bit; the latched bit stays
         d.receive(2_010_000, &host_frame(2, cmd(0.0, 2, 0, 0)), &mut out);
         assert_eq!(d.faults(), (fault::HOST_TIMEOUT, 0));
+    }
+
+    #[test]
+    fn replug_resets_session_config_and_faults() {
+        let mut d = DeviceModel::new(DeviceSpec::default());
+        let mut out = Vec::new();
+        d.receive(0, &host_frame(0, host_hello(1, 1)), &mut out);
+        let c = Config {
+            sample_rate_hz: 100,
+            ..Config::default()
+        };
+        d.receive(1_000, &host_frame(1, Message::Config(c)), &mut out);
+        d.receive(2_000, &[9, 9, 0], &mut out);
+        assert!(d.session());
+        assert_ne!(d.faults().0, 0);
+        out.clear();
+        d.boot(3_000, &mut out);
+        assert!(!d.session());
+        assert_eq!(d.config(), Config::default());
+        assert_eq!(d.faults(), (0, 0));
+        assert!(matches!(out[..], [Message::Hello(_)]));
     }
 
     #[test]
