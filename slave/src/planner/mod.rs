@@ -3,4 +3,5 @@
 //!
 //! - [`types`]: full state, boxes.
 
+pub mod ocp;
 pub mod types;

@@ -1,0 +1,235 @@
+//! The minimum-time optimal control problem of eq. 19 (and the obstacle-free connector of eq. 20),
+//! solved by sequential quadratic programming on clarabel QPs.
+//!
+//! # Problem
+//! States `s = [x, y, theta, v, phi]` (eq. 15), controls `u = [a, omega]`, free final time `t_f`:
+//!
+//! ```text
+//! min  t_f + w_a * h * sum_k a_k^2 + w_omega * h * sum_k omega_k^2       (h = t_f / N)
+//! s.t. s_{k+1} = F(s_k, u_k, h)          k = 0..N-1   (RK4, ZOH control, `rk4_substeps` steps)
+//!      s_0 = start, s_N = goal, u_0 = (start.a, start.omega)
+//!      |v_k| <= v_max, |phi_k| <= phi_max, |a_k| <= a_max, |omega_k| <= omega_max
+//!      front/rear disk centres of node k inside their boxes (eq. 17), k = 1..N-1
+//!      t_f in [t_f_min_s, t_f_max_s]
+//! ```
+//!
+//! # Transcription (documented choices)
+//! - Multiple shooting, one interval per node pair, controls piecewise constant (zero-order hold)
+//!   as in [`crate::trajectory::Trajectory`]: sample `k`'s control acts on `[t_k, t_{k+1})`.
+//!   Because `v' = a` and `phi' = omega` with constant controls, `v` and `phi` are linear in
+//!   time inside an interval, so the node bounds on `v` and `phi` hold on the whole trajectory.
+//! - Boundary `a, omega`: the start's are the control of the first interval (`u_0`), so the
+//!   trajectory continues the acceleration it starts with. The goal's are written to the last
+//!   sample, whose control is informative only under ZOH; with
+//!   [`OcpOptions::fix_last_interval_control`] the last interval `u_{N-1}` must equal them too.
+//!   Consequence for rest-to-rest problems: the first interval is idle, so the optimum on `N`
+//!   intervals is (at least) the continuous optimum times `N / (N - 1)`.
+//! - The map `F` is [`crate::bicycle::rk4_step`] applied `rk4_substeps` times; its Jacobian and
+//!   Hessians come from exact forward-mode second-order AD ([`ad`]) of the same operations.
+//! - Heading is continuous (not wrapped): the guess is unwrapped and shifted to start at
+//!   `start.theta`, and the goal heading is the representative `goal.theta + 2 pi n` nearest to the
+//!   guess's final heading.
+//! - Regularisation: `w_a * integral(a^2) + w_omega * integral(omega^2)` (defaults 1e-3 s^3/m^2
+//!   and 1e-3 s): it makes the controls of singular and bang-bang arcs unique and the SQP
+//!   well-posed; with the defaults it biases `t_f` by well under 1 % (measured in the tests).
+//!
+//! # SQP
+//! See [`sqp`]: S-l1-QP trust-region method (Fletcher): each QP minimises the quadratic model of
+//! the objective plus `mu` times the l1 norm of the linearised dynamics defects and box
+//! violations (elastic slacks, so every QP is feasible), inside an infinity-norm trust region
+//! merged with the variable bounds. Hessian: exact Hessian of the Lagrangian from the QP duals,
+//! assembled per interval (6x6 blocks over theta, v, phi, a, omega, t_f) and projected onto the
+//! PSD cone block by block (eigenvalue clipping), so clarabel always sees a convex QP.
+//! The clarabel solver is built once and updated in place (`update_P/A/q/b`) every iteration.
+
+pub mod ad;
+mod guess;
+mod layout;
+mod qp;
+mod sqp;
+
+use std::time::Instant;
+
+use shared::vehicle::VehicleParams;
+
+use crate::planner::types::{FullState, NodeBoxes};
+use crate::trajectory::Trajectory;
+
+pub use guess::connector_guess;
+
+/// One minimum-time OCP instance (eq. 19).
+#[derive(Debug, Clone, Copy)]
+pub struct OcpSpec<'a> {
+    /// Vehicle geometry and motion limits.
+    pub vehicle: &'a VehicleParams,
+    /// Full start state (x, y, theta, v, phi, a, omega), fixed.
+    pub start: FullState,
+    /// Full goal state, fixed.
+    pub goal: FullState,
+    /// Corridor boxes, one per node (`n_intervals + 1`): front and rear disk centres must lie in
+    /// them (eq. 17). `None`: no obstacle constraints.
+    pub boxes: Option<&'a [NodeBoxes]>,
+    /// Initial guess, any number of samples (resampled to the nodes); may be infeasible.
+    /// Fewer than two samples or zero duration: the built-in [`connector_guess`] is used.
+    pub guess: &'a Trajectory,
+    /// Number of shooting intervals N (nodes N + 1).
+    pub n_intervals: usize,
+}
+
+/// Solver options. [`Default`] gives the tuned values.
+#[derive(Debug, Clone, PartialEq)]
+pub struct OcpOptions {
+    /// Maximum number of SQP iterations (accepted or rejected trust-region steps).
+    pub max_sqp_iterations: usize,
+    /// Feasibility tolerance on dynamics defects (state units) and box violations (m).
+    pub tol_feasibility: f64,
+    /// Optimality tolerance: predicted merit decrease relative to `max(1, |objective|)`.
+    pub tol_optimality: f64,
+    /// Weight `w_a` of the integral of a^2 in the objective, s^3/m^2.
+    pub weight_a: f64,
+    /// Weight `w_omega` of the integral of omega^2 in the objective, s (per rad^2).
+    pub weight_omega: f64,
+    /// RK4 sub-steps per shooting interval.
+    pub rk4_substeps: usize,
+    /// Also fix the last interval's control to the goal's (a, omega).
+    pub fix_last_interval_control: bool,
+    /// Lower bound on t_f, s.
+    pub t_f_min_s: f64,
+    /// Upper bound on t_f, s.
+    pub t_f_max_s: f64,
+    /// Initial trust-region radius (scaled infinity norm, see [`sqp`]).
+    pub trust_region_initial: f64,
+    /// Largest trust-region radius.
+    pub trust_region_max: f64,
+    /// Smallest trust-region radius before giving up.
+    pub trust_region_min: f64,
+    /// Initial l1 penalty weight mu (s per unit of violation).
+    pub penalty_initial: f64,
+    /// Largest l1 penalty weight.
+    pub penalty_max: f64,
+    /// Proximal regularisation added to the Hessian diagonal (keeps the QP strictly convex).
+    pub hessian_proximal: f64,
+    /// Absolute deadline; `None` = no deadline.
+    pub deadline: Option<Instant>,
+    /// Rebuild the clarabel solver every QP instead of updating it in place (for benchmarking).
+    pub rebuild_qp_every_iteration: bool,
+}
+
+impl Default for OcpOptions {
+    fn default() -> Self {
+        Self {
+            max_sqp_iterations: 100,
+            tol_feasibility: 1e-7,
+            tol_optimality: 1e-7,
+            weight_a: 1e-3,
+            weight_omega: 1e-3,
+            rk4_substeps: 1,
+            fix_last_interval_control: false,
+            t_f_min_s: 0.05,
+            t_f_max_s: 600.0,
+            trust_region_initial: 1.0,
+            trust_region_max: 100.0,
+            trust_region_min: 1e-9,
+            penalty_initial: 10.0,
+            penalty_max: 1e5,
+            hessian_proximal: 1e-6,
+            deadline: None,
+            rebuild_qp_every_iteration: false,
+        }
+    }
+}
+
+/// A solved OCP.
+#[derive(Debug, Clone, PartialEq)]
+pub struct OcpSolution {
+    /// Node samples `t = 0, h, ..., t_f` with all 8 fields; sample k's control acts on
+    /// `[t_k, t_{k+1})`, the last sample carries the goal's (a, omega).
+    pub trajectory: Trajectory,
+    /// Final time, s.
+    pub t_f_s: f64,
+    /// SQP iterations (linearisations).
+    pub sqp_iterations: usize,
+    /// QP solves (including re-solves after rejected steps or penalty increases).
+    pub qp_solves: usize,
+    /// Largest dynamics defect of the transcription at the solution (state units).
+    pub max_defect: f64,
+    /// Largest box violation at the solution, m (0 without boxes).
+    pub max_box_violation_m: f64,
+    /// Wall time of the solve, s.
+    pub solve_time_s: f64,
+    /// True when the optimality test passed; false when the solution is feasible (within
+    /// tolerance) but the iteration stopped on the iteration limit or a vanishing trust region.
+    pub optimal: bool,
+    /// Objective value (t_f plus regularisation), s.
+    pub objective: f64,
+}
+
+/// Why an OCP could not be solved. No trajectory is ever returned with a violated constraint.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum OcpError {
+    /// An input is unusable (names the field and the value).
+    #[error("invalid OCP input: {what}")]
+    InvalidInput {
+        /// Which input and why.
+        what: String,
+    },
+    /// A boundary state violates a bound or its box, or the SQP converged to an infeasible
+    /// stationary point of the constraint violation.
+    #[error("OCP infeasible: {what}")]
+    Infeasible {
+        /// What is infeasible.
+        what: String,
+    },
+    /// clarabel did not solve a QP.
+    #[error("QP failed at SQP iteration {iteration}: {status}")]
+    QpFailed {
+        /// SQP iteration.
+        iteration: usize,
+        /// clarabel status or setup error.
+        status: String,
+    },
+    /// The iteration limit or a vanishing trust region stopped the SQP before feasibility.
+    #[error(
+        "SQP did not converge after {iterations} iterations (constraint violation {violation:.3e})"
+    )]
+    NotConverged {
+        /// Iterations done.
+        iterations: usize,
+        /// Remaining constraint violation (max norm).
+        violation: f64,
+    },
+    /// The deadline passed before a feasible solution was found.
+    #[error("OCP deadline exceeded after {iterations} iterations ({elapsed_s:.4} s)")]
+    DeadlineExceeded {
+        /// Iterations done.
+        iterations: usize,
+        /// Time spent, s.
+        elapsed_s: f64,
+    },
+}
+
+/// Solves the minimum-time OCP of eq. 19.
+pub fn solve_ocp(spec: &OcpSpec, opts: &OcpOptions) -> Result<OcpSolution, OcpError> {
+    sqp::solve(spec, opts)
+}
+
+/// Eq. 20: full state fixed at both ends, no obstacles, minimum time. Builds its own guess
+/// ([`connector_guess`]).
+pub fn solve_connector(
+    vehicle: &VehicleParams,
+    start: FullState,
+    goal: FullState,
+    n_intervals: usize,
+    opts: &OcpOptions,
+) -> Result<OcpSolution, OcpError> {
+    let guess = connector_guess(vehicle, &start, &goal, n_intervals.max(1));
+    let spec = OcpSpec {
+        vehicle,
+        start,
+        goal,
+        boxes: None,
+        guess: &guess,
+        n_intervals,
+    };
+    solve_ocp(&spec, opts)
+}

@@ -1,0 +1,204 @@
+//! The SQP's quadratic programs on clarabel: a fixed sparsity pattern built once, numeric values
+//! scattered into it every iteration, and a solver that is created once and then updated in place
+//! (`update_P`, `update_A`, `update_q`, `update_b`), which skips clarabel's setup (equilibration,
+//! KKT assembly, AMD ordering and symbolic factorisation) on every later solve.
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
+
+/// A CSC pattern plus the map from emission order to CSC slot (duplicates are summed).
+#[derive(Debug, Clone)]
+pub struct Pattern {
+    /// Matrix with the pattern; `nzval` holds the current values.
+    pub mat: CscMatrix<f64>,
+    /// CSC slot of each emitted entry.
+    pub map: Vec<usize>,
+}
+
+impl Pattern {
+    /// Builds the pattern of an `m x n` matrix from entries `(row, col)` in emission order.
+    pub fn new(m: usize, n: usize, entries: &[(usize, usize)]) -> Self {
+        let mut order: Vec<usize> = (0..entries.len()).collect();
+        order.sort_unstable_by_key(|&e| (entries[e].1, entries[e].0));
+        let mut colptr = vec![0usize; n + 1];
+        let mut rowval = Vec::with_capacity(entries.len());
+        let mut map = vec![0usize; entries.len()];
+        let mut last: Option<(usize, usize)> = None;
+        for &e in &order {
+            let (r, c) = entries[e];
+            if last != Some((r, c)) {
+                rowval.push(r);
+                colptr[c + 1] += 1;
+                last = Some((r, c));
+            }
+            map[e] = rowval.len() - 1;
+        }
+        for c in 0..n {
+            colptr[c + 1] += colptr[c];
+        }
+        let nnz = rowval.len();
+        Self {
+            mat: CscMatrix::new(m, n, colptr, rowval, vec![0.0; nnz]),
+            map,
+        }
+    }
+
+    /// Zeroes the values before a new scatter.
+    pub fn clear(&mut self) {
+        self.mat.nzval.iter_mut().for_each(|v| *v = 0.0);
+    }
+
+    /// Adds the value of emitted entry `pos`.
+    pub fn add(&mut self, pos: usize, val: f64) {
+        self.mat.nzval[self.map[pos]] += val;
+    }
+}
+
+/// Cone layout of the QP rows: `n_eq` equality rows first, then `n_ineq` rows `A x <= b`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Rows {
+    /// Equality rows.
+    pub n_eq: usize,
+    /// Inequality rows.
+    pub n_ineq: usize,
+}
+
+/// The clarabel solver for one QP structure.
+pub struct QpSolver {
+    solver: Option<DefaultSolver<f64>>,
+    rows: Rows,
+    /// Solves done.
+    pub solves: usize,
+}
+
+/// Result of one QP solve, borrowed from the solver.
+pub struct QpResult<'a> {
+    /// Primal solution.
+    pub x: &'a [f64],
+    /// Duals of the rows.
+    pub z: &'a [f64],
+}
+
+impl QpSolver {
+    /// An empty solver for the given row layout (created at the first solve).
+    pub fn new(rows: Rows) -> Self {
+        Self {
+            solver: None,
+            rows,
+            solves: 0,
+        }
+    }
+
+    fn settings(time_limit_s: f64) -> DefaultSettings<f64> {
+        DefaultSettings {
+            verbose: false,
+            presolve_enable: false,
+            input_sparse_dropzeros: false,
+            max_iter: 200,
+            time_limit: time_limit_s,
+            ..DefaultSettings::default()
+        }
+    }
+
+    /// Solves `min 1/2 x'Px + q'x  s.t.  A x = b (first rows), A x <= b (rest)`. With
+    /// `rebuild`, a new clarabel solver is set up; otherwise the existing one is updated.
+    #[allow(clippy::ptr_arg)] // clarabel's update_q/update_b take sized data (Vec).
+    pub fn solve(
+        &mut self,
+        p: &CscMatrix<f64>,
+        q: &Vec<f64>,
+        a: &CscMatrix<f64>,
+        b: &Vec<f64>,
+        rebuild: bool,
+        time_limit_s: f64,
+    ) -> Result<QpResult<'_>, String> {
+        let cones = [
+            SupportedConeT::ZeroConeT(self.rows.n_eq),
+            SupportedConeT::NonnegativeConeT(self.rows.n_ineq),
+        ];
+        let fresh = rebuild || self.solver.is_none();
+        if fresh {
+            let s = DefaultSolver::new(p, q, a, b, &cones, Self::settings(time_limit_s))
+                .map_err(|e| format!("setup: {e}"))?;
+            self.solver = Some(s);
+        }
+        let Some(solver) = self.solver.as_mut() else {
+            return Err("solver missing".into());
+        };
+        if !fresh {
+            solver
+                .update_P(&p.nzval)
+                .map_err(|e| format!("update_P: {e}"))?;
+            solver
+                .update_A(&a.nzval)
+                .map_err(|e| format!("update_A: {e}"))?;
+            solver.update_q(q).map_err(|e| format!("update_q: {e}"))?;
+            solver.update_b(b).map_err(|e| format!("update_b: {e}"))?;
+        }
+        solver.solve();
+        self.solves += 1;
+        match solver.solution.status {
+            SolverStatus::Solved | SolverStatus::AlmostSolved => Ok(QpResult {
+                x: &solver.solution.x,
+                z: &solver.solution.z,
+            }),
+            other => Err(format!("{other:?}")),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pattern_sums_duplicates_and_sorts_rows() {
+        let mut p = Pattern::new(2, 2, &[(1, 1), (0, 0), (0, 1), (1, 1)]);
+        assert_eq!(p.mat.colptr, vec![0, 1, 3]);
+        assert_eq!(p.mat.rowval, vec![0, 0, 1]);
+        p.clear();
+        p.add(0, 2.0);
+        p.add(3, 3.0);
+        p.add(1, 1.0);
+        assert_eq!(p.mat.nzval, vec![1.0, 0.0, 5.0]);
+    }
+
+    #[test]
+    fn solves_and_updates_a_small_qp() {
+        // min x^2 + y^2 - 2x  s.t. x + y = 1, x <= b.
+        let pp = Pattern::new(2, 2, &[(0, 0), (1, 1)]);
+        let mut p = pp.mat.clone();
+        p.nzval = vec![2.0, 2.0];
+        let ap = Pattern::new(2, 2, &[(0, 0), (0, 1), (1, 0)]);
+        let mut a = ap.mat.clone();
+        a.nzval = vec![1.0, 1.0, 1.0];
+        let mut s = QpSolver::new(Rows { n_eq: 1, n_ineq: 1 });
+        let r = s
+            .solve(&p, &vec![-2.0, 0.0], &a, &vec![1.0, 10.0], false, 1.0)
+            .unwrap();
+        assert!((r.x[0] - 1.0).abs() < 1e-6 && r.x[1].abs() < 1e-6);
+        let r = s
+            .solve(&p, &vec![-2.0, 0.0], &a, &vec![1.0, 0.25], false, 1.0)
+            .unwrap();
+        assert!((r.x[0] - 0.25).abs() < 1e-6, "{:?}", r.x);
+        // Infeasible: x + y = 1 and x <= -1, y free -> feasible; make it infeasible by x = ... fine.
+        assert_eq!(s.solves, 2);
+    }
+
+    #[test]
+    fn infeasible_qp_is_an_error() {
+        let pp = Pattern::new(1, 1, &[(0, 0)]);
+        let mut p = pp.mat.clone();
+        p.nzval = vec![1.0];
+        let ap = Pattern::new(2, 1, &[(0, 0), (1, 0)]);
+        let mut a = ap.mat.clone();
+        a.nzval = vec![1.0, -1.0];
+        // x <= -1 and -x <= -1 (x >= 1).
+        let mut s = QpSolver::new(Rows { n_eq: 0, n_ineq: 2 });
+        let e = s
+            .solve(&p, &vec![0.0], &a, &vec![-1.0, -1.0], false, 1.0)
+            .err()
+            .unwrap();
+        assert!(e.contains("Infeasible"), "{e}");
+    }
+}
