@@ -3,7 +3,9 @@
 //! against an independent fine RK4 re-integration, and typed errors.
 
 use shared::vehicle::VehicleParams;
-use slave::planner::ocp::{solve_connector, OcpOptions, OcpSolution};
+use slave::planner::ocp::{
+    chained_guess, solve_connector, solve_ocp, OcpOptions, OcpSolution, OcpSpec,
+};
 use slave::planner::types::FullState;
 
 fn connector_start_goal() -> (FullState, FullState) {
@@ -40,5 +42,32 @@ fn connector_matches_ipopt_within_one_percent() {
         (sol.t_f_s - 4.3406).abs() <= 0.01 * 4.3406,
         "t_f = {}",
         sol.t_f_s
+    );
+}
+
+#[test]
+fn lateral_shift_reverses_within_two_percent_of_ipopt() {
+    let veh = VehicleParams::default();
+    let s = FullState::at_rest(0.0, 0.0, 0.0);
+    let g = FullState::at_rest(0.0, 2.5, 0.0);
+    let guess = chained_guess(&veh, &[s, FullState::at_rest(4.0, 2.5, 0.0), g], 100);
+    let spec = OcpSpec {
+        vehicle: &veh,
+        start: s,
+        goal: g,
+        boxes: None,
+        guess: &guess,
+        n_intervals: 100,
+    };
+    let sol = solve_ocp(&spec, &OcpOptions::default()).expect("lateral shift solves");
+    report("lateral shift", &sol);
+    assert!(
+        (sol.t_f_s - 6.958).abs() <= 0.02 * 6.958,
+        "t_f = {}",
+        sol.t_f_s
+    );
+    assert!(
+        sol.trajectory.samples.iter().any(|p| p.v_mps < -0.1),
+        "no reversing"
     );
 }

@@ -29,7 +29,7 @@ fn travel_sign(s: &FullState, from: &FullState, to: &FullState) -> f64 {
 
 /// A smooth guess from `start` to `goal` with `n_intervals + 1` samples: a cubic Hermite curve
 /// whose end tangents follow the boundary headings (reversed when the end drives backwards),
-/// timed at a cruise speed, with heading, speed and steering angle derived from the curve
+/// timed by a trapezoidal speed profile along its arc length, with heading, speed and steering angle derived from the curve
 /// (steering from curvature, clipped). It is generally infeasible; the SQP fixes that.
 pub fn connector_guess(
     vehicle: &VehicleParams,
@@ -81,28 +81,60 @@ pub fn connector_guess(
         }
         (p, dp, ddp)
     };
-    // Arc length by the trapezoidal rule on a fine grid.
-    let fine = 8 * n;
-    let mut length_m = 0.0;
-    for i in 0..fine {
-        let (_, da, _) = curve(i as f64 / fine as f64);
-        let (_, db, _) = curve((i + 1) as f64 / fine as f64);
-        let na = (da[0] * da[0] + da[1] * da[1]).sqrt();
-        let nb = (db[0] * db[0] + db[1] * db[1]).sqrt();
-        length_m += 0.5 * (na + nb) / fine as f64;
+    // Arc length table s(tau) by the trapezoidal rule on a fine grid.
+    let fine = 16 * n;
+    let mut arc = Vec::with_capacity(fine + 1);
+    arc.push(0.0);
+    let mut prev_norm = {
+        let (_, d, _) = curve(0.0);
+        (d[0] * d[0] + d[1] * d[1]).sqrt()
+    };
+    for i in 1..=fine {
+        let (_, d, _) = curve(i as f64 / fine as f64);
+        let norm = (d[0] * d[0] + d[1] * d[1]).sqrt();
+        let last = arc[i - 1];
+        arc.push(last + 0.5 * (prev_norm + norm) / fine as f64);
+        prev_norm = norm;
     }
-    let v_cruise = (0.5 * (start.v_mps.abs() + goal.v_mps.abs()))
-        .max(0.5 * vehicle.v_max_mps)
-        .min(0.9 * vehicle.v_max_mps);
-    let accel_s = ((v_cruise - start.v_mps.abs()).abs() + (v_cruise - goal.v_mps.abs()).abs())
-        / vehicle.a_max_mps2;
-    let t_f_s = (length_m / v_cruise + 0.5 * accel_s).max(0.5);
+    let length_m = arc[fine].max(1e-6);
+    // Trapezoidal speed profile along the arc (speeds as magnitudes; the sign is the travel
+    // direction): accelerate from |v0|, cruise at most at 0.9 v_max, brake to |v1|.
+    let a_prof = 0.8 * vehicle.a_max_mps2;
+    let v_top = 0.9 * vehicle.v_max_mps;
+    let (v0, v1) = (start.v_mps.abs().min(v_top), goal.v_mps.abs().min(v_top));
+    let speed_at = |s_m: f64| -> f64 {
+        (v0 * v0 + 2.0 * a_prof * s_m)
+            .sqrt()
+            .min((v1 * v1 + 2.0 * a_prof * (length_m - s_m).max(0.0)).sqrt())
+            .min(v_top)
+            .max(0.05)
+    };
+    // Time at each fine grid point (midpoint speeds keep rest-to-rest profiles finite).
+    let mut time = Vec::with_capacity(fine + 1);
+    time.push(0.0);
+    for i in 1..=fine {
+        let ds = arc[i] - arc[i - 1];
+        let last = time[i - 1];
+        time.push(last + ds / speed_at(0.5 * (arc[i] + arc[i - 1])));
+    }
+    let t_f_s = time[fine].max(0.2);
     let h_s = t_f_s / n as f64;
     let phi_lim = 0.95 * vehicle.phi_max_rad;
     let mut samples = Vec::with_capacity(n + 1);
     let mut prev_theta = start.theta_rad;
+    let mut j = 0;
     for k in 0..=n {
-        let tau = k as f64 / n as f64;
+        let t_k = (k as f64 * h_s).min(time[fine]);
+        while j + 1 < fine && time[j + 1] < t_k {
+            j += 1;
+        }
+        let w = if time[j + 1] > time[j] {
+            ((t_k - time[j]) / (time[j + 1] - time[j])).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        let tau = (j as f64 + w) / fine as f64;
+        let s_m = arc[j] + w * (arc[j + 1] - arc[j]);
         let (p, dp, ddp) = curve(tau);
         let sign = if tau < 0.5 { s0 } else { s1 };
         let speed = (dp[0] * dp[0] + dp[1] * dp[1]).sqrt();
@@ -117,7 +149,7 @@ pub fn connector_guess(
             let phi = (sign * vehicle.wheelbase_m * kappa)
                 .atan()
                 .clamp(-phi_lim, phi_lim);
-            (heading, sign * speed / t_f_s, phi)
+            (heading, sign * speed_at(s_m), phi)
         } else {
             (prev_theta, 0.0, 0.0)
         };
@@ -155,6 +187,38 @@ pub fn connector_guess(
     samples[n].a_mps2 = goal.a_mps2;
     samples[n].omega_radps = goal.omega_radps;
     Trajectory { samples }
+}
+
+/// A guess through a sequence of full states (e.g. a three-point manoeuvre with a cusp at rest):
+/// the [`connector_guess`]es between consecutive states, joined in time. `n_intervals` is split
+/// over the legs in proportion to their durations (at least one interval each).
+pub fn chained_guess(
+    vehicle: &VehicleParams,
+    states: &[FullState],
+    n_intervals: usize,
+) -> Trajectory {
+    let mut out = Trajectory::default();
+    if states.len() < 2 {
+        return out;
+    }
+    let legs = states.len() - 1;
+    let per_leg = (n_intervals / legs).max(1);
+    for w in states.windows(2) {
+        let leg = connector_guess(vehicle, &w[0], &w[1], per_leg);
+        let t0 = out.end_time_s();
+        let skip = usize::from(!out.samples.is_empty());
+        if let Some(last) = out.samples.last_mut() {
+            // The junction sample takes the next leg's first control.
+            last.a_mps2 = leg.samples[0].a_mps2;
+            last.omega_radps = leg.samples[0].omega_radps;
+        }
+        out.samples
+            .extend(leg.samples.iter().skip(skip).map(|s| TrajectorySample {
+                t_s: s.t_s + t0,
+                ..*s
+            }));
+    }
+    out
 }
 
 /// `2 pi m` with integer `m` nearest to `d`.
@@ -378,7 +442,9 @@ pub fn initial_iterate(spec: &OcpSpec, opts: &OcpOptions, lay: &Layout) -> Vec<f
     }
     z[lay.u(0, 0)] = spec.start.a_mps2;
     z[lay.u(0, 1)] = spec.start.omega_radps;
-    z[lay.tf()] = t_f;
+    for k in 0..n {
+        z[lay.h(k)] = h;
+    }
     z
 }
 
@@ -404,6 +470,7 @@ mod tests {
         assert!((l.theta_rad - 0.4).abs() < 1e-12);
         assert!(t.samples.iter().all(|p| p.phi_rad.abs() <= veh.phi_max_rad));
         assert!(t.duration_s() > 12.0 / veh.v_max_mps);
+        assert!(t.duration_s() < 1.3 * 4.3406, "{}", t.duration_s());
     }
 
     #[test]

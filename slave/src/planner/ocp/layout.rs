@@ -1,9 +1,13 @@
 //! Index layout of the decision vector and of the elastic slacks of the SQP's QP.
 //!
-//! Decision vector `z` (length `7N + 6`): node k holds `[x, y, theta, v, phi]` at `7k..7k+5`
-//! and, for `k < N`, the interval control `[a, omega]` at `7k+5..7k+7`; `t_f` is last.
-//! The QP appends one elastic slack per dynamics defect (`5N`) and, with boxes, one per disk
-//! centre coordinate of each interior node (`4(N-1)`).
+//! Decision vector `z` (length `8N + 5`): node k holds `[x, y, theta, v, phi]` at `8k..8k+5`
+//! and, for `k < N`, the interval control `[a, omega]` at `8k+5..8k+7` and the interval's step
+//! length `h_k` at `8k+7`. The step lengths are tied by the linear equalities
+//! `h_k = h_{k+1}` and `t_f = sum h_k`: one global `t_f` column would couple every interval and
+//! make the KKT matrix dense (fill-in in the LDL factor); per-interval copies keep it banded.
+//! The QP appends two elastic slacks `p, q >= 0` per dynamics defect (`10N`; the defect row is
+//! `c + J d = p - q`, whose slacks have degree one in the KKT graph and cause no fill-in) and,
+//! with boxes, one per disk centre coordinate of each interior node (`4(N-1)`).
 
 /// Index helpers for a transcription with `n` intervals.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -28,19 +32,23 @@ pub const PHI: usize = 4;
 impl Layout {
     /// Index of state component `i` of node `k`.
     pub fn s(&self, k: usize, i: usize) -> usize {
-        7 * k + i
+        8 * k + i
     }
     /// Index of control component `j` (0 = a, 1 = omega) of interval `k`.
     pub fn u(&self, k: usize, j: usize) -> usize {
-        7 * k + 5 + j
+        8 * k + 5 + j
     }
-    /// Index of t_f.
-    pub fn tf(&self) -> usize {
-        7 * self.n + 5
+    /// Index of the step length h_k of interval `k`.
+    pub fn h(&self, k: usize) -> usize {
+        8 * k + 7
     }
     /// Length of the decision vector z.
     pub fn nz(&self) -> usize {
-        7 * self.n + 6
+        8 * self.n + 5
+    }
+    /// Final time `sum h_k` of z.
+    pub fn t_f(&self, z: &[f64]) -> f64 {
+        (0..self.n).map(|k| z[self.h(k)]).sum()
     }
     /// Number of interior nodes carrying box constraints.
     pub fn n_box_nodes(&self) -> usize {
@@ -50,20 +58,21 @@ impl Layout {
             0
         }
     }
-    /// Index (in the QP vector) of the slack of defect `i` of interval `k`.
+    /// Index (in the QP vector) of the positive-part slack `p` of defect `i` of interval `k`;
+    /// the negative part `q` follows it.
     pub fn dyn_slack(&self, k: usize, i: usize) -> usize {
-        self.nz() + 5 * k + i
+        self.nz() + 10 * k + 2 * i
     }
     /// Index of the slack of box coordinate `c` (0 front x, 1 front y, 2 rear x, 3 rear y) of
     /// interior node `k` (1..N-1).
     pub fn box_slack(&self, k: usize, c: usize) -> usize {
-        self.nz() + 5 * self.n + 4 * (k - 1) + c
+        self.nz() + 10 * self.n + 4 * (k - 1) + c
     }
     /// Number of QP variables (z step plus slacks).
     pub fn n_qp(&self) -> usize {
-        self.nz() + 5 * self.n + 4 * self.n_box_nodes()
+        self.nz() + 10 * self.n + 4 * self.n_box_nodes()
     }
-    /// The six active inputs of interval k: theta_k, v_k, phi_k, a_k, omega_k, t_f.
+    /// The six active inputs of interval k: theta_k, v_k, phi_k, a_k, omega_k, h_k.
     pub fn active(&self, k: usize) -> [usize; 6] {
         [
             self.s(k, TH),
@@ -71,7 +80,7 @@ impl Layout {
             self.s(k, PHI),
             self.u(k, 0),
             self.u(k, 1),
-            self.tf(),
+            self.h(k),
         ]
     }
 }
@@ -99,11 +108,12 @@ mod tests {
         for k in 0..l.n {
             mark(l.u(k, 0));
             mark(l.u(k, 1));
+            mark(l.h(k));
             for i in 0..5 {
                 mark(l.dyn_slack(k, i));
+                mark(l.dyn_slack(k, i) + 1);
             }
         }
-        mark(l.tf());
         for k in 1..l.n {
             for c in 0..4 {
                 mark(l.box_slack(k, c));

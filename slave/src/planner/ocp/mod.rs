@@ -55,7 +55,7 @@ use shared::vehicle::VehicleParams;
 use crate::planner::types::{FullState, NodeBoxes};
 use crate::trajectory::Trajectory;
 
-pub use guess::connector_guess;
+pub use guess::{chained_guess, connector_guess};
 
 /// One minimum-time OCP instance (eq. 19).
 #[derive(Debug, Clone, Copy)]
@@ -120,7 +120,7 @@ impl Default for OcpOptions {
         Self {
             max_sqp_iterations: 100,
             tol_feasibility: 1e-7,
-            tol_optimality: 1e-7,
+            tol_optimality: 1e-6,
             weight_a: 1e-3,
             weight_omega: 1e-3,
             rk4_substeps: 1,

@@ -69,6 +69,10 @@ pub struct QpSolver {
     rows: Rows,
     /// Solves done.
     pub solves: usize,
+    /// Interior-point iterations of the last solve.
+    pub last_iterations: u32,
+    /// clarabel's own time of the last solve, s.
+    pub last_time_s: f64,
 }
 
 /// Result of one QP solve, borrowed from the solver.
@@ -86,6 +90,8 @@ impl QpSolver {
             solver: None,
             rows,
             solves: 0,
+            last_iterations: 0,
+            last_time_s: 0.0,
         }
     }
 
@@ -96,6 +102,15 @@ impl QpSolver {
             input_sparse_dropzeros: false,
             max_iter: 200,
             time_limit: time_limit_s,
+            iterative_refinement_enable: std::env::var_os("OCP_REFINE").is_some(),
+            tol_gap_abs: std::env::var("OCP_TOLGAP")
+                .ok()
+                .and_then(|v| v.parse().ok())
+                .unwrap_or(1e-7),
+            tol_gap_rel: std::env::var("OCP_TOLGAP")
+                .ok()
+                .and_then(|v| v.parse().ok())
+                .unwrap_or(1e-7),
             ..DefaultSettings::default()
         }
     }
@@ -137,6 +152,8 @@ impl QpSolver {
         }
         solver.solve();
         self.solves += 1;
+        self.last_iterations = solver.solution.iterations;
+        self.last_time_s = solver.solution.solve_time;
         match solver.solution.status {
             SolverStatus::Solved | SolverStatus::AlmostSolved => Ok(QpResult {
                 x: &solver.solution.x,

@@ -128,8 +128,10 @@ impl<'a> Sqp<'a> {
         let mut lb = vec![0.0; nz];
         let mut ub = vec![0.0; nz];
         put_state_bounds(&lay, spec, &mut lb, &mut ub);
-        lb[lay.tf()] = opts.t_f_min_s;
-        ub[lay.tf()] = opts.t_f_max_s;
+        for k in 0..n {
+            lb[lay.h(k)] = opts.t_f_min_s / n as f64;
+            ub[lay.h(k)] = opts.t_f_max_s / n as f64;
+        }
         let mut scale = vec![1.0; nz];
         for k in 0..=n {
             scale[lay.s(k, TH)] = 0.5;
@@ -138,7 +140,10 @@ impl<'a> Sqp<'a> {
                 scale[lay.u(k, 1)] = 0.35;
             }
         }
-        scale[lay.tf()] = (0.25 * z[lay.tf()]).max(0.05);
+        let h_scale = (0.25 * lay.t_f(&z) / n as f64).max(1e-3);
+        for k in 0..n {
+            scale[lay.h(k)] = h_scale;
+        }
         // Fixed values: both boundary states and the first (and optionally last) control.
         let mut fixed = Vec::with_capacity(14);
         for i in 0..5 {
@@ -159,12 +164,13 @@ impl<'a> Sqp<'a> {
         }
         let free: Vec<usize> = (0..nz).filter(|&j| !is_fixed[j]).collect();
         let n_box = lay.n_box_nodes();
-        let row_dyn = fixed.len();
-        let row_box = row_dyn + 10 * n + 2 * free.len();
+        let row_dyn = fixed.len() + (n - 1);
+        let n_eq = row_dyn + 5 * n;
+        let row_box = n_eq + 10 * n + 2 * free.len();
         let m = row_box + 12 * n_box;
         let rows = Rows {
-            n_eq: fixed.len(),
-            n_ineq: m - fixed.len(),
+            n_eq,
+            n_ineq: m - n_eq,
         };
         let mut s = Self {
             spec,
@@ -211,8 +217,8 @@ impl<'a> Sqp<'a> {
     /// Defects `c = F(s_k, u_k, h) - s_{k+1}` of `z` into `out`.
     fn defects(&self, z: &[f64], out: &mut [f64]) {
         let lay = self.lay;
-        let h = z[lay.tf()] / lay.n as f64;
         for k in 0..lay.n {
+            let h = z[lay.h(k)];
             let s = [
                 z[lay.s(k, 0)],
                 z[lay.s(k, 1)],
@@ -280,14 +286,13 @@ impl<'a> Sqp<'a> {
 
     fn objective(&self, z: &[f64]) -> f64 {
         let lay = self.lay;
-        let t_f = z[lay.tf()];
-        let mut e = 0.0;
+        let mut f = 0.0;
         for k in 0..lay.n {
             let a = z[lay.u(k, 0)];
             let w = z[lay.u(k, 1)];
-            e += self.opts.weight_a * a * a + self.opts.weight_omega * w * w;
+            f += z[lay.h(k)] * (1.0 + self.opts.weight_a * a * a + self.opts.weight_omega * w * w);
         }
-        t_f + t_f / lay.n as f64 * e
+        f
     }
 
     /// Merit value, max violation.
@@ -306,21 +311,35 @@ impl<'a> Sqp<'a> {
             put(r, j, 1.0);
             r += 1;
         }
+        for k in 0..lay.n - 1 {
+            put(r, lay.h(k), 1.0);
+            put(r, lay.h(k + 1), -1.0);
+            r += 1;
+        }
+        // Dynamics: c + J d - p + q = 0.
         for k in 0..lay.n {
             let act = lay.active(k);
             for i in 0..5 {
-                let e = lay.dyn_slack(k, i);
-                for sgn in [1.0, -1.0] {
-                    if i < 2 {
-                        put(r, lay.s(k, i), sgn);
-                    }
-                    for (p, &col) in act.iter().enumerate() {
-                        put(r, col, sgn * self.jac[k][i][p]);
-                    }
-                    put(r, lay.s(k + 1, i), -sgn);
-                    put(r, e, -1.0);
-                    r += 1;
+                if i < 2 {
+                    put(r, lay.s(k, i), 1.0);
                 }
+                for (p, &col) in act.iter().enumerate() {
+                    put(r, col, self.jac[k][i][p]);
+                }
+                put(r, lay.s(k + 1, i), -1.0);
+                let e = lay.dyn_slack(k, i);
+                put(r, e, -1.0);
+                put(r, e + 1, 1.0);
+                r += 1;
+            }
+        }
+        // p, q >= 0.
+        for k in 0..lay.n {
+            for i in 0..5 {
+                let e = lay.dyn_slack(k, i);
+                put(r, e, -1.0);
+                put(r + 1, e + 1, -1.0);
+                r += 2;
             }
         }
         for &j in &self.free {
@@ -371,11 +390,9 @@ impl<'a> Sqp<'a> {
     fn linearise(&mut self) {
         let lay = self.lay;
         let n = lay.n;
-        let inv_n = 1.0 / n as f64;
-        let t_f = self.z[lay.tf()];
-        let h = t_f * inv_n;
         for k in 0..n {
             let z = &self.z;
+            let h = z[lay.h(k)];
             let s = [
                 z[lay.s(k, 0)],
                 z[lay.s(k, 1)],
@@ -387,11 +404,11 @@ impl<'a> Sqp<'a> {
             let d = interval_derivatives(&s, &u, h, self.opts.rk4_substeps, self.wheelbase());
             for i in 0..5 {
                 for p in 0..NP {
-                    self.jac[k][i][p] = d[i].g[p] * if p == 5 { inv_n } else { 1.0 };
+                    self.jac[k][i][p] = d[i].g[p];
                 }
                 self.hes[k][i] = d[i].h;
             }
-            // Lagrangian block in t_f coordinates.
+            // Lagrangian block over (theta, v, phi, a, omega, h).
             let mut m = Matrix6::<f64>::zeros();
             for i in 0..5 {
                 let lam = self.lam_dyn[5 * k + i];
@@ -400,17 +417,15 @@ impl<'a> Sqp<'a> {
                 }
                 for a in 0..NP {
                     for b in a..NP {
-                        let sa = if a == 5 { inv_n } else { 1.0 };
-                        let sb = if b == 5 { inv_n } else { 1.0 };
-                        m[(a, b)] += lam * self.hes[k][i][packed(a, b)] * sa * sb;
+                        m[(a, b)] += lam * self.hes[k][i][packed(a, b)];
                     }
                 }
             }
             let (wa, ww) = (self.opts.weight_a, self.opts.weight_omega);
             m[(3, 3)] += 2.0 * wa * h;
             m[(4, 4)] += 2.0 * ww * h;
-            m[(3, 5)] += 2.0 * wa * u[0] * inv_n;
-            m[(4, 5)] += 2.0 * ww * u[1] * inv_n;
+            m[(3, 5)] += 2.0 * wa * u[0];
+            m[(4, 5)] += 2.0 * ww * u[1];
             if self.boxes.is_some() && k >= 1 {
                 for c in 0..4 {
                     let (_, _, d2) = self.centre(&self.z, k, c);
@@ -463,20 +478,16 @@ impl<'a> Sqp<'a> {
 
     fn fill_q(&mut self) {
         let lay = self.lay;
-        let n = lay.n;
-        let t_f = self.z[lay.tf()];
-        let h = t_f / n as f64;
         self.q.iter_mut().for_each(|v| *v = 0.0);
         let (wa, ww) = (self.opts.weight_a, self.opts.weight_omega);
-        let mut e = 0.0;
-        for k in 0..n {
+        for k in 0..lay.n {
             let a = self.z[lay.u(k, 0)];
             let w = self.z[lay.u(k, 1)];
+            let h = self.z[lay.h(k)];
             self.q[lay.u(k, 0)] = 2.0 * wa * h * a;
             self.q[lay.u(k, 1)] = 2.0 * ww * h * w;
-            e += wa * a * a + ww * w * w;
+            self.q[lay.h(k)] = 1.0 + wa * a * a + ww * w * w;
         }
-        self.q[lay.tf()] = 1.0 + e / n as f64;
         for j in lay.nz()..lay.n_qp() {
             self.q[j] = self.mu;
         }
@@ -492,11 +503,18 @@ impl<'a> Sqp<'a> {
             self.b[row] = v - self.z[j];
             row += 1;
         }
+        for k in 0..lay.n - 1 {
+            self.b[row] = self.z[lay.h(k + 1)] - self.z[lay.h(k)];
+            row += 1;
+        }
         debug_assert_eq!(row, self.row_dyn);
         for &c in cv.iter().take(5 * lay.n) {
             self.b[row] = -c;
-            self.b[row + 1] = c;
-            row += 2;
+            row += 1;
+        }
+        for _ in 0..10 * lay.n {
+            self.b[row] = 0.0;
+            row += 1;
         }
         for &j in &self.free {
             let rad = r * self.scale[j];
@@ -692,6 +710,7 @@ impl<'a> Sqp<'a> {
             } else {
                 -1.0
             };
+            let rho_plain = rho;
             let mut used_soc = false;
             if rho < 0.75 && pred > 0.0 {
                 // Second-order correction (Maratos effect): same QP, constraints re-centred on
@@ -715,18 +734,27 @@ impl<'a> Sqp<'a> {
             }
             if trace {
                 eprintln!(
-                    "it {iterations:3} merit {merit_z:.8} viol {viol_z:.2e} pred {pred:.2e} rho {rho:.3} soc {used_soc} |d| {step_norm:.2e} r {radius:.2e} mu {:.1e} tf {:.5}",
+                    "it {iterations:3} merit {merit_z:.8} viol {viol_z:.2e} pred {pred:.2e} rho {rho_plain:.3} -> {rho:.3} soc {used_soc} |d| {step_norm:.2e} r {radius:.2e} mu {:.1e} ipm {} {:.2}ms tf {:.5}",
                     self.mu,
-                    self.z[lay.tf()]
+                    self.qp.last_iterations,
+                    1e3 * self.qp.last_time_s,
+                    lay.t_f(&self.z)
                 );
             }
             if rho >= 0.1 {
+                let f_new = self.objective(&self.zt);
+                let (_, viol_new) = self.merit(&self.zt, &self.ct);
+                let tol_f = self.opts.tol_optimality * f.abs().max(1.0);
+                let converged_on_change = viol_z <= self.opts.tol_feasibility
+                    && viol_new <= self.opts.tol_feasibility
+                    && (f - f_new).abs() <= tol_f
+                    && pred <= 10.0 * tol_f;
                 std::mem::swap(&mut self.z, &mut self.zt);
                 std::mem::swap(&mut self.c, &mut self.ct);
                 // Multipliers from the row duals (lambda = z_plus - z_minus).
                 let mut lam_max = 0.0f64;
                 for d in 0..5 * lay.n {
-                    let l = duals[self.row_dyn + 2 * d] - duals[self.row_dyn + 2 * d + 1];
+                    let l = duals[self.row_dyn + d];
                     self.lam_dyn[d] = l;
                     lam_max = lam_max.max(l.abs());
                 }
@@ -745,6 +773,10 @@ impl<'a> Sqp<'a> {
                     self.mu = (10.0 * self.mu).min(self.opts.penalty_max);
                 }
                 need_linearise = true;
+                if converged_on_change {
+                    optimal = true;
+                    break;
+                }
             } else {
                 radius = 0.25 * step_norm.min(radius);
                 if radius < self.opts.trust_region_min {
@@ -765,9 +797,9 @@ impl<'a> Sqp<'a> {
     fn solution(&self, t_start: Instant, iterations: usize, optimal: bool) -> OcpSolution {
         let lay = self.lay;
         let z = &self.z;
-        let t_f = z[lay.tf()];
-        let h = t_f / lay.n as f64;
+        let t_f = lay.t_f(z);
         let mut samples = Vec::with_capacity(lay.n + 1);
+        let mut t_s = 0.0;
         for k in 0..=lay.n {
             let (a, w) = if k < lay.n {
                 (z[lay.u(k, 0)], z[lay.u(k, 1)])
@@ -775,7 +807,7 @@ impl<'a> Sqp<'a> {
                 (self.spec.goal.a_mps2, self.spec.goal.omega_radps)
             };
             samples.push(TrajectorySample {
-                t_s: if k == lay.n { t_f } else { k as f64 * h },
+                t_s,
                 x_m: z[lay.s(k, X)],
                 y_m: z[lay.s(k, Y)],
                 theta_rad: z[lay.s(k, TH)],
@@ -784,6 +816,9 @@ impl<'a> Sqp<'a> {
                 a_mps2: a,
                 omega_radps: w,
             });
+            if k < lay.n {
+                t_s += z[lay.h(k)];
+            }
         }
         let max_defect = self.c.iter().fold(0.0f64, |m, v| m.max(v.abs()));
         let (_, max_box) = self.box_violation(z);
