@@ -270,6 +270,7 @@ pub fn validate(spec: &OcpSpec, opts: &OcpOptions) -> Result<(), OcpError> {
         ("options.trust_region_min", opts.trust_region_min),
         ("options.penalty_initial", opts.penalty_initial),
         ("options.penalty_max", opts.penalty_max),
+        ("options.qp_tol_gap", opts.qp_tol_gap),
     ];
     for (f, v) in positive {
         if !v.is_finite() || v <= 0.0 {

@@ -113,6 +113,12 @@ pub struct OcpOptions {
     pub deadline: Option<Instant>,
     /// Rebuild the clarabel solver every QP instead of updating it in place (for benchmarking).
     pub rebuild_qp_every_iteration: bool,
+    /// clarabel's iterative refinement of KKT solves. Off by default: the SQP re-evaluates the
+    /// nonlinear constraints after every QP, so QP accuracy beyond the gap tolerance only costs
+    /// time (about 40 % of the connector's solve time with it on; same optimum).
+    pub qp_iterative_refinement: bool,
+    /// clarabel's absolute and relative duality-gap tolerance.
+    pub qp_tol_gap: f64,
 }
 
 impl Default for OcpOptions {
@@ -135,6 +141,8 @@ impl Default for OcpOptions {
             hessian_proximal: 1e-6,
             deadline: None,
             rebuild_qp_every_iteration: false,
+            qp_iterative_refinement: false,
+            qp_tol_gap: 1e-7,
         }
     }
 }

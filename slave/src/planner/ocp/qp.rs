@@ -67,6 +67,8 @@ pub struct Rows {
 pub struct QpSolver {
     solver: Option<DefaultSolver<f64>>,
     rows: Rows,
+    refine: bool,
+    tol_gap: f64,
     /// Solves done.
     pub solves: usize,
     /// Interior-point iterations of the last solve.
@@ -84,33 +86,30 @@ pub struct QpResult<'a> {
 }
 
 impl QpSolver {
-    /// An empty solver for the given row layout (created at the first solve).
-    pub fn new(rows: Rows) -> Self {
+    /// An empty solver for the given row layout (created at the first solve), with clarabel's
+    /// iterative refinement on or off and its absolute and relative duality-gap tolerance.
+    pub fn new(rows: Rows, refine: bool, tol_gap: f64) -> Self {
         Self {
             solver: None,
             rows,
+            refine,
+            tol_gap,
             solves: 0,
             last_iterations: 0,
             last_time_s: 0.0,
         }
     }
 
-    fn settings(time_limit_s: f64) -> DefaultSettings<f64> {
+    fn settings(&self, time_limit_s: f64) -> DefaultSettings<f64> {
         DefaultSettings {
             verbose: false,
             presolve_enable: false,
             input_sparse_dropzeros: false,
             max_iter: 200,
             time_limit: time_limit_s,
-            iterative_refinement_enable: std::env::var_os("OCP_REFINE").is_some(),
-            tol_gap_abs: std::env::var("OCP_TOLGAP")
-                .ok()
-                .and_then(|v| v.parse().ok())
-                .unwrap_or(1e-7),
-            tol_gap_rel: std::env::var("OCP_TOLGAP")
-                .ok()
-                .and_then(|v| v.parse().ok())
-                .unwrap_or(1e-7),
+            iterative_refinement_enable: self.refine,
+            tol_gap_abs: self.tol_gap,
+            tol_gap_rel: self.tol_gap,
             ..DefaultSettings::default()
         }
     }
@@ -133,7 +132,7 @@ impl QpSolver {
         ];
         let fresh = rebuild || self.solver.is_none();
         if fresh {
-            let s = DefaultSolver::new(p, q, a, b, &cones, Self::settings(time_limit_s))
+            let s = DefaultSolver::new(p, q, a, b, &cones, self.settings(time_limit_s))
                 .map_err(|e| format!("setup: {e}"))?;
             self.solver = Some(s);
         }
@@ -189,7 +188,7 @@ mod tests {
         let ap = Pattern::new(2, 2, &[(0, 0), (0, 1), (1, 0)]);
         let mut a = ap.mat.clone();
         a.nzval = vec![1.0, 1.0, 1.0];
-        let mut s = QpSolver::new(Rows { n_eq: 1, n_ineq: 1 });
+        let mut s = QpSolver::new(Rows { n_eq: 1, n_ineq: 1 }, true, 1e-8);
         let r = s
             .solve(&p, &vec![-2.0, 0.0], &a, &vec![1.0, 10.0], false, 1.0)
             .unwrap();
@@ -211,7 +210,7 @@ mod tests {
         let mut a = ap.mat.clone();
         a.nzval = vec![1.0, -1.0];
         // x <= -1 and -x <= -1 (x >= 1).
-        let mut s = QpSolver::new(Rows { n_eq: 0, n_ineq: 2 });
+        let mut s = QpSolver::new(Rows { n_eq: 0, n_ineq: 2 }, true, 1e-8);
         let e = s
             .solve(&p, &vec![0.0], &a, &vec![-1.0, -1.0], false, 1.0)
             .err()

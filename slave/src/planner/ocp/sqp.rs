@@ -198,7 +198,7 @@ impl<'a> Sqp<'a> {
 
             row_dyn,
             row_box,
-            qp: QpSolver::new(rows),
+            qp: QpSolver::new(rows, opts.qp_iterative_refinement, opts.qp_tol_gap),
             mu: opts.penalty_initial,
         };
         let mut a_entries = Vec::new();
@@ -679,7 +679,6 @@ impl<'a> Sqp<'a> {
         let mut iterations = 0;
         let mut need_linearise = true;
         let mut optimal = false;
-        let trace = std::env::var_os("OCP_TRACE").is_some();
         loop {
             let (merit_z, viol_z) = self.merit(&self.z, &self.c);
             if iterations >= self.opts.max_sqp_iterations {
@@ -732,15 +731,22 @@ impl<'a> Sqp<'a> {
                     self.ct.copy_from_slice(&ct_keep);
                 }
             }
-            if trace {
-                eprintln!(
-                    "it {iterations:3} merit {merit_z:.8} viol {viol_z:.2e} pred {pred:.2e} rho {rho_plain:.3} -> {rho:.3} soc {used_soc} |d| {step_norm:.2e} r {radius:.2e} mu {:.1e} ipm {} {:.2}ms tf {:.5}",
-                    self.mu,
-                    self.qp.last_iterations,
-                    1e3 * self.qp.last_time_s,
-                    lay.t_f(&self.z)
-                );
-            }
+            tracing::trace!(
+                iteration = iterations,
+                merit = merit_z,
+                violation = viol_z,
+                pred,
+                rho_plain,
+                rho,
+                used_soc,
+                step_norm,
+                radius,
+                mu = self.mu,
+                qp_ipm_iterations = self.qp.last_iterations,
+                qp_ms = 1e3 * self.qp.last_time_s,
+                t_f_s = lay.t_f(&self.z),
+                "sqp step"
+            );
             if rho >= 0.1 {
                 let f_new = self.objective(&self.zt);
                 let (_, viol_new) = self.merit(&self.zt, &self.ct);
