@@ -3,7 +3,7 @@
 //! versus a fresh clarabel setup every QP, plus the rest-to-rest lateral shift (N = 100) and a
 //! straight 10 m drive. Prints p50 / p99 / max of the wall time of whole solves.
 //!
-//! `cargo bench --workspace --bench ocp` (optionally `-- --runs 50`).
+//! `cargo bench --workspace --bench ocp` (optionally `-- --runs 50 --only connector`).
 
 use std::time::Instant;
 
@@ -33,6 +33,12 @@ fn thread_cpu_s() -> f64 {
 }
 
 fn run(name: &str, runs: usize, mut f: impl FnMut() -> OcpSolution) {
+    let args: Vec<String> = std::env::args().collect();
+    if let Some(only) = args.iter().position(|a| a == "--only").and_then(|i| args.get(i + 1)) {
+        if !name.contains(only.as_str()) {
+            return;
+        }
+    }
     let first = f();
     let mut wall = Vec::with_capacity(runs);
     let mut cpu = Vec::with_capacity(runs);

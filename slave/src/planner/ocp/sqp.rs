@@ -67,6 +67,12 @@ struct Sqp<'a> {
     lam_box: Vec<f64>,
     a_pat: Pattern,
     p_pat: Pattern,
+    /// Value buffers in emission order (scattered into the patterns).
+    a_vals: Vec<f64>,
+    p_vals: Vec<f64>,
+    /// Saved trial point while a second-order correction is tried.
+    zt_keep: Vec<f64>,
+    ct_keep: Vec<f64>,
     q: Vec<f64>,
     b: Vec<f64>,
 
@@ -193,6 +199,10 @@ impl<'a> Sqp<'a> {
             lam_box: vec![0.0; 4 * n_box],
             a_pat: Pattern::new(0, 0, &[]),
             p_pat: Pattern::new(0, 0, &[]),
+            a_vals: Vec::new(),
+            p_vals: Vec::new(),
+            zt_keep: vec![0.0; nz],
+            ct_keep: vec![0.0; 5 * n],
             q: vec![0.0; lay.n_qp()],
             b: vec![0.0; m],
 
@@ -204,9 +214,11 @@ impl<'a> Sqp<'a> {
         let mut a_entries = Vec::new();
         s.emit_a(&mut |r, c, _| a_entries.push((r, c)));
         s.a_pat = Pattern::new(m, lay.n_qp(), &a_entries);
+        s.a_vals = Vec::with_capacity(a_entries.len());
         let mut p_entries = Vec::new();
         s.emit_p(&mut |r, c, _| p_entries.push((r, c)));
         s.p_pat = Pattern::new(lay.n_qp(), lay.n_qp(), &p_entries);
+        s.p_vals = Vec::with_capacity(p_entries.len());
         s
     }
 
@@ -455,24 +467,25 @@ impl<'a> Sqp<'a> {
         }
     }
 
-    /// Fills P, A values and q at the current linearisation.
+    /// Fills P, A values and q at the current linearisation (no allocation: the value buffers
+    /// keep their capacity).
     fn fill_matrices(&mut self) {
-        let mut a_pat = std::mem::replace(&mut self.a_pat, Pattern::new(0, 0, &[]));
-        a_pat.clear();
-        let mut pos = 0;
-        self.emit_a(&mut |_, _, v| {
-            a_pat.add(pos, v);
-            pos += 1;
-        });
-        self.a_pat = a_pat;
-        let mut p_pat = std::mem::replace(&mut self.p_pat, Pattern::new(0, 0, &[]));
-        p_pat.clear();
-        let mut pos = 0;
-        self.emit_p(&mut |_, _, v| {
-            p_pat.add(pos, v);
-            pos += 1;
-        });
-        self.p_pat = p_pat;
+        let mut vals = std::mem::take(&mut self.a_vals);
+        vals.clear();
+        self.emit_a(&mut |_, _, v| vals.push(v));
+        self.a_pat.clear();
+        for (pos, &v) in vals.iter().enumerate() {
+            self.a_pat.add(pos, v);
+        }
+        self.a_vals = vals;
+        let mut vals = std::mem::take(&mut self.p_vals);
+        vals.clear();
+        self.emit_p(&mut |_, _, v| vals.push(v));
+        self.p_pat.clear();
+        for (pos, &v) in vals.iter().enumerate() {
+            self.p_pat.add(pos, v);
+        }
+        self.p_vals = vals;
         self.fill_q();
     }
 
@@ -716,8 +729,8 @@ impl<'a> Sqp<'a> {
                 // the values at the trial point.
                 self.soc_values(&x[..nz], &mut cv, &mut bv);
                 self.fill_b(radius, &cv, &bv);
-                let zt_keep = self.zt.clone();
-                let ct_keep = self.ct.clone();
+                self.zt_keep.copy_from_slice(&self.zt);
+                self.ct_keep.copy_from_slice(&self.ct);
                 self.solve_qp(iterations, t_start, &mut x_soc, &mut duals_soc)?;
                 let merit_s = self.trial(&x_soc[..nz]);
                 let rho_s = (merit_z - merit_s) / pred;
@@ -727,8 +740,8 @@ impl<'a> Sqp<'a> {
                     std::mem::swap(&mut x, &mut x_soc);
                     std::mem::swap(&mut duals, &mut duals_soc);
                 } else {
-                    self.zt.copy_from_slice(&zt_keep);
-                    self.ct.copy_from_slice(&ct_keep);
+                    std::mem::swap(&mut self.zt, &mut self.zt_keep);
+                    std::mem::swap(&mut self.ct, &mut self.ct_keep);
                 }
             }
             tracing::trace!(
