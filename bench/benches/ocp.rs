@@ -34,7 +34,11 @@ fn thread_cpu_s() -> f64 {
 
 fn run(name: &str, runs: usize, mut f: impl FnMut() -> OcpSolution) {
     let args: Vec<String> = std::env::args().collect();
-    if let Some(only) = args.iter().position(|a| a == "--only").and_then(|i| args.get(i + 1)) {
+    if let Some(only) = args
+        .iter()
+        .position(|a| a == "--only")
+        .and_then(|i| args.get(i + 1))
+    {
         if !name.contains(only.as_str()) {
             return;
         }
@@ -93,6 +97,15 @@ fn main() {
     run("connector N=50 (rebuild each QP)", runs, || {
         solve_connector(&veh, start, goal, 50, &rebuild).expect("connector")
     });
+    for (label, thr) in [("always elastic QPs", 0.0), ("hard QPs from start", 1e3)] {
+        let o = OcpOptions {
+            hard_qp_below_violation: thr,
+            ..OcpOptions::default()
+        };
+        run(&format!("connector N=50 ({label})"), runs, || {
+            solve_connector(&veh, start, goal, 50, &o).expect("connector")
+        });
+    }
     let s0 = FullState::at_rest(0.0, 0.0, 0.0);
     let g0 = FullState::at_rest(0.0, 2.5, 0.0);
     let guess = chained_guess(&veh, &[s0, FullState::at_rest(4.0, 2.5, 0.0), g0], 100);

@@ -281,6 +281,10 @@ pub fn validate(spec: &OcpSpec, opts: &OcpOptions) -> Result<(), OcpError> {
         ("options.weight_a", opts.weight_a),
         ("options.weight_omega", opts.weight_omega),
         ("options.hessian_proximal", opts.hessian_proximal),
+        (
+            "options.hard_qp_below_violation",
+            opts.hard_qp_below_violation,
+        ),
     ];
     for (f, v) in non_negative {
         if !v.is_finite() || v < 0.0 {

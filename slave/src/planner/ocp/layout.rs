@@ -16,6 +16,8 @@ pub struct Layout {
     pub n: usize,
     /// Whether box constraints (and their slacks) are present.
     pub with_boxes: bool,
+    /// Whether the QP has elastic slacks on the dynamics (S-l1-QP) or hard linearised dynamics.
+    pub elastic: bool,
 }
 
 /// State component offsets inside a node.
@@ -66,11 +68,19 @@ impl Layout {
     /// Index of the slack of box coordinate `c` (0 front x, 1 front y, 2 rear x, 3 rear y) of
     /// interior node `k` (1..N-1).
     pub fn box_slack(&self, k: usize, c: usize) -> usize {
-        self.nz() + 10 * self.n + 4 * (k - 1) + c
+        self.nz() + self.n_dyn_slacks() + 4 * (k - 1) + c
+    }
+    /// Number of dynamics slacks of the QP (`10N` elastic, 0 hard).
+    pub fn n_dyn_slacks(&self) -> usize {
+        if self.elastic {
+            10 * self.n
+        } else {
+            0
+        }
     }
     /// Number of QP variables (z step plus slacks).
     pub fn n_qp(&self) -> usize {
-        self.nz() + 10 * self.n + 4 * self.n_box_nodes()
+        self.nz() + self.n_dyn_slacks() + 4 * self.n_box_nodes()
     }
     /// The six active inputs of interval k: theta_k, v_k, phi_k, a_k, omega_k, h_k.
     pub fn active(&self, k: usize) -> [usize; 6] {
@@ -94,6 +104,7 @@ mod tests {
         let l = Layout {
             n: 4,
             with_boxes: true,
+            elastic: true,
         };
         let mut seen = vec![false; l.n_qp()];
         let mut mark = |i: usize| {

@@ -119,6 +119,10 @@ pub struct OcpOptions {
     pub qp_iterative_refinement: bool,
     /// clarabel's absolute and relative duality-gap tolerance.
     pub qp_tol_gap: f64,
+    /// Use QPs with hard linearised dynamics (no elastic slacks: a smaller KKT system) once the
+    /// max constraint violation is at most this; the elastic QP is the fallback whenever a hard
+    /// QP is infeasible. 0 = always elastic.
+    pub hard_qp_below_violation: f64,
 }
 
 impl Default for OcpOptions {
@@ -143,6 +147,7 @@ impl Default for OcpOptions {
             rebuild_qp_every_iteration: false,
             qp_iterative_refinement: false,
             qp_tol_gap: 1e-7,
+            hard_qp_below_violation: 1e-2,
         }
     }
 }

@@ -65,21 +65,35 @@ struct Sqp<'a> {
     /// Multiplier estimates: dynamics (5N) and box coordinates (4 per interior node).
     lam_dyn: Vec<f64>,
     lam_box: Vec<f64>,
+    /// Saved trial point while a second-order correction is tried.
+    zt_keep: Vec<f64>,
+    ct_keep: Vec<f64>,
+    /// The QP form in use and the other one (elastic S-l1-QP / hard linearised dynamics).
+    form: Form,
+    other: Form,
+    mu: f64,
+}
+
+/// One QP structure: its layout, sparsity patterns, vectors, clarabel solver and buffers.
+struct Form {
+    lay: Layout,
     a_pat: Pattern,
     p_pat: Pattern,
     /// Value buffers in emission order (scattered into the patterns).
     a_vals: Vec<f64>,
     p_vals: Vec<f64>,
-    /// Saved trial point while a second-order correction is tried.
-    zt_keep: Vec<f64>,
-    ct_keep: Vec<f64>,
     q: Vec<f64>,
     b: Vec<f64>,
-
+    /// First dynamics row (rows before it: fixed values, equal step lengths).
     row_dyn: usize,
+    /// First box row.
     row_box: usize,
     qp: QpSolver,
-    mu: f64,
+    /// Primal and dual solution of the last QP and of the last second-order correction.
+    x: Vec<f64>,
+    duals: Vec<f64>,
+    x_soc: Vec<f64>,
+    duals_soc: Vec<f64>,
 }
 
 /// Solves the OCP; see the module docs.
@@ -122,11 +136,34 @@ fn put_state_bounds(lay: &Layout, spec: &OcpSpec, lb: &mut [f64], ub: &mut [f64]
     }
 }
 
+impl Form {
+    /// An empty form (replaced in [`Sqp::new`]).
+    fn placeholder(lay: Layout) -> Self {
+        Self {
+            lay,
+            a_pat: Pattern::new(0, 0, &[]),
+            p_pat: Pattern::new(0, 0, &[]),
+            a_vals: Vec::new(),
+            p_vals: Vec::new(),
+            q: Vec::new(),
+            b: Vec::new(),
+            row_dyn: 0,
+            row_box: 0,
+            qp: QpSolver::new(Rows { n_eq: 0, n_ineq: 0 }, false, 1e-8),
+            x: Vec::new(),
+            duals: Vec::new(),
+            x_soc: Vec::new(),
+            duals_soc: Vec::new(),
+        }
+    }
+}
+
 impl<'a> Sqp<'a> {
     fn new(spec: &'a OcpSpec<'a>, opts: &'a OcpOptions) -> Self {
         let lay = Layout {
             n: spec.n_intervals,
             with_boxes: spec.boxes.is_some(),
+            elastic: true,
         };
         let n = lay.n;
         let nz = lay.nz();
@@ -170,14 +207,6 @@ impl<'a> Sqp<'a> {
         }
         let free: Vec<usize> = (0..nz).filter(|&j| !is_fixed[j]).collect();
         let n_box = lay.n_box_nodes();
-        let row_dyn = fixed.len() + (n - 1);
-        let n_eq = row_dyn + 5 * n;
-        let row_box = n_eq + 10 * n + 2 * free.len();
-        let m = row_box + 12 * n_box;
-        let rows = Rows {
-            n_eq,
-            n_ineq: m - n_eq,
-        };
         let mut s = Self {
             spec,
             opts,
@@ -197,29 +226,62 @@ impl<'a> Sqp<'a> {
             blk: vec![[0.0; NH]; n],
             lam_dyn: vec![0.0; 5 * n],
             lam_box: vec![0.0; 4 * n_box],
-            a_pat: Pattern::new(0, 0, &[]),
-            p_pat: Pattern::new(0, 0, &[]),
-            a_vals: Vec::new(),
-            p_vals: Vec::new(),
             zt_keep: vec![0.0; nz],
             ct_keep: vec![0.0; 5 * n],
-            q: vec![0.0; lay.n_qp()],
-            b: vec![0.0; m],
-
-            row_dyn,
-            row_box,
-            qp: QpSolver::new(rows, opts.qp_iterative_refinement, opts.qp_tol_gap),
+            form: Form::placeholder(lay),
+            other: Form::placeholder(lay),
             mu: opts.penalty_initial,
         };
-        let mut a_entries = Vec::new();
-        s.emit_a(&mut |r, c, _| a_entries.push((r, c)));
-        s.a_pat = Pattern::new(m, lay.n_qp(), &a_entries);
-        s.a_vals = Vec::with_capacity(a_entries.len());
-        let mut p_entries = Vec::new();
-        s.emit_p(&mut |r, c, _| p_entries.push((r, c)));
-        s.p_pat = Pattern::new(lay.n_qp(), lay.n_qp(), &p_entries);
-        s.p_vals = Vec::with_capacity(p_entries.len());
+        // Build the hard form, stash it, then build the elastic one (the starting form).
+        for elastic in [false, true] {
+            let flay = Layout { elastic, ..lay };
+            let n_fixed = s.fixed.len();
+            let row_dyn = n_fixed + (n - 1);
+            let n_eq = row_dyn + 5 * n;
+            let row_box = n_eq + flay.n_dyn_slacks() + 2 * s.free.len();
+            let m = row_box + 12 * n_box;
+            let rows = Rows {
+                n_eq,
+                n_ineq: m - n_eq,
+            };
+            let nq = flay.n_qp();
+            s.form = Form {
+                lay: flay,
+                a_pat: Pattern::new(0, 0, &[]),
+                p_pat: Pattern::new(0, 0, &[]),
+                a_vals: Vec::new(),
+                p_vals: Vec::new(),
+                q: vec![0.0; nq],
+                b: vec![0.0; m],
+                row_dyn,
+                row_box,
+                qp: QpSolver::new(rows, opts.qp_iterative_refinement, opts.qp_tol_gap),
+                x: vec![0.0; nq],
+                duals: vec![0.0; m],
+                x_soc: vec![0.0; nq],
+                duals_soc: vec![0.0; m],
+            };
+            let mut a_entries = Vec::new();
+            s.emit_a(&mut |r, c, _| a_entries.push((r, c)));
+            s.form.a_pat = Pattern::new(m, nq, &a_entries);
+            s.form.a_vals = Vec::with_capacity(a_entries.len());
+            let mut p_entries = Vec::new();
+            s.emit_p(&mut |r, c, _| p_entries.push((r, c)));
+            s.form.p_pat = Pattern::new(nq, nq, &p_entries);
+            s.form.p_vals = Vec::with_capacity(p_entries.len());
+            if !elastic {
+                std::mem::swap(&mut s.form, &mut s.other);
+            }
+        }
         s
+    }
+
+    /// Switches to the elastic (`true`) or hard (`false`) QP form, refilling its matrices.
+    fn use_form(&mut self, elastic: bool) {
+        if self.form.lay.elastic != elastic {
+            std::mem::swap(&mut self.form, &mut self.other);
+            self.fill_matrices();
+        }
     }
 
     fn wheelbase(&self) -> f64 {
@@ -318,6 +380,7 @@ impl<'a> Sqp<'a> {
     /// Emits the constraint matrix entries in a fixed order (values from jac and z).
     fn emit_a(&self, put: &mut dyn FnMut(usize, usize, f64)) {
         let lay = self.lay;
+        let flay = self.form.lay;
         let mut r = 0;
         for &(j, _) in &self.fixed {
             put(r, j, 1.0);
@@ -339,19 +402,23 @@ impl<'a> Sqp<'a> {
                     put(r, col, self.jac[k][i][p]);
                 }
                 put(r, lay.s(k + 1, i), -1.0);
-                let e = lay.dyn_slack(k, i);
-                put(r, e, -1.0);
-                put(r, e + 1, 1.0);
+                if flay.elastic {
+                    let e = flay.dyn_slack(k, i);
+                    put(r, e, -1.0);
+                    put(r, e + 1, 1.0);
+                }
                 r += 1;
             }
         }
         // p, q >= 0.
-        for k in 0..lay.n {
-            for i in 0..5 {
-                let e = lay.dyn_slack(k, i);
-                put(r, e, -1.0);
-                put(r + 1, e + 1, -1.0);
-                r += 2;
+        if flay.elastic {
+            for k in 0..lay.n {
+                for i in 0..5 {
+                    let e = flay.dyn_slack(k, i);
+                    put(r, e, -1.0);
+                    put(r + 1, e + 1, -1.0);
+                    r += 2;
+                }
             }
         }
         for &j in &self.free {
@@ -368,7 +435,7 @@ impl<'a> Sqp<'a> {
                     } else {
                         lay.s(k, Y)
                     };
-                    let sl = lay.box_slack(k, c);
+                    let sl = flay.box_slack(k, c);
                     put(r, pos, 1.0);
                     put(r, lay.s(k, TH), d1);
                     put(r, sl, -1.0);
@@ -470,39 +537,39 @@ impl<'a> Sqp<'a> {
     /// Fills P, A values and q at the current linearisation (no allocation: the value buffers
     /// keep their capacity).
     fn fill_matrices(&mut self) {
-        let mut vals = std::mem::take(&mut self.a_vals);
+        let mut vals = std::mem::take(&mut self.form.a_vals);
         vals.clear();
         self.emit_a(&mut |_, _, v| vals.push(v));
-        self.a_pat.clear();
+        self.form.a_pat.clear();
         for (pos, &v) in vals.iter().enumerate() {
-            self.a_pat.add(pos, v);
+            self.form.a_pat.add(pos, v);
         }
-        self.a_vals = vals;
-        let mut vals = std::mem::take(&mut self.p_vals);
+        self.form.a_vals = vals;
+        let mut vals = std::mem::take(&mut self.form.p_vals);
         vals.clear();
         self.emit_p(&mut |_, _, v| vals.push(v));
-        self.p_pat.clear();
+        self.form.p_pat.clear();
         for (pos, &v) in vals.iter().enumerate() {
-            self.p_pat.add(pos, v);
+            self.form.p_pat.add(pos, v);
         }
-        self.p_vals = vals;
+        self.form.p_vals = vals;
         self.fill_q();
     }
 
     fn fill_q(&mut self) {
         let lay = self.lay;
-        self.q.iter_mut().for_each(|v| *v = 0.0);
+        self.form.q.iter_mut().for_each(|v| *v = 0.0);
         let (wa, ww) = (self.opts.weight_a, self.opts.weight_omega);
         for k in 0..lay.n {
             let a = self.z[lay.u(k, 0)];
             let w = self.z[lay.u(k, 1)];
             let h = self.z[lay.h(k)];
-            self.q[lay.u(k, 0)] = 2.0 * wa * h * a;
-            self.q[lay.u(k, 1)] = 2.0 * ww * h * w;
-            self.q[lay.h(k)] = 1.0 + wa * a * a + ww * w * w;
+            self.form.q[lay.u(k, 0)] = 2.0 * wa * h * a;
+            self.form.q[lay.u(k, 1)] = 2.0 * ww * h * w;
+            self.form.q[lay.h(k)] = 1.0 + wa * a * a + ww * w * w;
         }
-        for j in lay.nz()..lay.n_qp() {
-            self.q[j] = self.mu;
+        for j in lay.nz()..self.form.lay.n_qp() {
+            self.form.q[j] = self.mu;
         }
     }
 
@@ -513,37 +580,37 @@ impl<'a> Sqp<'a> {
         let lay = self.lay;
         let mut row = 0;
         for &(j, v) in &self.fixed {
-            self.b[row] = v - self.z[j];
+            self.form.b[row] = v - self.z[j];
             row += 1;
         }
         for k in 0..lay.n - 1 {
-            self.b[row] = self.z[lay.h(k + 1)] - self.z[lay.h(k)];
+            self.form.b[row] = self.z[lay.h(k + 1)] - self.z[lay.h(k)];
             row += 1;
         }
-        debug_assert_eq!(row, self.row_dyn);
+        debug_assert_eq!(row, self.form.row_dyn);
         for &c in cv.iter().take(5 * lay.n) {
-            self.b[row] = -c;
+            self.form.b[row] = -c;
             row += 1;
         }
-        for _ in 0..10 * lay.n {
-            self.b[row] = 0.0;
+        for _ in 0..self.form.lay.n_dyn_slacks() {
+            self.form.b[row] = 0.0;
             row += 1;
         }
         for &j in &self.free {
             let rad = r * self.scale[j];
-            self.b[row] = (self.ub[j] - self.z[j]).min(rad);
-            self.b[row + 1] = -((self.lb[j] - self.z[j]).max(-rad));
+            self.form.b[row] = (self.ub[j] - self.z[j]).min(rad);
+            self.form.b[row + 1] = -((self.lb[j] - self.z[j]).max(-rad));
             row += 2;
         }
-        debug_assert_eq!(row, self.row_box);
+        debug_assert_eq!(row, self.form.row_box);
         if let Some(boxes) = self.boxes {
             for k in 1..lay.n {
                 for c in 0..4 {
                     let val = bv[4 * (k - 1) + c];
                     let (lo, hi) = Self::limits(boxes, k, c);
-                    self.b[row] = hi - val;
-                    self.b[row + 1] = val - lo;
-                    self.b[row + 2] = 0.0;
+                    self.form.b[row] = hi - val;
+                    self.form.b[row + 1] = val - lo;
+                    self.form.b[row + 2] = 0.0;
                     row += 3;
                 }
             }
@@ -596,7 +663,7 @@ impl<'a> Sqp<'a> {
 
     /// Value of the QP objective at x (unscaled, from our own copies of P and q).
     fn qp_objective(&self, x: &[f64]) -> f64 {
-        let p = &self.p_pat.mat;
+        let p = &self.form.p_pat.mat;
         let mut quad = 0.0;
         for col in 0..p.n {
             for idx in p.colptr[col]..p.colptr[col + 1] {
@@ -605,7 +672,7 @@ impl<'a> Sqp<'a> {
                 quad += if row == col { 0.5 * v } else { v };
             }
         }
-        let lin: f64 = self.q.iter().zip(x).map(|(q, x)| q * x).sum();
+        let lin: f64 = self.form.q.iter().zip(x).map(|(q, x)| q * x).sum();
         quad + lin
     }
 
@@ -616,46 +683,33 @@ impl<'a> Sqp<'a> {
         }
     }
 
-    /// Solves the QP with the current b; copies the step and the duals out.
-    fn solve_qp(
-        &mut self,
-        iteration: usize,
-        t_start: Instant,
-        x: &mut [f64],
-        duals: &mut [f64],
-    ) -> Result<(), OcpError> {
-        if self.remaining_s() <= 0.0 {
-            return Err(OcpError::DeadlineExceeded {
-                iterations: iteration,
-                elapsed_s: t_start.elapsed().as_secs_f64(),
-            });
-        }
+    /// Solves the current form's QP with its current b into `x`/`duals` (or the SOC buffers).
+    /// Errors carry clarabel's status.
+    fn solve_qp(&mut self, soc: bool) -> Result<(), String> {
         let rebuild = self.opts.rebuild_qp_every_iteration;
         let time_limit = self.remaining_s().min(1e6);
-        match self.qp.solve(
-            &self.p_pat.mat,
-            &self.q,
-            &self.a_pat.mat,
-            &self.b,
-            rebuild,
-            time_limit,
-        ) {
-            Ok(r) => {
-                x.copy_from_slice(r.x);
-                duals.copy_from_slice(r.z);
-                Ok(())
-            }
-            Err(status) => {
-                if self.remaining_s() <= 0.0 {
-                    Err(OcpError::DeadlineExceeded {
-                        iterations: iteration,
-                        elapsed_s: t_start.elapsed().as_secs_f64(),
-                    })
-                } else {
-                    Err(OcpError::QpFailed { iteration, status })
-                }
-            }
-        }
+        let f = &mut self.form;
+        let r =
+            f.qp.solve(&f.p_pat.mat, &f.q, &f.a_pat.mat, &f.b, rebuild, time_limit)?;
+        let (x, duals) = if soc {
+            (&mut f.x_soc, &mut f.duals_soc)
+        } else {
+            (&mut f.x, &mut f.duals)
+        };
+        x.copy_from_slice(r.x);
+        duals.copy_from_slice(r.z);
+        Ok(())
+    }
+
+    fn deadline_error(&self, iterations: usize, t_start: Instant) -> Option<OcpError> {
+        (self.remaining_s() <= 0.0).then(|| OcpError::DeadlineExceeded {
+            iterations,
+            elapsed_s: t_start.elapsed().as_secs_f64(),
+        })
+    }
+
+    fn qp_solves(&self) -> usize {
+        self.form.qp.solves + self.other.qp.solves
     }
 
     /// Trial point z + d into zt, its defects into ct; returns its merit.
@@ -678,45 +732,72 @@ impl<'a> Sqp<'a> {
     fn run(&mut self, t_start: Instant) -> Result<OcpSolution, OcpError> {
         let lay = self.lay;
         let nz = lay.nz();
-        let nq = lay.n_qp();
         let mut z_c = std::mem::take(&mut self.c);
         self.defects(&self.z, &mut z_c);
         self.c = z_c;
         let mut radius = self.opts.trust_region_initial;
-        let mut x = vec![0.0; nq];
-        let mut x_soc = vec![0.0; nq];
-        let mut duals = vec![0.0; self.b.len()];
-        let mut duals_soc = vec![0.0; self.b.len()];
+        let mut step = vec![0.0; nz];
+        let mut step_soc = vec![0.0; nz];
         let mut cv = vec![0.0; 5 * lay.n];
         let mut bv = vec![0.0; self.lam_box.len()];
         let mut iterations = 0;
         let mut need_linearise = true;
         let mut optimal = false;
+        // Hard-dynamics QPs are used once the violation is small, unless one failed recently.
+        let mut hard_blocked_until = 0usize;
         loop {
             let (merit_z, viol_z) = self.merit(&self.z, &self.c);
             if iterations >= self.opts.max_sqp_iterations {
                 break;
             }
             iterations += 1;
+            if let Some(e) = self.deadline_error(iterations, t_start) {
+                return Err(e);
+            }
             if need_linearise {
                 self.linearise();
                 self.fill_matrices();
                 need_linearise = false;
             }
+            let want_hard =
+                viol_z <= self.opts.hard_qp_below_violation && iterations >= hard_blocked_until;
+            self.use_form(!want_hard);
             cv.copy_from_slice(&self.c);
             self.box_values(&self.z, &mut bv);
             self.fill_b(radius, &cv, &bv);
-            self.solve_qp(iterations, t_start, &mut x, &mut duals)?;
+            if let Err(status) = self.solve_qp(false) {
+                if let Some(e) = self.deadline_error(iterations, t_start) {
+                    return Err(e);
+                }
+                if self.form.lay.elastic {
+                    return Err(OcpError::QpFailed {
+                        iteration: iterations,
+                        status,
+                    });
+                }
+                // Linearised dynamics inconsistent with the trust region: elastic QP.
+                hard_blocked_until = iterations + 3;
+                self.use_form(true);
+                self.fill_b(radius, &cv, &bv);
+                self.solve_qp(false).map_err(|status| {
+                    self.deadline_error(iterations, t_start)
+                        .unwrap_or(OcpError::QpFailed {
+                            iteration: iterations,
+                            status,
+                        })
+                })?;
+            }
+            step.copy_from_slice(&self.form.x[..nz]);
             let f = self.objective(&self.z);
-            let pred = merit_z - (f + self.qp_objective(&x));
-            let step_norm = self.scaled_norm(&x[..nz]);
+            let pred = merit_z - (f + self.qp_objective(&self.form.x));
+            let step_norm = self.scaled_norm(&step);
             if viol_z <= self.opts.tol_feasibility
                 && (pred <= self.opts.tol_optimality * f.abs().max(1.0) || step_norm <= 1e-12)
             {
                 optimal = true;
                 break;
             }
-            let merit_t = self.trial(&x[..nz]);
+            let merit_t = self.trial(&step);
             let mut rho = if pred > 0.0 {
                 (merit_z - merit_t) / pred
             } else {
@@ -727,19 +808,40 @@ impl<'a> Sqp<'a> {
             if rho < 0.75 && pred > 0.0 {
                 // Second-order correction (Maratos effect): same QP, constraints re-centred on
                 // the values at the trial point.
-                self.soc_values(&x[..nz], &mut cv, &mut bv);
+                self.soc_values(&step, &mut cv, &mut bv);
                 self.fill_b(radius, &cv, &bv);
                 self.zt_keep.copy_from_slice(&self.zt);
                 self.ct_keep.copy_from_slice(&self.ct);
-                self.solve_qp(iterations, t_start, &mut x_soc, &mut duals_soc)?;
-                let merit_s = self.trial(&x_soc[..nz]);
-                let rho_s = (merit_z - merit_s) / pred;
-                if rho_s > rho {
-                    rho = rho_s;
-                    used_soc = true;
-                    std::mem::swap(&mut x, &mut x_soc);
-                    std::mem::swap(&mut duals, &mut duals_soc);
-                } else {
+                let soc_ok = match self.solve_qp(true) {
+                    Ok(()) => true,
+                    Err(status) => {
+                        if let Some(e) = self.deadline_error(iterations, t_start) {
+                            return Err(e);
+                        }
+                        if self.form.lay.elastic {
+                            return Err(OcpError::QpFailed {
+                                iteration: iterations,
+                                status,
+                            });
+                        }
+                        false
+                    }
+                };
+                let mut improved = false;
+                if soc_ok {
+                    step_soc.copy_from_slice(&self.form.x_soc[..nz]);
+                    let merit_s = self.trial(&step_soc);
+                    let rho_s = (merit_z - merit_s) / pred;
+                    if rho_s > rho {
+                        rho = rho_s;
+                        used_soc = true;
+                        improved = true;
+                        std::mem::swap(&mut step, &mut step_soc);
+                        let f = &mut self.form;
+                        std::mem::swap(&mut f.duals, &mut f.duals_soc);
+                    }
+                }
+                if !improved {
                     std::mem::swap(&mut self.zt, &mut self.zt_keep);
                     std::mem::swap(&mut self.ct, &mut self.ct_keep);
                 }
@@ -752,11 +854,12 @@ impl<'a> Sqp<'a> {
                 rho_plain,
                 rho,
                 used_soc,
+                elastic = self.form.lay.elastic,
                 step_norm,
                 radius,
                 mu = self.mu,
-                qp_ipm_iterations = self.qp.last_iterations,
-                qp_ms = 1e3 * self.qp.last_time_s,
+                qp_ipm_iterations = self.form.qp.last_iterations,
+                qp_ms = 1e3 * self.form.qp.last_time_s,
                 t_f_s = lay.t_f(&self.z),
                 "sqp step"
             );
@@ -770,15 +873,17 @@ impl<'a> Sqp<'a> {
                     && pred <= 10.0 * tol_f;
                 std::mem::swap(&mut self.z, &mut self.zt);
                 std::mem::swap(&mut self.c, &mut self.ct);
-                // Multipliers from the row duals (lambda = z_plus - z_minus).
+                // Multipliers from the row duals: dynamics rows are equalities; each box
+                // coordinate has an upper and a lower row (lambda = z_upper - z_lower).
                 let mut lam_max = 0.0f64;
+                let duals = &self.form.duals;
                 for d in 0..5 * lay.n {
-                    let l = duals[self.row_dyn + d];
+                    let l = duals[self.form.row_dyn + d];
                     self.lam_dyn[d] = l;
                     lam_max = lam_max.max(l.abs());
                 }
                 for i in 0..self.lam_box.len() {
-                    let r = self.row_box + 3 * i;
+                    let r = self.form.row_box + 3 * i;
                     let l = duals[r] - duals[r + 1];
                     self.lam_box[i] = l;
                     lam_max = lam_max.max(l.abs());
@@ -845,7 +950,7 @@ impl<'a> Sqp<'a> {
             trajectory: Trajectory { samples },
             t_f_s: t_f,
             sqp_iterations: iterations,
-            qp_solves: self.qp.solves,
+            qp_solves: self.qp_solves(),
             max_defect,
             max_box_violation_m: max_box,
             solve_time_s: t_start.elapsed().as_secs_f64(),
