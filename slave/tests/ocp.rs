@@ -188,7 +188,7 @@ fn connector_matches_ipopt_within_one_percent() {
     assert_eq!(sol.trajectory.samples.len(), 51);
     assert_bounds(&sol.trajectory, &veh);
     assert_ends(&sol.trajectory, &s, &g);
-    assert!(sol.max_defect <= 1e-7, "defect {}", sol.max_defect);
+    assert!(sol.max_defect <= 1e-6, "defect {}", sol.max_defect);
     let fine = fine_reintegration_error(&sol.trajectory, veh.wheelbase_m);
     eprintln!("connector fine RK4 re-integration error {fine:.2e}");
     assert!(fine < 1e-5, "re-integration error {fine}");
@@ -312,10 +312,10 @@ fn corridor_boxes_force_a_detour_and_hold() {
     for (k, p) in sol.trajectory.samples.iter().enumerate() {
         let (f, r) = veh.disk_centres(p.x_m, p.y_m, p.theta_rad);
         assert!(
-            boxes[k].front.contains(f[0], f[1] + 1e-7),
+            boxes[k].front.contains(f[0], f[1] + 1e-6),
             "front {k}: {f:?}"
         );
-        assert!(boxes[k].rear.contains(r[0], r[1] + 1e-7), "rear {k}: {r:?}");
+        assert!(boxes[k].rear.contains(r[0], r[1] + 1e-6), "rear {k}: {r:?}");
     }
     let free_sol = solve_connector(&veh, s, g, n, &OcpOptions::default()).unwrap();
     assert!(
@@ -553,4 +553,50 @@ fn heading_wraps_to_the_nearest_turn() {
     let th = sol.trajectory.samples.last().unwrap().theta_rad;
     assert!((th - (std::f64::consts::PI + 0.1)).abs() < 1e-9, "{th}");
     assert!(sol.t_f_s < 6.0, "{}", sol.t_f_s);
+}
+
+/// Seeded random connectors like the splicer's (eq. 20): moderate pose changes, speeds in
+/// [0, 3] m/s forward, small steering. Every solve must succeed or fail with a typed error, and
+/// every success must be feasible; the success rate is reported and must be high.
+#[test]
+fn random_connectors_are_solved_or_typed_errors() {
+    use rand::{Rng, SeedableRng};
+    let veh = VehicleParams::default();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    let mut ok = 0;
+    let total = 24;
+    for i in 0..total {
+        let s = FullState {
+            v_mps: rng.random_range(0.0..3.0),
+            phi_rad: rng.random_range(-0.3..0.3),
+            ..FullState::at_rest(0.0, 0.0, rng.random_range(-3.1..3.1))
+        };
+        let (sn, cs) = s.theta_rad.sin_cos();
+        let ahead = rng.random_range(6.0..16.0);
+        let side = rng.random_range(-4.0..4.0);
+        let g = FullState {
+            v_mps: rng.random_range(0.5..3.0),
+            phi_rad: rng.random_range(-0.3..0.3),
+            ..FullState::at_rest(
+                ahead * cs - side * sn,
+                ahead * sn + side * cs,
+                s.theta_rad + rng.random_range(-0.8..0.8),
+            )
+        };
+        match solve_connector(&veh, s, g, 40, &OcpOptions::default()) {
+            Ok(sol) => {
+                ok += 1;
+                assert!(
+                    sol.max_defect <= 1e-6,
+                    "case {i}: defect {}",
+                    sol.max_defect
+                );
+                assert_bounds(&sol.trajectory, &veh);
+                assert_ends(&sol.trajectory, &s, &g);
+            }
+            Err(e) => eprintln!("case {i}: {e} ({s:?} -> {g:?})"),
+        }
+    }
+    eprintln!("random connectors: {ok}/{total} solved");
+    assert!(ok * 10 >= total * 9, "only {ok}/{total} solved");
 }

@@ -37,6 +37,23 @@ pub fn connector_guess(
     goal: &FullState,
     n_intervals: usize,
 ) -> Trajectory {
+    paced_connector_guess(vehicle, start, goal, n_intervals, 1.0)
+}
+
+/// [`connector_guess`] with the profile's speed, acceleration and steering-rate limits scaled by
+/// `pace` in (0, 1]: a slower, gentler (longer) guess for retries.
+pub fn paced_connector_guess(
+    vehicle: &VehicleParams,
+    start: &FullState,
+    goal: &FullState,
+    n_intervals: usize,
+    pace: f64,
+) -> Trajectory {
+    let pace = if pace.is_finite() {
+        pace.clamp(0.05, 1.0)
+    } else {
+        1.0
+    };
     let n = n_intervals.max(1);
     let dx = goal.x_m - start.x_m;
     let dy = goal.y_m - start.y_m;
@@ -99,8 +116,8 @@ pub fn connector_guess(
     let length_m = arc[fine].max(1e-6);
     // Trapezoidal speed profile along the arc (speeds as magnitudes; the sign is the travel
     // direction): accelerate from |v0|, cruise at most at 0.9 v_max, brake to |v1|.
-    let a_prof = 0.8 * vehicle.a_max_mps2;
-    let v_top = 0.9 * vehicle.v_max_mps;
+    let a_prof = 0.8 * pace * vehicle.a_max_mps2;
+    let v_top = 0.9 * pace * vehicle.v_max_mps;
     let (v0, v1) = (start.v_mps.abs().min(v_top), goal.v_mps.abs().min(v_top));
     let speed_at = |s_m: f64| -> f64 {
         (v0 * v0 + 2.0 * a_prof * s_m)
@@ -109,17 +126,42 @@ pub fn connector_guess(
             .min(v_top)
             .max(0.05)
     };
-    // Time at each fine grid point (midpoint speeds keep rest-to-rest profiles finite).
+    // Steering angle the curve needs at each fine point (clipped), for the steering-rate limit.
+    let phi_lim = 0.95 * vehicle.phi_max_rad;
+    let phi_at = |tau: f64, sign: f64| -> f64 {
+        let (_, dp, ddp) = curve(tau);
+        let speed = (dp[0] * dp[0] + dp[1] * dp[1]).sqrt();
+        if speed <= 1e-9 {
+            return 0.0;
+        }
+        let kappa = (dp[0] * ddp[1] - dp[1] * ddp[0]) / speed.powi(3);
+        (sign * vehicle.wheelbase_m * kappa)
+            .atan()
+            .clamp(-phi_lim, phi_lim)
+    };
+    // Time at each fine grid point: the longer of driving the segment at the profile speed
+    // (midpoint speeds keep rest-to-rest profiles finite) and turning the wheels through the
+    // segment's steering change at 80 % of the steering-rate limit.
+    let omega_prof = 0.8 * pace * vehicle.omega_max_radps;
     let mut time = Vec::with_capacity(fine + 1);
     time.push(0.0);
+    let mut phi_prev = start.phi_rad;
     for i in 1..=fine {
+        let tau = i as f64 / fine as f64;
         let ds = arc[i] - arc[i - 1];
+        let phi = if i == fine {
+            goal.phi_rad
+        } else {
+            phi_at(tau, if tau < 0.5 { s0 } else { s1 })
+        };
+        let dt =
+            (ds / speed_at(0.5 * (arc[i] + arc[i - 1]))).max((phi - phi_prev).abs() / omega_prof);
+        phi_prev = phi;
         let last = time[i - 1];
-        time.push(last + ds / speed_at(0.5 * (arc[i] + arc[i - 1])));
+        time.push(last + dt);
     }
     let t_f_s = time[fine].max(0.2);
     let h_s = t_f_s / n as f64;
-    let phi_lim = 0.95 * vehicle.phi_max_rad;
     let mut samples = Vec::with_capacity(n + 1);
     let mut prev_theta = start.theta_rad;
     let mut j = 0;

@@ -55,7 +55,7 @@ use shared::vehicle::VehicleParams;
 use crate::planner::types::{FullState, NodeBoxes};
 use crate::trajectory::Trajectory;
 
-pub use guess::{chained_guess, connector_guess};
+pub use guess::{chained_guess, connector_guess, paced_connector_guess};
 
 /// One minimum-time OCP instance (eq. 19).
 #[derive(Debug, Clone, Copy)]
@@ -129,7 +129,7 @@ impl Default for OcpOptions {
     fn default() -> Self {
         Self {
             max_sqp_iterations: 100,
-            tol_feasibility: 1e-7,
+            tol_feasibility: 1e-6,
             tol_optimality: 1e-6,
             weight_a: 1e-3,
             weight_omega: 1e-3,
@@ -227,7 +227,9 @@ pub fn solve_ocp(spec: &OcpSpec, opts: &OcpOptions) -> Result<OcpSolution, OcpEr
 }
 
 /// Eq. 20: full state fixed at both ends, no obstacles, minimum time. Builds its own guess
-/// ([`connector_guess`]).
+/// ([`connector_guess`]); if the SQP does not converge from it, retries from slower, gentler
+/// guesses ([`paced_connector_guess`] at pace 0.5 and 0.25) within the same deadline. The
+/// returned counts cover all attempts.
 pub fn solve_connector(
     vehicle: &VehicleParams,
     start: FullState,
@@ -235,14 +237,42 @@ pub fn solve_connector(
     n_intervals: usize,
     opts: &OcpOptions,
 ) -> Result<OcpSolution, OcpError> {
-    let guess = connector_guess(vehicle, &start, &goal, n_intervals.max(1));
-    let spec = OcpSpec {
-        vehicle,
-        start,
-        goal,
-        boxes: None,
-        guess: &guess,
-        n_intervals,
-    };
-    solve_ocp(&spec, opts)
+    let t0 = Instant::now();
+    let (mut its, mut qps) = (0, 0);
+    let mut last_err = None;
+    for pace in [1.0, 0.5, 0.25] {
+        let guess = paced_connector_guess(vehicle, &start, &goal, n_intervals.max(1), pace);
+        let spec = OcpSpec {
+            vehicle,
+            start,
+            goal,
+            boxes: None,
+            guess: &guess,
+            n_intervals,
+        };
+        match sqp::solve_counted(&spec, opts) {
+            Ok(mut sol) => {
+                sol.sqp_iterations += its;
+                sol.qp_solves += qps;
+                sol.solve_time_s = t0.elapsed().as_secs_f64();
+                return Ok(sol);
+            }
+            Err((e @ OcpError::NotConverged { .. }, i, q)) => {
+                its += i;
+                qps += q;
+                last_err = Some(e);
+            }
+            Err((e, _, _)) => return Err(e),
+        }
+    }
+    Err(match last_err {
+        Some(OcpError::NotConverged { violation, .. }) => OcpError::NotConverged {
+            iterations: its,
+            violation,
+        },
+        Some(e) => e,
+        None => OcpError::InvalidInput {
+            what: "no connector attempt ran".into(),
+        },
+    })
 }

@@ -98,20 +98,27 @@ struct Form {
 
 /// Solves the OCP; see the module docs.
 pub fn solve(spec: &OcpSpec, opts: &OcpOptions) -> Result<OcpSolution, OcpError> {
+    solve_counted(spec, opts).map_err(|(e, _, _)| e)
+}
+
+/// [`solve`], with the SQP iterations and QP solves spent attached to an error.
+pub fn solve_counted(
+    spec: &OcpSpec,
+    opts: &OcpOptions,
+) -> Result<OcpSolution, (OcpError, usize, usize)> {
     let t_start = Instant::now();
-    validate(spec, opts)?;
-    check_boundary(spec)?;
-    if opts.fix_last_interval_control
-        && (spec.start.a_mps2 != spec.goal.a_mps2
-            || spec.start.omega_radps != spec.goal.omega_radps)
-        && spec.n_intervals < 2
-    {
-        return Err(OcpError::InvalidInput {
-            what: "fix_last_interval_control needs n_intervals >= 2".into(),
-        });
-    }
+    validate(spec, opts).map_err(|e| (e, 0, 0))?;
+    check_boundary(spec).map_err(|e| (e, 0, 0))?;
     let mut s = Sqp::new(spec, opts);
-    s.run(t_start)
+    s.run(t_start).map_err(|e| {
+        let its = match &e {
+            OcpError::NotConverged { iterations, .. }
+            | OcpError::DeadlineExceeded { iterations, .. } => *iterations,
+            OcpError::QpFailed { iteration, .. } => *iteration,
+            _ => 0,
+        };
+        (e, its, s.qp_solves())
+    })
 }
 
 fn put_state_bounds(lay: &Layout, spec: &OcpSpec, lb: &mut [f64], ub: &mut [f64]) {
@@ -875,26 +882,35 @@ impl<'a> Sqp<'a> {
                 std::mem::swap(&mut self.c, &mut self.ct);
                 // Multipliers from the row duals: dynamics rows are equalities; each box
                 // coordinate has an upper and a lower row (lambda = z_upper - z_lower).
+                // Exactness of the l1 penalty needs mu > |lambda| for the multipliers of
+                // constraints the QP could satisfy; saturated multipliers (|lambda| = mu, an
+                // active elastic slack) say nothing about the needed penalty and are skipped.
                 let mut lam_max = 0.0f64;
+                let saturated = 0.99 * self.mu;
+                let elastic = self.form.lay.elastic;
                 let duals = &self.form.duals;
                 for d in 0..5 * lay.n {
                     let l = duals[self.form.row_dyn + d];
                     self.lam_dyn[d] = l;
-                    lam_max = lam_max.max(l.abs());
+                    if !elastic || l.abs() < saturated {
+                        lam_max = lam_max.max(l.abs());
+                    }
                 }
                 for i in 0..self.lam_box.len() {
                     let r = self.form.row_box + 3 * i;
                     let l = duals[r] - duals[r + 1];
                     self.lam_box[i] = l;
-                    lam_max = lam_max.max(l.abs());
+                    if l.abs() < saturated {
+                        lam_max = lam_max.max(l.abs());
+                    }
                 }
                 if rho > 0.75 && step_norm >= 0.5 * radius {
                     radius = (2.0 * radius).min(self.opts.trust_region_max);
                 } else if rho < 0.25 {
                     radius = 0.5 * step_norm.max(self.opts.trust_region_min);
                 }
-                if lam_max > 0.5 * self.mu && self.mu < self.opts.penalty_max {
-                    self.mu = (10.0 * self.mu).min(self.opts.penalty_max);
+                if 2.0 * lam_max > self.mu {
+                    self.mu = (4.0 * lam_max).min(self.opts.penalty_max);
                 }
                 need_linearise = true;
                 if converged_on_change {
