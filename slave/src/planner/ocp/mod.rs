@@ -33,20 +33,30 @@
 //!   and 1e-3 s): it makes the controls of singular and bang-bang arcs unique and the SQP
 //!   well-posed; with the defaults it biases `t_f` by well under 1 % (measured in the tests).
 //!
+//! - Free final time: one step length `h_k` per interval, tied by the linear equalities
+//!   `h_k = h_{k+1}` (so `t_f = N h`); a single `t_f` column would couple every interval and
+//!   densify the KKT system ([`layout`]).
+//! - Feasibility tolerance 1e-6 (state units, m for boxes) on the transcription's defects; the
+//!   transcription itself matches a fine RK4 re-integration of the ZOH controls to ~1e-7 at
+//!   N = 50..100 for the test manoeuvres (`rk4_substeps` reduces it further).
+//!
 //! # SQP
-//! See [`sqp`]: S-l1-QP trust-region method (Fletcher): each QP minimises the quadratic model of
-//! the objective plus `mu` times the l1 norm of the linearised dynamics defects and box
-//! violations (elastic slacks, so every QP is feasible), inside an infinity-norm trust region
-//! merged with the variable bounds. Hessian: exact Hessian of the Lagrangian from the QP duals,
-//! assembled per interval (6x6 blocks over theta, v, phi, a, omega, t_f) and projected onto the
-//! PSD cone block by block (eigenvalue clipping), so clarabel always sees a convex QP.
-//! The clarabel solver is built once and updated in place (`update_P/A/q/b`) every iteration.
+//! See [`sqp`]: S-l1-QP trust-region method (Fletcher) with second-order corrections. Each QP
+//! minimises the quadratic model of the objective plus `mu` times the l1 norm of the linearised
+//! dynamics defects and box violations (elastic slacks, so every QP is feasible), inside an
+//! infinity-norm trust region merged with the variable bounds. Once the violation is small
+//! (`hard_qp_below_violation`), QPs with hard linearised dynamics (no slacks, a smaller KKT
+//! system) are used, with the elastic QP as fallback. Hessian: exact Hessian of the Lagrangian
+//! from the QP duals, assembled per interval (6x6 blocks over theta, v, phi, a, omega, h) and
+//! projected onto the PSD cone block by block (eigenvalue clipping), so clarabel always sees a
+//! convex QP. Each clarabel solver is built once and updated in place (`update_P/A/q/b`).
+//! [`solve_connector`] retries from slower guesses when the SQP does not converge.
 
 pub mod ad;
 mod guess;
-mod layout;
+pub mod layout;
 mod qp;
-mod sqp;
+pub mod sqp;
 
 use std::time::Instant;
 

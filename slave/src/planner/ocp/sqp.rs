@@ -1,26 +1,31 @@
 //! The SQP iteration (S-l1-QP trust region, Fletcher) for the transcription of [`super`].
 //!
 //! Merit function: `phi(z) = f(z) + mu * (||c(z)||_1 + ||box violation(z)||_1)` with `c` the
-//! dynamics defects. Each iteration linearises at `z` and solves one QP in the step `d` and
-//! elastic slacks `e >= 0`:
+//! dynamics defects. Each iteration linearises at `z` and solves one QP in the step `d`:
 //!
 //! ```text
-//! min  grad f' d + 1/2 d' H d + mu * sum e
-//! s.t. -e_ki <= c_ki + J_ki d <= e_ki                      (dynamics, elastic)
+//! min  grad f' d + 1/2 d' H d + mu * (sum (p + q) + sum e)
+//! s.t. c_ki + J_ki d = p_ki - q_ki,  p, q >= 0              (dynamics, elastic form)
 //!      lo - e <= centre + G d <= hi + e,  e >= 0             (boxes, elastic)
-//!      d_j = 0 for fixed boundary values
+//!      d_j = 0 for fixed boundary values, d_hk = d_h(k+1)
 //!      max(lb_j - z_j, -r s_j) <= d_j <= min(ub_j - z_j, r s_j)   (bounds and trust region)
 //! ```
 //!
-//! `s_j` scales the trust-region radius `r` per variable kind (1 m for x, y; 0.5 rad for theta;
-//! 1 m/s for v; 0.4 rad for phi; 1 m/s^2 for a; 0.35 rad/s for omega; a quarter of the initial
-//! t_f for t_f). The step is accepted when the actual merit decrease is at least 10 % of the
-//! decrease predicted by the QP model; the radius doubles on very good steps at the boundary and
-//! shrinks on poor or rejected ones. `H` is the exact Hessian of the Lagrangian at the QP duals,
-//! one 6x6 block per interval projected onto the PSD cone. `mu` grows tenfold whenever a
-//! multiplier approaches it (exactness of the l1 penalty needs `mu > max |lambda|`).
-//! Convergence: max violation <= `tol_feasibility` and predicted decrease <=
-//! `tol_optimality * max(1, |f|)`.
+//! In the hard form (used once the max violation is below
+//! [`OcpOptions::hard_qp_below_violation`](super::OcpOptions)) the dynamics rows have no `p, q`:
+//! a smaller KKT system; if such a QP is infeasible the elastic form is solved instead and used
+//! for the next three iterations. `s_j` scales the trust-region radius `r` per variable kind
+//! (1 m for x, y; 0.5 rad for theta; 1 m/s for v; 0.4 rad for phi; 1 m/s^2 for a; 0.35 rad/s for
+//! omega; a quarter of the initial step length for h). A step is accepted when the actual merit
+//! decrease is at least 10 % of the decrease predicted by the QP model; when the plain step
+//! achieves less than 75 %, a second-order correction (same QP, constraints re-centred on the
+//! values at the trial point, `c(z + d) - J d`) is tried and the better of the two kept. The
+//! radius doubles on very good steps near the boundary and shrinks on poor or rejected ones.
+//! `H` is the exact Hessian of the Lagrangian at the QP duals, one 6x6 block per interval
+//! projected onto the PSD cone, plus `hessian_proximal * I`. `mu` is raised to `4 max |lambda|`
+//! whenever `2 max |lambda| > mu`, over the multipliers not saturated at `mu` (exactness of the
+//! l1 penalty needs `mu > |lambda|`). Convergence: max violation <= `tol_feasibility` and
+//! predicted decrease (or the last objective change) <= `tol_optimality * max(1, |f|)`.
 
 // Index loops over several parallel arrays read better than zipped iterators here.
 #![allow(clippy::needless_range_loop)]
