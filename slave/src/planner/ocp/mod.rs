@@ -157,7 +157,7 @@ impl Default for OcpOptions {
             rebuild_qp_every_iteration: false,
             qp_iterative_refinement: false,
             qp_tol_gap: 1e-7,
-            hard_qp_below_violation: 1e-2,
+            hard_qp_below_violation: 1.0,
         }
     }
 }

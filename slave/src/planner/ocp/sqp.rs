@@ -217,6 +217,11 @@ impl<'a> Sqp<'a> {
         for &(j, _) in &fixed {
             is_fixed[j] = true;
         }
+        // Variables with bound and trust-region rows: all but the fixed ones and h_1..h_{N-1},
+        // which the equality rows tie to h_0.
+        for k in 1..n {
+            is_fixed[lay.h(k)] = true;
+        }
         let free: Vec<usize> = (0..nz).filter(|&j| !is_fixed[j]).collect();
         let n_box = lay.n_box_nodes();
         let mut s = Self {
