@@ -583,7 +583,30 @@ fn random_connectors_are_solved_or_typed_errors() {
                 s.theta_rad + rng.random_range(-0.8..0.8),
             )
         };
-        match solve_connector(&veh, s, g, 40, &OcpOptions::default()) {
+        // Every other case as the splicer calls it: controls at both ends, the last interval's
+        // control fixed to the goal's.
+        let splice_like = i % 2 == 1;
+        let (s, g) = if splice_like {
+            (
+                FullState {
+                    a_mps2: rng.random_range(-1.5..1.5),
+                    omega_radps: rng.random_range(-0.5..0.5),
+                    ..s
+                },
+                FullState {
+                    a_mps2: rng.random_range(-1.5..1.5),
+                    omega_radps: rng.random_range(-0.5..0.5),
+                    ..g
+                },
+            )
+        } else {
+            (s, g)
+        };
+        let opts = OcpOptions {
+            fix_last_interval_control: splice_like,
+            ..OcpOptions::default()
+        };
+        match solve_connector(&veh, s, g, 40, &opts) {
             Ok(sol) => {
                 ok += 1;
                 assert!(
@@ -593,6 +616,11 @@ fn random_connectors_are_solved_or_typed_errors() {
                 );
                 assert_bounds(&sol.trajectory, &veh);
                 assert_ends(&sol.trajectory, &s, &g);
+                if splice_like {
+                    let p = &sol.trajectory.samples;
+                    assert!((p[39].a_mps2 - g.a_mps2).abs() < 1e-9, "case {i}");
+                    assert!((p[39].omega_radps - g.omega_radps).abs() < 1e-9, "case {i}");
+                }
             }
             Err(e) => eprintln!("case {i}: {e} ({s:?} -> {g:?})"),
         }
