@@ -2,5 +2,9 @@
 //! minimum-time OCP solved by SQP on clarabel, and an independent verifier.
 //!
 //! - [`types`]: full state, boxes.
+//! - [`geometry`]: exact obstacle / footprint distances on parry2d.
+//! - [`verify`]: independent verification of trajectories.
 
+pub mod geometry;
 pub mod types;
+pub mod verify;

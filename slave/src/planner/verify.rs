@@ -1,0 +1,528 @@
+//! Independent verification of a trajectory (issue 5, item 5): it does not look at any solver
+//! value. It re-integrates the zero-order-hold controls with fine RK4 from every sample and
+//! compares with the next sample (the defect), checks every bound of Table 1 at the samples and
+//! along the re-integrated motion, and checks the true rectangular footprint (length N + L + M,
+//! width W) against every obstacle polygon with parry2d at every sample and at the intermediate
+//! re-integrated states, reporting the minimum clearance. The planner hands out nothing that
+//! fails here.
+
+use shared::angle::wrap_to_pi;
+use shared::scenario::{Bounds, Obstacle};
+use shared::vehicle::VehicleParams;
+
+use super::geometry::{footprint_in_bounds, ObstacleField};
+use crate::bicycle::rk4_step;
+use crate::trajectory::Trajectory;
+
+/// Tolerances of [`verify`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VerifyTolerances {
+    /// Largest accepted defect between a sample and the fine re-integration from the previous
+    /// sample (max over x, y in m, theta in rad, v in m/s, phi in rad).
+    pub max_defect: f64,
+    /// Relative slack on the bounds of v, a, phi, omega (1e-6 = one part per million).
+    pub bound_rel_slack: f64,
+    /// A footprint closer than this to an obstacle counts as a collision, m.
+    pub min_clearance_m: f64,
+    /// Largest travel between two collision checks along the re-integrated motion, m.
+    pub check_spacing_m: f64,
+    /// Fewest RK4 sub-steps per sample interval.
+    pub min_substeps: usize,
+}
+
+impl Default for VerifyTolerances {
+    fn default() -> Self {
+        Self {
+            max_defect: 1e-3,
+            bound_rel_slack: 1e-6,
+            min_clearance_m: 1e-3,
+            check_spacing_m: 0.05,
+            min_substeps: 8,
+        }
+    }
+}
+
+/// One thing the verifier found wrong.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Violation {
+    /// The trajectory is empty, has non-finite values, or its time does not increase strictly.
+    Malformed {
+        /// Sample index.
+        index: usize,
+        /// What is wrong.
+        what: &'static str,
+    },
+    /// A bounded quantity (`v_mps`, `phi_rad`, `a_mps2`, `omega_radps`) exceeds its limit.
+    BoundExceeded {
+        /// Field name.
+        field: &'static str,
+        /// Time, s.
+        t_s: f64,
+        /// Value found.
+        value: f64,
+        /// The limit (absolute value).
+        limit: f64,
+    },
+    /// The footprint overlaps (or comes closer than the tolerance to) an obstacle.
+    Collision {
+        /// Index of the obstacle.
+        obstacle: usize,
+        /// Time, s.
+        t_s: f64,
+        /// Clearance found, m.
+        clearance_m: f64,
+    },
+    /// A footprint corner leaves the map bounds.
+    OutOfMap {
+        /// Time, s.
+        t_s: f64,
+        /// Rear-axle x, m.
+        x_m: f64,
+        /// Rear-axle y, m.
+        y_m: f64,
+    },
+    /// The fine re-integration from sample `interval` misses sample `interval + 1`.
+    Defect {
+        /// Interval index.
+        interval: usize,
+        /// Time of the interval's end, s.
+        t_s: f64,
+        /// Largest state difference.
+        value: f64,
+    },
+    /// The obstacles could not be turned into shapes.
+    BadObstacle {
+        /// Index of the obstacle.
+        index: usize,
+    },
+}
+
+/// The verifier's findings.
+#[derive(Debug, Clone, PartialEq)]
+pub struct VerifyReport {
+    /// True when there is no violation.
+    pub passed: bool,
+    /// Largest defect over all intervals.
+    pub max_defect: f64,
+    /// Smallest footprint-to-obstacle distance over all checked states, m (infinite without
+    /// obstacles).
+    pub min_clearance_m: f64,
+    /// The violations found (at most [`MAX_VIOLATIONS`], first ones in time).
+    pub violations: Vec<Violation>,
+}
+
+/// Most violations kept in a report.
+pub const MAX_VIOLATIONS: usize = 64;
+
+struct Collector {
+    violations: Vec<Violation>,
+    count: usize,
+}
+
+impl Collector {
+    fn push(&mut self, v: Violation) {
+        self.count += 1;
+        if self.violations.len() < MAX_VIOLATIONS {
+            self.violations.push(v);
+        }
+    }
+}
+
+/// Verifies `traj` independently (see the module doc).
+pub fn verify(
+    traj: &Trajectory,
+    vehicle: &VehicleParams,
+    obstacles: &[Obstacle],
+    bounds: &Bounds,
+    tol: &VerifyTolerances,
+) -> VerifyReport {
+    match ObstacleField::new(obstacles) {
+        Ok(field) => verify_with_field(traj, vehicle, &field, bounds, tol),
+        Err(super::geometry::GeometryError::DegenerateObstacle { index, .. }) => VerifyReport {
+            passed: false,
+            max_defect: f64::NAN,
+            min_clearance_m: f64::NAN,
+            violations: vec![Violation::BadObstacle { index }],
+        },
+    }
+}
+
+/// [`verify`] with obstacle shapes built already.
+pub fn verify_with_field(
+    traj: &Trajectory,
+    vehicle: &VehicleParams,
+    field: &ObstacleField,
+    bounds: &Bounds,
+    tol: &VerifyTolerances,
+) -> VerifyReport {
+    let mut c = Collector {
+        violations: Vec::new(),
+        count: 0,
+    };
+    let mut max_defect: f64 = 0.0;
+    let mut min_clear = f64::INFINITY;
+    let s = &traj.samples;
+    if s.is_empty() {
+        c.push(Violation::Malformed {
+            index: 0,
+            what: "empty trajectory",
+        });
+    }
+    for (i, p) in s.iter().enumerate() {
+        let vals = [
+            p.t_s,
+            p.x_m,
+            p.y_m,
+            p.theta_rad,
+            p.v_mps,
+            p.phi_rad,
+            p.a_mps2,
+            p.omega_radps,
+        ];
+        if vals.iter().any(|v| !v.is_finite()) {
+            c.push(Violation::Malformed {
+                index: i,
+                what: "non-finite value",
+            });
+        }
+        if i > 0 && !(p.t_s > s[i - 1].t_s) {
+            c.push(Violation::Malformed {
+                index: i,
+                what: "time does not increase strictly",
+            });
+        }
+    }
+    if c.count > 0 {
+        return VerifyReport {
+            passed: false,
+            max_defect: f64::NAN,
+            min_clearance_m: f64::NAN,
+            violations: c.violations,
+        };
+    }
+    let slack = 1.0 + tol.bound_rel_slack;
+    let bound = |c: &mut Collector, field: &'static str, t_s: f64, value: f64, limit: f64| {
+        if value.abs() > limit * slack {
+            c.push(Violation::BoundExceeded {
+                field,
+                t_s,
+                value,
+                limit,
+            });
+        }
+    };
+    let mut check_state = |c: &mut Collector, t_s: f64, x: &[f64; 5]| {
+        bound(c, "v_mps", t_s, x[3], vehicle.v_max_mps);
+        bound(c, "phi_rad", t_s, x[4], vehicle.phi_max_rad);
+        if !footprint_in_bounds(vehicle, bounds, x[0], x[1], x[2]) {
+            c.push(Violation::OutOfMap {
+                t_s,
+                x_m: x[0],
+                y_m: x[1],
+            });
+        }
+        let (d, idx) = field.footprint_clearance_m(vehicle, x[0], x[1], x[2]);
+        min_clear = min_clear.min(d);
+        if d <= tol.min_clearance_m {
+            c.push(Violation::Collision {
+                obstacle: idx.unwrap_or(0),
+                t_s,
+                clearance_m: d,
+            });
+        }
+    };
+    for (k, p) in s.iter().enumerate() {
+        let x0 = p.state().to_array();
+        check_state(&mut c, p.t_s, &x0);
+        // The last sample's control is informative only (see `trajectory`), so it is checked
+        // only when it drives an interval.
+        let Some(q) = s.get(k + 1) else { break };
+        bound(&mut c, "a_mps2", p.t_s, p.a_mps2, vehicle.a_max_mps2);
+        bound(
+            &mut c,
+            "omega_radps",
+            p.t_s,
+            p.omega_radps,
+            vehicle.omega_max_radps,
+        );
+        let h = q.t_s - p.t_s;
+        let travel = p.v_mps.abs().max(q.v_mps.abs()) * h;
+        let m = ((travel / tol.check_spacing_m.max(1e-3)).ceil() as usize)
+            .clamp(tol.min_substeps.max(1), 4096);
+        let dt = h / m as f64;
+        let u = [p.a_mps2, p.omega_radps];
+        let mut x = x0;
+        for j in 1..=m {
+            x = rk4_step(&x, &u, vehicle.wheelbase_m, dt);
+            if j < m {
+                check_state(&mut c, p.t_s + j as f64 * dt, &x);
+            }
+        }
+        let xq = q.state().to_array();
+        let d = (0..5)
+            .map(|i| {
+                let e = x[i] - xq[i];
+                if i == 2 {
+                    wrap_to_pi(e).abs()
+                } else {
+                    e.abs()
+                }
+            })
+            .fold(0.0, f64::max);
+        max_defect = max_defect.max(d);
+        if d > tol.max_defect {
+            c.push(Violation::Defect {
+                interval: k,
+                t_s: q.t_s,
+                value: d,
+            });
+        }
+    }
+    VerifyReport {
+        passed: c.count == 0,
+        max_defect,
+        min_clearance_m: min_clear,
+        violations: c.violations,
+    }
+}
+
+/// Collision-only check (used by the splicer for candidates): the footprint rectangle against
+/// every obstacle polygon and the map bounds at every sample and at linearly interpolated points
+/// between samples (no more than 5 cm of travel apart). False on any contact, on leaving the map,
+/// on an empty or malformed trajectory, or on a degenerate obstacle.
+pub fn collision_free(
+    traj: &Trajectory,
+    vehicle: &VehicleParams,
+    obstacles: &[Obstacle],
+    bounds: &Bounds,
+) -> bool {
+    let Ok(field) = ObstacleField::new(obstacles) else {
+        return false;
+    };
+    min_clearance_with_field(traj, vehicle, &field, bounds).is_some_and(|d| d > 0.0)
+}
+
+/// Smallest footprint-to-obstacle distance along `traj` (samples and linearly interpolated
+/// points at most 5 cm of travel apart), m; `None` when the trajectory is empty or malformed or
+/// the footprint leaves the map. Infinite without obstacles.
+pub fn min_clearance_with_field(
+    traj: &Trajectory,
+    vehicle: &VehicleParams,
+    field: &ObstacleField,
+    bounds: &Bounds,
+) -> Option<f64> {
+    const SPACING_M: f64 = 0.05;
+    let s = &traj.samples;
+    if s.is_empty() {
+        return None;
+    }
+    let mut min_d = f64::INFINITY;
+    let mut check = |x: f64, y: f64, th: f64| -> bool {
+        if !(x.is_finite() && y.is_finite() && th.is_finite())
+            || !footprint_in_bounds(vehicle, bounds, x, y, th)
+        {
+            return false;
+        }
+        min_d = min_d.min(field.footprint_clearance_m(vehicle, x, y, th).0);
+        true
+    };
+    let p0 = &s[0];
+    if !check(p0.x_m, p0.y_m, p0.theta_rad) {
+        return None;
+    }
+    for w in s.windows(2) {
+        let (p, q) = (&w[0], &w[1]);
+        if !(q.t_s > p.t_s) {
+            return None;
+        }
+        let dist = (q.x_m - p.x_m).hypot(q.y_m - p.y_m);
+        let dth = wrap_to_pi(q.theta_rad - p.theta_rad);
+        // Heading change sweeps the bumper corners by up to ~3 m per radian.
+        let m = (((dist + 3.0 * dth.abs()) / SPACING_M).ceil() as usize).clamp(1, 100_000);
+        for j in 1..=m {
+            let f = j as f64 / m as f64;
+            if !check(
+                p.x_m + f * (q.x_m - p.x_m),
+                p.y_m + f * (q.y_m - p.y_m),
+                p.theta_rad + f * dth,
+            ) {
+                return None;
+            }
+        }
+    }
+    Some(min_d)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::trajectory::TrajectorySample;
+
+    fn bounds() -> Bounds {
+        Bounds {
+            x_min: -25.0,
+            x_max: 25.0,
+            y_min: -25.0,
+            y_max: 25.0,
+        }
+    }
+
+    /// A consistent trajectory: accelerate from rest along +x, integrated with the model.
+    fn straight(n: usize, dt: f64, a: f64) -> Trajectory {
+        let v = VehicleParams::default();
+        let mut x = [-10.0, 0.0, 0.0, 0.0, 0.0];
+        let mut samples = Vec::new();
+        for k in 0..=n {
+            samples.push(TrajectorySample {
+                t_s: k as f64 * dt,
+                x_m: x[0],
+                y_m: x[1],
+                theta_rad: x[2],
+                v_mps: x[3],
+                phi_rad: x[4],
+                a_mps2: a,
+                omega_radps: 0.0,
+            });
+            for _ in 0..50 {
+                x = rk4_step(&x, &[a, 0.0], v.wheelbase_m, dt / 50.0);
+            }
+        }
+        Trajectory { samples }
+    }
+
+    fn square(cx: f64, cy: f64, h: f64) -> Obstacle {
+        Obstacle {
+            vertices: vec![
+                [cx - h, cy - h],
+                [cx + h, cy - h],
+                [cx + h, cy + h],
+                [cx - h, cy + h],
+            ],
+        }
+    }
+
+    #[test]
+    fn consistent_trajectory_passes() {
+        let v = VehicleParams::default();
+        let t = straight(20, 0.1, 1.0);
+        let r = verify(
+            &t,
+            &v,
+            &[square(-8.0, 10.0, 2.0)],
+            &bounds(),
+            &VerifyTolerances::default(),
+        );
+        assert!(r.passed, "{r:?}");
+        assert!(r.max_defect < 1e-6);
+        // Closest approach: footprint top edge y = 0.971 vs square bottom y = 8.
+        assert!(
+            (r.min_clearance_m - (8.0 - 0.971)).abs() < 1e-9,
+            "{}",
+            r.min_clearance_m
+        );
+        assert!(collision_free(
+            &t,
+            &v,
+            &[square(-8.0, 10.0, 2.0)],
+            &bounds()
+        ));
+    }
+
+    #[test]
+    fn planted_collision_between_samples_is_caught() {
+        let v = VehicleParams::default();
+        // Two samples 2 s apart; at 1 s the car passes x = -9 + ..., the obstacle sits between
+        // the two sample poses, touching neither of them.
+        let t = straight(1, 4.0, 0.7); // x: -10 -> -4.4, v: 0 -> 2.8
+        let obstacle = square(-5.9, 0.0, 0.2);
+        let field = ObstacleField::new(std::slice::from_ref(&obstacle)).unwrap();
+        for p in &t.samples {
+            assert!(!field.footprint_collides(&v, p.x_m, p.y_m, p.theta_rad));
+        }
+        let r = verify(
+            &t,
+            &v,
+            &[obstacle.clone()],
+            &bounds(),
+            &VerifyTolerances::default(),
+        );
+        assert!(!r.passed);
+        assert!(
+            r.violations
+                .iter()
+                .any(|x| matches!(x, Violation::Collision { obstacle: 0, .. })),
+            "{r:?}"
+        );
+        assert_eq!(r.min_clearance_m, 0.0);
+        assert!(!collision_free(&t, &v, &[obstacle], &bounds()));
+    }
+
+    #[test]
+    fn defects_bounds_and_map_are_caught() {
+        let v = VehicleParams::default();
+        let mut t = straight(20, 0.1, 1.0);
+        t.samples[10].y_m += 0.01;
+        t.samples[5].omega_radps = 0.9;
+        let r = verify(&t, &v, &[], &bounds(), &VerifyTolerances::default());
+        assert!(
+            r.violations
+                .iter()
+                .any(|x| matches!(x, Violation::Defect { interval: 9, .. })),
+            "{r:?}"
+        );
+        assert!(r.violations.iter().any(|x| matches!(
+            x,
+            Violation::BoundExceeded { field: "omega_radps", value, .. } if *value == 0.9
+        )));
+        let small = Bounds {
+            x_min: -11.0,
+            x_max: -6.0,
+            y_min: -5.0,
+            y_max: 5.0,
+        };
+        let r = verify(
+            &straight(20, 0.1, 1.0),
+            &v,
+            &[],
+            &small,
+            &VerifyTolerances::default(),
+        );
+        assert!(
+            r.violations
+                .iter()
+                .any(|x| matches!(x, Violation::OutOfMap { .. })),
+            "{r:?}"
+        );
+        assert!(!collision_free(&straight(20, 0.1, 1.0), &v, &[], &small));
+    }
+
+    #[test]
+    fn malformed_input_is_reported_not_panicked() {
+        let v = VehicleParams::default();
+        let r = verify(
+            &Trajectory::default(),
+            &v,
+            &[],
+            &bounds(),
+            &VerifyTolerances::default(),
+        );
+        assert!(!r.passed && matches!(r.violations[0], Violation::Malformed { .. }));
+        let mut t = straight(3, 0.1, 0.0);
+        t.samples[2].t_s = t.samples[1].t_s;
+        t.samples[3].x_m = f64::NAN;
+        let r = verify(&t, &v, &[], &bounds(), &VerifyTolerances::default());
+        assert_eq!(r.violations.len(), 2);
+        assert!(!collision_free(&t, &v, &[], &bounds()));
+        let bad = Obstacle {
+            vertices: vec![[0.0, 0.0]],
+        };
+        let r = verify(
+            &straight(3, 0.1, 0.0),
+            &v,
+            &[bad],
+            &bounds(),
+            &VerifyTolerances::default(),
+        );
+        assert_eq!(r.violations, vec![Violation::BadObstacle { index: 0 }]);
+    }
+}
