@@ -110,6 +110,26 @@ impl ObstacleField {
         best
     }
 
+    /// Like [`ObstacleField::point_clearance_m`] but skips obstacles whose bounding box is at
+    /// least `ignore_beyond_m` away: exact below `ignore_beyond_m`, otherwise >= it.
+    pub fn point_clearance_within_m(&self, x_m: f64, y_m: f64, ignore_beyond_m: f64) -> f64 {
+        let p = v2(x_m, y_m);
+        let pt = Aabb {
+            x_min: x_m,
+            x_max: x_m,
+            y_min: y_m,
+            y_max: y_m,
+        };
+        let mut best = f64::INFINITY;
+        for s in &self.shapes {
+            if aabb_gap_m(&pt, &s.bbox) >= ignore_beyond_m.min(best) {
+                continue;
+            }
+            best = best.min(s.polygon.distance_to_point(&PPose::IDENTITY, p, true));
+        }
+        best
+    }
+
     /// The point on obstacle `index`'s boundary nearest to (x, y), and whether (x, y) is inside.
     pub fn project_to_boundary(
         &self,
@@ -199,6 +219,26 @@ impl ObstacleField {
         let dr = self.point_clearance_m(r[0], r[1]).0;
         df.min(dr) - vehicle.disk_radius_m()
     }
+}
+
+/// True when both disks of the double-circle model at the pose keep at least
+/// `R + margin_m` from every obstacle and from the map edges.
+pub fn disks_free(
+    vehicle: &VehicleParams,
+    field: &ObstacleField,
+    bounds: &Bounds,
+    pose: [f64; 3],
+    margin_m: f64,
+) -> bool {
+    let r = vehicle.disk_radius_m() + margin_m;
+    let (f, b) = vehicle.disk_centres(pose[0], pose[1], pose[2]);
+    [f, b].iter().all(|c| {
+        c[0] - bounds.x_min >= r
+            && bounds.x_max - c[0] >= r
+            && c[1] - bounds.y_min >= r
+            && bounds.y_max - c[1] >= r
+            && field.point_clearance_within_m(c[0], c[1], r) >= r
+    })
 }
 
 /// The footprint rectangle as a parry cuboid and its pose.

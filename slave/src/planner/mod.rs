@@ -4,7 +4,11 @@
 //! - [`types`]: full state, boxes.
 //! - [`geometry`]: exact obstacle / footprint distances on parry2d.
 //! - [`verify`]: independent verification of trajectories.
+//! - [`reeds_shepp`]: Reeds-Shepp paths for the analytic expansion.
+//! - [`hybrid_astar`]: hybrid A* warm start.
 
 pub mod geometry;
+pub mod hybrid_astar;
+pub mod reeds_shepp;
 pub mod types;
 pub mod verify;

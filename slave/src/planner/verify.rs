@@ -185,7 +185,7 @@ pub fn verify_with_field(
                 what: "non-finite value",
             });
         }
-        if i > 0 && !(p.t_s > s[i - 1].t_s) {
+        if i > 0 && p.t_s.partial_cmp(&s[i - 1].t_s) != Some(std::cmp::Ordering::Greater) {
             c.push(Violation::Malformed {
                 index: i,
                 what: "time does not increase strictly",
@@ -318,9 +318,8 @@ pub fn min_clearance_with_field(
     }
     let mut min_d = f64::INFINITY;
     let mut check = |x: f64, y: f64, th: f64| -> bool {
-        if !(x.is_finite() && y.is_finite() && th.is_finite())
-            || !footprint_in_bounds(vehicle, bounds, x, y, th)
-        {
+        let finite = x.is_finite() && y.is_finite() && th.is_finite();
+        if !(finite && footprint_in_bounds(vehicle, bounds, x, y, th)) {
             return false;
         }
         min_d = min_d.min(field.footprint_clearance_m(vehicle, x, y, th).0);
@@ -332,7 +331,7 @@ pub fn min_clearance_with_field(
     }
     for w in s.windows(2) {
         let (p, q) = (&w[0], &w[1]);
-        if !(q.t_s > p.t_s) {
+        if q.t_s.partial_cmp(&p.t_s) != Some(std::cmp::Ordering::Greater) {
             return None;
         }
         let dist = (q.x_m - p.x_m).hypot(q.y_m - p.y_m);
@@ -442,7 +441,7 @@ mod tests {
         let r = verify(
             &t,
             &v,
-            &[obstacle.clone()],
+            std::slice::from_ref(&obstacle),
             &bounds(),
             &VerifyTolerances::default(),
         );
