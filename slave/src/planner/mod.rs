@@ -6,9 +6,13 @@
 //! - [`verify`]: independent verification of trajectories.
 //! - [`reeds_shepp`]: Reeds-Shepp paths for the analytic expansion.
 //! - [`hybrid_astar`]: hybrid A* warm start.
+//! - [`warm_start`]: trapezoidal time parametrisation and resampling of the warm start.
+//! - [`corridor`]: the box corridor of eq. 17.
 
+pub mod corridor;
 pub mod geometry;
 pub mod hybrid_astar;
 pub mod reeds_shepp;
 pub mod types;
 pub mod verify;
+pub mod warm_start;

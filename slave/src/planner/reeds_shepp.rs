@@ -221,7 +221,10 @@ fn candidates(x: f64, y: f64, phi: f64) -> Vec<(Word, [f64; 3])> {
 /// All Reeds-Shepp candidate paths of the implemented families from `start` to `goal`
 /// (poses `[x, y, theta]`), shortest first, each verified to reach the goal.
 pub fn all_paths(start: [f64; 3], goal: [f64; 3], radius_m: f64) -> Vec<RsPath> {
-    if radius_m.is_nan() || radius_m <= 0.0 || start.iter().chain(goal.iter()).any(|v| !v.is_finite()) {
+    if radius_m.is_nan()
+        || radius_m <= 0.0
+        || start.iter().chain(goal.iter()).any(|v| !v.is_finite())
+    {
         return Vec::new();
     }
     let (dx, dy) = (goal[0] - start[0], goal[1] - start[1]);
