@@ -149,8 +149,8 @@ impl Grower<'_> {
         let step = self.cfg.step_m;
         let lim = self.cfg.limit_m;
         while active.iter().any(|&a| a) {
-            for dir in 0..4 {
-                if !active[dir] {
+            for (dir, act) in active.iter_mut().enumerate() {
+                if !*act {
                     continue;
                 }
                 let mut c = b;
@@ -162,7 +162,7 @@ impl Grower<'_> {
                 };
                 let d = step.min(room);
                 if d <= 1e-12 {
-                    active[dir] = false;
+                    *act = false;
                     continue;
                 }
                 match dir {
@@ -180,7 +180,7 @@ impl Grower<'_> {
                         slack = s;
                         b = c;
                     } else {
-                        active[dir] = false;
+                        *act = false;
                     }
                 }
             }
@@ -317,8 +317,8 @@ mod tests {
         };
         let mut active = [true; 4];
         while active.iter().any(|&a| a) {
-            for d in 0..4 {
-                if !active[d] {
+            for (d, act) in active.iter_mut().enumerate() {
+                if !*act {
                     continue;
                 }
                 let mut c = nb;
@@ -329,7 +329,7 @@ mod tests {
                     _ => c.y_min = (c.y_min - 0.1).max(seed[1] - 4.0),
                 }
                 if c == nb || field.box_clearance_m(&c, f64::INFINITY) < r {
-                    active[d] = false;
+                    *act = false;
                 } else {
                     nb = c;
                 }
