@@ -8,11 +8,15 @@
 //! - [`hybrid_astar`]: hybrid A* warm start.
 //! - [`warm_start`]: trapezoidal time parametrisation and resampling of the warm start.
 //! - [`corridor`]: the box corridor of eq. 17.
+//! - [`svg`]: SVG drawings of plans.
+//! - [`scenes`]: seeded random scenes for robustness tests and benches.
 
 pub mod corridor;
 pub mod geometry;
 pub mod hybrid_astar;
 pub mod reeds_shepp;
+pub mod scenes;
+pub mod svg;
 pub mod types;
 pub mod verify;
 pub mod warm_start;
