@@ -176,7 +176,7 @@ pub fn random_scene(
         what: "obstacles",
         draws,
     })?;
-    let mut pose = |rng: &mut ChaCha8Rng| -> Option<Pose> {
+    let pose = |rng: &mut ChaCha8Rng| -> Option<Pose> {
         for _ in 0..DRAWS {
             let p = Pose {
                 x: rng.random_range(-h..h),
