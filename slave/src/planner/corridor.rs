@@ -81,12 +81,23 @@ struct Grower<'a> {
     field: &'a ObstacleField,
     /// Region the centre may occupy: the map shrunk by the clearance radius.
     inner: Aabb,
+    bounds: Bounds,
     clearance_m: f64,
     cfg: &'a CorridorConfig,
     queries: usize,
 }
 
 impl Grower<'_> {
+    fn set_clearance(&mut self, c: f64) {
+        self.clearance_m = c;
+        self.inner = Aabb {
+            x_min: self.bounds.x_min + c,
+            x_max: self.bounds.x_max - c,
+            y_min: self.bounds.y_min + c,
+            y_max: self.bounds.y_max - c,
+        };
+    }
+
     fn slack(&mut self, b: &Aabb) -> f64 {
         self.queries += 1;
         self.field
@@ -191,7 +202,8 @@ impl Grower<'_> {
 
 /// Builds the corridor for the disk centres of every sample of `nodes` (one [`NodeBoxes`] per
 /// sample). Every returned box contains its (possibly nudged) seed and keeps `R + margin` from
-/// every obstacle and from the map edges.
+/// every obstacle and from the map edges; the first and last boxes keep `R`, are never nudged and
+/// so contain the boundary disk centres (else [`CorridorError::SeedBlocked`]).
 pub fn build_corridor(
     vehicle: &VehicleParams,
     field: &ObstacleField,
@@ -213,17 +225,29 @@ pub fn build_corridor(
             y_min: bounds.y_min + r,
             y_max: bounds.y_max - r,
         },
+        bounds: *bounds,
         clearance_m: r,
         cfg,
         queries: 0,
     };
     let mut stats = CorridorStats::default();
     let mut out = Vec::with_capacity(nodes.samples.len());
+    let last = nodes.samples.len().saturating_sub(1);
     for (k, s) in nodes.samples.iter().enumerate() {
         let (f, rr) = vehicle.disk_centres(s.x_m, s.y_m, s.theta_rad);
         let mut boxes = [None, None];
+        // The two end nodes hold the fixed boundary states: their boxes are grown with the bare
+        // radius R and never nudged, so they always contain the boundary disk centres (the
+        // caller ensures those are free).
+        let end = k == 0 || k == last;
+        g.set_clearance(if end { vehicle.disk_radius_m() } else { r });
         for (i, (c, name)) in [(f, "front"), (rr, "rear")].into_iter().enumerate() {
-            let seed = g.nudge(c).ok_or(CorridorError::SeedBlocked {
+            let nudged = if end {
+                g.point_ok(c[0], c[1]).then_some(c)
+            } else {
+                g.nudge(c)
+            };
+            let seed = nudged.ok_or(CorridorError::SeedBlocked {
                 node: k,
                 disk: name,
                 x_m: c[0],
@@ -354,35 +378,31 @@ mod tests {
             vertices: vec![[2.0, -0.5], [3.0, -0.5], [3.0, 0.5], [2.0, 0.5]],
         };
         let field = ObstacleField::new(&[post]).unwrap();
-        let (b, stats) = build_corridor(
-            &v,
-            &field,
-            &bounds(),
-            &one(0.0, 0.0, 0.0),
-            &CorridorConfig::default(),
-        )
-        .unwrap();
-        assert!(
-            stats.nudged_seeds >= 1 && stats.max_nudge_m <= 2.0,
-            "{stats:?}"
-        );
-        assert!(field.box_clearance_m(&b[0].front, 10.0) >= r - 1e-9);
+        let three = Trajectory {
+            samples: [-10.0, 0.0, 10.0]
+                .iter()
+                .map(|&x| TrajectorySample {
+                    x_m: x,
+                    ..Default::default()
+                })
+                .collect(),
+        };
+        let (b, stats) =
+            build_corridor(&v, &field, &bounds(), &three, &CorridorConfig::default()).unwrap();
+        assert_eq!(stats.nudged_seeds, 1, "{stats:?}");
+        assert!(stats.max_nudge_m > 1.5 && stats.max_nudge_m <= 2.0, "{stats:?}");
+        assert!(field.box_clearance_m(&b[1].front, 10.0) >= r - 1e-9);
+        assert!(!b[1].front.contains(2.58775, 0.0));
         let tight = CorridorConfig {
             nudge_max_m: 0.3,
             ..Default::default()
         };
-        let e = build_corridor(&v, &field, &bounds(), &one(0.0, 0.0, 0.0), &tight).unwrap_err();
-        assert!(
-            matches!(
-                e,
-                CorridorError::SeedBlocked {
-                    node: 0,
-                    disk: "front",
-                    ..
-                }
-            ),
-            "{e}"
-        );
+        let e = build_corridor(&v, &field, &bounds(), &three, &tight).unwrap_err();
+        assert!(matches!(e, CorridorError::SeedBlocked { node: 1, disk: "front", .. }), "{e}");
+        // End nodes are never nudged: a blocked boundary state is refused.
+        let e = build_corridor(&v, &field, &bounds(), &one(0.0, 0.0, 0.0), &CorridorConfig::default())
+            .unwrap_err();
+        assert!(matches!(e, CorridorError::SeedBlocked { node: 0, disk: "front", .. }), "{e}");
         // Map edges: the box stays R inside.
         let (b, _) = build_corridor(
             &v,

@@ -1,4 +1,4 @@
-//! SVG drawing of a plan (plotters, SVG backend): map bounds, obstacle polygons, the corridor
+//! SVG (or PNG) drawing of a plan (plotters): map bounds, obstacle polygons, the corridor
 //! boxes if given, the rear-axle path, footprint rectangles along the trajectory, start, goal and
 //! middle goals.
 
@@ -50,13 +50,36 @@ fn rect(v: &VehicleParams, x: f64, y: f64, th: f64) -> Vec<(f64, f64)> {
     p
 }
 
-/// Writes the drawing of `scene` to `path` (800 x 800 px SVG).
+/// Writes the drawing of `scene` to `path` (800 x 800 px): SVG, or PNG when the file name ends
+/// in `.png`.
 pub fn draw(path: &Path, scene: &Scene) -> Result<(), SvgError> {
+    let png = path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("png"));
+    if png {
+        draw_on(
+            path,
+            BitMapBackend::new(path, (800, 800)).into_drawing_area(),
+            scene,
+        )
+    } else {
+        draw_on(
+            path,
+            SVGBackend::new(path, (800, 800)).into_drawing_area(),
+            scene,
+        )
+    }
+}
+
+fn draw_on<DB: DrawingBackend>(
+    path: &Path,
+    root: DrawingArea<DB, plotters::coord::Shift>,
+    scene: &Scene,
+) -> Result<(), SvgError> {
     let err = |e: &dyn std::fmt::Display| SvgError {
         path: path.display().to_string(),
         message: e.to_string(),
     };
-    let root = SVGBackend::new(path, (800, 800)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(&e))?;
     let b = scene.bounds;
     let mut chart = ChartBuilder::on(&root)
@@ -139,6 +162,7 @@ pub fn draw(path: &Path, scene: &Scene) -> Result<(), SvgError> {
     }
     chart
         .configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
         .background_style(WHITE.mix(0.8))
         .border_style(BLACK)
         .draw()
