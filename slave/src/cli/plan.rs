@@ -1,10 +1,210 @@
-//! The `plan` subcommand of the `slave` binary (filled in by its issue).
+//! The `plan` subcommand of the `slave` binary: plans a scenario case with
+//! [`crate::planner::plan::plan`], writes the trajectory CSV, a JSON summary and optionally an
+//! SVG drawing.
+
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Context};
+use shared::scenario::{Pose, Scenario};
+
+use crate::planner::plan::{plan, PlanOptions, PlanRequest, PosePolicy};
+use crate::planner::svg::{draw, Scene};
+use crate::planner::types::FullState;
+
+/// Which middle goals to pass.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Via {
+    /// Straight from start to goal.
+    None,
+    /// Through the case's `middle_goals` in order.
+    Middle,
+}
+
+/// What to do with colliding start / goal poses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum PoseHandling {
+    /// Move to the nearest free pose (up to `--max-move-m`) and report the distance.
+    Move,
+    /// Refuse with an error.
+    Refuse,
+}
 
 /// Arguments of the `plan` subcommand.
 #[derive(Debug, clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// Scenario file (the `scenarios/paper.toml` format).
+    #[arg(long)]
+    pub scenario: PathBuf,
+    /// Case id.
+    #[arg(long)]
+    pub case: u32,
+    /// Leave out obstacle K (1-based, as numbered in the file and the drawing).
+    #[arg(long, value_name = "K")]
+    pub without_obstacle: Option<usize>,
+    /// Pass through the case's middle goals.
+    #[arg(long, value_enum, default_value_t = Via::None)]
+    pub via: Via,
+    /// Trajectory CSV to write (`t_s,x_m,y_m,theta_rad,v_mps,phi_rad,a_mps2,omega_radps`).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// JSON summary to write (also written, with `verified: false` and `error`, on failure).
+    #[arg(long)]
+    pub summary_json: Option<PathBuf>,
+    /// SVG drawing to write.
+    #[arg(long)]
+    pub svg: Option<PathBuf>,
+    /// Handling of colliding start / goal / middle goals.
+    #[arg(long, value_enum, default_value_t = PoseHandling::Move)]
+    pub colliding_pose: PoseHandling,
+    /// Largest move of a colliding pose, m.
+    #[arg(long, default_value_t = 2.0)]
+    pub max_move_m: f64,
+    /// Deadline for the whole plan, ms.
+    #[arg(long)]
+    pub deadline_ms: Option<u64>,
+}
 
 /// Runs the `plan` subcommand.
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("the plan subcommand is not built yet")
+pub fn run(args: Args) -> anyhow::Result<()> {
+    // Diagnostics of the planner's retries: RUST_LOG=slave=debug.
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(tracing_subscriber::EnvFilter::from_default_env())
+        .with_writer(std::io::stderr)
+        .try_init();
+    let scenario = Scenario::load(&args.scenario)?;
+    let case = scenario.case(args.case)?;
+    let mut obstacles = case.obstacles.clone();
+    if let Some(k) = args.without_obstacle {
+        if k == 0 || k > obstacles.len() {
+            bail!(
+                "--without-obstacle {k}: case {} has obstacles 1..={}",
+                case.id,
+                obstacles.len()
+            );
+        }
+        obstacles.remove(k - 1);
+    }
+    let via: Vec<Pose> = match args.via {
+        Via::None => Vec::new(),
+        Via::Middle => {
+            if case.middle_goals.is_empty() {
+                bail!("--via middle: case {} has no middle_goals", case.id);
+            }
+            case.middle_goals.clone()
+        }
+    };
+    if !(args.max_move_m.is_finite() && args.max_move_m >= 0.0) {
+        bail!(
+            "--max-move-m must be finite and >= 0, got {}",
+            args.max_move_m
+        );
+    }
+    let options = PlanOptions {
+        pose_policy: match args.colliding_pose {
+            PoseHandling::Move => PosePolicy::MoveToFree {
+                max_move_m: args.max_move_m,
+            },
+            PoseHandling::Refuse => PosePolicy::Refuse,
+        },
+        deadline: args
+            .deadline_ms
+            .map(|ms| Instant::now() + Duration::from_millis(ms)),
+        ..PlanOptions::default()
+    };
+    let req = PlanRequest {
+        vehicle: &scenario.vehicle,
+        bounds: scenario.bounds,
+        obstacles: &obstacles,
+        start: FullState::at_rest(case.start.x, case.start.y, case.start.theta),
+        goal: FullState::at_rest(case.goal.x, case.goal.y, case.goal.theta),
+        via: &via,
+        options,
+    };
+    let context = serde_json::json!({
+        "scenario": args.scenario.display().to_string(),
+        "case": case.id,
+        "without_obstacle": args.without_obstacle,
+        "via": matches!(args.via, Via::Middle),
+    });
+    let result = plan(&req);
+    let out = match result {
+        Ok(o) => o,
+        Err(e) => {
+            if let Some(p) = &args.summary_json {
+                let mut j = context.clone();
+                j["verified"] = serde_json::Value::Bool(false);
+                j["error"] = serde_json::Value::String(e.to_string());
+                std::fs::write(p, serde_json::to_string_pretty(&j)?)
+                    .with_context(|| format!("writing {}", p.display()))?;
+            }
+            return Err(e).context(format!("planning case {}", case.id));
+        }
+    };
+    if let Some(p) = &args.out {
+        out.trajectory
+            .write_csv(p)
+            .with_context(|| format!("writing {}", p.display()))?;
+    }
+    if let Some(p) = &args.summary_json {
+        let mut j = serde_json::to_value(&out.report)?;
+        if let (Some(obj), Some(ctx)) = (j.as_object_mut(), context.as_object()) {
+            for (k, v) in ctx {
+                obj.insert(k.clone(), v.clone());
+            }
+        }
+        std::fs::write(p, serde_json::to_string_pretty(&j)?)
+            .with_context(|| format!("writing {}", p.display()))?;
+    }
+    if let Some(p) = &args.svg {
+        let title = format!(
+            "case {}{}{}: t_f = {:.3} s, {:.1} ms, min clearance {:.3} m",
+            case.id,
+            args.without_obstacle
+                .map_or(String::new(), |k| format!(" without obstacle {k}")),
+            if via.is_empty() {
+                ""
+            } else {
+                " via middle goals"
+            },
+            out.report.t_f_s,
+            out.report.solve_ms,
+            out.report.min_clearance_m
+        );
+        let mut requested = vec![case.start];
+        requested.extend(via.iter().copied());
+        requested.push(case.goal);
+        draw(
+            p,
+            &Scene {
+                title: &title,
+                vehicle: &scenario.vehicle,
+                bounds: scenario.bounds,
+                obstacles: &obstacles,
+                trajectory: &out.trajectory,
+                requested: &requested,
+                boxes: None,
+                footprint_every_s: 0.5,
+            },
+        )?;
+    }
+    let r = &out.report;
+    println!(
+        "case {}: verified t_f = {:.4} s, solve {:.1} ms (warm start {:.1}, corridor {:.1}, OCP {:.1}, verify {:.1}), {} SQP iterations, {} QP solves, max defect {:.2e}, min clearance {:.3} m, start moved {:.3} m, goal moved {:.3} m, via moved {:?} m",
+        case.id,
+        r.t_f_s,
+        r.solve_ms,
+        r.warm_start_ms,
+        r.corridor_ms,
+        r.ocp_ms,
+        r.verify_ms,
+        r.sqp_iterations,
+        r.qp_solves,
+        r.max_defect,
+        r.min_clearance_m,
+        r.start_moved_m,
+        r.goal_moved_m,
+        r.via_moved_m
+    );
+    Ok(())
 }

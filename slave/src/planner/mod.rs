@@ -9,6 +9,7 @@
 //! - [`hybrid_astar`]: hybrid A* warm start.
 //! - [`warm_start`]: trapezoidal time parametrisation and resampling of the warm start.
 //! - [`corridor`]: the box corridor of eq. 17.
+//! - [`plan`]: the pipeline warm start -> corridor -> OCP -> verify, with retries.
 //! - [`svg`]: SVG drawings of plans.
 //! - [`scenes`]: seeded random scenes for robustness tests and benches.
 
@@ -16,6 +17,7 @@ pub mod corridor;
 pub mod geometry;
 pub mod hybrid_astar;
 pub mod ocp;
+pub mod plan;
 pub mod reeds_shepp;
 pub mod scenes;
 pub mod svg;

@@ -1,0 +1,707 @@
+//! The planning pipeline (paper section 4, eqs. 15-19) behind one pure function, [`plan`]:
+//!
+//! 1. check the start, goal and middle goals: outside the map or non-finite -> typed error; in
+//!    collision (double-circle model) -> moved to the nearest free pose with the same heading
+//!    (and the distance reported) or refused, per [`PosePolicy`];
+//! 2. hybrid A* with Reeds-Shepp expansion for each leg (start -> middle goals -> goal), the
+//!    whole path time-parametrised with trapezoidal profiles; a middle goal is passed at the
+//!    warm start's speed there (or at rest when that leg fails);
+//! 3. per leg, the LIOM-style loop: corridor around the warm start -> OCP -> corridor rebuilt
+//!    around the solution -> OCP ... while `t_f` improves;
+//! 4. the independent verifier on the result; when it fails, tighten (more nodes, larger box
+//!    margin) and retry; never hand out an unverified trajectory.
+//!
+//! Deterministic: no randomness, no wall clock in the decisions except the optional deadline.
+
+use std::time::Instant;
+
+use serde::Serialize;
+use shared::scenario::{Bounds, Obstacle, Pose};
+use shared::vehicle::VehicleParams;
+
+use super::corridor::{build_corridor, CorridorConfig, CorridorError};
+use super::geometry::{disks_free, GeometryError, ObstacleField};
+use super::hybrid_astar::{search, HybridAstarConfig, HybridAstarError, PathPose};
+use super::ocp::{solve_ocp, OcpError, OcpOptions, OcpSpec};
+use super::types::FullState;
+use super::verify::{verify_with_field, VerifyTolerances, Violation};
+use super::warm_start::{resample_uniform, time_parametrise, ProfileConfig};
+use crate::trajectory::Trajectory;
+
+/// What to do with a start, goal or middle goal whose footprint disks touch an obstacle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum PosePolicy {
+    /// Refuse with [`PlanError::StartInCollision`] / [`PlanError::GoalInCollision`].
+    Refuse,
+    /// Move it (same heading) to the nearest collision-free position no farther than
+    /// `max_move_m`; refuse beyond.
+    MoveToFree {
+        /// Largest accepted move, m.
+        max_move_m: f64,
+    },
+}
+
+/// Options of [`plan`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlanOptions {
+    /// Hybrid A* tuning.
+    pub astar: HybridAstarConfig,
+    /// Trapezoidal profile of the warm start.
+    pub profile: ProfileConfig,
+    /// Corridor tuning (its `margin_m` grows on retries).
+    pub corridor: CorridorConfig,
+    /// OCP options (the deadline is taken from [`PlanOptions::deadline`]).
+    pub ocp: OcpOptions,
+    /// Verifier tolerances.
+    pub verify: VerifyTolerances,
+    /// Node policy: intervals per second of warm-start duration ...
+    pub intervals_per_s: f64,
+    /// ... clamped to at least this many ...
+    pub min_intervals: usize,
+    /// ... and at most this many per leg.
+    pub max_intervals: usize,
+    /// Most corridor rebuilds around an OCP solution per attempt (LIOM outer loop).
+    pub corridor_rebuilds: usize,
+    /// Stop rebuilding when `t_f` improves by less than this fraction.
+    pub rebuild_min_gain: f64,
+    /// Attempts per leg (each retry after a failed verification or OCP uses 50 % more nodes and
+    /// `margin_step_m` more box margin).
+    pub max_attempts: usize,
+    /// Box margin added per retry, m.
+    pub margin_step_m: f64,
+    /// Handling of colliding start / goal / middle-goal poses.
+    pub pose_policy: PosePolicy,
+    /// Absolute deadline for the whole plan.
+    pub deadline: Option<Instant>,
+}
+
+impl Default for PlanOptions {
+    fn default() -> Self {
+        Self {
+            astar: HybridAstarConfig::default(),
+            profile: ProfileConfig::default(),
+            corridor: CorridorConfig::default(),
+            ocp: OcpOptions::default(),
+            verify: VerifyTolerances::default(),
+            intervals_per_s: 4.0,
+            min_intervals: 20,
+            max_intervals: 120,
+            corridor_rebuilds: 2,
+            rebuild_min_gain: 0.01,
+            max_attempts: 3,
+            margin_step_m: 0.05,
+            pose_policy: PosePolicy::MoveToFree { max_move_m: 2.0 },
+            deadline: None,
+        }
+    }
+}
+
+/// One planning request.
+#[derive(Debug, Clone)]
+pub struct PlanRequest<'a> {
+    /// The vehicle.
+    pub vehicle: &'a VehicleParams,
+    /// Map bounds.
+    pub bounds: Bounds,
+    /// Convex obstacle polygons.
+    pub obstacles: &'a [Obstacle],
+    /// Start (full state; a, omega are the first interval's control).
+    pub start: FullState,
+    /// Goal (full state).
+    pub goal: FullState,
+    /// Middle goals passed in order (poses).
+    pub via: &'a [Pose],
+    /// Options.
+    pub options: PlanOptions,
+}
+
+/// Numbers describing one plan.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PlanReport {
+    /// Final time of the trajectory, s.
+    pub t_f_s: f64,
+    /// Wall time of the whole plan, ms.
+    pub solve_ms: f64,
+    /// SQP iterations over all OCP solves.
+    pub sqp_iterations: usize,
+    /// QP solves over all OCP solves.
+    pub qp_solves: usize,
+    /// OCP solves (legs x attempts x corridor rebuilds).
+    pub ocp_solves: usize,
+    /// Largest defect found by the verifier.
+    pub max_defect: f64,
+    /// Smallest footprint clearance found by the verifier, m.
+    pub min_clearance_m: f64,
+    /// Verification result (always true for a returned plan).
+    pub verified: bool,
+    /// How far the start was moved to be collision-free, m.
+    pub start_moved_m: f64,
+    /// How far the goal was moved, m.
+    pub goal_moved_m: f64,
+    /// How far each middle goal was moved, m.
+    pub via_moved_m: Vec<f64>,
+    /// Intervals of each leg's accepted OCP.
+    pub n_intervals: Vec<usize>,
+    /// Attempts used per leg.
+    pub attempts: Vec<usize>,
+    /// Hybrid A* expansions over all legs.
+    pub astar_expansions: usize,
+    /// Duration of the warm start, s.
+    pub warm_start_t_f_s: f64,
+    /// Time in hybrid A* and the warm start, ms.
+    pub warm_start_ms: f64,
+    /// Time building corridors, ms.
+    pub corridor_ms: f64,
+    /// Time in the OCP solver, ms.
+    pub ocp_ms: f64,
+    /// Time verifying, ms.
+    pub verify_ms: f64,
+}
+
+/// A verified plan.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlanOutput {
+    /// The trajectory, starting at t = 0.
+    pub trajectory: Trajectory,
+    /// Its numbers.
+    pub report: PlanReport,
+}
+
+/// Why no trajectory was produced.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PlanError {
+    /// A request field is unusable.
+    #[error("invalid plan request: {what}")]
+    InvalidRequest {
+        /// Which field and why.
+        what: String,
+    },
+    /// The start lies outside the map bounds.
+    #[error("{what} ({x_m:.3}, {y_m:.3}) lies outside the map bounds {bounds:?}")]
+    OutOfBounds {
+        /// "start", "goal" or "via[i]".
+        what: String,
+        /// x, m.
+        x_m: f64,
+        /// y, m.
+        y_m: f64,
+        /// The bounds.
+        bounds: Bounds,
+    },
+    /// The start is in collision and could not (or may not) be moved.
+    #[error("start ({x_m:.3}, {y_m:.3}) is in collision (no free pose within {searched_m} m)")]
+    StartInCollision {
+        /// x, m.
+        x_m: f64,
+        /// y, m.
+        y_m: f64,
+        /// How far a free pose was searched, m (0 with `PosePolicy::Refuse`).
+        searched_m: f64,
+    },
+    /// The goal (or a middle goal, named in `what`) is in collision and could not be moved.
+    #[error("{what} ({x_m:.3}, {y_m:.3}) is in collision (no free pose within {searched_m} m)")]
+    GoalInCollision {
+        /// "goal" or "via[i]".
+        what: String,
+        /// x, m.
+        x_m: f64,
+        /// y, m.
+        y_m: f64,
+        /// How far a free pose was searched, m.
+        searched_m: f64,
+    },
+    /// An obstacle polygon is unusable.
+    #[error(transparent)]
+    Geometry(#[from] GeometryError),
+    /// Hybrid A* found no path for a leg.
+    #[error("no path for leg {leg}: {source}")]
+    NoPath {
+        /// Leg index.
+        leg: usize,
+        /// The search's reason.
+        source: HybridAstarError,
+    },
+    /// The corridor could not be built.
+    #[error("corridor for leg {leg}: {source}")]
+    Corridor {
+        /// Leg index.
+        leg: usize,
+        /// Reason.
+        source: CorridorError,
+    },
+    /// The OCP failed on every attempt of a leg (the last error).
+    #[error("OCP for leg {leg} failed after {attempts} attempts: {source}")]
+    Ocp {
+        /// Leg index.
+        leg: usize,
+        /// Attempts made.
+        attempts: usize,
+        /// The last OCP error.
+        source: OcpError,
+    },
+    /// Every attempt produced a trajectory that failed verification.
+    #[error("leg {leg}: verification failed after {attempts} attempts; first violations: {violations:?}")]
+    VerificationFailed {
+        /// Leg index (or the number of legs for the concatenated trajectory).
+        leg: usize,
+        /// Attempts made.
+        attempts: usize,
+        /// The first violations of the last attempt.
+        violations: Vec<Violation>,
+    },
+    /// The deadline passed.
+    #[error("plan deadline exceeded during {stage}")]
+    DeadlineExceeded {
+        /// Pipeline stage.
+        stage: &'static str,
+    },
+}
+
+fn ms_since(t: Instant) -> f64 {
+    t.elapsed().as_secs_f64() * 1e3
+}
+
+/// Clearance beyond the disk radius of a moved pose, m: a pose moved only to the edge of the
+/// free space would leave its footprint corners touching the obstacle.
+pub const MOVED_POSE_MARGIN_M: f64 = 0.05;
+
+/// Nearest collision-free position (same heading) within `max_m`, on rings 2.5 cm apart; a moved
+/// pose keeps [`MOVED_POSE_MARGIN_M`] beyond the disk radius.
+fn nearest_free(
+    vehicle: &VehicleParams,
+    field: &ObstacleField,
+    bounds: &Bounds,
+    p: [f64; 3],
+    max_m: f64,
+) -> Option<([f64; 3], f64)> {
+    if disks_free(vehicle, field, bounds, p, 0.0) {
+        return Some((p, 0.0));
+    }
+    const DR: f64 = 0.025;
+    let rings = (max_m / DR).ceil() as usize;
+    for k in 1..=rings {
+        let r = k as f64 * DR;
+        let n = (16 * k).max(16);
+        for j in 0..n {
+            let a = 2.0 * std::f64::consts::PI * j as f64 / n as f64;
+            let q = [p[0] + r * a.cos(), p[1] + r * a.sin(), p[2]];
+            if disks_free(vehicle, field, bounds, q, MOVED_POSE_MARGIN_M) {
+                return Some((q, r));
+            }
+        }
+    }
+    None
+}
+
+struct Checked {
+    pose: [f64; 3],
+    moved_m: f64,
+}
+
+fn check_pose(
+    what: &str,
+    is_start: bool,
+    p: [f64; 3],
+    req: &PlanRequest,
+    field: &ObstacleField,
+) -> Result<Checked, PlanError> {
+    if !p.iter().all(|v| v.is_finite()) {
+        return Err(PlanError::InvalidRequest {
+            what: format!("{what} has a non-finite coordinate: {p:?}"),
+        });
+    }
+    if !req.bounds.contains(p[0], p[1]) {
+        return Err(PlanError::OutOfBounds {
+            what: what.to_string(),
+            x_m: p[0],
+            y_m: p[1],
+            bounds: req.bounds,
+        });
+    }
+    let max_m = match req.options.pose_policy {
+        PosePolicy::Refuse => 0.0,
+        PosePolicy::MoveToFree { max_move_m } => max_move_m.max(0.0),
+    };
+    match nearest_free(req.vehicle, field, &req.bounds, p, max_m) {
+        Some((pose, moved_m)) => Ok(Checked { pose, moved_m }),
+        None if is_start => Err(PlanError::StartInCollision {
+            x_m: p[0],
+            y_m: p[1],
+            searched_m: max_m,
+        }),
+        None => Err(PlanError::GoalInCollision {
+            what: what.to_string(),
+            x_m: p[0],
+            y_m: p[1],
+            searched_m: max_m,
+        }),
+    }
+}
+
+fn deadline_passed(d: Option<Instant>) -> bool {
+    d.is_some_and(|d| Instant::now() >= d)
+}
+
+/// Plans a verified minimum-time trajectory (see the module doc).
+pub fn plan(req: &PlanRequest) -> Result<PlanOutput, PlanError> {
+    let t_start = Instant::now();
+    let opts = &req.options;
+    req.vehicle
+        .validate()
+        .map_err(|what| PlanError::InvalidRequest { what })?;
+    let b = req.bounds;
+    if ![b.x_min, b.x_max, b.y_min, b.y_max]
+        .iter()
+        .all(|v| v.is_finite())
+        || b.x_min >= b.x_max
+        || b.y_min >= b.y_max
+    {
+        return Err(PlanError::InvalidRequest {
+            what: format!("bounds must be finite with min < max, got {b:?}"),
+        });
+    }
+    if opts.max_attempts == 0 || opts.min_intervals == 0 || opts.max_intervals < opts.min_intervals
+    {
+        return Err(PlanError::InvalidRequest {
+            what: "options: max_attempts >= 1 and 1 <= min_intervals <= max_intervals required"
+                .into(),
+        });
+    }
+    let field = ObstacleField::new(req.obstacles)?;
+    let sv = req.start.to_array();
+    if !sv.iter().all(|v| v.is_finite()) || !req.goal.to_array().iter().all(|v| v.is_finite()) {
+        return Err(PlanError::InvalidRequest {
+            what: "start and goal must be finite".into(),
+        });
+    }
+    // 1. Poses.
+    let start = check_pose(
+        "start",
+        true,
+        [req.start.x_m, req.start.y_m, req.start.theta_rad],
+        req,
+        &field,
+    )?;
+    let mut vias = Vec::with_capacity(req.via.len());
+    for (i, v) in req.via.iter().enumerate() {
+        vias.push(check_pose(
+            &format!("via[{i}]"),
+            false,
+            [v.x, v.y, v.theta],
+            req,
+            &field,
+        )?);
+    }
+    let goal = check_pose(
+        "goal",
+        false,
+        [req.goal.x_m, req.goal.y_m, req.goal.theta_rad],
+        req,
+        &field,
+    )?;
+    let mut report = PlanReport {
+        t_f_s: 0.0,
+        solve_ms: 0.0,
+        sqp_iterations: 0,
+        qp_solves: 0,
+        ocp_solves: 0,
+        max_defect: 0.0,
+        min_clearance_m: f64::INFINITY,
+        verified: false,
+        start_moved_m: start.moved_m,
+        goal_moved_m: goal.moved_m,
+        via_moved_m: vias.iter().map(|c| c.moved_m).collect(),
+        n_intervals: Vec::new(),
+        attempts: Vec::new(),
+        astar_expansions: 0,
+        warm_start_t_f_s: 0.0,
+        warm_start_ms: 0.0,
+        corridor_ms: 0.0,
+        ocp_ms: 0.0,
+        verify_ms: 0.0,
+    };
+    // 2. Warm start per leg.
+    let t_ws = Instant::now();
+    let mut waypoints = vec![start.pose];
+    waypoints.extend(vias.iter().map(|c| c.pose));
+    waypoints.push(goal.pose);
+    let mut paths: Vec<Vec<PathPose>> = Vec::with_capacity(waypoints.len() - 1);
+    for (leg, w) in waypoints.windows(2).enumerate() {
+        let p = search(
+            req.vehicle,
+            &field,
+            &req.bounds,
+            w[0],
+            w[1],
+            &opts.astar,
+            opts.deadline,
+        )
+        .map_err(|source| match source {
+            HybridAstarError::DeadlineExceeded { .. } => {
+                PlanError::DeadlineExceeded { stage: "hybrid A*" }
+            }
+            source => PlanError::NoPath { leg, source },
+        })?;
+        report.astar_expansions += p.expansions;
+        paths.push(p.poses);
+    }
+    // Whole-path timing gives the speed at each middle goal.
+    let mut whole: Vec<PathPose> = Vec::new();
+    for (i, p) in paths.iter().enumerate() {
+        let skip = usize::from(i > 0);
+        whole.extend_from_slice(&p[skip..]);
+    }
+    let whole_traj = time_parametrise(
+        &whole,
+        req.vehicle,
+        &opts.profile,
+        req.start.v_mps,
+        req.goal.v_mps,
+    );
+    report.warm_start_t_f_s = whole_traj.duration_s();
+    let mut leg_states = vec![FullState {
+        x_m: start.pose[0],
+        y_m: start.pose[1],
+        theta_rad: start.pose[2],
+        ..req.start
+    }];
+    for c in &vias {
+        // The warm start's speed where it passes the middle goal (0 at a change of direction).
+        let v = whole_traj
+            .samples
+            .iter()
+            .find(|s| (s.x_m - c.pose[0]).hypot(s.y_m - c.pose[1]) < 1e-6)
+            .map_or(0.0, |s| s.v_mps);
+        leg_states.push(FullState {
+            v_mps: v,
+            ..FullState::at_rest(c.pose[0], c.pose[1], c.pose[2])
+        });
+    }
+    leg_states.push(FullState {
+        x_m: goal.pose[0],
+        y_m: goal.pose[1],
+        theta_rad: goal.pose[2],
+        ..req.goal
+    });
+    report.warm_start_ms = ms_since(t_ws);
+    // 3.-4. OCP per leg; when passing a middle goal at speed fails, all legs again with every
+    // middle goal at rest.
+    let legs = match solve_legs(req, &field, &paths, &leg_states, &mut report) {
+        Ok(l) => l,
+        Err(e)
+            if !matches!(e, PlanError::DeadlineExceeded { .. })
+                && leg_states[1..leg_states.len() - 1]
+                    .iter()
+                    .any(|s| s.v_mps != 0.0) =>
+        {
+            let n = leg_states.len();
+            for s in &mut leg_states[1..n - 1] {
+                s.v_mps = 0.0;
+            }
+            report.n_intervals.clear();
+            report.attempts.clear();
+            solve_legs(req, &field, &paths, &leg_states, &mut report)?
+        }
+        Err(e) => return Err(e),
+    };
+    // Concatenate: the junction sample of leg i is replaced by leg i+1's first sample (same
+    // state, the control that follows).
+    let mut samples = Vec::new();
+    let mut t0 = 0.0;
+    for (i, l) in legs.iter().enumerate() {
+        let n = l.samples.len();
+        let take = if i + 1 < legs.len() {
+            n.saturating_sub(1)
+        } else {
+            n
+        };
+        let base = l.start_time_s();
+        for s in &l.samples[..take] {
+            let mut s = *s;
+            s.t_s = t0 + (s.t_s - base);
+            samples.push(s);
+        }
+        t0 += l.duration_s();
+    }
+    let trajectory = Trajectory { samples };
+    let t_v = Instant::now();
+    let vr = verify_with_field(&trajectory, req.vehicle, &field, &req.bounds, &opts.verify);
+    report.verify_ms += ms_since(t_v);
+    if !vr.passed {
+        return Err(PlanError::VerificationFailed {
+            leg: legs.len(),
+            attempts: 1,
+            violations: vr.violations.into_iter().take(8).collect(),
+        });
+    }
+    report.verified = true;
+    report.max_defect = vr.max_defect;
+    report.min_clearance_m = vr.min_clearance_m;
+    report.t_f_s = trajectory.duration_s();
+    report.solve_ms = ms_since(t_start);
+    Ok(PlanOutput { trajectory, report })
+}
+
+/// Sets the pose of the first and last sample to the boundary states'.
+fn pin_ends(t: &mut Trajectory, s0: &FullState, s1: &FullState) {
+    if let Some(f) = t.samples.first_mut() {
+        (f.x_m, f.y_m, f.theta_rad) = (s0.x_m, s0.y_m, s0.theta_rad);
+    }
+    if let Some(l) = t.samples.last_mut() {
+        // Keep the heading's unwrapped representative nearest to the guess.
+        let th = l.theta_rad + shared::angle::wrap_to_pi(s1.theta_rad - l.theta_rad);
+        (l.x_m, l.y_m, l.theta_rad) = (s1.x_m, s1.y_m, th);
+    }
+}
+
+/// Solves every leg between consecutive `states` along its warm-start path.
+fn solve_legs(
+    req: &PlanRequest,
+    field: &ObstacleField,
+    paths: &[Vec<PathPose>],
+    states: &[FullState],
+    report: &mut PlanReport,
+) -> Result<Vec<Trajectory>, PlanError> {
+    let mut legs = Vec::with_capacity(paths.len());
+    for (leg, path) in paths.iter().enumerate() {
+        let (s0, s1) = (states[leg], states[leg + 1]);
+        let warm = time_parametrise(path, req.vehicle, &req.options.profile, s0.v_mps, s1.v_mps);
+        legs.push(solve_leg(req, field, leg, s0, s1, &warm, report)?);
+    }
+    Ok(legs)
+}
+
+/// Warm start -> corridor -> OCP -> rebuilt corridor -> OCP ... -> verify, with retries.
+fn solve_leg(
+    req: &PlanRequest,
+    field: &ObstacleField,
+    leg: usize,
+    s0: FullState,
+    s1: FullState,
+    warm: &Trajectory,
+    report: &mut PlanReport,
+) -> Result<Trajectory, PlanError> {
+    let opts = &req.options;
+    let base_n = ((warm.duration_s() * opts.intervals_per_s).ceil() as usize)
+        .clamp(opts.min_intervals, opts.max_intervals);
+    let mut ocp_opts = opts.ocp.clone();
+    ocp_opts.deadline = opts.deadline;
+    let mut last_err: Option<PlanError> = None;
+    for attempt in 0..opts.max_attempts {
+        if deadline_passed(opts.deadline) {
+            return Err(PlanError::DeadlineExceeded { stage: "OCP" });
+        }
+        let n = ((base_n as f64) * 1.5f64.powi(attempt as i32)).round() as usize;
+        let n = n.max(opts.min_intervals);
+        let corridor_cfg = CorridorConfig {
+            margin_m: opts.corridor.margin_m + opts.margin_step_m * attempt as f64,
+            ..opts.corridor
+        };
+        let mut guess = resample_uniform(warm, n);
+        pin_ends(&mut guess, &s0, &s1);
+        let t_c = Instant::now();
+        let boxes = build_corridor(req.vehicle, field, &req.bounds, &guess, &corridor_cfg)
+            .map_err(|source| PlanError::Corridor { leg, source });
+        report.corridor_ms += ms_since(t_c);
+        let boxes = match boxes {
+            Ok((b, _)) => b,
+            Err(e) => {
+                tracing::debug!(leg, attempt, n, error = %e, "corridor failed");
+                last_err = Some(e);
+                continue;
+            }
+        };
+        let spec = OcpSpec {
+            vehicle: req.vehicle,
+            start: s0,
+            goal: s1,
+            boxes: Some(&boxes),
+            guess: &guess,
+            n_intervals: n,
+        };
+        let t_o = Instant::now();
+        let sol = solve_ocp(&spec, &ocp_opts);
+        report.ocp_ms += ms_since(t_o);
+        report.ocp_solves += 1;
+        let mut sol = match sol {
+            Ok(s) => s,
+            Err(OcpError::DeadlineExceeded { .. }) => {
+                return Err(PlanError::DeadlineExceeded { stage: "OCP" })
+            }
+            Err(source) => {
+                tracing::debug!(leg, attempt, n, error = %source, "OCP failed");
+                last_err = Some(PlanError::Ocp {
+                    leg,
+                    attempts: attempt + 1,
+                    source,
+                });
+                continue;
+            }
+        };
+        report.sqp_iterations += sol.sqp_iterations;
+        report.qp_solves += sol.qp_solves;
+        // LIOM outer loop: rebuild the corridor around the solution while t_f improves.
+        for _ in 0..opts.corridor_rebuilds {
+            if deadline_passed(opts.deadline) {
+                break;
+            }
+            let t_c = Instant::now();
+            // Seeds: the solution, with its end samples set exactly to the boundary states
+            // (the solver meets them only to its tolerance).
+            let mut seeds = sol.trajectory.clone();
+            pin_ends(&mut seeds, &s0, &s1);
+            let rebuilt = build_corridor(req.vehicle, field, &req.bounds, &seeds, &corridor_cfg);
+            report.corridor_ms += ms_since(t_c);
+            let Ok((boxes2, _)) = rebuilt else { break };
+            let spec2 = OcpSpec {
+                boxes: Some(&boxes2),
+                guess: &sol.trajectory,
+                ..spec
+            };
+            let t_o = Instant::now();
+            let next = solve_ocp(&spec2, &ocp_opts);
+            report.ocp_ms += ms_since(t_o);
+            report.ocp_solves += 1;
+            match next {
+                Ok(s2) => {
+                    report.sqp_iterations += s2.sqp_iterations;
+                    report.qp_solves += s2.qp_solves;
+                    let gain = (sol.t_f_s - s2.t_f_s) / sol.t_f_s.max(1e-9);
+                    if s2.t_f_s < sol.t_f_s {
+                        sol = s2;
+                    }
+                    if gain < opts.rebuild_min_gain {
+                        break;
+                    }
+                }
+                Err(e) => {
+                    tracing::debug!(leg, attempt, n, error = %e, "OCP on the rebuilt corridor failed");
+                    break;
+                }
+            }
+        }
+        let t_v = Instant::now();
+        let vr = verify_with_field(
+            &sol.trajectory,
+            req.vehicle,
+            field,
+            &req.bounds,
+            &opts.verify,
+        );
+        report.verify_ms += ms_since(t_v);
+        if vr.passed {
+            report.n_intervals.push(n);
+            report.attempts.push(attempt + 1);
+            return Ok(sol.trajectory);
+        }
+        tracing::debug!(leg, attempt, n, violations = ?&vr.violations[..vr.violations.len().min(4)], "verification failed");
+        last_err = Some(PlanError::VerificationFailed {
+            leg,
+            attempts: attempt + 1,
+            violations: vr.violations.into_iter().take(8).collect(),
+        });
+    }
+    Err(last_err.unwrap_or(PlanError::InvalidRequest {
+        what: "no attempt was made".into(),
+    }))
+}
