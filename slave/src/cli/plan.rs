@@ -75,6 +75,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let scenario = Scenario::load(&args.scenario)?;
     let case = scenario.case(args.case)?;
     let mut obstacles = case.obstacles.clone();
+    let mut labels: Vec<usize> = (1..=obstacles.len()).collect();
     if let Some(k) = args.without_obstacle {
         if k == 0 || k > obstacles.len() {
             bail!(
@@ -84,6 +85,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             );
         }
         obstacles.remove(k - 1);
+        labels.remove(k - 1);
     }
     let via: Vec<Pose> = match args.via {
         Via::None => Vec::new(),
@@ -181,8 +183,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 vehicle: &scenario.vehicle,
                 bounds: scenario.bounds,
                 obstacles: &obstacles,
+                obstacle_labels: &labels,
                 trajectory: &out.trajectory,
                 requested: &requested,
+                reference: Some(&out.warm_start),
                 boxes: None,
                 footprint_every_s: 0.5,
             },

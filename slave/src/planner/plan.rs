@@ -163,6 +163,8 @@ pub struct PlanReport {
 pub struct PlanOutput {
     /// The trajectory, starting at t = 0.
     pub trajectory: Trajectory,
+    /// The time-parametrised hybrid A* warm start of the whole route (for drawings).
+    pub warm_start: Trajectory,
     /// Its numbers.
     pub report: PlanReport,
 }
@@ -539,7 +541,11 @@ pub fn plan(req: &PlanRequest) -> Result<PlanOutput, PlanError> {
     report.min_clearance_m = vr.min_clearance_m;
     report.t_f_s = trajectory.duration_s();
     report.solve_ms = ms_since(t_start);
-    Ok(PlanOutput { trajectory, report })
+    Ok(PlanOutput {
+        trajectory,
+        warm_start: whole_traj,
+        report,
+    })
 }
 
 /// Sets the pose of the first and last sample to the boundary states'.

@@ -32,11 +32,16 @@ pub struct Scene<'a> {
     pub bounds: Bounds,
     /// Obstacles.
     pub obstacles: &'a [Obstacle],
+    /// Label of each obstacle (e.g. its 1-based number in the scenario file); numbered 1.. when
+    /// shorter than `obstacles`.
+    pub obstacle_labels: &'a [usize],
     /// The trajectory.
     pub trajectory: &'a Trajectory,
     /// Requested start and goal poses (drawn as outlines; they may differ from the
     /// trajectory's ends when a colliding pose was moved).
     pub requested: &'a [Pose],
+    /// A second trajectory drawn as a dashed grey line (e.g. the warm start), if any.
+    pub reference: Option<&'a Trajectory>,
     /// Corridor boxes to draw, if any.
     pub boxes: Option<&'a [NodeBoxes]>,
     /// Time between drawn footprints, s.
@@ -120,11 +125,23 @@ fn draw_on<DB: DrawingBackend>(
         let n = pts.len().max(1) as f64;
         chart
             .draw_series(std::iter::once(Text::new(
-                format!("{}", i + 1),
+                format!("{}", scene.obstacle_labels.get(i).copied().unwrap_or(i + 1)),
                 (cx / n, cy / n),
                 ("sans-serif", 14).into_font().color(&WHITE),
             )))
             .map_err(|e| err(&e))?;
+    }
+    if let Some(r) = scene.reference {
+        chart
+            .draw_series(DashedLineSeries::new(
+                r.samples.iter().map(|s| (s.x_m, s.y_m)),
+                6,
+                4,
+                RGBColor(120, 120, 120).stroke_width(1),
+            ))
+            .map_err(|e| err(&e))?
+            .label("hybrid A* warm start")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RGBColor(120, 120, 120)));
     }
     let t = scene.trajectory;
     let mut next_t = t.start_time_s();
@@ -202,12 +219,14 @@ mod tests {
                 y_max: 20.0,
             },
             obstacles: &obstacles,
+            obstacle_labels: &[],
             trajectory: &traj,
             requested: &[Pose {
                 x: 0.0,
                 y: 0.0,
                 theta: 0.0,
             }],
+            reference: Some(&traj),
             boxes: None,
             footprint_every_s: 1.0,
         };

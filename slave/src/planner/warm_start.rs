@@ -1,7 +1,8 @@
 //! Time parametrisation of the geometric warm start (issue 5, item 2): a hybrid A* path is cut
 //! at its direction changes, each piece gets a trapezoidal speed profile (accelerate, cruise,
-//! brake; at rest at every change of direction), and the result is a [`Trajectory`] that the OCP
-//! takes as its initial guess. Also uniform resampling to the OCP's node times.
+//! brake; at rest at every change of direction) that also slows down where the smoothed steering
+//! changes faster than `omega_max` allows, and the result is a [`Trajectory`] that the OCP takes
+//! as its initial guess. Also uniform resampling to the OCP's node times.
 
 use shared::angle::wrap_to_pi;
 use shared::vehicle::VehicleParams;
@@ -14,8 +15,11 @@ use crate::trajectory::{Trajectory, TrajectorySample};
 pub struct ProfileConfig {
     /// Cruise speed as a fraction of `v_max`.
     pub speed_fraction: f64,
-    /// Acceleration and braking as a fraction of `a_max`.
+    /// Acceleration and braking as a fraction of `a_max`, steering rate as a fraction of
+    /// `omega_max`.
     pub accel_fraction: f64,
+    /// Window of the moving average that smooths the primitives' steering, m of arc length.
+    pub steer_smoothing_m: f64,
 }
 
 impl Default for ProfileConfig {
@@ -23,42 +27,19 @@ impl Default for ProfileConfig {
         Self {
             speed_fraction: 0.9,
             accel_fraction: 0.9,
+            steer_smoothing_m: 1.5,
         }
     }
 }
 
-/// Time along a trapezoidal profile of length `len_m` with boundary speeds `v0`, `v1`, cruise
-/// `vc` and acceleration `a`, at arc length `s_m`; also the speed there and the signed
-/// acceleration. Boundary speeds that cannot be met are relaxed (it is only a guess).
-fn profile_at(s_m: f64, len_m: f64, v0: f64, v1: f64, vc: f64, a: f64) -> (f64, f64, f64) {
-    let vp = vc
-        .min(
-            ((2.0 * a * len_m + v0 * v0 + v1 * v1) / 2.0)
-                .max(0.0)
-                .sqrt(),
-        )
-        .max(v0.min(v1));
-    let s_acc = ((vp * vp - v0 * v0) / (2.0 * a)).max(0.0);
-    let s_dec = ((vp * vp - v1 * v1) / (2.0 * a)).max(0.0);
-    let s_cruise = (len_m - s_acc - s_dec).max(0.0);
-    let t_acc = (vp - v0).max(0.0) / a;
-    let t_cruise = if vp > 0.0 { s_cruise / vp } else { 0.0 };
-    if s_m <= s_acc {
-        let v = (v0 * v0 + 2.0 * a * s_m).sqrt();
-        ((v - v0) / a, v, a)
-    } else if s_m <= s_acc + s_cruise {
-        (t_acc + (s_m - s_acc) / vp.max(1e-9), vp, 0.0)
-    } else {
-        let rem = (len_m - s_m).max(0.0);
-        let v = (v1 * v1 + 2.0 * a * rem).sqrt().min(vp);
-        (t_acc + t_cruise + (vp - v) / a, v, -a)
-    }
-}
-
-/// Turns a geometric path into a trajectory with a trapezoidal speed profile per direction
-/// segment. `v_start_mps` / `v_end_mps` are the signed boundary speeds (used when their sign
-/// matches the first / last segment's direction, else the profile starts / ends at rest).
-/// Returns an empty trajectory for an empty path.
+/// Turns a geometric path into a trajectory. Per direction segment (at rest at every change of
+/// direction): the steering of the primitives is smoothed over `steer_smoothing_m` of arc length,
+/// the speed is limited by `v_max` and by the steering-rate limit (`|dphi/ds| * v <= omega_max`),
+/// then a forward pass (acceleration) and a backward pass (braking) at `a_max` give the
+/// trapezoid-shaped time-optimal profile along the path. Controls are the finite differences
+/// (a, omega per interval, clamped to their bounds). `v_start_mps` / `v_end_mps` are the signed
+/// boundary speeds (used when their sign matches the first / last segment's direction, else the
+/// profile starts / ends at rest). Returns an empty trajectory for an empty path.
 pub fn time_parametrise(
     path: &[PathPose],
     vehicle: &VehicleParams,
@@ -72,25 +53,46 @@ pub fn time_parametrise(
     }
     let vc = (cfg.speed_fraction * vehicle.v_max_mps).max(1e-3);
     let a = (cfg.accel_fraction * vehicle.a_max_mps2).max(1e-3);
+    let om = (cfg.accel_fraction * vehicle.omega_max_radps).max(1e-3);
     // Segment boundaries: pose i starts a new segment when its direction differs from i-1's.
-    let mut bounds_idx = vec![0usize];
+    let mut cuts = vec![0usize];
     for i in 2..path.len() {
         if path[i].direction != path[i - 1].direction {
-            bounds_idx.push(i - 1);
+            cuts.push(i - 1);
         }
     }
-    bounds_idx.push(path.len() - 1);
-    let n_seg = bounds_idx.len() - 1;
+    cuts.push(path.len() - 1);
+    let n_seg = cuts.len() - 1;
     let mut t0 = 0.0;
-    for (j, w) in bounds_idx.windows(2).enumerate() {
+    for (j, w) in cuts.windows(2).enumerate() {
         let (i0, i1) = (w[0], w[1]);
+        let m = i1 - i0 + 1;
         let dir = path[(i0 + 1).min(i1)].direction;
-        let mut s_acc = vec![0.0];
-        for i in i0 + 1..=i1 {
-            let d = (path[i].x_m - path[i - 1].x_m).hypot(path[i].y_m - path[i - 1].y_m);
-            s_acc.push(s_acc.last().copied().unwrap_or(0.0) + d);
+        let mut s_m = vec![0.0; m];
+        for k in 1..m {
+            let (p, q) = (path[i0 + k - 1], path[i0 + k]);
+            s_m[k] = s_m[k - 1] + (q.x_m - p.x_m).hypot(q.y_m - p.y_m);
         }
-        let len = s_acc.last().copied().unwrap_or(0.0);
+        // Steering of pose k: the one that drives the interval after it (last: the one before).
+        let raw: Vec<f64> = (0..m)
+            .map(|k| path[i0 + (k + 1).min(m - 1)].steer_rad)
+            .collect();
+        let half = cfg.steer_smoothing_m / 2.0;
+        let mut phi = vec![0.0; m];
+        let (mut lo, mut hi) = (0usize, 0usize);
+        let mut sum = 0.0;
+        for k in 0..m {
+            while hi < m && s_m[hi] <= s_m[k] + half {
+                sum += raw[hi];
+                hi += 1;
+            }
+            while s_m[lo] < s_m[k] - half {
+                sum -= raw[lo];
+                lo += 1;
+            }
+            phi[k] =
+                (sum / (hi - lo).max(1) as f64).clamp(-vehicle.phi_max_rad, vehicle.phi_max_rad);
+        }
         let v0 = if j == 0 && v_start_mps * dir > 0.0 {
             v_start_mps.abs().min(vehicle.v_max_mps)
         } else {
@@ -101,28 +103,70 @@ pub fn time_parametrise(
         } else {
             0.0
         };
-        let first = if j == 0 { i0 } else { i0 + 1 };
-        for i in first..=i1 {
-            let (t, v, acc) = profile_at(s_acc[i - i0], len, v0, v1, vc, a);
-            let p = path[i];
-            let t_s = t0 + t;
+        let mut v = vec![vc; m];
+        for k in 0..m {
+            let ds_phi = if k + 1 < m {
+                (phi[k + 1] - phi[k]).abs() / (s_m[k + 1] - s_m[k]).max(1e-9)
+            } else {
+                0.0
+            };
+            let ds_prev = if k > 0 {
+                (phi[k] - phi[k - 1]).abs() / (s_m[k] - s_m[k - 1]).max(1e-9)
+            } else {
+                0.0
+            };
+            let rate = ds_phi.max(ds_prev);
+            if rate > 0.0 {
+                v[k] = v[k].min(om / rate);
+            }
+        }
+        v[0] = v0;
+        v[m - 1] = v[m - 1].min(v1);
+        for k in 1..m {
+            v[k] = v[k].min((v[k - 1] * v[k - 1] + 2.0 * a * (s_m[k] - s_m[k - 1])).sqrt());
+        }
+        for k in (0..m - 1).rev() {
+            v[k] = v[k].min((v[k + 1] * v[k + 1] + 2.0 * a * (s_m[k + 1] - s_m[k])).sqrt());
+        }
+        let mut t = t0;
+        let first = if j == 0 { 0 } else { 1 };
+        for k in 0..m {
+            if k > 0 {
+                let ds = s_m[k] - s_m[k - 1];
+                let vm = v[k] + v[k - 1];
+                if ds > 0.0 {
+                    t += if vm > 1e-9 { 2.0 * ds / vm } else { ds.sqrt() };
+                }
+            }
+            if k < first {
+                continue;
+            }
+            let p = path[i0 + k];
             if let Some(last) = samples.last() {
-                if t_s <= last.t_s + 1e-9 {
+                if t <= last.t_s + 1e-9 {
                     continue;
                 }
             }
             samples.push(TrajectorySample {
-                t_s,
+                t_s: t,
                 x_m: p.x_m,
                 y_m: p.y_m,
                 theta_rad: p.theta_rad,
-                v_mps: dir * v,
-                phi_rad: path[(i + 1).min(i1)].steer_rad,
-                a_mps2: dir * acc,
+                v_mps: dir * v[k],
+                phi_rad: phi[k],
+                a_mps2: 0.0,
                 omega_radps: 0.0,
             });
         }
-        t0 += profile_at(len, len, v0, v1, vc, a).0;
+        t0 = t;
+    }
+    // Controls: finite differences over each interval, within the bounds.
+    for k in 0..samples.len().saturating_sub(1) {
+        let dt = samples[k + 1].t_s - samples[k].t_s;
+        samples[k].a_mps2 = ((samples[k + 1].v_mps - samples[k].v_mps) / dt)
+            .clamp(-vehicle.a_max_mps2, vehicle.a_max_mps2);
+        samples[k].omega_radps = ((samples[k + 1].phi_rad - samples[k].phi_rad) / dt)
+            .clamp(-vehicle.omega_max_radps, vehicle.omega_max_radps);
     }
     // Make the heading continuous (unwrapped) so interpolation and the OCP see no 2 pi jumps.
     for i in 1..samples.len() {
@@ -165,11 +209,12 @@ mod tests {
         let cfg = ProfileConfig {
             speed_fraction: 1.0,
             accel_fraction: 1.0,
+            steer_smoothing_m: 1.0,
         };
         // 20 m at v_max 3, a_max 2: 1.5 s up (2.25 m), 15.5 m cruise (5.1667 s), 1.5 s down.
         let t = time_parametrise(&line(200, 1.0), &v, &cfg, 0.0, 0.0);
         assert!(
-            (t.duration_s() - (3.0 + 15.5 / 3.0)).abs() < 1e-6,
+            (t.duration_s() - (3.0 + 15.5 / 3.0)).abs() < 1e-3,
             "{}",
             t.duration_s()
         );
@@ -179,7 +224,7 @@ mod tests {
             .all(|s| s.v_mps >= 0.0 && s.v_mps <= 3.0 + 1e-9));
         // Short and reversing: 2 m, peak sqrt(a d) = 2 m/s, total 2 s.
         let t = time_parametrise(&line(20, -1.0), &v, &cfg, 0.0, 0.0);
-        assert!((t.duration_s() - 2.0).abs() < 1e-6);
+        assert!((t.duration_s() - 2.0).abs() < 1e-2, "{}", t.duration_s());
         assert!(t.samples.iter().all(|s| s.v_mps <= 0.0));
         let r = resample_uniform(&t, 10);
         assert_eq!(r.samples.len(), 11);
