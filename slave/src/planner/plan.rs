@@ -269,7 +269,7 @@ pub const MOVED_POSE_MARGIN_M: f64 = 0.05;
 
 /// Nearest collision-free position (same heading) within `max_m`, on rings 2.5 cm apart; a moved
 /// pose keeps [`MOVED_POSE_MARGIN_M`] beyond the disk radius.
-fn nearest_free(
+pub fn nearest_free(
     vehicle: &VehicleParams,
     field: &ObstacleField,
     bounds: &Bounds,

@@ -1,0 +1,284 @@
+//! Behaviour of the whole planner (`slave::planner::plan`): paper cases planned and verified,
+//! colliding published poses moved or refused, infeasible requests rejected with typed errors,
+//! and every returned trajectory passing the independent verifier (paper case 1 and seeded
+//! random scenes).
+
+use std::time::{Duration, Instant};
+
+use shared::scenario::{paper_scenario_path, Bounds, Obstacle, Pose, Scenario};
+use shared::vehicle::VehicleParams;
+use slave::planner::geometry::{disks_free, ObstacleField};
+use slave::planner::hybrid_astar::{HybridAstarConfig, HybridAstarError};
+use slave::planner::plan::{
+    nearest_free, plan, PlanError, PlanOptions, PlanRequest, PosePolicy, MOVED_POSE_MARGIN_M,
+};
+use slave::planner::scenes::{random_scene, SceneSpec};
+use slave::planner::types::FullState;
+use slave::planner::verify::{verify, VerifyTolerances};
+
+fn paper() -> Scenario {
+    Scenario::load(paper_scenario_path()).expect("paper scenarios load")
+}
+
+fn at_rest(p: Pose) -> FullState {
+    FullState::at_rest(p.x, p.y, p.theta)
+}
+
+fn request<'a>(
+    v: &'a VehicleParams,
+    bounds: Bounds,
+    obstacles: &'a [Obstacle],
+    start: FullState,
+    goal: FullState,
+) -> PlanRequest<'a> {
+    PlanRequest {
+        vehicle: v,
+        bounds,
+        obstacles,
+        start,
+        goal,
+        via: &[],
+        options: PlanOptions::default(),
+    }
+}
+
+#[test]
+fn paper_case_1_is_planned_verified_and_faster_than_its_warm_start() {
+    let s = paper();
+    let c = s.case(1).unwrap();
+    let req = request(
+        &s.vehicle,
+        s.bounds,
+        &c.obstacles,
+        at_rest(c.start),
+        at_rest(c.goal),
+    );
+    let out = plan(&req).expect("case 1 plans");
+    let r = &out.report;
+    assert!(r.verified);
+    assert_eq!(out.trajectory.start_time_s(), 0.0);
+    let again = verify(
+        &out.trajectory,
+        &s.vehicle,
+        &c.obstacles,
+        &s.bounds,
+        &VerifyTolerances::default(),
+    );
+    assert!(again.passed, "{again:?}");
+    let last = out.trajectory.samples.last().unwrap();
+    assert!((last.x_m - c.goal.x).hypot(last.y_m - c.goal.y) < 1e-4);
+    assert!(last.v_mps.abs() < 1e-4);
+    // The minimum-time OCP beats the hybrid A* warm start and the straight-line lower bound
+    // holds (21.9 m at <= 3 m/s after accelerating from rest).
+    assert!(r.t_f_s < r.warm_start_t_f_s, "{r:?}");
+    let dist = (c.goal.x - c.start.x).hypot(c.goal.y - c.start.y);
+    assert!(r.t_f_s > dist / s.vehicle.v_max_mps, "{r:?}");
+    assert_eq!(r.start_moved_m, 0.0);
+    assert_eq!(r.goal_moved_m, 0.0);
+    assert!(r.min_clearance_m > 0.0 && r.sqp_iterations > 0 && r.qp_solves >= r.sqp_iterations);
+}
+
+#[test]
+fn colliding_published_poses_are_moved_and_reported_or_refused() {
+    let s = paper();
+    let v = s.vehicle;
+    // (case, pose, expected colliding obstacle of the paper notes)
+    let c2 = s.case(2).unwrap();
+    let c3 = s.case(3).unwrap();
+    for (obstacles, p) in [
+        (&c2.obstacles, c2.start),
+        (&c3.obstacles, c3.goal),
+        (&c3.obstacles, c3.middle_goals[1]),
+    ] {
+        let field = ObstacleField::new(obstacles).unwrap();
+        assert!(
+            field.footprint_collides(&v, p.x, p.y, p.theta)
+                || !disks_free(&v, &field, &s.bounds, [p.x, p.y, p.theta], 0.0)
+        );
+        let (q, moved) = nearest_free(&v, &field, &s.bounds, [p.x, p.y, p.theta], 2.0)
+            .expect("a free pose within 2 m");
+        assert!(moved > 0.0 && moved <= 2.0);
+        assert!(((q[0] - p.x).hypot(q[1] - p.y) - moved).abs() < 1e-9);
+        assert_eq!(q[2], p.theta);
+        assert!(disks_free(
+            &v,
+            &field,
+            &s.bounds,
+            q,
+            MOVED_POSE_MARGIN_M - 1e-9
+        ));
+        assert!(!field.footprint_collides(&v, q[0], q[1], q[2]));
+    }
+    // Refused when the policy says so: a typed error before any search.
+    let mut req = request(
+        &v,
+        s.bounds,
+        &c2.obstacles,
+        at_rest(c2.start),
+        at_rest(c2.goal),
+    );
+    req.options.pose_policy = PosePolicy::Refuse;
+    assert!(matches!(
+        plan(&req),
+        Err(PlanError::StartInCollision { .. })
+    ));
+    let via = [c3.middle_goals[1]];
+    let mut req = request(
+        &v,
+        s.bounds,
+        &c3.obstacles,
+        at_rest(c3.start),
+        at_rest(c3.middle_goals[0]),
+    );
+    req.via = &via;
+    req.options.pose_policy = PosePolicy::Refuse;
+    assert!(
+        matches!(plan(&req), Err(PlanError::GoalInCollision { ref what, .. }) if what == "via[0]")
+    );
+}
+
+#[test]
+fn infeasible_requests_give_typed_errors() {
+    let v = VehicleParams::default();
+    let b = Bounds {
+        x_min: -25.0,
+        x_max: 25.0,
+        y_min: -25.0,
+        y_max: 25.0,
+    };
+    let block = [Obstacle {
+        vertices: vec![[0.0, 0.0], [12.0, 0.0], [12.0, 12.0], [0.0, 12.0]],
+    }];
+    let start = FullState::at_rest(-15.0, -15.0, 0.0);
+    // Goal deep inside an obstacle: no free pose within the 2 m move limit.
+    let e = plan(&request(
+        &v,
+        b,
+        &block,
+        start,
+        FullState::at_rest(6.0, 6.0, 0.0),
+    ))
+    .unwrap_err();
+    assert!(
+        matches!(e, PlanError::GoalInCollision { ref what, .. } if what == "goal"),
+        "{e}"
+    );
+    // Goal outside the map.
+    let e = plan(&request(
+        &v,
+        b,
+        &block,
+        start,
+        FullState::at_rest(30.0, 0.0, 0.0),
+    ))
+    .unwrap_err();
+    assert!(
+        matches!(e, PlanError::OutOfBounds { ref what, x_m, .. } if what == "goal" && x_m == 30.0),
+        "{e}"
+    );
+    // Start outside the map.
+    let e = plan(&request(
+        &v,
+        b,
+        &block,
+        FullState::at_rest(0.0, -26.0, 0.0),
+        start,
+    ))
+    .unwrap_err();
+    assert!(
+        matches!(e, PlanError::OutOfBounds { ref what, .. } if what == "start"),
+        "{e}"
+    );
+    // Non-finite input.
+    let e = plan(&request(
+        &v,
+        b,
+        &block,
+        start,
+        FullState::at_rest(f64::NAN, 0.0, 0.0),
+    ))
+    .unwrap_err();
+    assert!(matches!(e, PlanError::InvalidRequest { .. }), "{e}");
+    // A degenerate obstacle.
+    let line = [Obstacle {
+        vertices: vec![[0.0, 0.0], [1.0, 1.0]],
+    }];
+    let e = plan(&request(
+        &v,
+        b,
+        &line,
+        start,
+        FullState::at_rest(10.0, -15.0, 0.0),
+    ))
+    .unwrap_err();
+    assert!(matches!(e, PlanError::Geometry(_)), "{e}");
+    // A goal enclosed by walls: hybrid A* exhausts its budget.
+    let ring: Vec<Obstacle> = [
+        [[10.0, 10.0], [22.0, 10.0], [22.0, 11.0], [10.0, 11.0]],
+        [[10.0, 21.0], [22.0, 21.0], [22.0, 22.0], [10.0, 22.0]],
+        [[10.0, 10.0], [11.0, 10.0], [11.0, 22.0], [10.0, 22.0]],
+        [[21.0, 10.0], [22.0, 10.0], [22.0, 22.0], [21.0, 22.0]],
+    ]
+    .iter()
+    .map(|r| Obstacle {
+        vertices: r.to_vec(),
+    })
+    .collect();
+    let mut req = request(&v, b, &ring, start, FullState::at_rest(15.0, 16.0, 0.0));
+    req.options.astar = HybridAstarConfig {
+        max_expansions: 2000,
+        ..HybridAstarConfig::default()
+    };
+    let e = plan(&req).unwrap_err();
+    assert!(
+        matches!(
+            e,
+            PlanError::NoPath {
+                leg: 0,
+                source: HybridAstarError::NoPath { .. }
+            }
+        ),
+        "{e}"
+    );
+    // A deadline already passed.
+    let mut req = request(&v, b, &[], start, FullState::at_rest(10.0, -15.0, 0.0));
+    req.options.deadline = Some(Instant::now() - Duration::from_millis(1));
+    assert!(matches!(
+        plan(&req),
+        Err(PlanError::DeadlineExceeded { .. })
+    ));
+}
+
+#[test]
+fn every_plan_on_random_scenes_passes_the_verifier() {
+    let v = VehicleParams::default();
+    let spec = SceneSpec::default();
+    let mut ok = 0;
+    for seed in 0..3 {
+        let sc = random_scene(seed, &spec, &v).unwrap();
+        let req = request(
+            &v,
+            sc.bounds,
+            &sc.obstacles,
+            at_rest(sc.start),
+            at_rest(sc.goal),
+        );
+        match plan(&req) {
+            Ok(out) => {
+                ok += 1;
+                let r = verify(
+                    &out.trajectory,
+                    &v,
+                    &sc.obstacles,
+                    &sc.bounds,
+                    &VerifyTolerances::default(),
+                );
+                assert!(r.passed, "seed {seed}: {r:?}");
+                assert!(out.report.verified);
+            }
+            // Failure must be typed and must not be a verification bypass.
+            Err(e) => eprintln!("seed {seed}: {e}"),
+        }
+    }
+    assert!(ok >= 2, "only {ok} of 3 random scenes planned");
+}
