@@ -1,0 +1,991 @@
+//! The SQP iteration (S-l1-QP trust region, Fletcher) for the transcription of [`super`].
+//!
+//! Merit function: `phi(z) = f(z) + mu * (||c(z)||_1 + ||box violation(z)||_1)` with `c` the
+//! dynamics defects. Each iteration linearises at `z` and solves one QP in the step `d`:
+//!
+//! ```text
+//! min  grad f' d + 1/2 d' H d + mu * (sum (p + q) + sum e)
+//! s.t. c_ki + J_ki d = p_ki - q_ki,  p, q >= 0              (dynamics, elastic form)
+//!      lo - e <= centre + G d <= hi + e,  e >= 0             (boxes, elastic)
+//!      d_j = 0 for fixed boundary values, d_hk = d_h(k+1)
+//!      max(lb_j - z_j, -r s_j) <= d_j <= min(ub_j - z_j, r s_j)   (bounds and trust region)
+//! ```
+//!
+//! In the hard form (used once the max violation is below
+//! [`OcpOptions::hard_qp_below_violation`](super::OcpOptions)) dynamics and box rows have no slacks:
+//! a smaller KKT system; if such a QP is infeasible the elastic form is solved instead and used
+//! for the next three iterations. `s_j` scales the trust-region radius `r` per variable kind
+//! (1 m for x, y; 0.5 rad for theta; 1 m/s for v; 0.4 rad for phi; 1 m/s^2 for a; 0.35 rad/s for
+//! omega; a quarter of the initial step length for h). A step is accepted when the actual merit
+//! decrease is at least 10 % of the decrease predicted by the QP model; when the plain step
+//! achieves less than 75 %, a second-order correction (same QP, constraints re-centred on the
+//! values at the trial point, `c(z + d) - J d`) is tried and the better of the two kept. The
+//! radius doubles on very good steps near the boundary and shrinks on poor or rejected ones.
+//! `H` is the exact Hessian of the Lagrangian at the QP duals, one 6x6 block per interval
+//! projected onto the PSD cone, plus `hessian_proximal * I`. `mu` is raised to `4 max |lambda|`
+//! whenever `2 max |lambda| > mu`, over the multipliers not saturated at `mu` (exactness of the
+//! l1 penalty needs `mu > |lambda|`). Convergence: max violation <= `tol_feasibility` and
+//! predicted decrease (or the last objective change) <= `tol_optimality * max(1, |f|)`.
+
+// Index loops over several parallel arrays read better than zipped iterators here.
+#![allow(clippy::needless_range_loop)]
+
+use std::time::Instant;
+
+use nalgebra::{Matrix6, SymmetricEigen};
+
+use super::ad::{interval_derivatives, interval_value, packed, NH, NP};
+use super::guess::{check_boundary, initial_iterate, validate};
+use super::layout::{Layout, PHI, TH, V, X, Y};
+use super::qp::{Pattern, QpSolver, Rows};
+use super::{OcpError, OcpOptions, OcpSolution, OcpSpec};
+use crate::planner::types::NodeBoxes;
+use crate::trajectory::{Trajectory, TrajectorySample};
+
+/// Large finite stand-in for "no bound" (clarabel rows must stay finite for data updates).
+const BIG: f64 = 1e9;
+
+/// All data of one SQP run, allocated once.
+struct Sqp<'a> {
+    spec: &'a OcpSpec<'a>,
+    opts: &'a OcpOptions,
+    lay: Layout,
+    boxes: Option<&'a [NodeBoxes]>,
+    lb: Vec<f64>,
+    ub: Vec<f64>,
+    scale: Vec<f64>,
+    fixed: Vec<(usize, f64)>,
+    free: Vec<usize>,
+    /// Current iterate and trial point.
+    z: Vec<f64>,
+    zt: Vec<f64>,
+    /// Defects at z, trial defects.
+    c: Vec<f64>,
+    ct: Vec<f64>,
+    /// Jacobians (t_f coordinates) and Hessians (h coordinates) per interval.
+    jac: Vec<[[f64; NP]; 5]>,
+    hes: Vec<[[f64; NH]; 5]>,
+    /// Projected Lagrangian Hessian blocks (t_f coordinates).
+    blk: Vec<[f64; NH]>,
+    /// Multiplier estimates: dynamics (5N) and box coordinates (4 per interior node).
+    lam_dyn: Vec<f64>,
+    lam_box: Vec<f64>,
+    /// Saved trial point while a second-order correction is tried.
+    zt_keep: Vec<f64>,
+    ct_keep: Vec<f64>,
+    /// The QP form in use and the other one (elastic S-l1-QP / hard linearised dynamics).
+    form: Form,
+    other: Form,
+    mu: f64,
+}
+
+/// One QP structure: its layout, sparsity patterns, vectors, clarabel solver and buffers.
+struct Form {
+    lay: Layout,
+    a_pat: Pattern,
+    p_pat: Pattern,
+    /// Value buffers in emission order (scattered into the patterns).
+    a_vals: Vec<f64>,
+    p_vals: Vec<f64>,
+    q: Vec<f64>,
+    b: Vec<f64>,
+    /// First dynamics row (rows before it: fixed values, equal step lengths).
+    row_dyn: usize,
+    /// First box row.
+    row_box: usize,
+    qp: QpSolver,
+    /// Primal and dual solution of the last QP and of the last second-order correction.
+    x: Vec<f64>,
+    duals: Vec<f64>,
+    x_soc: Vec<f64>,
+    duals_soc: Vec<f64>,
+}
+
+/// Solves the OCP; see the module docs.
+pub fn solve(spec: &OcpSpec, opts: &OcpOptions) -> Result<OcpSolution, OcpError> {
+    solve_counted(spec, opts).map_err(|(e, _, _)| e)
+}
+
+/// [`solve`], with the SQP iterations and QP solves spent attached to an error.
+pub fn solve_counted(
+    spec: &OcpSpec,
+    opts: &OcpOptions,
+) -> Result<OcpSolution, (OcpError, usize, usize)> {
+    let t_start = Instant::now();
+    validate(spec, opts).map_err(|e| (e, 0, 0))?;
+    check_boundary(spec).map_err(|e| (e, 0, 0))?;
+    let mut s = Sqp::new(spec, opts);
+    s.run(t_start).map_err(|e| {
+        let its = match &e {
+            OcpError::NotConverged { iterations, .. }
+            | OcpError::DeadlineExceeded { iterations, .. } => *iterations,
+            OcpError::QpFailed { iteration, .. } => *iteration,
+            _ => 0,
+        };
+        (e, its, s.qp_solves())
+    })
+}
+
+fn put_state_bounds(lay: &Layout, spec: &OcpSpec, lb: &mut [f64], ub: &mut [f64]) {
+    let v = spec.vehicle;
+    for k in 0..=lay.n {
+        for i in 0..5 {
+            let j = lay.s(k, i);
+            let lim = match i {
+                V => v.v_max_mps,
+                PHI => v.phi_max_rad,
+                _ => BIG,
+            };
+            lb[j] = -lim;
+            ub[j] = lim;
+        }
+    }
+    for k in 0..lay.n {
+        lb[lay.u(k, 0)] = -v.a_max_mps2;
+        ub[lay.u(k, 0)] = v.a_max_mps2;
+        lb[lay.u(k, 1)] = -v.omega_max_radps;
+        ub[lay.u(k, 1)] = v.omega_max_radps;
+    }
+}
+
+impl Form {
+    /// An empty form (replaced in [`Sqp::new`]).
+    fn placeholder(lay: Layout) -> Self {
+        Self {
+            lay,
+            a_pat: Pattern::new(0, 0, &[]),
+            p_pat: Pattern::new(0, 0, &[]),
+            a_vals: Vec::new(),
+            p_vals: Vec::new(),
+            q: Vec::new(),
+            b: Vec::new(),
+            row_dyn: 0,
+            row_box: 0,
+            qp: QpSolver::new(Rows { n_eq: 0, n_ineq: 0 }, false, 1e-8),
+            x: Vec::new(),
+            duals: Vec::new(),
+            x_soc: Vec::new(),
+            duals_soc: Vec::new(),
+        }
+    }
+}
+
+impl<'a> Sqp<'a> {
+    fn new(spec: &'a OcpSpec<'a>, opts: &'a OcpOptions) -> Self {
+        let lay = Layout {
+            n: spec.n_intervals,
+            with_boxes: spec.boxes.is_some(),
+            elastic: true,
+        };
+        let n = lay.n;
+        let nz = lay.nz();
+        let z = initial_iterate(spec, opts, &lay);
+        let mut lb = vec![0.0; nz];
+        let mut ub = vec![0.0; nz];
+        put_state_bounds(&lay, spec, &mut lb, &mut ub);
+        for k in 0..n {
+            lb[lay.h(k)] = opts.t_f_min_s / n as f64;
+            ub[lay.h(k)] = opts.t_f_max_s / n as f64;
+        }
+        let mut scale = vec![1.0; nz];
+        for k in 0..=n {
+            scale[lay.s(k, TH)] = 0.5;
+            scale[lay.s(k, PHI)] = 0.4;
+            if k < n {
+                scale[lay.u(k, 1)] = 0.35;
+            }
+        }
+        let h_scale = (0.25 * lay.t_f(&z) / n as f64).max(1e-3);
+        for k in 0..n {
+            scale[lay.h(k)] = h_scale;
+        }
+        // Fixed values: both boundary states and the first (and optionally last) control.
+        let mut fixed = Vec::with_capacity(14);
+        for i in 0..5 {
+            fixed.push((lay.s(0, i), z[lay.s(0, i)]));
+        }
+        for i in 0..5 {
+            fixed.push((lay.s(n, i), z[lay.s(n, i)]));
+        }
+        fixed.push((lay.u(0, 0), spec.start.a_mps2));
+        fixed.push((lay.u(0, 1), spec.start.omega_radps));
+        if opts.fix_last_interval_control && n >= 2 {
+            fixed.push((lay.u(n - 1, 0), spec.goal.a_mps2));
+            fixed.push((lay.u(n - 1, 1), spec.goal.omega_radps));
+        }
+        let mut is_fixed = vec![false; nz];
+        for &(j, _) in &fixed {
+            is_fixed[j] = true;
+        }
+        // Variables with bound and trust-region rows: all but the fixed ones and h_1..h_{N-1},
+        // which the equality rows tie to h_0.
+        for k in 1..n {
+            is_fixed[lay.h(k)] = true;
+        }
+        let free: Vec<usize> = (0..nz).filter(|&j| !is_fixed[j]).collect();
+        let n_box = lay.n_box_nodes();
+        let mut s = Self {
+            spec,
+            opts,
+            lay,
+            boxes: spec.boxes,
+            lb,
+            ub,
+            scale,
+            fixed,
+            free,
+            zt: z.clone(),
+            z,
+            c: vec![0.0; 5 * n],
+            ct: vec![0.0; 5 * n],
+            jac: vec![[[0.0; NP]; 5]; n],
+            hes: vec![[[0.0; NH]; 5]; n],
+            blk: vec![[0.0; NH]; n],
+            lam_dyn: vec![0.0; 5 * n],
+            lam_box: vec![0.0; 4 * n_box],
+            zt_keep: vec![0.0; nz],
+            ct_keep: vec![0.0; 5 * n],
+            form: Form::placeholder(lay),
+            other: Form::placeholder(lay),
+            mu: opts.penalty_initial,
+        };
+        // Build the hard form, stash it, then build the elastic one (the starting form).
+        for elastic in [false, true] {
+            let flay = Layout { elastic, ..lay };
+            let n_fixed = s.fixed.len();
+            let row_dyn = n_fixed + (n - 1);
+            let n_eq = row_dyn + 5 * n;
+            let row_box = n_eq + flay.n_dyn_slacks() + 2 * s.free.len();
+            let m = row_box + 4 * flay.box_rows() * n_box;
+            let rows = Rows {
+                n_eq,
+                n_ineq: m - n_eq,
+            };
+            let nq = flay.n_qp();
+            s.form = Form {
+                lay: flay,
+                a_pat: Pattern::new(0, 0, &[]),
+                p_pat: Pattern::new(0, 0, &[]),
+                a_vals: Vec::new(),
+                p_vals: Vec::new(),
+                q: vec![0.0; nq],
+                b: vec![0.0; m],
+                row_dyn,
+                row_box,
+                qp: QpSolver::new(rows, opts.qp_iterative_refinement, opts.qp_tol_gap),
+                x: vec![0.0; nq],
+                duals: vec![0.0; m],
+                x_soc: vec![0.0; nq],
+                duals_soc: vec![0.0; m],
+            };
+            let mut a_entries = Vec::new();
+            s.emit_a(&mut |r, c, _| a_entries.push((r, c)));
+            s.form.a_pat = Pattern::new(m, nq, &a_entries);
+            s.form.a_vals = Vec::with_capacity(a_entries.len());
+            let mut p_entries = Vec::new();
+            s.emit_p(&mut |r, c, _| p_entries.push((r, c)));
+            s.form.p_pat = Pattern::new(nq, nq, &p_entries);
+            s.form.p_vals = Vec::with_capacity(p_entries.len());
+            if !elastic {
+                std::mem::swap(&mut s.form, &mut s.other);
+            }
+        }
+        s
+    }
+
+    /// Switches to the elastic (`true`) or hard (`false`) QP form, refilling its matrices.
+    fn use_form(&mut self, elastic: bool) {
+        if self.form.lay.elastic != elastic {
+            std::mem::swap(&mut self.form, &mut self.other);
+            self.fill_matrices();
+        }
+    }
+
+    fn wheelbase(&self) -> f64 {
+        self.spec.vehicle.wheelbase_m
+    }
+
+    /// Defects `c = F(s_k, u_k, h) - s_{k+1}` of `z` into `out`.
+    fn defects(&self, z: &[f64], out: &mut [f64]) {
+        let lay = self.lay;
+        for k in 0..lay.n {
+            let h = z[lay.h(k)];
+            let s = [
+                z[lay.s(k, 0)],
+                z[lay.s(k, 1)],
+                z[lay.s(k, 2)],
+                z[lay.s(k, 3)],
+                z[lay.s(k, 4)],
+            ];
+            let u = [z[lay.u(k, 0)], z[lay.u(k, 1)]];
+            let f = interval_value(&s, &u, h, self.opts.rk4_substeps, self.wheelbase());
+            for i in 0..5 {
+                out[5 * k + i] = f[i] - z[lay.s(k + 1, i)];
+            }
+        }
+    }
+
+    /// Disk centre coordinate `c` (0 front x, 1 front y, 2 rear x, 3 rear y) of node k, its
+    /// theta derivative and second derivative.
+    fn centre(&self, z: &[f64], k: usize, c: usize) -> (f64, f64, f64) {
+        let lay = self.lay;
+        let veh = self.spec.vehicle;
+        let off = if c < 2 {
+            veh.front_disk_offset_m()
+        } else {
+            veh.rear_disk_offset_m()
+        };
+        let (sn, cs) = z[lay.s(k, TH)].sin_cos();
+        if c.is_multiple_of(2) {
+            (z[lay.s(k, X)] + off * cs, -off * sn, -off * cs)
+        } else {
+            (z[lay.s(k, Y)] + off * sn, off * cs, -off * sn)
+        }
+    }
+
+    /// Box limits (lo, hi) of coordinate c at node k.
+    fn limits(boxes: &[NodeBoxes], k: usize, c: usize) -> (f64, f64) {
+        let bx = if c < 2 {
+            &boxes[k].front
+        } else {
+            &boxes[k].rear
+        };
+        if c.is_multiple_of(2) {
+            (bx.x_min, bx.x_max)
+        } else {
+            (bx.y_min, bx.y_max)
+        }
+    }
+
+    /// Sum and max of box violations at z.
+    fn box_violation(&self, z: &[f64]) -> (f64, f64) {
+        let Some(boxes) = self.boxes else {
+            return (0.0, 0.0);
+        };
+        let (mut sum, mut max) = (0.0f64, 0.0f64);
+        for k in 1..self.lay.n {
+            for c in 0..4 {
+                let (val, _, _) = self.centre(z, k, c);
+                let (lo, hi) = Self::limits(boxes, k, c);
+                let v = (lo - val).max(val - hi).max(0.0);
+                sum += v;
+                max = max.max(v);
+            }
+        }
+        (sum, max)
+    }
+
+    fn objective(&self, z: &[f64]) -> f64 {
+        let lay = self.lay;
+        let mut f = 0.0;
+        for k in 0..lay.n {
+            let a = z[lay.u(k, 0)];
+            let w = z[lay.u(k, 1)];
+            f += z[lay.h(k)] * (1.0 + self.opts.weight_a * a * a + self.opts.weight_omega * w * w);
+        }
+        f
+    }
+
+    /// Merit value, max violation.
+    fn merit(&self, z: &[f64], c: &[f64]) -> (f64, f64) {
+        let l1: f64 = c.iter().map(|v| v.abs()).sum();
+        let linf = c.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let (bs, bm) = self.box_violation(z);
+        (self.objective(z) + self.mu * (l1 + bs), linf.max(bm))
+    }
+
+    /// Emits the constraint matrix entries in a fixed order (values from jac and z).
+    fn emit_a(&self, put: &mut dyn FnMut(usize, usize, f64)) {
+        let lay = self.lay;
+        let flay = self.form.lay;
+        let mut r = 0;
+        for &(j, _) in &self.fixed {
+            put(r, j, 1.0);
+            r += 1;
+        }
+        for k in 0..lay.n - 1 {
+            put(r, lay.h(k), 1.0);
+            put(r, lay.h(k + 1), -1.0);
+            r += 1;
+        }
+        // Dynamics: c + J d - p + q = 0.
+        for k in 0..lay.n {
+            let act = lay.active(k);
+            for i in 0..5 {
+                if i < 2 {
+                    put(r, lay.s(k, i), 1.0);
+                }
+                for (p, &col) in act.iter().enumerate() {
+                    put(r, col, self.jac[k][i][p]);
+                }
+                put(r, lay.s(k + 1, i), -1.0);
+                if flay.elastic {
+                    let e = flay.dyn_slack(k, i);
+                    put(r, e, -1.0);
+                    put(r, e + 1, 1.0);
+                }
+                r += 1;
+            }
+        }
+        // p, q >= 0.
+        if flay.elastic {
+            for k in 0..lay.n {
+                for i in 0..5 {
+                    let e = flay.dyn_slack(k, i);
+                    put(r, e, -1.0);
+                    put(r + 1, e + 1, -1.0);
+                    r += 2;
+                }
+            }
+        }
+        for &j in &self.free {
+            put(r, j, 1.0);
+            put(r + 1, j, -1.0);
+            r += 2;
+        }
+        if self.boxes.is_some() {
+            for k in 1..lay.n {
+                for c in 0..4 {
+                    let (_, d1, _) = self.centre(&self.z, k, c);
+                    let pos = if c.is_multiple_of(2) {
+                        lay.s(k, X)
+                    } else {
+                        lay.s(k, Y)
+                    };
+                    put(r, pos, 1.0);
+                    put(r, lay.s(k, TH), d1);
+                    put(r + 1, pos, -1.0);
+                    put(r + 1, lay.s(k, TH), -d1);
+                    if flay.elastic {
+                        let sl = flay.box_slack(k, c);
+                        put(r, sl, -1.0);
+                        put(r + 1, sl, -1.0);
+                        put(r + 2, sl, -1.0);
+                    }
+                    r += flay.box_rows();
+                }
+            }
+        }
+    }
+
+    /// Emits the upper triangle of the QP Hessian in a fixed order.
+    fn emit_p(&self, put: &mut dyn FnMut(usize, usize, f64)) {
+        let lay = self.lay;
+        for k in 0..lay.n {
+            let act = lay.active(k);
+            for a in 0..NP {
+                for b in a..NP {
+                    put(act[a], act[b], self.blk[k][packed(a, b)]);
+                }
+            }
+        }
+        for j in 0..lay.nz() {
+            put(j, j, self.opts.hessian_proximal);
+        }
+    }
+
+    /// Jacobians, Hessians and projected Lagrangian blocks at z.
+    fn linearise(&mut self) {
+        let lay = self.lay;
+        let n = lay.n;
+        for k in 0..n {
+            let z = &self.z;
+            let h = z[lay.h(k)];
+            let s = [
+                z[lay.s(k, 0)],
+                z[lay.s(k, 1)],
+                z[lay.s(k, 2)],
+                z[lay.s(k, 3)],
+                z[lay.s(k, 4)],
+            ];
+            let u = [z[lay.u(k, 0)], z[lay.u(k, 1)]];
+            let d = interval_derivatives(&s, &u, h, self.opts.rk4_substeps, self.wheelbase());
+            for i in 0..5 {
+                for p in 0..NP {
+                    self.jac[k][i][p] = d[i].g[p];
+                }
+                self.hes[k][i] = d[i].h;
+            }
+            // Lagrangian block over (theta, v, phi, a, omega, h).
+            let mut m = Matrix6::<f64>::zeros();
+            for i in 0..5 {
+                let lam = self.lam_dyn[5 * k + i];
+                if lam == 0.0 {
+                    continue;
+                }
+                for a in 0..NP {
+                    for b in a..NP {
+                        m[(a, b)] += lam * self.hes[k][i][packed(a, b)];
+                    }
+                }
+            }
+            let (wa, ww) = (self.opts.weight_a, self.opts.weight_omega);
+            m[(3, 3)] += 2.0 * wa * h;
+            m[(4, 4)] += 2.0 * ww * h;
+            m[(3, 5)] += 2.0 * wa * u[0];
+            m[(4, 5)] += 2.0 * ww * u[1];
+            if self.boxes.is_some() && k >= 1 {
+                for c in 0..4 {
+                    let (_, _, d2) = self.centre(&self.z, k, c);
+                    m[(0, 0)] += self.lam_box[4 * (k - 1) + c] * d2;
+                }
+            }
+            for a in 0..NP {
+                for b in 0..a {
+                    m[(a, b)] = m[(b, a)];
+                }
+            }
+            let eig = SymmetricEigen::new(m);
+            let mut lam = eig.eigenvalues;
+            for l in lam.iter_mut() {
+                *l = l.max(0.0);
+            }
+            let v = eig.eigenvectors;
+            for a in 0..NP {
+                for b in a..NP {
+                    let mut acc = 0.0;
+                    for e in 0..NP {
+                        acc += v[(a, e)] * lam[e] * v[(b, e)];
+                    }
+                    self.blk[k][packed(a, b)] = acc;
+                }
+            }
+        }
+    }
+
+    /// Fills P, A values and q at the current linearisation (no allocation: the value buffers
+    /// keep their capacity).
+    fn fill_matrices(&mut self) {
+        let mut vals = std::mem::take(&mut self.form.a_vals);
+        vals.clear();
+        self.emit_a(&mut |_, _, v| vals.push(v));
+        self.form.a_pat.clear();
+        for (pos, &v) in vals.iter().enumerate() {
+            self.form.a_pat.add(pos, v);
+        }
+        self.form.a_vals = vals;
+        let mut vals = std::mem::take(&mut self.form.p_vals);
+        vals.clear();
+        self.emit_p(&mut |_, _, v| vals.push(v));
+        self.form.p_pat.clear();
+        for (pos, &v) in vals.iter().enumerate() {
+            self.form.p_pat.add(pos, v);
+        }
+        self.form.p_vals = vals;
+        self.fill_q();
+    }
+
+    fn fill_q(&mut self) {
+        let lay = self.lay;
+        self.form.q.iter_mut().for_each(|v| *v = 0.0);
+        let (wa, ww) = (self.opts.weight_a, self.opts.weight_omega);
+        for k in 0..lay.n {
+            let a = self.z[lay.u(k, 0)];
+            let w = self.z[lay.u(k, 1)];
+            let h = self.z[lay.h(k)];
+            self.form.q[lay.u(k, 0)] = 2.0 * wa * h * a;
+            self.form.q[lay.u(k, 1)] = 2.0 * ww * h * w;
+            self.form.q[lay.h(k)] = 1.0 + wa * a * a + ww * w * w;
+        }
+        for j in lay.nz()..self.form.lay.n_qp() {
+            self.form.q[j] = self.mu;
+        }
+    }
+
+    /// Fills b for trust-region radius `r` with the constraint values `cv` (dynamics) and `bv`
+    /// (box coordinates of the interior nodes): the values at z for a normal step, the
+    /// second-order-correction values `c(z + d) - J d` for a corrected step.
+    fn fill_b(&mut self, r: f64, cv: &[f64], bv: &[f64]) {
+        let lay = self.lay;
+        let mut row = 0;
+        for &(j, v) in &self.fixed {
+            self.form.b[row] = v - self.z[j];
+            row += 1;
+        }
+        for k in 0..lay.n - 1 {
+            self.form.b[row] = self.z[lay.h(k + 1)] - self.z[lay.h(k)];
+            row += 1;
+        }
+        debug_assert_eq!(row, self.form.row_dyn);
+        for &c in cv.iter().take(5 * lay.n) {
+            self.form.b[row] = -c;
+            row += 1;
+        }
+        for _ in 0..self.form.lay.n_dyn_slacks() {
+            self.form.b[row] = 0.0;
+            row += 1;
+        }
+        for &j in &self.free {
+            let rad = r * self.scale[j];
+            self.form.b[row] = (self.ub[j] - self.z[j]).min(rad);
+            self.form.b[row + 1] = -((self.lb[j] - self.z[j]).max(-rad));
+            row += 2;
+        }
+        debug_assert_eq!(row, self.form.row_box);
+        if let Some(boxes) = self.boxes {
+            for k in 1..lay.n {
+                for c in 0..4 {
+                    let val = bv[4 * (k - 1) + c];
+                    let (lo, hi) = Self::limits(boxes, k, c);
+                    self.form.b[row] = hi - val;
+                    self.form.b[row + 1] = val - lo;
+                    if self.form.lay.elastic {
+                        self.form.b[row + 2] = 0.0;
+                    }
+                    row += self.form.lay.box_rows();
+                }
+            }
+        }
+    }
+
+    /// Box coordinate values at `z` into `out` (4 per interior node).
+    fn box_values(&self, z: &[f64], out: &mut [f64]) {
+        if self.boxes.is_none() {
+            return;
+        }
+        for k in 1..self.lay.n {
+            for c in 0..4 {
+                out[4 * (k - 1) + c] = self.centre(z, k, c).0;
+            }
+        }
+    }
+
+    /// Second-order-correction constraint values: `c(z + d) - J d` and `centre(z + d) - G d`.
+    fn soc_values(&self, d: &[f64], cv: &mut [f64], bv: &mut [f64]) {
+        let lay = self.lay;
+        for k in 0..lay.n {
+            let act = lay.active(k);
+            for i in 0..5 {
+                let mut jd = -d[lay.s(k + 1, i)];
+                if i < 2 {
+                    jd += d[lay.s(k, i)];
+                }
+                for (p, &col) in act.iter().enumerate() {
+                    jd += self.jac[k][i][p] * d[col];
+                }
+                cv[5 * k + i] = self.ct[5 * k + i] - jd;
+            }
+        }
+        if self.boxes.is_some() {
+            for k in 1..lay.n {
+                for c in 0..4 {
+                    let (_, d1, _) = self.centre(&self.z, k, c);
+                    let pos = if c.is_multiple_of(2) {
+                        lay.s(k, X)
+                    } else {
+                        lay.s(k, Y)
+                    };
+                    let gd = d[pos] + d1 * d[lay.s(k, TH)];
+                    bv[4 * (k - 1) + c] = self.centre(&self.zt, k, c).0 - gd;
+                }
+            }
+        }
+    }
+
+    /// Value of the QP objective at x (unscaled, from our own copies of P and q).
+    fn qp_objective(&self, x: &[f64]) -> f64 {
+        let p = &self.form.p_pat.mat;
+        let mut quad = 0.0;
+        for col in 0..p.n {
+            for idx in p.colptr[col]..p.colptr[col + 1] {
+                let row = p.rowval[idx];
+                let v = p.nzval[idx] * x[row] * x[col];
+                quad += if row == col { 0.5 * v } else { v };
+            }
+        }
+        let lin: f64 = self.form.q.iter().zip(x).map(|(q, x)| q * x).sum();
+        quad + lin
+    }
+
+    fn remaining_s(&self) -> f64 {
+        match self.opts.deadline {
+            Some(d) => d.saturating_duration_since(Instant::now()).as_secs_f64(),
+            None => f64::INFINITY,
+        }
+    }
+
+    /// Solves the current form's QP with its current b into `x`/`duals` (or the SOC buffers).
+    /// Errors carry clarabel's status.
+    fn solve_qp(&mut self, soc: bool) -> Result<(), String> {
+        let rebuild = self.opts.rebuild_qp_every_iteration;
+        let time_limit = self.remaining_s().min(1e6);
+        let f = &mut self.form;
+        let r =
+            f.qp.solve(&f.p_pat.mat, &f.q, &f.a_pat.mat, &f.b, rebuild, time_limit)?;
+        let (x, duals) = if soc {
+            (&mut f.x_soc, &mut f.duals_soc)
+        } else {
+            (&mut f.x, &mut f.duals)
+        };
+        x.copy_from_slice(r.x);
+        duals.copy_from_slice(r.z);
+        Ok(())
+    }
+
+    fn deadline_error(&self, iterations: usize, t_start: Instant) -> Option<OcpError> {
+        (self.remaining_s() <= 0.0).then(|| OcpError::DeadlineExceeded {
+            iterations,
+            elapsed_s: t_start.elapsed().as_secs_f64(),
+        })
+    }
+
+    fn qp_solves(&self) -> usize {
+        self.form.qp.solves + self.other.qp.solves
+    }
+
+    /// Trial point z + d into zt, its defects into ct; returns its merit.
+    fn trial(&mut self, d: &[f64]) -> f64 {
+        for j in 0..self.lay.nz() {
+            self.zt[j] = self.z[j] + d[j];
+        }
+        let mut ct = std::mem::take(&mut self.ct);
+        self.defects(&self.zt, &mut ct);
+        self.ct = ct;
+        self.merit(&self.zt, &self.ct).0
+    }
+
+    fn scaled_norm(&self, d: &[f64]) -> f64 {
+        self.free
+            .iter()
+            .fold(0.0f64, |m, &j| m.max(d[j].abs() / self.scale[j]))
+    }
+
+    fn run(&mut self, t_start: Instant) -> Result<OcpSolution, OcpError> {
+        let lay = self.lay;
+        let nz = lay.nz();
+        let mut z_c = std::mem::take(&mut self.c);
+        self.defects(&self.z, &mut z_c);
+        self.c = z_c;
+        let mut radius = self.opts.trust_region_initial;
+        let mut step = vec![0.0; nz];
+        let mut step_soc = vec![0.0; nz];
+        let mut cv = vec![0.0; 5 * lay.n];
+        let mut bv = vec![0.0; self.lam_box.len()];
+        let mut iterations = 0;
+        let mut need_linearise = true;
+        let mut optimal = false;
+        // Hard-dynamics QPs are used once the violation is small, unless one failed recently.
+        let mut hard_blocked_until = 0usize;
+        loop {
+            let (merit_z, viol_z) = self.merit(&self.z, &self.c);
+            if iterations >= self.opts.max_sqp_iterations {
+                break;
+            }
+            iterations += 1;
+            if let Some(e) = self.deadline_error(iterations, t_start) {
+                return Err(e);
+            }
+            if need_linearise {
+                self.linearise();
+                self.fill_matrices();
+                need_linearise = false;
+            }
+            let want_hard =
+                viol_z <= self.opts.hard_qp_below_violation && iterations >= hard_blocked_until;
+            self.use_form(!want_hard);
+            cv.copy_from_slice(&self.c);
+            self.box_values(&self.z, &mut bv);
+            self.fill_b(radius, &cv, &bv);
+            if let Err(status) = self.solve_qp(false) {
+                if let Some(e) = self.deadline_error(iterations, t_start) {
+                    return Err(e);
+                }
+                if self.form.lay.elastic {
+                    return Err(OcpError::QpFailed {
+                        iteration: iterations,
+                        status,
+                    });
+                }
+                // Linearised dynamics inconsistent with the trust region: elastic QP.
+                hard_blocked_until = iterations + 3;
+                self.use_form(true);
+                self.fill_b(radius, &cv, &bv);
+                self.solve_qp(false).map_err(|status| {
+                    self.deadline_error(iterations, t_start)
+                        .unwrap_or(OcpError::QpFailed {
+                            iteration: iterations,
+                            status,
+                        })
+                })?;
+            }
+            step.copy_from_slice(&self.form.x[..nz]);
+            let f = self.objective(&self.z);
+            let pred = merit_z - (f + self.qp_objective(&self.form.x));
+            let step_norm = self.scaled_norm(&step);
+            if viol_z <= self.opts.tol_feasibility
+                && (pred <= self.opts.tol_optimality * f.abs().max(1.0) || step_norm <= 1e-12)
+            {
+                optimal = true;
+                break;
+            }
+            let merit_t = self.trial(&step);
+            let mut rho = if pred > 0.0 {
+                (merit_z - merit_t) / pred
+            } else {
+                -1.0
+            };
+            let rho_plain = rho;
+            let mut used_soc = false;
+            if rho < 0.75 && pred > 0.0 {
+                // Second-order correction (Maratos effect): same QP, constraints re-centred on
+                // the values at the trial point.
+                self.soc_values(&step, &mut cv, &mut bv);
+                self.fill_b(radius, &cv, &bv);
+                self.zt_keep.copy_from_slice(&self.zt);
+                self.ct_keep.copy_from_slice(&self.ct);
+                let soc_ok = match self.solve_qp(true) {
+                    Ok(()) => true,
+                    Err(status) => {
+                        if let Some(e) = self.deadline_error(iterations, t_start) {
+                            return Err(e);
+                        }
+                        if self.form.lay.elastic {
+                            return Err(OcpError::QpFailed {
+                                iteration: iterations,
+                                status,
+                            });
+                        }
+                        false
+                    }
+                };
+                let mut improved = false;
+                if soc_ok {
+                    step_soc.copy_from_slice(&self.form.x_soc[..nz]);
+                    let merit_s = self.trial(&step_soc);
+                    let rho_s = (merit_z - merit_s) / pred;
+                    if rho_s > rho {
+                        rho = rho_s;
+                        used_soc = true;
+                        improved = true;
+                        std::mem::swap(&mut step, &mut step_soc);
+                        let f = &mut self.form;
+                        std::mem::swap(&mut f.duals, &mut f.duals_soc);
+                    }
+                }
+                if !improved {
+                    std::mem::swap(&mut self.zt, &mut self.zt_keep);
+                    std::mem::swap(&mut self.ct, &mut self.ct_keep);
+                }
+            }
+            tracing::trace!(
+                iteration = iterations,
+                merit = merit_z,
+                violation = viol_z,
+                pred,
+                rho_plain,
+                rho,
+                used_soc,
+                elastic = self.form.lay.elastic,
+                step_norm,
+                radius,
+                mu = self.mu,
+                qp_ipm_iterations = self.form.qp.last_iterations,
+                qp_ms = 1e3 * self.form.qp.last_time_s,
+                t_f_s = lay.t_f(&self.z),
+                "sqp step"
+            );
+            if rho >= 0.1 {
+                let f_new = self.objective(&self.zt);
+                let (_, viol_new) = self.merit(&self.zt, &self.ct);
+                let tol_f = self.opts.tol_optimality * f.abs().max(1.0);
+                let converged_on_change = viol_z <= self.opts.tol_feasibility
+                    && viol_new <= self.opts.tol_feasibility
+                    && (f - f_new).abs() <= tol_f
+                    && pred <= 10.0 * tol_f;
+                std::mem::swap(&mut self.z, &mut self.zt);
+                std::mem::swap(&mut self.c, &mut self.ct);
+                // Multipliers from the row duals: dynamics rows are equalities; each box
+                // coordinate has an upper and a lower row (lambda = z_upper - z_lower).
+                // Exactness of the l1 penalty needs mu > |lambda| for the multipliers of
+                // constraints the QP could satisfy; saturated multipliers (|lambda| = mu, an
+                // active elastic slack) say nothing about the needed penalty and are skipped.
+                let mut lam_max = 0.0f64;
+                let saturated = 0.99 * self.mu;
+                let elastic = self.form.lay.elastic;
+                let duals = &self.form.duals;
+                for d in 0..5 * lay.n {
+                    let l = duals[self.form.row_dyn + d];
+                    self.lam_dyn[d] = l;
+                    if !elastic || l.abs() < saturated {
+                        lam_max = lam_max.max(l.abs());
+                    }
+                }
+                for i in 0..self.lam_box.len() {
+                    let r = self.form.row_box + self.form.lay.box_rows() * i;
+                    let l = duals[r] - duals[r + 1];
+                    self.lam_box[i] = l;
+                    if l.abs() < saturated {
+                        lam_max = lam_max.max(l.abs());
+                    }
+                }
+                if rho > 0.75 && step_norm >= 0.5 * radius {
+                    radius = (2.0 * radius).min(self.opts.trust_region_max);
+                } else if rho < 0.25 {
+                    radius = 0.5 * step_norm.max(self.opts.trust_region_min);
+                }
+                if 2.0 * lam_max > self.mu {
+                    self.mu = (4.0 * lam_max).min(self.opts.penalty_max);
+                }
+                need_linearise = true;
+                if converged_on_change {
+                    optimal = true;
+                    break;
+                }
+            } else {
+                radius = 0.25 * step_norm.min(radius);
+                if radius < self.opts.trust_region_min {
+                    break;
+                }
+            }
+        }
+        let (_, viol) = self.merit(&self.z, &self.c);
+        if viol > self.opts.tol_feasibility {
+            return Err(OcpError::NotConverged {
+                iterations,
+                violation: viol,
+            });
+        }
+        Ok(self.solution(t_start, iterations, optimal))
+    }
+
+    fn solution(&self, t_start: Instant, iterations: usize, optimal: bool) -> OcpSolution {
+        let lay = self.lay;
+        let z = &self.z;
+        let t_f = lay.t_f(z);
+        let mut samples = Vec::with_capacity(lay.n + 1);
+        let mut t_s = 0.0;
+        for k in 0..=lay.n {
+            let (a, w) = if k < lay.n {
+                (z[lay.u(k, 0)], z[lay.u(k, 1)])
+            } else {
+                (self.spec.goal.a_mps2, self.spec.goal.omega_radps)
+            };
+            samples.push(TrajectorySample {
+                t_s,
+                x_m: z[lay.s(k, X)],
+                y_m: z[lay.s(k, Y)],
+                theta_rad: z[lay.s(k, TH)],
+                v_mps: z[lay.s(k, V)],
+                phi_rad: z[lay.s(k, PHI)],
+                a_mps2: a,
+                omega_radps: w,
+            });
+            if k < lay.n {
+                t_s += z[lay.h(k)];
+            }
+        }
+        let max_defect = self.c.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let (_, max_box) = self.box_violation(z);
+        OcpSolution {
+            trajectory: Trajectory { samples },
+            t_f_s: t_f,
+            sqp_iterations: iterations,
+            qp_solves: self.qp_solves(),
+            max_defect,
+            max_box_violation_m: max_box,
+            solve_time_s: t_start.elapsed().as_secs_f64(),
+            optimal,
+            objective: self.objective(z),
+        }
+    }
+}
