@@ -63,6 +63,12 @@ pub struct Args {
     /// Deadline for the whole plan, ms.
     #[arg(long)]
     pub deadline_ms: Option<u64>,
+    /// OCP intervals per second of warm-start duration (default: the planner's).
+    #[arg(long)]
+    pub intervals_per_s: Option<f64>,
+    /// Corridor rebuilds around the OCP solution (LIOM outer loop; default: the planner's).
+    #[arg(long)]
+    pub corridor_rebuilds: Option<usize>,
 }
 
 /// Runs the `plan` subcommand.
@@ -102,7 +108,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             args.max_move_m
         );
     }
+    let defaults = PlanOptions::default();
+    if let Some(r) = args.intervals_per_s {
+        if !(r.is_finite() && r > 0.0) {
+            bail!("--intervals-per-s must be finite and > 0, got {r}");
+        }
+    }
     let options = PlanOptions {
+        intervals_per_s: args.intervals_per_s.unwrap_or(defaults.intervals_per_s),
+        corridor_rebuilds: args.corridor_rebuilds.unwrap_or(defaults.corridor_rebuilds),
         pose_policy: match args.colliding_pose {
             PoseHandling::Move => PosePolicy::MoveToFree {
                 max_move_m: args.max_move_m,
@@ -112,7 +126,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         deadline: args
             .deadline_ms
             .map(|ms| Instant::now() + Duration::from_millis(ms)),
-        ..PlanOptions::default()
+        ..defaults
     };
     let req = PlanRequest {
         vehicle: &scenario.vehicle,
@@ -194,10 +208,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     let r = &out.report;
     println!(
-        "case {}: verified t_f = {:.4} s, solve {:.1} ms (warm start {:.1}, corridor {:.1}, OCP {:.1}, verify {:.1}), {} SQP iterations, {} QP solves, max defect {:.2e}, min clearance {:.3} m, start moved {:.3} m, goal moved {:.3} m, via moved {:?} m",
+        "case {}: verified t_f = {:.4} s, solve {:.1} ms wall, {:.1} ms CPU (warm start {:.1}, corridor {:.1}, OCP {:.1}, verify {:.1}), {} SQP iterations, {} QP solves, max defect {:.2e}, min clearance {:.3} m, start moved {:.3} m, goal moved {:.3} m, via moved {:?} m",
         case.id,
         r.t_f_s,
         r.solve_ms,
+        r.solve_cpu_ms,
         r.warm_start_ms,
         r.corridor_ms,
         r.ocp_ms,

@@ -23,7 +23,7 @@ use super::corridor::{build_corridor, CorridorConfig, CorridorError};
 use super::geometry::{disks_free, GeometryError, ObstacleField};
 use super::hybrid_astar::{search, HybridAstarConfig, HybridAstarError, PathPose};
 use super::ocp::{solve_ocp, OcpError, OcpOptions, OcpSpec};
-use super::types::FullState;
+use super::types::{FullState, NodeBoxes};
 use super::verify::{verify_with_field, VerifyTolerances, Violation};
 use super::warm_start::{resample_uniform, time_parametrise, ProfileConfig};
 use crate::trajectory::Trajectory;
@@ -60,7 +60,8 @@ pub struct PlanOptions {
     pub min_intervals: usize,
     /// ... and at most this many per leg.
     pub max_intervals: usize,
-    /// Most corridor rebuilds around an OCP solution per attempt (LIOM outer loop).
+    /// Most corridor rebuilds around an OCP solution per attempt (LIOM outer loop); a rebuild
+    /// happens only while some disk centre touches its box (the corridor is active).
     pub corridor_rebuilds: usize,
     /// Stop rebuilding when `t_f` improves by less than this fraction.
     pub rebuild_min_gain: f64,
@@ -83,10 +84,10 @@ impl Default for PlanOptions {
             corridor: CorridorConfig::default(),
             ocp: OcpOptions::default(),
             verify: VerifyTolerances::default(),
-            intervals_per_s: 4.0,
+            intervals_per_s: 3.0,
             min_intervals: 20,
             max_intervals: 120,
-            corridor_rebuilds: 2,
+            corridor_rebuilds: 1,
             rebuild_min_gain: 0.01,
             max_attempts: 3,
             margin_step_m: 0.05,
@@ -122,6 +123,9 @@ pub struct PlanReport {
     pub t_f_s: f64,
     /// Wall time of the whole plan, ms.
     pub solve_ms: f64,
+    /// CPU time of the planning thread for the whole plan, ms (robust against other load on a
+    /// shared machine).
+    pub solve_cpu_ms: f64,
     /// SQP iterations over all OCP solves.
     pub sqp_iterations: usize,
     /// QP solves over all OCP solves.
@@ -259,6 +263,20 @@ pub enum PlanError {
     },
 }
 
+/// CPU time consumed by the calling thread, ms.
+fn thread_cpu_ms() -> f64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime only writes one timespec into the valid pointer passed.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    if rc != 0 {
+        return f64::NAN;
+    }
+    ts.tv_sec as f64 * 1e3 + ts.tv_nsec as f64 * 1e-6
+}
+
 fn ms_since(t: Instant) -> f64 {
     t.elapsed().as_secs_f64() * 1e3
 }
@@ -347,6 +365,7 @@ fn deadline_passed(d: Option<Instant>) -> bool {
 /// Plans a verified minimum-time trajectory (see the module doc).
 pub fn plan(req: &PlanRequest) -> Result<PlanOutput, PlanError> {
     let t_start = Instant::now();
+    let cpu_start = thread_cpu_ms();
     let opts = &req.options;
     req.vehicle
         .validate()
@@ -404,6 +423,7 @@ pub fn plan(req: &PlanRequest) -> Result<PlanOutput, PlanError> {
     let mut report = PlanReport {
         t_f_s: 0.0,
         solve_ms: 0.0,
+        solve_cpu_ms: 0.0,
         sqp_iterations: 0,
         qp_solves: 0,
         ocp_solves: 0,
@@ -541,10 +561,30 @@ pub fn plan(req: &PlanRequest) -> Result<PlanOutput, PlanError> {
     report.min_clearance_m = vr.min_clearance_m;
     report.t_f_s = trajectory.duration_s();
     report.solve_ms = ms_since(t_start);
+    report.solve_cpu_ms = thread_cpu_ms() - cpu_start;
     Ok(PlanOutput {
         trajectory,
         warm_start: whole_traj,
         report,
+    })
+}
+
+/// True when some inner node's disk centre lies within 1 mm of a side of its box, i.e. the
+/// corridor constrains the solution.
+fn boxes_active(vehicle: &VehicleParams, t: &Trajectory, boxes: &[NodeBoxes]) -> bool {
+    const EPS_M: f64 = 1e-3;
+    let n = t.samples.len().min(boxes.len());
+    (1..n.saturating_sub(1)).any(|k| {
+        let s = &t.samples[k];
+        let (f, r) = vehicle.disk_centres(s.x_m, s.y_m, s.theta_rad);
+        [(f, boxes[k].front), (r, boxes[k].rear)]
+            .iter()
+            .any(|(c, b)| {
+                c[0] - b.x_min < EPS_M
+                    || b.x_max - c[0] < EPS_M
+                    || c[1] - b.y_min < EPS_M
+                    || b.y_max - c[1] < EPS_M
+            })
     })
 }
 
@@ -648,7 +688,9 @@ fn solve_leg(
         report.qp_solves += sol.qp_solves;
         // LIOM outer loop: rebuild the corridor around the solution while t_f improves.
         for _ in 0..opts.corridor_rebuilds {
-            if deadline_passed(opts.deadline) {
+            // Rebuilding helps only when the corridor limits the solution.
+            if deadline_passed(opts.deadline) || !boxes_active(req.vehicle, &sol.trajectory, &boxes)
+            {
                 break;
             }
             let t_c = Instant::now();
