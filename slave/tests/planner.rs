@@ -282,3 +282,42 @@ fn every_plan_on_random_scenes_passes_the_verifier() {
     }
     assert!(ok >= 2, "only {ok} of 3 random scenes planned");
 }
+
+#[test]
+fn paper_case_3_via_middle_goals_passes_them_in_order() {
+    let s = paper();
+    let c = s.case(3).unwrap();
+    let mut req = request(
+        &s.vehicle,
+        s.bounds,
+        &c.obstacles,
+        at_rest(c.start),
+        at_rest(c.goal),
+    );
+    req.via = &c.middle_goals;
+    let out = plan(&req).expect("case 3 via middle goals plans");
+    let r = &out.report;
+    assert!(r.verified && r.via_moved_m.len() == 2);
+    // Middle goal 2 overlaps obstacle 4 (paper notes) and is moved; middle goal 1 is free.
+    assert_eq!(r.via_moved_m[0], 0.0);
+    assert!(r.via_moved_m[1] > 0.0 && r.via_moved_m[1] <= 2.0);
+    assert!(r.goal_moved_m > 0.0, "the case 3 goal overlaps obstacle 2");
+    let pass_time = |p: Pose, tol: f64| {
+        out.trajectory
+            .samples
+            .iter()
+            .find(|q| (q.x_m - p.x).hypot(q.y_m - p.y) <= tol)
+            .map(|q| q.t_s)
+    };
+    let t1 = pass_time(c.middle_goals[0], 1e-4).expect("passes middle goal 1 exactly");
+    let t2 = pass_time(c.middle_goals[1], r.via_moved_m[1] + 1e-4).expect("passes middle goal 2");
+    assert!(0.0 < t1 && t1 < t2 && t2 < r.t_f_s);
+    let again = verify(
+        &out.trajectory,
+        &s.vehicle,
+        &c.obstacles,
+        &s.bounds,
+        &VerifyTolerances::default(),
+    );
+    assert!(again.passed, "{again:?}");
+}

@@ -232,6 +232,32 @@ mod tests {
     }
 
     #[test]
+    fn steering_changes_slow_the_car_down() {
+        let v = VehicleParams::default();
+        let cfg = ProfileConfig::default();
+        // 20 m straight, the steering jumping from 0 to 0.68 rad at 10 m.
+        let mut p = line(200, 1.0);
+        for q in p.iter_mut().skip(100) {
+            q.steer_rad = 0.68;
+        }
+        let t = time_parametrise(&p, &v, &cfg, 0.0, 0.0);
+        let mid = t
+            .samples
+            .iter()
+            .find(|s| (s.x_m - 10.0).abs() < 1e-9)
+            .unwrap();
+        // Smoothed over 1.5 m: dphi/ds = 0.68 / 1.5, so v <= 0.9 * 0.7 / (0.68 / 1.5) = 1.39.
+        assert!(mid.v_mps <= 0.9 * 0.7 * 1.5 / 0.68 + 1e-9, "{mid:?}");
+        assert!(t.samples.iter().any(|s| s.v_mps > 2.6), "cruises elsewhere");
+        assert!(t
+            .samples
+            .iter()
+            .all(|s| s.omega_radps.abs() <= 0.7 && s.a_mps2.abs() <= 2.0));
+        let last = t.samples.last().unwrap();
+        assert!((last.phi_rad - 0.68).abs() < 1e-9);
+    }
+
+    #[test]
     fn direction_change_stops_the_car() {
         let v = VehicleParams::default();
         let mut p = line(20, 1.0);
