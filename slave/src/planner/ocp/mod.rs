@@ -33,20 +33,30 @@
 //!   and 1e-3 s): it makes the controls of singular and bang-bang arcs unique and the SQP
 //!   well-posed; with the defaults it biases `t_f` by well under 1 % (measured in the tests).
 //!
+//! - Free final time: one step length `h_k` per interval, tied by the linear equalities
+//!   `h_k = h_{k+1}` (so `t_f = N h`); a single `t_f` column would couple every interval and
+//!   densify the KKT system ([`layout`]).
+//! - Feasibility tolerance 1e-6 (state units, m for boxes) on the transcription's defects; the
+//!   transcription itself matches a fine RK4 re-integration of the ZOH controls to ~1e-7 at
+//!   N = 50..100 for the test manoeuvres (`rk4_substeps` reduces it further).
+//!
 //! # SQP
-//! See [`sqp`]: S-l1-QP trust-region method (Fletcher): each QP minimises the quadratic model of
-//! the objective plus `mu` times the l1 norm of the linearised dynamics defects and box
-//! violations (elastic slacks, so every QP is feasible), inside an infinity-norm trust region
-//! merged with the variable bounds. Hessian: exact Hessian of the Lagrangian from the QP duals,
-//! assembled per interval (6x6 blocks over theta, v, phi, a, omega, t_f) and projected onto the
-//! PSD cone block by block (eigenvalue clipping), so clarabel always sees a convex QP.
-//! The clarabel solver is built once and updated in place (`update_P/A/q/b`) every iteration.
+//! See [`sqp`]: S-l1-QP trust-region method (Fletcher) with second-order corrections. Each QP
+//! minimises the quadratic model of the objective plus `mu` times the l1 norm of the linearised
+//! dynamics defects and box violations (elastic slacks, so every QP is feasible), inside an
+//! infinity-norm trust region merged with the variable bounds. Once the violation is small
+//! (`hard_qp_below_violation`), QPs with hard linearised dynamics (no slacks, a smaller KKT
+//! system) are used, with the elastic QP as fallback. Hessian: exact Hessian of the Lagrangian
+//! from the QP duals, assembled per interval (6x6 blocks over theta, v, phi, a, omega, h) and
+//! projected onto the PSD cone block by block (eigenvalue clipping), so clarabel always sees a
+//! convex QP. Each clarabel solver is built once and updated in place (`update_P/A/q/b`).
+//! [`solve_connector`] retries from slower guesses when the SQP does not converge.
 
 pub mod ad;
 mod guess;
-mod layout;
+pub mod layout;
 mod qp;
-mod sqp;
+pub mod sqp;
 
 use std::time::Instant;
 
@@ -55,7 +65,7 @@ use shared::vehicle::VehicleParams;
 use crate::planner::types::{FullState, NodeBoxes};
 use crate::trajectory::Trajectory;
 
-pub use guess::{chained_guess, connector_guess};
+pub use guess::{chained_guess, connector_guess, paced_connector_guess};
 
 /// One minimum-time OCP instance (eq. 19).
 #[derive(Debug, Clone, Copy)]
@@ -129,7 +139,7 @@ impl Default for OcpOptions {
     fn default() -> Self {
         Self {
             max_sqp_iterations: 100,
-            tol_feasibility: 1e-7,
+            tol_feasibility: 1e-6,
             tol_optimality: 1e-6,
             weight_a: 1e-3,
             weight_omega: 1e-3,
@@ -147,7 +157,7 @@ impl Default for OcpOptions {
             rebuild_qp_every_iteration: false,
             qp_iterative_refinement: false,
             qp_tol_gap: 1e-7,
-            hard_qp_below_violation: 1e-2,
+            hard_qp_below_violation: 1.0,
         }
     }
 }
@@ -227,7 +237,9 @@ pub fn solve_ocp(spec: &OcpSpec, opts: &OcpOptions) -> Result<OcpSolution, OcpEr
 }
 
 /// Eq. 20: full state fixed at both ends, no obstacles, minimum time. Builds its own guess
-/// ([`connector_guess`]).
+/// ([`connector_guess`]); if the SQP does not converge from it, retries from slower, gentler
+/// guesses ([`paced_connector_guess`] at pace 0.5 and 0.25) within the same deadline. The
+/// returned counts cover all attempts.
 pub fn solve_connector(
     vehicle: &VehicleParams,
     start: FullState,
@@ -235,14 +247,42 @@ pub fn solve_connector(
     n_intervals: usize,
     opts: &OcpOptions,
 ) -> Result<OcpSolution, OcpError> {
-    let guess = connector_guess(vehicle, &start, &goal, n_intervals.max(1));
-    let spec = OcpSpec {
-        vehicle,
-        start,
-        goal,
-        boxes: None,
-        guess: &guess,
-        n_intervals,
-    };
-    solve_ocp(&spec, opts)
+    let t0 = Instant::now();
+    let (mut its, mut qps) = (0, 0);
+    let mut last_err = None;
+    for pace in [1.0, 0.5, 0.25] {
+        let guess = paced_connector_guess(vehicle, &start, &goal, n_intervals.max(1), pace);
+        let spec = OcpSpec {
+            vehicle,
+            start,
+            goal,
+            boxes: None,
+            guess: &guess,
+            n_intervals,
+        };
+        match sqp::solve_counted(&spec, opts) {
+            Ok(mut sol) => {
+                sol.sqp_iterations += its;
+                sol.qp_solves += qps;
+                sol.solve_time_s = t0.elapsed().as_secs_f64();
+                return Ok(sol);
+            }
+            Err((e @ OcpError::NotConverged { .. }, i, q)) => {
+                its += i;
+                qps += q;
+                last_err = Some(e);
+            }
+            Err((e, _, _)) => return Err(e),
+        }
+    }
+    Err(match last_err {
+        Some(OcpError::NotConverged { violation, .. }) => OcpError::NotConverged {
+            iterations: its,
+            violation,
+        },
+        Some(e) => e,
+        None => OcpError::InvalidInput {
+            what: "no connector attempt ran".into(),
+        },
+    })
 }

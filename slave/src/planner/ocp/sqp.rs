@@ -1,26 +1,31 @@
 //! The SQP iteration (S-l1-QP trust region, Fletcher) for the transcription of [`super`].
 //!
 //! Merit function: `phi(z) = f(z) + mu * (||c(z)||_1 + ||box violation(z)||_1)` with `c` the
-//! dynamics defects. Each iteration linearises at `z` and solves one QP in the step `d` and
-//! elastic slacks `e >= 0`:
+//! dynamics defects. Each iteration linearises at `z` and solves one QP in the step `d`:
 //!
 //! ```text
-//! min  grad f' d + 1/2 d' H d + mu * sum e
-//! s.t. -e_ki <= c_ki + J_ki d <= e_ki                      (dynamics, elastic)
+//! min  grad f' d + 1/2 d' H d + mu * (sum (p + q) + sum e)
+//! s.t. c_ki + J_ki d = p_ki - q_ki,  p, q >= 0              (dynamics, elastic form)
 //!      lo - e <= centre + G d <= hi + e,  e >= 0             (boxes, elastic)
-//!      d_j = 0 for fixed boundary values
+//!      d_j = 0 for fixed boundary values, d_hk = d_h(k+1)
 //!      max(lb_j - z_j, -r s_j) <= d_j <= min(ub_j - z_j, r s_j)   (bounds and trust region)
 //! ```
 //!
-//! `s_j` scales the trust-region radius `r` per variable kind (1 m for x, y; 0.5 rad for theta;
-//! 1 m/s for v; 0.4 rad for phi; 1 m/s^2 for a; 0.35 rad/s for omega; a quarter of the initial
-//! t_f for t_f). The step is accepted when the actual merit decrease is at least 10 % of the
-//! decrease predicted by the QP model; the radius doubles on very good steps at the boundary and
-//! shrinks on poor or rejected ones. `H` is the exact Hessian of the Lagrangian at the QP duals,
-//! one 6x6 block per interval projected onto the PSD cone. `mu` grows tenfold whenever a
-//! multiplier approaches it (exactness of the l1 penalty needs `mu > max |lambda|`).
-//! Convergence: max violation <= `tol_feasibility` and predicted decrease <=
-//! `tol_optimality * max(1, |f|)`.
+//! In the hard form (used once the max violation is below
+//! [`OcpOptions::hard_qp_below_violation`](super::OcpOptions)) the dynamics rows have no `p, q`:
+//! a smaller KKT system; if such a QP is infeasible the elastic form is solved instead and used
+//! for the next three iterations. `s_j` scales the trust-region radius `r` per variable kind
+//! (1 m for x, y; 0.5 rad for theta; 1 m/s for v; 0.4 rad for phi; 1 m/s^2 for a; 0.35 rad/s for
+//! omega; a quarter of the initial step length for h). A step is accepted when the actual merit
+//! decrease is at least 10 % of the decrease predicted by the QP model; when the plain step
+//! achieves less than 75 %, a second-order correction (same QP, constraints re-centred on the
+//! values at the trial point, `c(z + d) - J d`) is tried and the better of the two kept. The
+//! radius doubles on very good steps near the boundary and shrinks on poor or rejected ones.
+//! `H` is the exact Hessian of the Lagrangian at the QP duals, one 6x6 block per interval
+//! projected onto the PSD cone, plus `hessian_proximal * I`. `mu` is raised to `4 max |lambda|`
+//! whenever `2 max |lambda| > mu`, over the multipliers not saturated at `mu` (exactness of the
+//! l1 penalty needs `mu > |lambda|`). Convergence: max violation <= `tol_feasibility` and
+//! predicted decrease (or the last objective change) <= `tol_optimality * max(1, |f|)`.
 
 // Index loops over several parallel arrays read better than zipped iterators here.
 #![allow(clippy::needless_range_loop)]
@@ -98,20 +103,27 @@ struct Form {
 
 /// Solves the OCP; see the module docs.
 pub fn solve(spec: &OcpSpec, opts: &OcpOptions) -> Result<OcpSolution, OcpError> {
+    solve_counted(spec, opts).map_err(|(e, _, _)| e)
+}
+
+/// [`solve`], with the SQP iterations and QP solves spent attached to an error.
+pub fn solve_counted(
+    spec: &OcpSpec,
+    opts: &OcpOptions,
+) -> Result<OcpSolution, (OcpError, usize, usize)> {
     let t_start = Instant::now();
-    validate(spec, opts)?;
-    check_boundary(spec)?;
-    if opts.fix_last_interval_control
-        && (spec.start.a_mps2 != spec.goal.a_mps2
-            || spec.start.omega_radps != spec.goal.omega_radps)
-        && spec.n_intervals < 2
-    {
-        return Err(OcpError::InvalidInput {
-            what: "fix_last_interval_control needs n_intervals >= 2".into(),
-        });
-    }
+    validate(spec, opts).map_err(|e| (e, 0, 0))?;
+    check_boundary(spec).map_err(|e| (e, 0, 0))?;
     let mut s = Sqp::new(spec, opts);
-    s.run(t_start)
+    s.run(t_start).map_err(|e| {
+        let its = match &e {
+            OcpError::NotConverged { iterations, .. }
+            | OcpError::DeadlineExceeded { iterations, .. } => *iterations,
+            OcpError::QpFailed { iteration, .. } => *iteration,
+            _ => 0,
+        };
+        (e, its, s.qp_solves())
+    })
 }
 
 fn put_state_bounds(lay: &Layout, spec: &OcpSpec, lb: &mut [f64], ub: &mut [f64]) {
@@ -204,6 +216,11 @@ impl<'a> Sqp<'a> {
         let mut is_fixed = vec![false; nz];
         for &(j, _) in &fixed {
             is_fixed[j] = true;
+        }
+        // Variables with bound and trust-region rows: all but the fixed ones and h_1..h_{N-1},
+        // which the equality rows tie to h_0.
+        for k in 1..n {
+            is_fixed[lay.h(k)] = true;
         }
         let free: Vec<usize> = (0..nz).filter(|&j| !is_fixed[j]).collect();
         let n_box = lay.n_box_nodes();
@@ -875,26 +892,35 @@ impl<'a> Sqp<'a> {
                 std::mem::swap(&mut self.c, &mut self.ct);
                 // Multipliers from the row duals: dynamics rows are equalities; each box
                 // coordinate has an upper and a lower row (lambda = z_upper - z_lower).
+                // Exactness of the l1 penalty needs mu > |lambda| for the multipliers of
+                // constraints the QP could satisfy; saturated multipliers (|lambda| = mu, an
+                // active elastic slack) say nothing about the needed penalty and are skipped.
                 let mut lam_max = 0.0f64;
+                let saturated = 0.99 * self.mu;
+                let elastic = self.form.lay.elastic;
                 let duals = &self.form.duals;
                 for d in 0..5 * lay.n {
                     let l = duals[self.form.row_dyn + d];
                     self.lam_dyn[d] = l;
-                    lam_max = lam_max.max(l.abs());
+                    if !elastic || l.abs() < saturated {
+                        lam_max = lam_max.max(l.abs());
+                    }
                 }
                 for i in 0..self.lam_box.len() {
                     let r = self.form.row_box + 3 * i;
                     let l = duals[r] - duals[r + 1];
                     self.lam_box[i] = l;
-                    lam_max = lam_max.max(l.abs());
+                    if l.abs() < saturated {
+                        lam_max = lam_max.max(l.abs());
+                    }
                 }
                 if rho > 0.75 && step_norm >= 0.5 * radius {
                     radius = (2.0 * radius).min(self.opts.trust_region_max);
                 } else if rho < 0.25 {
                     radius = 0.5 * step_norm.max(self.opts.trust_region_min);
                 }
-                if lam_max > 0.5 * self.mu && self.mu < self.opts.penalty_max {
-                    self.mu = (10.0 * self.mu).min(self.opts.penalty_max);
+                if 2.0 * lam_max > self.mu {
+                    self.mu = (4.0 * lam_max).min(self.opts.penalty_max);
                 }
                 need_linearise = true;
                 if converged_on_change {
