@@ -263,6 +263,9 @@ impl HoloGrid {
     }
 }
 
+/// Most cells of the holonomic heuristic grid (bounds the memory of one search).
+pub const MAX_GRID_CELLS: f64 = 4.0e6;
+
 /// Searches a collision-free path from `start` to `goal` (poses `[x, y, theta]`).
 pub fn search(
     vehicle: &VehicleParams,
@@ -282,6 +285,13 @@ pub fn search(
     {
         return Err(HybridAstarError::InvalidConfig {
             what: "resolutions and steps must be > 0, theta_bins >= 8, steer_fraction in (0, 1]",
+        });
+    }
+    let cells = ((bounds.x_max - bounds.x_min) / cfg.xy_resolution_m + 1.0)
+        * ((bounds.y_max - bounds.y_min) / cfg.xy_resolution_m + 1.0);
+    if !(cells.is_finite() && cells <= MAX_GRID_CELLS) {
+        return Err(HybridAstarError::InvalidConfig {
+            what: "map too large for the heuristic grid at this resolution",
         });
     }
     let free = |p: [f64; 3]| disks_free(vehicle, field, bounds, p, cfg.margin_m);
@@ -647,6 +657,24 @@ mod tests {
         )
         .unwrap_err();
         assert!(matches!(e, HybridAstarError::NoPath { .. }), "{e:?}");
+        let huge = Bounds {
+            x_min: -1e5,
+            x_max: 1e5,
+            y_min: -1e5,
+            y_max: 1e5,
+        };
+        assert!(matches!(
+            search(
+                &v,
+                &field,
+                &huge,
+                [-10.0, 0.0, 0.0],
+                [0.0, 0.0, 0.0],
+                &cfg,
+                None
+            ),
+            Err(HybridAstarError::InvalidConfig { .. })
+        ));
         let bad = HybridAstarConfig { step_m: 0.0, ..cfg };
         assert!(matches!(
             search(
