@@ -7,8 +7,7 @@
 //! make the KKT matrix dense (fill-in in the LDL factor); per-interval copies keep it banded.
 //! The QP appends two elastic slacks `p, q >= 0` per dynamics defect (`10N`; the defect row is
 //! `c + J d = p - q`, whose slacks have degree one in the KKT graph and cause no fill-in) and,
-//! with boxes, one per disk centre coordinate of each interior node (`4(N-1)`). The hard QP form
-//! has no slacks at all.
+//! with boxes, one per disk centre coordinate of each interior node (`4(N-1)`).
 
 /// Index helpers for a transcription with `n` intervals.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -79,21 +78,9 @@ impl Layout {
             0
         }
     }
-    /// Number of QP variables (z step plus slacks; the hard form has none).
+    /// Number of QP variables (z step plus slacks).
     pub fn n_qp(&self) -> usize {
-        if self.elastic {
-            self.nz() + self.n_dyn_slacks() + 4 * self.n_box_nodes()
-        } else {
-            self.nz()
-        }
-    }
-    /// QP rows per box coordinate: upper, lower (and slack >= 0 in the elastic form).
-    pub fn box_rows(&self) -> usize {
-        if self.elastic {
-            3
-        } else {
-            2
-        }
+        self.nz() + self.n_dyn_slacks() + 4 * self.n_box_nodes()
     }
     /// The six active inputs of interval k: theta_k, v_k, phi_k, a_k, omega_k, h_k.
     pub fn active(&self, k: usize) -> [usize; 6] {

@@ -12,7 +12,7 @@
 //! ```
 //!
 //! In the hard form (used once the max violation is below
-//! [`OcpOptions::hard_qp_below_violation`](super::OcpOptions)) dynamics and box rows have no slacks:
+//! [`OcpOptions::hard_qp_below_violation`](super::OcpOptions)) the dynamics rows have no `p, q`:
 //! a smaller KKT system; if such a QP is infeasible the elastic form is solved instead and used
 //! for the next three iterations. `s_j` scales the trust-region radius `r` per variable kind
 //! (1 m for x, y; 0.5 rad for theta; 1 m/s for v; 0.4 rad for phi; 1 m/s^2 for a; 0.35 rad/s for
@@ -256,7 +256,7 @@ impl<'a> Sqp<'a> {
             let row_dyn = n_fixed + (n - 1);
             let n_eq = row_dyn + 5 * n;
             let row_box = n_eq + flay.n_dyn_slacks() + 2 * s.free.len();
-            let m = row_box + 4 * flay.box_rows() * n_box;
+            let m = row_box + 12 * n_box;
             let rows = Rows {
                 n_eq,
                 n_ineq: m - n_eq,
@@ -452,17 +452,15 @@ impl<'a> Sqp<'a> {
                     } else {
                         lay.s(k, Y)
                     };
+                    let sl = flay.box_slack(k, c);
                     put(r, pos, 1.0);
                     put(r, lay.s(k, TH), d1);
+                    put(r, sl, -1.0);
                     put(r + 1, pos, -1.0);
                     put(r + 1, lay.s(k, TH), -d1);
-                    if flay.elastic {
-                        let sl = flay.box_slack(k, c);
-                        put(r, sl, -1.0);
-                        put(r + 1, sl, -1.0);
-                        put(r + 2, sl, -1.0);
-                    }
-                    r += flay.box_rows();
+                    put(r + 1, sl, -1.0);
+                    put(r + 2, sl, -1.0);
+                    r += 3;
                 }
             }
         }
@@ -629,10 +627,8 @@ impl<'a> Sqp<'a> {
                     let (lo, hi) = Self::limits(boxes, k, c);
                     self.form.b[row] = hi - val;
                     self.form.b[row + 1] = val - lo;
-                    if self.form.lay.elastic {
-                        self.form.b[row + 2] = 0.0;
-                    }
-                    row += self.form.lay.box_rows();
+                    self.form.b[row + 2] = 0.0;
+                    row += 3;
                 }
             }
         }
@@ -911,7 +907,7 @@ impl<'a> Sqp<'a> {
                     }
                 }
                 for i in 0..self.lam_box.len() {
-                    let r = self.form.row_box + self.form.lay.box_rows() * i;
+                    let r = self.form.row_box + 3 * i;
                     let l = duals[r] - duals[r + 1];
                     self.lam_box[i] = l;
                     if l.abs() < saturated {
