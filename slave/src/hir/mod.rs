@@ -1,1 +1,50 @@
-//! (module owned by the hir issue)
+//! Human intention recognition (paper section 3, Algorithm 1, eqs. 2-14).
+//!
+//! The operator's joystick force `F = [f1, f2]` (N) is the observation of a hidden intention: the
+//! sector of the steering fan the operator wants the vehicle to head for. A Gaussian HMM with full
+//! 2x2 covariances (eq. 2) is trained by Baum-Welch (eqs. 3-9) over several recorded sequences, the
+//! number of states is chosen by BIC (eqs. 10-12), and the 50 Hz force stream is decoded online by
+//! forward filtering and the Viterbi recursion (eqs. 13-14) with an intention-change detector.
+//!
+//! # Conventions
+//! - `f1_n` is joystick axis 1 (longitudinal, pushing forward > 0), `f2_n` is axis 2 (steering,
+//!   > 0 steers left).
+//! - The *intention angle* of a force is `atan2(f2, f1)`: measured in the joystick plane from the f1
+//!   axis toward f2, so positive angles are to the left. The intention fan spans +-40 degrees
+//!   (paper Fig. 3a; [`sectors::DEFAULT_FAN_HALF_ANGLE_RAD`]).
+//! - Hidden states are stored ordered by the angle of their mean force, so **state index = sector
+//!   index**: 0 is the rightmost sector (most negative angle), `N-1` the leftmost. Each state carries
+//!   its `sector_angle_rad` (angle of its mean, clamped into the fan), which the temporary goal uses
+//!   relative to the vehicle heading.
+//!
+//! # Modules
+//! - [`error`]: the [`HirError`] enum of this module.
+//! - [`gaussian`]: the 2-D Gaussian emission density (eq. 2).
+//! - [`hmm`]: the [`GaussianHmm`] parameters, validation and the scaled forward-backward pass.
+//! - [`baum_welch`]: training (EM, eq. 8) with initialisation, restarts and convergence control.
+//! - [`bic`]: the BIC sweep over the number of states (eqs. 10-12).
+//! - [`sectors`]: fan geometry and the state-to-sector ordering.
+//! - [`online`]: the allocation-free per-sample decoder and change detector.
+//! - [`generator`]: the synthetic 8-sector operator with ground-truth labels.
+//! - [`metrics`]: accuracy, change-detection latency and false triggers of a decoded stream.
+//! - [`model_io`]: the model file (TOML or JSON).
+//! - [`csv_io`]: force CSV files (`seq_id,t_s,f1_n,f2_n[,label]`) with line-numbered errors.
+
+pub mod baum_welch;
+pub mod bic;
+pub mod csv_io;
+pub mod error;
+pub mod gaussian;
+pub mod generator;
+pub mod hmm;
+pub mod metrics;
+pub mod model_io;
+pub mod online;
+pub mod sectors;
+
+pub use baum_welch::{train, TrainOptions, TrainResult};
+pub use bic::{select_by_bic, BicRow, BicSelection};
+pub use error::HirError;
+pub use generator::{generate, GeneratorOptions, LabelledSequence};
+pub use hmm::{GaussianHmm, HmmModel, HmmState};
+pub use online::{DecodeStep, DecoderOptions, IntentionChange, OnlineDecoder};

@@ -1,0 +1,316 @@
+//! Synthetic operator: force sequences from an N-sector intention model with ground-truth labels.
+//!
+//! The intention is a Markov chain over the equal-width sectors of the fan (sticky: each 20 ms
+//! sample it switches with probability `1 / (mean_dwell_s * sample_rate_hz)` to a uniformly chosen
+//! other sector). In sector `k` the operator pushes along the sector's centre ray at
+//! `force_magnitude_n`, with independent Gaussian noise along the ray (`radial_sigma_n`) and across
+//! it (`tangential_sigma_n`). With `transition_s = 0` the data are exactly a Gaussian HMM, whose
+//! parameters [`true_model`] returns. With `transition_s > 0` the push direction sweeps linearly from
+//! the old to the new ray over that time after a switch (a human does not jump), while the label
+//! switches at the start of the sweep, so the generated data are harder than the model.
+//! Deterministic for a seed (ChaCha8).
+
+use nalgebra::Matrix2;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+
+use super::hmm::{GaussianHmm, MAX_STATES};
+use super::sectors::{sector_centre_rad, DEFAULT_FAN_HALF_ANGLE_RAD};
+use super::HirError;
+
+/// Parameters of the synthetic operator.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GeneratorOptions {
+    /// Number of sequences.
+    pub n_sequences: usize,
+    /// Samples per sequence.
+    pub samples_per_sequence: usize,
+    /// Sample rate (Hz).
+    pub sample_rate_hz: f64,
+    /// Number of intention sectors.
+    pub n_sectors: usize,
+    /// Half angle of the fan (rad).
+    pub fan_half_angle_rad: f64,
+    /// Nominal push magnitude (N).
+    pub force_magnitude_n: f64,
+    /// Noise standard deviation along the push direction (N).
+    pub radial_sigma_n: f64,
+    /// Noise standard deviation across the push direction (N).
+    pub tangential_sigma_n: f64,
+    /// Mean time an intention is held (s).
+    pub mean_dwell_s: f64,
+    /// Duration of the direction sweep after a switch (s); 0 = jump.
+    pub transition_s: f64,
+}
+
+impl Default for GeneratorOptions {
+    fn default() -> Self {
+        Self {
+            n_sequences: 8,
+            samples_per_sequence: 1500,
+            sample_rate_hz: 50.0,
+            n_sectors: 8,
+            fan_half_angle_rad: DEFAULT_FAN_HALF_ANGLE_RAD,
+            force_magnitude_n: 10.0,
+            radial_sigma_n: 1.0,
+            tangential_sigma_n: 0.5,
+            mean_dwell_s: 2.0,
+            transition_s: 0.0,
+        }
+    }
+}
+
+impl GeneratorOptions {
+    /// Checks every field; errors name the field and value.
+    pub fn validate(&self) -> Result<(), HirError> {
+        let bad = |name, value: String, reason| {
+            Err(HirError::InvalidOption {
+                name,
+                value,
+                reason,
+            })
+        };
+        if self.n_sectors == 0 || self.n_sectors > MAX_STATES {
+            return bad("n_sectors", self.n_sectors.to_string(), "must be in 1..=64");
+        }
+        let positive = [
+            ("sample_rate_hz", self.sample_rate_hz),
+            ("fan_half_angle_rad", self.fan_half_angle_rad),
+            ("force_magnitude_n", self.force_magnitude_n),
+            ("radial_sigma_n", self.radial_sigma_n),
+            ("tangential_sigma_n", self.tangential_sigma_n),
+            ("mean_dwell_s", self.mean_dwell_s),
+        ];
+        for (name, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(name, v.to_string(), "must be finite and > 0");
+            }
+        }
+        if !(self.transition_s.is_finite() && self.transition_s >= 0.0) {
+            return bad(
+                "transition_s",
+                self.transition_s.to_string(),
+                "must be finite and >= 0",
+            );
+        }
+        if self.switch_probability() > 1.0 {
+            return bad(
+                "mean_dwell_s",
+                self.mean_dwell_s.to_string(),
+                "must be at least one sample period",
+            );
+        }
+        Ok(())
+    }
+
+    /// Per-sample probability of leaving the current sector.
+    pub fn switch_probability(&self) -> f64 {
+        if self.n_sectors <= 1 {
+            return 0.0;
+        }
+        1.0 / (self.mean_dwell_s * self.sample_rate_hz)
+    }
+}
+
+/// A generated force sequence with its ground-truth sector per sample.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LabelledSequence {
+    /// Sequence id (0-based).
+    pub seq_id: u64,
+    /// Sample times from the start of the sequence (s).
+    pub t_s: Vec<f64>,
+    /// Forces `[f1, f2]` (N).
+    pub forces_n: Vec<[f64; 2]>,
+    /// True sector per sample (0 = rightmost).
+    pub labels: Vec<usize>,
+}
+
+/// The HMM the generator samples from when `transition_s = 0` (uniform initial sector).
+pub fn true_model(options: &GeneratorOptions) -> Result<GaussianHmm, HirError> {
+    options.validate()?;
+    let n = options.n_sectors;
+    let p = options.switch_probability();
+    let transitions = (0..n)
+        .map(|i| {
+            (0..n)
+                .map(|j| if i == j { 1.0 - p } else { p / (n - 1) as f64 })
+                .collect()
+        })
+        .collect();
+    let mut means = Vec::with_capacity(n);
+    let mut covs = Vec::with_capacity(n);
+    for k in 0..n {
+        let th = sector_centre_rad(k, n, options.fan_half_angle_rad);
+        let (s, c) = th.sin_cos();
+        means.push([options.force_magnitude_n * c, options.force_magnitude_n * s]);
+        let rot = Matrix2::new(c, -s, s, c);
+        let d = Matrix2::new(
+            options.radial_sigma_n.powi(2),
+            0.0,
+            0.0,
+            options.tangential_sigma_n.powi(2),
+        );
+        let cov = rot * d * rot.transpose();
+        covs.push(Matrix2::new(
+            cov[(0, 0)],
+            cov[(0, 1)],
+            cov[(0, 1)],
+            cov[(1, 1)],
+        ));
+    }
+    GaussianHmm::new(
+        vec![1.0 / n as f64; n],
+        transitions,
+        means,
+        covs,
+        options.fan_half_angle_rad,
+    )
+}
+
+/// Generates `options.n_sequences` labelled sequences, deterministic for `seed`.
+pub fn generate(options: &GeneratorOptions, seed: u64) -> Result<Vec<LabelledSequence>, HirError> {
+    options.validate()?;
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let n = options.n_sectors;
+    let p = options.switch_probability();
+    let dt = 1.0 / options.sample_rate_hz;
+    let sweep_samples = (options.transition_s * options.sample_rate_hz).round() as usize;
+    let centre = |k: usize| sector_centre_rad(k, n, options.fan_half_angle_rad);
+    let mut out = Vec::with_capacity(options.n_sequences);
+    for seq_id in 0..options.n_sequences {
+        let len = options.samples_per_sequence;
+        let mut seq = LabelledSequence {
+            seq_id: seq_id as u64,
+            t_s: Vec::with_capacity(len),
+            forces_n: Vec::with_capacity(len),
+            labels: Vec::with_capacity(len),
+        };
+        let mut sector = rng.random_range(0..n);
+        let mut from_angle = centre(sector);
+        let mut since_switch = usize::MAX;
+        for t in 0..len {
+            if t > 0 && rng.random::<f64>() < p {
+                from_angle = current_angle(from_angle, centre(sector), since_switch, sweep_samples);
+                let other = rng.random_range(0..n - 1);
+                sector = if other >= sector { other + 1 } else { other };
+                since_switch = 0;
+            }
+            let th = current_angle(from_angle, centre(sector), since_switch, sweep_samples);
+            since_switch = since_switch.saturating_add(1);
+            let nr: f64 = StandardNormal.sample(&mut rng);
+            let nt: f64 = StandardNormal.sample(&mut rng);
+            let r = options.force_magnitude_n + options.radial_sigma_n * nr;
+            let tang = options.tangential_sigma_n * nt;
+            let (s, c) = th.sin_cos();
+            seq.forces_n.push([r * c - tang * s, r * s + tang * c]);
+            seq.labels.push(sector);
+            seq.t_s.push(t as f64 * dt);
+        }
+        out.push(seq);
+    }
+    Ok(out)
+}
+
+/// Push direction `since` samples after a switch from `from` to `to` with a sweep of `sweep` samples.
+fn current_angle(from: f64, to: f64, since: usize, sweep: usize) -> f64 {
+    if sweep == 0 || since >= sweep {
+        return to;
+    }
+    let f = (since + 1) as f64 / (sweep + 1) as f64;
+    from + f * (to - from)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::hir::sectors::{force_angle_rad, sector_of_angle};
+
+    #[test]
+    fn same_seed_same_data_different_seed_different_data() {
+        let o = GeneratorOptions {
+            n_sequences: 2,
+            samples_per_sequence: 200,
+            ..Default::default()
+        };
+        let a = generate(&o, 7).unwrap();
+        assert_eq!(a, generate(&o, 7).unwrap());
+        assert_ne!(a, generate(&o, 8).unwrap());
+        assert_eq!(a.len(), 2);
+        assert!(a
+            .iter()
+            .all(|s| s.forces_n.len() == 200 && s.labels.len() == 200 && s.t_s.len() == 200));
+        assert!((a[0].t_s[1] - 0.02).abs() < 1e-12);
+    }
+
+    #[test]
+    fn forces_point_into_the_labelled_sector_and_switching_is_sticky() {
+        let o = GeneratorOptions {
+            n_sequences: 1,
+            samples_per_sequence: 5000,
+            ..Default::default()
+        };
+        let s = &generate(&o, 1).unwrap()[0];
+        let hits = s
+            .forces_n
+            .iter()
+            .zip(&s.labels)
+            .filter(|(f, &l)| sector_of_angle(force_angle_rad(**f), 8, o.fan_half_angle_rad) == l)
+            .count();
+        assert!(hits as f64 / 5000.0 > 0.6, "{hits}");
+        let switches = s.labels.windows(2).filter(|w| w[0] != w[1]).count();
+        // Expected 5000 / 100 = 50 switches.
+        assert!((25..=80).contains(&switches), "{switches}");
+        assert!(s.labels.iter().all(|&l| l < 8));
+    }
+
+    #[test]
+    fn true_model_matches_the_generator_parameters() {
+        let m = true_model(&GeneratorOptions::default()).unwrap();
+        assert_eq!(m.n_states(), 8);
+        assert!((m.transition(3, 3) - 0.99).abs() < 1e-12);
+        assert!((m.sector_angle_rad(0).unwrap().to_degrees() + 35.0).abs() < 1e-9);
+        let c = m.states()[4].emission.covariance_n2();
+        // Trace = radial^2 + tangential^2.
+        assert!((c[(0, 0)] + c[(1, 1)] - 1.25).abs() < 1e-12);
+    }
+
+    #[test]
+    fn invalid_options_are_rejected() {
+        for o in [
+            GeneratorOptions {
+                n_sectors: 0,
+                ..Default::default()
+            },
+            GeneratorOptions {
+                sample_rate_hz: 0.0,
+                ..Default::default()
+            },
+            GeneratorOptions {
+                tangential_sigma_n: f64::NAN,
+                ..Default::default()
+            },
+            GeneratorOptions {
+                mean_dwell_s: 0.001,
+                ..Default::default()
+            },
+            GeneratorOptions {
+                transition_s: -1.0,
+                ..Default::default()
+            },
+        ] {
+            assert!(
+                matches!(generate(&o, 0), Err(HirError::InvalidOption { .. })),
+                "{o:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn sweep_moves_direction_gradually() {
+        assert_eq!(current_angle(0.0, 1.0, usize::MAX, 3), 1.0);
+        assert!((current_angle(0.0, 1.0, 0, 3) - 0.25).abs() < 1e-12);
+        assert_eq!(current_angle(0.0, 1.0, 3, 3), 1.0);
+        assert_eq!(current_angle(0.0, 1.0, 0, 0), 1.0);
+    }
+}

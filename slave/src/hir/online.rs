@@ -1,0 +1,402 @@
+//! Online decoding of the 50 Hz force stream (paper Algorithm 1, lines 10-19, eqs. 13-14).
+//!
+//! Every sample [`OnlineDecoder::step`] does, without allocating:
+//! 1. **Forward filter**: time update `p_j = sum_i alpha_i a_ij`, observation update
+//!    `alpha_j ∝ b_j(o) p_j` (max-shifted, floored emissions as in training), giving the filtered
+//!    posterior `P(i_t = j | o_1..o_t)`.
+//! 2. **Online Viterbi**: `delta_t(j) = max_i [delta_{t-1}(i) + ln a_ij] + ln b_j(o_t)` (eq. 13, in
+//!    log space, re-shifted to max 0 every sample) and the back-pointers `psi_t(j)` (eq. 14). The
+//!    decoded state is `argmax_j delta_t(j)`, the end of the most likely path so far.
+//! 3. **Change detector**: a *candidate* is the decoded state when the force magnitude is at least
+//!    [`DecoderOptions::deadband_n`] and it differs from the committed intention. It becomes the
+//!    committed intention (an [`IntentionChange`] is emitted) once its filtered posterior has been
+//!    at least [`DecoderOptions::enter_posterior`] for [`DecoderOptions::dwell_samples`] consecutive
+//!    samples while the posterior of the committed intention is at most
+//!    [`DecoderOptions::exit_posterior`] (hysteresis). The very first commitment is emitted with
+//!    `from: None`.
+//!
+//! Forces below the deadband (the operator let go) and non-finite forces carry no information about
+//! the sector: for them only the time update runs, the candidate is cleared and no change fires.
+
+use super::hmm::{argmax, predict, GaussianHmm};
+use super::sectors::force_magnitude_n;
+use super::HirError;
+
+/// Options of the change detector.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DecoderOptions {
+    /// Filtered posterior a new intention must reach (0..1).
+    pub enter_posterior: f64,
+    /// Filtered posterior the committed intention must have fallen to (0..1, <= enter).
+    pub exit_posterior: f64,
+    /// Consecutive samples the candidate must hold before the change fires (>= 1).
+    pub dwell_samples: u32,
+    /// Forces weaker than this (N) are treated as "no intention expressed".
+    pub deadband_n: f64,
+}
+
+impl Default for DecoderOptions {
+    fn default() -> Self {
+        Self {
+            enter_posterior: 0.9,
+            exit_posterior: 0.5,
+            dwell_samples: 2,
+            deadband_n: 2.0,
+        }
+    }
+}
+
+impl DecoderOptions {
+    /// Checks the option ranges.
+    pub fn validate(&self) -> Result<(), HirError> {
+        let bad = |name, value: f64, reason| {
+            Err(HirError::InvalidOption {
+                name,
+                value: value.to_string(),
+                reason,
+            })
+        };
+        if !(self.enter_posterior > 0.0 && self.enter_posterior <= 1.0) {
+            return bad("enter_posterior", self.enter_posterior, "must be in (0, 1]");
+        }
+        if !(self.exit_posterior >= 0.0 && self.exit_posterior <= self.enter_posterior) {
+            return bad(
+                "exit_posterior",
+                self.exit_posterior,
+                "must be in [0, enter_posterior]",
+            );
+        }
+        if self.dwell_samples == 0 {
+            return bad("dwell_samples", 0.0, "must be at least 1");
+        }
+        if !(self.deadband_n.is_finite() && self.deadband_n >= 0.0) {
+            return bad("deadband_n", self.deadband_n, "must be finite and >= 0");
+        }
+        Ok(())
+    }
+}
+
+/// A detected change of intention.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct IntentionChange {
+    /// Previously committed sector (`None` for the first commitment after start or reset).
+    pub from: Option<usize>,
+    /// The new sector (= state index).
+    pub to: usize,
+    /// Sector angle of the new state (rad, left positive, relative to the vehicle heading).
+    pub sector_angle_rad: f64,
+    /// Index of the sample (since start or reset) at which the change fired.
+    pub sample: u64,
+}
+
+/// The result of one decoder step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DecodeStep {
+    /// Decoded state (online Viterbi, eq. 13): the end state of the most likely path.
+    pub state: usize,
+    /// Sector angle of `state` (rad).
+    pub sector_angle_rad: f64,
+    /// Filtered posterior probability of `state`.
+    pub posterior: f64,
+    /// The intention currently committed by the change detector.
+    pub intention: Option<usize>,
+    /// Whether this sample was used as an observation (above the deadband and finite).
+    pub observed: bool,
+    /// A change event, when one fired at this sample.
+    pub change: Option<IntentionChange>,
+}
+
+/// Per-sample decoder over a fixed model. All buffers are allocated in [`OnlineDecoder::new`].
+#[derive(Debug, Clone)]
+pub struct OnlineDecoder {
+    model: GaussianHmm,
+    options: DecoderOptions,
+    log_a: Vec<f64>,
+    log_pi: Vec<f64>,
+    alpha: Vec<f64>,
+    scratch: Vec<f64>,
+    emissions: Vec<f64>,
+    delta: Vec<f64>,
+    delta_next: Vec<f64>,
+    psi: Vec<usize>,
+    samples: u64,
+    committed: Option<usize>,
+    candidate: Option<usize>,
+    candidate_count: u32,
+}
+
+impl OnlineDecoder {
+    /// Creates a decoder for `model` (cloned) with the given detector options.
+    pub fn new(model: &GaussianHmm, options: DecoderOptions) -> Result<Self, HirError> {
+        options.validate()?;
+        let n = model.n_states();
+        Ok(Self {
+            log_a: model
+                .transitions_row_major()
+                .iter()
+                .map(|p| p.ln())
+                .collect(),
+            log_pi: model.pi().iter().map(|p| p.ln()).collect(),
+            alpha: vec![0.0; n],
+            scratch: vec![0.0; n],
+            emissions: vec![0.0; n],
+            delta: vec![0.0; n],
+            delta_next: vec![0.0; n],
+            psi: vec![0; n],
+            samples: 0,
+            committed: None,
+            candidate: None,
+            candidate_count: 0,
+            model: model.clone(),
+            options,
+        })
+    }
+
+    /// Forgets the stream (start of a new sequence); keeps the model and options.
+    pub fn reset(&mut self) {
+        self.samples = 0;
+        self.committed = None;
+        self.candidate = None;
+        self.candidate_count = 0;
+    }
+
+    /// The model being decoded.
+    pub fn model(&self) -> &GaussianHmm {
+        &self.model
+    }
+
+    /// Filtered posterior over all states after the last step.
+    pub fn posterior(&self) -> &[f64] {
+        &self.alpha
+    }
+
+    /// Back-pointers `psi_t(j)` of the last step (eq. 14).
+    pub fn backpointers(&self) -> &[usize] {
+        &self.psi
+    }
+
+    /// The committed intention, if any.
+    pub fn intention(&self) -> Option<usize> {
+        self.committed
+    }
+
+    /// Consumes one force sample (N). Never allocates.
+    pub fn step(&mut self, f1_n: f64, f2_n: f64) -> DecodeStep {
+        let x = [f1_n, f2_n];
+        let n = self.alpha.len();
+        let observed =
+            f1_n.is_finite() && f2_n.is_finite() && force_magnitude_n(x) >= self.options.deadband_n;
+        if observed {
+            self.model.relative_emissions(x, &mut self.emissions);
+        } else {
+            self.emissions.iter_mut().for_each(|e| *e = 1.0);
+        }
+        let first = self.samples == 0;
+        // Forward filter.
+        if first {
+            self.scratch.copy_from_slice(self.model.pi());
+        } else {
+            predict(
+                &self.alpha,
+                self.model.transitions_row_major(),
+                &mut self.scratch,
+            );
+        }
+        let mut c = 0.0;
+        for (s, e) in self.scratch.iter_mut().zip(&self.emissions) {
+            *s *= e;
+            c += *s;
+        }
+        for (a, s) in self.alpha.iter_mut().zip(&self.scratch) {
+            *a = s / c;
+        }
+        // Online Viterbi in log space.
+        for j in 0..n {
+            let lb = self.emissions[j].ln();
+            if first {
+                self.delta_next[j] = self.log_pi[j] + lb;
+                self.psi[j] = j;
+            } else {
+                let mut best = f64::NEG_INFINITY;
+                let mut best_i = 0;
+                for i in 0..n {
+                    let v = self.delta[i] + self.log_a[i * n + j];
+                    if v > best {
+                        best = v;
+                        best_i = i;
+                    }
+                }
+                self.delta_next[j] = best + lb;
+                self.psi[j] = best_i;
+            }
+        }
+        let (state, top) = argmax(&self.delta_next);
+        for (d, dn) in self.delta.iter_mut().zip(&self.delta_next) {
+            *d = if top.is_finite() { dn - top } else { 0.0 };
+        }
+        let posterior = self.alpha[state];
+        let change = self.detect(observed, state, posterior);
+        self.samples += 1;
+        DecodeStep {
+            state,
+            sector_angle_rad: self.model.states()[state].sector_angle_rad,
+            posterior,
+            intention: self.committed,
+            observed,
+            change,
+        }
+    }
+
+    fn detect(&mut self, observed: bool, state: usize, posterior: f64) -> Option<IntentionChange> {
+        if !observed || Some(state) == self.committed {
+            self.candidate = None;
+            self.candidate_count = 0;
+            return None;
+        }
+        let committed_low = self
+            .committed
+            .is_none_or(|c| self.alpha[c] <= self.options.exit_posterior);
+        if posterior < self.options.enter_posterior || !committed_low {
+            self.candidate = None;
+            self.candidate_count = 0;
+            return None;
+        }
+        if self.candidate == Some(state) {
+            self.candidate_count += 1;
+        } else {
+            self.candidate = Some(state);
+            self.candidate_count = 1;
+        }
+        if self.candidate_count < self.options.dwell_samples {
+            return None;
+        }
+        let change = IntentionChange {
+            from: self.committed,
+            to: state,
+            sector_angle_rad: self.model.states()[state].sector_angle_rad,
+            sample: self.samples,
+        };
+        self.committed = Some(state);
+        self.candidate = None;
+        self.candidate_count = 0;
+        Some(change)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::hir::generator::{generate, true_model, GeneratorOptions};
+
+    fn decoder() -> OnlineDecoder {
+        OnlineDecoder::new(
+            &true_model(&GeneratorOptions::default()).unwrap(),
+            DecoderOptions::default(),
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn online_viterbi_end_state_matches_batch_viterbi_at_every_sample() {
+        let model = true_model(&GeneratorOptions::default()).unwrap();
+        let o = GeneratorOptions {
+            n_sequences: 1,
+            samples_per_sequence: 300,
+            ..Default::default()
+        };
+        let seq = &generate(&o, 3).unwrap()[0];
+        let mut d = OnlineDecoder::new(
+            &model,
+            DecoderOptions {
+                deadband_n: 0.0,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        for (t, x) in seq.forces_n.iter().enumerate() {
+            let step = d.step(x[0], x[1]);
+            let (batch, _) = model.viterbi(&seq.forces_n[..=t]).unwrap();
+            assert_eq!(step.state, *batch.last().unwrap(), "t = {t}");
+            let s: f64 = d.posterior().iter().sum();
+            assert!((s - 1.0).abs() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn a_jump_between_sectors_fires_exactly_one_change_quickly() {
+        let mut d = decoder();
+        let model = d.model().clone();
+        let m2 = model.states()[2].emission.mean_n();
+        let m5 = model.states()[5].emission.mean_n();
+        let mut events = Vec::new();
+        for t in 0..200 {
+            let x = if t < 100 { m2 } else { m5 };
+            if let Some(c) = d.step(x[0], x[1]).change {
+                events.push(c);
+            }
+        }
+        assert_eq!(events.len(), 2, "{events:?}");
+        assert_eq!(events[0].from, None);
+        assert_eq!(events[0].to, 2);
+        assert_eq!(events[1].from, Some(2));
+        assert_eq!(events[1].to, 5);
+        assert!(
+            events[1].sample >= 100 && events[1].sample <= 104,
+            "{:?}",
+            events[1]
+        );
+        assert!((events[1].sector_angle_rad - model.sector_angle_rad(5).unwrap()).abs() < 1e-12);
+        assert_eq!(d.intention(), Some(5));
+    }
+
+    #[test]
+    fn deadband_spike_and_nan_do_not_trigger_changes() {
+        let mut d = decoder();
+        let m3 = d.model().states()[3].emission.mean_n();
+        let mut changes = 0;
+        for t in 0..300 {
+            let x = match t {
+                100 => [40.0, 30.0],      // 40 N-class spike, one sample
+                150 => [f64::NAN, 0.0],   // sensor glitch
+                200..=240 => [0.3, -0.2], // released joystick, inside deadband
+                _ => m3,
+            };
+            let s = d.step(x[0], x[1]);
+            assert!(s.posterior.is_finite() && s.sector_angle_rad.is_finite());
+            assert!(d.posterior().iter().all(|p| p.is_finite()));
+            if (200..=240).contains(&t) || t == 150 {
+                assert!(!s.observed);
+            }
+            changes += usize::from(s.change.is_some());
+        }
+        assert_eq!(changes, 1, "only the initial commitment");
+        assert_eq!(d.intention(), Some(3));
+        d.reset();
+        assert_eq!(d.intention(), None);
+    }
+
+    #[test]
+    fn invalid_options_are_rejected() {
+        let m = true_model(&GeneratorOptions::default()).unwrap();
+        for o in [
+            DecoderOptions {
+                enter_posterior: 0.0,
+                ..Default::default()
+            },
+            DecoderOptions {
+                exit_posterior: 0.95,
+                ..Default::default()
+            },
+            DecoderOptions {
+                dwell_samples: 0,
+                ..Default::default()
+            },
+            DecoderOptions {
+                deadband_n: f64::NAN,
+                ..Default::default()
+            },
+        ] {
+            assert!(OnlineDecoder::new(&m, o).is_err());
+        }
+    }
+}
