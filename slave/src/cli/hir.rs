@@ -1,10 +1,451 @@
-//! The `hir` subcommand of the `slave` binary (filled in by its issue).
+//! The `hir` subcommand of the `slave` binary: human intention recognition tools.
+//!
+//! - `slave hir generate --out data.csv --sequences 8 --samples 1500 --seed S` writes synthetic
+//!   operator forces with ground truth as `seq_id,t_s,f1_n,f2_n,label`.
+//! - `slave hir train --data data.csv --states 2..12 --restarts 5 --seed S --out model.toml
+//!   --bic-csv bic.csv` sweeps the number of states (inclusive range; `8` or `2..=12` work too),
+//!   prints the BIC table, writes it as CSV (`n_states,log_likelihood,kappa,bic,iterations,fit_s`)
+//!   and saves the BIC-optimal model (TOML, or JSON for a `.json` name) with the command in its header.
+//! - `slave hir decode --model model.toml --data data.csv --out decoded.csv` decodes every sequence
+//!   online and writes `seq_id,t_s,state,sector_deg,posterior,change`; when the data has a `label`
+//!   column it prints per-sample accuracy, change-detection latency (median, p90) and false triggers
+//!   per minute.
+
+use std::io::Write;
+use std::path::PathBuf;
+
+use anyhow::{bail, Context};
+use clap::{Parser, Subcommand};
+
+use crate::hir::baum_welch::TrainOptions;
+use crate::hir::bic::{select_by_bic, BicSelection};
+use crate::hir::csv_io::{
+    read_force_csv, write_decoded_csv, write_force_csv, DecodedRow, RecordedSequence,
+};
+use crate::hir::generator::{generate, GeneratorOptions};
+use crate::hir::metrics::{evaluate, DecodeMetrics, ScoredSequence};
+use crate::hir::online::{DecoderOptions, OnlineDecoder};
+use crate::hir::GaussianHmm;
 
 /// Arguments of the `hir` subcommand.
 #[derive(Debug, clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// What to do.
+    #[command(subcommand)]
+    pub command: HirCommand,
+}
+
+/// The `hir` tools.
+#[derive(Debug, Subcommand)]
+pub enum HirCommand {
+    /// Write synthetic operator force sequences with ground-truth sectors.
+    Generate(GenerateArgs),
+    /// Train Gaussian HMMs over a range of state counts and keep the BIC-optimal one.
+    Train(TrainArgs),
+    /// Decode force sequences online with a trained model.
+    Decode(DecodeArgs),
+}
+
+/// Options of `hir generate`.
+#[derive(Debug, Parser)]
+pub struct GenerateArgs {
+    /// Output CSV file.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Number of sequences.
+    #[arg(long, default_value_t = 8)]
+    pub sequences: usize,
+    /// Samples per sequence.
+    #[arg(long, default_value_t = 1500)]
+    pub samples: usize,
+    /// Random seed.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Number of intention sectors.
+    #[arg(long, default_value_t = 8)]
+    pub sectors: usize,
+    /// Sample rate (Hz).
+    #[arg(long, default_value_t = 50.0)]
+    pub rate_hz: f64,
+    /// Half angle of the intention fan (deg).
+    #[arg(long, default_value_t = 40.0)]
+    pub fan_half_angle_deg: f64,
+    /// Nominal push magnitude (N).
+    #[arg(long, default_value_t = 10.0)]
+    pub force_n: f64,
+    /// Noise along the push direction (N, standard deviation).
+    #[arg(long, default_value_t = 1.0)]
+    pub radial_sigma_n: f64,
+    /// Noise across the push direction (N, standard deviation).
+    #[arg(long, default_value_t = 0.5)]
+    pub tangential_sigma_n: f64,
+    /// Mean time an intention is held (s).
+    #[arg(long, default_value_t = 2.0)]
+    pub mean_dwell_s: f64,
+    /// Duration of the direction sweep after an intention switch (s); 0 = jump.
+    #[arg(long, default_value_t = 0.0)]
+    pub transition_s: f64,
+}
+
+/// Options of `hir train`.
+#[derive(Debug, Parser)]
+pub struct TrainArgs {
+    /// Input CSV (`seq_id,t_s,f1_n,f2_n[,label]`).
+    #[arg(long)]
+    pub data: PathBuf,
+    /// State counts to try: `A..B` (inclusive), `A..=B` or a single number.
+    #[arg(long, default_value = "2..12", value_parser = parse_state_range)]
+    pub states: StateRange,
+    /// Initialisations per state count (restart 0: fan-sector means; others: k-means++).
+    #[arg(long, default_value_t = 5)]
+    pub restarts: usize,
+    /// Seed of the k-means++ restarts.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Output model file (`.toml`, or `.json`).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Optional BIC table CSV.
+    #[arg(long)]
+    pub bic_csv: Option<PathBuf>,
+    /// Baum-Welch iteration cap per restart.
+    #[arg(long, default_value_t = 300)]
+    pub max_iterations: usize,
+    /// Convergence tolerance on the relative log-likelihood change.
+    #[arg(long, default_value_t = 1e-7)]
+    pub tolerance: f64,
+    /// Half angle of the intention fan (deg).
+    #[arg(long, default_value_t = 40.0)]
+    pub fan_half_angle_deg: f64,
+    /// Extra text for the model file header (e.g. how the training data was made).
+    #[arg(long)]
+    pub comment: Option<String>,
+}
+
+/// Options of `hir decode`.
+#[derive(Debug, Parser)]
+pub struct DecodeArgs {
+    /// Model file written by `hir train`.
+    #[arg(long)]
+    pub model: PathBuf,
+    /// Input CSV (`seq_id,t_s,f1_n,f2_n[,label]`).
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Output CSV (`seq_id,t_s,state,sector_deg,posterior,change`).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Filtered posterior a new intention must reach.
+    #[arg(long, default_value_t = DecoderOptions::default().enter_posterior)]
+    pub enter_posterior: f64,
+    /// Filtered posterior the committed intention must have fallen to.
+    #[arg(long, default_value_t = DecoderOptions::default().exit_posterior)]
+    pub exit_posterior: f64,
+    /// Consecutive samples before a change fires.
+    #[arg(long, default_value_t = DecoderOptions::default().dwell_samples)]
+    pub dwell_samples: u32,
+    /// Force magnitude below which no intention is read (N).
+    #[arg(long, default_value_t = DecoderOptions::default().deadband_n)]
+    pub deadband_n: f64,
+    /// A change detected later than this after the true change counts as a false trigger (s).
+    #[arg(long, default_value_t = 1.0)]
+    pub max_latency_s: f64,
+}
+
+/// An inclusive range of state counts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct StateRange {
+    /// Smallest state count.
+    pub first: usize,
+    /// Largest state count (inclusive).
+    pub last: usize,
+}
+
+/// Parses `A..B` / `A..=B` (both inclusive) or `N`.
+pub fn parse_state_range(s: &str) -> Result<StateRange, String> {
+    let num = |t: &str| {
+        t.trim()
+            .parse::<usize>()
+            .map_err(|_| format!("`{t}` is not a state count in `{s}`"))
+    };
+    let (first, last) = if let Some((a, b)) = s.split_once("..=") {
+        (num(a)?, num(b)?)
+    } else if let Some((a, b)) = s.split_once("..") {
+        (num(a)?, num(b)?)
+    } else {
+        let n = num(s)?;
+        (n, n)
+    };
+    if first == 0 || first > last {
+        return Err(format!("state range `{s}` must satisfy 1 <= first <= last"));
+    }
+    Ok(StateRange { first, last })
+}
 
 /// Runs the `hir` subcommand.
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("the hir subcommand is not built yet")
+pub fn run(args: Args) -> anyhow::Result<()> {
+    match args.command {
+        HirCommand::Generate(a) => run_generate(a),
+        HirCommand::Train(a) => run_train(a),
+        HirCommand::Decode(a) => run_decode(a),
+    }
+}
+
+fn run_generate(a: GenerateArgs) -> anyhow::Result<()> {
+    let options = GeneratorOptions {
+        n_sequences: a.sequences,
+        samples_per_sequence: a.samples,
+        sample_rate_hz: a.rate_hz,
+        n_sectors: a.sectors,
+        fan_half_angle_rad: a.fan_half_angle_deg.to_radians(),
+        force_magnitude_n: a.force_n,
+        radial_sigma_n: a.radial_sigma_n,
+        tangential_sigma_n: a.tangential_sigma_n,
+        mean_dwell_s: a.mean_dwell_s,
+        transition_s: a.transition_s,
+    };
+    let seqs = generate(&options, a.seed).context("generating operator data")?;
+    write_force_csv(&a.out, &seqs)?;
+    let total: usize = seqs.iter().map(|s| s.labels.len()).sum();
+    let changes: usize = seqs
+        .iter()
+        .map(|s| s.labels.windows(2).filter(|w| w[0] != w[1]).count())
+        .sum();
+    println!(
+        "wrote {}: {} sequences, {total} samples, {changes} intention changes (seed {})",
+        a.out.display(),
+        seqs.len(),
+        a.seed
+    );
+    Ok(())
+}
+
+fn forces(seqs: &[RecordedSequence]) -> Vec<Vec<[f64; 2]>> {
+    seqs.iter().map(|s| s.forces_n.clone()).collect()
+}
+
+fn run_train(a: TrainArgs) -> anyhow::Result<()> {
+    let data = read_force_csv(&a.data)?;
+    if data.is_empty() {
+        bail!("{}: no data rows", a.data.display());
+    }
+    let seqs = forces(&data);
+    let options = TrainOptions {
+        max_iterations: a.max_iterations,
+        tolerance: a.tolerance,
+        restarts: a.restarts,
+        seed: a.seed,
+        fan_half_angle_rad: a.fan_half_angle_deg.to_radians(),
+        ..TrainOptions::default()
+    };
+    let n_values = a.states.last - a.states.first + 1;
+    let bar = indicatif::ProgressBar::new((n_values * a.restarts.max(1)) as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{elapsed_precise} [{bar:40}] {pos}/{len} fits {msg}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let sel = select_by_bic(
+        &seqs,
+        a.states.first..=a.states.last,
+        &options,
+        &mut |n, r| {
+            bar.set_message(format!("N = {n}, restart {r}"));
+            bar.inc(1);
+        },
+    );
+    bar.finish_and_clear();
+    let sel = sel.context("training")?;
+    print_bic_table(&sel);
+    if let Some(path) = &a.bic_csv {
+        write_bic_csv(path, &sel)?;
+    }
+    let command: Vec<String> = std::iter::once("slave".to_string())
+        .chain(std::env::args().skip(1))
+        .collect();
+    let n_samples: usize = seqs.iter().map(Vec::len).sum();
+    let comment = format!(
+        "Gaussian HMM for human intention recognition (slave::hir), chosen by BIC: N = {}.\n\
+         Produced by: {}\n\
+         Training data: {} ({} sequences, {n_samples} samples); log-likelihood {:.3}.",
+        sel.best_n_states,
+        command.join(" "),
+        a.data.display(),
+        seqs.len(),
+        sel.best.log_likelihood
+    );
+    let comment = match &a.comment {
+        Some(extra) => format!("{comment}\n{extra}"),
+        None => comment,
+    };
+    sel.best.model.save_with_comment(&a.out, Some(&comment))?;
+    println!(
+        "chosen N = {} (minimum BIC); {} iterations, converged: {}; model written to {}",
+        sel.best_n_states,
+        sel.best.iterations,
+        sel.best.converged,
+        a.out.display()
+    );
+    Ok(())
+}
+
+fn print_bic_table(sel: &BicSelection) {
+    println!(
+        "{:>8} {:>16} {:>6} {:>16} {:>10} {:>8}",
+        "n_states", "log_likelihood", "kappa", "bic", "iterations", "fit_s"
+    );
+    for r in &sel.rows {
+        let mark = if r.n_states == sel.best_n_states {
+            "  <- min"
+        } else {
+            ""
+        };
+        println!(
+            "{:>8} {:>16.3} {:>6} {:>16.3} {:>10} {:>8.2}{mark}",
+            r.n_states, r.log_likelihood, r.kappa, r.bic, r.iterations, r.fit_s
+        );
+    }
+}
+
+fn write_bic_csv(path: &std::path::Path, sel: &BicSelection) -> anyhow::Result<()> {
+    let mut w = std::io::BufWriter::new(
+        std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?,
+    );
+    writeln!(w, "n_states,log_likelihood,kappa,bic,iterations,fit_s")?;
+    for r in &sel.rows {
+        writeln!(
+            w,
+            "{},{:.6},{},{:.6},{},{:.4}",
+            r.n_states, r.log_likelihood, r.kappa, r.bic, r.iterations, r.fit_s
+        )?;
+    }
+    w.flush()
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}
+
+/// Sample rate estimated from the time stamps (falls back to 50 Hz).
+fn sample_rate_hz(data: &[RecordedSequence]) -> f64 {
+    data.iter()
+        .find(|s| s.t_s.len() > 1)
+        .map(|s| (s.t_s.len() - 1) as f64 / (s.t_s[s.t_s.len() - 1] - s.t_s[0]))
+        .filter(|r| r.is_finite() && *r > 0.0)
+        .unwrap_or(50.0)
+}
+
+fn run_decode(a: DecodeArgs) -> anyhow::Result<()> {
+    let model = GaussianHmm::load(&a.model)?;
+    let data = read_force_csv(&a.data)?;
+    let options = DecoderOptions {
+        enter_posterior: a.enter_posterior,
+        exit_posterior: a.exit_posterior,
+        dwell_samples: a.dwell_samples,
+        deadband_n: a.deadband_n,
+    };
+    let mut decoder = OnlineDecoder::new(&model, options)?;
+    let mut rows = Vec::with_capacity(data.iter().map(|s| s.t_s.len()).sum());
+    let mut decoded: Vec<(Vec<usize>, Vec<(usize, usize)>)> = Vec::with_capacity(data.len());
+    for seq in &data {
+        decoder.reset();
+        let mut states = Vec::with_capacity(seq.t_s.len());
+        let mut events = Vec::new();
+        for (t, (&t_s, f)) in seq.t_s.iter().zip(&seq.forces_n).enumerate() {
+            let step = decoder.step(f[0], f[1]);
+            states.push(step.state);
+            if let Some(c) = step.change {
+                events.push((t, c.to));
+            }
+            rows.push(DecodedRow {
+                seq_id: seq.seq_id,
+                t_s,
+                state: step.state,
+                sector_deg: step.sector_angle_rad.to_degrees(),
+                posterior: step.posterior,
+                change: step.change.is_some(),
+            });
+        }
+        decoded.push((states, events));
+    }
+    write_decoded_csv(&a.out, &rows)?;
+    let n_events: usize = decoded.iter().map(|d| d.1.len()).sum();
+    println!(
+        "decoded {} sequences, {} samples with a {}-state model; {n_events} change events; written to {}",
+        data.len(),
+        rows.len(),
+        model.n_states(),
+        a.out.display()
+    );
+    if data.iter().all(|s| s.labels.is_some()) && !data.is_empty() {
+        let scored: Vec<ScoredSequence<'_>> = data
+            .iter()
+            .zip(&decoded)
+            .map(|(s, d)| ScoredSequence {
+                labels: s.labels.as_deref().unwrap_or(&[]),
+                decoded: &d.0,
+                events: &d.1,
+            })
+            .collect();
+        let max_label = data
+            .iter()
+            .flat_map(|s| s.labels.iter().flatten())
+            .copied()
+            .max()
+            .unwrap_or(0);
+        if max_label + 1 != model.n_states() {
+            println!(
+                "note: labels use {} sectors but the model has {} states; accuracy compares indices",
+                max_label + 1,
+                model.n_states()
+            );
+        }
+        print_metrics(&evaluate(&scored, sample_rate_hz(&data), a.max_latency_s));
+    }
+    Ok(())
+}
+
+fn print_metrics(m: &DecodeMetrics) {
+    let ms = |v: Option<f64>| v.map_or("n/a".to_string(), |s| format!("{:.0} ms", s * 1e3));
+    println!(
+        "per-sample sector accuracy: {:.2} % ({} samples)",
+        m.accuracy * 100.0,
+        m.samples
+    );
+    println!(
+        "intention changes: {} true, {} detected ({:.1} %), latency median {}, p90 {}",
+        m.true_changes,
+        m.detected,
+        if m.true_changes > 0 {
+            100.0 * m.detected as f64 / m.true_changes as f64
+        } else {
+            0.0
+        },
+        ms(m.median_latency_s),
+        ms(m.p90_latency_s)
+    );
+    println!(
+        "false triggers: {} in {:.2} min = {:.2} /min",
+        m.false_triggers, m.duration_min, m.false_triggers_per_min
+    );
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn state_ranges_parse_inclusively_and_reject_nonsense() {
+        assert_eq!(
+            parse_state_range("2..12"),
+            Ok(StateRange { first: 2, last: 12 })
+        );
+        assert_eq!(
+            parse_state_range("2..=12"),
+            Ok(StateRange { first: 2, last: 12 })
+        );
+        assert_eq!(parse_state_range("8"), Ok(StateRange { first: 8, last: 8 }));
+        assert!(parse_state_range("0..3").is_err());
+        assert!(parse_state_range("5..3").is_err());
+        assert!(parse_state_range("a..3").is_err());
+        assert!(parse_state_range("").is_err());
+    }
 }

@@ -40,9 +40,9 @@ impl From<LabelledSequence> for RecordedSequence {
 /// Reads a force CSV file.
 pub fn read_force_csv(path: impl AsRef<Path>) -> Result<Vec<RecordedSequence>, HirError> {
     let path = path.as_ref();
-    let file = std::fs::File::open(path).map_err(|source| HirError::Io {
+    let file = std::fs::File::open(path).map_err(|error| HirError::Io {
         path: path.into(),
-        source,
+        error,
     })?;
     read_force_csv_from(file, path)
 }
@@ -179,9 +179,9 @@ pub fn write_force_csv(
     sequences: &[LabelledSequence],
 ) -> Result<(), HirError> {
     let path = path.as_ref();
-    let io = |source| HirError::Io {
+    let io = |error| HirError::Io {
         path: path.into(),
-        source,
+        error,
     };
     let mut w = std::io::BufWriter::new(std::fs::File::create(path).map_err(io)?);
     writeln!(w, "seq_id,t_s,f1_n,f2_n,label").map_err(io)?;
@@ -213,9 +213,9 @@ pub struct DecodedRow {
 /// Writes decoder output as `seq_id,t_s,state,sector_deg,posterior,change` (`change` is 0 or 1).
 pub fn write_decoded_csv(path: impl AsRef<Path>, rows: &[DecodedRow]) -> Result<(), HirError> {
     let path = path.as_ref();
-    let io = |source| HirError::Io {
+    let io = |error| HirError::Io {
         path: path.into(),
-        source,
+        error,
     };
     let mut w = std::io::BufWriter::new(std::fs::File::create(path).map_err(io)?);
     writeln!(w, "seq_id,t_s,state,sector_deg,posterior,change").map_err(io)?;

@@ -64,12 +64,12 @@ pub enum HirError {
         reason: String,
     },
     /// Reading or writing a file failed.
-    #[error("{path}: {source}")]
+    #[error("{path}: {error}")]
     Io {
         /// The file.
         path: PathBuf,
-        /// The underlying error.
-        source: std::io::Error,
+        /// The underlying error (part of the message, not a separate source).
+        error: std::io::Error,
     },
     /// The model file could not be parsed.
     #[error("{path}: cannot parse model file: {reason}")]
@@ -88,13 +88,12 @@ pub enum HirError {
         reason: String,
     },
     /// The model file has a validation problem.
-    #[error("{path}: {source}")]
+    #[error("{path}: {error}")]
     ModelFile {
         /// The file.
         path: PathBuf,
-        /// The validation error.
-        #[source]
-        source: Box<HirError>,
+        /// The validation error (part of the message, not a separate source).
+        error: Box<HirError>,
     },
     /// A CSV file has a bad header or row.
     #[error("{path}:{line}: {reason}")]

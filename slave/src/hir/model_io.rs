@@ -54,9 +54,9 @@ impl GaussianHmm {
     /// Loads and validates a model file (TOML, or JSON when the name ends in `.json`).
     pub fn load(path: impl AsRef<Path>) -> Result<Self, HirError> {
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|source| HirError::Io {
+        let text = std::fs::read_to_string(path).map_err(|error| HirError::Io {
             path: path.into(),
-            source,
+            error,
         })?;
         Self::from_model_text(&text, is_json(path)).map_err(|e| match e {
             HirError::ModelParse { reason, .. } => HirError::ModelParse {
@@ -65,7 +65,7 @@ impl GaussianHmm {
             },
             other => HirError::ModelFile {
                 path: path.into(),
-                source: Box::new(other),
+                error: Box::new(other),
             },
         })
     }
@@ -209,9 +209,9 @@ impl GaussianHmm {
                 },
                 other => other,
             })?;
-        std::fs::write(path, text).map_err(|source| HirError::Io {
+        std::fs::write(path, text).map_err(|error| HirError::Io {
             path: path.into(),
-            source,
+            error,
         })
     }
 }

@@ -40,7 +40,7 @@ impl Default for DecoderOptions {
         Self {
             enter_posterior: 0.9,
             exit_posterior: 0.5,
-            dwell_samples: 2,
+            dwell_samples: 3,
             deadband_n: 2.0,
         }
     }
