@@ -333,6 +333,9 @@ fn sample_rate_hz(data: &[RecordedSequence]) -> f64 {
         .unwrap_or(50.0)
 }
 
+/// A change event as `(sample index, new sector)`.
+type ChangeAt = (usize, usize);
+
 fn run_decode(a: DecodeArgs) -> anyhow::Result<()> {
     let model = GaussianHmm::load(&a.model)?;
     let data = read_force_csv(&a.data)?;
@@ -344,7 +347,7 @@ fn run_decode(a: DecodeArgs) -> anyhow::Result<()> {
     };
     let mut decoder = OnlineDecoder::new(&model, options)?;
     let mut rows = Vec::with_capacity(data.iter().map(|s| s.t_s.len()).sum());
-    let mut decoded: Vec<(Vec<usize>, Vec<(usize, usize)>)> = Vec::with_capacity(data.len());
+    let mut decoded: Vec<(Vec<usize>, Vec<ChangeAt>)> = Vec::with_capacity(data.len());
     for seq in &data {
         decoder.reset();
         let mut states = Vec::with_capacity(seq.t_s.len());
@@ -431,6 +434,137 @@ fn print_metrics(m: &DecodeMetrics) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[derive(Debug, Parser)]
+    struct TestCli {
+        #[command(subcommand)]
+        command: HirCommand,
+    }
+
+    fn run_cli(args: &[&str]) -> anyhow::Result<()> {
+        let cli = TestCli::try_parse_from(std::iter::once("hir").chain(args.iter().copied()))?;
+        run(Args {
+            command: cli.command,
+        })
+    }
+
+    #[test]
+    fn generate_train_decode_round_trip_through_real_files() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = |n: &str| dir.path().join(n).to_string_lossy().into_owned();
+        let (data, model, bic, out) = (
+            p("data.csv"),
+            p("model.toml"),
+            p("bic.csv"),
+            p("decoded.csv"),
+        );
+        run_cli(&[
+            "generate",
+            "--out",
+            &data,
+            "--sequences",
+            "4",
+            "--samples",
+            "600",
+            "--seed",
+            "3",
+        ])
+        .unwrap();
+        run_cli(&[
+            "train",
+            "--data",
+            &data,
+            "--states",
+            "7..9",
+            "--restarts",
+            "1",
+            "--seed",
+            "3",
+            "--out",
+            &model,
+            "--bic-csv",
+            &bic,
+            "--comment",
+            "test data",
+        ])
+        .unwrap();
+        let m = GaussianHmm::load(&model).unwrap();
+        let header = std::fs::read_to_string(&model).unwrap();
+        assert!(
+            header.starts_with("# Gaussian HMM") && header.contains("# test data"),
+            "{header}"
+        );
+        let bic_text = std::fs::read_to_string(&bic).unwrap();
+        let lines: Vec<&str> = bic_text.lines().collect();
+        assert_eq!(
+            lines[0],
+            "n_states,log_likelihood,kappa,bic,iterations,fit_s"
+        );
+        assert_eq!(lines.len(), 4);
+        let rows: Vec<(usize, usize, f64)> = lines[1..]
+            .iter()
+            .map(|l| {
+                let f: Vec<&str> = l.split(',').collect();
+                (
+                    f[0].parse().unwrap(),
+                    f[2].parse().unwrap(),
+                    f[3].parse().unwrap(),
+                )
+            })
+            .collect();
+        assert_eq!(
+            rows.iter().map(|r| (r.0, r.1)).collect::<Vec<_>>(),
+            vec![(7, 83), (8, 103), (9, 125)]
+        );
+        let min = rows.iter().min_by(|a, b| a.2.total_cmp(&b.2)).unwrap();
+        assert_eq!(m.n_states(), min.0, "the saved model is the BIC minimum");
+        run_cli(&["decode", "--model", &model, "--data", &data, "--out", &out]).unwrap();
+        let decoded = std::fs::read_to_string(&out).unwrap();
+        assert_eq!(
+            decoded.lines().next(),
+            Some("seq_id,t_s,state,sector_deg,posterior,change")
+        );
+        assert_eq!(decoded.lines().count(), 2401);
+        assert!(
+            decoded.lines().skip(1).any(|l| l.ends_with(",1")),
+            "some change events"
+        );
+    }
+
+    #[test]
+    fn bad_inputs_fail_with_file_and_line() {
+        let dir = tempfile::tempdir().unwrap();
+        let data = dir.path().join("bad.csv");
+        std::fs::write(&data, "seq_id,t_s,f1_n,f2_n\n0,0.0,10,1\n0,0.02,ten,1\n").unwrap();
+        let model = dir.path().join("m.toml");
+        let e = run_cli(&[
+            "train",
+            "--data",
+            data.to_str().unwrap(),
+            "--states",
+            "2",
+            "--out",
+            model.to_str().unwrap(),
+        ])
+        .unwrap_err();
+        let msg = format!("{e:#}");
+        assert!(msg.contains("bad.csv:3") && msg.contains("f1_n"), "{msg}");
+        assert!(!model.exists());
+        assert!(
+            run_cli(&["train", "--data", "x.csv", "--states", "0..3", "--out", "m.toml"]).is_err()
+        );
+        let e = run_cli(&[
+            "decode",
+            "--model",
+            "missing.toml",
+            "--data",
+            "x.csv",
+            "--out",
+            "o.csv",
+        ])
+        .unwrap_err();
+        assert!(format!("{e:#}").contains("missing.toml"));
+    }
 
     #[test]
     fn state_ranges_parse_inclusively_and_reject_nonsense() {

@@ -240,6 +240,28 @@ impl GaussianHmm {
         m
     }
 
+    /// Like [`Self::relative_emissions`], also writing the logs of the (floored) relative
+    /// emissions into `log_out` (used by the online Viterbi recursion; saves a `ln` per state).
+    #[inline]
+    pub(crate) fn relative_log_emissions(
+        &self,
+        x_n: [f64; 2],
+        log_out: &mut [f64],
+        out: &mut [f64],
+    ) -> f64 {
+        let mut m = f64::NEG_INFINITY;
+        for (o, s) in log_out.iter_mut().zip(&self.states) {
+            *o = s.emission.log_pdf(x_n);
+            m = m.max(*o);
+        }
+        let ln_floor = EMISSION_FLOOR.ln();
+        for (lo, o) in log_out.iter_mut().zip(out.iter_mut()) {
+            *lo = (*lo - m).max(ln_floor);
+            *o = lo.exp();
+        }
+        m
+    }
+
     /// Log-likelihood `ln P(O | lambda)` of one sequence by the scaled forward pass.
     pub fn log_likelihood(&self, sequence: &[[f64; 2]]) -> Result<f64, HirError> {
         check_sequence(0, sequence)?;

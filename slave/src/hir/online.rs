@@ -116,6 +116,7 @@ pub struct OnlineDecoder {
     alpha: Vec<f64>,
     scratch: Vec<f64>,
     emissions: Vec<f64>,
+    log_emissions: Vec<f64>,
     delta: Vec<f64>,
     delta_next: Vec<f64>,
     psi: Vec<usize>,
@@ -140,6 +141,7 @@ impl OnlineDecoder {
             alpha: vec![0.0; n],
             scratch: vec![0.0; n],
             emissions: vec![0.0; n],
+            log_emissions: vec![0.0; n],
             delta: vec![0.0; n],
             delta_next: vec![0.0; n],
             psi: vec![0; n],
@@ -187,9 +189,11 @@ impl OnlineDecoder {
         let observed =
             f1_n.is_finite() && f2_n.is_finite() && force_magnitude_n(x) >= self.options.deadband_n;
         if observed {
-            self.model.relative_emissions(x, &mut self.emissions);
+            self.model
+                .relative_log_emissions(x, &mut self.log_emissions, &mut self.emissions);
         } else {
             self.emissions.iter_mut().for_each(|e| *e = 1.0);
+            self.log_emissions.iter_mut().for_each(|e| *e = 0.0);
         }
         let first = self.samples == 0;
         // Forward filter.
@@ -207,12 +211,13 @@ impl OnlineDecoder {
             *s *= e;
             c += *s;
         }
+        let inv_c = 1.0 / c;
         for (a, s) in self.alpha.iter_mut().zip(&self.scratch) {
-            *a = s / c;
+            *a = s * inv_c;
         }
         // Online Viterbi in log space.
         for j in 0..n {
-            let lb = self.emissions[j].ln();
+            let lb = self.log_emissions[j];
             if first {
                 self.delta_next[j] = self.log_pi[j] + lb;
                 self.psi[j] = j;

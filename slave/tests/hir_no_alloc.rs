@@ -1,0 +1,73 @@
+//! The online HMM decoder runs inside the 50 Hz control loop: a step must not allocate.
+//! A counting global allocator (this test binary only) checks it on a real generated stream.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+
+use slave::hir::generator::{generate, true_model, GeneratorOptions};
+use slave::hir::online::{DecoderOptions, OnlineDecoder};
+
+struct Counting;
+
+thread_local! {
+    static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
+}
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.with(|a| a.set(a.get() + 1));
+        // SAFETY: forwarded unchanged to the system allocator.
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: forwarded unchanged to the system allocator.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        ALLOCATIONS.with(|a| a.set(a.get() + 1));
+        // SAFETY: forwarded unchanged to the system allocator.
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+fn allocations() -> u64 {
+    ALLOCATIONS.with(Cell::get)
+}
+
+#[test]
+fn online_step_does_not_allocate() {
+    let options = GeneratorOptions {
+        n_sequences: 1,
+        samples_per_sequence: 2000,
+        ..Default::default()
+    };
+    let stream = generate(&options, 4).unwrap().remove(0).forces_n;
+    let model = true_model(&options).unwrap();
+    let mut decoder = OnlineDecoder::new(&model, DecoderOptions::default()).unwrap();
+    let before = allocations();
+    let mut changes = 0u32;
+    for x in &stream {
+        let step = decoder.step(x[0], x[1]);
+        changes += u32::from(step.change.is_some());
+    }
+    decoder.reset();
+    decoder.step(40.0, 0.0);
+    decoder.step(f64::NAN, 1.0);
+    let during = allocations() - before;
+    assert_eq!(
+        during,
+        0,
+        "{during} allocations in {} steps",
+        stream.len() + 2
+    );
+    assert!(
+        changes > 5,
+        "the stream exercised the change detector ({changes} changes)"
+    );
+    // The counter works: a Vec allocates.
+    let v = vec![1u8; 16];
+    assert!(allocations() > before, "{v:?}");
+}
