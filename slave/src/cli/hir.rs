@@ -260,16 +260,14 @@ fn run_train(a: TrainArgs) -> anyhow::Result<()> {
     if let Some(path) = &a.bic_csv {
         write_bic_csv(path, &sel)?;
     }
-    let command: Vec<String> = std::iter::once("slave".to_string())
-        .chain(std::env::args().skip(1))
-        .collect();
+    let command = recorded_command(std::env::args().skip(1));
     let n_samples: usize = seqs.iter().map(Vec::len).sum();
     let comment = format!(
         "Gaussian HMM for human intention recognition (slave::hir), chosen by BIC: N = {}.\n\
          Produced by: {}\n\
          Training data: {} ({} sequences, {n_samples} samples); log-likelihood {:.3}.",
         sel.best_n_states,
-        command.join(" "),
+        command,
         a.data.display(),
         seqs.len(),
         sel.best.log_likelihood
@@ -287,6 +285,31 @@ fn run_train(a: TrainArgs) -> anyhow::Result<()> {
         a.out.display()
     );
     Ok(())
+}
+
+/// The command line as recorded in the model header: program shown as `slave`, the `--comment`
+/// option left out (its text follows in the header), arguments with spaces single-quoted.
+fn recorded_command(args: impl Iterator<Item = String>) -> String {
+    let mut out = vec!["slave".to_string()];
+    let mut skip_next = false;
+    for a in args {
+        if std::mem::take(&mut skip_next) {
+            continue;
+        }
+        if a == "--comment" {
+            skip_next = true;
+            continue;
+        }
+        if a.starts_with("--comment=") {
+            continue;
+        }
+        out.push(if a.contains(char::is_whitespace) {
+            format!("'{a}'")
+        } else {
+            a
+        });
+    }
+    out.join(" ")
 }
 
 fn print_bic_table(sel: &BicSelection) {
@@ -564,6 +587,24 @@ mod tests {
         ])
         .unwrap_err();
         assert!(format!("{e:#}").contains("missing.toml"));
+    }
+
+    #[test]
+    fn recorded_command_drops_the_comment_and_quotes_spaces() {
+        let args = [
+            "hir",
+            "train",
+            "--comment",
+            "x y",
+            "--out",
+            "a b.toml",
+            "--comment=z",
+        ]
+        .map(String::from);
+        assert_eq!(
+            recorded_command(args.into_iter()),
+            "slave hir train --out 'a b.toml'"
+        );
     }
 
     #[test]

@@ -292,6 +292,7 @@ impl OnlineDecoder {
 mod tests {
     use super::*;
     use crate::hir::generator::{generate, true_model, GeneratorOptions};
+    use crate::hir::GaussianHmm;
 
     fn decoder() -> OnlineDecoder {
         OnlineDecoder::new(
@@ -378,6 +379,46 @@ mod tests {
         assert_eq!(d.intention(), Some(3));
         d.reset();
         assert_eq!(d.intention(), None);
+    }
+
+    #[test]
+    fn shipped_default_model_meets_the_targets_on_held_out_data() {
+        use crate::hir::metrics::{evaluate, ScoredSequence};
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../models/hir_default.toml");
+        let model = GaussianHmm::load(path).unwrap();
+        assert_eq!(model.n_states(), 8);
+        // Held out: the model was trained on seed 1.
+        let o = GeneratorOptions::default();
+        let data = generate(&o, 1002).unwrap();
+        let mut d = OnlineDecoder::new(&model, DecoderOptions::default()).unwrap();
+        let mut decoded = Vec::new();
+        for s in &data {
+            d.reset();
+            let mut states = Vec::new();
+            let mut events = Vec::new();
+            for (t, x) in s.forces_n.iter().enumerate() {
+                let step = d.step(x[0], x[1]);
+                states.push(step.state);
+                if let Some(c) = step.change {
+                    events.push((t, c.to));
+                }
+            }
+            decoded.push((states, events));
+        }
+        let scored: Vec<ScoredSequence<'_>> = data
+            .iter()
+            .zip(&decoded)
+            .map(|(s, (st, ev))| ScoredSequence {
+                labels: &s.labels,
+                decoded: st,
+                events: ev,
+            })
+            .collect();
+        let m = evaluate(&scored, o.sample_rate_hz, 1.0);
+        assert!(m.accuracy >= 0.97, "{m:?}");
+        assert!(m.p90_latency_s.unwrap() <= 0.12, "{m:?}");
+        assert!(m.false_triggers_per_min <= 0.5, "{m:?}");
+        assert!(m.detected as f64 >= 0.95 * m.true_changes as f64, "{m:?}");
     }
 
     #[test]
