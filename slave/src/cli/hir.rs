@@ -24,7 +24,7 @@ use crate::hir::csv_io::{
 };
 use crate::hir::generator::{generate, GeneratorOptions};
 use crate::hir::metrics::{evaluate, DecodeMetrics, ScoredSequence};
-use crate::hir::online::{DecoderOptions, OnlineDecoder};
+use crate::hir::online::{DecoderOptions, OnlineDecoder, StartDistribution};
 use crate::hir::GaussianHmm;
 
 /// Arguments of the `hir` subcommand.
@@ -146,6 +146,9 @@ pub struct DecodeArgs {
     /// Force magnitude below which no intention is read (N).
     #[arg(long, default_value_t = DecoderOptions::default().deadband_n)]
     pub deadband_n: f64,
+    /// Start each sequence from the model's `pi` instead of a uniform distribution.
+    #[arg(long)]
+    pub start_from_model_pi: bool,
     /// A change detected later than this after the true change counts as a false trigger (s).
     #[arg(long, default_value_t = 1.0)]
     pub max_latency_s: f64,
@@ -363,6 +366,11 @@ fn run_decode(a: DecodeArgs) -> anyhow::Result<()> {
     let model = GaussianHmm::load(&a.model)?;
     let data = read_force_csv(&a.data)?;
     let options = DecoderOptions {
+        start: if a.start_from_model_pi {
+            StartDistribution::ModelPi
+        } else {
+            StartDistribution::Uniform
+        },
         enter_posterior: a.enter_posterior,
         exit_posterior: a.exit_posterior,
         dwell_samples: a.dwell_samples,

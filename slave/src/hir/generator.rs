@@ -104,6 +104,13 @@ impl GeneratorOptions {
         Ok(())
     }
 
+    /// The noise-free force of an operator holding sector `k`: `force_magnitude_n` along the
+    /// sector's centre ray (for scripted operators that should match this model).
+    pub fn nominal_force_n(&self, k: usize) -> [f64; 2] {
+        let (s, c) = sector_centre_rad(k, self.n_sectors, self.fan_half_angle_rad).sin_cos();
+        [self.force_magnitude_n * c, self.force_magnitude_n * s]
+    }
+
     /// Per-sample probability of leaving the current sector.
     pub fn switch_probability(&self) -> f64 {
         if self.n_sectors <= 1 {
@@ -266,8 +273,12 @@ mod tests {
 
     #[test]
     fn true_model_matches_the_generator_parameters() {
-        let m = true_model(&GeneratorOptions::default()).unwrap();
+        let o = GeneratorOptions::default();
+        let m = true_model(&o).unwrap();
         assert_eq!(m.n_states(), 8);
+        for k in 0..8 {
+            assert_eq!(m.states()[k].emission.mean_n(), o.nominal_force_n(k));
+        }
         assert!((m.transition(3, 3) - 0.99).abs() < 1e-12);
         assert!((m.sector_angle_rad(0).unwrap().to_degrees() + 35.0).abs() < 1e-9);
         let c = m.states()[4].emission.covariance_n2();

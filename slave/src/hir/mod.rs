@@ -47,4 +47,4 @@ pub use bic::{select_by_bic, BicRow, BicSelection};
 pub use error::HirError;
 pub use generator::{generate, GeneratorOptions, LabelledSequence};
 pub use hmm::{GaussianHmm, HmmModel, HmmState};
-pub use online::{DecodeStep, DecoderOptions, IntentionChange, OnlineDecoder};
+pub use online::{DecodeStep, DecoderOptions, IntentionChange, OnlineDecoder, StartDistribution};

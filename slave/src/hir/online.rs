@@ -22,9 +22,23 @@ use super::hmm::{argmax, predict, GaussianHmm};
 use super::sectors::force_magnitude_n;
 use super::HirError;
 
-/// Options of the change detector.
+/// Distribution of the intention at the first sample of a stream.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum StartDistribution {
+    /// Every sector equally likely. The default: a live stream starts at an arbitrary moment, and
+    /// the model's `pi` (estimated from the first samples of a few training sequences) can be
+    /// nearly zero for sectors that no training sequence started in.
+    #[default]
+    Uniform,
+    /// The model's initial probabilities `pi` (the textbook HMM; matches batch decoding).
+    ModelPi,
+}
+
+/// Options of the online decoder and its change detector.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DecoderOptions {
+    /// Distribution of the intention at the first sample (after `new` or `reset`).
+    pub start: StartDistribution,
     /// Filtered posterior a new intention must reach (0..1).
     pub enter_posterior: f64,
     /// Filtered posterior the committed intention must have fallen to (0..1, <= enter).
@@ -38,6 +52,7 @@ pub struct DecoderOptions {
 impl Default for DecoderOptions {
     fn default() -> Self {
         Self {
+            start: StartDistribution::Uniform,
             enter_posterior: 0.9,
             exit_posterior: 0.5,
             dwell_samples: 3,
@@ -112,7 +127,8 @@ pub struct OnlineDecoder {
     model: GaussianHmm,
     options: DecoderOptions,
     log_a: Vec<f64>,
-    log_pi: Vec<f64>,
+    start_p: Vec<f64>,
+    log_start: Vec<f64>,
     alpha: Vec<f64>,
     scratch: Vec<f64>,
     emissions: Vec<f64>,
@@ -131,13 +147,18 @@ impl OnlineDecoder {
     pub fn new(model: &GaussianHmm, options: DecoderOptions) -> Result<Self, HirError> {
         options.validate()?;
         let n = model.n_states();
+        let start = match options.start {
+            StartDistribution::Uniform => vec![1.0 / n as f64; n],
+            StartDistribution::ModelPi => model.pi().to_vec(),
+        };
         Ok(Self {
             log_a: model
                 .transitions_row_major()
                 .iter()
                 .map(|p| p.ln())
                 .collect(),
-            log_pi: model.pi().iter().map(|p| p.ln()).collect(),
+            start_p: start.clone(),
+            log_start: start.iter().map(|p| p.ln()).collect(),
             alpha: vec![0.0; n],
             scratch: vec![0.0; n],
             emissions: vec![0.0; n],
@@ -198,7 +219,7 @@ impl OnlineDecoder {
         let first = self.samples == 0;
         // Forward filter.
         if first {
-            self.scratch.copy_from_slice(self.model.pi());
+            self.scratch.copy_from_slice(&self.start_p);
         } else {
             predict(
                 &self.alpha,
@@ -219,7 +240,7 @@ impl OnlineDecoder {
         for j in 0..n {
             let lb = self.log_emissions[j];
             if first {
-                self.delta_next[j] = self.log_pi[j] + lb;
+                self.delta_next[j] = self.log_start[j] + lb;
                 self.psi[j] = j;
             } else {
                 let mut best = f64::NEG_INFINITY;
@@ -419,6 +440,35 @@ mod tests {
         assert!(m.p90_latency_s.unwrap() <= 0.12, "{m:?}");
         assert!(m.false_triggers_per_min <= 0.5, "{m:?}");
         assert!(m.detected as f64 >= 0.95 * m.true_changes as f64, "{m:?}");
+    }
+
+    #[test]
+    fn start_distribution_decides_the_first_sample() {
+        let model = GaussianHmm::new(
+            vec![1.0, 0.0],
+            vec![vec![0.99, 0.01], vec![0.01, 0.99]],
+            vec![[10.0, -2.0], [10.0, 2.0]],
+            vec![nalgebra::Matrix2::identity(); 2],
+            crate::hir::sectors::DEFAULT_FAN_HALF_ANGLE_RAD,
+        )
+        .unwrap();
+        let first = |start| {
+            let mut d = OnlineDecoder::new(
+                &model,
+                DecoderOptions {
+                    start,
+                    ..Default::default()
+                },
+            )
+            .unwrap();
+            d.step(10.0, 2.0).state
+        };
+        assert_eq!(first(StartDistribution::Uniform), 1);
+        assert_eq!(
+            first(StartDistribution::ModelPi),
+            0,
+            "pi = [1, 0] rules out state 1 at t = 0"
+        );
     }
 
     #[test]
