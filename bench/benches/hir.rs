@@ -2,7 +2,9 @@
 //! - `hir/baum_welch_iteration_n8_12000`: one Baum-Welch iteration (E step over 8 sequences x 1500
 //!   samples, parallel over sequences with rayon, then the M step) for an 8-state model;
 //! - `hir/online_step_n8`: one 50 Hz sample through the online decoder (forward filter, online
-//!   Viterbi, change detector) for an 8-state model.
+//!   Viterbi, change detector) for an 8-state model;
+//! - `hir/baseline_emissions_only_n8`: the same sample through the 8 Gaussian densities only (the
+//!   floor of any per-sample update), as the in-run baseline of the online step.
 //!
 //! Run: `cargo bench --workspace --bench hir`.
 
@@ -42,6 +44,20 @@ fn bench_hir(c: &mut Criterion) {
             let x = stream[k % stream.len()];
             k += 1;
             black_box(decoder.step(black_box(x[0]), black_box(x[1])))
+        })
+    });
+    // Baseline measured in the same run: only the 8 emission densities and their exp, the floor
+    // of any per-sample HMM update.
+    let mut k2 = 0usize;
+    group.bench_function("baseline_emissions_only_n8", |b| {
+        b.iter(|| {
+            let x = stream[k2 % stream.len()];
+            k2 += 1;
+            let mut acc = 0.0;
+            for s in model.states() {
+                acc += s.emission.log_pdf(black_box(x)).exp();
+            }
+            black_box(acc)
         })
     });
     group.finish();

@@ -126,7 +126,8 @@ pub struct DecodeStep {
 pub struct OnlineDecoder {
     model: GaussianHmm,
     options: DecoderOptions,
-    log_a: Vec<f64>,
+    /// Transposed log transition matrix: `log_a_t[j * n + i] = ln a_ij` (contiguous per target j).
+    log_a_t: Vec<f64>,
     start_p: Vec<f64>,
     log_start: Vec<f64>,
     alpha: Vec<f64>,
@@ -152,10 +153,8 @@ impl OnlineDecoder {
             StartDistribution::ModelPi => model.pi().to_vec(),
         };
         Ok(Self {
-            log_a: model
-                .transitions_row_major()
-                .iter()
-                .map(|p| p.ln())
+            log_a_t: (0..n * n)
+                .map(|k| model.transition(k % n, k / n).ln())
                 .collect(),
             start_p: start.clone(),
             log_start: start.iter().map(|p| p.ln()).collect(),
@@ -243,14 +242,14 @@ impl OnlineDecoder {
                 self.delta_next[j] = self.log_start[j] + lb;
                 self.psi[j] = j;
             } else {
+                let col = &self.log_a_t[j * n..(j + 1) * n];
                 let mut best = f64::NEG_INFINITY;
                 let mut best_i = 0;
-                for i in 0..n {
-                    let v = self.delta[i] + self.log_a[i * n + j];
-                    if v > best {
-                        best = v;
-                        best_i = i;
-                    }
+                for (i, (d, la)) in self.delta.iter().zip(col).enumerate() {
+                    let v = d + la;
+                    let better = v > best;
+                    best = if better { v } else { best };
+                    best_i = if better { i } else { best_i };
                 }
                 self.delta_next[j] = best + lb;
                 self.psi[j] = best_i;
