@@ -20,6 +20,10 @@ pub const MAX_STATES: usize = 64;
 /// Floor on the max-shifted emission likelihood `exp(log b_j(o) - max_k log b_k(o))`.
 pub const EMISSION_FLOOR: f64 = 1e-300;
 
+/// Largest force component accepted as an observation (N). Far beyond any joystick (a 40 N spike
+/// is fine); it keeps squared Mahalanobis distances finite, so no NaN can arise from a sample.
+pub const MAX_ABS_FORCE_N: f64 = 1e6;
+
 /// Tolerance on the sum of a probability vector (pi or a row of A) when validating.
 pub const STOCHASTIC_TOLERANCE: f64 = 1e-6;
 
@@ -234,6 +238,11 @@ impl GaussianHmm {
             *o = s.emission.log_pdf(x_n);
             m = m.max(*o);
         }
+        if !m.is_finite() {
+            // Every density is 0 (or the model is broken): the sample carries no information.
+            out.iter_mut().for_each(|o| *o = 1.0);
+            return f64::MIN;
+        }
         for o in out.iter_mut() {
             *o = (*o - m).exp().max(EMISSION_FLOOR);
         }
@@ -253,6 +262,11 @@ impl GaussianHmm {
         for (o, s) in log_out.iter_mut().zip(&self.states) {
             *o = s.emission.log_pdf(x_n);
             m = m.max(*o);
+        }
+        if !m.is_finite() {
+            out.iter_mut().for_each(|o| *o = 1.0);
+            log_out.iter_mut().for_each(|o| *o = 0.0);
+            return f64::MIN;
         }
         let ln_floor = EMISSION_FLOOR.ln();
         for (lo, o) in log_out.iter_mut().zip(out.iter_mut()) {
@@ -351,14 +365,14 @@ pub(crate) fn argmax(v: &[f64]) -> (usize, f64) {
     )
 }
 
-/// Rejects empty sequences and non-finite samples.
+/// Rejects empty sequences and non-finite or implausibly large samples (|f| > [`MAX_ABS_FORCE_N`]).
 pub(crate) fn check_sequence(index: usize, sequence: &[[f64; 2]]) -> Result<(), HirError> {
     if sequence.is_empty() {
         return Err(HirError::EmptySequence { index });
     }
     for (t, x) in sequence.iter().enumerate() {
         for (c, &v) in x.iter().enumerate() {
-            if !v.is_finite() {
+            if !v.is_finite() || v.abs() > MAX_ABS_FORCE_N {
                 return Err(HirError::NonFiniteSample {
                     sequence: index,
                     sample: t,

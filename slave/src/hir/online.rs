@@ -15,10 +15,10 @@
 //!    [`DecoderOptions::exit_posterior`] (hysteresis). The very first commitment is emitted with
 //!    `from: None`.
 //!
-//! Forces below the deadband (the operator let go) and non-finite forces carry no information about
-//! the sector: for them only the time update runs, the candidate is cleared and no change fires.
+//! Forces below the deadband (the operator let go), non-finite forces and forces beyond
+//! [`MAX_ABS_FORCE_N`] carry no information about the sector: for them only the time update runs, the candidate is cleared and no change fires.
 
-use super::hmm::{argmax, predict, GaussianHmm};
+use super::hmm::{argmax, predict, GaussianHmm, MAX_ABS_FORCE_N};
 use super::sectors::force_magnitude_n;
 use super::HirError;
 
@@ -206,8 +206,9 @@ impl OnlineDecoder {
     pub fn step(&mut self, f1_n: f64, f2_n: f64) -> DecodeStep {
         let x = [f1_n, f2_n];
         let n = self.alpha.len();
-        let observed =
-            f1_n.is_finite() && f2_n.is_finite() && force_magnitude_n(x) >= self.options.deadband_n;
+        let observed = f1_n.abs() <= MAX_ABS_FORCE_N
+            && f2_n.abs() <= MAX_ABS_FORCE_N
+            && force_magnitude_n(x) >= self.options.deadband_n;
         if observed {
             self.model
                 .relative_log_emissions(x, &mut self.log_emissions, &mut self.emissions);
@@ -468,6 +469,25 @@ mod tests {
             0,
             "pi = [1, 0] rules out state 1 at t = 0"
         );
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
+        #[test]
+        fn any_input_stream_keeps_the_decoder_finite(
+            xs in proptest::collection::vec(
+                (proptest::prelude::any::<f64>(), -1e7f64..1e7, proptest::prelude::any::<bool>()), 1..200)
+        ) {
+            let mut d = decoder();
+            for (a, b, swap) in xs {
+                let (f1, f2) = if swap { (b, a) } else { (a, b) };
+                let s = d.step(f1, f2);
+                proptest::prop_assert!(s.posterior.is_finite() && s.sector_angle_rad.is_finite());
+                let sum: f64 = d.posterior().iter().sum();
+                proptest::prop_assert!((sum - 1.0).abs() < 1e-9, "posterior sums to {}", sum);
+                proptest::prop_assert!(s.state < 8);
+            }
+        }
     }
 
     #[test]
