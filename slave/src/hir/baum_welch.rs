@@ -877,6 +877,15 @@ mod tests {
             })
         ));
         assert!(matches!(
+            train(&[vec![[1.0, 0.0]], vec![[2.0, 1e7]]], 1, &o),
+            Err(HirError::NonFiniteSample {
+                sequence: 1,
+                sample: 0,
+                component: 1,
+                ..
+            })
+        ));
+        assert!(matches!(
             train(
                 &[vec![[1.0, 0.0]; 5]],
                 1,
