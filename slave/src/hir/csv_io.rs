@@ -187,7 +187,7 @@ pub fn write_force_csv(
     writeln!(w, "seq_id,t_s,f1_n,f2_n,label").map_err(io)?;
     for s in sequences {
         for ((t, f), l) in s.t_s.iter().zip(&s.forces_n).zip(&s.labels) {
-            writeln!(w, "{},{:.3},{:.6},{:.6},{}", s.seq_id, t, f[0], f[1], l).map_err(io)?;
+            writeln!(w, "{},{:.6},{:.6},{:.6},{}", s.seq_id, t, f[0], f[1], l).map_err(io)?;
         }
     }
     w.flush().map_err(io)
@@ -222,7 +222,7 @@ pub fn write_decoded_csv(path: impl AsRef<Path>, rows: &[DecodedRow]) -> Result<
     for r in rows {
         writeln!(
             w,
-            "{},{:.3},{},{:.3},{:.6},{}",
+            "{},{:.6},{},{:.3},{:.6},{}",
             r.seq_id,
             r.t_s,
             r.state,
