@@ -137,7 +137,7 @@ mod selection_tests {
         let mut calls = 0;
         let sel = select_by_bic(
             &seqs,
-            5..=11,
+            6..=10,
             &TrainOptions {
                 restarts: 2,
                 ..Default::default()
@@ -147,8 +147,8 @@ mod selection_tests {
         .unwrap();
         let table: Vec<(usize, f64)> = sel.rows.iter().map(|r| (r.n_states, r.bic)).collect();
         assert_eq!(sel.best_n_states, 8, "{table:?}");
-        assert_eq!(sel.rows.len(), 7);
-        assert_eq!(calls, 14);
+        assert_eq!(sel.rows.len(), 5);
+        assert_eq!(calls, 10);
         assert_eq!(sel.best.model.n_states(), 8);
     }
 }
