@@ -5,7 +5,8 @@
 //! - `slave hir train --data data.csv --states 2..12 --restarts 5 --seed S --out model.toml
 //!   --bic-csv bic.csv` sweeps the number of states (inclusive range; `8` or `2..=12` work too),
 //!   prints the BIC table, writes it as CSV (`n_states,log_likelihood,kappa,bic,iterations,fit_s`)
-//!   and saves the BIC-optimal model (TOML, or JSON for a `.json` name) with the command in its header.
+//!   and saves the BIC-optimal model (TOML, or JSON for a `.json` name) with the command in its header;
+//!   `--plot-svg fig.svg` also draws the BIC curve and the chosen Gaussians over the data.
 //! - `slave hir decode --model model.toml --data data.csv --out decoded.csv` decodes every sequence
 //!   online and writes `seq_id,t_s,state,sector_deg,posterior,change`; when the data has a `label`
 //!   column it prints per-sample accuracy, change-detection latency (median, p90) and false triggers
@@ -22,6 +23,7 @@ use crate::hir::bic::{select_by_bic, BicSelection};
 use crate::hir::csv_io::{
     read_force_csv, write_decoded_csv, write_force_csv, DecodedRow, RecordedSequence,
 };
+use crate::hir::figure::write_hir_figure;
 use crate::hir::generator::{generate, GeneratorOptions};
 use crate::hir::metrics::{evaluate, DecodeMetrics, ScoredSequence};
 use crate::hir::online::{DecoderOptions, OnlineDecoder, StartDistribution};
@@ -117,6 +119,9 @@ pub struct TrainArgs {
     /// Half angle of the intention fan (deg).
     #[arg(long, default_value_t = 40.0)]
     pub fan_half_angle_deg: f64,
+    /// Optional SVG with the BIC curve (cf. Fig. 3b) and the chosen model over the data (cf. Fig. 4b).
+    #[arg(long)]
+    pub plot_svg: Option<PathBuf>,
     /// Extra text for the model file header (e.g. how the training data was made).
     #[arg(long)]
     pub comment: Option<String>,
@@ -262,6 +267,11 @@ fn run_train(a: TrainArgs) -> anyhow::Result<()> {
     print_bic_table(&sel);
     if let Some(path) = &a.bic_csv {
         write_bic_csv(path, &sel)?;
+    }
+    if let Some(path) = &a.plot_svg {
+        let all: Vec<[f64; 2]> = seqs.iter().flatten().copied().collect();
+        write_hir_figure(path, &sel.rows, &sel.best.model, &all)?;
+        println!("figure written to {}", path.display());
     }
     let command = recorded_command(std::env::args().skip(1));
     let n_samples: usize = seqs.iter().map(Vec::len).sum();

@@ -87,6 +87,14 @@ pub enum HirError {
         /// Serialiser message.
         reason: String,
     },
+    /// A figure could not be drawn or written.
+    #[error("{path}: cannot draw figure: {reason}")]
+    Figure {
+        /// The output file.
+        path: PathBuf,
+        /// What the drawing backend reported.
+        reason: String,
+    },
     /// The model file has a validation problem.
     #[error("{path}: {error}")]
     ModelFile {

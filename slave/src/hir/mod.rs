@@ -28,12 +28,14 @@
 //! - [`generator`]: the synthetic 8-sector operator with ground-truth labels.
 //! - [`metrics`]: accuracy, change-detection latency and false triggers of a decoded stream.
 //! - [`model_io`]: the model file (TOML or JSON).
+//! - [`figure`]: the paper's HIR figures (Fig. 3b BIC curve, Fig. 4b Gaussians over the forces) as SVG.
 //! - [`csv_io`]: force CSV files (`seq_id,t_s,f1_n,f2_n[,label]`) with line-numbered errors.
 
 pub mod baum_welch;
 pub mod bic;
 pub mod csv_io;
 pub mod error;
+pub mod figure;
 pub mod gaussian;
 pub mod generator;
 pub mod hmm;
