@@ -222,7 +222,7 @@ mod tests {
         assert!(svg.starts_with("<svg"), "{}", &svg[..40.min(svg.len())]);
         assert!(svg.contains("Fig. 3b") && svg.contains("Fig. 4b"));
         assert!(
-            svg.matches("<polyline").count() >= 1 + 8,
+            svg.matches("<polyline").count() > 8,
             "BIC line + 8 ellipses"
         );
         let png = dir.path().join("hir.png");
