@@ -232,38 +232,8 @@ pub enum OcpError {
 }
 
 /// Solves the minimum-time OCP of eq. 19.
-///
-/// The hard QP form (no slacks, see [`OcpOptions::hard_qp_below_violation`]) is fast but can
-/// stall near an active corridor (seen on case 3's second leg via the middle goals). When the
-/// SQP does not converge with it, the problem is solved again from the same guess with elastic
-/// QPs only, within the same deadline; the returned counts cover both attempts.
 pub fn solve_ocp(spec: &OcpSpec, opts: &OcpOptions) -> Result<OcpSolution, OcpError> {
-    let t0 = Instant::now();
-    match sqp::solve_counted(spec, opts) {
-        Ok(sol) => Ok(sol),
-        Err((OcpError::NotConverged { .. }, its, qps)) if opts.hard_qp_below_violation > 0.0 => {
-            let elastic = OcpOptions {
-                hard_qp_below_violation: 0.0,
-                ..opts.clone()
-            };
-            match sqp::solve_counted(spec, &elastic) {
-                Ok(mut sol) => {
-                    sol.sqp_iterations += its;
-                    sol.qp_solves += qps;
-                    sol.solve_time_s = t0.elapsed().as_secs_f64();
-                    Ok(sol)
-                }
-                Err((OcpError::NotConverged { violation, .. }, i, _)) => {
-                    Err(OcpError::NotConverged {
-                        iterations: its + i,
-                        violation,
-                    })
-                }
-                Err((e, _, _)) => Err(e),
-            }
-        }
-        Err((e, _, _)) => Err(e),
-    }
+    sqp::solve(spec, opts)
 }
 
 /// Eq. 20: full state fixed at both ends, no obstacles, minimum time. Builds its own guess
