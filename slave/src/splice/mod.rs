@@ -1,1 +1,33 @@
-//! (module owned by the splice issue)
+//! Online splicing (paper section 4 from eq. 18 on, Algorithm 2, eq. 20, Fig. 6) and the
+//! asynchronous think worker that runs it beside the control loop.
+//!
+//! Data flow of one think (all pure functions except [`think`]'s worker thread):
+//!
+//! 1. [`temp_goal`]: the temporary goal of eq. 18 from the recognised sector and the force,
+//!    pulled back along the segment from the vehicle when it is not feasible.
+//! 2. [`intended`]: the intended trajectory, a min-time plan from the state at `t0` through the
+//!    temporary goal (or case 3's middle goals) on to the final goal.
+//! 3. [`candidates`]: `N_orig` junction samples on the original after `t0 + t_think`, `N_int` on
+//!    the intended; the `N_orig x N_int` connectors of eq. 20 solved in parallel without obstacle
+//!    constraints, collision-checked, the shortest total time kept.
+//! 4. [`integrate`]: original up to the first junction + connector + intended after the second
+//!    junction, continuous in the full state `x, y, theta, v, phi, a, omega`.
+//! 5. [`think`]: jobs, versions, supersede, deadline, the adoption rule.
+//!
+//! [`planner_api`] is the seam to the real planner (the [`SplicePlanner`] trait and its
+//! implementation on `planner::plan` / `planner::ocp::solve_connector` / `planner::verify`);
+//! [`geometry`] holds the small point-versus-polygon helpers.
+
+pub mod candidates;
+pub mod error;
+pub mod geometry;
+pub mod integrate;
+pub mod intended;
+pub mod planner_api;
+pub mod temp_goal;
+pub mod think;
+
+pub use candidates::{CandidateReport, SamplingSettings, Selection};
+pub use error::SpliceError;
+pub use planner_api::SplicePlanner;
+pub use temp_goal::{TempGoal, TempGoalInput};

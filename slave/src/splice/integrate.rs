@@ -1,0 +1,201 @@
+//! The integrated trajectory: original up to the first junction, the connector, the intended
+//! trajectory after the second junction (Algorithm 2, the green dotted line of Fig. 6).
+//!
+//! Junctions sit on existing samples of the original and of the intended trajectory, so both
+//! junction states are the planners' own node states (no interpolation). The connector starts and
+//! ends exactly at those full states (eq. 20 fixes `x, y, theta, v, phi, a, omega` at both ends);
+//! this module measures the jump at both junctions and refuses to build a trajectory whose jump
+//! exceeds [`JUNCTION_TOLERANCE`]. With the zero-order hold convention of
+//! [`crate::trajectory`], the control of the first junction sample is the connector's first
+//! control (equal to the original's by the boundary condition) and the control of the second
+//! junction sample is the intended's.
+
+use super::error::SpliceError;
+use crate::trajectory::{Trajectory, TrajectorySample};
+
+/// Largest allowed jump in the full state at a junction (heading wrapped).
+pub const JUNCTION_TOLERANCE: f64 = 1e-6;
+
+/// An integrated trajectory and where its junctions are.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Integrated {
+    /// The whole trajectory, in the original's time base.
+    pub trajectory: Trajectory,
+    /// Time of the first junction (original -> connector), s.
+    pub first_junction_s: f64,
+    /// Time of the second junction (connector -> intended) on the integrated trajectory, s.
+    pub second_junction_s: f64,
+    /// Measured full-state jumps at the (first, second) junction.
+    pub jumps: [f64; 2],
+}
+
+/// Largest absolute difference between two samples over the full state, heading wrapped.
+pub fn full_state_jump(a: &TrajectorySample, b: &TrajectorySample) -> f64 {
+    let x = a.full_state();
+    let y = b.full_state();
+    (0..7)
+        .map(|k| {
+            let d = y[k] - x[k];
+            if k == 2 {
+                shared::angle::wrap_to_pi(d).abs()
+            } else {
+                d.abs()
+            }
+        })
+        .fold(0.0, f64::max)
+}
+
+/// Builds `original[..=i] + connector + intended[j..]`. `connector` has times from 0; the
+/// intended part is shifted so that its sample `j` lands at the connector's end.
+pub fn integrate(
+    original: &Trajectory,
+    i: usize,
+    connector: &Trajectory,
+    intended: &Trajectory,
+    j: usize,
+) -> Result<Integrated, SpliceError> {
+    let invalid = |what: String| SpliceError::InvalidInput { what };
+    let o = original.samples.get(i).ok_or_else(|| {
+        invalid(format!(
+            "first junction index {i} beyond the original ({} samples)",
+            original.samples.len()
+        ))
+    })?;
+    let q = intended.samples.get(j).ok_or_else(|| {
+        invalid(format!(
+            "second junction index {j} beyond the intended ({} samples)",
+            intended.samples.len()
+        ))
+    })?;
+    let (c0, c1) = match connector.samples.as_slice() {
+        [first, .., last] => (first, last),
+        _ => {
+            return Err(invalid(format!(
+                "connector has {} samples, needs >= 2",
+                connector.samples.len()
+            )))
+        }
+    };
+    let t_c = c1.t_s - c0.t_s;
+    if t_c.is_nan() || t_c <= 0.0 {
+        return Err(invalid(format!(
+            "connector duration {t_c} s is not positive"
+        )));
+    }
+    let first_junction_s = o.t_s;
+    let second_junction_s = first_junction_s + t_c;
+    let jumps = [full_state_jump(o, c0), full_state_jump(c1, q)];
+    for (k, (&jump, which)) in jumps.iter().zip(["first", "second"]).enumerate() {
+        if jump.is_nan() || jump > JUNCTION_TOLERANCE {
+            return Err(SpliceError::Discontinuity {
+                which,
+                t_s: if k == 0 {
+                    first_junction_s
+                } else {
+                    second_junction_s
+                },
+                jump,
+                tolerance: JUNCTION_TOLERANCE,
+            });
+        }
+    }
+    let n_tail = intended.samples.len() - j;
+    let mut samples =
+        Vec::with_capacity(i + 1 + connector.samples.len().saturating_sub(2) + n_tail);
+    samples.extend_from_slice(&original.samples[..i]);
+    // Junction 1: the original's node state with the connector's first control.
+    samples.push(TrajectorySample {
+        a_mps2: c0.a_mps2,
+        omega_radps: c0.omega_radps,
+        ..*o
+    });
+    let n_c = connector.samples.len();
+    samples.extend(
+        connector.samples[1..n_c - 1]
+            .iter()
+            .map(|s| TrajectorySample {
+                t_s: first_junction_s + (s.t_s - c0.t_s),
+                ..*s
+            }),
+    );
+    let shift = second_junction_s - q.t_s;
+    samples.extend(intended.samples[j..].iter().map(|s| TrajectorySample {
+        t_s: s.t_s + shift,
+        ..*s
+    }));
+    Ok(Integrated {
+        trajectory: Trajectory { samples },
+        first_junction_s,
+        second_junction_s,
+        jumps,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::planner::types::FullState;
+    use crate::splice::planner_api::test_support::lerp_trajectory;
+
+    fn state(x: f64, y: f64, v: f64) -> FullState {
+        FullState {
+            x_m: x,
+            y_m: y,
+            v_mps: v,
+            a_mps2: 0.3,
+            ..FullState::default()
+        }
+    }
+
+    #[test]
+    fn integrated_is_continuous_at_both_junctions_and_strictly_timed() {
+        let original = lerp_trajectory(state(0.0, 0.0, 1.0), state(10.0, 0.0, 1.0), 20);
+        let intended =
+            lerp_trajectory(state(0.0, 0.0, 1.0), state(10.0, 4.0, 1.0), 20).shifted(1.0);
+        let (i, j) = (6, 12);
+        let start = FullState::from_sample(&original.samples[i]);
+        let goal = FullState::from_sample(&intended.samples[j]);
+        let conn = lerp_trajectory(start, goal, 10);
+        let out = integrate(&original, i, &conn, &intended, j).unwrap();
+        assert!(out.jumps.iter().all(|&j| j <= JUNCTION_TOLERANCE));
+        let s = &out.trajectory.samples;
+        assert!(s.windows(2).all(|w| w[1].t_s > w[0].t_s));
+        // The sample at each junction time equals both neighbours' full state.
+        let at1 = out.trajectory.sample_at(out.first_junction_s).unwrap();
+        assert!(full_state_jump(&at1, &original.samples[i]) < 1e-12);
+        let at2 = out.trajectory.sample_at(out.second_junction_s).unwrap();
+        assert!(full_state_jump(&at2, &intended.samples[j]) < 1e-12);
+        assert_eq!(
+            s.len(),
+            i + 1 + (conn.samples.len() - 2) + (intended.samples.len() - j)
+        );
+        let t_total = out.trajectory.duration_s();
+        let expect = original.samples[i].t_s
+            + conn.duration_s()
+            + (intended.end_time_s() - intended.samples[j].t_s);
+        assert!((t_total - expect).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_connector_that_misses_a_junction_is_refused() {
+        let original = lerp_trajectory(state(0.0, 0.0, 1.0), state(10.0, 0.0, 1.0), 20);
+        let intended = lerp_trajectory(state(0.0, 0.0, 1.0), state(10.0, 4.0, 1.0), 20);
+        let start = FullState::from_sample(&original.samples[5]);
+        let mut goal = FullState::from_sample(&intended.samples[10]);
+        goal.phi_rad += 1e-3;
+        let conn = lerp_trajectory(start, goal, 10);
+        let e = integrate(&original, 5, &conn, &intended, 10).unwrap_err();
+        assert!(
+            matches!(
+                e,
+                SpliceError::Discontinuity {
+                    which: "second",
+                    ..
+                }
+            ),
+            "{e}"
+        );
+        let e = integrate(&original, 99, &conn, &intended, 10).unwrap_err();
+        assert!(matches!(e, SpliceError::InvalidInput { .. }), "{e}");
+    }
+}

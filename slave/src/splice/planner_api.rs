@@ -1,0 +1,158 @@
+//! The seam between the splicer and the planner: the [`SplicePlanner`] trait (intended plan,
+//! obstacle-free connector of eq. 20, collision check), so selection and the think worker can be
+//! tested with a simple stand-in and run with the real planner in the product.
+
+use std::time::Instant;
+
+use shared::scenario::{Bounds, Obstacle, Pose};
+use shared::vehicle::VehicleParams;
+
+use super::error::BoxError;
+use crate::planner::types::FullState;
+use crate::trajectory::Trajectory;
+
+/// What the intended trajectory must do.
+#[derive(Debug, Clone, Copy)]
+pub struct IntendedRequest<'a> {
+    /// Full state at the start (the original trajectory's node at t0).
+    pub start: FullState,
+    /// Poses to pass through in order (the temporary goal, or case 3's middle goals).
+    pub via: &'a [Pose],
+    /// Final goal (full state, normally at rest).
+    pub goal: FullState,
+    /// All obstacles known now (including a newly revealed one).
+    pub obstacles: &'a [Obstacle],
+    /// Map bounds.
+    pub bounds: &'a Bounds,
+    /// Give up after this instant.
+    pub deadline: Option<Instant>,
+}
+
+/// The planner operations a splice needs. Implementations must be pure (same inputs, same
+/// output) and shareable between the worker's threads.
+pub trait SplicePlanner: Sync {
+    /// The vehicle planned for.
+    fn vehicle(&self) -> &VehicleParams;
+
+    /// A min-time, collision-free trajectory for `req`, times from 0.
+    fn intended(&self, req: &IntendedRequest<'_>) -> Result<Trajectory, BoxError>;
+
+    /// The connector of eq. 20: full state fixed at both ends, no obstacle constraints, min time;
+    /// times from 0; first and last samples equal `start` and `goal`.
+    fn connector(
+        &self,
+        start: FullState,
+        goal: FullState,
+        deadline: Option<Instant>,
+    ) -> Result<Trajectory, BoxError>;
+
+    /// True when the vehicle footprint along `traj` touches no obstacle and stays in `bounds`.
+    fn collision_free(&self, traj: &Trajectory, obstacles: &[Obstacle], bounds: &Bounds) -> bool;
+}
+
+/// A stand-in planner for unit tests: straight-line interpolation of the full state, double
+/// circle collision check at every sample.
+#[cfg(test)]
+pub(crate) mod test_support {
+    use super::*;
+    use crate::splice::geometry::pose_is_clear;
+    use crate::trajectory::TrajectorySample;
+
+    /// Interpolates the full state linearly over `2 + distance / 2` seconds in `n` intervals.
+    pub fn lerp_trajectory(start: FullState, goal: FullState, n: usize) -> Trajectory {
+        let d = ((goal.x_m - start.x_m).powi(2) + (goal.y_m - start.y_m).powi(2)).sqrt();
+        let t_f = 2.0 + d / 2.0;
+        let a = start.to_array();
+        let b = goal.to_array();
+        let samples = (0..=n)
+            .map(|k| {
+                let w = k as f64 / n as f64;
+                let l = |i: usize| a[i] + w * (b[i] - a[i]);
+                TrajectorySample {
+                    t_s: w * t_f,
+                    x_m: l(0),
+                    y_m: l(1),
+                    theta_rad: l(2),
+                    v_mps: l(3),
+                    phi_rad: l(4),
+                    a_mps2: l(5),
+                    omega_radps: l(6),
+                }
+            })
+            .collect();
+        Trajectory { samples }
+    }
+
+    /// The stand-in planner. `intended` goes straight through the via points.
+    pub struct LerpPlanner {
+        pub vehicle: VehicleParams,
+        /// Connector calls fail when the goal x exceeds this (to exercise solver failures).
+        pub fail_connector_beyond_x_m: f64,
+    }
+
+    impl Default for LerpPlanner {
+        fn default() -> Self {
+            Self {
+                vehicle: VehicleParams::default(),
+                fail_connector_beyond_x_m: f64::INFINITY,
+            }
+        }
+    }
+
+    #[derive(Debug, thiserror::Error)]
+    #[error("stand-in connector refuses goal x = {0}")]
+    pub struct Refused(pub f64);
+
+    impl SplicePlanner for LerpPlanner {
+        fn vehicle(&self) -> &VehicleParams {
+            &self.vehicle
+        }
+
+        fn intended(&self, req: &IntendedRequest<'_>) -> Result<Trajectory, BoxError> {
+            let mut points = vec![req.start];
+            points.extend(req.via.iter().map(|p| FullState {
+                v_mps: 1.0,
+                ..FullState::at_rest(p.x, p.y, p.theta)
+            }));
+            points.push(req.goal);
+            let mut out = Trajectory::default();
+            for w in points.windows(2) {
+                let leg = lerp_trajectory(w[0], w[1], 20);
+                let t_off = out.end_time_s();
+                let skip = usize::from(!out.samples.is_empty());
+                out.samples
+                    .extend(leg.shifted(t_off).samples.into_iter().skip(skip));
+            }
+            Ok(out)
+        }
+
+        fn connector(
+            &self,
+            start: FullState,
+            goal: FullState,
+            _deadline: Option<Instant>,
+        ) -> Result<Trajectory, BoxError> {
+            if goal.x_m > self.fail_connector_beyond_x_m {
+                return Err(Box::new(Refused(goal.x_m)));
+            }
+            Ok(lerp_trajectory(start, goal, 10))
+        }
+
+        fn collision_free(
+            &self,
+            traj: &Trajectory,
+            obstacles: &[Obstacle],
+            bounds: &Bounds,
+        ) -> bool {
+            traj.samples.iter().all(|s| {
+                pose_is_clear(
+                    &self.vehicle,
+                    obstacles,
+                    bounds,
+                    [s.x_m, s.y_m, s.theta_rad],
+                    0.0,
+                )
+            })
+        }
+    }
+}
