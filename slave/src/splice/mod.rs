@@ -16,10 +16,11 @@
 //!
 //! [`planner_api`] is the seam to the real planner (the [`SplicePlanner`] trait and its
 //! implementation on `planner::plan` / `planner::ocp::solve_connector` / `planner::verify`);
-//! [`geometry`] holds the small point-versus-polygon helpers.
+//! [`geometry`] holds the small point-versus-polygon helpers; [`figure`] draws Fig. 8b.
 
 pub mod candidates;
 pub mod error;
+pub mod figure;
 pub mod geometry;
 pub mod integrate;
 pub mod intended;
