@@ -14,6 +14,7 @@
 pub mod corridor;
 pub mod geometry;
 pub mod hybrid_astar;
+pub mod ocp;
 pub mod reeds_shepp;
 pub mod scenes;
 pub mod svg;
