@@ -1,10 +1,509 @@
-//! The `splice` subcommand of the `slave` binary (filled in by its issue).
+//! The `splice` subcommand of the `slave` binary: an offline splice of a scenario case (paper
+//! section 5.3.2 / 5.3.3, Fig. 8b, Table 3).
+//!
+//! `slave splice --scenario FILE --case N --n-original A --n-intention B
+//! [--temp-goal x,y | --sector K --force-n F] --out-dir DIR` plans the original (case 2: without
+//! the obstacle revealed at t0), builds the temporary goal (eq. 18), runs one think on the real
+//! [`ThinkWorker`] and writes `original.csv`, `intended.csv`, `connector_<i>_<j>.csv`,
+//! `integrated.csv`, `splice.json` and `splice.svg`. `--sweep` runs the Table 3 settings and prints
+//! our cost beside the paper's; `--find-reveal` plans case 2 without each obstacle in turn and
+//! reports which original crosses the obstacle it was planned without.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Context};
+use serde_json::json;
+use shared::scenario::{Bounds, Obstacle, Pose, Scenario};
+
+use crate::planner::types::FullState;
+use crate::planner::verify::{verify, VerifyTolerances};
+use crate::splice::cases::{splice_case, SpliceCase, CASE2_REVEAL_OBSTACLE, CASE2_TEMP_GOAL};
+use crate::splice::figure::{draw_svg, SpliceFigure};
+use crate::splice::planner_api::{IntendedRequest, OcpSplicePlanner, SplicePlanner};
+use crate::splice::temp_goal::{
+    farthest_feasible_on_segment, sector_angle_rad, temporary_goal, TempGoal, TempGoalInput,
+};
+use crate::splice::think::{planner_think_fn, Job, ThinkOutput, ThinkReport, ThinkWorker};
+use crate::splice::SamplingSettings;
+use crate::trajectory::Trajectory;
 
 /// Arguments of the `splice` subcommand.
 #[derive(Debug, clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// Scenario file (the `scenarios/paper.toml` format).
+    #[arg(long)]
+    pub scenario: PathBuf,
+    /// Case id (2: new obstacle; 3: middle goals).
+    #[arg(long)]
+    pub case: u32,
+    /// Junction samples on the original trajectory, N_orig.
+    #[arg(long, default_value_t = 3)]
+    pub n_original: u32,
+    /// Junction samples on the intended trajectory, N_int.
+    #[arg(long, default_value_t = 3)]
+    pub n_intention: u32,
+    /// Temporary goal x,y in m (instead of eq. 18 from --sector/--force-n).
+    #[arg(long, value_parser = parse_xy, conflicts_with_all = ["sector", "force_n"])]
+    pub temp_goal: Option<[f64; 2]>,
+    /// Recognised intention sector (HMM state index, 0 = rightmost).
+    #[arg(long, requires = "force_n")]
+    pub sector: Option<u32>,
+    /// Operator force magnitude |F|, N.
+    #[arg(long, requires = "sector")]
+    pub force_n: Option<f64>,
+    /// Number of intention sectors (HMM states) across the steering fan.
+    #[arg(long, default_value_t = 8)]
+    pub n_sectors: u32,
+    /// Communication delay dt of eq. 18, s.
+    #[arg(long, default_value_t = 0.5)]
+    pub delay_s: f64,
+    /// Admittance gain k_f of eq. 18, (m/s)/N.
+    #[arg(long, default_value_t = 0.5)]
+    pub k_f: f64,
+    /// Obstacle revealed at t0 (case 2; default: the documented choice).
+    #[arg(long)]
+    pub reveal: Option<u32>,
+    /// Think budget t_think: no junction before t0 + t_think, s.
+    #[arg(long, default_value_t = SamplingSettings::default().t_think_s)]
+    pub t_think_s: f64,
+    /// Span of the original junction samples, s.
+    #[arg(long, default_value_t = SamplingSettings::default().original_window_s)]
+    pub original_window_s: f64,
+    /// First intended junction sample, s after t0.
+    #[arg(long, default_value_t = SamplingSettings::default().intention_start_s)]
+    pub intention_start_s: f64,
+    /// Span of the intended junction samples, s.
+    #[arg(long, default_value_t = SamplingSettings::default().intention_window_s)]
+    pub intention_window_s: f64,
+    /// Worker threads for the connectors.
+    #[arg(long, default_value_t = 2)]
+    pub threads: u32,
+    /// Think deadline, ms (none by default offline).
+    #[arg(long)]
+    pub deadline_ms: Option<f64>,
+    /// Output directory.
+    #[arg(long)]
+    pub out_dir: Option<PathBuf>,
+    /// Run the Table 3 settings and print our cost beside the paper's.
+    #[arg(long)]
+    pub sweep: bool,
+    /// Case 2: plan without each obstacle and report which original crosses it.
+    #[arg(long)]
+    pub find_reveal: bool,
+}
+
+fn parse_xy(s: &str) -> Result<[f64; 2], String> {
+    let parts: Vec<&str> = s.split(',').collect();
+    if parts.len() != 2 {
+        return Err(format!("expected x,y, got {s:?}"));
+    }
+    let x = parts[0]
+        .trim()
+        .parse::<f64>()
+        .map_err(|e| format!("x in {s:?}: {e}"))?;
+    let y = parts[1]
+        .trim()
+        .parse::<f64>()
+        .map_err(|e| format!("y in {s:?}: {e}"))?;
+    if !(x.is_finite() && y.is_finite()) {
+        return Err(format!("x,y must be finite, got {s:?}"));
+    }
+    Ok([x, y])
+}
 
 /// Runs the `splice` subcommand.
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("the splice subcommand is not built yet")
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let scenario = Scenario::load(&args.scenario)?;
+    let planner = OcpSplicePlanner::new(scenario.vehicle);
+    if args.find_reveal {
+        return find_reveal(&args, &scenario, &planner);
+    }
+    let out_dir = args
+        .out_dir
+        .clone()
+        .context("--out-dir is required (except with --find-reveal)")?;
+    std::fs::create_dir_all(&out_dir)
+        .with_context(|| format!("cannot create {}", out_dir.display()))?;
+    let setup = Setup::new(&args, &scenario, &planner)?;
+    let worker = ThinkWorker::spawn(planner_think_fn(planner.clone(), args.threads as usize)?)
+        .context("cannot start the think worker")?;
+    if args.sweep {
+        return sweep(&args, &scenario, &setup, &worker, &out_dir);
+    }
+    let sampling = sampling(&args, args.n_original as usize, args.n_intention as usize);
+    let (report, out) = think_once(&worker, &setup, sampling, 1, args.deadline_ms)?;
+    write_outputs(&args, &scenario, &setup, &planner, &report, &out, &out_dir)
+}
+
+/// Everything fixed before the think: original, event, temporary goal.
+struct Setup {
+    case: SpliceCase,
+    start: Pose,
+    goal: Pose,
+    bounds: Bounds,
+    original: Arc<Trajectory>,
+    original_plan_ms: f64,
+    temp_goal: Option<TempGoal>,
+    via: Vec<Pose>,
+}
+
+impl Setup {
+    fn new(args: &Args, scenario: &Scenario, planner: &OcpSplicePlanner) -> anyhow::Result<Self> {
+        let case = scenario.case(args.case)?;
+        let reveal = match (args.reveal, case.middle_goals.is_empty()) {
+            (Some(k), _) => Some(k as usize),
+            (None, true) => Some(CASE2_REVEAL_OBSTACLE),
+            (None, false) => None,
+        };
+        let sc = splice_case(case, reveal)?;
+        let t = Instant::now();
+        let original = plan_original(
+            planner,
+            case.start,
+            case.goal,
+            &sc.known_before,
+            &scenario.bounds,
+        )
+        .with_context(|| format!("case {}: planning the original", case.id))?;
+        let original_plan_ms = t.elapsed().as_secs_f64() * 1e3;
+        let at_t0 = original
+            .sample_at(sc.t0_s)
+            .context("the original trajectory is empty")?;
+        let vehicle_pose = Pose {
+            x: at_t0.x_m,
+            y: at_t0.y_m,
+            theta: at_t0.theta_rad,
+        };
+        let temp_goal = match (args.temp_goal, args.sector, args.force_n) {
+            (Some(xy), _, _) => Some(farthest_feasible_on_segment(
+                [vehicle_pose.x, vehicle_pose.y],
+                vehicle_pose.theta,
+                xy,
+                &scenario.vehicle,
+                &sc.all,
+                &scenario.bounds,
+            )?),
+            (None, Some(k), Some(f)) => {
+                let half = scenario
+                    .hir
+                    .map_or(40.0, |h| h.steering_fan_half_angle_deg)
+                    .to_radians();
+                let angle = sector_angle_rad(k as usize, args.n_sectors as usize, half)
+                    .with_context(|| {
+                        format!("--sector {k} is not below --n-sectors {}", args.n_sectors)
+                    })?;
+                Some(temporary_goal(
+                    &TempGoalInput {
+                        vehicle: vehicle_pose,
+                        sector_angle_rad: angle,
+                        force_n: f,
+                        delay_s: args.delay_s,
+                        k_f_mps_per_n: args.k_f,
+                    },
+                    &scenario.vehicle,
+                    &sc.all,
+                    &scenario.bounds,
+                )?)
+            }
+            _ if sc.middle_goals.is_empty() => Some(farthest_feasible_on_segment(
+                [vehicle_pose.x, vehicle_pose.y],
+                vehicle_pose.theta,
+                CASE2_TEMP_GOAL,
+                &scenario.vehicle,
+                &sc.all,
+                &scenario.bounds,
+            )?),
+            _ => None,
+        };
+        let mut via = sc.middle_goals.clone();
+        if let Some(g) = &temp_goal {
+            via.insert(0, g.pose);
+        }
+        Ok(Self {
+            case: sc,
+            start: case.start,
+            goal: case.goal,
+            bounds: scenario.bounds,
+            original: Arc::new(original),
+            original_plan_ms,
+            temp_goal,
+            via,
+        })
+    }
+
+    fn job(&self, version: u64, sampling: SamplingSettings, deadline_ms: Option<f64>) -> Job {
+        Job {
+            version,
+            t0_s: self.case.t0_s,
+            current: Arc::clone(&self.original),
+            via: self.via.clone(),
+            goal: self.goal,
+            obstacles: Arc::new(self.case.all.clone()),
+            bounds: self.bounds,
+            sampling,
+            deadline: deadline_ms
+                .map(|ms| Instant::now() + Duration::from_secs_f64(ms.max(0.0) / 1e3)),
+        }
+    }
+}
+
+fn plan_original<P: SplicePlanner>(
+    planner: &P,
+    start: Pose,
+    goal: Pose,
+    obstacles: &[Obstacle],
+    bounds: &Bounds,
+) -> anyhow::Result<Trajectory> {
+    planner
+        .intended(&IntendedRequest {
+            start: FullState::at_rest(start.x, start.y, start.theta),
+            via: &[],
+            goal: FullState::at_rest(goal.x, goal.y, goal.theta),
+            obstacles,
+            bounds,
+            deadline: None,
+        })
+        .map_err(|e| anyhow::anyhow!("{e}"))
+}
+
+fn sampling(args: &Args, n_original: usize, n_intention: usize) -> SamplingSettings {
+    SamplingSettings {
+        n_original,
+        n_intention,
+        t_think_s: args.t_think_s,
+        original_window_s: args.original_window_s,
+        intention_start_s: args.intention_start_s,
+        intention_window_s: args.intention_window_s,
+    }
+}
+
+fn think_once(
+    worker: &ThinkWorker<ThinkOutput>,
+    setup: &Setup,
+    sampling: SamplingSettings,
+    version: u64,
+    deadline_ms: Option<f64>,
+) -> anyhow::Result<(ThinkReport<()>, ThinkOutput)> {
+    worker.submit(setup.job(version, sampling, deadline_ms))?;
+    let report = worker
+        .recv_timeout(Duration::from_secs(600))
+        .context("the think worker sent no result within 600 s")?;
+    let think_ms = report.think_ms;
+    let out = report
+        .outcome
+        .with_context(|| format!("think (version {version}, {think_ms:.1} ms)"))?;
+    Ok((
+        ThinkReport {
+            version: report.version,
+            think_ms,
+            outcome: Ok(()),
+        },
+        out,
+    ))
+}
+
+fn write_outputs(
+    args: &Args,
+    scenario: &Scenario,
+    setup: &Setup,
+    planner: &OcpSplicePlanner,
+    report: &ThinkReport<()>,
+    out: &ThinkOutput,
+    dir: &Path,
+) -> anyhow::Result<()> {
+    let sel = &out.selection;
+    let integrated = &sel.integrated.trajectory;
+    let csv = |t: &Trajectory, name: &str| -> anyhow::Result<()> {
+        let p = dir.join(name);
+        t.write_csv(&p)
+            .with_context(|| format!("cannot write {}", p.display()))
+    };
+    csv(&setup.original, "original.csv")?;
+    csv(&out.intended, "intended.csv")?;
+    csv(integrated, "integrated.csv")?;
+    let mut placed: Vec<Trajectory> = Vec::new();
+    for (rep, conn) in sel.candidates.iter().zip(&sel.connectors) {
+        if let Some(c) = conn {
+            let c = c.shifted(rep.t_original_s);
+            csv(&c, &format!("connector_{}_{}.csv", rep.i, rep.j))?;
+            placed.push(c);
+        }
+    }
+    let check = verify(
+        integrated,
+        &scenario.vehicle,
+        &setup.case.all,
+        &scenario.bounds,
+        &VerifyTolerances::default(),
+    );
+    let chosen = sel.chosen_report();
+    let cost_s = integrated.duration_s();
+    let summary = json!({
+        "scenario": args.scenario.display().to_string(),
+        "case": args.case,
+        "t0_s": setup.case.t0_s,
+        "revealed_obstacle": setup.case.revealed,
+        "temp_goal": setup.temp_goal,
+        "via": setup.via,
+        "sampling": sampling(args, args.n_original as usize, args.n_intention as usize),
+        "threads": args.threads,
+        "original_plan_ms": setup.original_plan_ms,
+        "original_t_f_s": setup.original.duration_s(),
+        "intended_t_f_s": out.intended.duration_s(),
+        "think_ms": report.think_ms,
+        "candidates": sel.candidates,
+        "chosen": { "i": chosen.i, "j": chosen.j },
+        "total_s": cost_s,
+        "first_junction_s": sel.integrated.first_junction_s,
+        "second_junction_s": sel.integrated.second_junction_s,
+        "junction_jumps": sel.integrated.jumps,
+        "verified": check.passed,
+        "min_clearance_m": check.min_clearance_m,
+        "max_defect": check.max_defect,
+        "violations": check.violations.iter().map(|v| format!("{v:?}")).collect::<Vec<_>>(),
+        "paper_connecting_s": scenario.reported.connecting_trajectory_generation_s,
+    });
+    let p = dir.join("splice.json");
+    std::fs::write(&p, serde_json::to_string_pretty(&summary)?)
+        .with_context(|| format!("cannot write {}", p.display()))?;
+    let chosen_conn = sel.connectors[sel.chosen]
+        .as_ref()
+        .map(|c| c.shifted(chosen.t_original_s));
+    let refs: Vec<&Trajectory> = placed.iter().collect();
+    draw_svg(
+        &dir.join("splice.svg"),
+        &SpliceFigure {
+            obstacles: &setup.case.all,
+            revealed: setup.case.revealed,
+            original: &setup.original,
+            intended: &out.intended,
+            candidates: &refs,
+            chosen: chosen_conn.as_ref(),
+            integrated,
+            goals: &setup.via,
+            start: setup.start,
+            goal: setup.goal,
+        },
+    )?;
+    println!(
+        "case {}: think {:.1} ms on {} threads, {} candidates, chosen ({}, {}), total {:.4} s, \
+         jumps {:.1e}/{:.1e}, verified {} (min clearance {:.3} m)",
+        args.case,
+        report.think_ms,
+        args.threads,
+        sel.candidates.len(),
+        chosen.i,
+        chosen.j,
+        cost_s,
+        sel.integrated.jumps[0],
+        sel.integrated.jumps[1],
+        check.passed,
+        check.min_clearance_m
+    );
+    let _ = planner;
+    if !check.passed {
+        bail!(
+            "the integrated trajectory failed verification: {:?}",
+            check.violations
+        );
+    }
+    Ok(())
+}
+
+fn sweep(
+    args: &Args,
+    scenario: &Scenario,
+    setup: &Setup,
+    worker: &ThinkWorker<ThinkOutput>,
+    dir: &Path,
+) -> anyhow::Result<()> {
+    let rows = &scenario.reported.table3;
+    if rows.is_empty() {
+        bail!("{}: [reported].table3 is empty", scenario.path.display());
+    }
+    println!("N_orig  N_int  ours_s    paper_s   think_ms  chosen");
+    let mut out_rows = Vec::new();
+    for (k, row) in rows.iter().enumerate() {
+        let s = sampling(args, row.n_original, row.n_intention);
+        let res = think_once(worker, setup, s, k as u64 + 1, args.deadline_ms);
+        match res {
+            Ok((rep, out)) => {
+                let cost = out.selection.integrated.trajectory.duration_s();
+                let c = out.selection.chosen_report();
+                println!(
+                    "{:>6}  {:>5}  {:>8.4}  {:>8.4}  {:>8.1}  ({}, {})",
+                    row.n_original, row.n_intention, cost, row.cost_s, rep.think_ms, c.i, c.j
+                );
+                out_rows.push(json!({
+                    "n_original": row.n_original, "n_intention": row.n_intention,
+                    "ours_s": cost, "paper_s": row.cost_s, "think_ms": rep.think_ms,
+                    "chosen": {"i": c.i, "j": c.j},
+                }));
+            }
+            Err(e) => {
+                println!(
+                    "{:>6}  {:>5}  {:>8}  {:>8.4}  failed: {e:#}",
+                    row.n_original, row.n_intention, "-", row.cost_s
+                );
+                out_rows.push(json!({
+                    "n_original": row.n_original, "n_intention": row.n_intention,
+                    "ours_s": null, "paper_s": row.cost_s, "error": format!("{e:#}"),
+                }));
+            }
+        }
+    }
+    let p = dir.join("sweep.json");
+    std::fs::write(&p, serde_json::to_string_pretty(&out_rows)?)
+        .with_context(|| format!("cannot write {}", p.display()))?;
+    Ok(())
+}
+
+fn find_reveal(args: &Args, scenario: &Scenario, planner: &OcpSplicePlanner) -> anyhow::Result<()> {
+    let case = scenario.case(args.case)?;
+    println!("K  original_t_f_s  crosses_K  min_clearance_to_K_m");
+    for k in 0..case.obstacles.len() {
+        let without: Vec<Obstacle> = case
+            .obstacles
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| *i != k)
+            .map(|(_, o)| o.clone())
+            .collect();
+        match plan_original(planner, case.start, case.goal, &without, &scenario.bounds) {
+            Ok(t) => {
+                let only_k = std::slice::from_ref(&case.obstacles[k]);
+                let r = verify(
+                    &t,
+                    &scenario.vehicle,
+                    only_k,
+                    &scenario.bounds,
+                    &VerifyTolerances::default(),
+                );
+                let crosses = !planner.collision_free(&t, only_k, &scenario.bounds);
+                println!(
+                    "{k}  {:>14.4}  {:>9}  {:>8.3}",
+                    t.duration_s(),
+                    crosses,
+                    r.min_clearance_m
+                );
+            }
+            Err(e) => println!("{k}  plan failed: {e:#}"),
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parses_xy_and_names_the_bad_part() {
+        assert_eq!(parse_xy("1.5, -2").unwrap(), [1.5, -2.0]);
+        assert!(parse_xy("1.5").unwrap_err().contains("x,y"));
+        assert!(parse_xy("a,2").unwrap_err().contains("x in"));
+        assert!(parse_xy("1,NaN").unwrap_err().contains("finite"));
+    }
 }

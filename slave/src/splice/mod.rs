@@ -14,11 +14,13 @@
 //!    junction, continuous in the full state `x, y, theta, v, phi, a, omega`.
 //! 5. [`think`]: jobs, versions, supersede, deadline, the adoption rule.
 //!
-//! [`planner_api`] is the seam to the real planner (the [`SplicePlanner`] trait and its
+//! [`cases`] says what the paper's cases 2 and 3 change at t0 (including which obstacle case 2
+//! reveals); [`planner_api`] is the seam to the real planner (the [`SplicePlanner`] trait and its
 //! implementation on `planner::plan` / `planner::ocp::solve_connector` / `planner::verify`);
 //! [`geometry`] holds the small point-versus-polygon helpers; [`figure`] draws Fig. 8b.
 
 pub mod candidates;
+pub mod cases;
 pub mod error;
 pub mod figure;
 pub mod geometry;

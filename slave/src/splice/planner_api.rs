@@ -50,6 +50,75 @@ pub trait SplicePlanner: Sync {
     fn collision_free(&self, traj: &Trajectory, obstacles: &[Obstacle], bounds: &Bounds) -> bool;
 }
 
+/// Intervals of a connector OCP by default: the connectors of case 2 last 2-5 s, so 25 intervals
+/// give 0.1-0.2 s nodes (the planner's own plans use 4 intervals per second).
+pub const DEFAULT_CONNECTOR_INTERVALS: usize = 25;
+
+/// The product's [`SplicePlanner`]: [`crate::planner::plan::plan`] for the intended trajectory,
+/// [`crate::planner::ocp::solve_connector`] for the connectors and
+/// [`crate::planner::verify::collision_free`] (true rectangular footprint, parry2d) for the
+/// collision filter.
+#[derive(Debug, Clone)]
+pub struct OcpSplicePlanner {
+    /// The vehicle.
+    pub vehicle: VehicleParams,
+    /// Options of the intended plan (its deadline is replaced by the job's).
+    /// Options of the connector OCPs (deadline replaced by the job's).
+    pub connector_options: crate::planner::ocp::OcpOptions,
+    /// Intervals of each connector OCP.
+    pub connector_intervals: usize,
+}
+
+impl OcpSplicePlanner {
+    /// Default options for `vehicle`.
+    pub fn new(vehicle: VehicleParams) -> Self {
+        Self {
+            vehicle,
+            // The last connector interval keeps the intended trajectory's control at the second
+            // junction, so the control is constant across both junctions (the first interval's
+            // control is the original's by eq. 20's boundary condition).
+            connector_options: crate::planner::ocp::OcpOptions {
+                fix_last_interval_control: true,
+                ..Default::default()
+            },
+            connector_intervals: DEFAULT_CONNECTOR_INTERVALS,
+        }
+    }
+}
+
+impl SplicePlanner for OcpSplicePlanner {
+    fn vehicle(&self) -> &VehicleParams {
+        &self.vehicle
+    }
+
+    fn intended(&self, req: &IntendedRequest<'_>) -> Result<Trajectory, BoxError> {
+        let _ = req;
+        Err("plan not merged yet".into())
+    }
+
+    fn connector(
+        &self,
+        start: FullState,
+        goal: FullState,
+        deadline: Option<Instant>,
+    ) -> Result<Trajectory, BoxError> {
+        let mut opts = self.connector_options.clone();
+        opts.deadline = deadline;
+        let sol = crate::planner::ocp::solve_connector(
+            &self.vehicle,
+            start,
+            goal,
+            self.connector_intervals,
+            &opts,
+        )?;
+        Ok(sol.trajectory)
+    }
+
+    fn collision_free(&self, traj: &Trajectory, obstacles: &[Obstacle], bounds: &Bounds) -> bool {
+        crate::planner::verify::collision_free(traj, &self.vehicle, obstacles, bounds)
+    }
+}
+
 /// A stand-in planner for unit tests: straight-line interpolation of the full state, double
 /// circle collision check at every sample.
 #[cfg(test)]
@@ -153,6 +222,49 @@ pub(crate) mod test_support {
                     0.0,
                 )
             })
+        }
+    }
+}
+
+#[cfg(test)]
+mod real_tests {
+    use super::*;
+
+    #[test]
+    fn real_connector_meets_both_full_states() {
+        let p = OcpSplicePlanner::new(VehicleParams::default());
+        let start = FullState {
+            v_mps: 2.0,
+            a_mps2: 0.5,
+            phi_rad: 0.1,
+            omega_radps: -0.2,
+            ..FullState::at_rest(0.0, 0.0, 0.0)
+        };
+        let goal = FullState {
+            v_mps: 2.5,
+            a_mps2: -0.3,
+            phi_rad: -0.05,
+            omega_radps: 0.1,
+            ..FullState::at_rest(6.0, 2.0, 0.4)
+        };
+        let t = std::time::Instant::now();
+        let c = p.connector(start, goal, None).unwrap();
+        eprintln!(
+            "connector {:.3} s in {:.1} ms",
+            c.duration_s(),
+            t.elapsed().as_secs_f64() * 1e3
+        );
+        let first = FullState::from_sample(&c.samples[0]).to_array();
+        let last = FullState::from_sample(c.samples.last().unwrap()).to_array();
+        for k in 0..7 {
+            assert!(
+                (first[k] - start.to_array()[k]).abs() < 1e-6,
+                "first {k}: {first:?}"
+            );
+            assert!(
+                (last[k] - goal.to_array()[k]).abs() < 1e-6,
+                "last {k}: {last:?}"
+            );
         }
     }
 }
