@@ -2,6 +2,7 @@
 //! minimum-time OCP solved by SQP on clarabel, and an independent verifier.
 //!
 //! - [`types`]: full state, boxes.
+//! - [`ocp`]: the minimum-time OCP (eq. 19) and the connector (eq. 20), SQP on clarabel.
 //! - [`geometry`]: exact obstacle / footprint distances on parry2d.
 //! - [`verify`]: independent verification of trajectories.
 //! - [`reeds_shepp`]: Reeds-Shepp paths for the analytic expansion.
