@@ -19,8 +19,10 @@ use shared::scenario::{Bounds, Obstacle, Pose, Scenario};
 
 use crate::planner::types::FullState;
 use crate::planner::verify::{verify, VerifyTolerances};
-use crate::splice::cases::{splice_case, SpliceCase, CASE2_REVEAL_OBSTACLE, CASE2_TEMP_GOAL};
-use crate::splice::figure::{draw_svg, SpliceFigure};
+use crate::splice::cases::{
+    default_reveal, splice_case, splice_case_at, SpliceCase, CASE2_TEMP_GOAL,
+};
+use crate::splice::figure::{draw_png, draw_svg, SpliceFigure};
 use crate::splice::planner_api::{IntendedRequest, OcpSplicePlanner, SplicePlanner};
 use crate::splice::temp_goal::{
     farthest_feasible_on_segment, sector_angle_rad, temporary_goal, TempGoal, TempGoalInput,
@@ -62,9 +64,13 @@ pub struct Args {
     /// Admittance gain k_f of eq. 18, (m/s)/N.
     #[arg(long, default_value_t = 0.5)]
     pub k_f: f64,
-    /// Obstacle revealed at t0 (case 2; default: the documented choice).
+    /// Obstacle revealed at t0, 1-based as in `slave plan --without-obstacle` (case 2 default:
+    /// the documented choice, `splice::cases::CASE2_REVEAL_OBSTACLE`).
     #[arg(long)]
     pub reveal: Option<u32>,
+    /// Event time t0, s (default: the case's `t0_s`).
+    #[arg(long)]
+    pub t0_s: Option<f64>,
     /// Think budget t_think: no junction before t0 + t_think, s.
     #[arg(long, default_value_t = SamplingSettings::default().t_think_s)]
     pub t_think_s: f64,
@@ -152,12 +158,15 @@ struct Setup {
 impl Setup {
     fn new(args: &Args, scenario: &Scenario, planner: &OcpSplicePlanner) -> anyhow::Result<Self> {
         let case = scenario.case(args.case)?;
-        let reveal = match (args.reveal, case.middle_goals.is_empty()) {
-            (Some(k), _) => Some(k as usize),
-            (None, true) => Some(CASE2_REVEAL_OBSTACLE),
-            (None, false) => None,
+        let reveal = match args.reveal {
+            Some(0) => bail!("--reveal is 1-based (as --without-obstacle of `slave plan`)"),
+            Some(k) => Some(k as usize - 1),
+            None => default_reveal(case),
         };
-        let sc = splice_case(case, reveal)?;
+        let sc = match args.t0_s {
+            Some(t0) => splice_case_at(case, reveal, t0)?,
+            None => splice_case(case, reveal)?,
+        };
         let t = Instant::now();
         let original = plan_original(
             planner,
@@ -352,6 +361,7 @@ fn write_outputs(
         "original_plan_ms": setup.original_plan_ms,
         "original_t_f_s": setup.original.duration_s(),
         "intended_t_f_s": out.intended.duration_s(),
+        "intended_start": out.intended_start,
         "think_ms": report.think_ms,
         "candidates": sel.candidates,
         "chosen": { "i": chosen.i, "j": chosen.j },
@@ -372,21 +382,20 @@ fn write_outputs(
         .as_ref()
         .map(|c| c.shifted(chosen.t_original_s));
     let refs: Vec<&Trajectory> = placed.iter().collect();
-    draw_svg(
-        &dir.join("splice.svg"),
-        &SpliceFigure {
-            obstacles: &setup.case.all,
-            revealed: setup.case.revealed,
-            original: &setup.original,
-            intended: &out.intended,
-            candidates: &refs,
-            chosen: chosen_conn.as_ref(),
-            integrated,
-            goals: &setup.via,
-            start: setup.start,
-            goal: setup.goal,
-        },
-    )?;
+    let figure = SpliceFigure {
+        obstacles: &setup.case.all,
+        revealed: setup.case.revealed,
+        original: &setup.original,
+        intended: &out.intended,
+        candidates: &refs,
+        chosen: chosen_conn.as_ref(),
+        integrated,
+        goals: &setup.via,
+        start: setup.start,
+        goal: setup.goal,
+    };
+    draw_svg(&dir.join("splice.svg"), &figure)?;
+    draw_png(&dir.join("splice.png"), &figure)?;
     println!(
         "case {}: think {:.1} ms on {} threads, {} candidates, chosen ({}, {}), total {:.4} s, \
          jumps {:.1e}/{:.1e}, verified {} (min clearance {:.3} m)",
@@ -462,7 +471,8 @@ fn sweep(
 
 fn find_reveal(args: &Args, scenario: &Scenario, planner: &OcpSplicePlanner) -> anyhow::Result<()> {
     let case = scenario.case(args.case)?;
-    println!("K  original_t_f_s  crosses_K  min_clearance_to_K_m");
+    let t0_s = args.t0_s.or(case.t0_s).unwrap_or(0.0);
+    println!("K (1-based)  original_t_f_s  crosses_K  first_contact_s  clear_until_t0  min_clearance_to_K_m");
     for k in 0..case.obstacles.len() {
         let without: Vec<Obstacle> = case
             .obstacles
@@ -482,14 +492,24 @@ fn find_reveal(args: &Args, scenario: &Scenario, planner: &OcpSplicePlanner) -> 
                     &VerifyTolerances::default(),
                 );
                 let crosses = !planner.collision_free(&t, only_k, &scenario.bounds);
+                // First sample whose footprint touches obstacle K.
+                let first_contact = t.samples.iter().find(|s| {
+                    let one = Trajectory { samples: vec![**s] };
+                    !planner.collision_free(&one, only_k, &scenario.bounds)
+                });
+                let first_contact_s = first_contact.map_or(f64::NAN, |s| s.t_s);
+                let clear_until_t0 = first_contact_s.is_nan() || first_contact_s > t0_s;
                 println!(
-                    "{k}  {:>14.4}  {:>9}  {:>8.3}",
+                    "{:>11}  {:>14.4}  {:>9}  {:>15.3}  {:>14}  {:>20.3}",
+                    k + 1,
                     t.duration_s(),
                     crosses,
+                    first_contact_s,
+                    clear_until_t0,
                     r.min_clearance_m
                 );
             }
-            Err(e) => println!("{k}  plan failed: {e:#}"),
+            Err(e) => println!("{:>11}  plan failed: {e:#}", k + 1),
         }
     }
     Ok(())

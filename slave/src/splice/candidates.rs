@@ -56,7 +56,7 @@ impl Default for SamplingSettings {
             n_intention: 3,
             t_think_s: 0.2,
             original_window_s: 1.0,
-            intention_start_s: 1.5,
+            intention_start_s: 2.5,
             intention_window_s: 2.0,
         }
     }

@@ -36,6 +36,12 @@ pub struct SpliceCase {
     pub middle_goals: Vec<Pose>,
 }
 
+/// The obstacle a case reveals at t0 by default: [`CASE2_REVEAL_OBSTACLE`] for case 2, none
+/// otherwise.
+pub fn default_reveal(case: &Case) -> Option<usize> {
+    (case.id == 2).then_some(CASE2_REVEAL_OBSTACLE)
+}
+
 impl SpliceCase {
     /// The obstacles the vehicle knows at time `t_s`: the revealed one appears at `t0_s`.
     pub fn obstacles_at(&self, t_s: f64) -> &[Obstacle] {
@@ -53,6 +59,20 @@ pub fn splice_case(case: &Case, reveal: Option<usize>) -> Result<SpliceCase, Spl
     let t0_s = case.t0_s.ok_or_else(|| SpliceError::InvalidInput {
         what: format!("case {} has no t0_s: nothing to splice", case.id),
     })?;
+    splice_case_at(case, reveal, t0_s)
+}
+
+/// [`splice_case`] with the event at `t0_s` instead of the case's own `t0_s`.
+pub fn splice_case_at(
+    case: &Case,
+    reveal: Option<usize>,
+    t0_s: f64,
+) -> Result<SpliceCase, SpliceError> {
+    if !t0_s.is_finite() || t0_s < 0.0 {
+        return Err(SpliceError::InvalidInput {
+            what: format!("case {}: t0_s = {t0_s} must be finite and >= 0", case.id),
+        });
+    }
     if let Some(k) = reveal {
         if k >= case.obstacles.len() {
             return Err(SpliceError::InvalidInput {

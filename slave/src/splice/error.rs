@@ -29,7 +29,7 @@ pub enum SpliceError {
         to_y_m: f64,
     },
     /// The intended trajectory could not be planned.
-    #[error("intended trajectory from t0 = {t0_s:.4} s: {source}")]
+    #[error("intended trajectory from t0 = {t0_s:.4} s failed")]
     Intended {
         /// Event time, s.
         t0_s: f64,

@@ -54,6 +54,27 @@ fn xy(t: &Trajectory) -> Vec<(f64, f64)> {
 
 /// Draws `fig` to the SVG file `path` (800 x 800 px, equal axes around the content).
 pub fn draw_svg(path: &Path, fig: &SpliceFigure<'_>) -> Result<(), FigureError> {
+    draw_on(
+        SVGBackend::new(path, (800, 800)).into_drawing_area(),
+        path,
+        fig,
+    )
+}
+
+/// Draws `fig` to the PNG file `path` (800 x 800 px), same content as [`draw_svg`].
+pub fn draw_png(path: &Path, fig: &SpliceFigure<'_>) -> Result<(), FigureError> {
+    draw_on(
+        BitMapBackend::new(path, (800, 800)).into_drawing_area(),
+        path,
+        fig,
+    )
+}
+
+fn draw_on<DB: DrawingBackend>(
+    root: DrawingArea<DB, plotters::coord::Shift>,
+    path: &Path,
+    fig: &SpliceFigure<'_>,
+) -> Result<(), FigureError> {
     let err = |e: String| FigureError::Draw {
         path: path.display().to_string(),
         message: e,
@@ -80,7 +101,6 @@ pub fn draw_svg(path: &Path, fig: &SpliceFigure<'_>) -> Result<(), FigureError> 
     }
     let span = (x1 - x0).max(y1 - y0) + 4.0;
     let (cx, cy) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0);
-    let root = SVGBackend::new(path, (800, 800)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
     let mut chart = ChartBuilder::on(&root)
         .margin(20)

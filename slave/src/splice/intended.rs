@@ -5,6 +5,12 @@
 //! The start is the current trajectory's first node at or after `t0` (a planner node, so its
 //! full state is dynamically consistent); the result is returned in the current trajectory's
 //! time base, starting at that node's time.
+//!
+//! The intended trajectory's own start never becomes part of the integrated trajectory (the
+//! connectors join the original to a *later* node of the intended trajectory), so when the
+//! planner cannot start from the exact moving state, relaxed starts at the same pose are tried in
+//! order ([`StartRelaxation`]): the exact full state, then `a = omega = 0`, then also `phi = 0`,
+//! then at rest. The one used is reported.
 
 use std::time::Instant;
 
@@ -25,6 +31,48 @@ pub fn node_at_or_after(traj: &Trajectory, t_s: f64) -> Option<usize> {
     Some(k.min(traj.samples.len() - 1))
 }
 
+/// Which start state the intended plan used.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+pub enum StartRelaxation {
+    /// The node's exact full state.
+    Exact,
+    /// The node's state with `a = omega = 0`.
+    NoControl,
+    /// Also `phi = 0`.
+    StraightWheels,
+    /// At rest at the node's pose.
+    AtRest,
+}
+
+impl StartRelaxation {
+    /// All relaxations, strictest first.
+    pub const ALL: [StartRelaxation; 4] = [
+        StartRelaxation::Exact,
+        StartRelaxation::NoControl,
+        StartRelaxation::StraightWheels,
+        StartRelaxation::AtRest,
+    ];
+
+    /// `exact` relaxed by this step.
+    pub fn apply(self, exact: FullState) -> FullState {
+        match self {
+            StartRelaxation::Exact => exact,
+            StartRelaxation::NoControl => FullState {
+                a_mps2: 0.0,
+                omega_radps: 0.0,
+                ..exact
+            },
+            StartRelaxation::StraightWheels => FullState {
+                a_mps2: 0.0,
+                omega_radps: 0.0,
+                phi_rad: 0.0,
+                ..exact
+            },
+            StartRelaxation::AtRest => FullState::at_rest(exact.x_m, exact.y_m, exact.theta_rad),
+        }
+    }
+}
+
 /// An intended trajectory and where it leaves the current one.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Intended {
@@ -32,6 +80,8 @@ pub struct Intended {
     pub trajectory: Trajectory,
     /// Index of the node of the current trajectory it starts from.
     pub start_index: usize,
+    /// The start state used.
+    pub start: StartRelaxation,
 }
 
 /// Plans the intended trajectory (see the module doc).
@@ -53,17 +103,37 @@ pub fn plan_intended<P: SplicePlanner + ?Sized>(
         ),
     })?;
     let node = &current.samples[start_index];
-    let req = IntendedRequest {
-        start: FullState::from_sample(node),
-        via,
-        goal: FullState::at_rest(goal.x, goal.y, goal.theta),
-        obstacles,
-        bounds,
-        deadline,
+    let exact = FullState::from_sample(node);
+    let mut last_err = None;
+    let mut found = None;
+    for relax in StartRelaxation::ALL {
+        if deadline.is_some_and(|d| Instant::now() > d) {
+            break;
+        }
+        let req = IntendedRequest {
+            start: relax.apply(exact),
+            via,
+            goal: FullState::at_rest(goal.x, goal.y, goal.theta),
+            obstacles,
+            bounds,
+            deadline,
+        };
+        match planner.intended(&req) {
+            Ok(t) => {
+                found = Some((t, relax));
+                break;
+            }
+            Err(e) => {
+                tracing::debug!(?relax, error = %e, "intended plan failed");
+                last_err = Some(e);
+            }
+        }
+    }
+    let (planned, relax) = match (found, last_err) {
+        (Some(x), _) => x,
+        (None, Some(source)) => return Err(SpliceError::Intended { t0_s, source }),
+        (None, None) => return Err(SpliceError::Cancelled { stage: "intended" }),
     };
-    let planned = planner
-        .intended(&req)
-        .map_err(|source| SpliceError::Intended { t0_s, source })?;
     if planned.samples.len() < 2 {
         return Err(SpliceError::InvalidInput {
             what: format!(
@@ -76,6 +146,7 @@ pub fn plan_intended<P: SplicePlanner + ?Sized>(
     Ok(Intended {
         trajectory: planned.shifted(shift),
         start_index,
+        start: relax,
     })
 }
 

@@ -63,6 +63,8 @@ pub struct OcpSplicePlanner {
     /// The vehicle.
     pub vehicle: VehicleParams,
     /// Options of the intended plan (its deadline is replaced by the job's).
+    /// Options of the intended plan (its deadline is replaced by the job's).
+    pub plan_options: crate::planner::plan::PlanOptions,
     /// Options of the connector OCPs (deadline replaced by the job's).
     pub connector_options: crate::planner::ocp::OcpOptions,
     /// Intervals of each connector OCP.
@@ -74,6 +76,7 @@ impl OcpSplicePlanner {
     pub fn new(vehicle: VehicleParams) -> Self {
         Self {
             vehicle,
+            plan_options: Default::default(),
             // The last connector interval keeps the intended trajectory's control at the second
             // junction, so the control is constant across both junctions (the first interval's
             // control is the original's by eq. 20's boundary condition).
@@ -92,8 +95,18 @@ impl SplicePlanner for OcpSplicePlanner {
     }
 
     fn intended(&self, req: &IntendedRequest<'_>) -> Result<Trajectory, BoxError> {
-        let _ = req;
-        Err("plan not merged yet".into())
+        let mut options = self.plan_options.clone();
+        options.deadline = req.deadline;
+        let out = crate::planner::plan::plan(&crate::planner::plan::PlanRequest {
+            vehicle: &self.vehicle,
+            bounds: *req.bounds,
+            obstacles: req.obstacles,
+            start: req.start,
+            goal: req.goal,
+            via: req.via,
+            options,
+        })?;
+        Ok(out.trajectory)
     }
 
     fn connector(

@@ -27,7 +27,7 @@ use shared::scenario::{Bounds, Obstacle, Pose};
 
 use super::candidates::{select, SamplingSettings, Selection};
 use super::error::SpliceError;
-use super::intended::plan_intended;
+use super::intended::{plan_intended, StartRelaxation};
 use super::planner_api::SplicePlanner;
 use crate::trajectory::Trajectory;
 
@@ -59,6 +59,8 @@ pub struct Job {
 pub struct ThinkOutput {
     /// The intended trajectory (current time base).
     pub intended: Trajectory,
+    /// The start state the intended plan used.
+    pub intended_start: StartRelaxation,
     /// Candidates and the integrated trajectory.
     pub selection: Selection,
 }
@@ -102,6 +104,7 @@ pub fn think<P: SplicePlanner + ?Sized>(
         cancelled,
     )?;
     Ok(ThinkOutput {
+        intended_start: intended.start,
         intended: intended.trajectory,
         selection,
     })
@@ -127,7 +130,7 @@ pub enum ThinkError {
         overrun_ms: f64,
     },
     /// The splice itself failed.
-    #[error("job version {version}: {source}")]
+    #[error("job version {version}: splice failed")]
     Splice {
         /// This job.
         version: u64,
