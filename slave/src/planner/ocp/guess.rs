@@ -270,6 +270,7 @@ pub fn validate(spec: &OcpSpec, opts: &OcpOptions) -> Result<(), OcpError> {
         ("options.trust_region_min", opts.trust_region_min),
         ("options.penalty_initial", opts.penalty_initial),
         ("options.penalty_max", opts.penalty_max),
+        ("options.qp_tol_gap", opts.qp_tol_gap),
     ];
     for (f, v) in positive {
         if !v.is_finite() || v <= 0.0 {
@@ -280,6 +281,10 @@ pub fn validate(spec: &OcpSpec, opts: &OcpOptions) -> Result<(), OcpError> {
         ("options.weight_a", opts.weight_a),
         ("options.weight_omega", opts.weight_omega),
         ("options.hessian_proximal", opts.hessian_proximal),
+        (
+            "options.hard_qp_below_violation",
+            opts.hard_qp_below_violation,
+        ),
     ];
     for (f, v) in non_negative {
         if !v.is_finite() || v < 0.0 {

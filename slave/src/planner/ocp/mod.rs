@@ -113,6 +113,16 @@ pub struct OcpOptions {
     pub deadline: Option<Instant>,
     /// Rebuild the clarabel solver every QP instead of updating it in place (for benchmarking).
     pub rebuild_qp_every_iteration: bool,
+    /// clarabel's iterative refinement of KKT solves. Off by default: the SQP re-evaluates the
+    /// nonlinear constraints after every QP, so QP accuracy beyond the gap tolerance only costs
+    /// time (about 40 % of the connector's solve time with it on; same optimum).
+    pub qp_iterative_refinement: bool,
+    /// clarabel's absolute and relative duality-gap tolerance.
+    pub qp_tol_gap: f64,
+    /// Use QPs with hard linearised dynamics (no elastic slacks: a smaller KKT system) once the
+    /// max constraint violation is at most this; the elastic QP is the fallback whenever a hard
+    /// QP is infeasible. 0 = always elastic.
+    pub hard_qp_below_violation: f64,
 }
 
 impl Default for OcpOptions {
@@ -135,6 +145,9 @@ impl Default for OcpOptions {
             hessian_proximal: 1e-6,
             deadline: None,
             rebuild_qp_every_iteration: false,
+            qp_iterative_refinement: false,
+            qp_tol_gap: 1e-7,
+            hard_qp_below_violation: 1e-2,
         }
     }
 }
