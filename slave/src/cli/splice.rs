@@ -362,6 +362,8 @@ fn write_outputs(
         "original_t_f_s": setup.original.duration_s(),
         "intended_t_f_s": out.intended.duration_s(),
         "intended_start": out.intended_start,
+        "intended_ms": out.intended_ms,
+        "connectors_ms": out.connectors_ms,
         "think_ms": report.think_ms,
         "candidates": sel.candidates,
         "chosen": { "i": chosen.i, "j": chosen.j },

@@ -2,9 +2,16 @@
 //! share.
 //!
 //! - **Case 2** ("a new obstacle is discovered at t0 = 2.8205 s"): the paper does not say which of
-//!   the five obstacles appears. We planned the original once without each obstacle K
-//!   (`slave splice --scenario scenarios/paper.toml --case 2 --find-reveal`) and checked which
-//!   original crosses obstacle K; see [`CASE2_REVEAL_OBSTACLE`] for the result. The original is
+//!   the five obstacles appears. We planned the original once without each obstacle K and checked
+//!   whether it crosses K (`slave splice --scenario scenarios/paper.toml --case 2 --find-reveal`,
+//!   1-based K as in `slave plan --without-obstacle`). Result (planner of this repository):
+//!   only the original planned without obstacle 4 crosses it (t_f 16.38 s), and it touches it
+//!   from t = 0: the published start pose overlaps obstacle 4 (0.167 m^2, see
+//!   `scenarios/paper.toml`), so obstacle 4 cannot be "discovered" at t0 with the rear-axle pose
+//!   convention (the intended plan from inside it fails). The originals planned without
+//!   obstacles 1, 2, 3 or 5 do not cross them; the closest is obstacle 5, the slab across the
+//!   direct route (0.35 m clearance, t_f 17.61 s). We therefore reveal **obstacle 5** (index 4) at
+//!   t0 and document that the paper's choice cannot be reproduced from its data. The original is
 //!   planned without it, it is revealed at t0, and the operator steers around it through a
 //!   temporary goal ([`CASE2_TEMP_GOAL`] unless the operator gives one).
 //! - **Case 3** ("two middle goals are added at t0 = 2.3797 s"): nothing is revealed; the
@@ -14,12 +21,14 @@ use shared::scenario::{Case, Obstacle, Pose};
 
 use super::error::SpliceError;
 
-/// Index (0-based, in `scenarios/paper.toml` order) of case 2's obstacle revealed at t0.
+/// Index (0-based, in `scenarios/paper.toml` order; obstacle 5 in 1-based numbering) of case 2's
+/// obstacle revealed at t0 (see the module doc for why).
 pub const CASE2_REVEAL_OBSTACLE: usize = 4;
 
 /// The default temporary goal of case 2 (x, y, m): where a scripted operator pushes the vehicle
-/// to pass the revealed obstacle; heading from the approach direction (eq. 18 fallback applies).
-pub const CASE2_TEMP_GOAL: [f64; 2] = [0.0, 0.0];
+/// at t0, north along the east side of obstacle 4 towards the gap above obstacle 5; heading from
+/// the approach direction (eq. 18 fallback applies).
+pub const CASE2_TEMP_GOAL: [f64; 2] = [15.0, -4.0];
 
 /// What a case changes at t0.
 #[derive(Debug, Clone, PartialEq)]

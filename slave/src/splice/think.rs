@@ -61,6 +61,10 @@ pub struct ThinkOutput {
     pub intended: Trajectory,
     /// The start state the intended plan used.
     pub intended_start: StartRelaxation,
+    /// Wall time of the intended plan, ms.
+    pub intended_ms: f64,
+    /// Wall time of connectors + selection + integration, ms.
+    pub connectors_ms: f64,
     /// Candidates and the integrated trajectory.
     pub selection: Selection,
 }
@@ -79,6 +83,7 @@ pub fn think<P: SplicePlanner + ?Sized>(
     job: &Job,
     cancelled: &(dyn Fn() -> bool + Sync),
 ) -> Result<ThinkOutput, SpliceError> {
+    let t_intended = Instant::now();
     let intended = plan_intended(
         planner,
         &job.current,
@@ -89,9 +94,11 @@ pub fn think<P: SplicePlanner + ?Sized>(
         &job.bounds,
         job.deadline,
     )?;
+    let intended_ms = t_intended.elapsed().as_secs_f64() * 1e3;
     if cancelled() {
         return Err(SpliceError::Cancelled { stage: "intended" });
     }
+    let t_connectors = Instant::now();
     let selection = select(
         planner,
         &job.current,
@@ -104,6 +111,8 @@ pub fn think<P: SplicePlanner + ?Sized>(
         cancelled,
     )?;
     Ok(ThinkOutput {
+        intended_ms,
+        connectors_ms: t_connectors.elapsed().as_secs_f64() * 1e3,
         intended_start: intended.start,
         intended: intended.trajectory,
         selection,
