@@ -54,6 +54,9 @@ pub trait SplicePlanner: Sync {
 /// give 0.1-0.2 s nodes (the planner's own plans use 4 intervals per second).
 pub const DEFAULT_CONNECTOR_INTERVALS: usize = 25;
 
+/// SQP iteration cap of a connector OCP.
+pub const CONNECTOR_MAX_SQP_ITERATIONS: usize = 30;
+
 /// The product's [`SplicePlanner`]: [`crate::planner::plan::plan`] for the intended trajectory,
 /// [`crate::planner::ocp::solve_connector`] for the connectors and
 /// [`crate::planner::verify::collision_free`] (true rectangular footprint, parry2d) for the
@@ -80,8 +83,12 @@ impl OcpSplicePlanner {
             // The last connector interval keeps the intended trajectory's control at the second
             // junction, so the control is constant across both junctions (the first interval's
             // control is the original's by eq. 20's boundary condition).
+            // A deterministic iteration cap instead of a wall-clock budget: connectors that need
+            // more SQP iterations are the long detours no selection would keep, and they
+            // dominated the think time (1-3 s each against 15-120 ms for the rest).
             connector_options: crate::planner::ocp::OcpOptions {
                 fix_last_interval_control: true,
+                max_sqp_iterations: CONNECTOR_MAX_SQP_ITERATIONS,
                 ..Default::default()
             },
             connector_intervals: DEFAULT_CONNECTOR_INTERVALS,
