@@ -534,6 +534,9 @@ impl Drop for McapRecorder {
     }
 }
 
+/// A record with its log time, ns.
+type Timed = (u64, Record);
+
 /// The loop side of a background recorder: pushes records without blocking.
 #[derive(Clone)]
 pub struct RecordSender {
@@ -582,8 +585,7 @@ pub fn spawn_recorder(
     capacity: usize,
 ) -> Result<(RecordSender, RecorderThread), RecordError> {
     let mut rec = McapRecorder::create(path.as_ref())?;
-    let (tx, rx): (SyncSender<(u64, Record)>, Receiver<(u64, Record)>) =
-        sync_channel(capacity.max(1));
+    let (tx, rx): (SyncSender<Timed>, Receiver<Timed>) = sync_channel(capacity.max(1));
     let dropped = Arc::new(AtomicU64::new(0));
     let handle = std::thread::Builder::new()
         .name("mcap-writer".into())
