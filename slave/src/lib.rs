@@ -5,6 +5,7 @@
 //! - [`hir`]: human intention recognition (Gaussian HMM, Baum-Welch, BIC, online decoding).
 //! - [`planner`]: hybrid A* warm start, corridor, minimum-time OCP solved by SQP on clarabel, verifier.
 //! - [`splice`]: temporary goal, connectors and the integrated trajectory; the think worker.
+//! - [`tracking`]: time-scaled Stanley-type trajectory tracking within the vehicle limits.
 //! - [`cli`]: the subcommands of the `slave` binary.
 
 pub mod bicycle;
@@ -12,4 +13,5 @@ pub mod cli;
 pub mod hir;
 pub mod planner;
 pub mod splice;
+pub mod tracking;
 pub mod trajectory;

@@ -1,0 +1,367 @@
+//! Trajectory tracking for the slave's control loop: time-scaled reference + Stanley-type
+//! feedback on the kinematic bicycle, with every control clamped to the vehicle limits.
+//!
+//! The operator's speed reference moves the vehicle along the planned trajectory (paper,
+//! section 2): the tracker plays the trajectory back at a rate `sigma` in [0, 1] of plan time per
+//! second, chosen so that the reference speed `sigma * |v_plan(tau)|` is the operator's speed
+//! reference, capped by the plan's own speed (the plan is minimum-time, so it is already at the
+//! vehicle's limits where it can be). `sigma` is rate-limited so the reference does not jump.
+//!
+//! Feedback, in the frame of the reference pose (along, lateral, heading errors):
+//! - speed: `v_des = sigma v_ref - k_along e_along`, acceleration `a = sigma a_ref + k_v (v_des - v)`;
+//! - steering: `phi_des = phi_ref - s k_heading e_heading - atan(k_lat e_lat / (|v| + v_soft))`
+//!   with `s = sign(v_ref)` (Stanley's law, sign-corrected so reverse segments converge too),
+//!   steering rate `omega = sigma omega_ref + k_phi (phi_des - phi)`.
+//!
+//! `a`, `omega` are clamped to `a_max`, `omega_max`; `a` is further limited so `|v| <= v_max`
+//! after the step and `omega` so `|phi| <= phi_max`. The limits therefore hold by construction;
+//! what the feedback cannot achieve shows up as tracking error, which is reported.
+
+use shared::angle::wrap_to_pi;
+use shared::vehicle::VehicleParams;
+
+use crate::bicycle::{BicycleControl, BicycleState};
+use crate::trajectory::{Trajectory, TrajectorySample};
+
+/// Gains of the tracker.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct TrackerGains {
+    /// Along-track position gain, 1/s.
+    pub k_along_per_s: f64,
+    /// Speed gain, 1/s.
+    pub k_v_per_s: f64,
+    /// Heading gain (rad of steering per rad of heading error).
+    pub k_heading: f64,
+    /// Stanley lateral gain, 1/s.
+    pub k_lat_per_s: f64,
+    /// Stanley softening speed, m/s.
+    pub v_soft_mps: f64,
+    /// Steering-angle gain, 1/s.
+    pub k_phi_per_s: f64,
+    /// Largest change of the playback rate sigma, 1/s.
+    pub sigma_rate_per_s: f64,
+}
+
+impl Default for TrackerGains {
+    fn default() -> Self {
+        Self {
+            k_along_per_s: 1.0,
+            k_v_per_s: 4.0,
+            k_heading: 1.0,
+            k_lat_per_s: 1.5,
+            v_soft_mps: 0.5,
+            k_phi_per_s: 6.0,
+            sigma_rate_per_s: 1.0,
+        }
+    }
+}
+
+/// The tracker's memory between steps.
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+pub struct TrackerState {
+    /// Reference time on the current trajectory, s.
+    pub tau_s: f64,
+    /// Playback rate, plan seconds per second, in [0, 1].
+    pub sigma: f64,
+}
+
+/// The result of one tracking step.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct TrackingOutput {
+    /// Control to apply for the next period (within the vehicle limits).
+    pub control: BicycleControl,
+    /// The reference sample at the new `tau_s`.
+    pub reference: TrajectorySample,
+    /// Position error along the reference heading, m (> 0: vehicle ahead).
+    pub along_error_m: f64,
+    /// Lateral error, m (> 0: vehicle left of the reference).
+    pub cross_track_m: f64,
+    /// Heading error, rad.
+    pub heading_error_rad: f64,
+    /// Distance to the reference point, m.
+    pub distance_error_m: f64,
+    /// True when the reference has reached the end of the trajectory.
+    pub at_end: bool,
+}
+
+/// Errors of the vehicle relative to a reference sample: (along, lateral, heading).
+pub fn pose_errors(x: &BicycleState, r: &TrajectorySample) -> (f64, f64, f64) {
+    let (s, c) = r.theta_rad.sin_cos();
+    let dx = x.x_m - r.x_m;
+    let dy = x.y_m - r.y_m;
+    (
+        c * dx + s * dy,
+        -s * dx + c * dy,
+        wrap_to_pi(x.theta_rad - r.theta_rad),
+    )
+}
+
+/// Largest acceleration keeping `|v + a dt| <= v_max`, clamped to `a_max`.
+fn clamp_accel(a: f64, v: f64, vehicle: &VehicleParams, dt_s: f64) -> f64 {
+    let a = a.clamp(-vehicle.a_max_mps2, vehicle.a_max_mps2);
+    let hi = ((vehicle.v_max_mps - v) / dt_s).min(vehicle.a_max_mps2);
+    let lo = ((-vehicle.v_max_mps - v) / dt_s).max(-vehicle.a_max_mps2);
+    if lo > hi {
+        // Already beyond a speed limit: brake as hard as allowed toward it.
+        return if v > 0.0 {
+            -vehicle.a_max_mps2
+        } else {
+            vehicle.a_max_mps2
+        };
+    }
+    a.clamp(lo, hi)
+}
+
+/// Steering rate keeping `|phi + omega dt| <= phi_max`, clamped to `omega_max`.
+fn clamp_omega(w: f64, phi: f64, vehicle: &VehicleParams, dt_s: f64) -> f64 {
+    let w = w.clamp(-vehicle.omega_max_radps, vehicle.omega_max_radps);
+    let hi = ((vehicle.phi_max_rad - phi) / dt_s).min(vehicle.omega_max_radps);
+    let lo = ((-vehicle.phi_max_rad - phi) / dt_s).max(-vehicle.omega_max_radps);
+    if lo > hi {
+        return if phi > 0.0 {
+            -vehicle.omega_max_radps
+        } else {
+            vehicle.omega_max_radps
+        };
+    }
+    w.clamp(lo, hi)
+}
+
+/// One tracking step of length `dt_s` with operator speed reference `v_op_mps` (>= 0; values
+/// below zero mean "stop"). An empty trajectory or a non-finite input gives a braking control.
+pub fn track_step(
+    gains: &TrackerGains,
+    vehicle: &VehicleParams,
+    traj: &Trajectory,
+    mem: &mut TrackerState,
+    x: &BicycleState,
+    v_op_mps: f64,
+    dt_s: f64,
+) -> TrackingOutput {
+    let brake = |x: &BicycleState| TrackingOutput {
+        control: BicycleControl {
+            a_mps2: clamp_accel(-x.v_mps / dt_s.max(1e-3), x.v_mps, vehicle, dt_s.max(1e-3)),
+            omega_radps: 0.0,
+        },
+        ..Default::default()
+    };
+    let (Some(_), Some(last)) = (traj.samples.first(), traj.samples.last()) else {
+        return brake(x);
+    };
+    if !(dt_s.is_finite() && dt_s > 0.0) || !x.to_array().iter().all(|v| v.is_finite()) {
+        return brake(x);
+    }
+    let v_op = if v_op_mps.is_finite() {
+        v_op_mps.max(0.0)
+    } else {
+        0.0
+    };
+    let t_end = last.t_s;
+    let here = traj.sample_at(mem.tau_s).unwrap_or(*last);
+    let v_plan = here.v_mps.abs();
+    let sigma_des = if v_plan < 0.3 {
+        // At rest in the plan (start, cusp): follow it while the operator asks to move.
+        if v_op > 0.05 {
+            1.0
+        } else {
+            0.0
+        }
+    } else {
+        (v_op / v_plan).clamp(0.0, 1.0)
+    };
+    let ds = gains.sigma_rate_per_s * dt_s;
+    mem.sigma = (mem.sigma + (sigma_des - mem.sigma).clamp(-ds, ds)).clamp(0.0, 1.0);
+    mem.tau_s = (mem.tau_s + mem.sigma * dt_s).min(t_end);
+    let at_end = mem.tau_s >= t_end;
+    let r = traj.sample_at(mem.tau_s).unwrap_or(*last);
+    let (e_along, e_lat, e_head) = pose_errors(x, &r);
+    let sigma = mem.sigma;
+    let v_ff = sigma * r.v_mps;
+    let v_des = v_ff - gains.k_along_per_s * e_along;
+    let a = sigma * sigma * r.a_mps2 + gains.k_v_per_s * (v_des - x.v_mps);
+    let s = if r.v_mps < -1e-3 { -1.0 } else { 1.0 };
+    let phi_des = (r.phi_rad
+        - s * gains.k_heading * e_head
+        - (gains.k_lat_per_s * e_lat / (x.v_mps.abs() + gains.v_soft_mps)).atan())
+    .clamp(-vehicle.phi_max_rad, vehicle.phi_max_rad);
+    let w = sigma * r.omega_radps + gains.k_phi_per_s * (phi_des - x.phi_rad);
+    TrackingOutput {
+        control: BicycleControl {
+            a_mps2: clamp_accel(a, x.v_mps, vehicle, dt_s),
+            omega_radps: clamp_omega(w, x.phi_rad, vehicle, dt_s),
+        },
+        reference: r,
+        along_error_m: e_along,
+        cross_track_m: e_lat,
+        heading_error_rad: e_head,
+        distance_error_m: e_along.hypot(e_lat),
+        at_end,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bicycle::rk4_step;
+
+    /// Drives an open-loop control sequence through RK4 and records it as a trajectory.
+    fn rollout(x0: [f64; 5], controls: &[(f64, f64)], dt: f64, l: f64) -> Trajectory {
+        let mut s = x0;
+        let mut t = 0.0;
+        let mut samples = Vec::new();
+        for &(a, w) in controls {
+            samples.push(TrajectorySample {
+                t_s: t,
+                x_m: s[0],
+                y_m: s[1],
+                theta_rad: s[2],
+                v_mps: s[3],
+                phi_rad: s[4],
+                a_mps2: a,
+                omega_radps: w,
+            });
+            s = rk4_step(&s, &[a, w], l, dt);
+            t += dt;
+        }
+        samples.push(TrajectorySample {
+            t_s: t,
+            x_m: s[0],
+            y_m: s[1],
+            theta_rad: s[2],
+            v_mps: s[3],
+            phi_rad: s[4],
+            a_mps2: 0.0,
+            omega_radps: 0.0,
+        });
+        Trajectory { samples }
+    }
+
+    /// Accelerate, curve left, straighten, brake: a feasible plan.
+    fn s_curve(veh: &VehicleParams) -> Trajectory {
+        let dt = 0.05;
+        let mut u = vec![];
+        u.extend(std::iter::repeat_n((1.5, 0.0), 30));
+        u.extend(std::iter::repeat_n((0.0, 0.5), 20));
+        u.extend(std::iter::repeat_n((0.0, -0.5), 20));
+        u.extend(std::iter::repeat_n((-1.5, 0.0), 30));
+        rollout([0.0, 0.0, 0.2, 0.0, 0.0], &u, dt, veh.wheelbase_m)
+    }
+
+    fn run(
+        traj: &Trajectory,
+        veh: &VehicleParams,
+        x0: BicycleState,
+        v_op: impl Fn(f64) -> f64,
+        secs: f64,
+    ) -> (BicycleState, f64, Vec<BicycleControl>, Vec<BicycleState>) {
+        let g = TrackerGains::default();
+        let mut mem = TrackerState::default();
+        let mut x = x0;
+        let dt = 0.02;
+        let mut worst = 0.0f64;
+        let mut us = vec![];
+        let mut xs = vec![];
+        let n = (secs / dt) as usize;
+        for k in 0..n {
+            let out = track_step(&g, veh, traj, &mut mem, &x, v_op(k as f64 * dt), dt);
+            if k > 50 {
+                worst = worst.max(out.distance_error_m);
+            }
+            us.push(out.control);
+            x = BicycleState::from_array(rk4_step(
+                &x.to_array(),
+                &[out.control.a_mps2, out.control.omega_radps],
+                veh.wheelbase_m,
+                dt,
+            ));
+            xs.push(x);
+        }
+        (x, worst, us, xs)
+    }
+
+    #[test]
+    fn tracks_a_feasible_plan_closely_and_stops_at_its_end() {
+        let veh = VehicleParams::default();
+        let traj = s_curve(&veh);
+        let x0 = traj.samples[0].state();
+        let (x, worst, us, _) = run(&traj, &veh, x0, |_| 3.0, traj.duration_s() + 3.0);
+        let end = traj.samples.last().unwrap();
+        assert!(worst < 0.15, "worst tracking error {worst}");
+        assert!((x.x_m - end.x_m).hypot(x.y_m - end.y_m) < 0.1);
+        assert!(x.v_mps.abs() < 0.05);
+        for u in us {
+            assert!(u.a_mps2.abs() <= veh.a_max_mps2 + 1e-12);
+            assert!(u.omega_radps.abs() <= veh.omega_max_radps + 1e-12);
+        }
+    }
+
+    #[test]
+    fn converges_from_an_offset_start_within_limits() {
+        let veh = VehicleParams::default();
+        let traj = s_curve(&veh);
+        let mut x0 = traj.samples[0].state();
+        x0.y_m += 0.6;
+        x0.theta_rad -= 0.15;
+        let (_, _, _, xs) = run(&traj, &veh, x0, |_| 3.0, traj.duration_s() + 3.0);
+        let last = xs.last().unwrap();
+        let end = traj.samples.last().unwrap();
+        assert!((last.x_m - end.x_m).hypot(last.y_m - end.y_m) < 0.2);
+        for s in xs {
+            assert!(s.v_mps.abs() <= veh.v_max_mps + 1e-9);
+            assert!(s.phi_rad.abs() <= veh.phi_max_rad + 1e-9);
+        }
+    }
+
+    #[test]
+    fn operator_speed_scales_the_playback_and_zero_stops() {
+        let veh = VehicleParams::default();
+        let traj = s_curve(&veh);
+        let x0 = traj.samples[0].state();
+        // Slow operator: about 1 m/s (the rate-limited sigma overshoots while the plan accelerates).
+        let (_, _, _, xs) = run(&traj, &veh, x0, |_| 1.0, 6.0);
+        let vmax = xs.iter().map(|s| s.v_mps).fold(0.0, f64::max);
+        assert!(vmax < 1.3 && vmax > 0.9, "vmax {vmax}");
+        // Operator lets go after 2 s: the vehicle stops well before the end.
+        let (x, _, _, _) = run(&traj, &veh, x0, |t| if t < 2.0 { 3.0 } else { 0.0 }, 8.0);
+        let end = traj.samples.last().unwrap();
+        assert!(x.v_mps.abs() < 0.05);
+        assert!((x.x_m - end.x_m).hypot(x.y_m - end.y_m) > 3.0);
+    }
+
+    #[test]
+    fn tracks_a_reverse_segment() {
+        let veh = VehicleParams::default();
+        let mut u = vec![];
+        u.extend(std::iter::repeat_n((-1.0, 0.3), 40));
+        u.extend(std::iter::repeat_n((1.0, -0.3), 40));
+        let traj = rollout([0.0, 0.0, 0.0, 0.0, 0.0], &u, 0.05, veh.wheelbase_m);
+        let mut x0 = traj.samples[0].state();
+        x0.y_m += 0.3;
+        let (x, _, _, _) = run(&traj, &veh, x0, |_| 3.0, traj.duration_s() + 3.0);
+        let end = traj.samples.last().unwrap();
+        assert!(
+            (x.x_m - end.x_m).hypot(x.y_m - end.y_m) < 0.15,
+            "end error {}",
+            (x.x_m - end.x_m).hypot(x.y_m - end.y_m)
+        );
+    }
+
+    #[test]
+    fn bad_inputs_brake_instead_of_panicking() {
+        let veh = VehicleParams::default();
+        let g = TrackerGains::default();
+        let mut mem = TrackerState::default();
+        let x = BicycleState {
+            v_mps: 2.0,
+            ..Default::default()
+        };
+        let out = track_step(&g, &veh, &Trajectory::default(), &mut mem, &x, 3.0, 0.02);
+        assert!(out.control.a_mps2 < 0.0);
+        let traj = s_curve(&veh);
+        let out = track_step(&g, &veh, &traj, &mut mem, &x, f64::NAN, f64::NAN);
+        assert!(out.control.a_mps2 < 0.0 && out.control.a_mps2.is_finite());
+        let nan = BicycleState { x_m: f64::NAN, ..x };
+        let out = track_step(&g, &veh, &traj, &mut mem, &nan, 3.0, 0.02);
+        assert!(out.control.a_mps2.is_finite() && out.control.omega_radps.is_finite());
+    }
+}
