@@ -148,7 +148,7 @@ pub fn track_step(
     let (Some(_), Some(last)) = (traj.samples.first(), traj.samples.last()) else {
         return brake(x);
     };
-    if !(dt_s.is_finite() && dt_s > 0.0) || !x.to_array().iter().all(|v| v.is_finite()) {
+    if !(dt_s.is_finite() && dt_s > 0.0 && x.to_array().iter().all(|v| v.is_finite())) {
         return brake(x);
     }
     let v_op = if v_op_mps.is_finite() {
