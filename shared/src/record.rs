@@ -167,6 +167,9 @@ pub struct TrajectoryRec {
     pub version: u32,
     /// `initial`, `splice`, ...
     pub reason: String,
+    /// The tracker's reference time on the trajectory at adoption, s (splices keep the time
+    /// axis of the trajectory they replace).
+    pub tau_at_adoption_s: f64,
     /// Samples; their time is on the trajectory's own clock (see `TrajectoryRec::t_s`).
     pub samples: Vec<TrajSampleRec>,
 }

@@ -6,12 +6,14 @@
 //! - [`planner`]: hybrid A* warm start, corridor, minimum-time OCP solved by SQP on clarabel, verifier.
 //! - [`splice`]: temporary goal, connectors and the integrated trajectory; the think worker.
 //! - [`tracking`]: time-scaled Stanley-type trajectory tracking within the vehicle limits.
+//! - [`report`]: recording -> paper figures (SVG/PNG) and run summary.
 //! - [`cli`]: the subcommands of the `slave` binary.
 
 pub mod bicycle;
 pub mod cli;
 pub mod hir;
 pub mod planner;
+pub mod report;
 pub mod splice;
 pub mod tracking;
 pub mod trajectory;

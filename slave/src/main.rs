@@ -20,6 +20,8 @@ enum Command {
     Plan(slave::cli::plan::Args),
     /// Splice an intended trajectory into the original (offline).
     Splice(slave::cli::splice::Args),
+    /// Turn a session recording into the paper's figures and a summary.
+    Report(slave::cli::report::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -29,6 +31,7 @@ fn main() -> std::process::ExitCode {
         Some(Command::Hir(a)) => slave::cli::hir::run(a),
         Some(Command::Plan(a)) => slave::cli::plan::run(a),
         Some(Command::Splice(a)) => slave::cli::splice::run(a),
+        Some(Command::Report(a)) => slave::cli::report::run(a),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -1,0 +1,69 @@
+//! Recording -> the paper's figures and a run summary.
+//!
+//! - [`summary`]: goal, time, clearance and collisions (the planner's verifier on the driven
+//!   footprint), limits, replans, think timings, tracking error, splice continuity.
+//! - [`figures`]: SVG and PNG figures with plotters.
+
+pub mod figures;
+pub mod summary;
+
+use std::path::{Path, PathBuf};
+
+use shared::record::{RecordError, Recording};
+
+pub use summary::{summarise, Summary};
+
+/// Why a report could not be produced.
+#[derive(Debug, thiserror::Error)]
+pub enum ReportError {
+    /// The recording could not be read.
+    #[error(transparent)]
+    Recording(#[from] RecordError),
+    /// The output directory could not be created or written.
+    #[error("report output {path}: {source}")]
+    Io {
+        /// Path.
+        path: PathBuf,
+        /// Cause.
+        source: std::io::Error,
+    },
+    /// A figure could not be drawn.
+    #[error(transparent)]
+    Figure(#[from] figures::FigureError),
+}
+
+/// The files a report wrote and its summary.
+#[derive(Debug, Clone)]
+pub struct ReportOutput {
+    /// The summary (also written as `summary.json`).
+    pub summary: Summary,
+    /// Every file written.
+    pub files: Vec<PathBuf>,
+}
+
+/// Reads `recording`, writes the figures and `summary.json` into `out_dir` (created if needed).
+pub fn write_report(recording: &Path, out_dir: &Path) -> Result<ReportOutput, ReportError> {
+    let rec = Recording::read(recording)?;
+    report_from(&rec, out_dir)
+}
+
+/// Like [`write_report`] for a recording already read.
+pub fn report_from(rec: &Recording, out_dir: &Path) -> Result<ReportOutput, ReportError> {
+    let io = |source| ReportError::Io {
+        path: out_dir.to_path_buf(),
+        source,
+    };
+    std::fs::create_dir_all(out_dir).map_err(io)?;
+    let summary = summarise(rec);
+    let data = figures::FigureData::new(rec);
+    let mut files = figures::write_figures(&data, out_dir)?;
+    let path = out_dir.join("summary.json");
+    let text =
+        serde_json::to_string_pretty(&summary).unwrap_or_else(|e| format!("{{\"error\":\"{e}\"}}"));
+    std::fs::write(&path, text + "\n").map_err(|source| ReportError::Io {
+        path: path.clone(),
+        source,
+    })?;
+    files.push(path);
+    Ok(ReportOutput { summary, files })
+}
