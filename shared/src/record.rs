@@ -832,6 +832,7 @@ mod tests {
                     t_s: 0.04,
                     version: 1,
                     reason: "splice".into(),
+                    tau_at_adoption_s: 1.0,
                     samples: vec![TrajSampleRec::default(); 3],
                 })),
             ),

@@ -67,7 +67,12 @@ pub fn draw_svg(path: &Path, fig: &SpliceFigure<'_>) -> Result<(), FigureError> 
     pts.extend(xy(fig.intended));
     pts.extend(xy(fig.integrated));
     let (mut x0, mut x1, mut y0, mut y1) = pts.iter().fold(
-        (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY),
+        (
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        ),
         |(a, b, c, d), &(x, y)| (a.min(x), b.max(x), c.min(y), d.max(y)),
     );
     if !(x0.is_finite() && x1.is_finite() && y0.is_finite() && y1.is_finite()) {
@@ -201,6 +206,9 @@ mod tests {
         let text = std::fs::read_to_string(&p).unwrap();
         assert!(text.contains("<svg") && text.contains("polygon"));
         let bad = dir.path().join("missing").join("f.svg");
-        assert!(matches!(draw_svg(&bad, &fig), Err(FigureError::Draw { .. })));
+        assert!(matches!(
+            draw_svg(&bad, &fig),
+            Err(FigureError::Draw { .. })
+        ));
     }
 }
