@@ -2,6 +2,18 @@
 //!
 //! - [`force_source`]: the seam between the 50 Hz loop and the joystick (scripted, serial, operator).
 //! - [`operator`]: the scripted operator of the paper's three cases (a force source).
+//! - [`haptics`]: admittance v_r = k_F F and haptic cue P_r = k_P v (eq. 1), per axis.
+//! - [`core`]: the master's per-cycle step function (pure; used by the binary and the simulation).
+//! - [`scripted`]: scripted force profiles (constant, steps, sine, CSV).
+//! - [`joystick`]: the `--joystick SPEC` syntax and opening of force sources.
+//! - [`rt`]: re-export of `shared::rt` (absolute deadlines, skip-and-count, SCHED_FIFO / mlockall).
+//! - [`cli`]: the `master` binary's options and runner.
 
+pub mod cli;
+pub mod core;
 pub mod force_source;
 pub mod operator;
+pub mod haptics;
+pub mod joystick;
+pub use shared::rt;
+pub mod scripted;

@@ -8,12 +8,16 @@
 //! - [`tracking`]: time-scaled Stanley-type trajectory tracking within the vehicle limits.
 //! - [`report`]: recording -> paper figures (SVG/PNG) and run summary.
 //! - [`cli`]: the subcommands of the `slave` binary.
+//! - [`vehicle_sim`]: RK4 vehicle with the Table 1 limits; direct drive and braking laws.
+//! - [`control_loop`]: the slave's per-cycle step function (pure; binary and simulation).
 
 pub mod bicycle;
 pub mod cli;
+pub mod control_loop;
 pub mod hir;
 pub mod planner;
 pub mod report;
 pub mod splice;
 pub mod tracking;
 pub mod trajectory;
+pub mod vehicle_sim;
