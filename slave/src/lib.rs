@@ -5,6 +5,8 @@
 //! - [`hir`]: human intention recognition (Gaussian HMM, Baum-Welch, BIC, online decoding).
 //! - [`planner`]: hybrid A* warm start, corridor, minimum-time OCP solved by SQP on clarabel, verifier.
 //! - [`splice`]: temporary goal, connectors and the integrated trajectory; the think worker.
+//! - [`session`]: the fully wired slave step (HIR, temporary goal, think, adoption, tracking).
+//! - [`sim`]: the lockstep simulation of master, link and slave on a simulated clock.
 //! - [`tracking`]: time-scaled Stanley-type trajectory tracking within the vehicle limits.
 //! - [`report`]: recording -> paper figures (SVG/PNG) and run summary.
 //! - [`cli`]: the subcommands of the `slave` binary.
@@ -17,6 +19,8 @@ pub mod control_loop;
 pub mod hir;
 pub mod planner;
 pub mod report;
+pub mod session;
+pub mod sim;
 pub mod splice;
 pub mod tracking;
 pub mod trajectory;

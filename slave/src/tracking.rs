@@ -177,7 +177,13 @@ pub fn track_step(
     let (e_along, e_lat, e_head) = pose_errors(x, &r);
     let sigma = mem.sigma;
     let v_ff = sigma * r.v_mps;
+    // Never drive against the plan's direction to correct an along-track error.
     let v_des = v_ff - gains.k_along_per_s * e_along;
+    let v_des = if r.v_mps >= 0.0 {
+        v_des.max(0.0)
+    } else {
+        v_des.min(0.0)
+    };
     let a = sigma * sigma * r.a_mps2 + gains.k_v_per_s * (v_des - x.v_mps);
     let s = if r.v_mps < -1e-3 { -1.0 } else { 1.0 };
     let phi_des = (r.phi_rad

@@ -390,7 +390,10 @@ mod tests {
         let (b, stats) =
             build_corridor(&v, &field, &bounds(), &three, &CorridorConfig::default()).unwrap();
         assert_eq!(stats.nudged_seeds, 1, "{stats:?}");
-        assert!(stats.max_nudge_m > 1.5 && stats.max_nudge_m <= 2.0, "{stats:?}");
+        assert!(
+            stats.max_nudge_m > 1.5 && stats.max_nudge_m <= 2.0,
+            "{stats:?}"
+        );
         assert!(field.box_clearance_m(&b[1].front, 10.0) >= r - 1e-9);
         assert!(!b[1].front.contains(2.58775, 0.0));
         let tight = CorridorConfig {
@@ -398,11 +401,37 @@ mod tests {
             ..Default::default()
         };
         let e = build_corridor(&v, &field, &bounds(), &three, &tight).unwrap_err();
-        assert!(matches!(e, CorridorError::SeedBlocked { node: 1, disk: "front", .. }), "{e}");
+        assert!(
+            matches!(
+                e,
+                CorridorError::SeedBlocked {
+                    node: 1,
+                    disk: "front",
+                    ..
+                }
+            ),
+            "{e}"
+        );
         // End nodes are never nudged: a blocked boundary state is refused.
-        let e = build_corridor(&v, &field, &bounds(), &one(0.0, 0.0, 0.0), &CorridorConfig::default())
-            .unwrap_err();
-        assert!(matches!(e, CorridorError::SeedBlocked { node: 0, disk: "front", .. }), "{e}");
+        let e = build_corridor(
+            &v,
+            &field,
+            &bounds(),
+            &one(0.0, 0.0, 0.0),
+            &CorridorConfig::default(),
+        )
+        .unwrap_err();
+        assert!(
+            matches!(
+                e,
+                CorridorError::SeedBlocked {
+                    node: 0,
+                    disk: "front",
+                    ..
+                }
+            ),
+            "{e}"
+        );
         // Map edges: the box stays R inside.
         let (b, _) = build_corridor(
             &v,

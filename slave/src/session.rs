@@ -1,0 +1,827 @@
+//! The fully wired slave step: operator command -> HIR decoding -> (on an intention change) the
+//! temporary goal of eq. 18 and a think job -> adoption of the spliced trajectory -> tracking of
+//! the current trajectory at the operator's speed -> limited RK4 vehicle step -> recorded state.
+//!
+//! [`Session::step`] is a step function over plain data with an injected time (`now_ns`); the
+//! think worker sits behind [`ThinkPort`], so the same step runs
+//! - in the `slave` process with [`WorkerThink`] (the splice module's asynchronous worker), and
+//! - in the lockstep simulation with [`SimThink`] (the think is computed synchronously and its
+//!   result released after a fixed simulated latency, so a seed gives bit-identical output).
+//!
+//! Decisions (documented here because the paper leaves them open):
+//! - **Perception stand-in**: obstacles listed in `revealed_at_t0` are unknown to the slave until
+//!   `t0_s`; the initial plan ignores them; from `t0_s` on every plan and splice avoids them.
+//!   Middle goals (case 3) are likewise announced at `t0_s` and passed to every later think.
+//! - **HIR input**: the decoder sees the force direction at the model's training magnitude (the
+//!   mean |mu| of its states): the intention is the direction, the speed is the magnitude (eq. 1).
+//! - **Which changes replan**: only a committed intention whose sector angle is at least
+//!   `min_sector_angle_rad` off straight ahead, and only when a trajectory is being tracked and no
+//!   job is outstanding. Pushing straight ahead (between the two central sectors) never replans.
+//! - **Eq. 18**: `X_temp = X + dt k_f |F| (cos(theta + alpha), sin(theta + alpha))` with
+//!   `dt = intent_dt_s` (the round-trip delay, at least its floor) and the gain `k_f =
+//!   intent_gain_mps_per_n`, both in [`IntentParams`], see `splice::temp_goal` for the fallback.
+//! - **Stale commands**: the vehicle brakes to a stop at a_max and the trajectory clock stops.
+
+use std::sync::Arc;
+
+use shared::messages::{
+    planner_status, vehicle_fault, OperatorCommand, VehicleState, INTENTION_NONE,
+};
+use shared::record::{
+    FaultRec, IntentionChangeRec, IntentionRec, OperatorCommandRec, Record, RevealRec, ThinkJobRec,
+    ThinkResultRec, TrajSampleRec, TrajectoryRec, VehicleStateRec,
+};
+use shared::scenario::{Bounds, Obstacle, Pose};
+use shared::vehicle::VehicleParams;
+
+use crate::bicycle::BicycleState;
+use crate::hir::{DecoderOptions, GaussianHmm, OnlineDecoder};
+use crate::planner::types::FullState;
+use crate::splice::planner_api::{IntendedRequest, SplicePlanner};
+use crate::splice::temp_goal::{temporary_goal, TempGoalInput};
+use crate::splice::think::{decide_adoption, think, Adoption, Job, ThinkOutput, ThinkWorker};
+use crate::splice::{SamplingSettings, SpliceError};
+use crate::tracking::{track_step, TrackerGains, TrackerState};
+use crate::trajectory::Trajectory;
+use crate::vehicle_sim::{brake, step as vehicle_step};
+
+/// Where a session writes its records.
+pub trait RecordSink {
+    /// Takes one record at log time `t_ns`.
+    fn record(&mut self, t_ns: u64, record: Record);
+}
+
+impl RecordSink for Vec<(u64, Record)> {
+    fn record(&mut self, t_ns: u64, record: Record) {
+        self.push((t_ns, record));
+    }
+}
+
+impl RecordSink for shared::record::RecordSender {
+    fn record(&mut self, t_ns: u64, record: Record) {
+        self.push(t_ns, record);
+    }
+}
+
+/// A sink that drops everything.
+pub struct NullSink;
+
+impl RecordSink for NullSink {
+    fn record(&mut self, _t_ns: u64, _record: Record) {}
+}
+
+/// What a think produced.
+#[derive(Debug, Clone)]
+pub enum ThinkProduct {
+    /// The initial plan start -> goal (times from 0).
+    Initial(Trajectory),
+    /// A splice (intended + selection with the integrated trajectory).
+    Splice(Box<ThinkOutput>),
+}
+
+/// A finished think.
+#[derive(Debug)]
+pub struct ThinkDone {
+    /// Job version.
+    pub version: u64,
+    /// Measured computing time, ms.
+    pub think_ms: f64,
+    /// The product, or why there is none.
+    pub result: Result<ThinkProduct, String>,
+}
+
+/// The think worker as seen by the control loop. `submit` and `poll` never block.
+pub trait ThinkPort {
+    /// Queues a job at `now_ns`.
+    fn submit(&mut self, now_ns: u64, job: Job) -> Result<(), String>;
+    /// A finished job, if one is due at `now_ns`.
+    fn poll(&mut self, now_ns: u64) -> Option<ThinkDone>;
+    /// The newest submitted version.
+    fn latest_version(&self) -> u64;
+}
+
+/// Runs one job synchronously: a one-sample `current` trajectory means "initial plan from this
+/// state"; otherwise the whole splice of Algorithm 2.
+pub fn run_job<P: SplicePlanner + ?Sized>(
+    planner: &P,
+    job: &Job,
+    cancelled: &(dyn Fn() -> bool + Sync),
+) -> Result<ThinkProduct, SpliceError> {
+    if job.current.samples.len() == 1 {
+        let s = &job.current.samples[0];
+        let req = IntendedRequest {
+            start: FullState::from_sample(s),
+            via: &job.via,
+            goal: FullState::at_rest(job.goal.x, job.goal.y, job.goal.theta),
+            obstacles: &job.obstacles,
+            bounds: &job.bounds,
+            deadline: job.deadline,
+        };
+        let traj = planner
+            .intended(&req)
+            .map_err(|source| SpliceError::Intended { t0_s: 0.0, source })?;
+        Ok(ThinkProduct::Initial(traj))
+    } else {
+        think(planner, job, cancelled).map(|o| ThinkProduct::Splice(Box::new(o)))
+    }
+}
+
+/// The lockstep think: computes on submit, releases the result `latency_ns` later.
+pub struct SimThink<P: SplicePlanner> {
+    planner: P,
+    latency_ns: u64,
+    latest: u64,
+    pending: Option<(u64, ThinkDone)>,
+    /// Whether to measure wall-clock think time (false keeps records bit-identical).
+    pub measure_wall_clock: bool,
+}
+
+impl<P: SplicePlanner> SimThink<P> {
+    /// A simulated think with a fixed latency.
+    pub fn new(planner: P, latency_s: f64) -> Self {
+        Self {
+            planner,
+            latency_ns: (latency_s.max(0.0) * 1e9) as u64,
+            latest: 0,
+            pending: None,
+            measure_wall_clock: false,
+        }
+    }
+}
+
+impl<P: SplicePlanner> ThinkPort for SimThink<P> {
+    fn submit(&mut self, now_ns: u64, job: Job) -> Result<(), String> {
+        if job.version <= self.latest {
+            return Err(format!("stale job version {}", job.version));
+        }
+        self.latest = job.version;
+        let t = std::time::Instant::now();
+        let result = run_job(&self.planner, &job, &|| false).map_err(|e| e.to_string());
+        let think_ms = if self.measure_wall_clock {
+            t.elapsed().as_secs_f64() * 1e3
+        } else {
+            self.latency_ns as f64 * 1e-6
+        };
+        self.pending = Some((
+            now_ns + self.latency_ns,
+            ThinkDone {
+                version: job.version,
+                think_ms,
+                result,
+            },
+        ));
+        Ok(())
+    }
+
+    fn poll(&mut self, now_ns: u64) -> Option<ThinkDone> {
+        if self.pending.as_ref().is_some_and(|(due, _)| *due <= now_ns) {
+            return self.pending.take().map(|(_, d)| d);
+        }
+        None
+    }
+
+    fn latest_version(&self) -> u64 {
+        self.latest
+    }
+}
+
+/// The asynchronous think of the deployed slave: the splice module's [`ThinkWorker`].
+pub struct WorkerThink {
+    worker: ThinkWorker<ThinkProduct>,
+}
+
+impl WorkerThink {
+    /// Starts the worker on `planner` with a rayon pool of `threads`.
+    pub fn spawn<P: SplicePlanner + Send + 'static>(
+        planner: P,
+        threads: usize,
+    ) -> Result<Self, String> {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads.max(1))
+            .thread_name(|k| format!("think-{k}"))
+            .build()
+            .map_err(|e| e.to_string())?;
+        let worker = ThinkWorker::spawn(
+            move |job: &Job, token: &crate::splice::think::CancelToken| {
+                pool.install(|| run_job(&planner, job, &|| token.is_cancelled()))
+            },
+        )
+        .map_err(|e| e.to_string())?;
+        Ok(Self { worker })
+    }
+}
+
+impl ThinkPort for WorkerThink {
+    fn submit(&mut self, _now_ns: u64, job: Job) -> Result<(), String> {
+        self.worker.submit(job).map_err(|e| e.to_string())
+    }
+
+    fn poll(&mut self, _now_ns: u64) -> Option<ThinkDone> {
+        self.worker.try_recv().map(|r| ThinkDone {
+            version: r.version,
+            think_ms: r.think_ms,
+            result: r.outcome.map_err(|e| e.to_string()),
+        })
+    }
+
+    fn latest_version(&self) -> u64 {
+        self.worker.latest_version()
+    }
+}
+
+/// Intention handling parameters.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct IntentParams {
+    /// Smallest |sector angle| that replans, rad.
+    pub min_sector_angle_rad: f64,
+    /// dt of eq. 18, s.
+    pub intent_dt_s: f64,
+    /// k_f of eq. 18, (m/s)/N.
+    pub intent_gain_mps_per_n: f64,
+}
+
+impl IntentParams {
+    /// dt of eq. 18 for a one-way delay each way: the round trip, at least 0.2 s.
+    pub fn for_delays(fwd_ms: f64, back_ms: f64) -> Self {
+        Self {
+            min_sector_angle_rad: 12f64.to_radians(),
+            intent_dt_s: ((fwd_ms + back_ms) * 1e-3).max(0.2),
+            intent_gain_mps_per_n: 1.2,
+        }
+    }
+}
+
+/// Everything a session needs to know.
+#[derive(Debug, Clone)]
+pub struct SessionParams {
+    /// The vehicle.
+    pub vehicle: VehicleParams,
+    /// Map bounds.
+    pub bounds: Bounds,
+    /// Start pose (already moved out of collision if the planner needed that).
+    pub start: Pose,
+    /// Final goal.
+    pub goal: Pose,
+    /// Middle goals announced at `t0_s`.
+    pub middle_goals: Vec<Pose>,
+    /// All obstacles of the scene.
+    pub obstacles: Vec<Obstacle>,
+    /// Indices of obstacles unknown until `t0_s`.
+    pub revealed_at_t0: Vec<usize>,
+    /// Event time of the case, s.
+    pub t0_s: Option<f64>,
+    /// Control period, s.
+    pub dt_s: f64,
+    /// Commands older than this are stale, ns.
+    pub command_timeout_ns: u64,
+    /// Tracker gains.
+    pub tracker: TrackerGains,
+    /// Intention handling.
+    pub intent: IntentParams,
+    /// Junction sampling of the splice.
+    pub sampling: SamplingSettings,
+    /// Wall-clock budget of a think (real mode only; `None` in the simulation), s.
+    pub think_deadline_s: Option<f64>,
+}
+
+/// Counters of a session.
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
+pub struct SessionStats {
+    /// Steps run.
+    pub cycles: u64,
+    /// Commands received.
+    pub commands: u64,
+    /// Commands rejected (non-finite).
+    pub rejected_commands: u64,
+    /// Steps braking or holding for lack of a fresh command.
+    pub stale_cycles: u64,
+    /// Intention changes detected.
+    pub intention_changes: u64,
+    /// Think jobs submitted.
+    pub think_jobs: u64,
+    /// Trajectories adopted (initial included).
+    pub adoptions: u64,
+    /// Think results not adopted.
+    pub think_rejections: u64,
+}
+
+/// The slave session (see the module doc).
+pub struct Session {
+    p: SessionParams,
+    start_ns: u64,
+    state: BicycleState,
+    traj: Option<Arc<Trajectory>>,
+    traj_version: u32,
+    tracker: TrackerState,
+    decoder: OnlineDecoder,
+    decode_magnitude_n: f64,
+    last_command: Option<OperatorCommand>,
+    known: Vec<bool>,
+    middle_goals_known: bool,
+    revealed: bool,
+    next_version: u64,
+    outstanding: Option<u64>,
+    intention: Option<usize>,
+    seq: u64,
+    stats: SessionStats,
+}
+
+fn rec_samples(t: &Trajectory) -> Vec<TrajSampleRec> {
+    t.samples
+        .iter()
+        .map(|s| TrajSampleRec {
+            t_s: s.t_s,
+            x_m: s.x_m,
+            y_m: s.y_m,
+            theta_rad: s.theta_rad,
+            v_mps: s.v_mps,
+            phi_rad: s.phi_rad,
+            a_mps2: s.a_mps2,
+            omega_radps: s.omega_radps,
+        })
+        .collect()
+}
+
+impl Session {
+    /// A session at `start_ns` with the HMM `model` (decoder options default).
+    pub fn new(p: SessionParams, model: &GaussianHmm, start_ns: u64) -> Result<Self, String> {
+        let decoder =
+            OnlineDecoder::new(model, DecoderOptions::default()).map_err(|e| e.to_string())?;
+        let states = model.states();
+        let decode_magnitude_n = if states.is_empty() {
+            1.0
+        } else {
+            states
+                .iter()
+                .map(|s| {
+                    let m = s.emission.mean_n();
+                    m[0].hypot(m[1])
+                })
+                .sum::<f64>()
+                / states.len() as f64
+        };
+        let mut known = vec![true; p.obstacles.len()];
+        for &i in &p.revealed_at_t0 {
+            if let Some(k) = known.get_mut(i) {
+                *k = false;
+            }
+        }
+        let state = BicycleState {
+            x_m: p.start.x,
+            y_m: p.start.y,
+            theta_rad: shared::angle::wrap_to_pi(p.start.theta),
+            v_mps: 0.0,
+            phi_rad: 0.0,
+        };
+        Ok(Self {
+            p,
+            start_ns,
+            state,
+            traj: None,
+            traj_version: 0,
+            tracker: TrackerState::default(),
+            decoder,
+            decode_magnitude_n,
+            last_command: None,
+            known,
+            middle_goals_known: false,
+            revealed: false,
+            next_version: 1,
+            outstanding: None,
+            intention: None,
+            seq: 0,
+            stats: SessionStats::default(),
+        })
+    }
+
+    /// The vehicle state.
+    pub fn state(&self) -> &BicycleState {
+        &self.state
+    }
+
+    /// The tracker's reference time on the current trajectory, s.
+    pub fn tau_s(&self) -> f64 {
+        self.tracker.tau_s
+    }
+
+    /// Counters.
+    pub fn stats(&self) -> SessionStats {
+        self.stats
+    }
+
+    /// The trajectory being tracked.
+    pub fn trajectory(&self) -> Option<&Trajectory> {
+        self.traj.as_deref()
+    }
+
+    /// The obstacles the slave knows now.
+    pub fn known_obstacles(&self) -> Vec<Obstacle> {
+        self.p
+            .obstacles
+            .iter()
+            .zip(&self.known)
+            .filter(|(_, k)| **k)
+            .map(|(o, _)| o.clone())
+            .collect()
+    }
+
+    fn t_s(&self, now_ns: u64) -> f64 {
+        now_ns.saturating_sub(self.start_ns) as f64 * 1e-9
+    }
+
+    fn deadline(&self) -> Option<std::time::Instant> {
+        self.p
+            .think_deadline_s
+            .map(|s| std::time::Instant::now() + std::time::Duration::from_secs_f64(s.max(0.0)))
+    }
+
+    fn via(&self, temp: Option<Pose>) -> Vec<Pose> {
+        let mut v: Vec<Pose> = temp.into_iter().collect();
+        if self.middle_goals_known {
+            v.extend(self.p.middle_goals.iter().copied());
+        }
+        v
+    }
+
+    fn submit(
+        &mut self,
+        now_ns: u64,
+        job: Job,
+        goal: Pose,
+        think: &mut dyn ThinkPort,
+        sink: &mut dyn RecordSink,
+    ) {
+        let t_s = self.t_s(now_ns);
+        let version = job.version;
+        let t0 = job.t0_s;
+        match think.submit(now_ns, job) {
+            Ok(()) => {
+                self.outstanding = Some(version);
+                self.stats.think_jobs += 1;
+                sink.record(
+                    now_ns,
+                    Record::ThinkJob(ThinkJobRec {
+                        t_s,
+                        job_id: version as u32,
+                        goal,
+                        t0_traj_s: t0,
+                    }),
+                );
+            }
+            Err(e) => sink.record(
+                now_ns,
+                Record::Fault(Box::new(FaultRec {
+                    t_s,
+                    source: "slave.think".into(),
+                    code: "submit_failed".into(),
+                    message: e,
+                })),
+            ),
+        }
+    }
+
+    fn fault(sink: &mut dyn RecordSink, now_ns: u64, t_s: f64, code: &str, message: String) {
+        sink.record(
+            now_ns,
+            Record::Fault(Box::new(FaultRec {
+                t_s,
+                source: "slave".into(),
+                code: code.into(),
+                message,
+            })),
+        );
+    }
+
+    /// One control step at `now_ns` with the command delivered since the last step.
+    pub fn step(
+        &mut self,
+        now_ns: u64,
+        newest_command: Option<&OperatorCommand>,
+        think: &mut dyn ThinkPort,
+        sink: &mut dyn RecordSink,
+    ) -> VehicleState {
+        let t_s = self.t_s(now_ns);
+        let dt = self.p.dt_s;
+        let mut faults = 0u32;
+        self.stats.cycles += 1;
+
+        // 1. The command.
+        let mut fresh_arrival = None;
+        if let Some(c) = newest_command {
+            self.stats.commands += 1;
+            if !c.is_finite() {
+                self.stats.rejected_commands += 1;
+                faults |= vehicle_fault::COMMAND_REJECTED;
+                Self::fault(
+                    sink,
+                    now_ns,
+                    t_s,
+                    "command_rejected",
+                    format!("non-finite command seq {}", c.seq),
+                );
+            } else if self.last_command.is_none_or(|l| c.stamp_ns >= l.stamp_ns) {
+                self.last_command = Some(*c);
+                fresh_arrival = Some(*c);
+                sink.record(
+                    now_ns,
+                    Record::Operator(OperatorCommandRec {
+                        t_s,
+                        seq: c.seq,
+                        f1_n: c.f1_n,
+                        f2_n: c.f2_n,
+                        v_ref_mps: c.speed_ref_mps,
+                        age_ms: now_ns.saturating_sub(c.stamp_ns) as f64 * 1e-6,
+                    }),
+                );
+            }
+        }
+        let fresh = self
+            .last_command
+            .filter(|c| now_ns.saturating_sub(c.stamp_ns) <= self.p.command_timeout_ns);
+
+        // 2. Perception stand-in and announced middle goals.
+        if !self.revealed && self.p.t0_s.is_some_and(|t0| t_s >= t0) {
+            self.revealed = true;
+            self.middle_goals_known = !self.p.middle_goals.is_empty();
+            for &i in &self.p.revealed_at_t0 {
+                if let Some(k) = self.known.get_mut(i) {
+                    *k = true;
+                    sink.record(
+                        now_ns,
+                        Record::Reveal(RevealRec {
+                            t_s,
+                            obstacle_index: i,
+                        }),
+                    );
+                }
+            }
+            if let Some(traj) = &self.traj {
+                let rest = Trajectory {
+                    samples: traj
+                        .samples
+                        .iter()
+                        .filter(|s| s.t_s >= self.tracker.tau_s)
+                        .copied()
+                        .collect(),
+                };
+                let obstacles = self.known_obstacles();
+                if rest.samples.len() >= 2
+                    && !crate::planner::verify::collision_free(
+                        &rest,
+                        &self.p.vehicle,
+                        &obstacles,
+                        &self.p.bounds,
+                    )
+                {
+                    Self::fault(
+                        sink,
+                        now_ns,
+                        t_s,
+                        "trajectory_blocked",
+                        "a revealed obstacle blocks the current trajectory; waiting for the operator's intention".into(),
+                    );
+                }
+            }
+        }
+
+        // 3. The initial plan.
+        if self.traj.is_none() && self.outstanding.is_none() && self.next_version == 1 {
+            let start = crate::trajectory::TrajectorySample {
+                x_m: self.state.x_m,
+                y_m: self.state.y_m,
+                theta_rad: self.state.theta_rad,
+                ..Default::default()
+            };
+            let job = Job {
+                version: self.next_version,
+                t0_s: 0.0,
+                current: Arc::new(Trajectory {
+                    samples: vec![start],
+                }),
+                via: self.via(None),
+                goal: self.p.goal,
+                obstacles: Arc::new(self.known_obstacles()),
+                bounds: self.p.bounds,
+                sampling: self.p.sampling,
+                deadline: None,
+            };
+            self.next_version += 1;
+            let goal = self.p.goal;
+            self.submit(now_ns, job, goal, think, sink);
+        }
+
+        // 4. Think results.
+        while let Some(done) = think.poll(now_ns) {
+            let latest = think.latest_version();
+            if self.outstanding == Some(done.version) {
+                self.outstanding = None;
+            }
+            let mut rec = ThinkResultRec {
+                t_s,
+                job_id: done.version as u32,
+                ok: done.result.is_ok(),
+                adopted: false,
+                think_ms: done.think_ms,
+                t_f_s: 0.0,
+                message: String::new(),
+            };
+            let adopted = match done.result {
+                Ok(ThinkProduct::Initial(traj)) if self.traj.is_none() => {
+                    rec.t_f_s = traj.duration_s();
+                    Some((traj, "initial"))
+                }
+                Ok(ThinkProduct::Initial(_)) => {
+                    rec.message = "initial plan arrived after a trajectory was adopted".into();
+                    None
+                }
+                Ok(ThinkProduct::Splice(out)) => {
+                    let integ = out.selection.integrated.trajectory.clone();
+                    rec.t_f_s = integ.duration_s();
+                    match decide_adoption(
+                        done.version,
+                        latest,
+                        out.first_junction_s(),
+                        self.tracker.tau_s,
+                    ) {
+                        Adoption::Adopt => Some((integ, "splice")),
+                        other => {
+                            rec.message = format!("{other:?}");
+                            None
+                        }
+                    }
+                }
+                Err(e) => {
+                    rec.message = e;
+                    None
+                }
+            };
+            if let Some((traj, reason)) = adopted {
+                if reason == "initial" {
+                    self.traj_version = 0;
+                    self.tracker = TrackerState::default();
+                } else {
+                    self.traj_version += 1;
+                }
+                rec.adopted = true;
+                self.stats.adoptions += 1;
+                sink.record(
+                    now_ns,
+                    Record::Trajectory(Box::new(TrajectoryRec {
+                        t_s,
+                        version: self.traj_version,
+                        reason: reason.into(),
+                        tau_at_adoption_s: self.tracker.tau_s,
+                        samples: rec_samples(&traj),
+                    })),
+                );
+                self.traj = Some(Arc::new(traj));
+            } else {
+                self.stats.think_rejections += 1;
+            }
+            sink.record(now_ns, Record::ThinkResult(Box::new(rec)));
+        }
+
+        // 5. HIR on every fresh command.
+        if let Some(c) = fresh_arrival {
+            let mag = c.f1_n.hypot(c.f2_n);
+            let scale = if mag > 1e-9 {
+                self.decode_magnitude_n / mag
+            } else {
+                0.0
+            };
+            let d = self.decoder.step(c.f1_n * scale, c.f2_n * scale);
+            self.intention = d.intention;
+            sink.record(
+                now_ns,
+                Record::Intention(IntentionRec {
+                    t_s,
+                    state: d.state as u32,
+                    sector_angle_rad: d.sector_angle_rad,
+                    posterior: d.posterior,
+                }),
+            );
+            if let Some(ch) = d.change {
+                self.stats.intention_changes += 1;
+                sink.record(
+                    now_ns,
+                    Record::IntentionChange(IntentionChangeRec {
+                        t_s,
+                        from_state: ch.from.map_or(u32::MAX, |f| f as u32),
+                        to_state: ch.to as u32,
+                        sector_angle_rad: ch.sector_angle_rad,
+                    }),
+                );
+                let replan = ch.sector_angle_rad.abs() >= self.p.intent.min_sector_angle_rad
+                    && self.outstanding.is_none();
+                if let (true, Some(traj)) = (replan, self.traj.clone()) {
+                    let obstacles = self.known_obstacles();
+                    let input = TempGoalInput {
+                        vehicle: Pose {
+                            x: self.state.x_m,
+                            y: self.state.y_m,
+                            theta: self.state.theta_rad,
+                        },
+                        sector_angle_rad: ch.sector_angle_rad,
+                        force_n: mag,
+                        delay_s: self.p.intent.intent_dt_s,
+                        k_f_mps_per_n: self.p.intent.intent_gain_mps_per_n,
+                    };
+                    match temporary_goal(&input, &self.p.vehicle, &obstacles, &self.p.bounds) {
+                        Ok(tg) => {
+                            let job = Job {
+                                version: self.next_version,
+                                t0_s: self.tracker.tau_s,
+                                current: traj,
+                                via: self.via(Some(tg.pose)),
+                                goal: self.p.goal,
+                                obstacles: Arc::new(obstacles),
+                                bounds: self.p.bounds,
+                                sampling: self.p.sampling,
+                                deadline: self.deadline(),
+                            };
+                            self.next_version += 1;
+                            self.submit(now_ns, job, tg.pose, think, sink);
+                        }
+                        Err(e) => Self::fault(sink, now_ns, t_s, "temp_goal", e.to_string()),
+                    }
+                }
+            }
+        }
+
+        // 6. Control.
+        let mut out = crate::tracking::TrackingOutput::default();
+        let demand = match (&fresh, &self.traj) {
+            (Some(c), Some(traj)) => {
+                out = track_step(
+                    &self.p.tracker,
+                    &self.p.vehicle,
+                    traj,
+                    &mut self.tracker,
+                    &self.state,
+                    c.speed_ref_mps,
+                    dt,
+                );
+                out.control
+            }
+            (f, _) => {
+                if f.is_none() {
+                    self.stats.stale_cycles += 1;
+                    faults |= if self.last_command.is_some() {
+                        vehicle_fault::COMMAND_STALE
+                    } else {
+                        vehicle_fault::NO_COMMAND_YET
+                    };
+                }
+                self.tracker.sigma = 0.0;
+                brake(&self.state, &self.p.vehicle, dt)
+            }
+        };
+        let (next, u) = vehicle_step(&self.state, demand, &self.p.vehicle, dt);
+        self.state = next;
+        let v_ref = fresh.map_or(0.0, |c| c.speed_ref_mps);
+        sink.record(
+            now_ns,
+            Record::Vehicle(VehicleStateRec {
+                t_s,
+                x_m: next.x_m,
+                y_m: next.y_m,
+                theta_rad: next.theta_rad,
+                v_mps: next.v_mps,
+                phi_rad: next.phi_rad,
+                a_mps2: u.a_mps2,
+                omega_radps: u.omega_radps,
+                v_ref_mps: v_ref,
+                cross_track_m: out.cross_track_m,
+                tracking_error_m: out.distance_error_m,
+                heading_error_rad: out.heading_error_rad,
+                tau_s: self.tracker.tau_s,
+                traj_version: self.traj_version,
+            }),
+        );
+        let status = if self.outstanding.is_some() {
+            planner_status::THINKING
+        } else if self.traj.is_some() {
+            planner_status::TRACKING
+        } else {
+            planner_status::PLAN_FAILED
+        };
+        let msg = VehicleState {
+            seq: self.seq,
+            stamp_ns: now_ns,
+            applied_command_seq: fresh.map_or(u64::MAX, |c| c.seq),
+            x_m: next.x_m,
+            y_m: next.y_m,
+            theta_rad: next.theta_rad,
+            v_mps: next.v_mps,
+            phi_rad: next.phi_rad,
+            a_mps2: u.a_mps2,
+            omega_radps: u.omega_radps,
+            intention_state: self.intention.map_or(INTENTION_NONE, |i| i as u32),
+            planner_status: status,
+            fault_flags: faults,
+            reserved: 0,
+        };
+        self.seq += 1;
+        msg
+    }
+}

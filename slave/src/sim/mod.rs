@@ -1,0 +1,207 @@
+//! The lockstep simulation (`--sim`): one process drives the same step functions as the deployed
+//! master and slave, `ScriptedOperator` -> `MasterCore` -> `DelayLine` -> [`Session`] ->
+//! `DelayLine` -> back to the operator and `MasterCore`, on a simulated clock (no sleeping, no
+//! threads: the think is computed synchronously by [`SimThink`] and released after a fixed
+//! simulated latency). The same seed gives a bit-identical recording.
+//!
+//! - [`setup`]: the session, operator and recording metadata of a scenario case.
+
+pub mod setup;
+
+use std::path::{Path, PathBuf};
+
+use master::core::MasterCore;
+use master::force_source::ForceSource;
+use master::operator::{OperatorView, ScriptedOperator};
+use shared::delay_line::{DelayLine, DelayProfile};
+use shared::messages::{OperatorCommand, VehicleState};
+use shared::record::{LoopStatsRec, McapRecorder, Record, RecordError};
+
+use crate::hir::GaussianHmm;
+use crate::session::{Session, SimThink};
+use crate::splice::SplicePlanner;
+
+pub use setup::{CaseSetup, SetupError, SetupOptions};
+
+/// Options of a lockstep run.
+#[derive(Debug, Clone)]
+pub struct SimOptions {
+    /// Longest simulated time, s.
+    pub max_duration_s: f64,
+    /// The run ends this long after the vehicle came to rest at the end of its trajectory, s.
+    pub settle_s: f64,
+    /// Simulated think latency, s (the vehicle keeps driving the current trajectory meanwhile).
+    pub think_latency_s: f64,
+    /// Where to write the MCAP recording (none: records are returned only).
+    pub recording: Option<PathBuf>,
+}
+
+impl Default for SimOptions {
+    fn default() -> Self {
+        Self {
+            max_duration_s: 90.0,
+            settle_s: 1.0,
+            think_latency_s: 0.5,
+            recording: None,
+        }
+    }
+}
+
+/// Why a lockstep run failed.
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    /// The case could not be set up.
+    #[error(transparent)]
+    Setup(#[from] SetupError),
+    /// The recording failed.
+    #[error(transparent)]
+    Record(#[from] RecordError),
+    /// A delay line or the session refused its parameters.
+    #[error("simulation: {0}")]
+    Invalid(String),
+}
+
+/// The result of a lockstep run.
+#[derive(Debug)]
+pub struct SimOutcome {
+    /// Every record, in order (also in the recording when one was written).
+    pub records: Vec<(u64, Record)>,
+    /// Simulated duration, s.
+    pub duration_s: f64,
+    /// Session counters.
+    pub stats: crate::session::SessionStats,
+    /// The recording file, when one was written.
+    pub recording: Option<PathBuf>,
+}
+
+/// First simulated instant, ns (non-zero so "no time yet" stays distinguishable).
+pub const SIM_START_NS: u64 = 1_000_000_000;
+
+/// Runs one case in lockstep.
+pub fn run<P: SplicePlanner>(
+    setup: &CaseSetup,
+    model: &GaussianHmm,
+    planner: P,
+    opts: &SimOptions,
+) -> Result<SimOutcome, SimError> {
+    let cfg = &setup.config;
+    let period_ns = cfg.rates.slave_period_ns();
+    let invalid = |e: String| SimError::Invalid(e);
+    let cap = 1024;
+    let mut fwd: DelayLine<OperatorCommand> =
+        DelayLine::new(cfg.delay.master_to_slave, cap, setup.seed.wrapping_add(1))
+            .map_err(|e| invalid(e.to_string()))?;
+    let mut back: DelayLine<VehicleState> =
+        DelayLine::new(cfg.delay.slave_to_master, cap, setup.seed.wrapping_add(2))
+            .map_err(|e| invalid(e.to_string()))?;
+    let mut master = MasterCore::new(cfg);
+    let mut operator = ScriptedOperator::new(
+        setup.operator_scene.clone(),
+        setup.operator_params,
+        setup.seed,
+    );
+    let mut session = Session::new(setup.session.clone(), model, SIM_START_NS).map_err(invalid)?;
+    let mut think = SimThink::new(planner, opts.think_latency_s);
+    let recorder = match &opts.recording {
+        Some(p) => Some(McapRecorder::create(p)?),
+        None => None,
+    };
+    let mut records: Vec<(u64, Record)> = Vec::with_capacity(64 * 1024);
+    records.push((SIM_START_NS, Record::Meta(Box::new(setup.meta.clone()))));
+    let max_cycles = (opts.max_duration_s * 1e9 / period_ns as f64).ceil() as u64;
+    let settle_cycles = (opts.settle_s * 1e9 / period_ns as f64).ceil() as u64;
+    let mut at_rest_cycles = 0u64;
+    let mut k = 0u64;
+    while k < max_cycles {
+        let now = SIM_START_NS + k * period_ns;
+        // Master side: the delayed vehicle state, the operator's hand, the master step.
+        let mut delivered_state = None;
+        while let Some(r) = back.pop_due(now) {
+            delivered_state = Some(r.item);
+        }
+        if let Some(s) = delivered_state {
+            operator.observe(OperatorView {
+                x_m: s.x_m,
+                y_m: s.y_m,
+                theta_rad: s.theta_rad,
+                v_mps: s.v_mps,
+            });
+        }
+        let force = operator.read(now);
+        let (cmd, cue) = master.step(now, force, delivered_state.as_ref());
+        operator.send_cue(cue, now);
+        fwd.push(cmd, cmd.stamp_ns);
+        // Slave side.
+        let mut delivered_cmd = None;
+        while let Some(r) = fwd.pop_due(now) {
+            delivered_cmd = Some(r.item);
+        }
+        let state = session.step(now, delivered_cmd.as_ref(), &mut think, &mut records);
+        back.push(state, state.stamp_ns);
+        if k % 50 == 0 {
+            records.push((
+                now,
+                Record::LoopStats(LoopStatsRec {
+                    t_s: (now - SIM_START_NS) as f64 * 1e-9,
+                    cycles: k + 1,
+                    missed_periods: 0,
+                    lateness_max_us: 0.0,
+                    work_max_us: 0.0,
+                    dropped_records: 0,
+                }),
+            ));
+        }
+        // End: at rest at the end of an adopted trajectory for `settle_s`.
+        let at_end = session
+            .trajectory()
+            .is_some_and(|t| session.tau_s() >= t.end_time_s() - 1e-9);
+        if at_end && state.v_mps.abs() < 1e-3 {
+            at_rest_cycles += 1;
+            if at_rest_cycles >= settle_cycles {
+                k += 1;
+                break;
+            }
+        } else {
+            at_rest_cycles = 0;
+        }
+        k += 1;
+    }
+    if let Some(mut r) = recorder {
+        for (t, rec) in &records {
+            r.write(*t, rec)?;
+        }
+        r.finish()?;
+    }
+    Ok(SimOutcome {
+        duration_s: k as f64 * period_ns as f64 * 1e-9,
+        stats: session.stats(),
+        records,
+        recording: opts.recording.clone(),
+    })
+}
+
+/// A constant-delay profile of `ms` milliseconds.
+pub fn constant_delay(ms: f64) -> DelayProfile {
+    DelayProfile {
+        delay_ms: ms,
+        ..DelayProfile::default()
+    }
+}
+
+/// Runs a case and writes its recording to `path` (helper for the CLI and tests).
+pub fn run_to_file<P: SplicePlanner>(
+    setup: &CaseSetup,
+    model: &GaussianHmm,
+    planner: P,
+    path: &Path,
+) -> Result<SimOutcome, SimError> {
+    run(
+        setup,
+        model,
+        planner,
+        &SimOptions {
+            recording: Some(path.to_path_buf()),
+            ..SimOptions::default()
+        },
+    )
+}

@@ -1,0 +1,186 @@
+//! Setting up one of the paper's cases for a session (lockstep or deployed): the run
+//! configuration, the slave's [`SessionParams`], the scripted operator's view of the scene and the
+//! recording's [`SessionMeta`].
+//!
+//! Case 2 reveals [`crate::splice::cases::CASE2_REVEAL_OBSTACLE`] at t0 (the obstacle the
+//! original trajectory, planned without it, crosses); other cases reveal nothing.
+
+use std::path::PathBuf;
+
+use master::operator::{OperatorParams, OperatorScene};
+use shared::config::Config;
+use shared::record::SessionMeta;
+use shared::scenario::{Case, Scenario, ScenarioError};
+
+use crate::session::{IntentParams, SessionParams};
+use crate::splice::SamplingSettings;
+use crate::tracking::TrackerGains;
+
+/// What to set up.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SetupOptions {
+    /// Scenario file.
+    pub scenario: PathBuf,
+    /// Case id.
+    pub case_id: u32,
+    /// Seed of every random source.
+    pub seed: u64,
+    /// One-way delay master -> slave, ms.
+    pub delay_fwd_ms: f64,
+    /// One-way delay slave -> master, ms.
+    pub delay_back_ms: f64,
+    /// Obstacle revealed at t0 (default: case 2's, none otherwise).
+    pub reveal: Option<usize>,
+    /// Who writes the recording (`sim`, `slave`).
+    pub writer: String,
+}
+
+impl SetupOptions {
+    /// The paper's scenario file, case `case_id`, 100 ms each way, seed 1.
+    pub fn paper(case_id: u32) -> Self {
+        Self {
+            scenario: shared::scenario::paper_scenario_path(),
+            case_id,
+            seed: 1,
+            delay_fwd_ms: 100.0,
+            delay_back_ms: 100.0,
+            reveal: None,
+            writer: "sim".into(),
+        }
+    }
+}
+
+/// Why a case could not be set up.
+#[derive(Debug, thiserror::Error)]
+pub enum SetupError {
+    /// The scenario file is unusable or has no such case.
+    #[error(transparent)]
+    Scenario(#[from] ScenarioError),
+    /// An option is out of range.
+    #[error("setup: {field} = {value}: {message}")]
+    Invalid {
+        /// Option name.
+        field: &'static str,
+        /// Offered value.
+        value: String,
+        /// What is wrong.
+        message: String,
+    },
+}
+
+/// Everything a session of one case needs.
+#[derive(Debug, Clone)]
+pub struct CaseSetup {
+    /// Seed.
+    pub seed: u64,
+    /// The case.
+    pub case: Case,
+    /// Run configuration (vehicle, gains, rates, delays, timeouts).
+    pub config: Config,
+    /// The slave session's parameters.
+    pub session: SessionParams,
+    /// The scripted operator's scene.
+    pub operator_scene: OperatorScene,
+    /// The scripted operator's parameters.
+    pub operator_params: OperatorParams,
+    /// Recording metadata.
+    pub meta: SessionMeta,
+}
+
+/// Builds the setup of a case.
+pub fn setup_case(o: &SetupOptions) -> Result<CaseSetup, SetupError> {
+    for (field, v) in [
+        ("delay_fwd_ms", o.delay_fwd_ms),
+        ("delay_back_ms", o.delay_back_ms),
+    ] {
+        if !(v.is_finite() && (0.0..=1000.0).contains(&v)) {
+            return Err(SetupError::Invalid {
+                field,
+                value: v.to_string(),
+                message: "must be a finite delay in [0, 1000] ms".into(),
+            });
+        }
+    }
+    let scenario = Scenario::load(&o.scenario)?;
+    let case = scenario.case(o.case_id)?.clone();
+    let reveal: Vec<usize> = match (o.reveal, case.id) {
+        (Some(k), _) => vec![k],
+        (None, 2) => vec![crate::splice::cases::CASE2_REVEAL_OBSTACLE],
+        _ => vec![],
+    };
+    if let Some(&k) = reveal.iter().find(|&&k| k >= case.obstacles.len()) {
+        return Err(SetupError::Invalid {
+            field: "reveal",
+            value: k.to_string(),
+            message: format!("case {} has {} obstacles", case.id, case.obstacles.len()),
+        });
+    }
+    if !reveal.is_empty() && case.t0_s.is_none() {
+        return Err(SetupError::Invalid {
+            field: "reveal",
+            value: format!("{reveal:?}"),
+            message: format!("case {} has no t0_s to reveal at", case.id),
+        });
+    }
+    let mut config = Config {
+        seed: o.seed,
+        vehicle: scenario.vehicle,
+        ..Config::default()
+    };
+    config.delay.master_to_slave = super::constant_delay(o.delay_fwd_ms);
+    config.delay.slave_to_master = super::constant_delay(o.delay_back_ms);
+    let session = SessionParams {
+        vehicle: scenario.vehicle,
+        bounds: scenario.bounds,
+        start: case.start,
+        goal: case.goal,
+        middle_goals: case.middle_goals.clone(),
+        obstacles: case.obstacles.clone(),
+        revealed_at_t0: reveal.clone(),
+        t0_s: case.t0_s,
+        dt_s: 1.0 / config.rates.slave_hz,
+        command_timeout_ns: config.command_timeout_ns(),
+        tracker: TrackerGains::default(),
+        intent: IntentParams::for_delays(o.delay_fwd_ms, o.delay_back_ms),
+        sampling: SamplingSettings {
+            t_think_s: 1.0,
+            ..SamplingSettings::default()
+        },
+        think_deadline_s: None,
+    };
+    let operator_scene = OperatorScene {
+        case_id: case.id,
+        t0_s: case.t0_s,
+        goal_xy_m: [case.goal.x, case.goal.y],
+        middle_goals_xy_m: case.middle_goals.iter().map(|p| [p.x, p.y]).collect(),
+        revealed_obstacles: reveal
+            .iter()
+            .map(|&k| case.obstacles[k].vertices.clone())
+            .collect(),
+    };
+    let meta = SessionMeta {
+        writer: o.writer.clone(),
+        case_id: case.id,
+        seed: o.seed,
+        delay_fwd_ms: o.delay_fwd_ms,
+        delay_back_ms: o.delay_back_ms,
+        rate_hz: config.rates.slave_hz,
+        vehicle: scenario.vehicle,
+        bounds: scenario.bounds,
+        start: case.start,
+        goal: case.goal,
+        middle_goals: case.middle_goals.clone(),
+        obstacles: case.obstacles.iter().map(|o| o.vertices.clone()).collect(),
+        revealed_at_t0: reveal,
+        t0_s: case.t0_s,
+    };
+    Ok(CaseSetup {
+        seed: o.seed,
+        case,
+        config,
+        session,
+        operator_scene,
+        operator_params: OperatorParams::default(),
+        meta,
+    })
+}
