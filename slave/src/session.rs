@@ -36,8 +36,10 @@ use shared::vehicle::VehicleParams;
 
 use crate::bicycle::BicycleState;
 use crate::hir::{DecoderOptions, GaussianHmm, OnlineDecoder};
+use crate::planner::plan::{plan, PlanOptions, PlanRequest};
 use crate::planner::types::FullState;
-use crate::splice::planner_api::{IntendedRequest, SplicePlanner};
+use crate::splice::error::BoxError;
+use crate::splice::planner_api::{IntendedRequest, OcpSplicePlanner, SplicePlanner};
 use crate::splice::temp_goal::{temporary_goal, TempGoalInput};
 use crate::splice::think::{decide_adoption, think, Adoption, Job, ThinkOutput, ThinkWorker};
 use crate::splice::{SamplingSettings, SpliceError};
@@ -226,6 +228,61 @@ impl ThinkPort for WorkerThink {
 
     fn latest_version(&self) -> u64 {
         self.worker.latest_version()
+    }
+}
+
+/// The product planner of a session: [`crate::planner::plan::plan`] for initial and intended
+/// trajectories, the splice module's [`OcpSplicePlanner`] (connector OCPs of eq. 20, footprint
+/// collision filter) for the rest.
+#[derive(Debug, Clone)]
+pub struct SessionPlanner {
+    /// Connectors and collision checks.
+    pub splice: OcpSplicePlanner,
+    /// Options of every `plan` call (the deadline is replaced by the job's).
+    pub plan_options: PlanOptions,
+}
+
+impl SessionPlanner {
+    /// Default options for `vehicle`.
+    pub fn new(vehicle: VehicleParams) -> Self {
+        Self {
+            splice: OcpSplicePlanner::new(vehicle),
+            plan_options: PlanOptions::default(),
+        }
+    }
+}
+
+impl SplicePlanner for SessionPlanner {
+    fn vehicle(&self) -> &VehicleParams {
+        &self.splice.vehicle
+    }
+
+    fn intended(&self, req: &IntendedRequest<'_>) -> Result<Trajectory, BoxError> {
+        let mut options = self.plan_options.clone();
+        options.deadline = req.deadline;
+        let out = plan(&PlanRequest {
+            vehicle: &self.splice.vehicle,
+            bounds: *req.bounds,
+            obstacles: req.obstacles,
+            start: req.start,
+            goal: req.goal,
+            via: req.via,
+            options,
+        })?;
+        Ok(out.trajectory)
+    }
+
+    fn connector(
+        &self,
+        start: FullState,
+        goal: FullState,
+        deadline: Option<std::time::Instant>,
+    ) -> Result<Trajectory, BoxError> {
+        self.splice.connector(start, goal, deadline)
+    }
+
+    fn collision_free(&self, traj: &Trajectory, obstacles: &[Obstacle], bounds: &Bounds) -> bool {
+        self.splice.collision_free(traj, obstacles, bounds)
     }
 }
 
@@ -659,6 +716,23 @@ impl Session {
                 if reason == "initial" {
                     self.traj_version = 0;
                     self.tracker = TrackerState::default();
+                    // The planner may have moved a colliding start pose to the nearest free one
+                    // (see scenarios/paper.toml): place the resting vehicle there.
+                    if let Some(first) = traj.samples.first() {
+                        let moved = (first.x_m - self.state.x_m).hypot(first.y_m - self.state.y_m);
+                        if self.state.v_mps == 0.0 && moved > 1e-9 {
+                            Self::fault(
+                                sink,
+                                now_ns,
+                                t_s,
+                                "start_moved",
+                                format!("vehicle placed at the planner's collision-free start, {moved:.3} m from the requested one"),
+                            );
+                            self.state.x_m = first.x_m;
+                            self.state.y_m = first.y_m;
+                            self.state.theta_rad = first.theta_rad;
+                        }
+                    }
                 } else {
                     self.traj_version += 1;
                 }
@@ -777,17 +851,20 @@ impl Session {
             }
         };
         let (next, u) = vehicle_step(&self.state, demand, &self.p.vehicle, dt);
+        let now_state = self.state;
         self.state = next;
         let v_ref = fresh.map_or(0.0, |c| c.speed_ref_mps);
+        // Recorded as a zero-order-hold sample: the state at `t_s` and the control applied from
+        // `t_s` to the next step (the convention of `Trajectory`).
         sink.record(
             now_ns,
             Record::Vehicle(VehicleStateRec {
                 t_s,
-                x_m: next.x_m,
-                y_m: next.y_m,
-                theta_rad: next.theta_rad,
-                v_mps: next.v_mps,
-                phi_rad: next.phi_rad,
+                x_m: now_state.x_m,
+                y_m: now_state.y_m,
+                theta_rad: now_state.theta_rad,
+                v_mps: now_state.v_mps,
+                phi_rad: now_state.phi_rad,
                 a_mps2: u.a_mps2,
                 omega_radps: u.omega_radps,
                 v_ref_mps: v_ref,

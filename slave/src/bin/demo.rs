@@ -1,0 +1,162 @@
+//! The one-command demo: runs one of the paper's cases and writes the recording, the figures
+//! and the summary into a new run folder `runs/<timestamp>-case<N>/`, whose path it prints.
+//!
+//! `--sim` runs the lockstep simulation in this process (simulated clock, deterministic for a
+//! seed). Without `--sim` the demo builds the binaries (`cargo build --release --bins`) and runs
+//! the case as separate processes: see `--help` and the README.
+
+use std::path::{Path, PathBuf};
+use std::time::{SystemTime, UNIX_EPOCH};
+
+use anyhow::{bail, Context};
+use clap::Parser;
+
+use slave::hir::GaussianHmm;
+use slave::session::SessionPlanner;
+use slave::sim::setup::{setup_case, SetupOptions};
+use slave::sim::SimOptions;
+
+/// Run one of the paper's navigation cases end to end and report it.
+#[derive(Debug, Parser)]
+#[command(name = "demo", version)]
+struct Args {
+    /// Case of scenarios/paper.toml: 1 (supervise), 2 (obstacle revealed at t0), 3 (middle goals).
+    #[arg(long, default_value_t = 2)]
+    case: u32,
+    /// One-way injected delay, each way, ms.
+    #[arg(long, default_value_t = 100.0)]
+    delay_ms: f64,
+    /// Seed of every random source (operator noise, delay lines).
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Lockstep simulation in one process on a simulated clock (deterministic).
+    #[arg(long)]
+    sim: bool,
+    /// Scenario file.
+    #[arg(long, default_value_os_t = shared::scenario::paper_scenario_path())]
+    scenario: PathBuf,
+    /// HMM model file (default: models/hir_default.toml of the workspace).
+    #[arg(long)]
+    hir_model: Option<PathBuf>,
+    /// Parent folder of the run folders.
+    #[arg(long, default_value = "runs")]
+    runs_dir: PathBuf,
+    /// Exact run folder (overrides --runs-dir and the timestamped name).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Longest session, s.
+    #[arg(long, default_value_t = 90.0)]
+    max_duration_s: f64,
+}
+
+/// The shipped HMM model.
+pub fn default_model_path() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("..")
+        .join("models")
+        .join("hir_default.toml")
+}
+
+fn timestamp() -> String {
+    let secs = SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map(|d| d.as_secs())
+        .unwrap_or(0);
+    let days = secs / 86_400;
+    let rem = secs % 86_400;
+    // Civil date from days since 1970-01-01 (Howard Hinnant's algorithm).
+    let z = days as i64 + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    format!(
+        "{y:04}{m:02}{d:02}-{:02}{:02}{:02}",
+        rem / 3600,
+        rem % 3600 / 60,
+        rem % 60
+    )
+}
+
+fn run_folder(args: &Args) -> anyhow::Result<PathBuf> {
+    let dir = match &args.out {
+        Some(d) => d.clone(),
+        None => {
+            let base = args
+                .runs_dir
+                .join(format!("{}-case{}", timestamp(), args.case));
+            let mut dir = base.clone();
+            let mut k = 1;
+            while dir.exists() {
+                dir = PathBuf::from(format!("{}-{k}", base.display()));
+                k += 1;
+            }
+            dir
+        }
+    };
+    std::fs::create_dir_all(&dir)
+        .with_context(|| format!("cannot create run folder {}", dir.display()))?;
+    Ok(dir)
+}
+
+fn main() -> std::process::ExitCode {
+    match run(Args::parse()) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("demo: error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(args: Args) -> anyhow::Result<()> {
+    if !(1..=3).contains(&args.case) {
+        bail!(
+            "unknown case {} (the paper has cases 1, 2 and 3)",
+            args.case
+        );
+    }
+    let model_path = args.hir_model.clone().unwrap_or_else(default_model_path);
+    let model = GaussianHmm::load(&model_path)
+        .with_context(|| format!("cannot load the HMM model {}", model_path.display()))?;
+    let setup = setup_case(&SetupOptions {
+        scenario: args.scenario.clone(),
+        case_id: args.case,
+        seed: args.seed,
+        delay_fwd_ms: args.delay_ms,
+        delay_back_ms: args.delay_ms,
+        reveal: None,
+        writer: if args.sim { "sim" } else { "slave" }.into(),
+    })?;
+    if !args.sim {
+        bail!("process mode is not available in this build; run with --sim");
+    }
+    let dir = run_folder(&args)?;
+    let recording = dir.join("recording.mcap");
+    let planner = SessionPlanner::new(setup.config.vehicle);
+    let t = std::time::Instant::now();
+    let outcome = slave::sim::run(
+        &setup,
+        &model,
+        planner,
+        &SimOptions {
+            max_duration_s: args.max_duration_s,
+            recording: Some(recording.clone()),
+            ..SimOptions::default()
+        },
+    )?;
+    eprintln!(
+        "demo: case {} simulated {:.1} s in {:.1} s wall time",
+        args.case,
+        outcome.duration_s,
+        t.elapsed().as_secs_f64()
+    );
+    let report = slave::report::write_report(&recording, &dir)?;
+    println!("{}", serde_json::to_string_pretty(&report.summary)?);
+    println!("run folder: {}", dir.display());
+    Ok(())
+}
