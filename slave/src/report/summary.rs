@@ -34,7 +34,9 @@ pub struct Summary {
     pub time_to_goal_s: Option<f64>,
     /// Recorded duration, s.
     pub duration_s: f64,
-    /// Final distance to the goal, m.
+    /// Distance of the planned goal from the scenario's goal (a colliding goal is moved), m.
+    pub goal_moved_m: f64,
+    /// Final distance to the (planned) goal, m.
     pub final_goal_distance_m: f64,
     /// Final heading difference to the goal, rad.
     pub final_goal_heading_error_rad: f64,
@@ -63,6 +65,10 @@ pub struct Summary {
     pub think_jobs: usize,
     /// Think results that failed or were rejected.
     pub think_failures: usize,
+    /// Why think results were not adopted (first few).
+    pub think_rejections: Vec<String>,
+    /// Faults recorded, as `code: message` (first few).
+    pub fault_messages: Vec<String>,
     /// Median think time, ms.
     pub think_ms_p50: Option<f64>,
     /// Largest think time, ms.
@@ -196,13 +202,21 @@ pub fn summarise(rec: &Recording) -> Summary {
         && max_abs_a_mps2 <= veh.a_max_mps2 * slack
         && max_abs_omega_radps <= veh.omega_max_radps * slack;
     let last = states.last().copied().unwrap_or_default();
-    let reached_goal = !states.is_empty() && at_goal(&last, &meta.goal);
-    let time_to_goal_s = states
-        .iter()
-        .find(|s| at_goal(s, &meta.goal))
-        .map(|s| s.t_s);
-
     let trajs = rec.trajectories();
+    // The planner moves a goal that collides with an obstacle to the nearest free pose (see
+    // scenarios/paper.toml): the goal reached is the end of the last adopted trajectory.
+    let goal = trajs
+        .last()
+        .and_then(|t| t.samples.last())
+        .map(|s| Pose {
+            x: s.x_m,
+            y: s.y_m,
+            theta: s.theta_rad,
+        })
+        .unwrap_or(meta.goal);
+    let goal_moved_m = (goal.x - meta.goal.x).hypot(goal.y - meta.goal.y);
+    let reached_goal = !states.is_empty() && at_goal(&last, &goal);
+    let time_to_goal_s = states.iter().find(|s| at_goal(s, &goal)).map(|s| s.t_s);
     let mut splice_continuous = true;
     let mut splice_max_jump = 0.0f64;
     for w in trajs.windows(2) {
@@ -296,9 +310,9 @@ pub fn summarise(rec: &Recording) -> Summary {
             (Some(a), Some(b)) => b.t_s - a.t_s,
             _ => 0.0,
         },
-        final_goal_distance_m: (last.x_m - meta.goal.x).hypot(last.y_m - meta.goal.y),
-        final_goal_heading_error_rad: shared::angle::wrap_to_pi(last.theta_rad - meta.goal.theta)
-            .abs(),
+        goal_moved_m,
+        final_goal_distance_m: (last.x_m - goal.x).hypot(last.y_m - goal.y),
+        final_goal_heading_error_rad: shared::angle::wrap_to_pi(last.theta_rad - goal.theta).abs(),
         min_clearance_m: report.as_ref().map_or(f64::INFINITY, |r| r.min_clearance_m),
         collisions,
         driven_verified: report.as_ref().is_some_and(|r| r.passed),
@@ -320,6 +334,18 @@ pub fn summarise(rec: &Recording) -> Summary {
         replans: trajs.iter().filter(|t| t.version > 0).count(),
         think_jobs,
         think_failures: results.iter().filter(|r| !r.adopted).count(),
+        think_rejections: results
+            .iter()
+            .filter(|r| !r.adopted)
+            .take(6)
+            .map(|r| format!("job {} at {:.2} s: {}", r.job_id, r.t_s, r.message))
+            .collect(),
+        fault_messages: rec
+            .faults()
+            .iter()
+            .take(6)
+            .map(|f| format!("{:.2} s {}: {}", f.t_s, f.code, f.message))
+            .collect(),
         think_ms_p50: percentile(&think, 0.5),
         think_ms_max: think.last().copied(),
         splice_continuous,
