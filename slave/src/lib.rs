@@ -9,6 +9,7 @@
 //! - [`sim`]: the lockstep simulation of master, link and slave on a simulated clock.
 //! - [`tracking`]: time-scaled Stanley-type trajectory tracking within the vehicle limits.
 //! - [`report`]: recording -> paper figures (SVG/PNG) and run summary.
+//! - [`deployed`]: the wired session inside the `slave` process (think worker, recorder).
 //! - [`cli`]: the subcommands of the `slave` binary.
 //! - [`vehicle_sim`]: RK4 vehicle with the Table 1 limits; direct drive and braking laws.
 //! - [`control_loop`]: the slave's per-cycle step function (pure; binary and simulation).
@@ -16,6 +17,7 @@
 pub mod bicycle;
 pub mod cli;
 pub mod control_loop;
+pub mod deployed;
 pub mod hir;
 pub mod planner;
 pub mod report;

@@ -39,6 +39,15 @@ pub struct Args {
     /// Request SCHED_FIFO and mlockall (warns and continues if refused).
     #[arg(long)]
     pub realtime: bool,
+    /// Run the full session (plan, HIR, splice, tracking; issue 7) instead of direct drive.
+    #[arg(long, requires = "scenario")]
+    pub session: bool,
+    /// HMM model for the session (default: models/hir_default.toml of the workspace).
+    #[arg(long, value_name = "FILE")]
+    pub hir_model: Option<PathBuf>,
+    /// Record every channel of the session to this MCAP file (finished on SIGINT/SIGTERM).
+    #[arg(long, value_name = "FILE")]
+    pub record: Option<PathBuf>,
 }
 
 /// Final pose in the summary.
@@ -146,6 +155,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut link_errors = 0u64;
     let mut last_cleanup_ns = 0u64;
     let mut pending: Option<OperatorCommand> = None;
+    let mut wired = match (&args.scenario, args.session) {
+        (Some(path), true) => Some(crate::deployed::Wired::new(
+            path,
+            args.case,
+            &config,
+            args.hir_model.as_deref(),
+            args.record.as_deref(),
+        )?),
+        _ => None,
+    };
 
     let start_ns = clock.now_ns() + period_ns;
     let end_ns = args.common.duration_ns().map(|d| start_ns + d);
@@ -181,7 +200,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             break;
         }
         lateness.record_ns(wake.lateness_ns);
-        let state = core.step(now_ns, pending.take().as_ref());
+        let cmd = pending.take();
+        let state = match wired.as_mut().and_then(|w| w.step(now_ns, cmd.as_ref())) {
+            Some(s) => s,
+            None => core.step(now_ns, cmd.as_ref()),
+        };
         if sender.send(state).is_err() {
             link_errors += 1;
         }
@@ -192,6 +215,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
     }
 
+    if let Some(w) = wired.take() {
+        w.finish()?;
+    }
     let rx = receiver.stats();
     let s = core.state();
     let summary = SlaveSummary {

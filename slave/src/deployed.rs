@@ -1,0 +1,118 @@
+//! The fully wired session inside the deployed `slave` process (`slave --session`): the
+//! [`Session`] step with the asynchronous think worker ([`WorkerThink`]) and the background MCAP
+//! recorder ([`shared::record::spawn_recorder`]).
+//!
+//! The session clock starts at the source stamp of the first operator command (master and slave
+//! share CLOCK_MONOTONIC on one host), so the case's t0 (obstacle reveal, middle goals) is measured
+//! from the moment the operator's joystick came alive. Until then the caller's direct-drive core
+//! holds the vehicle still.
+
+use std::path::Path;
+
+use anyhow::Context;
+use shared::config::Config;
+use shared::messages::{OperatorCommand, VehicleState};
+use shared::record::{spawn_recorder, Record, RecordSender, RecorderThread};
+
+use crate::hir::GaussianHmm;
+use crate::session::{NullSink, RecordSink, Session, SessionPlanner, WorkerThink};
+use crate::sim::setup::{setup_case, CaseSetup, SetupOptions};
+
+/// Records queued between the loop and the writer thread.
+pub const RECORD_QUEUE: usize = 16 * 1024;
+
+/// The shipped HMM model.
+pub fn default_model_path() -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("..")
+        .join("models")
+        .join("hir_default.toml")
+}
+
+/// A session not yet started (no command yet) or running.
+pub struct Wired {
+    setup: CaseSetup,
+    model: GaussianHmm,
+    session: Option<Session>,
+    think: WorkerThink,
+    recorder: Option<(RecordSender, RecorderThread)>,
+}
+
+impl Wired {
+    /// Loads the case, the model and starts the think worker and the recorder.
+    pub fn new(
+        scenario: &Path,
+        case_id: u32,
+        config: &Config,
+        hir_model: Option<&Path>,
+        record: Option<&Path>,
+    ) -> anyhow::Result<Self> {
+        let model_path = hir_model.map_or_else(default_model_path, Path::to_path_buf);
+        let model = GaussianHmm::load(&model_path)
+            .with_context(|| format!("cannot load the HMM model {}", model_path.display()))?;
+        let mut setup = setup_case(&SetupOptions {
+            scenario: scenario.to_path_buf(),
+            case_id,
+            seed: config.seed,
+            delay_fwd_ms: config.delay.master_to_slave.delay_ms,
+            delay_back_ms: config.delay.slave_to_master.delay_ms,
+            reveal: None,
+            writer: "slave".into(),
+        })?;
+        setup.session.vehicle = config.vehicle;
+        setup.session.dt_s = 1.0 / config.rates.slave_hz;
+        setup.session.command_timeout_ns = config.command_timeout_ns();
+        setup.session.think_deadline_s = Some(setup.session.sampling.t_think_s);
+        let think = WorkerThink::spawn(SessionPlanner::new(config.vehicle), 2)
+            .map_err(|e| anyhow::anyhow!("cannot start the think worker: {e}"))?;
+        let recorder = match record {
+            Some(p) => Some(spawn_recorder(p, RECORD_QUEUE)?),
+            None => None,
+        };
+        Ok(Self {
+            setup,
+            model,
+            session: None,
+            think,
+            recorder,
+        })
+    }
+
+    /// One control step; `None` until the first command started the session.
+    pub fn step(&mut self, now_ns: u64, cmd: Option<&OperatorCommand>) -> Option<VehicleState> {
+        if self.session.is_none() {
+            let c = cmd?;
+            let start_ns = c.stamp_ns.min(now_ns);
+            match Session::new(self.setup.session.clone(), &self.model, start_ns) {
+                Ok(s) => self.session = Some(s),
+                Err(e) => {
+                    eprintln!("slave: error: cannot start the session: {e}");
+                    return None;
+                }
+            }
+            if let Some((tx, _)) = &self.recorder {
+                tx.push(start_ns, Record::Meta(Box::new(self.setup.meta.clone())));
+            }
+        }
+        let session = self.session.as_mut()?;
+        let mut null = NullSink;
+        let sink: &mut dyn RecordSink = match self.recorder.as_mut() {
+            Some((tx, _)) => tx,
+            None => &mut null,
+        };
+        Some(session.step(now_ns, cmd, &mut self.think, sink))
+    }
+
+    /// Finishes the recording (call on exit, including after SIGINT/SIGTERM).
+    pub fn finish(self) -> anyhow::Result<()> {
+        if let Some((tx, th)) = self.recorder {
+            drop(tx);
+            let stats = th.finish()?;
+            eprintln!(
+                "slave: recording finished: {} records written, {} dropped",
+                stats.written, stats.dropped
+            );
+        }
+        Ok(())
+    }
+}

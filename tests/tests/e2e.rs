@@ -1,0 +1,203 @@
+//! The whole system end to end (issue 7): the paper's cases in the lockstep simulation with the
+//! real planner, splicer, HIR model and scripted operator; the recording read back and checked
+//! with the footprint verifier; determinism; bad inputs of the demo and the report.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use slave::hir::GaussianHmm;
+use slave::report::{summarise, Summary};
+use slave::session::SessionPlanner;
+use slave::sim::setup::{setup_case, SetupOptions};
+use slave::sim::SimOptions;
+
+fn workspace() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+fn model() -> GaussianHmm {
+    GaussianHmm::load(workspace().join("models/hir_default.toml")).expect("shipped HMM model")
+}
+
+/// Runs case `case` in `--sim` with `seed`, writes the recording into `dir`, returns its bytes
+/// and summary.
+fn sim(case: u32, seed: u64, dir: &Path) -> (Vec<u8>, Summary) {
+    let setup = setup_case(&SetupOptions {
+        seed,
+        ..SetupOptions::paper(case)
+    })
+    .expect("case setup");
+    let path = dir.join(format!("case{case}-seed{seed}.mcap"));
+    slave::sim::run(
+        &setup,
+        &model(),
+        SessionPlanner::new(setup.config.vehicle),
+        &SimOptions {
+            recording: Some(path.clone()),
+            ..SimOptions::default()
+        },
+    )
+    .expect("simulation");
+    let rec = shared::record::Recording::read(&path).expect("recording readable");
+    (std::fs::read(&path).expect("bytes"), summarise(&rec))
+}
+
+fn assert_success(s: &Summary) {
+    assert!(s.reached_goal, "goal not reached: {s:#?}");
+    assert_eq!(s.collisions, 0, "collisions: {s:#?}");
+    assert!(
+        s.driven_verified,
+        "driven motion fails the verifier: {s:#?}"
+    );
+    assert!(s.limits_respected, "limits: {s:#?}");
+    assert!(s.splice_continuous, "splice: {s:#?}");
+    assert!(s.tracking_error_max_m < 0.5, "tracking: {s:#?}");
+}
+
+#[test]
+fn case_1_supervised_reaches_the_goal_without_replanning() {
+    let dir = tempfile::tempdir().unwrap();
+    let (_, s) = sim(1, 1, dir.path());
+    assert_success(&s);
+    assert_eq!(s.replans, 0, "case 1 must not replan: {s:#?}");
+}
+
+#[test]
+fn case_2_avoids_the_revealed_obstacle_through_a_splice() {
+    let dir = tempfile::tempdir().unwrap();
+    let (_, s) = sim(2, 1, dir.path());
+    assert_success(&s);
+    assert!(s.replans >= 1, "case 2 must splice: {s:#?}");
+}
+
+#[test]
+fn case_3_passes_the_middle_goals() {
+    let dir = tempfile::tempdir().unwrap();
+    let (_, s) = sim(3, 1, dir.path());
+    assert_success(&s);
+    assert!(s.replans >= 1, "case 3 must splice: {s:#?}");
+    assert!(
+        s.middle_goals_passed.iter().all(|p| *p),
+        "middle goals: {s:#?}"
+    );
+}
+
+#[test]
+fn same_seed_gives_identical_recordings_and_another_seed_differs() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = dir.path().join("a");
+    let b = dir.path().join("b");
+    std::fs::create_dir_all(&a).unwrap();
+    std::fs::create_dir_all(&b).unwrap();
+    let (bytes_a, _) = sim(1, 7, &a);
+    let (bytes_b, _) = sim(1, 7, &b);
+    assert!(bytes_a == bytes_b, "same seed, different recordings");
+    let (bytes_c, _) = sim(1, 8, &a);
+    assert!(bytes_a != bytes_c, "different seeds, identical recordings");
+}
+
+fn bin(name: &str) -> PathBuf {
+    tests::bin_path(name).expect("built binary (cargo build --workspace --bins)")
+}
+
+#[test]
+fn demo_rejects_an_unknown_case() {
+    let out = Command::new(bin("demo"))
+        .args(["--sim", "--case", "7"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("unknown case 7"), "{err}");
+}
+
+#[test]
+fn demo_names_a_missing_model_file() {
+    let out = Command::new(bin("demo"))
+        .args([
+            "--sim",
+            "--case",
+            "1",
+            "--hir-model",
+            "/nonexistent/model.toml",
+        ])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("cannot load the HMM model /nonexistent/model.toml"),
+        "{err}"
+    );
+}
+
+#[test]
+fn report_rejects_corrupt_and_truncated_recordings() {
+    let dir = tempfile::tempdir().unwrap();
+    let junk = dir.path().join("junk.mcap");
+    std::fs::write(&junk, b"definitely not an MCAP recording").unwrap();
+    let out = Command::new(bin("slave"))
+        .arg("report")
+        .arg(&junk)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("junk.mcap") && err.contains("not a complete MCAP"),
+        "{err}"
+    );
+
+    // A real recording cut in half (what a crash without finish would leave).
+    let (bytes, _) = sim(1, 3, dir.path());
+    let cut = dir.path().join("cut.mcap");
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+    let out = Command::new(bin("slave"))
+        .arg("report")
+        .arg(&cut)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("cut.mcap"), "{err}");
+}
+
+#[test]
+fn demo_sim_writes_recording_figures_and_summary() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run");
+    let out = Command::new(bin("demo"))
+        .args(["--sim", "--case", "1", "--seed", "2", "--out"])
+        .arg(&run)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        stdout.contains(&format!("run folder: {}", run.display())),
+        "{stdout}"
+    );
+    for f in [
+        "recording.mcap",
+        "summary.json",
+        "trajectory.svg",
+        "trajectory.png",
+        "footprints.svg",
+        "footprints.png",
+        "states.svg",
+        "states.png",
+        "feedback.svg",
+        "feedback.png",
+    ] {
+        let p = run.join(f);
+        let len = std::fs::metadata(&p).map(|m| m.len()).unwrap_or(0);
+        assert!(len > 100, "{} missing or empty", p.display());
+    }
+    let summary = tests::read_json(&run.join("summary.json")).unwrap();
+    assert_eq!(summary["reached_goal"], serde_json::Value::Bool(true));
+    assert_eq!(summary["collisions"], serde_json::json!(0));
+}
