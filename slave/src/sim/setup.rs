@@ -71,6 +71,8 @@ pub enum SetupError {
 /// Everything a session of one case needs.
 #[derive(Debug, Clone)]
 pub struct CaseSetup {
+    /// How far the start was moved out of collision, m.
+    pub start_moved_m: f64,
     /// Seed.
     pub seed: u64,
     /// The case.
@@ -129,10 +131,36 @@ pub fn setup_case(o: &SetupOptions) -> Result<CaseSetup, SetupError> {
     };
     config.delay.master_to_slave = super::constant_delay(o.delay_fwd_ms);
     config.delay.slave_to_master = super::constant_delay(o.delay_back_ms);
+    // The vehicle cannot stand inside an obstacle (revealed later or not): a colliding start
+    // (case 2, see scenarios/paper.toml) is moved to the nearest free pose, as the planner would.
+    let field = crate::planner::geometry::ObstacleField::new(&case.obstacles).map_err(|e| {
+        SetupError::Invalid {
+            field: "obstacles",
+            value: format!("case {}", case.id),
+            message: e.to_string(),
+        }
+    })?;
+    let (moved, start_moved_m) = crate::planner::plan::nearest_free(
+        &scenario.vehicle,
+        &field,
+        &scenario.bounds,
+        [case.start.x, case.start.y, case.start.theta],
+        3.0,
+    )
+    .ok_or_else(|| SetupError::Invalid {
+        field: "start",
+        value: format!("{:?}", case.start),
+        message: "no collision-free pose within 3 m".into(),
+    })?;
+    let start = shared::scenario::Pose {
+        x: moved[0],
+        y: moved[1],
+        theta: moved[2],
+    };
     let session = SessionParams {
         vehicle: scenario.vehicle,
         bounds: scenario.bounds,
-        start: case.start,
+        start,
         goal: case.goal,
         middle_goals: case.middle_goals.clone(),
         obstacles: case.obstacles.clone(),
@@ -175,6 +203,7 @@ pub fn setup_case(o: &SetupOptions) -> Result<CaseSetup, SetupError> {
         t0_s: case.t0_s,
     };
     Ok(CaseSetup {
+        start_moved_m,
         seed: o.seed,
         case,
         config,
