@@ -47,6 +47,9 @@ struct Args {
     /// Longest session, s.
     #[arg(long, default_value_t = 90.0)]
     max_duration_s: f64,
+    /// Process mode: do not run `cargo build --workspace --release --bins` first.
+    #[arg(long)]
+    no_build: bool,
 }
 
 /// The shipped HMM model.
@@ -132,10 +135,10 @@ fn run(args: Args) -> anyhow::Result<()> {
         reveal: None,
         writer: if args.sim { "sim" } else { "slave" }.into(),
     })?;
-    if !args.sim {
-        bail!("process mode is not available in this build; run with --sim");
-    }
     let dir = run_folder(&args)?;
+    if !args.sim {
+        return run_processes(&args, &setup, &model, &dir);
+    }
     let recording = dir.join("recording.mcap");
     let planner = SessionPlanner::new(setup.config.vehicle);
     let t = std::time::Instant::now();
@@ -156,6 +159,136 @@ fn run(args: Args) -> anyhow::Result<()> {
         t.elapsed().as_secs_f64()
     );
     let report = slave::report::write_report(&recording, &dir)?;
+    println!("{}", serde_json::to_string_pretty(&report.summary)?);
+    println!("run folder: {}", dir.display());
+    Ok(())
+}
+
+/// Process mode: the scripted operator's forces (from a lockstep run of the same case and seed)
+/// are played by `joystick-emu` on a pty; `master --joystick serial:PTY` and
+/// `slave --session --record` run as separate processes with the injected delay.
+fn run_processes(
+    args: &Args,
+    setup: &slave::sim::setup::CaseSetup,
+    model: &GaussianHmm,
+    dir: &Path,
+) -> anyhow::Result<()> {
+    use std::io::BufRead;
+    use std::process::{Command, Stdio};
+    let workspace = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    if !args.no_build {
+        eprintln!("demo: cargo build --workspace --release --bins");
+        let st = Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()))
+            .args(["build", "--workspace", "--release", "--bins"])
+            .current_dir(&workspace)
+            .status()
+            .context("cannot run cargo build")?;
+        if !st.success() {
+            bail!("cargo build --workspace --release --bins failed ({st})");
+        }
+    }
+    let exe = std::env::current_exe().context("locating the demo binary")?;
+    let bins = exe
+        .parent()
+        .context("demo binary has no directory")?
+        .to_path_buf();
+    // The operator's hand forces: the scripted operator closed-loop in a lockstep run, replayed
+    // open-loop by the emulator (its timeline is the same case and seed).
+    let sim = slave::sim::run(
+        setup,
+        model,
+        SessionPlanner::new(setup.config.vehicle),
+        &SimOptions {
+            max_duration_s: args.max_duration_s,
+            ..SimOptions::default()
+        },
+    )?;
+    let mut csv = String::from("t,f1,f2\n");
+    for (_, r) in &sim.records {
+        if let shared::record::Record::Operator(c) = r {
+            csv.push_str(&format!(
+                "{},{},{}\n",
+                (c.t_s - c.age_ms * 1e-3).max(0.0),
+                c.f1_n,
+                c.f2_n
+            ));
+        }
+    }
+    let forces = dir.join("operator_forces.csv");
+    std::fs::write(&forces, csv).with_context(|| format!("writing {}", forces.display()))?;
+    let duration = sim.duration_s + 4.0;
+    let prefix = format!("hscdemo_{}_", std::process::id());
+    let delay = format!("{}", args.delay_ms);
+    let recording = dir.join("recording.mcap");
+    let mut slave = Command::new(bins.join("slave"))
+        .args(["--scenario"])
+        .arg(&args.scenario)
+        .args(["--case", &args.case.to_string(), "--session", "--record"])
+        .arg(&recording)
+        .args(["--delay-ms", &delay, "--seed", &args.seed.to_string()])
+        .args([
+            "--iox-prefix",
+            &prefix,
+            "--duration-s",
+            &format!("{}", duration + 2.0),
+        ])
+        .arg("--summary-json")
+        .arg(dir.join("slave.json"))
+        .args(
+            args.hir_model
+                .iter()
+                .flat_map(|m| [std::ffi::OsStr::new("--hir-model"), m.as_os_str()]),
+        )
+        .stderr(Stdio::from(std::fs::File::create(dir.join("slave.log"))?))
+        .spawn()
+        .context("cannot start the slave")?;
+    std::thread::sleep(std::time::Duration::from_millis(500));
+    let mut emu = Command::new(bins.join("joystick-emu"))
+        .arg("--csv")
+        .arg(&forces)
+        .args(["--duration-s", &format!("{}", duration + 1.0)])
+        .arg("--summary-json")
+        .arg(dir.join("joystick-emu.json"))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::from(std::fs::File::create(
+            dir.join("joystick-emu.log"),
+        )?))
+        .spawn()
+        .context("cannot start joystick-emu")?;
+    let mut line = String::new();
+    if let Some(out) = emu.stdout.take() {
+        std::io::BufReader::new(out).read_line(&mut line)?;
+    }
+    let pty = line.trim().to_string();
+    if pty.is_empty() {
+        let _ = slave.kill();
+        let _ = emu.kill();
+        bail!("joystick-emu printed no device path");
+    }
+    eprintln!("demo: joystick-emu on {pty}; master and slave running for {duration:.0} s");
+    let master = Command::new(bins.join("master"))
+        .args(["--joystick", &format!("serial:{pty}")])
+        .args(["--delay-ms", &delay, "--seed", &args.seed.to_string()])
+        .args([
+            "--iox-prefix",
+            &prefix,
+            "--duration-s",
+            &format!("{duration}"),
+        ])
+        .arg("--summary-json")
+        .arg(dir.join("master.json"))
+        .stderr(Stdio::from(std::fs::File::create(dir.join("master.log"))?))
+        .status()
+        .context("cannot run the master")?;
+    let slave_status = slave.wait()?;
+    let _ = emu.wait();
+    if !master.success() || !slave_status.success() {
+        bail!(
+            "master ({master}) or slave ({slave_status}) failed; logs in {}",
+            dir.display()
+        );
+    }
+    let report = slave::report::write_report(&recording, dir)?;
     println!("{}", serde_json::to_string_pretty(&report.summary)?);
     println!("run folder: {}", dir.display());
     Ok(())
