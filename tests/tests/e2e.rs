@@ -201,3 +201,36 @@ fn demo_sim_writes_recording_figures_and_summary() {
     assert_eq!(summary["reached_goal"], serde_json::Value::Bool(true));
     assert_eq!(summary["collisions"], serde_json::json!(0));
 }
+
+#[test]
+fn case_1_as_real_processes_over_an_emulated_joystick() {
+    // joystick-emu on a pty -> master --joystick serial:PTY -> iceoryx2 + 100 ms each way ->
+    // slave --session --record; then the report on the slave's recording.
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("proc");
+    let out = Command::new(bin("demo"))
+        .args(["--no-build", "--case", "1", "--seed", "4", "--out"])
+        .arg(&run)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}\n{}",
+        String::from_utf8_lossy(&out.stderr),
+        std::fs::read_to_string(run.join("slave.log")).unwrap_or_default()
+    );
+    let s = tests::read_json(&run.join("summary.json")).unwrap();
+    assert_eq!(s["writer"], serde_json::json!("slave"));
+    assert_eq!(s["reached_goal"], serde_json::Value::Bool(true), "{s:#}");
+    assert_eq!(s["collisions"], serde_json::json!(0), "{s:#}");
+    assert_eq!(
+        s["limits_respected"],
+        serde_json::Value::Bool(true),
+        "{s:#}"
+    );
+    let master = tests::read_json(&run.join("master.json")).unwrap();
+    assert!(
+        tests::num(&master, "/cycles").unwrap() > 100.0,
+        "{master:#}"
+    );
+}

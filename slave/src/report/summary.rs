@@ -98,15 +98,24 @@ pub struct Summary {
     pub vehicle_samples: usize,
 }
 
-/// The driven motion as a trajectory (applied controls as the zero-order hold).
-pub fn driven_trajectory(states: &[VehicleStateRec]) -> Trajectory {
+/// The driven motion as a trajectory (applied controls as the zero-order hold). The vehicle
+/// model integrates exactly one period per control step, so sample times are snapped to the
+/// step grid of `rate_hz` (a deployed loop's wake-up jitter is not vehicle motion).
+pub fn driven_trajectory(states: &[VehicleStateRec], rate_hz: f64) -> Trajectory {
     let mut samples: Vec<TrajectorySample> = Vec::with_capacity(states.len());
-    for s in states {
-        if samples.last().is_some_and(|p| s.t_s <= p.t_s) {
+    let rate = if rate_hz.is_finite() && rate_hz > 0.0 {
+        rate_hz
+    } else {
+        50.0
+    };
+    let t0 = states.first().map_or(0.0, |s| s.t_s);
+    for (k, s) in states.iter().enumerate() {
+        let t = t0 + k as f64 / rate;
+        if samples.last().is_some_and(|p| t <= p.t_s) {
             continue;
         }
         samples.push(TrajectorySample {
-            t_s: s.t_s,
+            t_s: t,
             x_m: s.x_m,
             y_m: s.y_m,
             theta_rad: s.theta_rad,
@@ -170,7 +179,7 @@ pub fn summarise(rec: &Recording) -> Summary {
     let veh = meta.vehicle;
     let states = rec.vehicle_states();
     let obstacles = obstacles_of(rec);
-    let driven = driven_trajectory(&states);
+    let driven = driven_trajectory(&states, meta.rate_hz);
     // Driven states are integrated with one RK4 step per period; the verifier's fine
     // re-integration agrees to ~1e-7, so its default tolerances apply unchanged.
     let report = if driven.samples.len() >= 2 {
