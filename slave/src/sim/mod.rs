@@ -138,7 +138,7 @@ pub fn run<P: SplicePlanner>(
         }
         let state = session.step(now, delivered_cmd.as_ref(), &mut think, &mut records);
         back.push(state, state.stamp_ns);
-        if k % 50 == 0 {
+        if k.is_multiple_of(50) {
             records.push((
                 now,
                 Record::LoopStats(LoopStatsRec {
