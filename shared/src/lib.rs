@@ -12,6 +12,7 @@
 //! - [`rt`]: absolute-deadline loop schedule (skip-and-count), SCHED_FIFO / mlockall.
 //! - [`stats`]: allocation-free histograms and per-cycle logs for the summaries.
 //! - [`cli`]: command-line options both binaries share.
+//! - [`record`]: MCAP session recording (writer thread, typed channels, reader).
 
 pub mod angle;
 pub mod cli;
@@ -21,6 +22,7 @@ pub mod delay_line;
 pub mod ipc;
 pub mod link;
 pub mod messages;
+pub mod record;
 pub mod rt;
 pub mod scenario;
 pub mod stats;

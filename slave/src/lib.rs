@@ -5,6 +5,11 @@
 //! - [`hir`]: human intention recognition (Gaussian HMM, Baum-Welch, BIC, online decoding).
 //! - [`planner`]: hybrid A* warm start, corridor, minimum-time OCP solved by SQP on clarabel, verifier.
 //! - [`splice`]: temporary goal, connectors and the integrated trajectory; the think worker.
+//! - [`session`]: the fully wired slave step (HIR, temporary goal, think, adoption, tracking).
+//! - [`sim`]: the lockstep simulation of master, link and slave on a simulated clock.
+//! - [`tracking`]: time-scaled Stanley-type trajectory tracking within the vehicle limits.
+//! - [`report`]: recording -> paper figures (SVG/PNG) and run summary.
+//! - [`deployed`]: the wired session inside the `slave` process (think worker, recorder).
 //! - [`cli`]: the subcommands of the `slave` binary.
 //! - [`vehicle_sim`]: RK4 vehicle with the Table 1 limits; direct drive and braking laws.
 //! - [`control_loop`]: the slave's per-cycle step function (pure; binary and simulation).
@@ -12,8 +17,13 @@
 pub mod bicycle;
 pub mod cli;
 pub mod control_loop;
+pub mod deployed;
 pub mod hir;
 pub mod planner;
+pub mod report;
+pub mod session;
+pub mod sim;
 pub mod splice;
+pub mod tracking;
 pub mod trajectory;
 pub mod vehicle_sim;

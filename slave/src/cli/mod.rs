@@ -2,5 +2,6 @@
 
 pub mod hir;
 pub mod plan;
+pub mod report;
 pub mod run;
 pub mod splice;

@@ -39,6 +39,15 @@ pub struct Args {
     /// Request SCHED_FIFO and mlockall (warns and continues if refused).
     #[arg(long)]
     pub realtime: bool,
+    /// Run the full session (plan, HIR, splice, tracking; issue 7) instead of direct drive.
+    #[arg(long, requires = "scenario")]
+    pub session: bool,
+    /// HMM model for the session (default: models/hir_default.toml of the workspace).
+    #[arg(long, value_name = "FILE")]
+    pub hir_model: Option<PathBuf>,
+    /// Record every channel of the session to this MCAP file (finished on SIGINT/SIGTERM).
+    #[arg(long, value_name = "FILE")]
+    pub record: Option<PathBuf>,
 }
 
 /// Final pose in the summary.
@@ -148,6 +157,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut link_errors = 0u64;
     let mut last_cleanup_ns = 0u64;
     let mut pending: Option<OperatorCommand> = None;
+    let mut wired = match (&args.scenario, args.session) {
+        (Some(path), true) => Some(crate::deployed::Wired::new(
+            path,
+            args.case,
+            &config,
+            args.hir_model.as_deref(),
+            args.record.as_deref(),
+        )?),
+        _ => None,
+    };
     let mut events = EventLog::with_capacity(1_024);
     let mut was_stale = false;
     let mut restarts_seen = 0u64;
@@ -186,7 +205,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             break;
         }
         lateness.record_ns(wake.lateness_ns);
-        let state = core.step(now_ns, pending.take().as_ref());
+        let cmd = pending.take();
+        let state = match wired.as_mut().and_then(|w| w.step(now_ns, cmd.as_ref())) {
+            Some(s) => s,
+            None => core.step(now_ns, cmd.as_ref()),
+        };
         if sender.send(state).is_err() {
             link_errors += 1;
         }
@@ -219,6 +242,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
     }
 
+    if let Some(w) = wired.take() {
+        w.finish()?;
+    }
     let rx = receiver.stats();
     let s = core.state();
     let summary = SlaveSummary {
