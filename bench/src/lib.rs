@@ -1,0 +1,28 @@
+//! Latency benches of the teleoperation stack. Every figure is a distribution (p50, p99,
+//! p99.9, max from an hdrhistogram) and, wherever a baseline exists, a ratio against that
+//! baseline measured in the same run, because the machines are shared and noisy.
+//!
+//! - [`cli`]: options, validation and run settings.
+//! - [`stats`]: the hdrhistogram recorder and summaries.
+//! - [`table`]: rows, ratios, text and Markdown rendering.
+//! - [`clock`], [`rt`]: monotonic stamps, absolute sleeps, SCHED_FIFO.
+//! - [`machine`]: what the run was measured on.
+//! - [`ipc_bare`], [`sleep_loop`], [`cyclictest`]: the baselines.
+//! - [`ipc`], [`delay`], [`loops`], [`kernels`], [`e2e`]: the bench groups.
+//! - [`suite`]: runs the groups a bench name selects.
+
+pub mod cli;
+pub mod clock;
+pub mod cyclictest;
+pub mod delay;
+pub mod e2e;
+pub mod ipc;
+pub mod ipc_bare;
+pub mod kernels;
+pub mod loops;
+pub mod machine;
+pub mod rt;
+pub mod sleep_loop;
+pub mod stats;
+pub mod suite;
+pub mod table;
