@@ -4,12 +4,13 @@
 
 use crate::cli::Settings;
 use crate::ipc_bare::{ping_pong, Wake};
+use crate::project_link::{round_trip, COMMAND_BYTES, STATE_BYTES};
 use crate::table::{Outcome, Row};
 
-/// Words (u64) of the outbound payload (the operator command).
-pub const OUT_WORDS: usize = 8;
-/// Words (u64) of the return payload (the vehicle state).
-pub const BACK_WORDS: usize = 16;
+/// Words (u64) of the outbound payload: the size of `OperatorCommand`.
+pub const OUT_WORDS: usize = COMMAND_BYTES.div_ceil(8);
+/// Words (u64) of the return payload: the size of `VehicleState`.
+pub const BACK_WORDS: usize = STATE_BYTES.div_ceil(8);
 
 const GROUP: &str = "ipc";
 
@@ -40,15 +41,22 @@ pub fn run(settings: &Settings, progress: &mut dyn FnMut(&str)) -> Vec<Row> {
     }
     for wake in [Wake::BusyPoll, Wake::Event] {
         let id = format!("ipc.project.{}", wake.id());
-        rows.push(
-            Row::not_built(
-                &id,
-                GROUP,
-                format!("project round trip master->slave->master, {}", wake.label()),
-                "shared messages/services (foundation)",
-            )
-            .vs(&format!("ipc.bare.{}", wake.id())),
+        progress(&id);
+        let name = format!(
+            "project link master->slave->master (OperatorCommand {COMMAND_BYTES} B / VehicleState {STATE_BYTES} B), {}",
+            wake.label()
         );
+        let row = match round_trip(settings.ipc_round_trips, settings.ipc_warmup, wake) {
+            Ok(s) => Row::measured(&id, GROUP, name, s),
+            Err(e) => Row::with_outcome(&id, GROUP, name, Outcome::Failed(e.to_string())),
+        };
+        let note = match wake {
+            Wake::BusyPoll => "shared::ipc LinkSender/LinkReceiver + DelayLine (0 ms), link_qos",
+            Wake::Event => {
+                "as busy-poll + a bench-added iceoryx2 event per direction (the link has none)"
+            }
+        };
+        rows.push(row.vs(&format!("ipc.bare.{}", wake.id())).note(note));
     }
     rows
 }

@@ -130,6 +130,9 @@ pub fn ratio_text(row: &Row, rows: &[Row]) -> String {
         },
         Baseline::Constant { ns, label } => (*ns, *ns, label.clone()),
     };
+    if base_p50 == 0 && base_p99 == 0 {
+        return format!("- ({label} is 0)");
+    }
     format!(
         "{} / {} vs {label}",
         ratio(s.p50_ns, base_p50),

@@ -1,0 +1,404 @@
+//! Benches over the project's own link: `shared::ipc::{IpcNode, LinkSender, LinkReceiver}` on the
+//! services `shared::link::{OPERATOR_COMMAND_SERVICE, VEHICLE_STATE_SERVICE}` with the QoS both
+//! processes request (`shared::link::link_qos`), carrying `OperatorCommand` out and
+//! `VehicleState` back.
+//!
+//! - [`round_trip`]: master -> slave -> master with zero injected delay; the "slave" thread echoes
+//!   the command's seq in `VehicleState::applied_command_seq`. Busy-poll, or event-driven: the
+//!   project link has no event service of its own, so the bench adds one iceoryx2 event service
+//!   per direction next to the project's service (same prefix) and notifies after each send.
+//! - [`delay_accuracy`]: a 50 Hz command stream through the receiver's DelayLine, drained at
+//!   the slave's receive-poll rate; measured delay = release time - source stamp.
+
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Barrier};
+use std::time::Duration;
+
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::prelude::*;
+use shared::config::Rates;
+use shared::delay_line::DelayProfile;
+use shared::ipc::{Ipc, IpcNode, LinkReceiver, LinkSender};
+use shared::link::{link_qos, LinkConfig, OPERATOR_COMMAND_SERVICE, VEHICLE_STATE_SERVICE};
+use shared::messages::{OperatorCommand, VehicleState};
+
+use crate::clock::{mono_ns, sleep_until_ns};
+use crate::ipc_bare::{iox, IpcBenchError, Wake, REPLY_TIMEOUT};
+use crate::stats::{Recorder, Summary};
+
+/// Bytes of `OperatorCommand` (the outbound payload).
+pub const COMMAND_BYTES: usize = std::mem::size_of::<OperatorCommand>();
+/// Bytes of `VehicleState` (the return payload).
+pub const STATE_BYTES: usize = std::mem::size_of::<VehicleState>();
+
+/// A fresh iceoryx2 prefix for one bench run (only `[A-Za-z0-9_.-]`), so runs never collide.
+pub fn unique_prefix(what: &str) -> String {
+    static N: AtomicU64 = AtomicU64::new(0);
+    format!(
+        "hscbench_{}_{}_{what}",
+        std::process::id(),
+        N.fetch_add(1, Ordering::Relaxed)
+    )
+}
+
+fn map_ipc(e: shared::ipc::IpcError) -> IpcBenchError {
+    IpcBenchError::Iceoryx {
+        what: "project link".into(),
+        detail: e.to_string(),
+    }
+}
+
+struct Events {
+    _node: Node<Ipc>,
+    notifier: Notifier<Ipc>,
+    listener: Listener<Ipc>,
+    waitset: WaitSet<Ipc>,
+}
+
+fn events(prefix: &str, out_service: &str, in_service: &str) -> Result<Events, IpcBenchError> {
+    let config = shared::ipc::iox_config(prefix).map_err(map_ipc)?;
+    let node = NodeBuilder::new()
+        .config(&config)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<Ipc>()
+        .map_err(iox("event node"))?;
+    let ev = |name: String| -> Result<_, IpcBenchError> {
+        let sn = ServiceName::new(&name).map_err(iox(format!("service name {name}")))?;
+        node.service_builder(&sn)
+            .event()
+            .open_or_create()
+            .map_err(iox(format!("event {name}")))
+    };
+    let out_ev = ev(format!("{out_service}/bench_event"))?;
+    let in_ev = ev(format!("{in_service}/bench_event"))?;
+    let notifier = out_ev
+        .notifier_builder()
+        .create()
+        .map_err(iox("notifier"))?;
+    let listener = in_ev.listener_builder().create().map_err(iox("listener"))?;
+    let waitset = WaitSetBuilder::new()
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<Ipc>()
+        .map_err(iox("waitset"))?;
+    Ok(Events {
+        _node: node,
+        notifier,
+        listener,
+        waitset,
+    })
+}
+
+impl Events {
+    fn notify(&self) -> Result<(), IpcBenchError> {
+        self.notifier.notify().map_err(iox("notify"))?;
+        Ok(())
+    }
+
+    /// Sleeps in the WaitSet (the listener must be attached, see [`Events::attach`]).
+    fn wait(&self, timeout: Duration) -> Result<(), IpcBenchError> {
+        self.waitset
+            .wait_and_process_once_with_timeout(
+                |_| {
+                    let _ = self.listener.try_wait(|_| {});
+                    CallbackProgression::Continue
+                },
+                timeout,
+            )
+            .map_err(iox("waitset wait"))?;
+        Ok(())
+    }
+
+    fn attach(&self) -> Result<WaitSetGuard<'_, '_, Ipc>, IpcBenchError> {
+        self.waitset
+            .attach_notification(&self.listener)
+            .map_err(iox("attach"))
+    }
+}
+
+struct Side<
+    O: std::fmt::Debug + ZeroCopySend + 'static,
+    I: std::fmt::Debug + ZeroCopySend + 'static,
+> {
+    _node: IpcNode,
+    tx: LinkSender<O>,
+    rx: LinkReceiver<I>,
+    events: Option<Events>,
+}
+
+fn open_side<O, I>(
+    prefix: &str,
+    node_name: &str,
+    out_service: &str,
+    in_service: &str,
+    in_profile: DelayProfile,
+    wake: Wake,
+) -> Result<Side<O, I>, IpcBenchError>
+where
+    O: std::fmt::Debug + ZeroCopySend + Copy + 'static,
+    I: std::fmt::Debug + ZeroCopySend + shared::messages::Stamped + 'static,
+{
+    let qos = link_qos(&LinkConfig::default(), Rates::default().master_hz);
+    let node = IpcNode::new(prefix, node_name).map_err(map_ipc)?;
+    let tx = node.sender::<O>(out_service, &qos).map_err(map_ipc)?;
+    let rx = node
+        .receiver::<I>(in_service, &qos, in_profile, 1)
+        .map_err(map_ipc)?;
+    let events = match wake {
+        Wake::BusyPoll => None,
+        Wake::Event => Some(events(prefix, out_service, in_service)?),
+    };
+    Ok(Side {
+        _node: node,
+        tx,
+        rx,
+        events,
+    })
+}
+
+/// Round trips master -> slave -> master through the project's link with zero injected delay.
+pub fn round_trip(round_trips: u64, warmup: u64, wake: Wake) -> Result<Summary, IpcBenchError> {
+    let prefix = unique_prefix(&format!("rt_{}", wake.id()));
+    let ready = Arc::new(Barrier::new(2));
+    let stop = Arc::new(AtomicBool::new(false));
+    let slave = {
+        let (prefix, ready, stop) = (prefix.clone(), ready.clone(), stop.clone());
+        std::thread::spawn(move || -> Result<(), IpcBenchError> {
+            let side = open_side::<VehicleState, OperatorCommand>(
+                &prefix,
+                "bench_slave",
+                VEHICLE_STATE_SERVICE,
+                OPERATOR_COMMAND_SERVICE,
+                DelayProfile::default(),
+                wake,
+            );
+            ready.wait();
+            let mut side = side?;
+            let _guard = side.events.as_ref().map(Events::attach).transpose()?;
+            let mut seq = 0u64;
+            while !stop.load(Ordering::Relaxed) {
+                side.rx.pump().map_err(map_ipc)?;
+                let mut echoed = false;
+                while let Some(r) = side.rx.pop_due(mono_ns()) {
+                    let cmd: OperatorCommand = *r.item.payload();
+                    seq += 1;
+                    side.tx
+                        .send(VehicleState {
+                            seq,
+                            stamp_ns: mono_ns(),
+                            applied_command_seq: cmd.seq,
+                            v_mps: cmd.speed_ref_mps,
+                            ..VehicleState::default()
+                        })
+                        .map_err(map_ipc)?;
+                    if let Some(ev) = &side.events {
+                        ev.notify()?;
+                    }
+                    echoed = true;
+                }
+                if !echoed {
+                    match &side.events {
+                        Some(ev) => ev.wait(Duration::from_millis(50))?,
+                        None => std::hint::spin_loop(),
+                    }
+                }
+            }
+            Ok(())
+        })
+    };
+    let result = (|| -> Result<Option<Summary>, IpcBenchError> {
+        let side = open_side::<OperatorCommand, VehicleState>(
+            &prefix,
+            "bench_master",
+            OPERATOR_COMMAND_SERVICE,
+            VEHICLE_STATE_SERVICE,
+            DelayProfile::default(),
+            wake,
+        );
+        ready.wait();
+        let mut side = side?;
+        let _guard = side.events.as_ref().map(Events::attach).transpose()?;
+        let mut rec = Recorder::new();
+        let timeout_ns = REPLY_TIMEOUT.as_nanos() as u64;
+        for seq in 1..=warmup + round_trips {
+            let t0 = mono_ns();
+            side.tx
+                .send(OperatorCommand {
+                    seq,
+                    stamp_ns: t0,
+                    f1_n: 1.0,
+                    speed_ref_mps: 0.5,
+                    ..OperatorCommand::default()
+                })
+                .map_err(map_ipc)?;
+            if let Some(ev) = &side.events {
+                ev.notify()?;
+            }
+            'wait: loop {
+                side.rx.pump().map_err(map_ipc)?;
+                while let Some(r) = side.rx.pop_due(mono_ns()) {
+                    if r.item.payload().applied_command_seq == seq {
+                        break 'wait;
+                    }
+                }
+                if mono_ns() > t0 + timeout_ns {
+                    return Err(IpcBenchError::Timeout {
+                        seq,
+                        timeout_ms: REPLY_TIMEOUT.as_millis() as u64,
+                        what: format!("project round trip {}", wake.label()),
+                    });
+                }
+                match &side.events {
+                    Some(ev) => ev.wait(Duration::from_millis(50))?,
+                    None => std::hint::spin_loop(),
+                }
+            }
+            let t1 = mono_ns();
+            if seq > warmup {
+                rec.record_ns(t1 - t0);
+            }
+        }
+        Ok(rec.summary())
+    })();
+    stop.store(true, Ordering::SeqCst);
+    let joined = slave
+        .join()
+        .map_err(|_| IpcBenchError::Responder("slave thread panicked".into()))?;
+    let summary = result?;
+    joined?;
+    summary.ok_or(IpcBenchError::Responder("no round trips recorded".into()))
+}
+
+/// Result of one DelayLine accuracy run.
+#[derive(Debug, Clone)]
+pub struct DelayRun {
+    /// Measured delay (release - source stamp) per delivered command.
+    pub measured: Option<Summary>,
+    /// Commands sent.
+    pub sent: u64,
+    /// Commands delivered.
+    pub delivered: u64,
+    /// Commands the receiver counted lost (should be 0).
+    pub lost: u64,
+    /// Receive-poll period used, ns.
+    pub poll_period_ns: u64,
+}
+
+/// Streams commands at 50 Hz for `duration_s` (plus the delay to drain) through a receiver whose
+/// DelayLine injects `delay_ms`, drained every `Rates::default().receive_poll_period_ns()` on an
+/// absolute schedule as the slave does.
+pub fn delay_accuracy(delay_ms: f64, duration_s: f64) -> Result<DelayRun, IpcBenchError> {
+    let rates = Rates::default();
+    let prefix = unique_prefix(&format!("delay{}", delay_ms as u64));
+    let period_ns = rates.master_period_ns();
+    let n = ((duration_s.max(0.0) * 1e9) / period_ns as f64).ceil() as u64;
+    let ready = Arc::new(Barrier::new(2));
+    let done = Arc::new(AtomicBool::new(false));
+    let sender = {
+        let (prefix, ready, done) = (prefix.clone(), ready.clone(), done.clone());
+        std::thread::spawn(move || -> Result<u64, IpcBenchError> {
+            let qos = link_qos(&LinkConfig::default(), rates.master_hz);
+            let setup = IpcNode::new(&prefix, "bench_master").and_then(|node| {
+                let tx = node.sender::<OperatorCommand>(OPERATOR_COMMAND_SERVICE, &qos)?;
+                Ok((node, tx))
+            });
+            ready.wait();
+            let (_node, mut tx) = setup.map_err(map_ipc)?;
+            let mut deadline = mono_ns() + period_ns;
+            for seq in 1..=n {
+                sleep_until_ns(deadline);
+                deadline += period_ns;
+                tx.send(OperatorCommand {
+                    seq,
+                    stamp_ns: mono_ns(),
+                    ..OperatorCommand::default()
+                })
+                .map_err(map_ipc)?;
+            }
+            done.store(true, Ordering::SeqCst);
+            Ok(n)
+        })
+    };
+    let result = (|| -> Result<DelayRun, IpcBenchError> {
+        let qos = link_qos(&LinkConfig::default(), rates.master_hz);
+        let profile = DelayProfile {
+            delay_ms,
+            ..DelayProfile::default()
+        };
+        let setup = IpcNode::new(&prefix, "bench_slave").and_then(|node| {
+            let rx =
+                node.receiver::<OperatorCommand>(OPERATOR_COMMAND_SERVICE, &qos, profile, 7)?;
+            Ok((node, rx))
+        });
+        ready.wait();
+        let (_node, mut rx) = setup.map_err(map_ipc)?;
+        let poll_ns = rates.receive_poll_period_ns();
+        let mut rec = Recorder::new();
+        let mut delivered = 0u64;
+        let mut deadline = mono_ns();
+        let mut drain_until: Option<u64> = None;
+        let limit = mono_ns() + (duration_s * 1e9) as u64 + ms(delay_ms) + 5_000_000_000;
+        loop {
+            sleep_until_ns(deadline);
+            deadline += poll_ns;
+            rx.pump().map_err(map_ipc)?;
+            let now = mono_ns();
+            while let Some(r) = rx.pop_due(now) {
+                rec.record_ns(now.saturating_sub(r.stamp_ns));
+                delivered += 1;
+            }
+            if drain_until.is_none() && done.load(Ordering::SeqCst) {
+                drain_until = Some(now + ms(delay_ms) + 100_000_000);
+            }
+            if drain_until.is_some_and(|t| now > t) || now > limit {
+                break;
+            }
+        }
+        Ok(DelayRun {
+            measured: rec.summary(),
+            sent: 0,
+            delivered,
+            lost: rx.stats().lost(),
+            poll_period_ns: poll_ns,
+        })
+    })();
+    let sent = sender
+        .join()
+        .map_err(|_| IpcBenchError::Responder("sender thread panicked".into()))?;
+    let mut run = result?;
+    run.sent = sent?;
+    Ok(run)
+}
+
+fn ms(v: f64) -> u64 {
+    (v.max(0.0) * 1e6) as u64
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn project_round_trip_records_every_round_trip() {
+        let s = round_trip(30, 3, Wake::BusyPoll).expect("busy");
+        assert_eq!(s.count, 30);
+        let s = round_trip(30, 3, Wake::Event).expect("event");
+        assert_eq!(s.count, 30);
+    }
+
+    #[test]
+    fn delay_line_holds_commands_at_least_the_injected_delay() {
+        let run = delay_accuracy(40.0, 0.3).expect("runs");
+        assert_eq!(run.delivered, run.sent, "{run:?}");
+        assert_eq!(run.lost, 0);
+        let m = run.measured.expect("measured");
+        // never released early; a late release is bounded by scheduling, not asserted here
+        assert!(m.p50_ns >= 40_000_000 * 999 / 1000, "{m:?}");
+    }
+
+    #[test]
+    fn payload_sizes_are_whole_words() {
+        assert_eq!(COMMAND_BYTES % 8, 0);
+        assert_eq!(STATE_BYTES % 8, 0);
+    }
+}
