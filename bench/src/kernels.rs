@@ -1,9 +1,26 @@
 //! The `kernels` bench group: in-process timings of the algorithmic kernels (HMM Baum-Welch per
 //! iteration and the online step, case-1 plan, connector OCP at N = 50, the whole case-2 think,
 //! the collision verifier per trajectory), against the reference figures the issues quote.
+//!
+//! Each repetition is timed with the monotonic clock around one call; the online step, far
+//! shorter than a clock read, is timed in batches of [`ONLINE_BATCH`] steps and each batch
+//! records its mean per step.
+
+use std::hint::black_box;
+
+use shared::scenario::Scenario;
+use shared::vehicle::VehicleParams;
+use slave::hir::baum_welch::{em_iteration, TrainOptions};
+use slave::hir::generator::{generate, true_model, GeneratorOptions};
+use slave::hir::online::{DecoderOptions, OnlineDecoder};
+use slave::planner::ocp::{solve_connector, OcpOptions};
+use slave::planner::types::FullState;
+use slave::planner::verify::{verify, VerifyTolerances};
 
 use crate::cli::Settings;
-use crate::table::{Baseline, Row};
+use crate::clock::mono_ns;
+use crate::stats::{Recorder, Summary};
+use crate::table::{Baseline, Outcome, Row};
 
 const GROUP: &str = "kernels";
 
@@ -17,26 +34,199 @@ pub const CASE1_TARGET_NS: u64 = 100_000_000;
 pub const THINK_TARGET_NS: u64 = 50_000_000;
 /// Target for the HMM online step (design brief: well under a microsecond), ns.
 pub const ONLINE_STEP_TARGET_NS: u64 = 1_000;
+/// Online steps per timed batch.
+pub const ONLINE_BATCH: u64 = 100;
 
-/// Runs the group and returns its rows.
-pub fn run(_settings: &Settings, _progress: &mut dyn FnMut(&str)) -> Vec<Row> {
-    vec![
-        Row::not_built(
-            "kernels.hir.baum_welch_iter",
-            GROUP,
-            "HMM Baum-Welch, one iteration (N = 8, 12,000 samples)",
-            "slave::hir",
-        ),
-        Row::not_built(
-            "kernels.hir.online_step",
-            GROUP,
-            "HMM online step (forward + Viterbi + detector, N = 8)",
-            "slave::hir",
-        )
+/// Times `reps` calls of `f` after `warmup` untimed ones; the first error stops the row.
+pub fn time_reps<F>(reps: u64, warmup: u64, mut f: F) -> Result<Summary, String>
+where
+    F: FnMut() -> Result<(), String>,
+{
+    for _ in 0..warmup {
+        f()?;
+    }
+    let mut rec = Recorder::new();
+    for _ in 0..reps {
+        let t0 = mono_ns();
+        f()?;
+        rec.record_ns(mono_ns() - t0);
+    }
+    rec.summary().ok_or_else(|| "no repetitions".to_string())
+}
+
+fn row_from(id: &str, name: &str, r: Result<Summary, String>) -> Row {
+    match r {
+        Ok(s) => Row::measured(id, GROUP, name, s),
+        Err(e) => Row::with_outcome(id, GROUP, name, Outcome::Failed(e)),
+    }
+}
+
+/// Baum-Welch: one EM iteration on the generator's default data (8 x 1500 = 12,000 samples).
+fn baum_welch(settings: &Settings) -> Row {
+    let id = "kernels.hir.baum_welch_iter";
+    let name = "HMM Baum-Welch, one iteration (N = 8, 12,000 samples)";
+    let run = || -> Result<(Summary, usize), String> {
+        let gen = GeneratorOptions::default();
+        let data = generate(&gen, 42).map_err(|e| e.to_string())?;
+        let seqs: Vec<Vec<[f64; 2]>> = data.into_iter().map(|s| s.forces_n).collect();
+        let n_samples = seqs.iter().map(Vec::len).sum();
+        let mut model = true_model(&gen).map_err(|e| e.to_string())?;
+        let opts = TrainOptions::default();
+        let s = time_reps(settings.kernel_reps_slow, 2, || {
+            let (next, ll) = em_iteration(&model, &seqs, &opts).map_err(|e| e.to_string())?;
+            black_box(ll);
+            model = next;
+            Ok(())
+        })?;
+        Ok((s, n_samples))
+    };
+    match run() {
+        Ok((s, n)) => Row::measured(id, GROUP, name, s).note(format!(
+            "slave::hir::baum_welch::em_iteration, {n} samples in 8 sequences, rayon E step on {} threads",
+            rayon::current_num_threads()
+        )),
+        Err(e) => Row::with_outcome(id, GROUP, name, Outcome::Failed(e)),
+    }
+}
+
+/// The online decoder step (forward filter + online Viterbi + change detector), N = 8.
+fn online_step(settings: &Settings) -> Row {
+    let id = "kernels.hir.online_step";
+    let name = "HMM online step (forward + Viterbi + detector, N = 8)";
+    let run = || -> Result<Summary, String> {
+        let gen = GeneratorOptions::default();
+        let model = true_model(&gen).map_err(|e| e.to_string())?;
+        let data = generate(&gen, 7).map_err(|e| e.to_string())?;
+        let forces: Vec<[f64; 2]> = data.into_iter().flat_map(|s| s.forces_n).collect();
+        if forces.is_empty() {
+            return Err("generator produced no samples".into());
+        }
+        let mut dec =
+            OnlineDecoder::new(&model, DecoderOptions::default()).map_err(|e| e.to_string())?;
+        let mut rec = Recorder::new();
+        let batches = (settings.kernel_reps_fast / ONLINE_BATCH).max(1);
+        let mut k = 0usize;
+        for b in 0..batches + 10 {
+            let t0 = mono_ns();
+            for _ in 0..ONLINE_BATCH {
+                let f = forces[k];
+                k = (k + 1) % forces.len();
+                black_box(dec.step(black_box(f[0]), black_box(f[1])));
+            }
+            let dt = mono_ns() - t0;
+            if b >= 10 {
+                rec.record_ns(dt / ONLINE_BATCH);
+            }
+        }
+        rec.summary().ok_or_else(|| "no batches".into())
+    };
+    row_from(id, name, run())
+        .note(format!(
+            "mean per step over batches of {ONLINE_BATCH}; generated 8-sector forces"
+        ))
         .baseline(Baseline::Constant {
             ns: ONLINE_STEP_TARGET_NS,
             label: "1 us target".into(),
-        }),
+        })
+}
+
+/// The connector of issue 5: (0,0,0,2,0,0,0) -> (12,3,0.4,2,0,0,0), N = 50, no obstacles.
+fn connector_n50(
+    settings: &Settings,
+    vehicle: &VehicleParams,
+) -> (Row, Option<slave::trajectory::Trajectory>) {
+    let id = "kernels.ocp.connector_n50";
+    let name = "connector OCP, N = 50 ((0,0,0,v=2) -> (12,3,0.4,v=2))";
+    let start = FullState {
+        v_mps: 2.0,
+        ..FullState::default()
+    };
+    let goal = FullState {
+        x_m: 12.0,
+        y_m: 3.0,
+        theta_rad: 0.4,
+        v_mps: 2.0,
+        ..FullState::default()
+    };
+    let opts = OcpOptions::default();
+    let mut last = None;
+    let mut iters = 0usize;
+    let r = time_reps(settings.kernel_reps_slow, 1, || {
+        let sol = solve_connector(vehicle, start, goal, 50, &opts).map_err(|e| e.to_string())?;
+        iters = sol.sqp_iterations;
+        last = Some(sol);
+        Ok(())
+    });
+    let note = last
+        .as_ref()
+        .map(|s| {
+            format!(
+                "slave::planner::ocp::solve_connector; t_f {:.4} s, {} SQP iterations, {} QP solves",
+                s.t_f_s, iters, s.qp_solves
+            )
+        })
+        .unwrap_or_default();
+    (
+        row_from(id, name, r)
+            .note(note)
+            .baseline(Baseline::Constant {
+                ns: IPOPT_CONNECTOR_NS,
+                label: "IPOPT 27 ms".into(),
+            }),
+        last.map(|s| s.trajectory),
+    )
+}
+
+/// The independent verifier on one trajectory against a case's obstacles.
+fn verifier(
+    settings: &Settings,
+    scenario: &Scenario,
+    traj: Option<&slave::trajectory::Trajectory>,
+    what: &str,
+) -> Row {
+    let id = "kernels.planner.verify";
+    let name = "collision verifier (fine RK4 + bounds + footprint vs polygons), per trajectory";
+    let Some(traj) = traj else {
+        return Row::not_built(id, GROUP, name, "no trajectory to verify");
+    };
+    let Ok(case) = scenario.case(1) else {
+        return Row::with_outcome(
+            id,
+            GROUP,
+            name,
+            Outcome::Failed("scenario has no case 1".into()),
+        );
+    };
+    let tol = VerifyTolerances::default();
+    let mut passed = false;
+    let r = time_reps(settings.kernel_reps_slow.max(20), 2, || {
+        let rep = verify(
+            traj,
+            &scenario.vehicle,
+            &case.obstacles,
+            &scenario.bounds,
+            &tol,
+        );
+        passed = rep.passed;
+        black_box(rep);
+        Ok(())
+    });
+    row_from(id, name, r).note(format!(
+        "slave::planner::verify::verify on {what} ({} samples) vs the {} case-1 obstacles; passed = {passed}",
+        traj.samples.len(),
+        case.obstacles.len()
+    ))
+}
+
+/// Runs the group and returns its rows.
+pub fn run(settings: &Settings, progress: &mut dyn FnMut(&str)) -> Vec<Row> {
+    let mut rows = Vec::new();
+    progress("kernels.hir.baum_welch_iter");
+    rows.push(baum_welch(settings));
+    progress("kernels.hir.online_step");
+    rows.push(online_step(settings));
+    let scenario = Scenario::load(shared::scenario::paper_scenario_path());
+    rows.push(
         Row::not_built(
             "kernels.planner.case1",
             GROUP,
@@ -47,31 +237,65 @@ pub fn run(_settings: &Settings, _progress: &mut dyn FnMut(&str)) -> Vec<Row> {
             ns: CASE1_TARGET_NS,
             label: "100 ms target".into(),
         }),
-        Row::not_built(
-            "kernels.ocp.connector_n50",
-            GROUP,
-            "connector OCP, N = 50 (0,0,0,2 -> 12,3,0.4,2)",
-            "slave::planner::ocp",
-        )
-        .baseline(Baseline::Constant {
-            ns: IPOPT_CONNECTOR_NS,
-            label: "IPOPT 27 ms".into(),
-        }),
+    );
+    progress("kernels.ocp.connector_n50");
+    let vehicle = scenario.as_ref().map(|s| s.vehicle).unwrap_or_default();
+    let (row, connector_traj) = connector_n50(settings, &vehicle);
+    rows.push(row);
+    rows.push(
         Row::not_built(
             "kernels.splice.think_case2",
             GROUP,
             "case-2 think (intended + 3x3 connectors + selection)",
-            "slave::splice",
+            "slave::planner::plan for slave::splice",
         )
         .baseline(Baseline::Constant {
             ns: PAPER_THINK_NS,
             label: "paper 3.87 s".into(),
         }),
-        Row::not_built(
+    );
+    progress("kernels.planner.verify");
+    rows.push(match &scenario {
+        Ok(sc) => verifier(
+            settings,
+            sc,
+            connector_traj.as_ref(),
+            "the N = 50 connector",
+        ),
+        Err(e) => Row::with_outcome(
             "kernels.planner.verify",
             GROUP,
-            "collision verifier, per trajectory (case 1)",
-            "slave::planner::verify",
+            "collision verifier, per trajectory",
+            Outcome::Failed(e.to_string()),
         ),
-    ]
+    });
+    rows
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn time_reps_counts_and_propagates_errors() {
+        let mut calls = 0;
+        let s = time_reps(5, 2, || {
+            calls += 1;
+            Ok(())
+        })
+        .expect("ok");
+        assert_eq!((s.count, calls), (5, 7));
+        let mut n = 0;
+        let e = time_reps(5, 0, || {
+            n += 1;
+            if n == 3 {
+                Err("third failed".into())
+            } else {
+                Ok(())
+            }
+        })
+        .expect_err("fails");
+        assert_eq!(e, "third failed");
+        assert!(time_reps(0, 0, || Ok(())).is_err());
+    }
 }

@@ -8,6 +8,7 @@
 //! - [`clock`], [`rt`]: monotonic stamps, absolute sleeps, SCHED_FIFO.
 //! - [`machine`]: what the run was measured on.
 //! - [`ipc_bare`], [`sleep_loop`], [`cyclictest`]: the baselines.
+//! - [`procs`], [`master_loop`]: the project's binaries as real processes.
 //! - [`project_link`]: round trip and DelayLine accuracy over the project's own link.
 //! - [`ipc`], [`delay`], [`loops`], [`kernels`], [`e2e`]: the bench groups.
 //! - [`suite`]: runs the groups a bench name selects.
@@ -22,6 +23,8 @@ pub mod ipc_bare;
 pub mod kernels;
 pub mod loops;
 pub mod machine;
+pub mod master_loop;
+pub mod procs;
 pub mod project_link;
 pub mod rt;
 pub mod sleep_loop;

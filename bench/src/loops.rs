@@ -4,8 +4,10 @@
 
 use crate::cli::Settings;
 use crate::cyclictest;
+use crate::master_loop::run_master;
+use crate::procs::find_bin;
 use crate::sleep_loop::run_bare_loop;
-use crate::table::{Outcome, Row};
+use crate::table::{Baseline, Outcome, Row};
 
 const GROUP: &str = "loop";
 
@@ -77,23 +79,75 @@ pub fn run(settings: &Settings, progress: &mut dyn FnMut(&str)) -> Vec<Row> {
         };
         rows.push(row.vs(&format!("loop.bare.{}", sched_id(realtime))));
     }
+    let master = find_bin(&settings.bin_dir, "master");
     for realtime in [false, true] {
         let flag = if realtime { " --realtime" } else { "" };
-        rows.push(
-            Row::not_built(
-                &format!("loop.master.lateness.{}", sched_id(realtime)),
-                GROUP,
-                format!("master 50 Hz loop lateness{flag}"),
-                "master binary (foundation)",
-            )
-            .vs(&format!("loop.bare.{}", sched_id(realtime))),
-        );
-        rows.push(Row::not_built(
-            &format!("loop.master.work.{}", sched_id(realtime)),
-            GROUP,
-            format!("master 50 Hz loop work time{flag}"),
-            "master binary (foundation)",
-        ));
+        let sid = sched_id(realtime);
+        let lat_id = format!("loop.master.lateness.{sid}");
+        let work_id = format!("loop.master.work.{sid}");
+        let lat_name = format!("master 50 Hz loop lateness{flag}");
+        let work_name = format!("master 50 Hz loop work time{flag}");
+        let period = Baseline::Constant {
+            ns: PERIOD_NS,
+            label: "period".into(),
+        };
+        let (lat_row, work_row) = match &master {
+            None => (
+                Row::not_built(&lat_id, GROUP, lat_name, "master binary"),
+                Row::not_built(&work_id, GROUP, work_name, "master binary"),
+            ),
+            Some(exe) => {
+                progress(&lat_id);
+                match run_master(exe, settings.loop_duration_s, realtime) {
+                    Ok(run) => {
+                        let note = format!(
+                            "{} cycles, {} missed{}; master alone (no slave), scripted force",
+                            run.cycles,
+                            run.missed_periods,
+                            if realtime {
+                                if run.realtime_fifo {
+                                    "; SCHED_FIFO granted"
+                                } else {
+                                    "; SCHED_FIFO refused"
+                                }
+                            } else {
+                                ""
+                            }
+                        );
+                        let lat = match run.lateness {
+                            Some(s) => Row::measured(&lat_id, GROUP, lat_name, s),
+                            None => Row::with_outcome(
+                                &lat_id,
+                                GROUP,
+                                lat_name,
+                                Outcome::Failed("empty cycle log".into()),
+                            ),
+                        };
+                        let work = match run.work {
+                            Some(s) => Row::measured(&work_id, GROUP, work_name, s),
+                            None => Row::with_outcome(
+                                &work_id,
+                                GROUP,
+                                work_name,
+                                Outcome::Failed("empty cycle log".into()),
+                            ),
+                        };
+                        (lat.note(note.clone()), work.note(note))
+                    }
+                    Err(e) => (
+                        Row::with_outcome(&lat_id, GROUP, lat_name, Outcome::Failed(e.to_string())),
+                        Row::with_outcome(
+                            &work_id,
+                            GROUP,
+                            work_name,
+                            Outcome::Failed(e.to_string()),
+                        ),
+                    ),
+                }
+            }
+        };
+        rows.push(lat_row.vs(&format!("loop.bare.{sid}")));
+        rows.push(work_row.baseline(period));
     }
     rows
 }

@@ -149,8 +149,10 @@ fn ratio(value: u64, base: u64) -> String {
         format!("x{r:.0}")
     } else if r >= 10.0 {
         format!("x{r:.1}")
-    } else {
+    } else if r >= 0.1 {
         format!("x{r:.2}")
+    } else {
+        format!("x{r:.4}")
     }
 }
 
