@@ -116,6 +116,7 @@ pub struct OnlineDecoder {
     alpha: Vec<f64>,
     scratch: Vec<f64>,
     emissions: Vec<f64>,
+    log_emissions: Vec<f64>,
     delta: Vec<f64>,
     delta_next: Vec<f64>,
     psi: Vec<usize>,
@@ -140,6 +141,7 @@ impl OnlineDecoder {
             alpha: vec![0.0; n],
             scratch: vec![0.0; n],
             emissions: vec![0.0; n],
+            log_emissions: vec![0.0; n],
             delta: vec![0.0; n],
             delta_next: vec![0.0; n],
             psi: vec![0; n],
@@ -187,9 +189,11 @@ impl OnlineDecoder {
         let observed =
             f1_n.is_finite() && f2_n.is_finite() && force_magnitude_n(x) >= self.options.deadband_n;
         if observed {
-            self.model.relative_emissions(x, &mut self.emissions);
+            self.model
+                .relative_log_emissions(x, &mut self.log_emissions, &mut self.emissions);
         } else {
             self.emissions.iter_mut().for_each(|e| *e = 1.0);
+            self.log_emissions.iter_mut().for_each(|e| *e = 0.0);
         }
         let first = self.samples == 0;
         // Forward filter.
@@ -207,12 +211,13 @@ impl OnlineDecoder {
             *s *= e;
             c += *s;
         }
+        let inv_c = 1.0 / c;
         for (a, s) in self.alpha.iter_mut().zip(&self.scratch) {
-            *a = s / c;
+            *a = s * inv_c;
         }
         // Online Viterbi in log space.
         for j in 0..n {
-            let lb = self.emissions[j].ln();
+            let lb = self.log_emissions[j];
             if first {
                 self.delta_next[j] = self.log_pi[j] + lb;
                 self.psi[j] = j;
@@ -287,6 +292,7 @@ impl OnlineDecoder {
 mod tests {
     use super::*;
     use crate::hir::generator::{generate, true_model, GeneratorOptions};
+    use crate::hir::GaussianHmm;
 
     fn decoder() -> OnlineDecoder {
         OnlineDecoder::new(
@@ -373,6 +379,46 @@ mod tests {
         assert_eq!(d.intention(), Some(3));
         d.reset();
         assert_eq!(d.intention(), None);
+    }
+
+    #[test]
+    fn shipped_default_model_meets_the_targets_on_held_out_data() {
+        use crate::hir::metrics::{evaluate, ScoredSequence};
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../models/hir_default.toml");
+        let model = GaussianHmm::load(path).unwrap();
+        assert_eq!(model.n_states(), 8);
+        // Held out: the model was trained on seed 1.
+        let o = GeneratorOptions::default();
+        let data = generate(&o, 1002).unwrap();
+        let mut d = OnlineDecoder::new(&model, DecoderOptions::default()).unwrap();
+        let mut decoded = Vec::new();
+        for s in &data {
+            d.reset();
+            let mut states = Vec::new();
+            let mut events = Vec::new();
+            for (t, x) in s.forces_n.iter().enumerate() {
+                let step = d.step(x[0], x[1]);
+                states.push(step.state);
+                if let Some(c) = step.change {
+                    events.push((t, c.to));
+                }
+            }
+            decoded.push((states, events));
+        }
+        let scored: Vec<ScoredSequence<'_>> = data
+            .iter()
+            .zip(&decoded)
+            .map(|(s, (st, ev))| ScoredSequence {
+                labels: &s.labels,
+                decoded: st,
+                events: ev,
+            })
+            .collect();
+        let m = evaluate(&scored, o.sample_rate_hz, 1.0);
+        assert!(m.accuracy >= 0.97, "{m:?}");
+        assert!(m.p90_latency_s.unwrap() <= 0.12, "{m:?}");
+        assert!(m.false_triggers_per_min <= 0.5, "{m:?}");
+        assert!(m.detected as f64 >= 0.95 * m.true_changes as f64, "{m:?}");
     }
 
     #[test]
