@@ -55,7 +55,7 @@ use shared::vehicle::VehicleParams;
 use crate::planner::types::{FullState, NodeBoxes};
 use crate::trajectory::Trajectory;
 
-pub use guess::connector_guess;
+pub use guess::{chained_guess, connector_guess};
 
 /// One minimum-time OCP instance (eq. 19).
 #[derive(Debug, Clone, Copy)]
@@ -113,6 +113,16 @@ pub struct OcpOptions {
     pub deadline: Option<Instant>,
     /// Rebuild the clarabel solver every QP instead of updating it in place (for benchmarking).
     pub rebuild_qp_every_iteration: bool,
+    /// clarabel's iterative refinement of KKT solves. Off by default: the SQP re-evaluates the
+    /// nonlinear constraints after every QP, so QP accuracy beyond the gap tolerance only costs
+    /// time (about 40 % of the connector's solve time with it on; same optimum).
+    pub qp_iterative_refinement: bool,
+    /// clarabel's absolute and relative duality-gap tolerance.
+    pub qp_tol_gap: f64,
+    /// Use QPs with hard linearised dynamics (no elastic slacks: a smaller KKT system) once the
+    /// max constraint violation is at most this; the elastic QP is the fallback whenever a hard
+    /// QP is infeasible. 0 = always elastic.
+    pub hard_qp_below_violation: f64,
 }
 
 impl Default for OcpOptions {
@@ -120,7 +130,7 @@ impl Default for OcpOptions {
         Self {
             max_sqp_iterations: 100,
             tol_feasibility: 1e-7,
-            tol_optimality: 1e-7,
+            tol_optimality: 1e-6,
             weight_a: 1e-3,
             weight_omega: 1e-3,
             rk4_substeps: 1,
@@ -135,6 +145,9 @@ impl Default for OcpOptions {
             hessian_proximal: 1e-6,
             deadline: None,
             rebuild_qp_every_iteration: false,
+            qp_iterative_refinement: false,
+            qp_tol_gap: 1e-7,
+            hard_qp_below_violation: 1e-2,
         }
     }
 }
