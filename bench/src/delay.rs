@@ -22,7 +22,7 @@ pub fn run(settings: &Settings, progress: &mut dyn FnMut(&str)) -> Vec<Row> {
             let row = match delay_accuracy(ms as f64, settings.delay_duration_s) {
                 Ok(run) => {
                     let note = format!(
-                        "{} sent, {} delivered, {} lost; 50 Hz stream, drained every {} (slave receive poll){}",
+                        "{} sent, {} delivered, {} lost; 50 Hz stream, drained every {} and at release times (as the slave){}",
                         run.sent,
                         run.delivered,
                         run.lost,

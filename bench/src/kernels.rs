@@ -14,8 +14,15 @@ use slave::hir::baum_welch::{em_iteration, TrainOptions};
 use slave::hir::generator::{generate, true_model, GeneratorOptions};
 use slave::hir::online::{DecoderOptions, OnlineDecoder};
 use slave::planner::ocp::{solve_connector, OcpOptions};
+use slave::planner::plan::{plan, PlanOptions, PlanRequest};
 use slave::planner::types::FullState;
 use slave::planner::verify::{verify, VerifyTolerances};
+use slave::splice::cases::{splice_case, CASE2_REVEAL_OBSTACLE, CASE2_TEMP_GOAL};
+use slave::splice::planner_api::{IntendedRequest, OcpSplicePlanner, SplicePlanner};
+use slave::splice::temp_goal::farthest_feasible_on_segment;
+use slave::splice::think::{think, Job};
+use slave::splice::SamplingSettings;
+use slave::trajectory::Trajectory;
 
 use crate::cli::Settings;
 use crate::clock::mono_ns;
@@ -181,7 +188,7 @@ fn connector_n50(
 fn verifier(
     settings: &Settings,
     scenario: &Scenario,
-    traj: Option<&slave::trajectory::Trajectory>,
+    traj: Option<&Trajectory>,
     what: &str,
 ) -> Row {
     let id = "kernels.planner.verify";
@@ -218,6 +225,134 @@ fn verifier(
     ))
 }
 
+/// The case-1 plan start -> goal with the planner's default options.
+fn case1_plan(settings: &Settings, scenario: &Scenario) -> (Row, Option<Trajectory>) {
+    let id = "kernels.planner.case1";
+    let name = "planner: case-1 plan start -> goal (hybrid A* + corridor + OCP + verify)";
+    let target = Baseline::Constant {
+        ns: CASE1_TARGET_NS,
+        label: "100 ms target".into(),
+    };
+    let case = match scenario.case(1) {
+        Ok(c) => c,
+        Err(e) => {
+            return (
+                Row::with_outcome(id, GROUP, name, Outcome::Failed(e.to_string())).baseline(target),
+                None,
+            )
+        }
+    };
+    let req = PlanRequest {
+        vehicle: &scenario.vehicle,
+        bounds: scenario.bounds,
+        obstacles: &case.obstacles,
+        start: FullState::at_rest(case.start.x, case.start.y, case.start.theta),
+        goal: FullState::at_rest(case.goal.x, case.goal.y, case.goal.theta),
+        via: &[],
+        options: PlanOptions::default(),
+    };
+    let mut last = None;
+    let r = time_reps(settings.kernel_reps_slow, 1, || {
+        let out = plan(&req).map_err(|e| e.to_string())?;
+        last = Some(out);
+        Ok(())
+    });
+    let note = last
+        .as_ref()
+        .map(|o| {
+            format!(
+                "slave::planner::plan::plan; t_f {:.3} s, {} OCP solves, {} SQP iterations, verified {}",
+                o.report.t_f_s, o.report.ocp_solves, o.report.sqp_iterations, o.report.verified
+            )
+        })
+        .unwrap_or_default();
+    (
+        row_from(id, name, r).note(note).baseline(target),
+        last.map(|o| o.trajectory),
+    )
+}
+
+/// The whole case-2 think (as `bench/benches/think.rs`): original planned without the revealed
+/// obstacle, temporary goal of the splice module's case-2 setting, then one `think` per run on a
+/// 2-thread rayon pool.
+fn case2_think(settings: &Settings, scenario: &Scenario) -> Row {
+    let id = "kernels.splice.think_case2";
+    let base = Baseline::Constant {
+        ns: PAPER_THINK_NS,
+        label: "paper 3.87 s".into(),
+    };
+    let sampling = SamplingSettings::default();
+    let name = format!(
+        "case-2 think (intended + {}x{} connectors + selection), 2 threads",
+        sampling.n_original, sampling.n_intention
+    );
+    let run = || -> Result<(Summary, f64), String> {
+        let case = scenario.case(2).map_err(|e| e.to_string())?;
+        let sc = splice_case(case, Some(CASE2_REVEAL_OBSTACLE)).map_err(|e| e.to_string())?;
+        let planner = OcpSplicePlanner::new(scenario.vehicle);
+        let original = planner
+            .intended(&IntendedRequest {
+                start: FullState::at_rest(case.start.x, case.start.y, case.start.theta),
+                via: &[],
+                goal: FullState::at_rest(case.goal.x, case.goal.y, case.goal.theta),
+                obstacles: &sc.known_before,
+                bounds: &scenario.bounds,
+                deadline: None,
+            })
+            .map_err(|e| format!("original: {e}"))?;
+        let at_t0 = original
+            .sample_at(sc.t0_s)
+            .ok_or_else(|| "empty original".to_string())?;
+        let temp = farthest_feasible_on_segment(
+            [at_t0.x_m, at_t0.y_m],
+            at_t0.theta_rad,
+            CASE2_TEMP_GOAL,
+            &scenario.vehicle,
+            &sc.all,
+            &scenario.bounds,
+        )
+        .map_err(|e| e.to_string())?;
+        let job = Job {
+            version: 1,
+            t0_s: sc.t0_s,
+            current: std::sync::Arc::new(original),
+            via: vec![temp.pose],
+            goal: case.goal,
+            obstacles: std::sync::Arc::new(sc.all.clone()),
+            bounds: scenario.bounds,
+            sampling,
+            deadline: None,
+        };
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .map_err(|e| e.to_string())?;
+        let mut cost_s = 0.0;
+        let s = time_reps(settings.kernel_reps_slow, 1, || {
+            let out = pool
+                .install(|| think(&planner, &job, &|| false))
+                .map_err(|e| e.to_string())?;
+            cost_s = out.selection.integrated.trajectory.duration_s();
+            Ok(())
+        })?;
+        Ok((s, cost_s))
+    };
+    match run() {
+        Ok((s, cost)) => Row::measured(id, GROUP, name, s).note(format!(
+            "slave::splice::think::think with OcpSplicePlanner; integrated cost {cost:.3} s; target p99 <= 50 ms"
+        )),
+        // The splicer's planner adapter reports this until `plan` is wired into it.
+        Err(e) if e.contains("not merged yet") => Row::not_built(
+            id,
+            GROUP,
+            name,
+            "slave::splice OcpSplicePlanner::intended (plan not wired)",
+        ),
+        Err(e) => Row::with_outcome(id, GROUP, name, Outcome::Failed(e)),
+    }
+    .baseline(base)
+}
+
 /// Runs the group and returns its rows.
 pub fn run(settings: &Settings, progress: &mut dyn FnMut(&str)) -> Vec<Row> {
     let mut rows = Vec::new();
@@ -226,42 +361,44 @@ pub fn run(settings: &Settings, progress: &mut dyn FnMut(&str)) -> Vec<Row> {
     progress("kernels.hir.online_step");
     rows.push(online_step(settings));
     let scenario = Scenario::load(shared::scenario::paper_scenario_path());
-    rows.push(
-        Row::not_built(
-            "kernels.planner.case1",
-            GROUP,
-            "planner: case-1 plan start -> goal",
-            "slave::planner::plan",
-        )
-        .baseline(Baseline::Constant {
-            ns: CASE1_TARGET_NS,
-            label: "100 ms target".into(),
-        }),
-    );
-    progress("kernels.ocp.connector_n50");
     let vehicle = scenario.as_ref().map(|s| s.vehicle).unwrap_or_default();
+    progress("kernels.planner.case1");
+    let case1_traj = match &scenario {
+        Ok(sc) => {
+            let (row, traj) = case1_plan(settings, sc);
+            rows.push(row);
+            traj
+        }
+        Err(e) => {
+            rows.push(Row::with_outcome(
+                "kernels.planner.case1",
+                GROUP,
+                "planner: case-1 plan start -> goal",
+                Outcome::Failed(e.to_string()),
+            ));
+            None
+        }
+    };
+    progress("kernels.ocp.connector_n50");
     let (row, connector_traj) = connector_n50(settings, &vehicle);
     rows.push(row);
-    rows.push(
-        Row::not_built(
+    progress("kernels.splice.think_case2");
+    rows.push(match &scenario {
+        Ok(sc) => case2_think(settings, sc),
+        Err(e) => Row::with_outcome(
             "kernels.splice.think_case2",
             GROUP,
-            "case-2 think (intended + 3x3 connectors + selection)",
-            "slave::planner::plan for slave::splice",
-        )
-        .baseline(Baseline::Constant {
-            ns: PAPER_THINK_NS,
-            label: "paper 3.87 s".into(),
-        }),
-    );
-    progress("kernels.planner.verify");
-    rows.push(match &scenario {
-        Ok(sc) => verifier(
-            settings,
-            sc,
-            connector_traj.as_ref(),
-            "the N = 50 connector",
+            "case-2 think",
+            Outcome::Failed(e.to_string()),
         ),
+    });
+    progress("kernels.planner.verify");
+    let (traj, what) = match (&case1_traj, &connector_traj) {
+        (Some(t), _) => (Some(t), "the case-1 plan"),
+        (None, t) => (t.as_ref(), "the N = 50 connector"),
+    };
+    rows.push(match &scenario {
+        Ok(sc) => verifier(settings, sc, traj, what),
         Err(e) => Row::with_outcome(
             "kernels.planner.verify",
             GROUP,

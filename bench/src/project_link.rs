@@ -8,7 +8,8 @@
 //!   project link has no event service of its own, so the bench adds one iceoryx2 event service
 //!   per direction next to the project's service (same prefix) and notifies after each send.
 //! - [`delay_accuracy`]: a 50 Hz command stream through the receiver's DelayLine, drained at
-//!   the slave's receive-poll rate; measured delay = release time - source stamp.
+//!   the slave's receive-poll rate and at each held sample's release time; measured delay =
+//!   delivery time - source stamp.
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Barrier};
@@ -285,8 +286,9 @@ pub struct DelayRun {
 }
 
 /// Streams commands at 50 Hz for `duration_s` (plus the delay to drain) through a receiver whose
-/// DelayLine injects `delay_ms`, drained every `Rates::default().receive_poll_period_ns()` on an
-/// absolute schedule as the slave does.
+/// DelayLine injects `delay_ms`, drained as the slave does: every
+/// `Rates::default().receive_poll_period_ns()` on an absolute schedule and at the release time
+/// of the next held sample.
 pub fn delay_accuracy(delay_ms: f64, duration_s: f64) -> Result<DelayRun, IpcBenchError> {
     let rates = Rates::default();
     let prefix = unique_prefix(&format!("delay{}", delay_ms as u64));
@@ -339,8 +341,12 @@ pub fn delay_accuracy(delay_ms: f64, duration_s: f64) -> Result<DelayRun, IpcBen
         let mut drain_until: Option<u64> = None;
         let limit = mono_ns() + (duration_s * 1e9) as u64 + ms(delay_ms) + 5_000_000_000;
         loop {
-            sleep_until_ns(deadline);
-            deadline += poll_ns;
+            // as the slave: wake at the receive-poll rate and at the next held release time
+            let wake = rx.next_release_ns().map_or(deadline, |r| r.min(deadline));
+            sleep_until_ns(wake);
+            if wake == deadline {
+                deadline += poll_ns;
+            }
             rx.pump().map_err(map_ipc)?;
             let now = mono_ns();
             while let Some(r) = rx.pop_due(now) {
