@@ -38,6 +38,8 @@ fn run(cli: &cli::Cli) -> anyhow::Result<()> {
         eprintln!("bench: [{:6.1} s] {id}", started.elapsed().as_secs_f64());
     };
     let rows: Vec<Row> = bench::suite::run(cli.bench, &settings, &mut progress);
+    // every node is gone now: drop the per-prefix management segments iceoryx2 leaves behind
+    bench::procs::remove_own_iceoryx2_segments(&bench::project_link::own_prefix_start());
     let elapsed_s = started.elapsed().as_secs_f64();
     let args: Vec<String> = std::env::args().skip(1).collect();
     println!(

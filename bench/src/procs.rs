@@ -140,9 +140,10 @@ pub fn run_to_end(mut cmd: Command, timeout: Duration) -> Result<(), ProcError> 
         source,
     })?;
     cmd.stdout(Stdio::null()).stderr(err);
-    let status = ChildGuard::spawn(cmd)?.wait_timeout(timeout)?;
+    let status = ChildGuard::spawn(cmd).and_then(|c| c.wait_timeout(timeout));
     let stderr = std::fs::read_to_string(&errfile).unwrap_or_default();
     let _ = std::fs::remove_file(&errfile);
+    let status = status?;
     if !status.success() {
         let tail: Vec<&str> = stderr.lines().rev().take(5).collect();
         return Err(ProcError::Exit {
@@ -152,6 +153,22 @@ pub fn run_to_end(mut cmd: Command, timeout: Duration) -> Result<(), ProcError> 
         });
     }
     Ok(())
+}
+
+/// Removes the iceoryx2 management segments this process's unique prefixes left in /dev/shm
+/// (`<prefix>...global_mgmt`; iceoryx2 keeps one per prefix). Call at exit, when every node of
+/// this process is gone. Returns how many were removed.
+pub fn remove_own_iceoryx2_segments(prefix_start: &str) -> usize {
+    let Ok(dir) = std::fs::read_dir("/dev/shm") else {
+        return 0;
+    };
+    dir.flatten()
+        .filter(|e| {
+            let n = e.file_name().to_string_lossy().into_owned();
+            n.starts_with(prefix_start) && n.ends_with("global_mgmt")
+        })
+        .filter(|e| std::fs::remove_file(e.path()).is_ok())
+        .count()
 }
 
 /// A fresh scratch directory for one bench row under the system temp dir.

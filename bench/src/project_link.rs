@@ -33,12 +33,17 @@ pub const COMMAND_BYTES: usize = std::mem::size_of::<OperatorCommand>();
 /// Bytes of `VehicleState` (the return payload).
 pub const STATE_BYTES: usize = std::mem::size_of::<VehicleState>();
 
+/// The start of every iceoryx2 prefix this process uses.
+pub fn own_prefix_start() -> String {
+    format!("hscbench_{}_", std::process::id())
+}
+
 /// A fresh iceoryx2 prefix for one bench run (only `[A-Za-z0-9_.-]`), so runs never collide.
 pub fn unique_prefix(what: &str) -> String {
     static N: AtomicU64 = AtomicU64::new(0);
     format!(
-        "hscbench_{}_{}_{what}",
-        std::process::id(),
+        "{}{}_{what}",
+        own_prefix_start(),
         N.fetch_add(1, Ordering::Relaxed)
     )
 }
@@ -264,7 +269,9 @@ pub fn round_trip(round_trips: u64, warmup: u64, wake: Wake) -> Result<Summary, 
     stop.store(true, Ordering::SeqCst);
     let joined = slave
         .join()
-        .map_err(|_| IpcBenchError::Responder("slave thread panicked".into()))?;
+        .map_err(|_| IpcBenchError::Responder("slave thread panicked".into()));
+    crate::procs::remove_own_iceoryx2_segments(&prefix);
+    let joined = joined?;
     let summary = result?;
     joined?;
     summary.ok_or(IpcBenchError::Responder("no round trips recorded".into()))
@@ -370,7 +377,9 @@ pub fn delay_accuracy(delay_ms: f64, duration_s: f64) -> Result<DelayRun, IpcBen
     })();
     let sent = sender
         .join()
-        .map_err(|_| IpcBenchError::Responder("sender thread panicked".into()))?;
+        .map_err(|_| IpcBenchError::Responder("sender thread panicked".into()));
+    crate::procs::remove_own_iceoryx2_segments(&prefix);
+    let sent = sent?;
     let mut run = result?;
     run.sent = sent?;
     Ok(run)
