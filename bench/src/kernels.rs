@@ -1,0 +1,438 @@
+//! The `kernels` bench group: in-process timings of the algorithmic kernels (HMM Baum-Welch per
+//! iteration and the online step, case-1 plan, connector OCP at N = 50, the whole case-2 think,
+//! the collision verifier per trajectory), against the reference figures the issues quote.
+//!
+//! Each repetition is timed with the monotonic clock around one call; the online step, far
+//! shorter than a clock read, is timed in batches of [`ONLINE_BATCH`] steps and each batch
+//! records its mean per step.
+
+use std::hint::black_box;
+
+use shared::scenario::Scenario;
+use shared::vehicle::VehicleParams;
+use slave::hir::baum_welch::{em_iteration, TrainOptions};
+use slave::hir::generator::{generate, true_model, GeneratorOptions};
+use slave::hir::online::{DecoderOptions, OnlineDecoder};
+use slave::planner::ocp::{solve_connector, OcpOptions};
+use slave::planner::plan::{plan, PlanOptions, PlanRequest};
+use slave::planner::types::FullState;
+use slave::planner::verify::{verify, VerifyTolerances};
+use slave::splice::cases::{splice_case, CASE2_REVEAL_OBSTACLE, CASE2_TEMP_GOAL};
+use slave::splice::planner_api::{IntendedRequest, OcpSplicePlanner, SplicePlanner};
+use slave::splice::temp_goal::farthest_feasible_on_segment;
+use slave::splice::think::{think, Job};
+use slave::splice::SamplingSettings;
+use slave::trajectory::Trajectory;
+
+use crate::cli::Settings;
+use crate::clock::mono_ns;
+use crate::stats::{Recorder, Summary};
+use crate::table::{Baseline, Outcome, Row};
+
+const GROUP: &str = "kernels";
+
+/// CasADi/IPOPT on the connector at N = 50 on these machines (issue 5), ns.
+pub const IPOPT_CONNECTOR_NS: u64 = 27_000_000;
+/// The paper's connecting-trajectory time in MATLAB (section 5.3.2), ns.
+pub const PAPER_THINK_NS: u64 = 3_865_700_000;
+/// Target for the case-1 plan (issue 5), ns.
+pub const CASE1_TARGET_NS: u64 = 100_000_000;
+/// Target p99 for the case-2 think (issue 6), ns.
+pub const THINK_TARGET_NS: u64 = 50_000_000;
+/// Target for the HMM online step (design brief: well under a microsecond), ns.
+pub const ONLINE_STEP_TARGET_NS: u64 = 1_000;
+/// Online steps per timed batch.
+pub const ONLINE_BATCH: u64 = 100;
+
+/// Times `reps` calls of `f` after `warmup` untimed ones; the first error stops the row.
+pub fn time_reps<F>(reps: u64, warmup: u64, mut f: F) -> Result<Summary, String>
+where
+    F: FnMut() -> Result<(), String>,
+{
+    for _ in 0..warmup {
+        f()?;
+    }
+    let mut rec = Recorder::new();
+    for _ in 0..reps {
+        let t0 = mono_ns();
+        f()?;
+        rec.record_ns(mono_ns() - t0);
+    }
+    rec.summary().ok_or_else(|| "no repetitions".to_string())
+}
+
+fn row_from(id: &str, name: &str, r: Result<Summary, String>) -> Row {
+    match r {
+        Ok(s) => Row::measured(id, GROUP, name, s),
+        Err(e) => Row::with_outcome(id, GROUP, name, Outcome::Failed(e)),
+    }
+}
+
+/// Baum-Welch: one EM iteration on the generator's default data (8 x 1500 = 12,000 samples).
+fn baum_welch(settings: &Settings) -> Row {
+    let id = "kernels.hir.baum_welch_iter";
+    let name = "HMM Baum-Welch, one iteration (N = 8, 12,000 samples)";
+    let run = || -> Result<(Summary, usize), String> {
+        let gen = GeneratorOptions::default();
+        let data = generate(&gen, 42).map_err(|e| e.to_string())?;
+        let seqs: Vec<Vec<[f64; 2]>> = data.into_iter().map(|s| s.forces_n).collect();
+        let n_samples = seqs.iter().map(Vec::len).sum();
+        let mut model = true_model(&gen).map_err(|e| e.to_string())?;
+        let opts = TrainOptions::default();
+        let s = time_reps(settings.kernel_reps_slow, 2, || {
+            let (next, ll) = em_iteration(&model, &seqs, &opts).map_err(|e| e.to_string())?;
+            black_box(ll);
+            model = next;
+            Ok(())
+        })?;
+        Ok((s, n_samples))
+    };
+    match run() {
+        Ok((s, n)) => Row::measured(id, GROUP, name, s).note(format!(
+            "slave::hir::baum_welch::em_iteration, {n} samples in 8 sequences, rayon E step on {} threads",
+            rayon::current_num_threads()
+        )),
+        Err(e) => Row::with_outcome(id, GROUP, name, Outcome::Failed(e)),
+    }
+}
+
+/// The online decoder step (forward filter + online Viterbi + change detector), N = 8.
+fn online_step(settings: &Settings) -> Row {
+    let id = "kernels.hir.online_step";
+    let name = "HMM online step (forward + Viterbi + detector, N = 8)";
+    let run = || -> Result<Summary, String> {
+        let gen = GeneratorOptions::default();
+        let model = true_model(&gen).map_err(|e| e.to_string())?;
+        let data = generate(&gen, 7).map_err(|e| e.to_string())?;
+        let forces: Vec<[f64; 2]> = data.into_iter().flat_map(|s| s.forces_n).collect();
+        if forces.is_empty() {
+            return Err("generator produced no samples".into());
+        }
+        let mut dec =
+            OnlineDecoder::new(&model, DecoderOptions::default()).map_err(|e| e.to_string())?;
+        let mut rec = Recorder::new();
+        let batches = (settings.kernel_reps_fast / ONLINE_BATCH).max(1);
+        let mut k = 0usize;
+        for b in 0..batches + 10 {
+            let t0 = mono_ns();
+            for _ in 0..ONLINE_BATCH {
+                let f = forces[k];
+                k = (k + 1) % forces.len();
+                black_box(dec.step(black_box(f[0]), black_box(f[1])));
+            }
+            let dt = mono_ns() - t0;
+            if b >= 10 {
+                rec.record_ns(dt / ONLINE_BATCH);
+            }
+        }
+        rec.summary().ok_or_else(|| "no batches".into())
+    };
+    row_from(id, name, run())
+        .note(format!(
+            "mean per step over batches of {ONLINE_BATCH}; generated 8-sector forces"
+        ))
+        .baseline(Baseline::Constant {
+            ns: ONLINE_STEP_TARGET_NS,
+            label: "1 us target".into(),
+        })
+}
+
+/// The connector of issue 5: (0,0,0,2,0,0,0) -> (12,3,0.4,2,0,0,0), N = 50, no obstacles.
+fn connector_n50(
+    settings: &Settings,
+    vehicle: &VehicleParams,
+) -> (Row, Option<slave::trajectory::Trajectory>) {
+    let id = "kernels.ocp.connector_n50";
+    let name = "connector OCP, N = 50 ((0,0,0,v=2) -> (12,3,0.4,v=2))";
+    let start = FullState {
+        v_mps: 2.0,
+        ..FullState::default()
+    };
+    let goal = FullState {
+        x_m: 12.0,
+        y_m: 3.0,
+        theta_rad: 0.4,
+        v_mps: 2.0,
+        ..FullState::default()
+    };
+    let opts = OcpOptions::default();
+    let mut last = None;
+    let mut iters = 0usize;
+    let r = time_reps(settings.kernel_reps_slow, 1, || {
+        let sol = solve_connector(vehicle, start, goal, 50, &opts).map_err(|e| e.to_string())?;
+        iters = sol.sqp_iterations;
+        last = Some(sol);
+        Ok(())
+    });
+    let note = last
+        .as_ref()
+        .map(|s| {
+            format!(
+                "slave::planner::ocp::solve_connector; t_f {:.4} s, {} SQP iterations, {} QP solves",
+                s.t_f_s, iters, s.qp_solves
+            )
+        })
+        .unwrap_or_default();
+    (
+        row_from(id, name, r)
+            .note(note)
+            .baseline(Baseline::Constant {
+                ns: IPOPT_CONNECTOR_NS,
+                label: "IPOPT 27 ms".into(),
+            }),
+        last.map(|s| s.trajectory),
+    )
+}
+
+/// The independent verifier on one trajectory against a case's obstacles.
+fn verifier(
+    settings: &Settings,
+    scenario: &Scenario,
+    traj: Option<&Trajectory>,
+    what: &str,
+) -> Row {
+    let id = "kernels.planner.verify";
+    let name = "collision verifier (fine RK4 + bounds + footprint vs polygons), per trajectory";
+    let Some(traj) = traj else {
+        return Row::not_built(id, GROUP, name, "no trajectory to verify");
+    };
+    let Ok(case) = scenario.case(1) else {
+        return Row::with_outcome(
+            id,
+            GROUP,
+            name,
+            Outcome::Failed("scenario has no case 1".into()),
+        );
+    };
+    let tol = VerifyTolerances::default();
+    let mut passed = false;
+    let r = time_reps(settings.kernel_reps_slow.max(20), 2, || {
+        let rep = verify(
+            traj,
+            &scenario.vehicle,
+            &case.obstacles,
+            &scenario.bounds,
+            &tol,
+        );
+        passed = rep.passed;
+        black_box(rep);
+        Ok(())
+    });
+    row_from(id, name, r).note(format!(
+        "slave::planner::verify::verify on {what} ({} samples) vs the {} case-1 obstacles; passed = {passed}",
+        traj.samples.len(),
+        case.obstacles.len()
+    ))
+}
+
+/// The case-1 plan start -> goal with the planner's default options.
+fn case1_plan(settings: &Settings, scenario: &Scenario) -> (Row, Option<Trajectory>) {
+    let id = "kernels.planner.case1";
+    let name = "planner: case-1 plan start -> goal (hybrid A* + corridor + OCP + verify)";
+    let target = Baseline::Constant {
+        ns: CASE1_TARGET_NS,
+        label: "100 ms target".into(),
+    };
+    let case = match scenario.case(1) {
+        Ok(c) => c,
+        Err(e) => {
+            return (
+                Row::with_outcome(id, GROUP, name, Outcome::Failed(e.to_string())).baseline(target),
+                None,
+            )
+        }
+    };
+    let req = PlanRequest {
+        vehicle: &scenario.vehicle,
+        bounds: scenario.bounds,
+        obstacles: &case.obstacles,
+        start: FullState::at_rest(case.start.x, case.start.y, case.start.theta),
+        goal: FullState::at_rest(case.goal.x, case.goal.y, case.goal.theta),
+        via: &[],
+        options: PlanOptions::default(),
+    };
+    let mut last = None;
+    let r = time_reps(settings.kernel_reps_slow, 1, || {
+        let out = plan(&req).map_err(|e| e.to_string())?;
+        last = Some(out);
+        Ok(())
+    });
+    let note = last
+        .as_ref()
+        .map(|o| {
+            format!(
+                "slave::planner::plan::plan; t_f {:.3} s, {} OCP solves, {} SQP iterations, verified {}",
+                o.report.t_f_s, o.report.ocp_solves, o.report.sqp_iterations, o.report.verified
+            )
+        })
+        .unwrap_or_default();
+    (
+        row_from(id, name, r).note(note).baseline(target),
+        last.map(|o| o.trajectory),
+    )
+}
+
+/// The whole case-2 think (as `bench/benches/think.rs`): original planned without the revealed
+/// obstacle, temporary goal of the splice module's case-2 setting, then one `think` per run on a
+/// 2-thread rayon pool.
+fn case2_think(settings: &Settings, scenario: &Scenario) -> Row {
+    let id = "kernels.splice.think_case2";
+    let base = Baseline::Constant {
+        ns: PAPER_THINK_NS,
+        label: "paper 3.87 s".into(),
+    };
+    let sampling = SamplingSettings::default();
+    let name = format!(
+        "case-2 think (intended + {}x{} connectors + selection), 2 threads",
+        sampling.n_original, sampling.n_intention
+    );
+    let run = || -> Result<(Summary, f64), String> {
+        let case = scenario.case(2).map_err(|e| e.to_string())?;
+        let sc = splice_case(case, Some(CASE2_REVEAL_OBSTACLE)).map_err(|e| e.to_string())?;
+        let planner = OcpSplicePlanner::new(scenario.vehicle);
+        let original = planner
+            .intended(&IntendedRequest {
+                start: FullState::at_rest(case.start.x, case.start.y, case.start.theta),
+                via: &[],
+                goal: FullState::at_rest(case.goal.x, case.goal.y, case.goal.theta),
+                obstacles: &sc.known_before,
+                bounds: &scenario.bounds,
+                deadline: None,
+            })
+            .map_err(|e| format!("original: {e}"))?;
+        let at_t0 = original
+            .sample_at(sc.t0_s)
+            .ok_or_else(|| "empty original".to_string())?;
+        let temp = farthest_feasible_on_segment(
+            [at_t0.x_m, at_t0.y_m],
+            at_t0.theta_rad,
+            CASE2_TEMP_GOAL,
+            &scenario.vehicle,
+            &sc.all,
+            &scenario.bounds,
+        )
+        .map_err(|e| e.to_string())?;
+        let job = Job {
+            version: 1,
+            t0_s: sc.t0_s,
+            current: std::sync::Arc::new(original),
+            via: vec![temp.pose],
+            goal: case.goal,
+            obstacles: std::sync::Arc::new(sc.all.clone()),
+            bounds: scenario.bounds,
+            sampling,
+            deadline: None,
+        };
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .map_err(|e| e.to_string())?;
+        let mut cost_s = 0.0;
+        let s = time_reps(settings.kernel_reps_slow, 1, || {
+            let out = pool
+                .install(|| think(&planner, &job, &|| false))
+                .map_err(|e| e.to_string())?;
+            cost_s = out.selection.integrated.trajectory.duration_s();
+            Ok(())
+        })?;
+        Ok((s, cost_s))
+    };
+    match run() {
+        Ok((s, cost)) => Row::measured(id, GROUP, name, s).note(format!(
+            "slave::splice::think::think with OcpSplicePlanner; integrated cost {cost:.3} s; target p99 <= 50 ms"
+        )),
+        // The splicer's planner adapter reports this until `plan` is wired into it.
+        Err(e) if e.contains("not merged yet") => Row::not_built(
+            id,
+            GROUP,
+            name,
+            "slave::splice OcpSplicePlanner::intended (plan not wired)",
+        ),
+        Err(e) => Row::with_outcome(id, GROUP, name, Outcome::Failed(e)),
+    }
+    .baseline(base)
+}
+
+/// Runs the group and returns its rows.
+pub fn run(settings: &Settings, progress: &mut dyn FnMut(&str)) -> Vec<Row> {
+    let mut rows = Vec::new();
+    progress("kernels.hir.baum_welch_iter");
+    rows.push(baum_welch(settings));
+    progress("kernels.hir.online_step");
+    rows.push(online_step(settings));
+    let scenario = Scenario::load(shared::scenario::paper_scenario_path());
+    let vehicle = scenario.as_ref().map(|s| s.vehicle).unwrap_or_default();
+    progress("kernels.planner.case1");
+    let case1_traj = match &scenario {
+        Ok(sc) => {
+            let (row, traj) = case1_plan(settings, sc);
+            rows.push(row);
+            traj
+        }
+        Err(e) => {
+            rows.push(Row::with_outcome(
+                "kernels.planner.case1",
+                GROUP,
+                "planner: case-1 plan start -> goal",
+                Outcome::Failed(e.to_string()),
+            ));
+            None
+        }
+    };
+    progress("kernels.ocp.connector_n50");
+    let (row, connector_traj) = connector_n50(settings, &vehicle);
+    rows.push(row);
+    progress("kernels.splice.think_case2");
+    rows.push(match &scenario {
+        Ok(sc) => case2_think(settings, sc),
+        Err(e) => Row::with_outcome(
+            "kernels.splice.think_case2",
+            GROUP,
+            "case-2 think",
+            Outcome::Failed(e.to_string()),
+        ),
+    });
+    progress("kernels.planner.verify");
+    let (traj, what) = match (&case1_traj, &connector_traj) {
+        (Some(t), _) => (Some(t), "the case-1 plan"),
+        (None, t) => (t.as_ref(), "the N = 50 connector"),
+    };
+    rows.push(match &scenario {
+        Ok(sc) => verifier(settings, sc, traj, what),
+        Err(e) => Row::with_outcome(
+            "kernels.planner.verify",
+            GROUP,
+            "collision verifier, per trajectory",
+            Outcome::Failed(e.to_string()),
+        ),
+    });
+    rows
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn time_reps_counts_and_propagates_errors() {
+        let mut calls = 0;
+        let s = time_reps(5, 2, || {
+            calls += 1;
+            Ok(())
+        })
+        .expect("ok");
+        assert_eq!((s.count, calls), (5, 7));
+        let mut n = 0;
+        let e = time_reps(5, 0, || {
+            n += 1;
+            if n == 3 {
+                Err("third failed".into())
+            } else {
+                Ok(())
+            }
+        })
+        .expect_err("fails");
+        assert_eq!(e, "third failed");
+        assert!(time_reps(0, 0, || Ok(())).is_err());
+    }
+}
