@@ -102,6 +102,23 @@ pub trait ThinkPort {
     fn latest_version(&self) -> u64;
 }
 
+/// `e` and its `source()` chain joined by `": "`, so a think rejection names the underlying
+/// planner error (which leg, which solver failure), not only the splice stage.
+pub fn error_chain(e: &(dyn std::error::Error + 'static)) -> String {
+    let mut out = e.to_string();
+    let mut cur = e.source();
+    while let Some(s) = cur {
+        let text = s.to_string();
+        // Many errors already print their source; do not repeat it.
+        if !out.ends_with(&text) {
+            out.push_str(": ");
+            out.push_str(&text);
+        }
+        cur = s.source();
+    }
+    out
+}
+
 /// Runs one job synchronously: a one-sample `current` trajectory means "initial plan from this
 /// state"; otherwise the whole splice of Algorithm 2.
 pub fn run_job<P: SplicePlanner + ?Sized>(
@@ -158,7 +175,7 @@ impl<P: SplicePlanner> ThinkPort for SimThink<P> {
         }
         self.latest = job.version;
         let t = std::time::Instant::now();
-        let result = run_job(&self.planner, &job, &|| false).map_err(|e| e.to_string());
+        let result = run_job(&self.planner, &job, &|| false).map_err(|e| error_chain(&e));
         let think_ms = if self.measure_wall_clock {
             t.elapsed().as_secs_f64() * 1e3
         } else {
@@ -222,7 +239,7 @@ impl ThinkPort for WorkerThink {
         self.worker.try_recv().map(|r| ThinkDone {
             version: r.version,
             think_ms: r.think_ms,
-            result: r.outcome.map_err(|e| e.to_string()),
+            result: r.outcome.map_err(|e| error_chain(&e)),
         })
     }
 

@@ -68,12 +68,10 @@ fn case_2_avoids_the_revealed_obstacle_through_a_splice() {
     let (_, s) = sim(2, 1, dir.path());
     // Zero collisions with every obstacle, the revealed one included, goal reached, limits.
     assert_success(&s);
-    // The operator's steering must have produced an intention change and a think job.
-    // (Known gap: the intended plan from the moving state currently fails to converge in the
-    // OCP, so the job is rejected and the original is kept; it does not cross the revealed
-    // obstacle. When it does converge, the splice must be adopted continuously, which
-    // `assert_success` checks through `splice_continuous`.)
+    // The operator's steering must have produced an intention change, a think job and an
+    // adopted splice (continuity checked by `assert_success` through `splice_continuous`).
     assert!(s.think_jobs >= 2, "case 2 must start a think job: {s:#?}");
+    assert!(s.replans >= 1, "case 2 must splice: {s:#?}");
 }
 
 #[test]

@@ -82,6 +82,8 @@ pub struct Intended {
     pub start_index: usize,
     /// The start state used.
     pub start: StartRelaxation,
+    /// Leading via poses dropped as unreachable from the moving start (see [`reachable_via`]).
+    pub dropped_via: usize,
 }
 
 /// Plans the intended trajectory (see the module doc).
@@ -104,6 +106,8 @@ pub fn plan_intended<P: SplicePlanner + ?Sized>(
     })?;
     let node = &current.samples[start_index];
     let exact = FullState::from_sample(node);
+    let (via, dropped_via) = reachable_via(planner.vehicle().a_max_mps2, &exact, via);
+    let via = via.as_slice();
     let mut last_err = None;
     let mut found = None;
     for relax in StartRelaxation::ALL {
@@ -147,7 +151,26 @@ pub fn plan_intended<P: SplicePlanner + ?Sized>(
         trajectory: planned.shifted(shift),
         start_index,
         start: relax,
+        dropped_via,
     })
+}
+
+/// `via` without the leading poses that lie within the braking distance `v^2 / (2 a_max)` of the
+/// moving start (at most the first `via.len()`), and how many were dropped. Such a pose (an
+/// eq. 18 temporary goal from a small force, measured from the vehicle, which may lie behind the
+/// node at t0) cannot be reached without stopping and reversing, which the min-time OCP from the
+/// moving start does not solve; the operator's direction is then honoured by the next change.
+pub fn reachable_via(a_max_mps2: f64, start: &FullState, via: &[Pose]) -> (Vec<Pose>, usize) {
+    let brake_m = if a_max_mps2 > 0.0 {
+        start.v_mps * start.v_mps / (2.0 * a_max_mps2)
+    } else {
+        0.0
+    };
+    let dropped = via
+        .iter()
+        .take_while(|p| (p.x - start.x_m).hypot(p.y - start.y_m) <= brake_m)
+        .count();
+    (via[dropped..].to_vec(), dropped)
 }
 
 #[cfg(test)]
@@ -183,7 +206,31 @@ mod tests {
         let node = &cur.samples[out.start_index];
         assert!(node.t_s >= 1.1 && cur.samples[out.start_index - 1].t_s < 1.1);
         assert_eq!(out.trajectory.samples[0], *node);
+        assert_eq!(out.dropped_via, 0);
         let e = plan_intended(&p, &Trajectory::default(), 1.0, &via, goal, &[], &b, None);
         assert!(matches!(e, Err(SpliceError::InvalidInput { .. })));
+    }
+
+    #[test]
+    fn splice_drops_only_leading_via_within_the_braking_distance() {
+        let start = FullState {
+            v_mps: 2.0,
+            ..FullState::at_rest(0.0, 0.0, 0.0)
+        };
+        let pose = |x: f64| Pose {
+            x,
+            y: 0.0,
+            theta: 0.0,
+        };
+        // Braking distance 2^2 / (2 * 2) = 1 m.
+        let via = [pose(0.1), pose(-0.5), pose(3.0), pose(0.2)];
+        let (kept, dropped) = reachable_via(2.0, &start, &via);
+        assert_eq!(dropped, 2);
+        assert_eq!(kept, vec![pose(3.0), pose(0.2)]);
+        // At rest nothing is dropped; a far first via keeps everything.
+        let rest = FullState::at_rest(0.0, 0.0, 0.0);
+        assert_eq!(reachable_via(2.0, &rest, &via).1, 0);
+        assert_eq!(reachable_via(2.0, &start, &via[2..]).1, 0);
+        assert_eq!(reachable_via(0.0, &start, &via).1, 0);
     }
 }
