@@ -36,7 +36,6 @@ use shared::vehicle::VehicleParams;
 
 use crate::bicycle::BicycleState;
 use crate::hir::{DecoderOptions, GaussianHmm, OnlineDecoder};
-use crate::planner::plan::{plan, PlanOptions, PlanRequest};
 use crate::planner::types::FullState;
 use crate::splice::error::BoxError;
 use crate::splice::planner_api::{IntendedRequest, OcpSplicePlanner, SplicePlanner};
@@ -253,10 +252,9 @@ impl ThinkPort for WorkerThink {
 /// collision filter) for the rest.
 #[derive(Debug, Clone)]
 pub struct SessionPlanner {
-    /// Connectors and collision checks.
+    /// Intended plans, connectors and collision checks (its `plan_options` are those of every
+    /// intended `plan` call; the deadline is replaced by the job's).
     pub splice: OcpSplicePlanner,
-    /// Options of every `plan` call (the deadline is replaced by the job's).
-    pub plan_options: PlanOptions,
 }
 
 impl SessionPlanner {
@@ -264,7 +262,6 @@ impl SessionPlanner {
     pub fn new(vehicle: VehicleParams) -> Self {
         Self {
             splice: OcpSplicePlanner::new(vehicle),
-            plan_options: PlanOptions::default(),
         }
     }
 }
@@ -275,18 +272,7 @@ impl SplicePlanner for SessionPlanner {
     }
 
     fn intended(&self, req: &IntendedRequest<'_>) -> Result<Trajectory, BoxError> {
-        let mut options = self.plan_options.clone();
-        options.deadline = req.deadline;
-        let out = plan(&PlanRequest {
-            vehicle: &self.splice.vehicle,
-            bounds: *req.bounds,
-            obstacles: req.obstacles,
-            start: req.start,
-            goal: req.goal,
-            via: req.via,
-            options,
-        })?;
-        Ok(out.trajectory)
+        self.splice.intended(req)
     }
 
     fn connector(
