@@ -5,8 +5,13 @@
 //! Both sides open the services with [`crate::link::link_qos`]. Crashed peers leave stale
 //! resources; [`IpcNode::cleanup_dead_nodes`] removes them (iceoryx2 dead-node cleanup), and a
 //! new node also cleans up dead ones when it is created.
+//!
+//! [`start_node`] is the binaries' common shell set-up: the SIGINT/SIGTERM stop flag, the node,
+//! and the first dead-node cleanup.
 
 use std::fmt::Debug;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, OnceLock};
 
 use iceoryx2::node::NodeState;
 use iceoryx2::port::publisher::Publisher;
@@ -95,6 +100,12 @@ pub enum IpcError {
         /// Cause.
         source: DelayLineError,
     },
+    /// The SIGINT/SIGTERM handler could not be installed (e.g. another handler owns it).
+    #[error("cannot install the SIGINT/SIGTERM handler: {reason}")]
+    SignalHandler {
+        /// ctrlc's error.
+        reason: String,
+    },
 }
 
 /// Checks that `prefix` is usable as an iceoryx2 prefix: 1..=64 of `[A-Za-z0-9_.-]`.
@@ -134,6 +145,51 @@ pub struct CleanupReport {
     pub cleaned: u64,
     /// Dead nodes that could not be cleaned (permissions, another cleaner).
     pub failed: u64,
+}
+
+/// A binary's started node: the node, the stop flag raised by SIGINT/SIGTERM, and how many
+/// dead nodes of earlier runs the start cleaned up.
+#[derive(Debug)]
+pub struct StartedNode {
+    /// The node.
+    pub node: IpcNode,
+    /// Set (SeqCst) when the process receives SIGINT or SIGTERM; loops poll it.
+    pub stop: Arc<AtomicBool>,
+    /// Dead nodes under the prefix whose resources the start removed.
+    pub dead_nodes_cleaned: u64,
+}
+
+/// The process-wide stop flag (or why its handler could not be installed); initialised once.
+static STOP_FLAG: OnceLock<Result<Arc<AtomicBool>, String>> = OnceLock::new();
+
+/// The process's SIGINT/SIGTERM stop flag, installing the handler on the first call (later calls
+/// return the same flag, so several nodes in one process share it; concurrent first calls wait
+/// for the one that installs it).
+pub fn stop_flag() -> Result<Arc<AtomicBool>, IpcError> {
+    STOP_FLAG
+        .get_or_init(|| {
+            let flag = Arc::new(AtomicBool::new(false));
+            let handler_flag = flag.clone();
+            ctrlc::set_handler(move || handler_flag.store(true, Ordering::SeqCst))
+                .map(|()| flag)
+                .map_err(|e| e.to_string())
+        })
+        .clone()
+        .map_err(|reason| IpcError::SignalHandler { reason })
+}
+
+/// The shell set-up of the `master` and `slave` binaries: installs the SIGINT/SIGTERM stop flag
+/// ([`stop_flag`]), creates the node `name` under `prefix` and cleans up the dead nodes earlier
+/// runs left under it.
+pub fn start_node(prefix: &str, name: &str) -> Result<StartedNode, IpcError> {
+    let stop = stop_flag()?;
+    let node = IpcNode::new(prefix, name)?;
+    let dead_nodes_cleaned = node.cleanup_dead_nodes().cleaned;
+    Ok(StartedNode {
+        node,
+        stop,
+        dead_nodes_cleaned,
+    })
 }
 
 /// An iceoryx2 node of this process. Signals are left to the binary (ctrlc), not to iceoryx2.
@@ -442,6 +498,34 @@ mod tests {
                 "the oldest were dropped, order kept"
             );
             assert_eq!(node.count_dead_nodes(), 0);
+        }
+        remove_files(&p);
+    }
+
+    #[test]
+    fn start_node_shares_one_stop_flag_that_sigterm_raises() {
+        let p = prefix("start");
+        {
+            let a = start_node(&p, "unit_a").unwrap();
+            let b = start_node(&p, "unit_b").unwrap();
+            assert!(Arc::ptr_eq(&a.stop, &b.stop), "one handler, one flag");
+            assert_eq!(a.dead_nodes_cleaned, 0);
+            assert_eq!(a.node.prefix(), p);
+            assert!(!a.stop.load(Ordering::SeqCst));
+            // SAFETY: raise(3) on this process; the ctrlc handler is installed above.
+            unsafe {
+                libc::raise(libc::SIGTERM);
+            }
+            let t0 = std::time::Instant::now();
+            while !b.stop.load(Ordering::SeqCst) && t0.elapsed().as_secs() < 5 {
+                std::thread::sleep(std::time::Duration::from_millis(5));
+            }
+            assert!(b.stop.load(Ordering::SeqCst), "SIGTERM sets the stop flag");
+            // A bad prefix is still an error after the handler exists.
+            assert!(matches!(
+                start_node("bad/prefix", "x"),
+                Err(IpcError::InvalidPrefix { .. })
+            ));
         }
         remove_files(&p);
     }

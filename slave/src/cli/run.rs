@@ -7,15 +7,14 @@
 //! [`VehicleState`].
 
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
+use std::sync::atomic::Ordering;
 
 use anyhow::Context;
 use serde::Serialize;
 use shared::cli::CommonArgs;
 use shared::clock::{Clock, MonotonicClock, NS_PER_S};
 use shared::config::Config;
-use shared::ipc::IpcNode;
+use shared::ipc::{start_node, StartedNode};
 use shared::link::{link_qos, OPERATOR_COMMAND_SERVICE, VEHICLE_STATE_SERVICE};
 use shared::messages::{OperatorCommand, VehicleState};
 use shared::rt::{enable_realtime, Periodic};
@@ -124,14 +123,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             0,
         ),
     };
-    let stop = Arc::new(AtomicBool::new(false));
-    {
-        let stop = stop.clone();
-        ctrlc::set_handler(move || stop.store(true, Ordering::SeqCst))
-            .context("installing the SIGINT/SIGTERM handler")?;
-    }
-    let node = IpcNode::new(&args.common.iox_prefix, "slave")?;
-    let mut dead_nodes_cleaned = node.cleanup_dead_nodes().cleaned;
+    let StartedNode {
+        node,
+        stop,
+        dead_nodes_cleaned,
+    } = start_node(&args.common.iox_prefix, "slave")?;
+    let mut dead_nodes_cleaned = dead_nodes_cleaned;
     let mut receiver = node.receiver::<OperatorCommand>(
         OPERATOR_COMMAND_SERVICE,
         &link_qos(&config.link, config.rates.master_hz),
