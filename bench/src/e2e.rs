@@ -9,7 +9,8 @@
 //!   emulator. The emulator's command log shows when the cue starts moving in the new direction
 //!   (by more than [`CUE_EPSILON`]); latency = that time - the edge time, both on the emulator's
 //!   clock.
-//! - **Intention change -> adopted splice**: needs the fully wired slave (issue 7).
+//! - **Intention change -> adopted splice** ([`crate::splice_e2e`]): the wired session
+//!   (`slave --session`), timed from the slave's recording.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -127,16 +128,18 @@ pub fn cue_latencies(log: &str, edges: &[Edge]) -> Result<(Vec<u64>, usize), Str
     Ok((lat, missed))
 }
 
-/// Whether `slave` has its run mode (the foundation's `--iox-prefix` option).
-fn slave_runs(slave: &Path) -> bool {
+/// Whether `slave --help` mentions `option` (e.g. the run mode's `--iox-prefix`, the wired
+/// session's `--session`).
+fn slave_has(slave: &Path, option: &str) -> bool {
     Command::new(slave)
         .arg("--help")
         .output()
-        .map(|o| String::from_utf8_lossy(&o.stdout).contains("--iox-prefix"))
+        .map(|o| String::from_utf8_lossy(&o.stdout).contains(option))
         .unwrap_or(false)
 }
 
-fn wait_for(path: &Path, timeout: Duration) -> bool {
+/// Waits until `path` exists (true) or `timeout` passes (false).
+pub fn wait_for(path: &Path, timeout: Duration) -> bool {
     let t0 = Instant::now();
     while t0.elapsed() < timeout {
         if path.exists() {
@@ -224,7 +227,7 @@ fn bins(dir: &Path) -> Result<(PathBuf, PathBuf, PathBuf), &'static str> {
     let slave = find_bin(dir, "slave").ok_or("slave binary")?;
     let emu = find_bin(dir, "joystick-emu").ok_or("joystick-emu binary")?;
     let master = find_bin(dir, "master").ok_or("master binary")?;
-    if !slave_runs(&slave) {
+    if !slave_has(&slave, "--iox-prefix") {
         return Err("slave run mode");
     }
     Ok((slave, emu, master))
@@ -253,15 +256,29 @@ pub fn run(settings: &Settings, progress: &mut dyn FnMut(&str)) -> Vec<Row> {
             }
         }
     };
-    vec![
-        row,
-        Row::not_built(
-            "e2e.intention_to_splice",
+    let splice_name = "intention change -> adopted spliced trajectory";
+    let splice_rows = match bins(&settings.bin_dir) {
+        Err(what) => vec![Row::not_built(
+            crate::splice_e2e::ROW_ID,
             GROUP,
-            "intention change -> adopted spliced trajectory",
-            "wired slave: HIR + think worker (issue 7)",
-        ),
-    ]
+            splice_name,
+            what,
+        )],
+        Ok((slave, _, _)) if !slave_has(&slave, "--session") => vec![Row::not_built(
+            crate::splice_e2e::ROW_ID,
+            GROUP,
+            splice_name,
+            "slave --session (issue 7)",
+        )],
+        Ok((slave, emu, master)) => {
+            let runs = settings.splice_runs;
+            let m = crate::splice_e2e::measure((&slave, &emu, &master), runs, progress);
+            crate::splice_e2e::rows(&m, runs)
+        }
+    };
+    let mut rows = vec![row];
+    rows.extend(splice_rows);
+    rows
 }
 
 #[cfg(test)]

@@ -10,7 +10,8 @@
 //! - [`ipc_bare`], [`sleep_loop`], [`cyclictest`]: the baselines.
 //! - [`procs`], [`master_loop`]: the project's binaries as real processes.
 //! - [`project_link`]: round trip and DelayLine accuracy over the project's own link.
-//! - [`ipc`], [`delay`], [`loops`], [`kernels`], [`e2e`]: the bench groups.
+//! - [`ipc`], [`delay`], [`loops`], [`kernels`], [`e2e`]: the bench groups ([`splice_e2e`]:
+//!   the intention -> splice row of `e2e`).
 //! - [`suite`]: runs the groups a bench name selects.
 
 pub mod cli;
@@ -28,6 +29,7 @@ pub mod procs;
 pub mod project_link;
 pub mod rt;
 pub mod sleep_loop;
+pub mod splice_e2e;
 pub mod stats;
 pub mod suite;
 pub mod table;

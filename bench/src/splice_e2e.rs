@@ -1,0 +1,486 @@
+//! The `e2e` row *intention change -> adopted spliced trajectory*: the real wired session
+//! (`slave --session --record`, `joystick-emu` replaying the scripted operator's forces on a
+//! pty, `master --joystick serial:LINK`, 0 ms injected delay, as `demo` runs it) and, from the
+//! slave's MCAP recording, per intention change the time until the control loop adopted the
+//! splice its think job produced.
+//!
+//! Two start points per change: the slave's HIR decode (the [`IntentionChangeRec`] log time)
+//! and the master's stamp of the command that caused it (decode time - the command's age at
+//! the slave, from the [`OperatorCommandRec`] of the same control step). The end point is the
+//! control step that adopted the result (the [`ThinkResultRec`] with `adopted`). Changes that
+//! started no think job (another job was running, or the sector was too small) and jobs whose
+//! result was rejected are counted, not timed: the row never invents a number.
+//!
+//! [`analyse`] is the pure part (records in, counts and latencies out); [`run_session`] the
+//! process shell.
+//!
+//! [`IntentionChangeRec`]: shared::record::IntentionChangeRec
+//! [`OperatorCommandRec`]: shared::record::OperatorCommandRec
+//! [`ThinkResultRec`]: shared::record::ThinkResultRec
+
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+use shared::record::{Record, Recording};
+
+use crate::procs::{scratch_dir, ChildGuard};
+use crate::project_link::unique_prefix;
+use crate::stats::Recorder;
+use crate::table::{Outcome, Row};
+
+const GROUP: &str = "e2e";
+/// The paper's case whose obstacle reveal makes the operator change intention.
+pub const CASE: u32 = 2;
+/// Seed of the scripted operator and the session.
+pub const SEED: u64 = 1;
+/// Row id of the latency row.
+pub const ROW_ID: &str = "e2e.intention_to_splice";
+/// Row id of the master-stamp latency row.
+pub const ROW_ID_MASTER: &str = "e2e.force_stamp_to_splice";
+/// Row id of the think-time row.
+pub const ROW_ID_THINK: &str = "e2e.session_think";
+
+/// What the recording of one or more sessions says about intention changes and splices.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct SpliceLatencies {
+    /// Intention changes the slave's HIR detected.
+    pub changes: u64,
+    /// Of those, the ones that started a think (splice) job.
+    pub jobs: u64,
+    /// Jobs whose result the control loop adopted.
+    pub adopted: u64,
+    /// Jobs without a result before the session ended.
+    pub unanswered: u64,
+    /// Why results were not adopted (the think result's message), in order.
+    pub rejections: Vec<String>,
+    /// Per adopted splice: decode of the change -> adoption, ns.
+    pub from_decode_ns: Vec<u64>,
+    /// Per adopted splice: master's stamp of the causing command -> adoption, ns (only when the
+    /// command's record was found in the same control step).
+    pub from_master_stamp_ns: Vec<u64>,
+    /// Think time of every answered splice job, ms (the worker's wall clock).
+    pub think_ms: Vec<f64>,
+}
+
+impl SpliceLatencies {
+    /// Adds another session's figures.
+    pub fn merge(&mut self, other: SpliceLatencies) {
+        self.changes += other.changes;
+        self.jobs += other.jobs;
+        self.adopted += other.adopted;
+        self.unanswered += other.unanswered;
+        self.rejections.extend(other.rejections);
+        self.from_decode_ns.extend(other.from_decode_ns);
+        self.from_master_stamp_ns.extend(other.from_master_stamp_ns);
+        self.think_ms.extend(other.think_ms);
+    }
+
+    /// `a adopted / j think jobs / c intention changes`.
+    pub fn counts_text(&self) -> String {
+        format!(
+            "{} adopted / {} splice jobs / {} intention changes",
+            self.adopted, self.jobs, self.changes
+        )
+    }
+}
+
+/// Reads the intention changes, the think jobs they started and the adoptions from one
+/// session's records (in log order, log times in ns). Jobs not preceded by a change in the same
+/// control step (the initial plan) are ignored.
+pub fn analyse(records: &[(u64, Record)]) -> SpliceLatencies {
+    let mut out = SpliceLatencies::default();
+    // (log time, age ms) of the newest operator command record
+    let mut last_cmd: Option<(u64, f64)> = None;
+    // (log time, master stamp) of the newest change
+    let mut last_change: Option<(u64, Option<u64>)> = None;
+    // job id -> (change log time, master stamp)
+    let mut open: BTreeMap<u32, (u64, Option<u64>)> = BTreeMap::new();
+    for (t_ns, r) in records {
+        let t_ns = *t_ns;
+        match r {
+            Record::Operator(c) => last_cmd = Some((t_ns, c.age_ms)),
+            Record::IntentionChange(_) => {
+                out.changes += 1;
+                let stamp = last_cmd
+                    .filter(|(t, age)| *t == t_ns && age.is_finite() && *age >= 0.0)
+                    .map(|(_, age)| t_ns.saturating_sub((age * 1e6).round() as u64));
+                last_change = Some((t_ns, stamp));
+            }
+            Record::ThinkJob(j) => {
+                if let Some((tc, stamp)) = last_change.filter(|(tc, _)| *tc == t_ns) {
+                    out.jobs += 1;
+                    open.insert(j.job_id, (tc, stamp));
+                }
+            }
+            Record::ThinkResult(res) => {
+                let Some((tc, stamp)) = open.remove(&res.job_id) else {
+                    continue;
+                };
+                if res.ok {
+                    out.think_ms.push(res.think_ms);
+                }
+                if res.adopted {
+                    out.adopted += 1;
+                    out.from_decode_ns.push(t_ns.saturating_sub(tc));
+                    if let Some(s) = stamp {
+                        out.from_master_stamp_ns.push(t_ns.saturating_sub(s));
+                    }
+                } else {
+                    out.rejections.push(format!(
+                        "job {}: {}",
+                        res.job_id,
+                        if res.message.is_empty() {
+                            "not adopted"
+                        } else {
+                            &res.message
+                        }
+                    ));
+                }
+            }
+            _ => {}
+        }
+    }
+    out.unanswered = open.len() as u64;
+    out
+}
+
+/// The scripted operator's hand forces for the case as the emulator's CSV (`t,f1,f2`), from a
+/// lockstep run of the same case and seed with 0 ms delay (as `demo` does), and the simulated
+/// session length, s.
+pub fn operator_forces_csv(scenario: &Path) -> Result<(String, f64), String> {
+    use slave::sim::setup::{setup_case, SetupOptions};
+    let setup = setup_case(&SetupOptions {
+        scenario: scenario.to_path_buf(),
+        case_id: CASE,
+        seed: SEED,
+        delay_fwd_ms: 0.0,
+        delay_back_ms: 0.0,
+        reveal: None,
+        writer: "sim".into(),
+    })
+    .map_err(|e| format!("case {CASE} set-up: {e}"))?;
+    let model_path = slave::deployed::default_model_path();
+    let model = slave::hir::GaussianHmm::load(&model_path)
+        .map_err(|e| format!("HMM model {}: {e}", model_path.display()))?;
+    let sim = slave::sim::run(
+        &setup,
+        &model,
+        slave::session::SessionPlanner::new(setup.config.vehicle),
+        &slave::sim::SimOptions::default(),
+    )
+    .map_err(|e| format!("lockstep run of case {CASE}: {e}"))?;
+    let mut csv = String::from("t,f1,f2\n");
+    for (_, r) in &sim.records {
+        if let Record::Operator(c) = r {
+            csv.push_str(&format!(
+                "{},{},{}\n",
+                (c.t_s - c.age_ms * 1e-3).max(0.0),
+                c.f1_n,
+                c.f2_n
+            ));
+        }
+    }
+    Ok((csv, sim.duration_s))
+}
+
+/// Runs one wired session as real processes (slave, emulator, master; 0 ms injected delay) for
+/// `duration_s`, replaying `forces_csv`, and returns the slave's recorded records.
+pub fn run_session(
+    bins: (&Path, &Path, &Path),
+    scenario: &Path,
+    forces_csv: &str,
+    duration_s: f64,
+) -> Result<Vec<(u64, Record)>, String> {
+    let (slave, emu, master) = bins;
+    let dir = scratch_dir("splice").map_err(|e| format!("scratch dir: {e}"))?;
+    let result = (|| {
+        let csv = dir.join("operator_forces.csv");
+        std::fs::write(&csv, forces_csv).map_err(|e| format!("{}: {e}", csv.display()))?;
+        let link = dir.join("joystick");
+        let recording = dir.join("recording.mcap");
+        let prefix = unique_prefix("splice");
+        let seed = SEED.to_string();
+        let mut c = Command::new(slave);
+        c.arg("--scenario")
+            .arg(scenario)
+            .args(["--case", &CASE.to_string(), "--session", "--record"])
+            .arg(&recording)
+            .args(["--delay-ms", "0", "--seed", &seed, "--iox-prefix", &prefix])
+            .args(["--duration-s", &format!("{}", duration_s + 2.0)])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null());
+        let slave_child = ChildGuard::spawn(c).map_err(|e| e.to_string())?;
+        let mut c = Command::new(emu);
+        c.arg("--link")
+            .arg(&link)
+            .arg("--csv")
+            .arg(&csv)
+            .args(["--duration-s", &format!("{}", duration_s + 1.0)])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null());
+        let emu_child = ChildGuard::spawn(c).map_err(|e| e.to_string())?;
+        if !crate::e2e::wait_for(&link, Duration::from_secs(5)) {
+            return Err(format!("joystick-emu did not create {}", link.display()));
+        }
+        let mut c = Command::new(master);
+        c.arg("--joystick")
+            .arg(format!("serial:{}", link.display()))
+            .args(["--delay-ms", "0", "--seed", &seed, "--iox-prefix", &prefix])
+            .args(["--duration-s", &format!("{duration_s}")])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null());
+        let master_child = ChildGuard::spawn(c).map_err(|e| e.to_string())?;
+        let limit = Duration::from_secs_f64(duration_s + 20.0);
+        master_child
+            .wait_timeout(limit)
+            .map_err(|e| e.to_string())?;
+        // the slave stops by itself two seconds later and finishes the recording
+        slave_child
+            .wait_timeout(Duration::from_secs(20))
+            .map_err(|e| e.to_string())?;
+        drop(emu_child);
+        let rec = Recording::read(&recording).map_err(|e| e.to_string())?;
+        Ok(rec.records)
+    })();
+    let _ = std::fs::remove_dir_all(&dir);
+    result
+}
+
+/// Runs `runs` sessions and returns the merged figures (or the first error).
+pub fn measure(
+    bins: (&Path, &Path, &Path),
+    runs: u64,
+    progress: &mut dyn FnMut(&str),
+) -> Result<SpliceLatencies, String> {
+    let scenario = shared::scenario::paper_scenario_path();
+    let (csv, sim_duration_s) = operator_forces_csv(&scenario)?;
+    let mut all = SpliceLatencies::default();
+    for k in 0..runs {
+        progress(&format!("{ROW_ID} (session {} of {runs})", k + 1));
+        let records = run_session(bins, &scenario, &csv, sim_duration_s + 3.0)?;
+        all.merge(analyse(&records));
+    }
+    Ok(all)
+}
+
+fn summary_ns(values: &[u64]) -> Option<crate::stats::Summary> {
+    let mut r = Recorder::new();
+    for v in values {
+        r.record_ns(*v);
+    }
+    r.summary()
+}
+
+/// The rows of `measure`'s result over `runs` sessions.
+pub fn rows(m: &Result<SpliceLatencies, String>, runs: u64) -> Vec<Row> {
+    let name = "intention change (slave HIR decode) -> adopted spliced trajectory";
+    let name_master = "intention change (master's command stamp) -> adopted spliced trajectory";
+    let name_think = "think time of the session's splice jobs (worker, 2 threads)";
+    let m = match m {
+        Ok(m) => m,
+        Err(e) => {
+            return vec![Row::with_outcome(
+                ROW_ID,
+                GROUP,
+                name,
+                Outcome::Failed(e.clone()),
+            )]
+        }
+    };
+    let context = format!(
+        "{runs} session(s) of case {CASE}, 0 ms injected delay; {}",
+        m.counts_text()
+    );
+    let rejected = if m.rejections.is_empty() && m.unanswered == 0 {
+        String::new()
+    } else {
+        let mut shown: Vec<&str> = m.rejections.iter().take(2).map(String::as_str).collect();
+        if m.rejections.len() > 2 {
+            shown.push("...");
+        }
+        format!(
+            "; {} not adopted ({}), {} unanswered at the end",
+            m.rejections.len(),
+            shown.join("; "),
+            m.unanswered
+        )
+    };
+    let latency_row = |id: &str, name: &str, values: &[u64]| match summary_ns(values) {
+        Some(s) => Row::measured(id, GROUP, name, s).note(format!("{context}{rejected}")),
+        None => Row::with_outcome(
+            id,
+            GROUP,
+            name,
+            Outcome::Unavailable(format!("no splice adopted: {}{rejected}", m.counts_text())),
+        )
+        .note(context.clone()),
+    };
+    let mut think = Recorder::new();
+    for ms in &m.think_ms {
+        think.record_s(ms * 1e-3);
+    }
+    let think_row = match think.summary() {
+        Some(s) => Row::measured(ROW_ID_THINK, GROUP, name_think, s).note(format!(
+            "ThinkResult.think_ms of {} answered splice jobs; paper 3.87 s (MATLAB)",
+            m.think_ms.len()
+        )),
+        None => Row::with_outcome(
+            ROW_ID_THINK,
+            GROUP,
+            name_think,
+            Outcome::Unavailable(format!("no splice job answered: {}", m.counts_text())),
+        ),
+    };
+    vec![
+        latency_row(ROW_ID, name, &m.from_decode_ns),
+        latency_row(ROW_ID_MASTER, name_master, &m.from_master_stamp_ns),
+        think_row,
+    ]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use shared::record::{IntentionChangeRec, OperatorCommandRec, ThinkJobRec, ThinkResultRec};
+    use shared::scenario::Pose;
+
+    const MS: u64 = 1_000_000;
+
+    fn cmd(age_ms: f64) -> Record {
+        Record::Operator(OperatorCommandRec {
+            age_ms,
+            ..Default::default()
+        })
+    }
+    fn change() -> Record {
+        Record::IntentionChange(IntentionChangeRec::default())
+    }
+    fn job(id: u32) -> Record {
+        Record::ThinkJob(ThinkJobRec {
+            t_s: 0.0,
+            job_id: id,
+            goal: Pose {
+                x: 0.0,
+                y: 0.0,
+                theta: 0.0,
+            },
+            t0_traj_s: 0.0,
+        })
+    }
+    fn result(id: u32, adopted: bool, message: &str) -> Record {
+        Record::ThinkResult(Box::new(ThinkResultRec {
+            job_id: id,
+            ok: true,
+            adopted,
+            think_ms: 300.0,
+            message: message.into(),
+            ..Default::default()
+        }))
+    }
+
+    #[test]
+    fn adopted_splices_are_timed_from_decode_and_from_the_master_stamp() {
+        let recs = vec![
+            // the initial plan: a job without a change in the same step is ignored
+            (1_000 * MS, job(1)),
+            (1_400 * MS, result(1, true, "")),
+            // change at 2 s from a command 15 ms old; its job adopted at 2.34 s
+            (2_000 * MS, cmd(15.0)),
+            (2_000 * MS, change()),
+            (2_000 * MS, job(2)),
+            // a change while job 2 runs starts no job
+            (2_100 * MS, cmd(12.0)),
+            (2_100 * MS, change()),
+            (2_340 * MS, result(2, true, "")),
+            // a rejected job, and one never answered
+            (3_000 * MS, cmd(10.0)),
+            (3_000 * MS, change()),
+            (3_000 * MS, job(3)),
+            (4_000 * MS, result(3, false, "overran its deadline")),
+            (5_000 * MS, change()),
+            (5_000 * MS, job(4)),
+        ];
+        let m = analyse(&recs);
+        assert_eq!(
+            (m.changes, m.jobs, m.adopted, m.unanswered),
+            (4, 3, 1, 1),
+            "{m:?}"
+        );
+        assert_eq!(m.from_decode_ns, vec![340 * MS]);
+        assert_eq!(m.from_master_stamp_ns, vec![355 * MS]);
+        assert_eq!(m.think_ms, vec![300.0, 300.0]);
+        assert_eq!(
+            m.rejections,
+            vec!["job 3: overran its deadline".to_string()]
+        );
+        let rows = rows(&Ok(m), 1);
+        assert_eq!(rows.len(), 3);
+        assert_eq!(rows[0].summary().map(|s| s.count), Some(1));
+        assert!(rows[0]
+            .note
+            .contains("1 adopted / 3 splice jobs / 4 intention changes"));
+    }
+
+    #[test]
+    fn a_session_without_adoption_says_so_instead_of_a_number() {
+        let recs = vec![
+            (2_000 * MS, change()),
+            (2_000 * MS, job(2)),
+            (
+                3_000 * MS,
+                result(2, false, "job version 2 overran its deadline"),
+            ),
+        ];
+        let m = analyse(&recs);
+        assert_eq!((m.changes, m.jobs, m.adopted), (1, 1, 0));
+        // no command record in the change's step: no master-stamp figure
+        assert!(m.from_master_stamp_ns.is_empty());
+        let rows = rows(&Ok(m), 1);
+        assert!(rows[0].summary().is_none());
+        match &rows[0].outcome {
+            Outcome::Unavailable(why) => {
+                assert!(
+                    why.contains("0 adopted / 1 splice jobs / 1 intention changes"),
+                    "{why}"
+                );
+                assert!(why.contains("overran its deadline"), "{why}");
+            }
+            other => panic!("expected Unavailable, got {other:?}"),
+        }
+        // the think time is still measured
+        assert_eq!(rows[2].summary().map(|s| s.count), Some(1));
+    }
+
+    #[test]
+    fn a_failed_session_is_a_failed_row() {
+        let rows = rows(&Err("slave exited with 1".into()), 1);
+        assert_eq!(rows.len(), 1);
+        assert_eq!(
+            rows[0].outcome,
+            Outcome::Failed("slave exited with 1".into())
+        );
+    }
+
+    #[test]
+    fn merging_adds_counts_and_samples() {
+        let mut a = SpliceLatencies {
+            changes: 2,
+            jobs: 1,
+            adopted: 1,
+            from_decode_ns: vec![5],
+            ..Default::default()
+        };
+        a.merge(SpliceLatencies {
+            changes: 3,
+            jobs: 2,
+            adopted: 1,
+            unanswered: 1,
+            from_decode_ns: vec![7],
+            ..Default::default()
+        });
+        assert_eq!((a.changes, a.jobs, a.adopted, a.unanswered), (5, 3, 2, 1));
+        assert_eq!(a.from_decode_ns, vec![5, 7]);
+    }
+}
