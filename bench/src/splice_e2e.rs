@@ -60,8 +60,11 @@ pub struct SpliceLatencies {
     /// Per adopted splice: master's stamp of the causing command -> adoption, ns (only when the
     /// command's record was found in the same control step).
     pub from_master_stamp_ns: Vec<u64>,
-    /// Think time of every answered splice job, ms (the worker's wall clock).
+    /// Think time of every answered splice job, ms (the worker's wall clock; failed and
+    /// overrun jobs included).
     pub think_ms: Vec<f64>,
+    /// Answered splice jobs that returned a trajectory.
+    pub think_ok: u64,
 }
 
 impl SpliceLatencies {
@@ -75,6 +78,7 @@ impl SpliceLatencies {
         self.from_decode_ns.extend(other.from_decode_ns);
         self.from_master_stamp_ns.extend(other.from_master_stamp_ns);
         self.think_ms.extend(other.think_ms);
+        self.think_ok += other.think_ok;
     }
 
     /// `a adopted / j think jobs / c intention changes`.
@@ -118,9 +122,8 @@ pub fn analyse(records: &[(u64, Record)]) -> SpliceLatencies {
                 let Some((tc, stamp)) = open.remove(&res.job_id) else {
                     continue;
                 };
-                if res.ok {
-                    out.think_ms.push(res.think_ms);
-                }
+                out.think_ms.push(res.think_ms);
+                out.think_ok += u64::from(res.ok);
                 if res.adopted {
                     out.adopted += 1;
                     out.from_decode_ns.push(t_ns.saturating_sub(tc));
@@ -315,7 +318,9 @@ pub fn rows(m: &Result<SpliceLatencies, String>, runs: u64) -> Vec<Row> {
             name,
             Outcome::Unavailable(format!("no splice adopted: {}{rejected}", m.counts_text())),
         )
-        .note(context.clone()),
+        .note(format!(
+            "{runs} session(s) of case {CASE}, 0 ms injected delay"
+        )),
     };
     let mut think = Recorder::new();
     for ms in &m.think_ms {
@@ -323,8 +328,10 @@ pub fn rows(m: &Result<SpliceLatencies, String>, runs: u64) -> Vec<Row> {
     }
     let think_row = match think.summary() {
         Some(s) => Row::measured(ROW_ID_THINK, GROUP, name_think, s).note(format!(
-            "ThinkResult.think_ms of {} answered splice jobs; paper 3.87 s (MATLAB)",
-            m.think_ms.len()
+            "ThinkResult.think_ms of {} answered splice jobs ({} returned a trajectory); \
+             paper 3.87 s (MATLAB)",
+            m.think_ms.len(),
+            m.think_ok
         )),
         None => Row::with_outcome(
             ROW_ID_THINK,
@@ -380,6 +387,16 @@ mod tests {
         }))
     }
 
+    fn failed(id: u32, message: &str) -> Record {
+        Record::ThinkResult(Box::new(ThinkResultRec {
+            job_id: id,
+            ok: false,
+            think_ms: 1_030.0,
+            message: message.into(),
+            ..Default::default()
+        }))
+    }
+
     #[test]
     fn adopted_splices_are_timed_from_decode_and_from_the_master_stamp() {
         let recs = vec![
@@ -411,6 +428,7 @@ mod tests {
         assert_eq!(m.from_decode_ns, vec![340 * MS]);
         assert_eq!(m.from_master_stamp_ns, vec![355 * MS]);
         assert_eq!(m.think_ms, vec![300.0, 300.0]);
+        assert_eq!(m.think_ok, 2);
         assert_eq!(
             m.rejections,
             vec!["job 3: overran its deadline".to_string()]
@@ -428,10 +446,7 @@ mod tests {
         let recs = vec![
             (2_000 * MS, change()),
             (2_000 * MS, job(2)),
-            (
-                3_000 * MS,
-                result(2, false, "job version 2 overran its deadline"),
-            ),
+            (3_000 * MS, failed(2, "job version 2 overran its deadline")),
         ];
         let m = analyse(&recs);
         assert_eq!((m.changes, m.jobs, m.adopted), (1, 1, 0));
@@ -449,8 +464,13 @@ mod tests {
             }
             other => panic!("expected Unavailable, got {other:?}"),
         }
-        // the think time is still measured
+        // the think time of the failed job is still measured
         assert_eq!(rows[2].summary().map(|s| s.count), Some(1));
+        assert!(
+            rows[2].note.contains("1 answered splice jobs (0 returned"),
+            "{}",
+            rows[2].note
+        );
     }
 
     #[test]

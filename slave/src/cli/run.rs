@@ -126,9 +126,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let StartedNode {
         node,
         stop,
-        dead_nodes_cleaned,
+        mut dead_nodes_cleaned,
     } = start_node(&args.common.iox_prefix, "slave")?;
-    let mut dead_nodes_cleaned = dead_nodes_cleaned;
     let mut receiver = node.receiver::<OperatorCommand>(
         OPERATOR_COMMAND_SERVICE,
         &link_qos(&config.link, config.rates.master_hz),

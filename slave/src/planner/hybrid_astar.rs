@@ -531,6 +531,17 @@ mod tests {
         }
     }
 
+    /// `search` inside [`bounds`] without a deadline.
+    fn search_in(
+        v: &VehicleParams,
+        field: &ObstacleField,
+        start: [f64; 3],
+        goal: [f64; 3],
+        cfg: &HybridAstarConfig,
+    ) -> Result<HybridPath, HybridAstarError> {
+        search(v, field, &bounds(), start, goal, cfg, None)
+    }
+
     fn check_path(
         v: &VehicleParams,
         field: &ObstacleField,
@@ -564,16 +575,7 @@ mod tests {
         };
         let field = ObstacleField::new(&[wall]).unwrap();
         let (s, g) = ([-10.0, 0.0, 0.0], [10.0, 0.0, 0.0]);
-        let p = search(
-            &v,
-            &field,
-            &bounds(),
-            s,
-            g,
-            &HybridAstarConfig::default(),
-            None,
-        )
-        .unwrap();
+        let p = search_in(&v, &field, s, g, &HybridAstarConfig::default()).unwrap();
         check_path(&v, &field, &p, s, g);
         // It must go around the top end of the wall (y > 5 + R).
         assert!(p.poses.iter().any(|q| q.y_m > 6.0));
@@ -584,16 +586,7 @@ mod tests {
         let v = VehicleParams::default();
         let field = ObstacleField::new(&[]).unwrap();
         let (s, g) = ([0.0, 0.0, 0.0], [0.0, 2.5, 0.0]);
-        let p = search(
-            &v,
-            &field,
-            &bounds(),
-            s,
-            g,
-            &HybridAstarConfig::default(),
-            None,
-        )
-        .unwrap();
+        let p = search_in(&v, &field, s, g, &HybridAstarConfig::default()).unwrap();
         check_path(&v, &field, &p, s, g);
         assert!(p.poses.iter().any(|q| q.direction < 0.0));
     }
@@ -606,27 +599,9 @@ mod tests {
         };
         let field = ObstacleField::new(&[block]).unwrap();
         let cfg = HybridAstarConfig::default();
-        let e = search(
-            &v,
-            &field,
-            &bounds(),
-            [-10.0, 0.0, 0.0],
-            [7.0, 0.0, 0.0],
-            &cfg,
-            None,
-        )
-        .unwrap_err();
+        let e = search_in(&v, &field, [-10.0, 0.0, 0.0], [7.0, 0.0, 0.0], &cfg).unwrap_err();
         assert!(matches!(e, HybridAstarError::GoalBlocked { .. }));
-        let e = search(
-            &v,
-            &field,
-            &bounds(),
-            [6.0, 0.0, 0.0],
-            [-10.0, 0.0, 0.0],
-            &cfg,
-            None,
-        )
-        .unwrap_err();
+        let e = search_in(&v, &field, [6.0, 0.0, 0.0], [-10.0, 0.0, 0.0], &cfg).unwrap_err();
         assert!(matches!(e, HybridAstarError::StartBlocked { .. }));
         // A goal enclosed by a ring of four walls.
         let ring = [
@@ -646,16 +621,7 @@ mod tests {
             max_expansions: 3000,
             ..cfg
         };
-        let e = search(
-            &v,
-            &field,
-            &bounds(),
-            [-10.0, 0.0, 0.0],
-            [13.5, 15.0, 0.0],
-            &cfg,
-            None,
-        )
-        .unwrap_err();
+        let e = search_in(&v, &field, [-10.0, 0.0, 0.0], [13.5, 15.0, 0.0], &cfg).unwrap_err();
         assert!(matches!(e, HybridAstarError::NoPath { .. }), "{e:?}");
         let huge = Bounds {
             x_min: -1e5,
@@ -677,15 +643,7 @@ mod tests {
         ));
         let bad = HybridAstarConfig { step_m: 0.0, ..cfg };
         assert!(matches!(
-            search(
-                &v,
-                &field,
-                &bounds(),
-                [-10.0, 0.0, 0.0],
-                [0.0, 0.0, 0.0],
-                &bad,
-                None
-            ),
+            search_in(&v, &field, [-10.0, 0.0, 0.0], [0.0, 0.0, 0.0], &bad),
             Err(HybridAstarError::InvalidConfig { .. })
         ));
     }
