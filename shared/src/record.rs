@@ -298,30 +298,111 @@ pub enum Record {
     Reveal(RevealRec),
 }
 
+/// The JSON type name of a serialised value.
+fn json_type(v: &serde_json::Value) -> &'static str {
+    use serde_json::Value;
+    match v {
+        Value::Null => "null",
+        Value::Bool(_) => "boolean",
+        Value::Number(n) if n.is_f64() => "number",
+        Value::Number(_) => "integer",
+        Value::String(_) => "string",
+        Value::Array(_) => "array",
+        Value::Object(_) => "object",
+    }
+}
+
+/// The JSON Schema of a record type, derived from the serde form of a `sample` value: one
+/// property per serialised field with its JSON type. Deriving it (instead of listing the fields
+/// by hand beside each struct) keeps the schemas complete when a field is added.
+fn schema_of<T: Serialize>(sample: &T) -> String {
+    let mut props = serde_json::Map::new();
+    if let Ok(serde_json::Value::Object(fields)) = serde_json::to_value(sample) {
+        for (name, value) in fields {
+            props.insert(name, serde_json::json!({ "type": json_type(&value) }));
+        }
+    }
+    serde_json::json!({ "type": "object", "properties": props }).to_string()
+}
+
 /// The channels of a recording: (topic, schema name, JSON schema).
 fn channel_table() -> Vec<(&'static str, &'static str, String)> {
-    let num = |names: &[&str]| -> String {
-        let props: Vec<String> = names
-            .iter()
-            .map(|n| format!("\"{n}\":{{\"type\":\"number\"}}"))
-            .collect();
-        format!(
-            "{{\"type\":\"object\",\"properties\":{{{}}}}}",
-            props.join(",")
-        )
+    let pose = Pose {
+        x: 0.0,
+        y: 0.0,
+        theta: 0.0,
+    };
+    let meta = SessionMeta {
+        writer: String::new(),
+        case_id: 0,
+        seed: 0,
+        delay_fwd_ms: 0.0,
+        delay_back_ms: 0.0,
+        rate_hz: 0.0,
+        vehicle: VehicleParams::default(),
+        bounds: Bounds {
+            x_min: 0.0,
+            x_max: 0.0,
+            y_min: 0.0,
+            y_max: 0.0,
+        },
+        start: pose,
+        goal: pose,
+        middle_goals: Vec::new(),
+        obstacles: Vec::new(),
+        revealed_at_t0: Vec::new(),
+        t0_s: Some(0.0),
+    };
+    let job = ThinkJobRec {
+        t_s: 0.0,
+        job_id: 0,
+        goal: pose,
+        t0_traj_s: 0.0,
     };
     vec![
-        (TOPIC_META, "teleop.SessionMeta", "{\"type\":\"object\",\"properties\":{\"writer\":{\"type\":\"string\"},\"case_id\":{\"type\":\"integer\"},\"seed\":{\"type\":\"integer\"},\"obstacles\":{\"type\":\"array\"}}}".to_string()),
-        (TOPIC_OPERATOR, "teleop.OperatorCommand", num(&["t_s", "seq", "f1_n", "f2_n", "v_ref_mps", "age_ms"])),
-        (TOPIC_VEHICLE, "teleop.VehicleState", num(&["t_s", "x_m", "y_m", "theta_rad", "v_mps", "phi_rad", "a_mps2", "omega_radps", "v_ref_mps", "cross_track_m", "tracking_error_m", "heading_error_rad", "tau_s", "traj_version"])),
-        (TOPIC_TRAJECTORY, "teleop.Trajectory", "{\"type\":\"object\",\"properties\":{\"t_s\":{\"type\":\"number\"},\"version\":{\"type\":\"integer\"},\"reason\":{\"type\":\"string\"},\"samples\":{\"type\":\"array\",\"items\":{\"type\":\"object\"}}}}".to_string()),
-        (TOPIC_INTENTION, "teleop.Intention", num(&["t_s", "state", "sector_angle_rad", "posterior"])),
-        (TOPIC_INTENTION_CHANGE, "teleop.IntentionChange", num(&["t_s", "from_state", "to_state", "sector_angle_rad"])),
-        (TOPIC_THINK_JOB, "teleop.ThinkJob", num(&["t_s", "job_id", "t0_traj_s"])),
-        (TOPIC_THINK_RESULT, "teleop.ThinkResult", "{\"type\":\"object\",\"properties\":{\"t_s\":{\"type\":\"number\"},\"job_id\":{\"type\":\"integer\"},\"ok\":{\"type\":\"boolean\"},\"adopted\":{\"type\":\"boolean\"},\"think_ms\":{\"type\":\"number\"},\"t_f_s\":{\"type\":\"number\"},\"message\":{\"type\":\"string\"}}}".to_string()),
-        (TOPIC_FAULT, "teleop.Fault", "{\"type\":\"object\",\"properties\":{\"t_s\":{\"type\":\"number\"},\"source\":{\"type\":\"string\"},\"code\":{\"type\":\"string\"},\"message\":{\"type\":\"string\"}}}".to_string()),
-        (TOPIC_LOOP_STATS, "teleop.LoopStats", num(&["t_s", "cycles", "missed_periods", "lateness_max_us", "work_max_us", "dropped_records"])),
-        (TOPIC_REVEAL, "teleop.Reveal", num(&["t_s", "obstacle_index"])),
+        (TOPIC_META, "teleop.SessionMeta", schema_of(&meta)),
+        (
+            TOPIC_OPERATOR,
+            "teleop.OperatorCommand",
+            schema_of(&OperatorCommandRec::default()),
+        ),
+        (
+            TOPIC_VEHICLE,
+            "teleop.VehicleState",
+            schema_of(&VehicleStateRec::default()),
+        ),
+        (
+            TOPIC_TRAJECTORY,
+            "teleop.Trajectory",
+            schema_of(&TrajectoryRec::default()),
+        ),
+        (
+            TOPIC_INTENTION,
+            "teleop.Intention",
+            schema_of(&IntentionRec::default()),
+        ),
+        (
+            TOPIC_INTENTION_CHANGE,
+            "teleop.IntentionChange",
+            schema_of(&IntentionChangeRec::default()),
+        ),
+        (TOPIC_THINK_JOB, "teleop.ThinkJob", schema_of(&job)),
+        (
+            TOPIC_THINK_RESULT,
+            "teleop.ThinkResult",
+            schema_of(&ThinkResultRec::default()),
+        ),
+        (TOPIC_FAULT, "teleop.Fault", schema_of(&FaultRec::default())),
+        (
+            TOPIC_LOOP_STATS,
+            "teleop.LoopStats",
+            schema_of(&LoopStatsRec::default()),
+        ),
+        (
+            TOPIC_REVEAL,
+            "teleop.Reveal",
+            schema_of(&RevealRec::default()),
+        ),
     ]
 }
 
@@ -943,6 +1024,34 @@ mod tests {
             Recording::read(&p),
             Err(RecordError::NoMeta { .. })
         ));
+    }
+
+    #[test]
+    fn schemas_list_every_serialised_field_with_its_type() {
+        let table = channel_table();
+        assert_eq!(table.len(), 11, "one channel per record kind");
+        let schema = |topic: &str| -> serde_json::Value {
+            let (_, _, s) = table.iter().find(|(t, _, _)| *t == topic).expect(topic);
+            serde_json::from_str(s).expect("valid JSON")
+        };
+        let vehicle = schema(TOPIC_VEHICLE);
+        let props = vehicle["properties"].as_object().expect("properties");
+        assert_eq!(props.len(), 14, "{props:?}");
+        assert_eq!(props["x_m"]["type"], "number");
+        assert_eq!(props["traj_version"]["type"], "integer");
+        // fields the hand-written lists had missed
+        let traj = schema(TOPIC_TRAJECTORY);
+        assert_eq!(traj["properties"]["tau_at_adoption_s"]["type"], "number");
+        assert_eq!(traj["properties"]["samples"]["type"], "array");
+        let job = schema(TOPIC_THINK_JOB);
+        assert_eq!(job["properties"]["goal"]["type"], "object");
+        let meta = schema(TOPIC_META);
+        assert_eq!(meta["properties"]["writer"]["type"], "string");
+        assert_eq!(meta["properties"]["t0_s"]["type"], "number");
+        assert_eq!(
+            schema(TOPIC_THINK_RESULT)["properties"]["adopted"]["type"],
+            "boolean"
+        );
     }
 
     #[test]
