@@ -150,6 +150,49 @@ pub fn wait_for(path: &Path, timeout: Duration) -> bool {
     false
 }
 
+/// Starts `joystick-emu` replaying the force CSV `csv` for `duration_s` on a pty reachable at
+/// `link` (logging the PositionCommands it receives to `command_log`) and waits for the link.
+/// Output is discarded.
+pub fn spawn_emulator(
+    emu: &Path,
+    link: &Path,
+    csv: &Path,
+    command_log: Option<&Path>,
+    duration_s: f64,
+) -> Result<ChildGuard, String> {
+    let mut c = Command::new(emu);
+    c.arg("--link").arg(link).arg("--csv").arg(csv);
+    if let Some(log) = command_log {
+        c.arg("--command-log").arg(log);
+    }
+    c.args(["--duration-s", &format!("{duration_s}")])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null());
+    let child = ChildGuard::spawn(c).map_err(|e| e.to_string())?;
+    if !wait_for(link, Duration::from_secs(5)) {
+        return Err(format!("joystick-emu did not create {}", link.display()));
+    }
+    Ok(child)
+}
+
+/// Starts `master --joystick serial:LINK` on the iceoryx2 `prefix` with 0 ms injected delay for
+/// `duration_s`. Output is discarded.
+pub fn spawn_master(
+    master: &Path,
+    link: &Path,
+    prefix: &str,
+    duration_s: f64,
+) -> Result<ChildGuard, String> {
+    let mut c = Command::new(master);
+    c.arg("--joystick")
+        .arg(format!("serial:{}", link.display()))
+        .args(["--duration-s", &format!("{duration_s}")])
+        .args(["--delay-ms", "0", "--iox-prefix", prefix])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null());
+    ChildGuard::spawn(c).map_err(|e| e.to_string())
+}
+
 /// Runs the three processes for `duration_s` and returns the cue-latency distribution, the
 /// number of edges and the number missed.
 pub fn force_to_cue(
@@ -185,28 +228,8 @@ pub fn force_to_cue(
             .arg(&scenario);
         quiet(&mut c);
         let slave_child = ChildGuard::spawn(c).map_err(|e| e.to_string())?;
-        let mut c = Command::new(emu);
-        c.arg("--link")
-            .arg(&link)
-            .arg("--csv")
-            .arg(&csv)
-            .arg("--command-log")
-            .arg(&log)
-            .arg("--duration-s")
-            .arg(format!("{duration_s}"));
-        quiet(&mut c);
-        let emu_child = ChildGuard::spawn(c).map_err(|e| e.to_string())?;
-        if !wait_for(&link, Duration::from_secs(5)) {
-            return Err(format!("joystick-emu did not create {}", link.display()));
-        }
-        let mut c = Command::new(master);
-        c.arg("--joystick")
-            .arg(format!("serial:{}", link.display()))
-            .arg("--duration-s")
-            .arg(format!("{duration_s}"))
-            .args(["--delay-ms", "0", "--iox-prefix", &prefix]);
-        quiet(&mut c);
-        let master_child = ChildGuard::spawn(c).map_err(|e| e.to_string())?;
+        let emu_child = spawn_emulator(emu, &link, &csv, Some(&log), duration_s)?;
+        let master_child = spawn_master(master, &link, &prefix, duration_s)?;
         let limit = Duration::from_secs_f64(duration_s + 20.0);
         emu_child.wait_timeout(limit).map_err(|e| e.to_string())?;
         drop(master_child);

@@ -25,6 +25,7 @@ use std::time::Duration;
 
 use shared::record::{Record, Recording};
 
+use crate::e2e::{spawn_emulator, spawn_master};
 use crate::procs::{scratch_dir, ChildGuard};
 use crate::project_link::unique_prefix;
 use crate::stats::Recorder;
@@ -215,26 +216,8 @@ pub fn run_session(
             .stdout(Stdio::null())
             .stderr(Stdio::null());
         let slave_child = ChildGuard::spawn(c).map_err(|e| e.to_string())?;
-        let mut c = Command::new(emu);
-        c.arg("--link")
-            .arg(&link)
-            .arg("--csv")
-            .arg(&csv)
-            .args(["--duration-s", &format!("{}", duration_s + 1.0)])
-            .stdout(Stdio::null())
-            .stderr(Stdio::null());
-        let emu_child = ChildGuard::spawn(c).map_err(|e| e.to_string())?;
-        if !crate::e2e::wait_for(&link, Duration::from_secs(5)) {
-            return Err(format!("joystick-emu did not create {}", link.display()));
-        }
-        let mut c = Command::new(master);
-        c.arg("--joystick")
-            .arg(format!("serial:{}", link.display()))
-            .args(["--delay-ms", "0", "--seed", &seed, "--iox-prefix", &prefix])
-            .args(["--duration-s", &format!("{duration_s}")])
-            .stdout(Stdio::null())
-            .stderr(Stdio::null());
-        let master_child = ChildGuard::spawn(c).map_err(|e| e.to_string())?;
+        let emu_child = spawn_emulator(emu, &link, &csv, None, duration_s + 1.0)?;
+        let master_child = spawn_master(master, &link, &prefix, duration_s)?;
         let limit = Duration::from_secs_f64(duration_s + 20.0);
         master_child
             .wait_timeout(limit)
