@@ -26,6 +26,7 @@ use super::ocp::{solve_ocp, OcpError, OcpOptions, OcpSpec};
 use super::types::{FullState, NodeBoxes};
 use super::verify::{verify_with_field, VerifyTolerances, Violation};
 use super::warm_start::{resample_uniform, time_parametrise, ProfileConfig};
+use crate::bicycle::rk4_step;
 use crate::trajectory::Trajectory;
 
 /// What to do with a start, goal or middle goal whose footprint disks touch an obstacle.
@@ -600,6 +601,39 @@ fn pin_ends(t: &mut Trajectory, s0: &FullState, s1: &FullState) {
     }
 }
 
+/// Node 1 of the OCP is fixed by the start state and the start's control, which the first
+/// interval holds (eq. 20's boundary condition): sets the guess's sample 1 to the start
+/// integrated over the guess's first step, so that the corridor box of node 1 is grown around
+/// where node 1 can be. For a start at rest this is the start itself; a box grown around the
+/// warm start's sample 1 instead may not contain it, which makes the OCP infeasible.
+fn pin_first_interval(t: &mut Trajectory, s0: &FullState, wheelbase_m: f64) {
+    if t.samples.len() < 3 {
+        return;
+    }
+    let h_s = t.samples[1].t_s - t.samples[0].t_s;
+    let s = [s0.x_m, s0.y_m, s0.theta_rad, s0.v_mps, s0.phi_rad];
+    let s = rk4_step(&s, &[s0.a_mps2, s0.omega_radps], wheelbase_m, h_s);
+    let p = &mut t.samples[1];
+    (p.x_m, p.y_m, p.theta_rad, p.v_mps, p.phi_rad) = (s[0], s[1], s[2], s[3], s[4]);
+}
+
+/// When the box of node 1 misses the disk centres of the guess's node 1 (set by
+/// [`pin_first_interval`]: where the start's state and control take the vehicle) but the box of
+/// node 0 holds them, node 1 gets node 0's box: it is free of obstacles for the disk radius (the
+/// end boxes are grown with the bare radius) and lets node 1 be where the dynamics put it. The
+/// corridor's interior boxes keep an extra margin and nudge blocked seeds, so near an obstacle
+/// node 1's box can exclude a start that is itself free.
+fn first_box_reaches_start(boxes: &mut [NodeBoxes], guess: &Trajectory, vehicle: &VehicleParams) {
+    let (Some(p), true) = (guess.samples.get(1), boxes.len() >= 3) else {
+        return;
+    };
+    let (f, r) = vehicle.disk_centres(p.x_m, p.y_m, p.theta_rad);
+    let holds = |b: &NodeBoxes| b.front.contains(f[0], f[1]) && b.rear.contains(r[0], r[1]);
+    if !holds(&boxes[1]) && holds(&boxes[0]) {
+        boxes[1] = boxes[0];
+    }
+}
+
 /// Solves every leg between consecutive `states` along its warm-start path.
 fn solve_legs(
     req: &PlanRequest,
@@ -645,12 +679,16 @@ fn solve_leg(
         };
         let mut guess = resample_uniform(warm, n);
         pin_ends(&mut guess, &s0, &s1);
+        pin_first_interval(&mut guess, &s0, req.vehicle.wheelbase_m);
         let t_c = Instant::now();
         let boxes = build_corridor(req.vehicle, field, &req.bounds, &guess, &corridor_cfg)
             .map_err(|source| PlanError::Corridor { leg, source });
         report.corridor_ms += ms_since(t_c);
         let boxes = match boxes {
-            Ok((b, _)) => b,
+            Ok((mut b, _)) => {
+                first_box_reaches_start(&mut b, &guess, req.vehicle);
+                b
+            }
             Err(e) => {
                 tracing::debug!(leg, attempt, n, error = %e, "corridor failed");
                 last_err = Some(e);
@@ -700,7 +738,8 @@ fn solve_leg(
             pin_ends(&mut seeds, &s0, &s1);
             let rebuilt = build_corridor(req.vehicle, field, &req.bounds, &seeds, &corridor_cfg);
             report.corridor_ms += ms_since(t_c);
-            let Ok((boxes2, _)) = rebuilt else { break };
+            let Ok((mut boxes2, _)) = rebuilt else { break };
+            first_box_reaches_start(&mut boxes2, &seeds, req.vehicle);
             let spec2 = OcpSpec {
                 boxes: Some(&boxes2),
                 guess: &sol.trajectory,

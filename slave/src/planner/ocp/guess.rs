@@ -423,6 +423,29 @@ pub fn check_boundary(spec: &OcpSpec) -> Result<(), OcpError> {
                 }
             }
         }
+        // A start at rest with zero acceleration does not move during the first interval
+        // (its control is fixed to the start's): node 1 has the start's pose.
+        let s = &spec.start;
+        if n >= 2 && s.v_mps == 0.0 && s.a_mps2 == 0.0 {
+            let (f, r) = veh.disk_centres(s.x_m, s.y_m, s.theta_rad);
+            // Within a tenth of the feasibility tolerance: a box grown around node 1 of an
+            // earlier solution has the start on its edge up to rounding.
+            const TOL_M: f64 = 1e-7;
+            for (which, c, bx) in [("front", f, &boxes[1].front), ("rear", r, &boxes[1].rear)] {
+                let inside = c[0] >= bx.x_min - TOL_M
+                    && c[0] <= bx.x_max + TOL_M
+                    && c[1] >= bx.y_min - TOL_M
+                    && c[1] <= bx.y_max + TOL_M;
+                if !inside {
+                    return Err(OcpError::Infeasible {
+                        what: format!(
+                            "the start is at rest, so node 1 keeps its pose, but its {which} disk centre ({:.4}, {:.4}) lies outside boxes[1].{which} {bx:?}",
+                            c[0], c[1]
+                        ),
+                    });
+                }
+            }
+        }
     }
     Ok(())
 }

@@ -7,7 +7,8 @@
 //! make the KKT matrix dense (fill-in in the LDL factor); per-interval copies keep it banded.
 //! The QP appends two elastic slacks `p, q >= 0` per dynamics defect (`10N`; the defect row is
 //! `c + J d = p - q`, whose slacks have degree one in the KKT graph and cause no fill-in) and,
-//! with boxes, one per disk centre coordinate of each interior node (`4(N-1)`).
+//! with boxes, one per disk centre coordinate of each interior node (`4(N-1)`). The hard QP form
+//! has no dynamics slacks, and optionally no box slacks either ([`Layout::box_slacks`]).
 
 /// Index helpers for a transcription with `n` intervals.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -18,6 +19,9 @@ pub struct Layout {
     pub with_boxes: bool,
     /// Whether the QP has elastic slacks on the dynamics (S-l1-QP) or hard linearised dynamics.
     pub elastic: bool,
+    /// Whether the box rows have elastic slacks (always in the elastic form; optional in the
+    /// hard form).
+    pub box_slacks: bool,
 }
 
 /// State component offsets inside a node.
@@ -78,9 +82,29 @@ impl Layout {
             0
         }
     }
+    /// Number of box slacks of the QP (`4(N-1)` with boxes and box slacks, else 0).
+    pub fn n_box_slacks(&self) -> usize {
+        if self.box_slacks {
+            4 * self.n_box_nodes()
+        } else {
+            0
+        }
+    }
+    /// Whether the box rows are elastic.
+    pub fn elastic_boxes(&self) -> bool {
+        self.box_slacks
+    }
+    /// QP rows per box coordinate: upper, lower (and slack >= 0 with box slacks).
+    pub fn box_rows(&self) -> usize {
+        if self.box_slacks {
+            3
+        } else {
+            2
+        }
+    }
     /// Number of QP variables (z step plus slacks).
     pub fn n_qp(&self) -> usize {
-        self.nz() + self.n_dyn_slacks() + 4 * self.n_box_nodes()
+        self.nz() + self.n_dyn_slacks() + self.n_box_slacks()
     }
     /// The six active inputs of interval k: theta_k, v_k, phi_k, a_k, omega_k, h_k.
     pub fn active(&self, k: usize) -> [usize; 6] {
@@ -105,6 +129,7 @@ mod tests {
             n: 4,
             with_boxes: true,
             elastic: true,
+            box_slacks: true,
         };
         let mut seen = vec![false; l.n_qp()];
         let mut mark = |i: usize| {
@@ -131,5 +156,29 @@ mod tests {
             }
         }
         assert!(seen.iter().all(|&s| s));
+    }
+}
+
+#[cfg(test)]
+mod hard_tests {
+    use super::*;
+
+    #[test]
+    fn hard_form_without_box_slacks_has_only_the_step() {
+        let l = Layout {
+            n: 4,
+            with_boxes: true,
+            elastic: false,
+            box_slacks: false,
+        };
+        assert_eq!(l.n_qp(), l.nz());
+        assert_eq!(l.box_rows(), 2);
+        let e = Layout {
+            elastic: true,
+            box_slacks: true,
+            ..l
+        };
+        assert_eq!(e.n_qp(), e.nz() + 10 * 4 + 4 * 3);
+        assert_eq!(e.box_rows(), 3);
     }
 }

@@ -50,7 +50,8 @@
 //! from the QP duals, assembled per interval (6x6 blocks over theta, v, phi, a, omega, h) and
 //! projected onto the PSD cone block by block (eigenvalue clipping), so clarabel always sees a
 //! convex QP. Each clarabel solver is built once and updated in place (`update_P/A/q/b`).
-//! [`solve_connector`] retries from slower guesses when the SQP does not converge.
+//! [`solve_connector`] retries from slower guesses when the SQP stops early without converging,
+//! within one iteration cap for all attempts.
 
 pub mod ad;
 mod guess;
@@ -133,6 +134,33 @@ pub struct OcpOptions {
     /// max constraint violation is at most this; the elastic QP is the fallback whenever a hard
     /// QP is infeasible. 0 = always elastic.
     pub hard_qp_below_violation: f64,
+    /// The hard QP form also drops the box slacks (hard linearised corridor rows: the smallest
+    /// KKT system); an infeasible hard QP falls back to the elastic form as above.
+    pub hard_qp_drops_box_slacks: bool,
+    /// clarabel's interior-point iteration cap per QP. A QP that hits it is a failed SQP step
+    /// (the trust region shrinks), not an error.
+    pub qp_max_iterations: u32,
+    /// Convergence on a flat objective: feasible, and the objective changed by at most this
+    /// fraction on each of the last [`OcpOptions::flat_steps_to_converge`] accepted steps.
+    pub tol_objective_change: f64,
+    /// Accepted feasible steps in a row with a flat objective that count as converged.
+    pub flat_steps_to_converge: usize,
+    /// Rejected or stalled steps in a row at a feasible iterate after which the SQP stops with
+    /// that iterate (the model no longer predicts the functions at any radius tried).
+    pub max_failed_steps_when_feasible: usize,
+    /// A second-order correction is tried only when the plain step's ratio of actual to
+    /// predicted merit decrease is below this (the step would be rejected: Maratos effect).
+    pub soc_below_rho: f64,
+    /// Multipliers of elastic rows above this fraction of mu count as saturated (their slack
+    /// is active) and do not raise the penalty.
+    pub penalty_saturation: f64,
+    /// When `2 max |lambda| > mu`, mu becomes this factor times `max |lambda|`.
+    pub penalty_growth: f64,
+    /// On a rejected step the radius becomes this fraction of the step's scaled norm.
+    pub reject_shrink: f64,
+    /// Accept steps with a filter (Fletcher-Leyffer: objective and l1 violation as two
+    /// criteria) instead of the l1 merit function; the QPs and their penalty are unchanged.
+    pub filter_acceptance: bool,
 }
 
 impl Default for OcpOptions {
@@ -149,7 +177,7 @@ impl Default for OcpOptions {
             t_f_max_s: 600.0,
             trust_region_initial: 1.0,
             trust_region_max: 100.0,
-            trust_region_min: 1e-9,
+            trust_region_min: 1e-7,
             penalty_initial: 10.0,
             penalty_max: 1e5,
             hessian_proximal: 1e-6,
@@ -158,6 +186,16 @@ impl Default for OcpOptions {
             qp_iterative_refinement: false,
             qp_tol_gap: 1e-7,
             hard_qp_below_violation: 1.0,
+            hard_qp_drops_box_slacks: false,
+            qp_max_iterations: 50,
+            tol_objective_change: 1e-5,
+            flat_steps_to_converge: 2,
+            max_failed_steps_when_feasible: 3,
+            soc_below_rho: 0.1,
+            penalty_saturation: 0.99,
+            penalty_growth: 4.0,
+            reject_shrink: 0.25,
+            filter_acceptance: true,
         }
     }
 }
@@ -237,9 +275,11 @@ pub fn solve_ocp(spec: &OcpSpec, opts: &OcpOptions) -> Result<OcpSolution, OcpEr
 }
 
 /// Eq. 20: full state fixed at both ends, no obstacles, minimum time. Builds its own guess
-/// ([`connector_guess`]); if the SQP does not converge from it, retries from slower, gentler
-/// guesses ([`paced_connector_guess`] at pace 0.5 and 0.25) within the same deadline. The
-/// returned counts cover all attempts.
+/// ([`connector_guess`]); if the SQP stops without converging before using up
+/// [`OcpOptions::max_sqp_iterations`], the remaining iterations go to a retry from a slower,
+/// gentler guess ([`paced_connector_guess`] at pace 0.5, then 0.25). The cap bounds the
+/// iterations of all attempts together, so a connector that does not converge fails after at
+/// most that many iterations. The returned counts cover all attempts.
 pub fn solve_connector(
     vehicle: &VehicleParams,
     start: FullState,
@@ -247,10 +287,20 @@ pub fn solve_connector(
     n_intervals: usize,
     opts: &OcpOptions,
 ) -> Result<OcpSolution, OcpError> {
+    /// A retry with fewer iterations left than this cannot converge: fail instead.
+    const MIN_RETRY_ITERATIONS: usize = 5;
     let t0 = Instant::now();
     let (mut its, mut qps) = (0, 0);
     let mut last_err = None;
     for pace in [1.0, 0.5, 0.25] {
+        let left = opts.max_sqp_iterations.saturating_sub(its);
+        if last_err.is_some() && left < MIN_RETRY_ITERATIONS {
+            break;
+        }
+        let attempt_opts = OcpOptions {
+            max_sqp_iterations: left,
+            ..opts.clone()
+        };
         let guess = paced_connector_guess(vehicle, &start, &goal, n_intervals.max(1), pace);
         let spec = OcpSpec {
             vehicle,
@@ -260,7 +310,7 @@ pub fn solve_connector(
             guess: &guess,
             n_intervals,
         };
-        match sqp::solve_counted(&spec, opts) {
+        match sqp::solve_counted(&spec, &attempt_opts) {
             Ok(mut sol) => {
                 sol.sqp_iterations += its;
                 sol.qp_solves += qps;

@@ -63,12 +63,32 @@ pub struct Rows {
     pub n_ineq: usize,
 }
 
+/// Why a QP solve produced no usable step.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum QpFailure {
+    /// clarabel stopped on its iteration cap or without progress: the QP is badly conditioned
+    /// at this trust-region radius (a failed step for the SQP, not a fatal error).
+    Stalled(String),
+    /// Primal or dual infeasible, or any other status.
+    Failed(String),
+}
+
+impl std::fmt::Display for QpFailure {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Stalled(s) => write!(f, "stalled: {s}"),
+            Self::Failed(s) => f.write_str(s),
+        }
+    }
+}
+
 /// The clarabel solver for one QP structure.
 pub struct QpSolver {
     solver: Option<DefaultSolver<f64>>,
     rows: Rows,
     refine: bool,
     tol_gap: f64,
+    max_iter: u32,
     /// Solves done.
     pub solves: usize,
     /// Interior-point iterations of the last solve.
@@ -87,13 +107,15 @@ pub struct QpResult<'a> {
 
 impl QpSolver {
     /// An empty solver for the given row layout (created at the first solve), with clarabel's
-    /// iterative refinement on or off and its absolute and relative duality-gap tolerance.
-    pub fn new(rows: Rows, refine: bool, tol_gap: f64) -> Self {
+    /// iterative refinement on or off, its absolute and relative duality-gap tolerance and its
+    /// interior-point iteration cap.
+    pub fn new(rows: Rows, refine: bool, tol_gap: f64, max_iter: u32) -> Self {
         Self {
             solver: None,
             rows,
             refine,
             tol_gap,
+            max_iter,
             solves: 0,
             last_iterations: 0,
             last_time_s: 0.0,
@@ -105,7 +127,7 @@ impl QpSolver {
             verbose: false,
             presolve_enable: false,
             input_sparse_dropzeros: false,
-            max_iter: 200,
+            max_iter: self.max_iter,
             time_limit: time_limit_s,
             iterative_refinement_enable: self.refine,
             tol_gap_abs: self.tol_gap,
@@ -125,7 +147,7 @@ impl QpSolver {
         b: &Vec<f64>,
         rebuild: bool,
         time_limit_s: f64,
-    ) -> Result<QpResult<'_>, String> {
+    ) -> Result<QpResult<'_>, QpFailure> {
         let cones = [
             SupportedConeT::ZeroConeT(self.rows.n_eq),
             SupportedConeT::NonnegativeConeT(self.rows.n_ineq),
@@ -133,21 +155,25 @@ impl QpSolver {
         let fresh = rebuild || self.solver.is_none();
         if fresh {
             let s = DefaultSolver::new(p, q, a, b, &cones, self.settings(time_limit_s))
-                .map_err(|e| format!("setup: {e}"))?;
+                .map_err(|e| QpFailure::Failed(format!("setup: {e}")))?;
             self.solver = Some(s);
         }
         let Some(solver) = self.solver.as_mut() else {
-            return Err("solver missing".into());
+            return Err(QpFailure::Failed("solver missing".into()));
         };
         if !fresh {
             solver
                 .update_P(&p.nzval)
-                .map_err(|e| format!("update_P: {e}"))?;
+                .map_err(|e| QpFailure::Failed(format!("update_P: {e}")))?;
             solver
                 .update_A(&a.nzval)
-                .map_err(|e| format!("update_A: {e}"))?;
-            solver.update_q(q).map_err(|e| format!("update_q: {e}"))?;
-            solver.update_b(b).map_err(|e| format!("update_b: {e}"))?;
+                .map_err(|e| QpFailure::Failed(format!("update_A: {e}")))?;
+            solver
+                .update_q(q)
+                .map_err(|e| QpFailure::Failed(format!("update_q: {e}")))?;
+            solver
+                .update_b(b)
+                .map_err(|e| QpFailure::Failed(format!("update_b: {e}")))?;
         }
         solver.solve();
         self.solves += 1;
@@ -158,7 +184,10 @@ impl QpSolver {
                 x: &solver.solution.x,
                 z: &solver.solution.z,
             }),
-            other => Err(format!("{other:?}")),
+            other @ (SolverStatus::MaxIterations
+            | SolverStatus::InsufficientProgress
+            | SolverStatus::NumericalError) => Err(QpFailure::Stalled(format!("{other:?}"))),
+            other => Err(QpFailure::Failed(format!("{other:?}"))),
         }
     }
 }
@@ -188,7 +217,7 @@ mod tests {
         let ap = Pattern::new(2, 2, &[(0, 0), (0, 1), (1, 0)]);
         let mut a = ap.mat.clone();
         a.nzval = vec![1.0, 1.0, 1.0];
-        let mut s = QpSolver::new(Rows { n_eq: 1, n_ineq: 1 }, true, 1e-8);
+        let mut s = QpSolver::new(Rows { n_eq: 1, n_ineq: 1 }, true, 1e-8, 50);
         let r = s
             .solve(&p, &vec![-2.0, 0.0], &a, &vec![1.0, 10.0], false, 1.0)
             .unwrap();
@@ -210,11 +239,34 @@ mod tests {
         let mut a = ap.mat.clone();
         a.nzval = vec![1.0, -1.0];
         // x <= -1 and -x <= -1 (x >= 1).
-        let mut s = QpSolver::new(Rows { n_eq: 0, n_ineq: 2 }, true, 1e-8);
+        let mut s = QpSolver::new(Rows { n_eq: 0, n_ineq: 2 }, true, 1e-8, 50);
         let e = s
             .solve(&p, &vec![0.0], &a, &vec![-1.0, -1.0], false, 1.0)
             .err()
             .unwrap();
-        assert!(e.contains("Infeasible"), "{e}");
+        assert!(
+            matches!(&e, QpFailure::Failed(s) if s.contains("Infeasible")),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn iteration_cap_is_a_stall_not_a_failure() {
+        // A well-posed QP that needs more than one interior-point iteration.
+        let pp = Pattern::new(2, 2, &[(0, 0), (1, 1)]);
+        let mut p = pp.mat.clone();
+        p.nzval = vec![2.0, 2.0];
+        let ap = Pattern::new(2, 2, &[(0, 0), (1, 1)]);
+        let mut a = ap.mat.clone();
+        a.nzval = vec![1.0, 1.0];
+        let mut s = QpSolver::new(Rows { n_eq: 0, n_ineq: 2 }, false, 1e-8, 1);
+        let e = s
+            .solve(&p, &vec![-2.0, -2.0], &a, &vec![0.5, 0.5], false, 1.0)
+            .err()
+            .unwrap();
+        assert!(
+            matches!(&e, QpFailure::Stalled(s) if s.contains("MaxIterations")),
+            "{e}"
+        );
     }
 }

@@ -37,7 +37,7 @@ use nalgebra::{Matrix6, SymmetricEigen};
 use super::ad::{interval_derivatives, interval_value, packed, NH, NP};
 use super::guess::{check_boundary, initial_iterate, validate};
 use super::layout::{Layout, PHI, TH, V, X, Y};
-use super::qp::{Pattern, QpSolver, Rows};
+use super::qp::{Pattern, QpFailure, QpSolver, Rows};
 use super::{OcpError, OcpOptions, OcpSolution, OcpSpec};
 use crate::planner::types::NodeBoxes;
 use crate::trajectory::{Trajectory, TrajectorySample};
@@ -77,6 +77,12 @@ struct Sqp<'a> {
     form: Form,
     other: Form,
     mu: f64,
+    /// Filter acceptance (instead of the l1 merit): on, its entries `(f, h)`, the largest
+    /// accepted violation, and whether the last ratio was of an h-type step.
+    filter_on: bool,
+    filter: Vec<(f64, f64)>,
+    h_max: f64,
+    last_h_type: bool,
 }
 
 /// One QP structure: its layout, sparsity patterns, vectors, clarabel solver and buffers.
@@ -112,6 +118,8 @@ pub fn solve_counted(
     opts: &OcpOptions,
 ) -> Result<OcpSolution, (OcpError, usize, usize)> {
     let t_start = Instant::now();
+    let exp = exp_overrides(opts);
+    let opts = &exp;
     validate(spec, opts).map_err(|e| (e, 0, 0))?;
     check_boundary(spec).map_err(|e| (e, 0, 0))?;
     let mut s = Sqp::new(spec, opts);
@@ -124,6 +132,61 @@ pub fn solve_counted(
         };
         (e, its, s.qp_solves())
     })
+}
+
+// EXPERIMENT ONLY (removed before commit).
+fn exp_overrides(o: &OcpOptions) -> OcpOptions {
+    let mut o = o.clone();
+    let g = |k: &str| std::env::var(k).ok().and_then(|v| v.parse::<f64>().ok());
+    if let Some(v) = g("EXP_HARD") {
+        o.hard_qp_below_violation = v;
+    }
+    if let Some(v) = g("EXP_NOBOXSL") {
+        o.hard_qp_drops_box_slacks = v > 0.0;
+    }
+    if let Some(v) = g("EXP_MAXIT") {
+        o.qp_max_iterations = v as u32;
+    }
+    if let Some(v) = g("EXP_FLAT") {
+        o.tol_objective_change = v;
+    }
+    if let Some(v) = g("EXP_FLATN") {
+        o.flat_steps_to_converge = v as usize;
+    }
+    if let Some(v) = g("EXP_FAILN") {
+        o.max_failed_steps_when_feasible = v as usize;
+    }
+    if let Some(v) = g("EXP_SOC") {
+        o.soc_below_rho = v;
+    }
+    if let Some(v) = g("EXP_SAT") {
+        o.penalty_saturation = v;
+    }
+    if let Some(v) = g("EXP_GROW") {
+        o.penalty_growth = v;
+    }
+    if let Some(v) = g("EXP_SHRINK") {
+        o.reject_shrink = v;
+    }
+    if let Some(v) = g("EXP_MUMAX") {
+        o.penalty_max = v;
+    }
+    if let Some(v) = g("EXP_GAP") {
+        o.qp_tol_gap = v;
+    }
+    if let Some(v) = g("EXP_MU0") {
+        o.penalty_initial = v;
+    }
+    if let Some(v) = g("EXP_FILTER") {
+        o.filter_acceptance = v > 0.0;
+    }
+    if let Some(v) = g("EXP_PROX") {
+        o.hessian_proximal = v;
+    }
+    if let Some(v) = g("EXP_TRMAX") {
+        o.trust_region_max = v;
+    }
+    o
 }
 
 fn put_state_bounds(lay: &Layout, spec: &OcpSpec, lb: &mut [f64], ub: &mut [f64]) {
@@ -161,7 +224,7 @@ impl Form {
             b: Vec::new(),
             row_dyn: 0,
             row_box: 0,
-            qp: QpSolver::new(Rows { n_eq: 0, n_ineq: 0 }, false, 1e-8),
+            qp: QpSolver::new(Rows { n_eq: 0, n_ineq: 0 }, false, 1e-8, 50),
             x: Vec::new(),
             duals: Vec::new(),
             x_soc: Vec::new(),
@@ -176,6 +239,7 @@ impl<'a> Sqp<'a> {
             n: spec.n_intervals,
             with_boxes: spec.boxes.is_some(),
             elastic: true,
+            box_slacks: true,
         };
         let n = lay.n;
         let nz = lay.nz();
@@ -248,15 +312,23 @@ impl<'a> Sqp<'a> {
             form: Form::placeholder(lay),
             other: Form::placeholder(lay),
             mu: opts.penalty_initial,
+            filter_on: opts.filter_acceptance,
+            filter: Vec::with_capacity(64),
+            h_max: f64::INFINITY,
+            last_h_type: false,
         };
         // Build the hard form, stash it, then build the elastic one (the starting form).
         for elastic in [false, true] {
-            let flay = Layout { elastic, ..lay };
+            let flay = Layout {
+                elastic,
+                box_slacks: elastic || !opts.hard_qp_drops_box_slacks,
+                ..lay
+            };
             let n_fixed = s.fixed.len();
             let row_dyn = n_fixed + (n - 1);
             let n_eq = row_dyn + 5 * n;
             let row_box = n_eq + flay.n_dyn_slacks() + 2 * s.free.len();
-            let m = row_box + 12 * n_box;
+            let m = row_box + 4 * flay.box_rows() * n_box;
             let rows = Rows {
                 n_eq,
                 n_ineq: m - n_eq,
@@ -272,7 +344,12 @@ impl<'a> Sqp<'a> {
                 b: vec![0.0; m],
                 row_dyn,
                 row_box,
-                qp: QpSolver::new(rows, opts.qp_iterative_refinement, opts.qp_tol_gap),
+                qp: QpSolver::new(
+                    rows,
+                    opts.qp_iterative_refinement,
+                    opts.qp_tol_gap,
+                    opts.qp_max_iterations,
+                ),
                 x: vec![0.0; nq],
                 duals: vec![0.0; m],
                 x_soc: vec![0.0; nq],
@@ -452,15 +529,17 @@ impl<'a> Sqp<'a> {
                     } else {
                         lay.s(k, Y)
                     };
-                    let sl = flay.box_slack(k, c);
                     put(r, pos, 1.0);
                     put(r, lay.s(k, TH), d1);
-                    put(r, sl, -1.0);
                     put(r + 1, pos, -1.0);
                     put(r + 1, lay.s(k, TH), -d1);
-                    put(r + 1, sl, -1.0);
-                    put(r + 2, sl, -1.0);
-                    r += 3;
+                    if flay.box_slacks {
+                        let sl = flay.box_slack(k, c);
+                        put(r, sl, -1.0);
+                        put(r + 1, sl, -1.0);
+                        put(r + 2, sl, -1.0);
+                    }
+                    r += flay.box_rows();
                 }
             }
         }
@@ -627,8 +706,10 @@ impl<'a> Sqp<'a> {
                     let (lo, hi) = Self::limits(boxes, k, c);
                     self.form.b[row] = hi - val;
                     self.form.b[row + 1] = val - lo;
-                    self.form.b[row + 2] = 0.0;
-                    row += 3;
+                    if self.form.lay.box_slacks {
+                        self.form.b[row + 2] = 0.0;
+                    }
+                    row += self.form.lay.box_rows();
                 }
             }
         }
@@ -702,7 +783,7 @@ impl<'a> Sqp<'a> {
 
     /// Solves the current form's QP with its current b into `x`/`duals` (or the SOC buffers).
     /// Errors carry clarabel's status.
-    fn solve_qp(&mut self, soc: bool) -> Result<(), String> {
+    fn solve_qp(&mut self, soc: bool) -> Result<(), QpFailure> {
         let rebuild = self.opts.rebuild_qp_every_iteration;
         let time_limit = self.remaining_s().min(1e6);
         let f = &mut self.form;
@@ -746,13 +827,93 @@ impl<'a> Sqp<'a> {
             .fold(0.0f64, |m, &j| m.max(d[j].abs() / self.scale[j]))
     }
 
+    /// l1 norm of the constraint violation (dynamics defects and box violations) at z.
+    fn violation_l1(&self, z: &[f64], c: &[f64]) -> f64 {
+        c.iter().map(|v| v.abs()).sum::<f64>() + self.box_violation(z).0
+    }
+
+    /// The QP objective without the slack (penalty) terms: the model of the objective change.
+    fn qp_model_objective(&self, x: &[f64]) -> f64 {
+        let nz = self.lay.nz();
+        let slack: f64 = (nz..self.form.lay.n_qp())
+            .map(|j| self.form.q[j] * x[j])
+            .sum();
+        self.qp_objective(x) - slack
+    }
+
+    /// Sum of the QP's elastic slacks: the l1 violation of the linearised constraints.
+    fn qp_slack_sum(&self, x: &[f64]) -> f64 {
+        (self.lay.nz()..self.form.lay.n_qp())
+            .map(|j| x[j].max(0.0))
+            .sum()
+    }
+
+    /// Acceptance ratio of the trial point in `zt`/`ct`: >= 0.1 accepts. Merit mode: actual over
+    /// predicted decrease of the l1 merit. Filter mode (Fletcher-Leyffer): the trial must be
+    /// acceptable to the filter and the current point; an f-type step (the model predicts an
+    /// objective decrease of at least `kappa h^2`) must also realise a tenth of it (ratio of
+    /// objective decreases); an h-type step gets the ratio of violation decreases.
+    #[allow(clippy::too_many_arguments)]
+    fn ratio(
+        &mut self,
+        merit_z: f64,
+        merit_t: f64,
+        pred: f64,
+        f: f64,
+        h_z: f64,
+        dq: f64,
+        h_lin: f64,
+    ) -> f64 {
+        if !self.filter_on {
+            return if pred > 0.0 {
+                (merit_z - merit_t) / pred
+            } else {
+                -1.0
+            };
+        }
+        const GAMMA: f64 = 1e-5;
+        const KAPPA: f64 = 1e-4;
+        let f_t = self.objective(&self.zt);
+        let h_t = self.violation_l1(&self.zt, &self.ct);
+        if !(f_t.is_finite() && h_t.is_finite()) || h_t > self.h_max {
+            return -1.0;
+        }
+        let acceptable = std::iter::once(&(f, h_z))
+            .chain(self.filter.iter())
+            .all(|&(fj, hj)| h_t <= (1.0 - GAMMA) * hj || f_t <= fj - GAMMA * h_t);
+        if !acceptable {
+            return -1.0;
+        }
+        if dq > 0.0 && dq >= KAPPA * h_z * h_z {
+            self.last_h_type = false;
+            (f - f_t) / dq
+        } else {
+            self.last_h_type = true;
+            let pred_h = h_z - h_lin;
+            if pred_h > 0.0 {
+                ((h_z - h_t) / pred_h).max(0.1)
+            } else {
+                0.1
+            }
+        }
+    }
+
+    /// Adds `(f, h)` to the filter, dropping the entries it dominates.
+    fn filter_add(&mut self, f: f64, h: f64) {
+        self.filter.retain(|&(fj, hj)| !(fj >= f && hj >= h));
+        self.filter.push((f, h));
+    }
+
     fn run(&mut self, t_start: Instant) -> Result<OcpSolution, OcpError> {
         let lay = self.lay;
         let nz = lay.nz();
+        let opts = self.opts;
         let mut z_c = std::mem::take(&mut self.c);
         self.defects(&self.z, &mut z_c);
         self.c = z_c;
-        let mut radius = self.opts.trust_region_initial;
+        let h0 = self.violation_l1(&self.z, &self.c);
+        self.h_max = (10.0 * h0).max(1.0);
+        let mut radius = opts.trust_region_initial;
         let mut step = vec![0.0; nz];
         let mut step_soc = vec![0.0; nz];
         let mut cv = vec![0.0; 5 * lay.n];
@@ -762,9 +923,22 @@ impl<'a> Sqp<'a> {
         let mut optimal = false;
         // Hard-dynamics QPs are used once the violation is small, unless one failed recently.
         let mut hard_blocked_until = 0usize;
+        // Consecutive rejected or stalled steps, and accepted feasible steps in a row whose
+        // relative objective change was below `tol_objective_change`.
+        let mut failed_in_row = 0usize;
+        let mut flat_in_row = 0usize;
         loop {
             let (merit_z, viol_z) = self.merit(&self.z, &self.c);
-            if iterations >= self.opts.max_sqp_iterations {
+            let feasible = viol_z <= opts.tol_feasibility;
+            if iterations >= opts.max_sqp_iterations {
+                break;
+            }
+            if feasible && failed_in_row >= opts.max_failed_steps_when_feasible {
+                // Feasible, and the model no longer predicts what the functions do at any
+                // radius tried: stop with the feasible iterate (not proven optimal).
+                break;
+            }
+            if radius < opts.trust_region_min {
                 break;
             }
             iterations += 1;
@@ -777,70 +951,88 @@ impl<'a> Sqp<'a> {
                 need_linearise = false;
             }
             let want_hard =
-                viol_z <= self.opts.hard_qp_below_violation && iterations >= hard_blocked_until;
+                viol_z <= opts.hard_qp_below_violation && iterations >= hard_blocked_until;
             self.use_form(!want_hard);
             cv.copy_from_slice(&self.c);
             self.box_values(&self.z, &mut bv);
             self.fill_b(radius, &cv, &bv);
-            if let Err(status) = self.solve_qp(false) {
+            let mut solved = self.solve_qp(false);
+            if let Err(fail) = &solved {
                 if let Some(e) = self.deadline_error(iterations, t_start) {
                     return Err(e);
                 }
-                if self.form.lay.elastic {
-                    return Err(OcpError::QpFailed {
-                        iteration: iterations,
-                        status,
-                    });
+                if !self.form.lay.elastic {
+                    // Linearised constraints inconsistent with the trust region (or a stalled
+                    // hard QP): the elastic QP, which is always feasible.
+                    tracing::trace!(iteration = iterations, %fail, "hard QP failed, elastic fallback");
+                    hard_blocked_until = iterations + 3;
+                    self.use_form(true);
+                    self.fill_b(radius, &cv, &bv);
+                    solved = self.solve_qp(false);
                 }
-                // Linearised dynamics inconsistent with the trust region: elastic QP.
-                hard_blocked_until = iterations + 3;
-                self.use_form(true);
-                self.fill_b(radius, &cv, &bv);
-                self.solve_qp(false).map_err(|status| {
-                    self.deadline_error(iterations, t_start)
-                        .unwrap_or(OcpError::QpFailed {
+            }
+            if let Err(fail) = solved {
+                if let Some(e) = self.deadline_error(iterations, t_start) {
+                    return Err(e);
+                }
+                match fail {
+                    QpFailure::Stalled(status) => {
+                        // clarabel's iteration cap or no progress: a failed step.
+                        tracing::trace!(
+                            iteration = iterations,
+                            status,
+                            radius,
+                            "QP stalled, shrinking"
+                        );
+                        radius *= 0.25;
+                        failed_in_row += 1;
+                        continue;
+                    }
+                    QpFailure::Failed(status) => {
+                        return Err(OcpError::QpFailed {
                             iteration: iterations,
                             status,
                         })
-                })?;
+                    }
+                }
             }
             step.copy_from_slice(&self.form.x[..nz]);
             let f = self.objective(&self.z);
+            let h_z = self.violation_l1(&self.z, &self.c);
+            let tol_f = opts.tol_optimality * f.abs().max(1.0);
+            let model_f = self.qp_model_objective(&self.form.x);
             let pred = merit_z - (f + self.qp_objective(&self.form.x));
+            // Filter quantities: predicted objective decrease and linearised violation left.
+            let dq = -model_f;
+            let h_lin = self.qp_slack_sum(&self.form.x);
             let step_norm = self.scaled_norm(&step);
-            if viol_z <= self.opts.tol_feasibility
-                && (pred <= self.opts.tol_optimality * f.abs().max(1.0) || step_norm <= 1e-12)
-            {
+            let done = if self.filter_on {
+                dq <= tol_f && h_lin <= opts.tol_feasibility
+            } else {
+                pred <= tol_f
+            };
+            if feasible && (done || step_norm <= 1e-12) {
                 optimal = true;
                 break;
             }
             let merit_t = self.trial(&step);
-            let mut rho = if pred > 0.0 {
-                (merit_z - merit_t) / pred
-            } else {
-                -1.0
-            };
+            let mut rho = self.ratio(merit_z, merit_t, pred, f, h_z, dq, h_lin);
             let rho_plain = rho;
             let mut used_soc = false;
-            if rho < 0.75 && pred > 0.0 {
+            if rho < opts.soc_below_rho && (pred > 0.0 || self.filter_on) {
                 // Second-order correction (Maratos effect): same QP, constraints re-centred on
-                // the values at the trial point.
+                // the values at the trial point; only when the plain step would be rejected.
                 self.soc_values(&step, &mut cv, &mut bv);
                 self.fill_b(radius, &cv, &bv);
                 self.zt_keep.copy_from_slice(&self.zt);
                 self.ct_keep.copy_from_slice(&self.ct);
                 let soc_ok = match self.solve_qp(true) {
                     Ok(()) => true,
-                    Err(status) => {
+                    Err(fail) => {
                         if let Some(e) = self.deadline_error(iterations, t_start) {
                             return Err(e);
                         }
-                        if self.form.lay.elastic {
-                            return Err(OcpError::QpFailed {
-                                iteration: iterations,
-                                status,
-                            });
-                        }
+                        tracing::trace!(iteration = iterations, %fail, "SOC QP failed");
                         false
                     }
                 };
@@ -848,7 +1040,7 @@ impl<'a> Sqp<'a> {
                 if soc_ok {
                     step_soc.copy_from_slice(&self.form.x_soc[..nz]);
                     let merit_s = self.trial(&step_soc);
-                    let rho_s = (merit_z - merit_s) / pred;
+                    let rho_s = self.ratio(merit_z, merit_s, pred, f, h_z, dq, h_lin);
                     if rho_s > rho {
                         rho = rho_s;
                         used_soc = true;
@@ -878,70 +1070,97 @@ impl<'a> Sqp<'a> {
                 qp_ipm_iterations = self.form.qp.last_iterations,
                 qp_ms = 1e3 * self.form.qp.last_time_s,
                 t_f_s = lay.t_f(&self.z),
+                dq,
+                h_lin,
                 "sqp step"
             );
             if rho >= 0.1 {
+                if self.filter_on && self.last_h_type {
+                    self.filter_add(f, h_z);
+                }
+                failed_in_row = 0;
                 let f_new = self.objective(&self.zt);
                 let (_, viol_new) = self.merit(&self.zt, &self.ct);
-                let tol_f = self.opts.tol_optimality * f.abs().max(1.0);
-                let converged_on_change = viol_z <= self.opts.tol_feasibility
-                    && viol_new <= self.opts.tol_feasibility
-                    && (f - f_new).abs() <= tol_f
-                    && pred <= 10.0 * tol_f;
+                let both_feasible = feasible && viol_new <= opts.tol_feasibility;
+                let converged_on_change =
+                    both_feasible && (f - f_new).abs() <= tol_f && pred <= 10.0 * tol_f;
+                if both_feasible && (f - f_new).abs() <= opts.tol_objective_change * f.abs() {
+                    flat_in_row += 1;
+                } else {
+                    flat_in_row = 0;
+                }
                 std::mem::swap(&mut self.z, &mut self.zt);
                 std::mem::swap(&mut self.c, &mut self.ct);
-                // Multipliers from the row duals: dynamics rows are equalities; each box
-                // coordinate has an upper and a lower row (lambda = z_upper - z_lower).
-                // Exactness of the l1 penalty needs mu > |lambda| for the multipliers of
-                // constraints the QP could satisfy; saturated multipliers (|lambda| = mu, an
-                // active elastic slack) say nothing about the needed penalty and are skipped.
-                let mut lam_max = 0.0f64;
-                let saturated = 0.99 * self.mu;
-                let elastic = self.form.lay.elastic;
-                let duals = &self.form.duals;
-                for d in 0..5 * lay.n {
-                    let l = duals[self.form.row_dyn + d];
-                    self.lam_dyn[d] = l;
-                    if !elastic || l.abs() < saturated {
-                        lam_max = lam_max.max(l.abs());
-                    }
-                }
-                for i in 0..self.lam_box.len() {
-                    let r = self.form.row_box + 3 * i;
-                    let l = duals[r] - duals[r + 1];
-                    self.lam_box[i] = l;
-                    if l.abs() < saturated {
-                        lam_max = lam_max.max(l.abs());
-                    }
-                }
-                if rho > 0.75 && step_norm >= 0.5 * radius {
-                    radius = (2.0 * radius).min(self.opts.trust_region_max);
+                self.update_penalty();
+                // Expand only after a step that the plain linearisation predicted well and
+                // that the trust region limited; shrink after a poor one.
+                if rho > 0.9 && !used_soc && step_norm >= 0.99 * radius {
+                    radius = (2.0 * radius).min(opts.trust_region_max);
                 } else if rho < 0.25 {
-                    radius = 0.5 * step_norm.max(self.opts.trust_region_min);
-                }
-                if 2.0 * lam_max > self.mu {
-                    self.mu = (4.0 * lam_max).min(self.opts.penalty_max);
+                    radius = 0.5 * step_norm.min(radius);
                 }
                 need_linearise = true;
-                if converged_on_change {
+                if converged_on_change || flat_in_row >= opts.flat_steps_to_converge {
                     optimal = true;
                     break;
                 }
             } else {
-                radius = 0.25 * step_norm.min(radius);
-                if radius < self.opts.trust_region_min {
-                    break;
-                }
+                failed_in_row += 1;
+                flat_in_row = 0;
+                radius = opts.reject_shrink * step_norm.min(radius);
             }
         }
         let (_, viol) = self.merit(&self.z, &self.c);
-        if viol > self.opts.tol_feasibility {
+        if viol > opts.tol_feasibility {
             return Err(OcpError::NotConverged {
                 iterations,
                 violation: viol,
             });
         }
         Ok(self.solution(t_start, iterations, optimal))
+    }
+
+    /// Multiplier estimates from the duals of the accepted QP, and the l1 penalty raised when
+    /// they approach it. Dynamics rows are equalities; each box coordinate has an upper and a
+    /// lower row (lambda = z_upper - z_lower). Exactness of the l1 penalty needs mu > |lambda|
+    /// for the multipliers of constraints the QP could satisfy; multipliers of elastic rows
+    /// near mu (an active elastic slack) say nothing about the needed penalty and are skipped.
+    fn update_penalty(&mut self) {
+        let lay = self.lay;
+        let opts = self.opts;
+        let mut lam_dyn_max = 0.0f64;
+        let mut lam_box_max = 0.0f64;
+        let saturated = opts.penalty_saturation * self.mu;
+        let elastic = self.form.lay.elastic;
+        let box_elastic = self.form.lay.elastic_boxes();
+        let duals = &self.form.duals;
+        for d in 0..5 * lay.n {
+            let l = duals[self.form.row_dyn + d];
+            self.lam_dyn[d] = l;
+            if !elastic || l.abs() < saturated {
+                lam_dyn_max = lam_dyn_max.max(l.abs());
+            }
+        }
+        let br = self.form.lay.box_rows();
+        for i in 0..self.lam_box.len() {
+            let r = self.form.row_box + br * i;
+            let l = duals[r] - duals[r + 1];
+            self.lam_box[i] = l;
+            if !box_elastic || l.abs() < saturated {
+                lam_box_max = lam_box_max.max(l.abs());
+            }
+        }
+        let lam_max = lam_dyn_max.max(lam_box_max);
+        tracing::trace!(
+            lam_dyn_max,
+            lam_box_max,
+            mu = self.mu,
+            elastic,
+            "multipliers"
+        );
+        if 2.0 * lam_max > self.mu {
+            self.mu = (opts.penalty_growth * lam_max).min(opts.penalty_max);
+        }
     }
 
     fn solution(&self, t_start: Instant, iterations: usize, optimal: bool) -> OcpSolution {
