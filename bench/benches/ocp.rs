@@ -102,6 +102,13 @@ fn main() {
     run("connector N=50 (rebuild each QP)", runs, || {
         solve_connector(&veh, start, goal, 50, &rebuild).expect("connector")
     });
+    let merit = OcpOptions {
+        filter_acceptance: false,
+        ..OcpOptions::default()
+    };
+    run("connector N=50 (l1 merit acceptance)", runs, || {
+        solve_connector(&veh, start, goal, 50, &merit).expect("connector")
+    });
     for (label, thr) in [("always elastic QPs", 0.0), ("hard QPs from start", 1e3)] {
         let o = OcpOptions {
             hard_qp_below_violation: thr,

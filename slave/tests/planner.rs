@@ -321,3 +321,63 @@ fn paper_case_3_via_middle_goals_passes_them_in_order() {
     );
     assert!(again.passed, "{again:?}");
 }
+
+/// Robustness of the node policy: every paper configuration (case 1, case 2 with and without
+/// obstacle 5, case 3, case 3 via the middle goals) plans and verifies at 2, 3 and 4 intervals
+/// per second of warm start. Correctness only (no timing).
+#[test]
+fn paper_cases_plan_and_verify_at_two_three_and_four_intervals_per_second() {
+    let s = paper();
+    // (case, obstacle left out (1-based), via middle goals)
+    let configs: [(u32, Option<usize>, bool); 5] = [
+        (1, None, false),
+        (2, None, false),
+        (2, Some(5), false),
+        (3, None, false),
+        (3, None, true),
+    ];
+    let mut failures = Vec::new();
+    for (id, without, via) in configs {
+        let c = s.case(id).unwrap();
+        let mut obstacles = c.obstacles.clone();
+        if let Some(k) = without {
+            obstacles.remove(k - 1);
+        }
+        for ips in [2.0, 3.0, 4.0] {
+            let mut req = request(
+                &s.vehicle,
+                s.bounds,
+                &obstacles,
+                at_rest(c.start),
+                at_rest(c.goal),
+            );
+            if via {
+                req.via = &c.middle_goals;
+            }
+            req.options.intervals_per_s = ips;
+            let name = format!("case {id} without {without:?} via {via} at {ips} intervals/s");
+            match plan(&req) {
+                Ok(out) => {
+                    let again = verify(
+                        &out.trajectory,
+                        &s.vehicle,
+                        &obstacles,
+                        &s.bounds,
+                        &VerifyTolerances::default(),
+                    );
+                    assert!(again.passed, "{name}: {again:?}");
+                    assert!(out.report.verified, "{name}");
+                    eprintln!(
+                        "{name}: t_f {:.3} s, {} SQP its, {} QPs, N {:?}",
+                        out.report.t_f_s,
+                        out.report.sqp_iterations,
+                        out.report.qp_solves,
+                        out.report.n_intervals
+                    );
+                }
+                Err(e) => failures.push(format!("{name}: {e}")),
+            }
+        }
+    }
+    assert!(failures.is_empty(), "failed: {failures:#?}");
+}

@@ -41,9 +41,10 @@
 //!   N = 50..100 for the test manoeuvres (`rk4_substeps` reduces it further).
 //!
 //! # SQP
-//! See [`sqp`]: S-l1-QP trust-region method (Fletcher) with second-order corrections. Each QP
-//! minimises the quadratic model of the objective plus `mu` times the l1 norm of the linearised
-//! dynamics defects and box violations (elastic slacks, so every QP is feasible), inside an
+//! See [`sqp`]: trust-region SQP (Fletcher's S-l1-QP subproblems) with filter step acceptance
+//! and second-order corrections only where the plain step would be rejected. Each QP minimises
+//! the quadratic model of the objective plus `mu` times the l1 norm of the linearised dynamics
+//! defects and box violations (elastic slacks, so every QP is feasible), inside an
 //! infinity-norm trust region merged with the variable bounds. Once the violation is small
 //! (`hard_qp_below_violation`), QPs with hard linearised dynamics (no slacks, a smaller KKT
 //! system) are used, with the elastic QP as fallback. Hessian: exact Hessian of the Lagrangian

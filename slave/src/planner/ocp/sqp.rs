@@ -1,7 +1,7 @@
-//! The SQP iteration (S-l1-QP trust region, Fletcher) for the transcription of [`super`].
+//! The SQP iteration (trust-region SQP on S-l1-QP subproblems, Fletcher) for the transcription
+//! of [`super`].
 //!
-//! Merit function: `phi(z) = f(z) + mu * (||c(z)||_1 + ||box violation(z)||_1)` with `c` the
-//! dynamics defects. Each iteration linearises at `z` and solves one QP in the step `d`:
+//! Each iteration linearises at `z` and solves one QP in the step `d`:
 //!
 //! ```text
 //! min  grad f' d + 1/2 d' H d + mu * (sum (p + q) + sum e)
@@ -12,20 +12,43 @@
 //! ```
 //!
 //! In the hard form (used once the max violation is below
-//! [`OcpOptions::hard_qp_below_violation`](super::OcpOptions)) the dynamics rows have no `p, q`:
-//! a smaller KKT system; if such a QP is infeasible the elastic form is solved instead and used
-//! for the next three iterations. `s_j` scales the trust-region radius `r` per variable kind
-//! (1 m for x, y; 0.5 rad for theta; 1 m/s for v; 0.4 rad for phi; 1 m/s^2 for a; 0.35 rad/s for
-//! omega; a quarter of the initial step length for h). A step is accepted when the actual merit
-//! decrease is at least 10 % of the decrease predicted by the QP model; when the plain step
-//! achieves less than 75 %, a second-order correction (same QP, constraints re-centred on the
-//! values at the trial point, `c(z + d) - J d`) is tried and the better of the two kept. The
-//! radius doubles on very good steps near the boundary and shrinks on poor or rejected ones.
+//! [`OcpOptions::hard_qp_below_violation`](super::OcpOptions)) the dynamics rows have no `p, q`
+//! (and, with `hard_qp_drops_box_slacks`, the box rows no `e`): a smaller KKT system; if such a
+//! QP is infeasible or stalls, the elastic form is solved instead and used for the next three
+//! iterations. `s_j` scales the trust-region radius `r` per variable kind (1 m for x, y; 0.5 rad
+//! for theta; 1 m/s for v; 0.4 rad for phi; 1 m/s^2 for a; 0.35 rad/s for omega; a quarter of
+//! the initial step length for h). A QP that hits clarabel's iteration cap
+//! (`qp_max_iterations`) is a failed step: the radius shrinks.
+//!
+//! # Step acceptance
+//! Default ([`OcpOptions::filter_acceptance`]): a filter (Fletcher-Leyffer) on the objective `f`
+//! and the l1 violation `h` (dynamics defects plus box violations). A trial point is acceptable
+//! when, against every filter entry and the current point, it reduces `h` by a factor
+//! `1 - 1e-5` or `f` by `1e-5 h`. A step whose model predicts an objective decrease of at least
+//! `1e-4 h^2` (f-type) must also realise a tenth of it; other steps (h-type) add the current
+//! point to the filter. Unlike an l1 merit function with a large penalty, the filter accepts the
+//! full SQP step although its second-order defect growth (summed over all `5N` defects) is large
+//! compared with the predicted objective decrease: with the merit function almost every plain
+//! step was rejected (Maratos effect), so every iteration solved a second QP and the radius
+//! oscillated. The merit mode (`phi = f + mu (||c||_1 + ||box violation||_1)`, ratio of actual
+//! to predicted merit decrease) is kept as an option.
+//!
+//! A second-order correction (same QP, constraints re-centred on the values at the trial point,
+//! `c(z + d) - J d`) is tried only when the plain step would be rejected (ratio below
+//! `soc_below_rho`). The radius doubles after a good step that the trust region limited
+//! (ratio > 0.75 with the filter) and shrinks after poor or rejected ones.
+//!
 //! `H` is the exact Hessian of the Lagrangian at the QP duals, one 6x6 block per interval
-//! projected onto the PSD cone, plus `hessian_proximal * I`. `mu` is raised to `4 max |lambda|`
-//! whenever `2 max |lambda| > mu`, over the multipliers not saturated at `mu` (exactness of the
-//! l1 penalty needs `mu > |lambda|`). Convergence: max violation <= `tol_feasibility` and
-//! predicted decrease (or the last objective change) <= `tol_optimality * max(1, |f|)`.
+//! projected onto the PSD cone, plus `hessian_proximal * I`. `mu` (the QP's elastic penalty) is
+//! raised to `penalty_growth * max |lambda|` whenever `2 max |lambda| > mu`, over the multipliers
+//! not saturated at `mu`.
+//!
+//! # Termination
+//! Optimal: max violation <= `tol_feasibility` and the predicted decrease (objective model and
+//! linearised violation) <= `tol_optimality * max(1, |f|)`, or the objective changed by at most
+//! `tol_objective_change` (relative) on `flat_steps_to_converge` feasible accepted steps in a row.
+//! Feasible but not proven optimal: `max_failed_steps_when_feasible` rejected or stalled steps in
+//! a row at a feasible iterate, the iteration limit, or a radius below `trust_region_min`.
 
 // Index loops over several parallel arrays read better than zipped iterators here.
 #![allow(clippy::needless_range_loop)]
@@ -118,8 +141,6 @@ pub fn solve_counted(
     opts: &OcpOptions,
 ) -> Result<OcpSolution, (OcpError, usize, usize)> {
     let t_start = Instant::now();
-    let exp = exp_overrides(opts);
-    let opts = &exp;
     validate(spec, opts).map_err(|e| (e, 0, 0))?;
     check_boundary(spec).map_err(|e| (e, 0, 0))?;
     let mut s = Sqp::new(spec, opts);
@@ -132,61 +153,6 @@ pub fn solve_counted(
         };
         (e, its, s.qp_solves())
     })
-}
-
-// EXPERIMENT ONLY (removed before commit).
-fn exp_overrides(o: &OcpOptions) -> OcpOptions {
-    let mut o = o.clone();
-    let g = |k: &str| std::env::var(k).ok().and_then(|v| v.parse::<f64>().ok());
-    if let Some(v) = g("EXP_HARD") {
-        o.hard_qp_below_violation = v;
-    }
-    if let Some(v) = g("EXP_NOBOXSL") {
-        o.hard_qp_drops_box_slacks = v > 0.0;
-    }
-    if let Some(v) = g("EXP_MAXIT") {
-        o.qp_max_iterations = v as u32;
-    }
-    if let Some(v) = g("EXP_FLAT") {
-        o.tol_objective_change = v;
-    }
-    if let Some(v) = g("EXP_FLATN") {
-        o.flat_steps_to_converge = v as usize;
-    }
-    if let Some(v) = g("EXP_FAILN") {
-        o.max_failed_steps_when_feasible = v as usize;
-    }
-    if let Some(v) = g("EXP_SOC") {
-        o.soc_below_rho = v;
-    }
-    if let Some(v) = g("EXP_SAT") {
-        o.penalty_saturation = v;
-    }
-    if let Some(v) = g("EXP_GROW") {
-        o.penalty_growth = v;
-    }
-    if let Some(v) = g("EXP_SHRINK") {
-        o.reject_shrink = v;
-    }
-    if let Some(v) = g("EXP_MUMAX") {
-        o.penalty_max = v;
-    }
-    if let Some(v) = g("EXP_GAP") {
-        o.qp_tol_gap = v;
-    }
-    if let Some(v) = g("EXP_MU0") {
-        o.penalty_initial = v;
-    }
-    if let Some(v) = g("EXP_FILTER") {
-        o.filter_acceptance = v > 0.0;
-    }
-    if let Some(v) = g("EXP_PROX") {
-        o.hessian_proximal = v;
-    }
-    if let Some(v) = g("EXP_TRMAX") {
-        o.trust_region_max = v;
-    }
-    o
 }
 
 fn put_state_bounds(lay: &Layout, spec: &OcpSpec, lb: &mut [f64], ub: &mut [f64]) {
@@ -1094,7 +1060,12 @@ impl<'a> Sqp<'a> {
                 self.update_penalty();
                 // Expand only after a step that the plain linearisation predicted well and
                 // that the trust region limited; shrink after a poor one.
-                if rho > 0.9 && !used_soc && step_norm >= 0.99 * radius {
+                let expand = if self.filter_on {
+                    rho > 0.75
+                } else {
+                    rho > 0.9 && !used_soc
+                };
+                if expand && step_norm >= 0.99 * radius {
                     radius = (2.0 * radius).min(opts.trust_region_max);
                 } else if rho < 0.25 {
                     radius = 0.5 * step_norm.min(radius);
