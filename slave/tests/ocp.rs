@@ -628,3 +628,48 @@ fn random_connectors_are_solved_or_typed_errors() {
     eprintln!("random connectors: {ok}/{total} solved");
     assert!(ok * 10 >= total * 9, "only {ok}/{total} solved");
 }
+
+/// A connector from the case-2 splice that does not converge (original node 17 -> intended
+/// node 16): with the splicer's options its attempts together stay within the iteration cap
+/// (the retries from slower guesses used to get the full cap each: 3 x 30 iterations).
+#[test]
+fn a_non_converging_connector_fails_within_its_iteration_cap() {
+    let veh = VehicleParams::default();
+    let s = FullState {
+        x_m: 14.86230918766332,
+        y_m: -9.665716800242297,
+        theta_rad: 1.9205231303999726,
+        v_mps: 2.9999999999709352,
+        phi_rad: -0.6757987144571164,
+        a_mps2: 0.0,
+        omega_radps: 0.6999999994969665,
+    };
+    let g = FullState {
+        x_m: 15.181763165803185,
+        y_m: -5.301631977823878,
+        theta_rad: 1.6331080187033709,
+        v_mps: 2.7295342284071964,
+        phi_rad: 0.4373768453565988,
+        a_mps2: -1.9999999978419303,
+        omega_radps: -0.6999999997875915,
+    };
+    for cap in [10, 30] {
+        let opts = OcpOptions {
+            fix_last_interval_control: true,
+            max_sqp_iterations: cap,
+            ..OcpOptions::default()
+        };
+        match solve_connector(&veh, s, g, 25, &opts) {
+            Ok(sol) => {
+                report("splice connector", &sol);
+                assert!(sol.sqp_iterations <= cap, "{} > {cap}", sol.sqp_iterations);
+                assert!(sol.max_defect <= 1e-6);
+            }
+            Err(OcpError::NotConverged { iterations, .. }) => {
+                eprintln!("cap {cap}: not converged after {iterations} iterations");
+                assert!(iterations <= cap, "{iterations} iterations > cap {cap}");
+            }
+            Err(e) => panic!("unexpected error {e}"),
+        }
+    }
+}
