@@ -23,7 +23,10 @@ use crate::splice::cases::{
     default_reveal, splice_case, splice_case_at, SpliceCase, CASE2_TEMP_GOAL,
 };
 use crate::splice::figure::{draw_png, draw_svg, SpliceFigure};
-use crate::splice::planner_api::{IntendedRequest, OcpSplicePlanner, SplicePlanner};
+use crate::splice::intended::plan_start_pose;
+use crate::splice::planner_api::{
+    ConnectorNodes, IntendedRequest, OcpSplicePlanner, SplicePlanner,
+};
 use crate::splice::temp_goal::{
     farthest_feasible_on_segment, sector_angle_rad, temporary_goal, TempGoal, TempGoalInput,
 };
@@ -83,6 +86,18 @@ pub struct Args {
     /// Span of the intended junction samples, s.
     #[arg(long, default_value_t = SamplingSettings::default().intention_window_s)]
     pub intention_window_s: f64,
+    /// Solve every candidate (no lower-bound pruning), to compare with the pruned search.
+    #[arg(long)]
+    pub no_prune: bool,
+    /// Intervals per second of the intended plan (default: the planner's).
+    #[arg(long)]
+    pub intended_intervals_per_s: Option<f64>,
+    /// Connector intervals per second of expected duration (default: the splice default policy).
+    #[arg(long, conflicts_with = "connector_intervals")]
+    pub connector_intervals_per_s: Option<f64>,
+    /// Fixed connector intervals (the previous policy used 25).
+    #[arg(long)]
+    pub connector_intervals: Option<usize>,
     /// Worker threads for the connectors.
     #[arg(long, default_value_t = 2)]
     pub threads: u32,
@@ -122,7 +137,7 @@ fn parse_xy(s: &str) -> Result<[f64; 2], String> {
 /// Runs the `splice` subcommand.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let scenario = Scenario::load(&args.scenario)?;
-    let planner = OcpSplicePlanner::new(scenario.vehicle);
+    let planner = think_planner(&args, &scenario)?;
     if args.find_reveal {
         return find_reveal(&args, &scenario, &planner);
     }
@@ -132,7 +147,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .context("--out-dir is required (except with --find-reveal)")?;
     std::fs::create_dir_all(&out_dir)
         .with_context(|| format!("cannot create {}", out_dir.display()))?;
-    let setup = Setup::new(&args, &scenario, &planner)?;
+    let setup = Setup::new(&args, &scenario)?;
     let worker = ThinkWorker::spawn(planner_think_fn(planner.clone(), args.threads as usize)?)
         .context("cannot start the think worker")?;
     if args.sweep {
@@ -141,6 +156,35 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let sampling = sampling(&args, args.n_original as usize, args.n_intention as usize);
     let (report, out) = think_once(&worker, &setup, sampling, 1, args.deadline_ms)?;
     write_outputs(&args, &scenario, &setup, &planner, &report, &out, &out_dir)
+}
+
+/// The planner of the think, with the node-policy overrides of the command line.
+fn think_planner(args: &Args, scenario: &Scenario) -> anyhow::Result<OcpSplicePlanner> {
+    let mut planner = OcpSplicePlanner::new(scenario.vehicle);
+    if let Some(ips) = args.intended_intervals_per_s {
+        if !(ips.is_finite() && ips > 0.0) {
+            bail!("--intended-intervals-per-s must be finite and > 0, got {ips}");
+        }
+        planner.plan_options.intervals_per_s = ips;
+    }
+    if let Some(ips) = args.connector_intervals_per_s {
+        if !(ips.is_finite() && ips > 0.0) {
+            bail!("--connector-intervals-per-s must be finite and > 0, got {ips}");
+        }
+        if let ConnectorNodes::PerSecond {
+            intervals_per_s, ..
+        } = &mut planner.connector_nodes
+        {
+            *intervals_per_s = ips;
+        }
+    }
+    if let Some(n) = args.connector_intervals {
+        if n == 0 {
+            bail!("--connector-intervals must be >= 1");
+        }
+        planner.connector_nodes = ConnectorNodes::Fixed(n);
+    }
+    Ok(planner)
 }
 
 /// Everything fixed before the think: original, event, temporary goal.
@@ -156,7 +200,7 @@ struct Setup {
 }
 
 impl Setup {
-    fn new(args: &Args, scenario: &Scenario, planner: &OcpSplicePlanner) -> anyhow::Result<Self> {
+    fn new(args: &Args, scenario: &Scenario) -> anyhow::Result<Self> {
         let case = scenario.case(args.case)?;
         let reveal = match args.reveal {
             Some(0) => bail!("--reveal is 1-based (as --without-obstacle of `slave plan`)"),
@@ -168,8 +212,10 @@ impl Setup {
             None => splice_case(case, reveal)?,
         };
         let t = Instant::now();
+        // The original is what the vehicle drives before t0: always the planner's defaults, so
+        // node-policy overrides of the think do not change the baseline.
         let original = plan_original(
-            planner,
+            &OcpSplicePlanner::new(scenario.vehicle),
             case.start,
             case.goal,
             &sc.known_before,
@@ -177,14 +223,9 @@ impl Setup {
         )
         .with_context(|| format!("case {}: planning the original", case.id))?;
         let original_plan_ms = t.elapsed().as_secs_f64() * 1e3;
-        let at_t0 = original
-            .sample_at(sc.t0_s)
-            .context("the original trajectory is empty")?;
-        let vehicle_pose = Pose {
-            x: at_t0.x_m,
-            y: at_t0.y_m,
-            theta: at_t0.theta_rad,
-        };
+        // Eq. 18's X_prev: the node the intended plan starts from (see `splice::intended`).
+        let vehicle_pose =
+            plan_start_pose(&original, sc.t0_s).context("the original trajectory is empty")?;
         let temp_goal = match (args.temp_goal, args.sector, args.force_n) {
             (Some(xy), _, _) => Some(farthest_feasible_on_segment(
                 [vehicle_pose.x, vehicle_pose.y],
@@ -285,6 +326,7 @@ fn sampling(args: &Args, n_original: usize, n_intention: usize) -> SamplingSetti
         original_window_s: args.original_window_s,
         intention_start_s: args.intention_start_s,
         intention_window_s: args.intention_window_s,
+        prune: !args.no_prune,
     }
 }
 
@@ -362,6 +404,15 @@ fn write_outputs(
         "original_t_f_s": setup.original.duration_s(),
         "intended_t_f_s": out.intended.duration_s(),
         "intended_start": out.intended_start,
+        "temp_goal_rule": "X_temp of eq. 18 is measured from the intended plan's start node (first \
+    node of the original at or after t0); when it lies closer to that node than the braking distance \
+    v^2/(2 a_max) + 1 m it is pushed along the operator's direction to that distance (first clear \
+    pose within 3 m further), else dropped; see via_adjustment",
+        "via_adjustment": out.via_adjustment,
+        "pruning": sampling(args, args.n_original as usize, args.n_intention as usize).prune,
+        "connectors_solved": sel.solved_count(),
+        "connector_nodes": planner.connector_nodes,
+        "intended_intervals_per_s": planner.plan_options.intervals_per_s,
         "intended_ms": out.intended_ms,
         "connectors_ms": out.connectors_ms,
         "think_ms": report.think_ms,
@@ -399,12 +450,16 @@ fn write_outputs(
     draw_svg(&dir.join("splice.svg"), &figure)?;
     draw_png(&dir.join("splice.png"), &figure)?;
     println!(
-        "case {}: think {:.1} ms on {} threads, {} candidates, chosen ({}, {}), total {:.4} s, \
+        "case {}: think {:.1} ms (intended {:.1} ms + connectors {:.1} ms) on {} threads, \
+         {} candidates ({} solved), chosen ({}, {}), total {:.4} s, \
          jumps {:.1e}/{:.1e}, verified {} (min clearance {:.3} m)",
         args.case,
         report.think_ms,
+        out.intended_ms,
+        out.connectors_ms,
         args.threads,
         sel.candidates.len(),
+        sel.solved_count(),
         chosen.i,
         chosen.j,
         cost_s,
@@ -413,7 +468,6 @@ fn write_outputs(
         check.passed,
         check.min_clearance_m
     );
-    let _ = planner;
     if !check.passed {
         bail!(
             "the integrated trajectory failed verification: {:?}",
@@ -434,7 +488,7 @@ fn sweep(
     if rows.is_empty() {
         bail!("{}: [reported].table3 is empty", scenario.path.display());
     }
-    println!("N_orig  N_int  ours_s    paper_s   think_ms  chosen");
+    println!("N_orig  N_int  ours_s    paper_s   think_ms  solved  chosen");
     let mut out_rows = Vec::new();
     for (k, row) in rows.iter().enumerate() {
         let s = sampling(args, row.n_original, row.n_intention);
@@ -444,12 +498,22 @@ fn sweep(
                 let cost = out.selection.integrated.trajectory.duration_s();
                 let c = out.selection.chosen_report();
                 println!(
-                    "{:>6}  {:>5}  {:>8.4}  {:>8.4}  {:>8.1}  ({}, {})",
-                    row.n_original, row.n_intention, cost, row.cost_s, rep.think_ms, c.i, c.j
+                    "{:>6}  {:>5}  {:>8.4}  {:>8.4}  {:>8.1}  {:>6}  ({}, {})",
+                    row.n_original,
+                    row.n_intention,
+                    cost,
+                    row.cost_s,
+                    rep.think_ms,
+                    out.selection.solved_count(),
+                    c.i,
+                    c.j
                 );
                 out_rows.push(json!({
                     "n_original": row.n_original, "n_intention": row.n_intention,
                     "ours_s": cost, "paper_s": row.cost_s, "think_ms": rep.think_ms,
+                    "intended_ms": out.intended_ms, "connectors_ms": out.connectors_ms,
+                    "connectors_solved": out.selection.solved_count(),
+                    "candidates": out.selection.candidates,
                     "chosen": {"i": c.i, "j": c.j},
                 }));
             }

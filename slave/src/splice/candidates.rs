@@ -11,19 +11,30 @@
 //! - Every time is snapped to the first trajectory node at or after it, duplicates removed, so
 //!   junctions are node states (see [`super::integrate`]).
 //!
-//! Every pair (i, j) gets a connector from the planner (no obstacle constraints), solved in
-//! parallel with rayon (in the pool the caller installs; the think worker owns one). A candidate
-//! is rejected when its connector fails, collides (planner's collision check against all known
-//! obstacles) or when the original between `t0 + t_think` and its first junction collides. The
-//! cost of a candidate is the total time of its integrated trajectory,
-//! `(t_i - t_start) + T_connector + (t_end_intended - t_j)` (Table 3's cost). The cheapest
-//! candidate whose whole future integrated trajectory (from `t0 + t_think`) is collision-free wins.
+//! The cost of a candidate is the total time of its integrated trajectory,
+//! `(t_i - t_start) + T_connector + (t_end_intended - t_j)` (Table 3's cost); only `T_connector`
+//! is unknown before its OCP is solved. A candidate is rejected when its connector fails, collides
+//! (planner's collision check against all known obstacles), when the original between
+//! `t0 + t_think` and its first junction collides, or when its whole future integrated trajectory
+//! (from `t0 + t_think`) collides. The cheapest verified candidate wins (ties: lower `(i, j)`).
+//!
+//! Search (branch and bound, exact): every candidate gets a lower bound on its total,
+//! `(t_i - t_start) + T_lb + (t_end_intended - t_j)` with `T_lb` from
+//! [`super::bound::min_connector_time_s`] (chord, junction speeds, `v_max`, `a_max`) minus
+//! [`LOWER_BOUND_SLACK_S`]. Candidates are solved in order of that bound, in batches as wide as
+//! the rayon pool (the pool the caller installs; the think worker owns one), connectors of a
+//! batch in parallel. Before each batch, a candidate whose bound cannot beat the best verified
+//! total found so far is marked `pruned` and not solved. Since the bound never exceeds the true
+//! total, the chosen candidate is the one exhaustive selection (`prune = false`, one batch of
+//! all candidates) chooses. Batches depend only on the pool width, so the result, including
+//! which candidates were pruned, is deterministic for a given width.
 
 use std::time::Instant;
 
 use rayon::prelude::*;
 use shared::scenario::{Bounds, Obstacle};
 
+use super::bound::min_connector_time_s;
 use super::error::SpliceError;
 use super::integrate::{integrate, Integrated};
 use super::intended::node_at_or_after;
@@ -46,6 +57,14 @@ pub struct SamplingSettings {
     pub intention_start_s: f64,
     /// Span of the intended samples, s.
     pub intention_window_s: f64,
+    /// Solve cheapest lower bound first and skip candidates that cannot beat the best verified
+    /// one (exact: the same candidate is chosen as without pruning).
+    #[serde(default = "prune_default")]
+    pub prune: bool,
+}
+
+fn prune_default() -> bool {
+    true
 }
 
 impl Default for SamplingSettings {
@@ -58,6 +77,7 @@ impl Default for SamplingSettings {
             original_window_s: 1.0,
             intention_start_s: 2.5,
             intention_window_s: 2.0,
+            prune: true,
         }
     }
 }
@@ -122,13 +142,19 @@ pub struct CandidateReport {
     pub t_original_s: f64,
     /// Second junction time on the intended trajectory (its own time base), s.
     pub t_intended_s: f64,
-    /// Connector duration, s (`None` when the solver failed).
+    /// Lower bound on the total time of this candidate (known original and intended parts plus
+    /// [`super::bound::min_connector_time_s`] for the connector), s.
+    pub lower_bound_s: f64,
+    /// Not solved: its lower bound cannot beat the best verified candidate found before it.
+    pub pruned: bool,
+    /// Connector duration, s (`None` when the solver failed or the candidate was pruned).
     pub connector_s: Option<f64>,
-    /// Connector (or the original before it) collides with a known obstacle.
+    /// Connector (or the original before it, or the integrated future) collides with a known
+    /// obstacle.
     pub collision: bool,
-    /// Total integrated time, s (`None` when the solver failed).
+    /// Total integrated time, s (`None` when the solver failed or the candidate was pruned).
     pub total_s: Option<f64>,
-    /// Solver error text, when it failed.
+    /// Solver (or integration) error text, when it failed.
     pub error: Option<String>,
     /// Solve wall time of this connector, ms.
     pub solve_ms: f64,
@@ -152,10 +178,38 @@ impl Selection {
     pub fn chosen_report(&self) -> &CandidateReport {
         &self.candidates[self.chosen]
     }
+
+    /// Number of connectors actually solved (not pruned).
+    pub fn solved_count(&self) -> usize {
+        self.candidates.iter().filter(|c| !c.pruned).count()
+    }
+}
+
+/// Absolute slack subtracted from every connector lower bound, s: the OCP meets its bounds and
+/// boundary conditions only to `tol_feasibility` (1e-6), so a bound this much below the exact one
+/// can never exceed a returned connector's duration.
+pub const LOWER_BOUND_SLACK_S: f64 = 1e-4;
+
+/// What solving one candidate produced.
+struct Evaluated {
+    connector: Option<Trajectory>,
+    integrated: Option<Integrated>,
+    connector_s: Option<f64>,
+    total_s: Option<f64>,
+    collision: bool,
+    error: Option<SpliceError>,
+    solver_error: Option<String>,
+    solve_ms: f64,
+}
+
+/// True when candidate `k` with lower bound `lb_s` cannot beat `best = (total_s, index)` in the
+/// selection order `(total_s, index)`.
+fn cannot_beat(lb_s: f64, k: usize, best: Option<(f64, usize)>) -> bool {
+    best.is_some_and(|(t, b)| lb_s > t || (lb_s == t && k > b))
 }
 
 /// Samples, solves, checks and selects (see the module doc). `cancelled` is polled between
-/// stages and before each connector.
+/// batches and before each connector.
 #[allow(clippy::too_many_arguments)]
 pub fn select<P: SplicePlanner + ?Sized>(
     planner: &P,
@@ -212,108 +266,182 @@ pub fn select<P: SplicePlanner + ?Sized>(
             planner.collision_free(&seg, obstacles, bounds)
         })
         .collect();
-    let pairs: Vec<(usize, usize)> = (0..orig_nodes.len())
-        .flat_map(|i| (0..int_nodes.len()).map(move |j| (i, j)))
-        .collect();
     let t_start = original.start_time_s();
     let t_end_int = intended.end_time_s();
-    let solved: Vec<(CandidateReport, Option<Trajectory>)> = pairs
-        .par_iter()
-        .map(|&(i, j)| {
+    let vehicle = planner.vehicle();
+    let mut candidates: Vec<CandidateReport> = (0..orig_nodes.len())
+        .flat_map(|i| (0..int_nodes.len()).map(move |j| (i, j)))
+        .map(|(i, j)| {
             let on = orig_nodes[i];
             let jn = int_nodes[j];
             let o = &original.samples[on];
             let q = &intended.samples[jn];
-            let mut rep = CandidateReport {
+            let chord_m = (q.x_m - o.x_m).hypot(q.y_m - o.y_m);
+            let lb_conn = min_connector_time_s(
+                chord_m,
+                o.v_mps,
+                q.v_mps,
+                vehicle.v_max_mps,
+                vehicle.a_max_mps2,
+            );
+            CandidateReport {
                 i,
                 j,
                 original_node: on,
                 intended_node: jn,
                 t_original_s: o.t_s,
                 t_intended_s: q.t_s,
+                lower_bound_s: (o.t_s - t_start)
+                    + (lb_conn - LOWER_BOUND_SLACK_S).max(0.0)
+                    + (t_end_int - q.t_s),
+                pruned: false,
                 connector_s: None,
                 collision: false,
                 total_s: None,
                 error: None,
                 solve_ms: 0.0,
-            };
-            if cancelled() {
-                rep.error = Some("cancelled".into());
-                return (rep, None);
-            }
-            let t = Instant::now();
-            let res = planner.connector(
-                FullState::from_sample(o),
-                FullState::from_sample(q),
-                deadline,
-            );
-            rep.solve_ms = t.elapsed().as_secs_f64() * 1e3;
-            match res {
-                Ok(c) => {
-                    let t_c = c.duration_s();
-                    rep.connector_s = Some(t_c);
-                    rep.total_s = Some((o.t_s - t_start) + t_c + (t_end_int - q.t_s));
-                    rep.collision = !prefix_clear[i]
-                        || !planner.collision_free(&c.shifted(o.t_s), obstacles, bounds);
-                    (rep, Some(c))
-                }
-                Err(e) => {
-                    rep.error = Some(e.to_string());
-                    (rep, None)
-                }
             }
         })
         .collect();
+    // Cheapest lower bound first; ties in candidate order.
+    let mut order: Vec<usize> = (0..candidates.len()).collect();
+    order.sort_by(|&a, &b| {
+        candidates[a]
+            .lower_bound_s
+            .total_cmp(&candidates[b].lower_bound_s)
+            .then(a.cmp(&b))
+    });
+    // One batch per pool width keeps both threads busy and the result independent of timing;
+    // without pruning everything is one batch.
+    let batch = if settings.prune {
+        rayon::current_num_threads().max(1)
+    } else {
+        order.len()
+    };
+    // (i, original node, intended node) of every candidate, for the solving closure.
+    let keys: Vec<(usize, usize, usize)> = candidates
+        .iter()
+        .map(|c| (c.i, c.original_node, c.intended_node))
+        .collect();
+    let evaluate = |k: usize| -> Evaluated {
+        let (ci, on, jn) = keys[k];
+        let mut ev = Evaluated {
+            connector: None,
+            integrated: None,
+            connector_s: None,
+            total_s: None,
+            collision: false,
+            error: None,
+            solver_error: None,
+            solve_ms: 0.0,
+        };
+        if cancelled() {
+            ev.solver_error = Some("cancelled".into());
+            return ev;
+        }
+        let o = &original.samples[on];
+        let q = &intended.samples[jn];
+        let t = Instant::now();
+        let res = planner.connector(
+            FullState::from_sample(o),
+            FullState::from_sample(q),
+            deadline,
+        );
+        ev.solve_ms = t.elapsed().as_secs_f64() * 1e3;
+        let c = match res {
+            Ok(c) => c,
+            Err(e) => {
+                ev.solver_error = Some(e.to_string());
+                return ev;
+            }
+        };
+        let t_c = c.duration_s();
+        ev.connector_s = Some(t_c);
+        ev.total_s = Some((o.t_s - t_start) + t_c + (t_end_int - q.t_s));
+        ev.collision =
+            !prefix_clear[ci] || !planner.collision_free(&c.shifted(o.t_s), obstacles, bounds);
+        if !ev.collision {
+            match integrate(original, on, &c, intended, jn) {
+                Ok(x) => {
+                    let future = Trajectory {
+                        samples: x.trajectory.samples[from_node.min(on)..].to_vec(),
+                    };
+                    if planner.collision_free(&future, obstacles, bounds) {
+                        ev.integrated = Some(x);
+                    } else {
+                        ev.collision = true;
+                    }
+                }
+                Err(e) => ev.error = Some(e),
+            }
+        }
+        ev.connector = Some(c);
+        ev
+    };
+    let mut connectors: Vec<Option<Trajectory>> = vec![None; candidates.len()];
+    let mut best: Option<(f64, usize, Integrated)> = None;
+    let mut first_error = None;
+    for chunk in order.chunks(batch) {
+        if cancelled() {
+            return Err(SpliceError::Cancelled {
+                stage: "connectors",
+            });
+        }
+        let key = best.as_ref().map(|(t, k, _)| (*t, *k));
+        let todo: Vec<usize> = chunk
+            .iter()
+            .copied()
+            .filter(|&k| {
+                let skip = settings.prune && cannot_beat(candidates[k].lower_bound_s, k, key);
+                candidates[k].pruned = skip;
+                !skip
+            })
+            .collect();
+        let results: Vec<(usize, Evaluated)> = todo.par_iter().map(|&k| (k, evaluate(k))).collect();
+        for (k, ev) in results {
+            let rep = &mut candidates[k];
+            rep.connector_s = ev.connector_s;
+            rep.total_s = ev.total_s;
+            rep.collision = ev.collision;
+            rep.solve_ms = ev.solve_ms;
+            rep.error = ev
+                .solver_error
+                .or_else(|| ev.error.as_ref().map(|e| e.to_string()));
+            if let Some(e) = ev.error {
+                first_error.get_or_insert(e);
+            }
+            connectors[k] = ev.connector;
+            if let (Some(x), Some(t)) = (ev.integrated, ev.total_s) {
+                let better = best
+                    .as_ref()
+                    .is_none_or(|(bt, bk, _)| t < *bt || (t == *bt && k < *bk));
+                if better {
+                    best = Some((t, k, x));
+                }
+            }
+        }
+    }
     if cancelled() {
         return Err(SpliceError::Cancelled {
             stage: "connectors",
         });
     }
-    let (mut candidates, connectors): (Vec<_>, Vec<_>) = solved.into_iter().unzip();
-    let mut order: Vec<usize> = (0..candidates.len())
-        .filter(|&k| candidates[k].total_s.is_some() && !candidates[k].collision)
-        .collect();
-    order.sort_by(|&a, &b| {
-        let ta = candidates[a].total_s.unwrap_or(f64::INFINITY);
-        let tb = candidates[b].total_s.unwrap_or(f64::INFINITY);
-        ta.total_cmp(&tb).then(a.cmp(&b))
-    });
-    let mut first_error = None;
-    for k in order {
-        let (Some(conn), rep) = (&connectors[k], &candidates[k]) else {
-            continue;
-        };
-        let integrated = match integrate(
-            original,
-            rep.original_node,
-            conn,
-            intended,
-            rep.intended_node,
-        ) {
-            Ok(x) => x,
-            Err(e) => {
-                first_error.get_or_insert(e);
-                continue;
-            }
-        };
-        let future = Trajectory {
-            samples: integrated.trajectory.samples[from_node.min(rep.original_node)..].to_vec(),
-        };
-        if planner.collision_free(&future, obstacles, bounds) {
-            return Ok(Selection {
-                candidates,
-                chosen: k,
-                connectors,
-                integrated,
-            });
-        }
-        candidates[k].collision = true;
+    if let Some((_, chosen, integrated)) = best {
+        return Ok(Selection {
+            candidates,
+            chosen,
+            connectors,
+            integrated,
+        });
     }
     if let Some(e) = first_error {
         return Err(e);
     }
     let colliding = candidates.iter().filter(|c| c.collision).count();
-    let failed = candidates.iter().filter(|c| c.total_s.is_none()).count();
+    let failed = candidates
+        .iter()
+        .filter(|c| !c.pruned && c.total_s.is_none())
+        .count();
     Err(SpliceError::AllCandidatesRejected {
         total: candidates.len(),
         colliding,
@@ -358,7 +486,99 @@ mod tests {
             original_window_s: 1.0,
             intention_start_s: 2.0,
             intention_window_s: 4.0,
+            prune: true,
         }
+    }
+
+    fn exhaustive() -> SamplingSettings {
+        SamplingSettings {
+            prune: false,
+            ..settings()
+        }
+    }
+
+    /// A state at `v_max` (3 m/s) and the stand-in whose connectors drive the chord at `v_max`:
+    /// the lower bound equals the connector time, as tight as it gets.
+    fn fast(x: f64, y: f64) -> FullState {
+        FullState {
+            v_mps: 3.0,
+            ..FullState::at_rest(x, y, 0.0)
+        }
+    }
+
+    fn fast_planner() -> LerpPlanner {
+        LerpPlanner {
+            connector_speed_mps: Some(3.0),
+            ..LerpPlanner::default()
+        }
+    }
+
+    #[test]
+    fn pruning_skips_candidates_and_chooses_what_exhaustive_selection_chooses() {
+        let o = lerp_trajectory(fast(0.0, 0.0), fast(20.0, 0.0), 60);
+        let q = lerp_trajectory(fast(0.0, 0.0), fast(20.0, 6.0), 60);
+        let p = fast_planner();
+        let run = |s: &SamplingSettings| {
+            select(&p, &o, &q, 0.0, s, &[], &bounds(), None, &|| false).unwrap()
+        };
+        let pruned = run(&settings());
+        let full = run(&exhaustive());
+        assert_eq!(pruned.chosen, full.chosen);
+        assert_eq!(pruned.integrated, full.integrated);
+        assert_eq!(full.solved_count(), 9);
+        assert!(pruned.solved_count() < 9, "nothing pruned");
+        let best = pruned.chosen_report().total_s.unwrap();
+        for (c, f) in pruned.candidates.iter().zip(&full.candidates) {
+            // Every bound is below the candidate's true total ...
+            assert!(f.lower_bound_s <= f.total_s.unwrap(), "{f:?}");
+            // ... and a pruned candidate's bound is above the best total.
+            if c.pruned {
+                assert!(c.lower_bound_s >= best && c.total_s.is_none(), "{c:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn pruning_is_exact_on_random_scenes_with_failures_and_obstacles() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(6);
+        let mut pruned_any = 0;
+        for _ in 0..40 {
+            let end = fast(rng.random_range(12.0..25.0), rng.random_range(-8.0..8.0));
+            let o = lerp_trajectory(fast(0.0, 0.0), fast(20.0, 0.0), 60);
+            let q = lerp_trajectory(fast(0.0, 0.0), end, 60);
+            let p = LerpPlanner {
+                fail_connector_beyond_x_m: rng.random_range(3.0..30.0),
+                ..fast_planner()
+            };
+            let c = [rng.random_range(2.0..12.0), rng.random_range(-4.0..4.0)];
+            let obs = [Obstacle {
+                vertices: vec![
+                    [c[0] - 0.3, c[1] - 0.3],
+                    [c[0] + 0.3, c[1] - 0.3],
+                    [c[0] + 0.3, c[1] + 0.3],
+                    [c[0] - 0.3, c[1] + 0.3],
+                ],
+            }];
+            let s = SamplingSettings {
+                n_original: rng.random_range(1..5),
+                n_intention: rng.random_range(1..5),
+                ..settings()
+            };
+            let run =
+                |s: &SamplingSettings| select(&p, &o, &q, 0.0, s, &obs, &bounds(), None, &|| false);
+            let a = run(&s);
+            let b = run(&SamplingSettings { prune: false, ..s });
+            match (a, b) {
+                (Ok(a), Ok(b)) => {
+                    assert_eq!((a.chosen, &a.integrated), (b.chosen, &b.integrated));
+                    pruned_any += usize::from(a.solved_count() < b.solved_count());
+                }
+                (Err(a), Err(b)) => assert_eq!(a.to_string(), b.to_string()),
+                (a, b) => panic!("pruned {:?} vs exhaustive {:?}", a.is_ok(), b.is_ok()),
+            }
+        }
+        assert!(pruned_any > 0, "pruning never skipped a candidate");
     }
 
     #[test]
@@ -458,9 +678,17 @@ mod tests {
             fail_connector_beyond_x_m: 5.0,
             ..LerpPlanner::default()
         };
-        let s = select(&p, &o, &q, 0.0, &settings(), &[], &bounds(), None, &|| {
-            false
-        })
+        let s = select(
+            &p,
+            &o,
+            &q,
+            0.0,
+            &exhaustive(),
+            &[],
+            &bounds(),
+            None,
+            &|| false,
+        )
         .unwrap();
         let failed = s.candidates.iter().filter(|c| c.error.is_some()).count();
         assert!(failed > 0 && failed < 9, "failed {failed}");

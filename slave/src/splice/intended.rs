@@ -6,6 +6,12 @@
 //! full state is dynamically consistent); the result is returned in the current trajectory's
 //! time base, starting at that node's time.
 //!
+//! The operator's direction is honoured even for a small force: a temporary goal closer to that
+//! start node than its braking distance plus [`PUSH_MARGIN_M`] is pushed along the operator's
+//! direction to that reach instead of being dropped ([`reachable_via`] states the rule; the
+//! outcome is [`ViaAdjustment`], written to `splice.json`). Eq. 18's `X_prev` should be the same
+//! node ([`plan_start_pose`]), so the temporary goal is measured from where the plan starts.
+//!
 //! The intended trajectory's own start never becomes part of the integrated trajectory (the
 //! connectors join the original to a *later* node of the intended trajectory), so when the
 //! planner cannot start from the exact moving state, relaxed starts at the same pose are tried in
@@ -15,8 +21,10 @@
 use std::time::Instant;
 
 use shared::scenario::{Bounds, Obstacle, Pose};
+use shared::vehicle::VehicleParams;
 
 use super::error::SpliceError;
+use super::geometry::pose_is_clear;
 use super::planner_api::{IntendedRequest, SplicePlanner};
 use crate::planner::types::FullState;
 use crate::trajectory::Trajectory;
@@ -29,6 +37,17 @@ pub fn node_at_or_after(traj: &Trajectory, t_s: f64) -> Option<usize> {
     }
     let k = traj.samples.partition_point(|s| s.t_s < t_s - 1e-9);
     Some(k.min(traj.samples.len() - 1))
+}
+
+/// The pose of the plan's start node for an event at `t0_s`: eq. 18's `X_prev` (the node the
+/// intended plan starts from, see the module doc). `None` as [`node_at_or_after`].
+pub fn plan_start_pose(current: &Trajectory, t0_s: f64) -> Option<Pose> {
+    let s = &current.samples[node_at_or_after(current, t0_s)?];
+    Some(Pose {
+        x: s.x_m,
+        y: s.y_m,
+        theta: s.theta_rad,
+    })
 }
 
 /// Which start state the intended plan used.
@@ -82,8 +101,8 @@ pub struct Intended {
     pub start_index: usize,
     /// The start state used.
     pub start: StartRelaxation,
-    /// Leading via poses dropped as unreachable from the moving start (see [`reachable_via`]).
-    pub dropped_via: usize,
+    /// What happened to the temporary goal (see [`reachable_via`]).
+    pub via_adjustment: ViaAdjustment,
 }
 
 /// Plans the intended trajectory (see the module doc).
@@ -106,7 +125,7 @@ pub fn plan_intended<P: SplicePlanner + ?Sized>(
     })?;
     let node = &current.samples[start_index];
     let exact = FullState::from_sample(node);
-    let (via, dropped_via) = reachable_via(planner.vehicle().a_max_mps2, &exact, via);
+    let (via, via_adjustment) = reachable_via(planner.vehicle(), obstacles, bounds, &exact, via);
     let via = via.as_slice();
     let mut last_err = None;
     let mut found = None;
@@ -151,26 +170,117 @@ pub fn plan_intended<P: SplicePlanner + ?Sized>(
         trajectory: planned.shifted(shift),
         start_index,
         start: relax,
-        dropped_via,
+        via_adjustment,
     })
 }
 
-/// `via` without the leading poses that lie within the braking distance `v^2 / (2 a_max)` of the
-/// moving start (at most the first `via.len()`), and how many were dropped. Such a pose (an
-/// eq. 18 temporary goal from a small force, measured from the vehicle, which may lie behind the
-/// node at t0) cannot be reached without stopping and reversing, which the min-time OCP from the
-/// moving start does not solve; the operator's direction is then honoured by the next change.
-pub fn reachable_via(a_max_mps2: f64, start: &FullState, via: &[Pose]) -> (Vec<Pose>, usize) {
-    let brake_m = if a_max_mps2 > 0.0 {
-        start.v_mps * start.v_mps / (2.0 * a_max_mps2)
+/// Margin added to the braking distance when a temporary goal is pushed (see [`reachable_via`]), m.
+pub const PUSH_MARGIN_M: f64 = 1.0;
+
+/// How far beyond the required reach the push searches for a collision-free pose, m.
+pub const PUSH_SEARCH_M: f64 = 3.0;
+
+/// Step of that search, m.
+pub const PUSH_STEP_M: f64 = 0.05;
+
+/// What [`reachable_via`] did to the first via pose (the temporary goal). Reported in
+/// `splice.json`.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub enum ViaAdjustment {
+    /// It was reachable as given (or there was no via pose).
+    Kept,
+    /// It lay closer to the plan's start node than the braking distance plus
+    /// [`PUSH_MARGIN_M`] and was moved along its heading (the operator's direction).
+    Pushed {
+        /// The pose as given.
+        from: Pose,
+        /// The pose planned through.
+        to: Pose,
+        /// Its distance from the plan's start node before the push, m.
+        distance_before_m: f64,
+        /// ... and after, m.
+        distance_after_m: f64,
+        /// Braking distance `v^2 / (2 a_max)` at the start node, m.
+        braking_m: f64,
+    },
+    /// Too close, and no collision-free pose within [`PUSH_SEARCH_M`] beyond the required reach
+    /// along the operator's direction: dropped (the intended plan goes straight to the next via
+    /// pose or the goal).
+    Dropped {
+        /// The pose as given.
+        from: Pose,
+        /// Braking distance at the start node, m.
+        braking_m: f64,
+    },
+}
+
+/// The via poses the intended plan passes, with the first one (the temporary goal of eq. 18)
+/// made reachable from the moving start node.
+///
+/// Rule: with `b = v^2 / (2 a_max)` the braking distance at the plan's start node, a first via
+/// pose closer than `r = b + PUSH_MARGIN_M` to that node cannot be passed without stopping and
+/// reversing (which the min-time OCP from the moving start does not plan; before this rule it was
+/// silently dropped, so a small operator force did nothing). It is pushed along its own heading
+/// (the operator's direction `psi` of eq. 18: the temporary goal's heading is its approach
+/// direction) to distance `r` from the start node: `X = start + r (cos psi, sin psi)`. If that
+/// footprint is not collision-free (double-circle model, obstacles inflated by R, map bounds),
+/// the first clear point farther along the ray (steps of [`PUSH_STEP_M`], up to
+/// [`PUSH_SEARCH_M`] beyond `r`) is used; if there is none, the pose is dropped (reported). Later
+/// via poses (case 3's middle goals) are never moved.
+pub fn reachable_via(
+    vehicle: &VehicleParams,
+    obstacles: &[Obstacle],
+    bounds: &Bounds,
+    start: &FullState,
+    via: &[Pose],
+) -> (Vec<Pose>, ViaAdjustment) {
+    let Some(first) = via.first() else {
+        return (Vec::new(), ViaAdjustment::Kept);
+    };
+    let braking_m = if vehicle.a_max_mps2 > 0.0 {
+        start.v_mps * start.v_mps / (2.0 * vehicle.a_max_mps2)
     } else {
         0.0
     };
-    let dropped = via
-        .iter()
-        .take_while(|p| (p.x - start.x_m).hypot(p.y - start.y_m) <= brake_m)
-        .count();
-    (via[dropped..].to_vec(), dropped)
+    let reach_m = braking_m + PUSH_MARGIN_M;
+    let distance_before_m = (first.x - start.x_m).hypot(first.y - start.y_m);
+    if distance_before_m >= reach_m || !first.theta.is_finite() {
+        return (via.to_vec(), ViaAdjustment::Kept);
+    }
+    let (sin, cos) = first.theta.sin_cos();
+    let steps = (PUSH_SEARCH_M / PUSH_STEP_M).ceil() as usize;
+    let pushed = (0..=steps).find_map(|k| {
+        let d = reach_m + k as f64 * PUSH_STEP_M;
+        let p = Pose {
+            x: start.x_m + d * cos,
+            y: start.y_m + d * sin,
+            theta: first.theta,
+        };
+        pose_is_clear(vehicle, obstacles, bounds, [p.x, p.y, p.theta], 0.0).then_some((p, d))
+    });
+    match pushed {
+        Some((to, d)) => {
+            let mut out = via.to_vec();
+            out[0] = to;
+            (
+                out,
+                ViaAdjustment::Pushed {
+                    from: *first,
+                    to,
+                    distance_before_m,
+                    distance_after_m: d,
+                    braking_m,
+                },
+            )
+        }
+        None => (
+            via[1..].to_vec(),
+            ViaAdjustment::Dropped {
+                from: *first,
+                braking_m,
+            },
+        ),
+    }
 }
 
 #[cfg(test)]
@@ -206,31 +316,141 @@ mod tests {
         let node = &cur.samples[out.start_index];
         assert!(node.t_s >= 1.1 && cur.samples[out.start_index - 1].t_s < 1.1);
         assert_eq!(out.trajectory.samples[0], *node);
-        assert_eq!(out.dropped_via, 0);
+        assert_eq!(out.via_adjustment, ViaAdjustment::Kept);
         let e = plan_intended(&p, &Trajectory::default(), 1.0, &via, goal, &[], &b, None);
         assert!(matches!(e, Err(SpliceError::InvalidInput { .. })));
     }
 
+    fn pose(x: f64, y: f64, theta: f64) -> Pose {
+        Pose { x, y, theta }
+    }
+
+    fn open_bounds() -> Bounds {
+        Bounds {
+            x_min: -30.0,
+            x_max: 30.0,
+            y_min: -30.0,
+            y_max: 30.0,
+        }
+    }
+
     #[test]
-    fn splice_drops_only_leading_via_within_the_braking_distance() {
+    fn a_temp_goal_within_the_braking_distance_is_pushed_along_the_operator_direction() {
+        let v = VehicleParams::default();
+        // 3 m/s, a_max 2 m/s^2: braking 2.25 m, reach 3.25 m.
+        let start = FullState {
+            v_mps: 3.0,
+            ..FullState::at_rest(1.0, 2.0, 0.0)
+        };
+        let theta = 0.6f64;
+        let near = pose(1.0 + 0.5 * theta.cos(), 2.0 + 0.5 * theta.sin(), theta);
+        let later = pose(20.0, 5.0, 0.0);
+        let (kept, adj) = reachable_via(&v, &[], &open_bounds(), &start, &[near, later]);
+        let ViaAdjustment::Pushed {
+            to,
+            distance_before_m,
+            distance_after_m,
+            braking_m,
+            ..
+        } = adj
+        else {
+            panic!("not pushed: {adj:?}");
+        };
+        assert!((braking_m - 2.25).abs() < 1e-12);
+        assert!((distance_before_m - 0.5).abs() < 1e-12);
+        assert!((distance_after_m - (2.25 + PUSH_MARGIN_M)).abs() < 1e-12);
+        // Along the operator's direction, from the start node, heading kept.
+        let d = (to.x - 1.0).hypot(to.y - 2.0);
+        assert!((d - distance_after_m).abs() < 1e-12);
+        assert!(((to.y - 2.0).atan2(to.x - 1.0) - theta).abs() < 1e-12);
+        assert_eq!(to.theta, theta);
+        assert_eq!(kept, vec![to, later], "later via poses are never moved");
+    }
+
+    #[test]
+    fn a_far_temp_goal_is_kept_and_a_blocked_push_moves_on_or_drops() {
+        let v = VehicleParams::default();
         let start = FullState {
             v_mps: 2.0,
             ..FullState::at_rest(0.0, 0.0, 0.0)
         };
-        let pose = |x: f64| Pose {
-            x,
-            y: 0.0,
-            theta: 0.0,
-        };
-        // Braking distance 2^2 / (2 * 2) = 1 m.
-        let via = [pose(0.1), pose(-0.5), pose(3.0), pose(0.2)];
-        let (kept, dropped) = reachable_via(2.0, &start, &via);
-        assert_eq!(dropped, 2);
-        assert_eq!(kept, vec![pose(3.0), pose(0.2)]);
-        // At rest nothing is dropped; a far first via keeps everything.
+        // Braking 1 m, reach 2 m: a goal 2.5 m ahead is kept as given.
+        let far = [pose(2.5, 0.0, 0.0)];
+        assert_eq!(
+            reachable_via(&v, &[], &open_bounds(), &start, &far),
+            (far.to_vec(), ViaAdjustment::Kept)
+        );
+        // At rest the reach is the margin only.
         let rest = FullState::at_rest(0.0, 0.0, 0.0);
-        assert_eq!(reachable_via(2.0, &rest, &via).1, 0);
-        assert_eq!(reachable_via(2.0, &start, &via[2..]).1, 0);
-        assert_eq!(reachable_via(0.0, &start, &via).1, 0);
+        let (k, adj) = reachable_via(&v, &[], &open_bounds(), &rest, &[pose(0.2, 0.0, 0.0)]);
+        assert!(matches!(adj, ViaAdjustment::Pushed { .. }));
+        assert!((k[0].x - PUSH_MARGIN_M).abs() < 1e-12);
+        // An obstacle beside the ray at the required reach (the rear disk, R = 1.52 m, touches
+        // it until the rear axle passes x = 4.4 m): the push goes on to the first clear pose.
+        let block = Obstacle {
+            vertices: vec![[2.5, 1.0], [3.5, 1.0], [3.5, 2.0], [2.5, 2.0]],
+        };
+        let near = [pose(0.3, 0.0, 0.0)];
+        let (k, adj) = reachable_via(
+            &v,
+            std::slice::from_ref(&block),
+            &open_bounds(),
+            &start,
+            &near,
+        );
+        match adj {
+            ViaAdjustment::Pushed {
+                distance_after_m, ..
+            } => {
+                assert!(distance_after_m > 4.0, "{distance_after_m}");
+                assert!(pose_is_clear(
+                    &v,
+                    std::slice::from_ref(&block),
+                    &open_bounds(),
+                    [k[0].x, k[0].y, 0.0],
+                    0.0
+                ));
+            }
+            other => panic!("{other:?}"),
+        }
+        // A wall along the whole search: dropped, and reported.
+        let wall = Obstacle {
+            vertices: vec![[1.5, -6.0], [9.0, -6.0], [9.0, 6.0], [1.5, 6.0]],
+        };
+        let (k, adj) = reachable_via(&v, &[wall], &open_bounds(), &start, &near);
+        assert!(k.is_empty());
+        assert!(matches!(adj, ViaAdjustment::Dropped { .. }), "{adj:?}");
+        assert_eq!(
+            reachable_via(&v, &[], &open_bounds(), &start, &[]),
+            (Vec::new(), ViaAdjustment::Kept)
+        );
+    }
+
+    #[test]
+    fn a_small_force_bends_the_intended_trajectory_instead_of_doing_nothing() {
+        // Moving at 2 m/s along x; the operator pushes left with a tiny reach (0.3 m).
+        let p = LerpPlanner::default();
+        let moving = |x: f64| FullState {
+            v_mps: 2.0,
+            ..FullState::at_rest(x, 0.0, 0.0)
+        };
+        let cur = lerp_trajectory(moving(0.0), moving(20.0), 40);
+        let start = plan_start_pose(&cur, 1.0).unwrap();
+        let psi = start.theta + 0.7;
+        let small = pose(start.x + 0.3 * psi.cos(), start.y + 0.3 * psi.sin(), psi);
+        let goal = pose(20.0, 0.0, 0.0);
+        let out = plan_intended(&p, &cur, 1.0, &[small], goal, &[], &open_bounds(), None).unwrap();
+        assert!(matches!(out.via_adjustment, ViaAdjustment::Pushed { .. }));
+        // The intended trajectory leaves the straight line towards the operator's side.
+        let max_y = out
+            .trajectory
+            .samples
+            .iter()
+            .map(|s| s.y_m)
+            .fold(f64::MIN, f64::max);
+        assert!(
+            max_y > (1.0 + PUSH_MARGIN_M) * psi.sin() - 1e-9,
+            "max y {max_y}"
+        );
     }
 }

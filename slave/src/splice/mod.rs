@@ -19,6 +19,7 @@
 //! implementation on `planner::plan` / `planner::ocp::solve_connector` / `planner::verify`);
 //! [`geometry`] holds the small point-versus-polygon helpers; [`figure`] draws Fig. 8b.
 
+pub mod bound;
 pub mod candidates;
 pub mod cases;
 pub mod error;

@@ -50,28 +50,81 @@ pub trait SplicePlanner: Sync {
     fn collision_free(&self, traj: &Trajectory, obstacles: &[Obstacle], bounds: &Bounds) -> bool;
 }
 
-/// Intervals of a connector OCP by default: the connectors of case 2 last 2-5 s, so 25 intervals
-/// give 0.1-0.2 s nodes (the planner's own plans use 4 intervals per second).
+/// Intervals of a connector OCP under [`ConnectorNodes::Fixed`] (the previous default): the
+/// connectors of case 2 last 2-5 s, so 25 intervals give 0.1-0.2 s nodes.
 pub const DEFAULT_CONNECTOR_INTERVALS: usize = 25;
 
 /// SQP iteration cap of a connector OCP.
 pub const CONNECTOR_MAX_SQP_ITERATIONS: usize = 30;
 
+/// How many intervals a connector OCP gets.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub enum ConnectorNodes {
+    /// Always this many.
+    Fixed(usize),
+    /// `ceil(expected_s * intervals_per_s)` clamped to `[min, max]`, with the expected duration
+    /// the connector guess's (chord and speeds, see [`crate::planner::ocp::connector_guess`]),
+    /// like the planner's nodes per second of warm-start duration.
+    PerSecond {
+        /// Intervals per second of expected duration.
+        intervals_per_s: f64,
+        /// At least this many.
+        min: usize,
+        /// At most this many.
+        max: usize,
+    },
+}
+
+impl ConnectorNodes {
+    /// The default policy: 6 intervals per second, 10 to 25 intervals (case 2's connectors of
+    /// 2-4 s get 13-25 nodes; the verifier checks the footprint every 5 cm in between).
+    pub const DEFAULT: ConnectorNodes = ConnectorNodes::PerSecond {
+        intervals_per_s: 6.0,
+        min: 10,
+        max: DEFAULT_CONNECTOR_INTERVALS,
+    };
+
+    /// Intervals for a connector expected to last `expected_s`.
+    pub fn intervals(&self, expected_s: f64) -> usize {
+        match *self {
+            ConnectorNodes::Fixed(n) => n.max(1),
+            ConnectorNodes::PerSecond {
+                intervals_per_s,
+                min,
+                max,
+            } => {
+                let n = (expected_s * intervals_per_s).ceil();
+                let n = if n.is_finite() && n > 0.0 {
+                    n as usize
+                } else {
+                    min
+                };
+                n.clamp(min.max(1), max.max(min.max(1)))
+            }
+        }
+    }
+}
+
 /// The product's [`SplicePlanner`]: [`crate::planner::plan::plan`] for the intended trajectory,
-/// [`crate::planner::ocp::solve_connector`] for the connectors and
+/// one [`crate::planner::ocp::solve_ocp`] from the connector guess for each connector, and
 /// [`crate::planner::verify::collision_free`] (true rectangular footprint, parry2d) for the
 /// collision filter.
+///
+/// Connectors fail fast: one SQP run of at most [`CONNECTOR_MAX_SQP_ITERATIONS`] from the
+/// full-pace guess (`solve_connector` retries twice more from slower guesses, which tripled the
+/// cost of exactly the candidates that are not worth it: case 2's (1, 0) failed after 90
+/// iterations and 500-1000 ms). A failed connector is a rejected candidate; the next think can
+/// try again.
 #[derive(Debug, Clone)]
 pub struct OcpSplicePlanner {
     /// The vehicle.
     pub vehicle: VehicleParams,
     /// Options of the intended plan (its deadline is replaced by the job's).
-    /// Options of the intended plan (its deadline is replaced by the job's).
     pub plan_options: crate::planner::plan::PlanOptions,
     /// Options of the connector OCPs (deadline replaced by the job's).
     pub connector_options: crate::planner::ocp::OcpOptions,
     /// Intervals of each connector OCP.
-    pub connector_intervals: usize,
+    pub connector_nodes: ConnectorNodes,
 }
 
 impl OcpSplicePlanner {
@@ -91,7 +144,7 @@ impl OcpSplicePlanner {
                 max_sqp_iterations: CONNECTOR_MAX_SQP_ITERATIONS,
                 ..Default::default()
             },
-            connector_intervals: DEFAULT_CONNECTOR_INTERVALS,
+            connector_nodes: ConnectorNodes::DEFAULT,
         }
     }
 }
@@ -122,16 +175,22 @@ impl SplicePlanner for OcpSplicePlanner {
         goal: FullState,
         deadline: Option<Instant>,
     ) -> Result<Trajectory, BoxError> {
+        use crate::planner::ocp::{connector_guess, solve_ocp, OcpSpec};
         let mut opts = self.connector_options.clone();
         opts.deadline = deadline;
-        let sol = crate::planner::ocp::solve_connector(
-            &self.vehicle,
+        // The expected duration is the guess's own (trapezoidal profile along a Hermite curve);
+        // the OCP resamples the guess to its n + 1 nodes.
+        let guess = connector_guess(&self.vehicle, &start, &goal, DEFAULT_CONNECTOR_INTERVALS);
+        let n = self.connector_nodes.intervals(guess.duration_s());
+        let spec = OcpSpec {
+            vehicle: &self.vehicle,
             start,
             goal,
-            self.connector_intervals,
-            &opts,
-        )?;
-        Ok(sol.trajectory)
+            boxes: None,
+            guess: &guess,
+            n_intervals: n,
+        };
+        Ok(solve_ocp(&spec, &opts)?.trajectory)
     }
 
     fn collision_free(&self, traj: &Trajectory, obstacles: &[Obstacle], bounds: &Bounds) -> bool {
@@ -150,7 +209,16 @@ pub(crate) mod test_support {
     /// Interpolates the full state linearly over `2 + distance / 2` seconds in `n` intervals.
     pub fn lerp_trajectory(start: FullState, goal: FullState, n: usize) -> Trajectory {
         let d = ((goal.x_m - start.x_m).powi(2) + (goal.y_m - start.y_m).powi(2)).sqrt();
-        let t_f = 2.0 + d / 2.0;
+        lerp_trajectory_over(start, goal, n, 2.0 + d / 2.0)
+    }
+
+    /// Interpolates the full state linearly over `t_f` seconds in `n` intervals.
+    pub fn lerp_trajectory_over(
+        start: FullState,
+        goal: FullState,
+        n: usize,
+        t_f: f64,
+    ) -> Trajectory {
         let a = start.to_array();
         let b = goal.to_array();
         let samples = (0..=n)
@@ -177,6 +245,9 @@ pub(crate) mod test_support {
         pub vehicle: VehicleParams,
         /// Connector calls fail when the goal x exceeds this (to exercise solver failures).
         pub fail_connector_beyond_x_m: f64,
+        /// Connectors take `chord / this` seconds instead of `2 + chord / 2` (for the pruning
+        /// tests: with junction speeds and this speed at `v_max` the lower bound is tight).
+        pub connector_speed_mps: Option<f64>,
     }
 
     impl Default for LerpPlanner {
@@ -184,6 +255,7 @@ pub(crate) mod test_support {
             Self {
                 vehicle: VehicleParams::default(),
                 fail_connector_beyond_x_m: f64::INFINITY,
+                connector_speed_mps: None,
             }
         }
     }
@@ -224,7 +296,13 @@ pub(crate) mod test_support {
             if goal.x_m > self.fail_connector_beyond_x_m {
                 return Err(Box::new(Refused(goal.x_m)));
             }
-            Ok(lerp_trajectory(start, goal, 10))
+            match self.connector_speed_mps {
+                Some(v) => {
+                    let d = (goal.x_m - start.x_m).hypot(goal.y_m - start.y_m);
+                    Ok(lerp_trajectory_over(start, goal, 10, (d / v).max(0.1)))
+                }
+                None => Ok(lerp_trajectory(start, goal, 10)),
+            }
         }
 
         fn collision_free(

@@ -27,7 +27,7 @@ use shared::scenario::{Bounds, Obstacle, Pose};
 
 use super::candidates::{select, SamplingSettings, Selection};
 use super::error::SpliceError;
-use super::intended::{plan_intended, StartRelaxation};
+use super::intended::{plan_intended, StartRelaxation, ViaAdjustment};
 use super::planner_api::SplicePlanner;
 use crate::trajectory::Trajectory;
 
@@ -61,6 +61,8 @@ pub struct ThinkOutput {
     pub intended: Trajectory,
     /// The start state the intended plan used.
     pub intended_start: StartRelaxation,
+    /// What the intended plan did with the temporary goal (kept, pushed, dropped).
+    pub via_adjustment: ViaAdjustment,
     /// Wall time of the intended plan, ms.
     pub intended_ms: f64,
     /// Wall time of connectors + selection + integration, ms.
@@ -114,6 +116,7 @@ pub fn think<P: SplicePlanner + ?Sized>(
         intended_ms,
         connectors_ms: t_connectors.elapsed().as_secs_f64() * 1e3,
         intended_start: intended.start,
+        via_adjustment: intended.via_adjustment,
         intended: intended.trajectory,
         selection,
     })
