@@ -89,7 +89,8 @@ pub struct Args {
     /// Solve every candidate (no lower-bound pruning), to compare with the pruned search.
     #[arg(long)]
     pub no_prune: bool,
-    /// Intervals per second of the intended plan (default: the planner's).
+    /// Intervals per second of the think's intended plan (default
+    /// `splice::planner_api::SPLICE_INTENDED_INTERVALS_PER_S`).
     #[arg(long)]
     pub intended_intervals_per_s: Option<f64>,
     /// Connector intervals per second of expected duration (default: the splice default policy).
@@ -165,7 +166,7 @@ fn think_planner(args: &Args, scenario: &Scenario) -> anyhow::Result<OcpSplicePl
         if !(ips.is_finite() && ips > 0.0) {
             bail!("--intended-intervals-per-s must be finite and > 0, got {ips}");
         }
-        planner.plan_options.intervals_per_s = ips;
+        planner.splice_intervals_per_s = ips;
     }
     if let Some(ips) = args.connector_intervals_per_s {
         if !(ips.is_finite() && ips > 0.0) {
@@ -412,7 +413,7 @@ fn write_outputs(
         "pruning": sampling(args, args.n_original as usize, args.n_intention as usize).prune,
         "connectors_solved": sel.solved_count(),
         "connector_nodes": planner.connector_nodes,
-        "intended_intervals_per_s": planner.plan_options.intervals_per_s,
+        "intended_intervals_per_s": planner.splice_intervals_per_s,
         "intended_ms": out.intended_ms,
         "connectors_ms": out.connectors_ms,
         "think_ms": report.think_ms,

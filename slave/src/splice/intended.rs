@@ -141,7 +141,7 @@ pub fn plan_intended<P: SplicePlanner + ?Sized>(
             bounds,
             deadline,
         };
-        match planner.intended(&req) {
+        match planner.splice_intended(&req) {
             Ok(t) => {
                 found = Some((t, relax));
                 break;

@@ -37,6 +37,14 @@ pub trait SplicePlanner: Sync {
     /// A min-time, collision-free trajectory for `req`, times from 0.
     fn intended(&self, req: &IntendedRequest<'_>) -> Result<Trajectory, BoxError>;
 
+    /// The intended trajectory of a think (what [`super::intended::plan_intended`] calls): by
+    /// default [`Self::intended`]; an implementation may plan it with a cheaper node policy than
+    /// its initial plans, since the think's time budget is tight and the planner verifies every
+    /// result at fine resolution anyway.
+    fn splice_intended(&self, req: &IntendedRequest<'_>) -> Result<Trajectory, BoxError> {
+        self.intended(req)
+    }
+
     /// The connector of eq. 20: full state fixed at both ends, no obstacle constraints, min time;
     /// times from 0; first and last samples equal `start` and `goal`.
     fn connector(
@@ -119,8 +127,11 @@ impl ConnectorNodes {
 pub struct OcpSplicePlanner {
     /// The vehicle.
     pub vehicle: VehicleParams,
-    /// Options of the intended plan (its deadline is replaced by the job's).
+    /// Options of [`SplicePlanner::intended`] (initial plans; deadline replaced by the request's).
     pub plan_options: crate::planner::plan::PlanOptions,
+    /// Intervals per second of [`SplicePlanner::splice_intended`] (the think's intended plan;
+    /// otherwise `plan_options`). Default [`SPLICE_INTENDED_INTERVALS_PER_S`].
+    pub splice_intervals_per_s: f64,
     /// Options of the connector OCPs (deadline replaced by the job's).
     pub connector_options: crate::planner::ocp::OcpOptions,
     /// Intervals of each connector OCP.
@@ -145,17 +156,15 @@ impl OcpSplicePlanner {
                 ..Default::default()
             },
             connector_nodes: ConnectorNodes::DEFAULT,
+            splice_intervals_per_s: SPLICE_INTENDED_INTERVALS_PER_S,
         }
     }
-}
 
-impl SplicePlanner for OcpSplicePlanner {
-    fn vehicle(&self) -> &VehicleParams {
-        &self.vehicle
-    }
-
-    fn intended(&self, req: &IntendedRequest<'_>) -> Result<Trajectory, BoxError> {
-        let mut options = self.plan_options.clone();
+    fn plan_with(
+        &self,
+        req: &IntendedRequest<'_>,
+        mut options: crate::planner::plan::PlanOptions,
+    ) -> Result<Trajectory, BoxError> {
         options.deadline = req.deadline;
         let out = crate::planner::plan::plan(&crate::planner::plan::PlanRequest {
             vehicle: &self.vehicle,
@@ -167,6 +176,30 @@ impl SplicePlanner for OcpSplicePlanner {
             options,
         })?;
         Ok(out.trajectory)
+    }
+}
+
+/// Intervals per second of the think's intended plan. Measured on case 2 (temporary goal
+/// (15, -4)) and case 3, release, 2 threads, loaded machine: 3 per second (the planner default)
+/// took 1100 and 1310 ms, 2 per second 520 and 330 ms, with equal or shorter `t_f` (16.07 against
+/// 16.53 s; 18.87 against 19.71 s) and verified. A leg that fails at 2 per second is retried by
+/// the planner with 50 % more nodes (3, then 4.5 per second), so robustness falls back to the
+/// default policy at a cost.
+pub const SPLICE_INTENDED_INTERVALS_PER_S: f64 = 2.0;
+
+impl SplicePlanner for OcpSplicePlanner {
+    fn vehicle(&self) -> &VehicleParams {
+        &self.vehicle
+    }
+
+    fn intended(&self, req: &IntendedRequest<'_>) -> Result<Trajectory, BoxError> {
+        self.plan_with(req, self.plan_options.clone())
+    }
+
+    fn splice_intended(&self, req: &IntendedRequest<'_>) -> Result<Trajectory, BoxError> {
+        let mut options = self.plan_options.clone();
+        options.intervals_per_s = self.splice_intervals_per_s;
+        self.plan_with(req, options)
     }
 
     fn connector(
