@@ -42,12 +42,12 @@ fn main() -> anyhow::Result<()> {
             deadline: None,
         })
         .map_err(|e| anyhow::anyhow!("original: {e}"))?;
-    let at_t0 = original
-        .sample_at(sc.t0_s)
+    // Eq. 18's X_prev: the intended plan's start node (as `slave splice`).
+    let at_t0 = slave::splice::intended::plan_start_pose(&original, sc.t0_s)
         .ok_or_else(|| anyhow::anyhow!("empty original"))?;
     let temp = farthest_feasible_on_segment(
-        [at_t0.x_m, at_t0.y_m],
-        at_t0.theta_rad,
+        [at_t0.x, at_t0.y],
+        at_t0.theta,
         CASE2_TEMP_GOAL,
         &scenario.vehicle,
         &sc.all,
@@ -69,20 +69,28 @@ fn main() -> anyhow::Result<()> {
         .build()?;
     let mut hist = Histogram::<u64>::new_with_bounds(1, 600_000_000, 3)?;
     let mut cost_s = 0.0;
+    let (mut int_ms, mut conn_ms, mut solved) = (0.0, 0.0, 0);
     for _ in 0..RUNS {
         let t = Instant::now();
         let out = pool.install(|| think(&planner, &job, &|| false))?;
         hist.record(t.elapsed().as_micros().max(1) as u64)?;
         cost_s = out.selection.integrated.trajectory.duration_s();
+        int_ms += out.intended_ms;
+        conn_ms += out.connectors_ms;
+        solved += out.selection.solved_count();
     }
     let ms = |q: f64| hist.value_at_quantile(q) as f64 / 1e3;
     println!(
         "think case 2 (intended + {} connectors + selection), {RUNS} runs on {THREADS} threads: \
-         p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms; cost {:.4} s; paper {:.1} ms (MATLAB), target <= 50 ms p99",
+         p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms; mean intended {:.1} ms + connectors {:.1} ms \
+         ({:.1} connectors solved, rest pruned); cost {:.4} s; paper {:.1} ms (MATLAB), target <= 50 ms p99",
         SamplingSettings::default().n_original * SamplingSettings::default().n_intention,
         ms(0.5),
         ms(0.99),
         hist.max() as f64 / 1e3,
+        int_ms / RUNS as f64,
+        conn_ms / RUNS as f64,
+        solved as f64 / RUNS as f64,
         cost_s,
         scenario.reported.connecting_trajectory_generation_s * 1e3,
     );

@@ -300,12 +300,12 @@ fn case2_think(settings: &Settings, scenario: &Scenario) -> Row {
                 deadline: None,
             })
             .map_err(|e| format!("original: {e}"))?;
-        let at_t0 = original
-            .sample_at(sc.t0_s)
+        // Eq. 18's X_prev: the intended plan's start node (as `slave splice`).
+        let at_t0 = slave::splice::intended::plan_start_pose(&original, sc.t0_s)
             .ok_or_else(|| "empty original".to_string())?;
         let temp = farthest_feasible_on_segment(
-            [at_t0.x_m, at_t0.y_m],
-            at_t0.theta_rad,
+            [at_t0.x, at_t0.y],
+            at_t0.theta,
             CASE2_TEMP_GOAL,
             &scenario.vehicle,
             &sc.all,
@@ -328,19 +328,31 @@ fn case2_think(settings: &Settings, scenario: &Scenario) -> Row {
             .build()
             .map_err(|e| e.to_string())?;
         let mut cost_s = 0.0;
+        // Sums of the intended / connector split and of the solved connectors over the runs.
+        let mut split = (0.0, 0.0, 0usize, 0usize);
         let s = time_reps(settings.kernel_reps_slow, 1, || {
             let out = pool
                 .install(|| think(&planner, &job, &|| false))
                 .map_err(|e| e.to_string())?;
             cost_s = out.selection.integrated.trajectory.duration_s();
+            split.0 += out.intended_ms;
+            split.1 += out.connectors_ms;
+            split.2 += out.selection.solved_count();
+            split.3 += 1;
             Ok(())
         })?;
-        Ok((s, cost_s))
+        let runs = split.3.max(1) as f64;
+        let split = (split.0 / runs, split.1 / runs, split.2 as f64 / runs);
+        Ok((s, cost_s, split))
     };
     match run() {
-        Ok((s, cost)) => Row::measured(id, GROUP, name, s).note(format!(
-            "slave::splice::think::think with OcpSplicePlanner; integrated cost {cost:.3} s; target p99 <= 50 ms"
-        )),
+        Ok((s, cost, (int_ms, conn_ms, solved))) => {
+            Row::measured(id, GROUP, name, s).note(format!(
+            "slave::splice::think::think with OcpSplicePlanner; mean intended {int_ms:.0} ms + \
+             connectors {conn_ms:.0} ms ({solved:.1} of 9 solved, rest pruned); integrated cost \
+             {cost:.3} s; target p99 <= 50 ms"
+        ))
+        }
         // The splicer's planner adapter reports this until `plan` is wired into it.
         Err(e) if e.contains("not merged yet") => Row::not_built(
             id,
