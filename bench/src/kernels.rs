@@ -286,7 +286,7 @@ fn case2_think(settings: &Settings, scenario: &Scenario) -> Row {
         "case-2 think (intended + {}x{} connectors + selection), 2 threads",
         sampling.n_original, sampling.n_intention
     );
-    let run = || -> Result<(Summary, f64), String> {
+    let run = || -> Result<(Summary, f64, (f64, f64, f64)), String> {
         let case = scenario.case(2).map_err(|e| e.to_string())?;
         let sc = splice_case(case, Some(CASE2_REVEAL_OBSTACLE)).map_err(|e| e.to_string())?;
         let planner = OcpSplicePlanner::new(scenario.vehicle);
