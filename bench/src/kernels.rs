@@ -272,6 +272,9 @@ fn case1_plan(settings: &Settings, scenario: &Scenario) -> (Row, Option<Trajecto
     )
 }
 
+/// Mean intended ms, mean connectors ms, mean connectors solved of a think row.
+type ThinkSplit = (f64, f64, f64);
+
 /// The whole case-2 think (as `bench/benches/think.rs`): original planned without the revealed
 /// obstacle, temporary goal of the splice module's case-2 setting, then one `think` per run on a
 /// 2-thread rayon pool.
@@ -286,7 +289,7 @@ fn case2_think(settings: &Settings, scenario: &Scenario) -> Row {
         "case-2 think (intended + {}x{} connectors + selection), 2 threads",
         sampling.n_original, sampling.n_intention
     );
-    let run = || -> Result<(Summary, f64, (f64, f64, f64)), String> {
+    let run = || -> Result<(Summary, f64, ThinkSplit), String> {
         let case = scenario.case(2).map_err(|e| e.to_string())?;
         let sc = splice_case(case, Some(CASE2_REVEAL_OBSTACLE)).map_err(|e| e.to_string())?;
         let planner = OcpSplicePlanner::new(scenario.vehicle);
