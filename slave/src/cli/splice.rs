@@ -93,6 +93,12 @@ pub struct Args {
     /// `splice::planner_api::SPLICE_INTENDED_INTERVALS_PER_S`).
     #[arg(long)]
     pub intended_intervals_per_s: Option<f64>,
+    /// Smallest intervals per leg of the think's intended plan.
+    #[arg(long)]
+    pub intended_min_intervals: Option<usize>,
+    /// Corridor rebuilds of the think's intended plan.
+    #[arg(long)]
+    pub intended_corridor_rebuilds: Option<usize>,
     /// Connector intervals per second of expected duration (default: the splice default policy).
     #[arg(long, conflicts_with = "connector_intervals")]
     pub connector_intervals_per_s: Option<f64>,
@@ -167,6 +173,15 @@ fn think_planner(args: &Args, scenario: &Scenario) -> anyhow::Result<OcpSplicePl
             bail!("--intended-intervals-per-s must be finite and > 0, got {ips}");
         }
         planner.splice_intervals_per_s = ips;
+    }
+    if let Some(n) = args.intended_min_intervals {
+        if n == 0 {
+            bail!("--intended-min-intervals must be >= 1");
+        }
+        planner.splice_min_intervals = n;
+    }
+    if let Some(n) = args.intended_corridor_rebuilds {
+        planner.splice_corridor_rebuilds = n;
     }
     if let Some(ips) = args.connector_intervals_per_s {
         if !(ips.is_finite() && ips > 0.0) {
@@ -414,6 +429,8 @@ fn write_outputs(
         "connectors_solved": sel.solved_count(),
         "connector_nodes": planner.connector_nodes,
         "intended_intervals_per_s": planner.splice_intervals_per_s,
+        "intended_min_intervals": planner.splice_min_intervals,
+        "intended_corridor_rebuilds": planner.splice_corridor_rebuilds,
         "intended_ms": out.intended_ms,
         "connectors_ms": out.connectors_ms,
         "think_ms": report.think_ms,

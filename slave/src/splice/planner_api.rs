@@ -132,6 +132,12 @@ pub struct OcpSplicePlanner {
     /// Intervals per second of [`SplicePlanner::splice_intended`] (the think's intended plan;
     /// otherwise `plan_options`). Default [`SPLICE_INTENDED_INTERVALS_PER_S`].
     pub splice_intervals_per_s: f64,
+    /// Smallest intervals per leg of the think's intended plan (`plan_options.min_intervals`
+    /// otherwise).
+    pub splice_min_intervals: usize,
+    /// Corridor rebuilds of the think's intended plan (`plan_options.corridor_rebuilds`
+    /// otherwise).
+    pub splice_corridor_rebuilds: usize,
     /// Options of the connector OCPs (deadline replaced by the job's).
     pub connector_options: crate::planner::ocp::OcpOptions,
     /// Intervals of each connector OCP.
@@ -157,6 +163,9 @@ impl OcpSplicePlanner {
             },
             connector_nodes: ConnectorNodes::DEFAULT,
             splice_intervals_per_s: SPLICE_INTENDED_INTERVALS_PER_S,
+            splice_min_intervals: SPLICE_INTENDED_MIN_INTERVALS,
+            splice_corridor_rebuilds: crate::planner::plan::PlanOptions::default()
+                .corridor_rebuilds,
         }
     }
 
@@ -175,17 +184,33 @@ impl OcpSplicePlanner {
             via: req.via,
             options,
         })?;
+        tracing::debug!(report = ?out.report, "splice planner: plan");
         Ok(out.trajectory)
     }
 }
 
-/// Intervals per second of the think's intended plan. Measured on case 2 (temporary goal
-/// (15, -4)) and case 3, release, 2 threads, loaded machine: 3 per second (the planner default)
-/// took 1100 and 1310 ms, 2 per second 520 and 330 ms, with equal or shorter `t_f` (16.07 against
-/// 16.53 s; 18.87 against 19.71 s) and verified. A leg that fails at 2 per second is retried by
-/// the planner with 50 % more nodes (3, then 4.5 per second), so robustness falls back to the
-/// default policy at a cost.
+/// Intervals per second of the think's intended plan (the planner's default for initial plans is
+/// 3). Measured with `slave splice --scenario scenarios/paper.toml --case C
+/// --intended-intervals-per-s X --intended-min-intervals M` (release, 2 threads, s2-ocp's SQP
+/// merged), intended plan wall time and integrated total:
+///
+/// | setting                 | case 2          | case 3          |
+/// |-------------------------|-----------------|-----------------|
+/// | 3 per s, min 20 (plan)  | 649 ms, 18.69 s | 1308 ms*, 22.23 s |
+/// | 2 per s, min 20         | 168 ms, 18.35 s | 135 ms, 21.09 s |
+/// | 2 per s, min 10 (used)  | 129 ms, 18.35 s | 49 ms, 19.07 s  |
+/// | 2 per s, min 10, no corridor rebuild | 77 ms, 19.71 s | 51 ms, 21.05 s |
+/// | 1.5 per s, min 10       | 103 ms, 18.10 s | 83 ms, 19.20 s  |
+///
+/// (* before the s2-ocp merge.) Every intended plan is verified by the planner (fine RK4
+/// re-integration, footprint against every obstacle) before it is returned, so fewer nodes cost
+/// no safety; a leg that fails is retried by the planner with 50 % more nodes. The corridor
+/// rebuild is kept: without it the total is 1.4 s worse on case 2.
 pub const SPLICE_INTENDED_INTERVALS_PER_S: f64 = 2.0;
+
+/// Smallest intervals per leg of the think's intended plan (the planner's default is 20, which
+/// over-resolves the short leg to a temporary goal); see [`SPLICE_INTENDED_INTERVALS_PER_S`].
+pub const SPLICE_INTENDED_MIN_INTERVALS: usize = 10;
 
 impl SplicePlanner for OcpSplicePlanner {
     fn vehicle(&self) -> &VehicleParams {
@@ -199,6 +224,8 @@ impl SplicePlanner for OcpSplicePlanner {
     fn splice_intended(&self, req: &IntendedRequest<'_>) -> Result<Trajectory, BoxError> {
         let mut options = self.plan_options.clone();
         options.intervals_per_s = self.splice_intervals_per_s;
+        options.min_intervals = self.splice_min_intervals.clamp(1, options.max_intervals);
+        options.corridor_rebuilds = self.splice_corridor_rebuilds;
         self.plan_with(req, options)
     }
 
