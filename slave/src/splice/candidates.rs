@@ -11,6 +11,17 @@
 //! - Every time is snapped to the first trajectory node at or after it, duplicates removed, so
 //!   junctions are node states (see [`super::integrate`]).
 //!
+//! Table 3 (`slave splice --case 2 --sweep`) with these default windows gives the same total for
+//! every setting (18.348 s with s2-ocp's SQP merged; 19.53 s before): the winner is always the
+//! first original sample (`t0 + t_think`) and the last intended sample (`t0 + 4.5 s`), and both
+//! window ends are sampled for every `N >= 2`, so more samples only add interior candidates that
+//! never win. The settings become meaningful when the intended samples spread over more of the
+//! intended trajectory: `--intention-window-s 6` gives 17.77-18.34 s across the eight settings
+//! (5 x 20 best), `--intention-window-s 12 --original-window-s 2` 17.77-18.34 s with two settings
+//! failing (all their candidates collide or do not converge). The defaults stay (they are the
+//! think's time budget: 3-4 connectors solved instead of 9-40); the sweep is reported as it is,
+//! not tuned towards the paper's 12.46-16.35 s (the paper's original is a different trajectory).
+//!
 //! The cost of a candidate is the total time of its integrated trajectory,
 //! `(t_i - t_start) + T_connector + (t_end_intended - t_j)` (Table 3's cost); only `T_connector`
 //! is unknown before its OCP is solved. A candidate is rejected when its connector fails, collides
