@@ -26,6 +26,8 @@ use shared::vehicle::VehicleParams;
 use super::error::SpliceError;
 use super::geometry::pose_is_clear;
 use super::planner_api::{IntendedRequest, SplicePlanner};
+use crate::planner::geometry::ObstacleField;
+use crate::planner::plan::nearest_free;
 use crate::planner::types::FullState;
 use crate::trajectory::Trajectory;
 
@@ -183,6 +185,9 @@ pub const PUSH_SEARCH_M: f64 = 3.0;
 /// Step of that search, m.
 pub const PUSH_STEP_M: f64 = 0.05;
 
+/// Largest sideways move of a pushed pose that is not clear on the ray itself, m.
+pub const PUSH_MOVE_M: f64 = 1.0;
+
 /// What [`reachable_via`] did to the first via pose (the temporary goal). Reported in
 /// `splice.json`.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
@@ -225,8 +230,11 @@ pub enum ViaAdjustment {
 /// direction) to distance `r` from the start node: `X = start + r (cos psi, sin psi)`. If that
 /// footprint is not collision-free (double-circle model, obstacles inflated by R, map bounds),
 /// the first clear point farther along the ray (steps of [`PUSH_STEP_M`], up to
-/// [`PUSH_SEARCH_M`] beyond `r`) is used; if there is none, the pose is dropped (reported). Later
-/// via poses (case 3's middle goals) are never moved.
+/// [`PUSH_SEARCH_M`] beyond `r`) is used; if no ray point is clear (close to an obstacle the
+/// double-circle model is conservative), the first ray point whose nearest free pose (same
+/// heading, at most [`PUSH_MOVE_M`] away, [`crate::planner::plan::nearest_free`]) still lies at
+/// least `r` from the start node; if there is none, the pose is dropped (reported). Later via
+/// poses (case 3's middle goals) are never moved.
 pub fn reachable_via(
     vehicle: &VehicleParams,
     obstacles: &[Obstacle],
@@ -249,15 +257,35 @@ pub fn reachable_via(
     }
     let (sin, cos) = first.theta.sin_cos();
     let steps = (PUSH_SEARCH_M / PUSH_STEP_M).ceil() as usize;
-    let pushed = (0..=steps).find_map(|k| {
+    let on_ray = |k: usize| {
         let d = reach_m + k as f64 * PUSH_STEP_M;
-        let p = Pose {
+        Pose {
             x: start.x_m + d * cos,
             y: start.y_m + d * sin,
             theta: first.theta,
-        };
-        pose_is_clear(vehicle, obstacles, bounds, [p.x, p.y, p.theta], 0.0).then_some((p, d))
-    });
+        }
+    };
+    let dist = |p: &Pose| (p.x - start.x_m).hypot(p.y - start.y_m);
+    let pushed = (0..=steps)
+        .map(on_ray)
+        .find(|p| pose_is_clear(vehicle, obstacles, bounds, [p.x, p.y, p.theta], 0.0))
+        .or_else(|| {
+            // Near obstacles (the double-circle model is conservative) no ray pose may be clear:
+            // then the nearest free pose (same heading) within PUSH_MOVE_M of a ray pose, as the
+            // planner itself moves a colliding middle goal, provided it keeps the reach.
+            let field = ObstacleField::new(obstacles).ok()?;
+            (0..=steps).map(on_ray).find_map(|p| {
+                let (q, _) =
+                    nearest_free(vehicle, &field, bounds, [p.x, p.y, p.theta], PUSH_MOVE_M)?;
+                let q = Pose {
+                    x: q[0],
+                    y: q[1],
+                    theta: q[2],
+                };
+                (dist(&q) >= reach_m).then_some(q)
+            })
+        })
+        .map(|p| (p, dist(&p)));
     match pushed {
         Some((to, d)) => {
             let mut out = via.to_vec();
@@ -424,6 +452,44 @@ mod tests {
             reachable_via(&v, &[], &open_bounds(), &start, &[]),
             (Vec::new(), ViaAdjustment::Kept)
         );
+    }
+
+    #[test]
+    fn a_push_next_to_an_obstacle_takes_the_nearest_free_pose_beyond_the_reach() {
+        let v = VehicleParams::default();
+        let start = FullState {
+            v_mps: 2.0,
+            ..FullState::at_rest(0.0, 0.0, 0.0)
+        };
+        // A rail 1.2 m left of the whole ray: no ray pose keeps its disks R = 1.52 m away, a pose
+        // 0.4 m to the right does.
+        let rail = Obstacle {
+            vertices: vec![[-5.0, 1.2], [15.0, 1.2], [15.0, 1.6], [-5.0, 1.6]],
+        };
+        let rail = std::slice::from_ref(&rail);
+        let (k, adj) = reachable_via(&v, rail, &open_bounds(), &start, &[pose(0.3, 0.0, 0.0)]);
+        match adj {
+            ViaAdjustment::Pushed {
+                to,
+                distance_after_m,
+                ..
+            } => {
+                assert!(
+                    distance_after_m >= 1.0 + PUSH_MARGIN_M,
+                    "{distance_after_m}"
+                );
+                assert!(to.y < -0.3 && to.y > -PUSH_MOVE_M, "{to:?}");
+                assert!(pose_is_clear(
+                    &v,
+                    rail,
+                    &open_bounds(),
+                    [to.x, to.y, 0.0],
+                    0.0
+                ));
+                assert_eq!(k, vec![to]);
+            }
+            other => panic!("{other:?}"),
+        }
     }
 
     #[test]
