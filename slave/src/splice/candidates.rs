@@ -12,15 +12,17 @@
 //!   junctions are node states (see [`super::integrate`]).
 //!
 //! Table 3 (`slave splice --case 2 --sweep`) with these default windows gives the same total for
-//! every setting (18.348 s with s2-ocp's SQP merged; 19.53 s before): the winner is always the
-//! first original sample (`t0 + t_think`) and the last intended sample (`t0 + 4.5 s`), and both
-//! window ends are sampled for every `N >= 2`, so more samples only add interior candidates that
-//! never win. The settings become meaningful when the intended samples spread over more of the
-//! intended trajectory: `--intention-window-s 6` gives 17.77-18.34 s across the eight settings
-//! (5 x 20 best), `--intention-window-s 12 --original-window-s 2` 17.77-18.34 s with two settings
-//! failing (all their candidates collide or do not converge). The defaults stay (they are the
-//! think's time budget: 3-4 connectors solved instead of 9-40); the sweep is reported as it is,
-//! not tuned towards the paper's 12.46-16.35 s (the paper's original is a different trajectory).
+//! every setting (18.350 s with s2-ocp's SQP merged; 19.53 s before): the winner is always the
+//! first original sample (`t0 + t_think`) and the last intended sample (`t0 + 4.5 s`), both
+//! window ends are sampled for every `N >= 2`, and the intended plan's nodes are about 0.5 s apart
+//! (2 intervals per second), so the 2 s window holds at most 5 distinct intended junctions: more
+//! samples only add interior candidates that never win, or duplicates. The settings become
+//! meaningful when the intended samples spread over more of the intended trajectory:
+//! `--intention-window-s 6` gives 17.77-18.34 s (best at 3 x 9, 5 x 9 and 5 x 20) while 1 x 3 and
+//! 5 x 3 fail (their intended samples 3 s apart all collide or do not converge). The defaults stay
+//! (they fit the think's time budget: 2-3 connectors solved instead of 4-35); the sweep is
+//! reported as it is, not tuned towards the paper's 12.46-16.35 s (the paper's original is a
+//! different trajectory).
 //!
 //! The cost of a candidate is the total time of its integrated trajectory,
 //! `(t_i - t_start) + T_connector + (t_end_intended - t_j)` (Table 3's cost); only `T_connector`
