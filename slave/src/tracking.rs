@@ -16,12 +16,19 @@
 //! `a`, `omega` are clamped to `a_max`, `omega_max`; `a` is further limited so `|v| <= v_max`
 //! after the step and `omega` so `|phi| <= phi_max`. The limits therefore hold by construction;
 //! what the feedback cannot achieve shows up as tracking error, which is reported.
+//!
+//! [`track_step_capped`] adds the stop-before-obstacle cap of [`stop`]: the reference speed is
+//! also at most the braking-curve cap, and the reference time never passes the stop point.
 
 use shared::angle::wrap_to_pi;
 use shared::vehicle::VehicleParams;
 
 use crate::bicycle::{BicycleControl, BicycleState};
 use crate::trajectory::{Trajectory, TrajectorySample};
+
+pub mod stop;
+
+pub use stop::{SpeedCap, StopPlan, StopSettings};
 
 /// Gains of the tracker.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -96,35 +103,36 @@ pub fn pose_errors(x: &BicycleState, r: &TrajectorySample) -> (f64, f64, f64) {
     )
 }
 
+/// Largest rate `u` (clamped to `+-u_max`) keeping `|x + u dt| <= x_max`; when `x` is already
+/// beyond a limit, the full rate back toward it. Used for the acceleration (`x` = speed) and the
+/// steering rate (`x` = steering angle).
+fn clamp_rate(u: f64, x: f64, x_max: f64, u_max: f64, dt_s: f64) -> f64 {
+    let u = u.clamp(-u_max, u_max);
+    let hi = ((x_max - x) / dt_s).min(u_max);
+    let lo = ((-x_max - x) / dt_s).max(-u_max);
+    if lo > hi {
+        return if x > 0.0 { -u_max } else { u_max };
+    }
+    u.clamp(lo, hi)
+}
+
+/// `x` when finite and positive, else 0.
+fn finite_or_zero(x: f64) -> f64 {
+    if x.is_finite() {
+        x.max(0.0)
+    } else {
+        0.0
+    }
+}
+
 /// Largest acceleration keeping `|v + a dt| <= v_max`, clamped to `a_max`.
 fn clamp_accel(a: f64, v: f64, vehicle: &VehicleParams, dt_s: f64) -> f64 {
-    let a = a.clamp(-vehicle.a_max_mps2, vehicle.a_max_mps2);
-    let hi = ((vehicle.v_max_mps - v) / dt_s).min(vehicle.a_max_mps2);
-    let lo = ((-vehicle.v_max_mps - v) / dt_s).max(-vehicle.a_max_mps2);
-    if lo > hi {
-        // Already beyond a speed limit: brake as hard as allowed toward it.
-        return if v > 0.0 {
-            -vehicle.a_max_mps2
-        } else {
-            vehicle.a_max_mps2
-        };
-    }
-    a.clamp(lo, hi)
+    clamp_rate(a, v, vehicle.v_max_mps, vehicle.a_max_mps2, dt_s)
 }
 
 /// Steering rate keeping `|phi + omega dt| <= phi_max`, clamped to `omega_max`.
 fn clamp_omega(w: f64, phi: f64, vehicle: &VehicleParams, dt_s: f64) -> f64 {
-    let w = w.clamp(-vehicle.omega_max_radps, vehicle.omega_max_radps);
-    let hi = ((vehicle.phi_max_rad - phi) / dt_s).min(vehicle.omega_max_radps);
-    let lo = ((-vehicle.phi_max_rad - phi) / dt_s).max(-vehicle.omega_max_radps);
-    if lo > hi {
-        return if phi > 0.0 {
-            -vehicle.omega_max_radps
-        } else {
-            vehicle.omega_max_radps
-        };
-    }
-    w.clamp(lo, hi)
+    clamp_rate(w, phi, vehicle.phi_max_rad, vehicle.omega_max_radps, dt_s)
 }
 
 /// One tracking step of length `dt_s` with operator speed reference `v_op_mps` (>= 0; values
@@ -137,6 +145,24 @@ pub fn track_step(
     x: &BicycleState,
     v_op_mps: f64,
     dt_s: f64,
+) -> TrackingOutput {
+    track_step_capped(gains, vehicle, traj, mem, x, v_op_mps, dt_s, None)
+}
+
+/// [`track_step`] under an optional [`SpeedCap`] (the stop before a blocking obstacle, see
+/// [`stop`]): the reference speed is `min(operator, plan, cap)`, the playback rate drops at once
+/// (not rate-limited) when the cap demands it, and the reference time never passes
+/// `cap.tau_max_s` (the playback stops there). A non-finite cap counts as zero.
+#[allow(clippy::too_many_arguments)]
+pub fn track_step_capped(
+    gains: &TrackerGains,
+    vehicle: &VehicleParams,
+    traj: &Trajectory,
+    mem: &mut TrackerState,
+    x: &BicycleState,
+    v_op_mps: f64,
+    dt_s: f64,
+    cap: Option<SpeedCap>,
 ) -> TrackingOutput {
     let brake = |x: &BicycleState| TrackingOutput {
         control: BicycleControl {
@@ -171,7 +197,33 @@ pub fn track_step(
     };
     let ds = gains.sigma_rate_per_s * dt_s;
     mem.sigma = (mem.sigma + (sigma_des - mem.sigma).clamp(-ds, ds)).clamp(0.0, 1.0);
-    mem.tau_s = (mem.tau_s + mem.sigma * dt_s).min(t_end);
+    let mut tau_max = t_end;
+    let mut capped = false;
+    if let Some(c) = cap {
+        let v_cap = finite_or_zero(c.v_cap_mps);
+        let sigma_cap = if v_plan < 0.3 {
+            if v_cap > 0.05 {
+                1.0
+            } else {
+                0.0
+            }
+        } else {
+            (v_cap / v_plan).clamp(0.0, 1.0)
+        };
+        capped = sigma_cap < mem.sigma;
+        mem.sigma = mem.sigma.min(sigma_cap);
+        // NaN: no usable stop point, hold the reference where it is.
+        let limit = if c.tau_max_s.is_nan() {
+            mem.tau_s
+        } else {
+            c.tau_max_s
+        };
+        tau_max = tau_max.min(limit.max(mem.tau_s.min(t_end)));
+        if mem.tau_s >= tau_max {
+            mem.sigma = 0.0;
+        }
+    }
+    mem.tau_s = (mem.tau_s + mem.sigma * dt_s).min(tau_max);
     let at_end = mem.tau_s >= t_end;
     let r = traj.sample_at(mem.tau_s).unwrap_or(*last);
     let (e_along, e_lat, e_head) = pose_errors(x, &r);
@@ -184,7 +236,26 @@ pub fn track_step(
     } else {
         v_des.min(0.0)
     };
-    let a = sigma * sigma * r.a_mps2 + gains.k_v_per_s * (v_des - x.v_mps);
+    // Under a cap the vehicle itself stays on the braking curve from where it is (not only its
+    // reference): distance left = the reference's distance left minus the vehicle's lead.
+    let v_des = match cap {
+        Some(c) => {
+            let lead = if r.v_mps < -1e-3 { -e_along } else { e_along };
+            let left = (finite_or_zero(c.remaining_m) - lead).max(0.0);
+            let v_lim = (2.0 * finite_or_zero(c.decel_mps2) * left).sqrt();
+            v_des.clamp(-v_lim, v_lim)
+        }
+        None => v_des,
+    };
+    // Under a binding cap the reference brakes on the cap's curve while it still moves, and
+    // holds (no feedforward) once it has stopped.
+    let a_ff = sigma * sigma * r.a_mps2;
+    let a_ff = match cap {
+        Some(c) if capped && sigma > 0.0 => a_ff.min(-finite_or_zero(c.decel_mps2)),
+        Some(_) if capped => 0.0,
+        _ => a_ff,
+    };
+    let a = a_ff + gains.k_v_per_s * (v_des - x.v_mps);
     let s = if r.v_mps < -1e-3 { -1.0 } else { 1.0 };
     let phi_des = (r.phi_rad
         - s * gains.k_heading * e_head
@@ -332,6 +403,141 @@ mod tests {
         let end = traj.samples.last().unwrap();
         assert!(x.v_mps.abs() < 0.05);
         assert!((x.x_m - end.x_m).hypot(x.y_m - end.y_m) > 3.0);
+    }
+
+    /// Runs the capped tracker with a fixed [`StopPlan`] recomputed never (as the session does).
+    fn run_capped(
+        traj: &Trajectory,
+        veh: &VehicleParams,
+        plan: &StopPlan,
+        v_op: f64,
+        secs: f64,
+    ) -> (Vec<BicycleState>, Vec<f64>) {
+        let g = TrackerGains::default();
+        let mut mem = TrackerState::default();
+        let mut x = traj.samples[0].state();
+        let dt = 0.02;
+        let (mut xs, mut caps) = (vec![], vec![]);
+        for _ in 0..(secs / dt) as usize {
+            let cap = plan.cap(mem.tau_s);
+            caps.push(cap.v_cap_mps);
+            let out = track_step_capped(&g, veh, traj, &mut mem, &x, v_op, dt, Some(cap));
+            assert!(mem.tau_s <= plan.tau_stop_s + 1e-12);
+            x = BicycleState::from_array(rk4_step(
+                &x.to_array(),
+                &[out.control.a_mps2, out.control.omega_radps],
+                veh.wheelbase_m,
+                dt,
+            ));
+            xs.push(x);
+        }
+        (xs, caps)
+    }
+
+    #[test]
+    fn the_stop_cap_brings_the_vehicle_to_rest_before_the_contact_and_holds_it() {
+        let veh = VehicleParams::default();
+        let traj = s_curve(&veh);
+        // A wall across the path after the curve (the plan drives through it).
+        let end = traj.samples.last().unwrap();
+        let (c, s) = (end.theta_rad.cos(), end.theta_rad.sin());
+        let (cx, cy) = (end.x_m - 1.0 * c, end.y_m - 1.0 * s);
+        let wall = shared::scenario::Obstacle {
+            vertices: vec![
+                [cx + 3.0 * s, cy - 3.0 * c],
+                [cx + 0.5 * c + 3.0 * s, cy + 0.5 * s - 3.0 * c],
+                [cx + 0.5 * c - 3.0 * s, cy + 0.5 * s + 3.0 * c],
+                [cx - 3.0 * s, cy + 3.0 * c],
+            ],
+        };
+        let bounds = shared::scenario::Bounds {
+            x_min: -50.0,
+            x_max: 50.0,
+            y_min: -50.0,
+            y_max: 50.0,
+        };
+        let plan = StopPlan::find(
+            &traj,
+            0.0,
+            &veh,
+            std::slice::from_ref(&wall),
+            &bounds,
+            &StopSettings::default(),
+        )
+        .expect("the wall blocks the plan");
+        let (xs, caps) = run_capped(&traj, &veh, &plan, 3.0, traj.duration_s() + 4.0);
+        let field = crate::planner::geometry::ObstacleField::new(&[wall]).unwrap();
+        for (k, x) in xs.iter().enumerate() {
+            let (d, _) = field.footprint_clearance_m(&veh, x.x_m, x.y_m, x.theta_rad);
+            assert!(d > 0.1, "step {k}: clearance {d} m");
+            // The vehicle never runs much faster than the cap it was given.
+            assert!(
+                x.v_mps <= caps[k] + 0.35,
+                "step {k}: v {} cap {}",
+                x.v_mps,
+                caps[k]
+            );
+        }
+        let last = xs.last().unwrap();
+        assert!(last.v_mps.abs() < 0.02, "at rest: v {}", last.v_mps);
+        let stop = traj.sample_at(plan.tau_stop_s).unwrap();
+        // At rest on the stop point along the path (a lateral offset left from the curve cannot
+        // be steered out at standstill).
+        let (along, lat, _) = pose_errors(last, &stop);
+        assert!(
+            along.abs() < 0.1 && lat.abs() < 0.4,
+            "along {along} m, lateral {lat} m"
+        );
+        // Uncapped, the same run drives into the wall.
+        let (_, _, _, free) = run(&traj, &veh, traj.samples[0].state(), |_| 3.0, 8.0);
+        assert!(free.iter().any(|x| field
+            .footprint_clearance_m(&veh, x.x_m, x.y_m, x.theta_rad)
+            .0
+            <= 0.0));
+    }
+
+    #[test]
+    fn a_cap_above_the_operator_changes_nothing_and_a_zero_or_nan_cap_stops() {
+        let veh = VehicleParams::default();
+        let traj = s_curve(&veh);
+        let g = TrackerGains::default();
+        let x0 = traj.samples[0].state();
+        let loose = SpeedCap {
+            v_cap_mps: 10.0,
+            tau_max_s: f64::INFINITY,
+            remaining_m: 1e3,
+            decel_mps2: 2.0,
+        };
+        let (mut a, mut b) = (TrackerState::default(), TrackerState::default());
+        let (mut xa, mut xb) = (x0, x0);
+        for _ in 0..200 {
+            let oa = track_step(&g, &veh, &traj, &mut a, &xa, 1.0, 0.02);
+            let ob = track_step_capped(&g, &veh, &traj, &mut b, &xb, 1.0, 0.02, Some(loose));
+            assert_eq!(oa.control, ob.control);
+            xa = BicycleState::from_array(rk4_step(
+                &xa.to_array(),
+                &[oa.control.a_mps2, oa.control.omega_radps],
+                veh.wheelbase_m,
+                0.02,
+            ));
+            xb = xa;
+        }
+        // Operator speed is followed within the plan (about 1 m/s, as uncapped).
+        assert!((xa.v_mps - 1.0).abs() < 0.3, "v {}", xa.v_mps);
+        for bad in [0.0, f64::NAN] {
+            let mut m = a;
+            let tau = m.tau_s;
+            let cap = SpeedCap {
+                v_cap_mps: bad,
+                tau_max_s: f64::NAN,
+                remaining_m: bad,
+                decel_mps2: 1.0,
+            };
+            let out = track_step_capped(&g, &veh, &traj, &mut m, &xa, 3.0, 0.02, Some(cap));
+            assert_eq!(m.sigma, 0.0);
+            assert_eq!(m.tau_s, tau);
+            assert!(out.control.a_mps2 < 0.0);
+        }
     }
 
     #[test]
