@@ -18,6 +18,9 @@ use crate::hir::GaussianHmm;
 use crate::session::{NullSink, RecordSink, Session, SessionPlanner, WorkerThink};
 use crate::sim::setup::{setup_case, CaseSetup, SetupOptions};
 
+/// Margin between a think's deadline and the vehicle reaching the splice's first junction, s.
+pub const THINK_DEADLINE_MARGIN_S: f64 = 0.1;
+
 /// Records queued between the loop and the writer thread.
 pub const RECORD_QUEUE: usize = 16 * 1024;
 
@@ -62,7 +65,9 @@ impl Wired {
         setup.session.vehicle = config.vehicle;
         setup.session.dt_s = 1.0 / config.rates.slave_hz;
         setup.session.command_timeout_ns = config.command_timeout_ns();
-        setup.session.think_deadline_s = Some(setup.session.sampling.t_think_s);
+        // The deadline follows the splice's geometry (see `session`): the time until the
+        // earliest junction minus this margin.
+        setup.session.think_deadline_s = Some(THINK_DEADLINE_MARGIN_S);
         let think = WorkerThink::spawn(SessionPlanner::new(config.vehicle), 2)
             .map_err(|e| anyhow::anyhow!("cannot start the think worker: {e}"))?;
         let recorder = match record {

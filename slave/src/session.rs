@@ -21,6 +21,20 @@
 //!   `dt = intent_dt_s` (the round-trip delay, at least its floor) and the gain `k_f =
 //!   intent_gain_mps_per_n`, both in [`IntentParams`], see `splice::temp_goal` for the fallback.
 //! - **Stale commands**: the vehicle brakes to a stop at a_max and the trajectory clock stops.
+//! - **Blocked trajectory** (safety): whenever an obstacle is revealed or a trajectory adopted,
+//!   the rest of the current trajectory is checked against the known obstacles
+//!   ([`crate::tracking::StopPlan`]). If it is blocked, the speed reference along it is capped by
+//!   a braking curve (0.6 a_max) that ends at rest 0.5 m of path before the first contact, the
+//!   reference never passes that stop, and a `stop_before_obstacle` fault records it. The cap
+//!   holds until a collision-free trajectory is adopted (`trajectory_unblocked`). While blocked
+//!   the session re-requests a think every [`BLOCKED_RETRY_S`]: a splice while moving; once at
+//!   rest on the stop, a fresh plan from the standing vehicle to the goal (adopted as a
+//!   `restart`). The operator's speed reference is still followed wherever it is below the cap.
+//! - **Think deadline** (real mode): the first junction of a splice lies `t_think` of plan time
+//!   after t0; the vehicle covers at most one second of plan time per second, so the deadline is
+//!   `t_think - margin` after the submit. A job that overran its deadline, or whose junction the
+//!   vehicle passed, is re-requested from the vehicle's new state with `t_think` grown by half
+//!   (up to [`MAX_THINK_BUDGET_S`], at most [`MAX_RETRIES`] times per intention change).
 
 use std::sync::Arc;
 
@@ -42,9 +56,18 @@ use crate::splice::planner_api::{IntendedRequest, OcpSplicePlanner, SplicePlanne
 use crate::splice::temp_goal::{temporary_goal, TempGoalInput};
 use crate::splice::think::{decide_adoption, think, Adoption, Job, ThinkOutput, ThinkWorker};
 use crate::splice::{SamplingSettings, SpliceError};
-use crate::tracking::{track_step, TrackerGains, TrackerState};
+use crate::tracking::{track_step_capped, StopPlan, StopSettings, TrackerGains, TrackerState};
 use crate::trajectory::Trajectory;
 use crate::vehicle_sim::{brake, step as vehicle_step};
+
+/// Interval between think requests while the trajectory is blocked, s.
+pub const BLOCKED_RETRY_S: f64 = 0.5;
+
+/// Largest think budget (time from t0 to the first junction) a retry grows to, s.
+pub const MAX_THINK_BUDGET_S: f64 = 4.0;
+
+/// Re-requests after an overrun or a passed junction, per intention change.
+pub const MAX_RETRIES: u32 = 3;
 
 /// Where a session writes its records.
 pub trait RecordSink {
@@ -340,8 +363,12 @@ pub struct SessionParams {
     pub intent: IntentParams,
     /// Junction sampling of the splice.
     pub sampling: SamplingSettings,
-    /// Wall-clock budget of a think (real mode only; `None` in the simulation), s.
+    /// Real mode: safety margin of the think deadline, s. The deadline is the time until the
+    /// earliest junction of the splice (`t_think` after t0) minus this margin. `None` in the
+    /// simulation (no wall-clock deadline).
     pub think_deadline_s: Option<f64>,
+    /// Where and how the vehicle stops before an obstacle that blocks its trajectory.
+    pub stop: StopSettings,
 }
 
 /// Counters of a session.
@@ -363,6 +390,14 @@ pub struct SessionStats {
     pub adoptions: u64,
     /// Think results not adopted.
     pub think_rejections: u64,
+    /// Times the current trajectory was found blocked (the stop cap engaged).
+    pub blocked_events: u64,
+    /// Control steps driven under the stop cap.
+    pub blocked_cycles: u64,
+    /// Fresh plans from the standing vehicle adopted while blocked.
+    pub restarts: u64,
+    /// Splice re-requests after an overrun or a passed junction.
+    pub think_retries: u64,
 }
 
 /// The slave session (see the module doc).
@@ -384,6 +419,12 @@ pub struct Session {
     intention: Option<usize>,
     seq: u64,
     stats: SessionStats,
+    blocked: Option<StopPlan>,
+    restart: Option<(u64, [f64; 2])>,
+    last_blocked_request_ns: Option<u64>,
+    think_budget_s: f64,
+    last_change: Option<(f64, f64)>,
+    retries: u32,
 }
 
 fn rec_samples(t: &Trajectory) -> Vec<TrajSampleRec> {
@@ -433,6 +474,7 @@ impl Session {
             v_mps: 0.0,
             phi_rad: 0.0,
         };
+        let think_budget_s = p.sampling.t_think_s;
         Ok(Self {
             p,
             start_ns,
@@ -451,6 +493,12 @@ impl Session {
             intention: None,
             seq: 0,
             stats: SessionStats::default(),
+            blocked: None,
+            restart: None,
+            last_blocked_request_ns: None,
+            think_budget_s,
+            last_change: None,
+            retries: 0,
         })
     }
 
@@ -489,10 +537,167 @@ impl Session {
         now_ns.saturating_sub(self.start_ns) as f64 * 1e-9
     }
 
-    fn deadline(&self) -> Option<std::time::Instant> {
-        self.p
-            .think_deadline_s
-            .map(|s| std::time::Instant::now() + std::time::Duration::from_secs_f64(s.max(0.0)))
+    /// The stop plan while the current trajectory is blocked.
+    pub fn blocked(&self) -> Option<&StopPlan> {
+        self.blocked.as_ref()
+    }
+
+    /// The think budget of the next splice (plan time from t0 to the first junction), s.
+    pub fn think_budget_s(&self) -> f64 {
+        self.think_budget_s
+    }
+
+    /// Wall-clock deadline of a splice with budget `budget_s`: the earliest junction is
+    /// `budget_s` of plan time ahead, which the vehicle needs at least `budget_s` to reach.
+    fn deadline(&self, budget_s: f64) -> Option<std::time::Instant> {
+        self.p.think_deadline_s.map(|margin| {
+            std::time::Instant::now()
+                + std::time::Duration::from_secs_f64((budget_s - margin.max(0.0)).max(0.0))
+        })
+    }
+
+    /// Re-checks the rest of the current trajectory against the known obstacles and engages
+    /// or releases the stop cap (see the module doc).
+    fn check_blocked(&mut self, now_ns: u64, t_s: f64, sink: &mut dyn RecordSink) {
+        let Some(traj) = self.traj.clone() else {
+            return;
+        };
+        let obstacles = self.known_obstacles();
+        let plan = StopPlan::find(
+            &traj,
+            self.tracker.tau_s,
+            &self.p.vehicle,
+            &obstacles,
+            &self.p.bounds,
+            &self.p.stop,
+        );
+        match (&plan, self.blocked.is_some()) {
+            (Some(sp), _) => {
+                self.stats.blocked_events += 1;
+                let can = sp.stoppable(
+                    self.tracker.tau_s,
+                    self.state.v_mps,
+                    self.p.vehicle.a_max_mps2,
+                );
+                Self::fault(
+                    sink,
+                    now_ns,
+                    t_s,
+                    "stop_before_obstacle",
+                    format!(
+                        "trajectory v{} blocked: first contact at plan time {:.2} s ({:.2} m ahead, {}); stopping {:.2} m ahead at plan time {:.2} s{}",
+                        self.traj_version,
+                        sp.tau_contact_s,
+                        sp.s_contact_m,
+                        sp.obstacle.map_or("map bounds".to_string(), |i| format!("known obstacle {i}")),
+                        sp.s_stop_m,
+                        sp.tau_stop_s,
+                        if can { "" } else { "; cannot stop in time even at a_max, braking fully" }
+                    ),
+                );
+            }
+            (None, true) => Self::fault(
+                sink,
+                now_ns,
+                t_s,
+                "trajectory_unblocked",
+                format!(
+                    "trajectory v{} is collision-free: stop cap released",
+                    self.traj_version
+                ),
+            ),
+            (None, false) => {}
+        }
+        self.blocked = plan;
+    }
+
+    /// Submits a splice for the intention (`sector_angle_rad`, force `mag_n`) from the current
+    /// state with the current think budget.
+    fn request_splice(
+        &mut self,
+        now_ns: u64,
+        t_s: f64,
+        intent: Option<(f64, f64)>,
+        think: &mut dyn ThinkPort,
+        sink: &mut dyn RecordSink,
+    ) {
+        let Some(traj) = self.traj.clone() else {
+            return;
+        };
+        let obstacles = self.known_obstacles();
+        let temp = match intent {
+            Some((sector_angle_rad, mag_n)) => {
+                let input = TempGoalInput {
+                    vehicle: Pose {
+                        x: self.state.x_m,
+                        y: self.state.y_m,
+                        theta: self.state.theta_rad,
+                    },
+                    sector_angle_rad,
+                    force_n: mag_n,
+                    delay_s: self.p.intent.intent_dt_s,
+                    k_f_mps_per_n: self.p.intent.intent_gain_mps_per_n,
+                };
+                match temporary_goal(&input, &self.p.vehicle, &obstacles, &self.p.bounds) {
+                    Ok(tg) => Some(tg.pose),
+                    Err(e) => {
+                        Self::fault(sink, now_ns, t_s, "temp_goal", e.to_string());
+                        return;
+                    }
+                }
+            }
+            None => None,
+        };
+        let mut sampling = self.p.sampling;
+        sampling.t_think_s = self.think_budget_s;
+        let job = Job {
+            version: self.next_version,
+            t0_s: self.tracker.tau_s,
+            current: traj,
+            via: self.via(temp),
+            goal: self.p.goal,
+            obstacles: Arc::new(obstacles),
+            bounds: self.p.bounds,
+            sampling,
+            deadline: self.deadline(self.think_budget_s),
+        };
+        self.next_version += 1;
+        let goal = temp.unwrap_or(self.p.goal);
+        self.submit(now_ns, job, goal, think, sink);
+    }
+
+    /// Submits a fresh plan from the standing vehicle to the goal (blocked and at rest).
+    fn request_restart(
+        &mut self,
+        now_ns: u64,
+        think: &mut dyn ThinkPort,
+        sink: &mut dyn RecordSink,
+    ) {
+        let start = crate::trajectory::TrajectorySample {
+            x_m: self.state.x_m,
+            y_m: self.state.y_m,
+            theta_rad: self.state.theta_rad,
+            phi_rad: self.state.phi_rad,
+            ..Default::default()
+        };
+        let version = self.next_version;
+        let job = Job {
+            version,
+            t0_s: self.tracker.tau_s,
+            current: Arc::new(Trajectory {
+                samples: vec![start],
+            }),
+            via: self.via(None),
+            goal: self.p.goal,
+            obstacles: Arc::new(self.known_obstacles()),
+            bounds: self.p.bounds,
+            sampling: self.p.sampling,
+            deadline: None,
+        };
+        self.next_version += 1;
+        self.restart = Some((version, [self.state.x_m, self.state.y_m]));
+        let goal = self.p.goal;
+        self.submit(now_ns, job, goal, think, sink);
     }
 
     fn via(&self, temp: Option<Pose>) -> Vec<Pose> {
@@ -615,33 +820,7 @@ impl Session {
                     );
                 }
             }
-            if let Some(traj) = &self.traj {
-                let rest = Trajectory {
-                    samples: traj
-                        .samples
-                        .iter()
-                        .filter(|s| s.t_s >= self.tracker.tau_s)
-                        .copied()
-                        .collect(),
-                };
-                let obstacles = self.known_obstacles();
-                if rest.samples.len() >= 2
-                    && !crate::planner::verify::collision_free(
-                        &rest,
-                        &self.p.vehicle,
-                        &obstacles,
-                        &self.p.bounds,
-                    )
-                {
-                    Self::fault(
-                        sink,
-                        now_ns,
-                        t_s,
-                        "trajectory_blocked",
-                        "a revealed obstacle blocks the current trajectory; waiting for the operator's intention".into(),
-                    );
-                }
-            }
+            self.check_blocked(now_ns, t_s, sink);
         }
 
         // 3. The initial plan.
@@ -671,6 +850,8 @@ impl Session {
         }
 
         // 4. Think results.
+        let mut retry_intent: Option<Option<(f64, f64)>> = None;
+        let mut adopted_any = false;
         while let Some(done) = think.poll(now_ns) {
             let latest = think.latest_version();
             if self.outstanding == Some(done.version) {
@@ -685,10 +866,33 @@ impl Session {
                 t_f_s: 0.0,
                 message: String::new(),
             };
+            let is_restart = self.restart.is_some_and(|(v, _)| v == done.version);
+            if is_restart {
+                self.restart = None;
+            }
+            let mut retry = false;
             let adopted = match done.result {
                 Ok(ThinkProduct::Initial(traj)) if self.traj.is_none() => {
                     rec.t_f_s = traj.duration_s();
                     Some((traj, "initial"))
+                }
+                Ok(ThinkProduct::Initial(traj)) if is_restart => {
+                    rec.t_f_s = traj.duration_s();
+                    let from = traj
+                        .samples
+                        .first()
+                        .map_or([f64::NAN; 2], |f| [f.x_m, f.y_m]);
+                    let moved = (from[0] - self.state.x_m).hypot(from[1] - self.state.y_m);
+                    if self.blocked.is_some() && self.state.v_mps.abs() < 0.05 && moved < 0.1 {
+                        Some((traj, "restart"))
+                    } else {
+                        rec.message = format!(
+                            "restart plan dropped: blocked {}, speed {:.3} m/s, {moved:.3} m from its start",
+                            self.blocked.is_some(),
+                            self.state.v_mps
+                        );
+                        None
+                    }
                 }
                 Ok(ThinkProduct::Initial(_)) => {
                     rec.message = "initial plan arrived after a trajectory was adopted".into();
@@ -705,18 +909,35 @@ impl Session {
                     ) {
                         Adoption::Adopt => Some((integ, "splice")),
                         other => {
+                            retry = matches!(other, Adoption::DiscardJunctionBehind { .. });
                             rec.message = format!("{other:?}");
                             None
                         }
                     }
                 }
                 Err(e) => {
+                    retry = e.contains("overran its deadline");
                     rec.message = e;
                     None
                 }
             };
+            // Too slow for the junction: grow the budget and re-request from the new state.
+            if retry && self.outstanding.is_none() {
+                let grown = (self.think_budget_s * 1.5).max(done.think_ms * 1e-3 * 1.25);
+                self.think_budget_s = grown.min(MAX_THINK_BUDGET_S);
+                if self.retries < MAX_RETRIES {
+                    self.retries += 1;
+                    self.stats.think_retries += 1;
+                    retry_intent = Some(self.last_change);
+                }
+            }
             if let Some((traj, reason)) = adopted {
-                if reason == "initial" {
+                adopted_any = true;
+                if reason == "restart" {
+                    self.traj_version += 1;
+                    self.stats.restarts += 1;
+                    self.tracker = TrackerState::default();
+                } else if reason == "initial" {
                     self.traj_version = 0;
                     self.tracker = TrackerState::default();
                     // The planner may have moved a colliding start pose to the nearest free one
@@ -757,6 +978,22 @@ impl Session {
             }
             sink.record(now_ns, Record::ThinkResult(Box::new(rec)));
         }
+        if adopted_any {
+            self.check_blocked(now_ns, t_s, sink);
+        }
+        if let Some(intent) = retry_intent {
+            Self::fault(
+                sink,
+                now_ns,
+                t_s,
+                "think_retry",
+                format!(
+                    "splice too late for its first junction: re-requested from plan time {:.2} s with t_think {:.2} s",
+                    self.tracker.tau_s, self.think_budget_s
+                ),
+            );
+            self.request_splice(now_ns, t_s, intent, think, sink);
+        }
 
         // 5. HIR on every fresh command.
         if let Some(c) = fresh_arrival {
@@ -790,37 +1027,26 @@ impl Session {
                 );
                 let replan = ch.sector_angle_rad.abs() >= self.p.intent.min_sector_angle_rad
                     && self.outstanding.is_none();
-                if let (true, Some(traj)) = (replan, self.traj.clone()) {
-                    let obstacles = self.known_obstacles();
-                    let input = TempGoalInput {
-                        vehicle: Pose {
-                            x: self.state.x_m,
-                            y: self.state.y_m,
-                            theta: self.state.theta_rad,
-                        },
-                        sector_angle_rad: ch.sector_angle_rad,
-                        force_n: mag,
-                        delay_s: self.p.intent.intent_dt_s,
-                        k_f_mps_per_n: self.p.intent.intent_gain_mps_per_n,
-                    };
-                    match temporary_goal(&input, &self.p.vehicle, &obstacles, &self.p.bounds) {
-                        Ok(tg) => {
-                            let job = Job {
-                                version: self.next_version,
-                                t0_s: self.tracker.tau_s,
-                                current: traj,
-                                via: self.via(Some(tg.pose)),
-                                goal: self.p.goal,
-                                obstacles: Arc::new(obstacles),
-                                bounds: self.p.bounds,
-                                sampling: self.p.sampling,
-                                deadline: self.deadline(),
-                            };
-                            self.next_version += 1;
-                            self.submit(now_ns, job, tg.pose, think, sink);
-                        }
-                        Err(e) => Self::fault(sink, now_ns, t_s, "temp_goal", e.to_string()),
-                    }
+                if replan && self.traj.is_some() {
+                    self.last_change = Some((ch.sector_angle_rad, mag));
+                    self.retries = 0;
+                    self.request_splice(now_ns, t_s, self.last_change, think, sink);
+                }
+            }
+        }
+
+        // 5b. Blocked: keep asking for a way out (a splice while moving, a fresh plan at rest).
+        if let (Some(sp), None) = (&self.blocked, self.outstanding) {
+            let due = self
+                .last_blocked_request_ns
+                .is_none_or(|l| now_ns.saturating_sub(l) as f64 * 1e-9 >= BLOCKED_RETRY_S);
+            if due {
+                let at_stop = self.tracker.tau_s >= sp.tau_stop_s - 1e-9;
+                self.last_blocked_request_ns = Some(now_ns);
+                if at_stop && self.state.v_mps.abs() < 0.02 {
+                    self.request_restart(now_ns, think, sink);
+                } else {
+                    self.request_splice(now_ns, t_s, None, think, sink);
                 }
             }
         }
@@ -829,7 +1055,11 @@ impl Session {
         let mut out = crate::tracking::TrackingOutput::default();
         let demand = match (&fresh, &self.traj) {
             (Some(c), Some(traj)) => {
-                out = track_step(
+                let cap = self.blocked.as_ref().map(|b| b.cap(self.tracker.tau_s));
+                if cap.is_some() {
+                    self.stats.blocked_cycles += 1;
+                }
+                out = track_step_capped(
                     &self.p.tracker,
                     &self.p.vehicle,
                     traj,
@@ -837,6 +1067,7 @@ impl Session {
                     &self.state,
                     c.speed_ref_mps,
                     dt,
+                    cap,
                 );
                 out.control
             }

@@ -107,3 +107,238 @@ fn the_injected_delay_delays_the_vehicle_and_the_cue() {
     let last = slow.states.last().unwrap();
     assert!((last.v_mps - 1.0).abs() < 1e-9 && last.phi_rad > 0.0);
 }
+
+// ---- The wired session's stop before an obstacle that blocks its trajectory (issue 7). ----
+
+mod blocked {
+    use std::path::{Path, PathBuf};
+
+    use shared::record::{Record, VehicleStateRec};
+    use slave::hir::GaussianHmm;
+    use slave::planner::geometry::ObstacleField;
+    use slave::session::{SessionPlanner, SimThink, ThinkDone, ThinkPort};
+    use slave::sim::setup::{setup_case, SetupOptions};
+    use slave::sim::{run_with_think, SimOptions, SimOutcome};
+    use slave::splice::think::Job;
+
+    /// A straight drive from x = -18 to x = 14; a wall across it (x in [0, 1], |y| <= 4) is
+    /// revealed at t0 = 2 s, after the vehicle has started on the straight original.
+    const SCENE: &str = r#"
+[bounds]
+x_min = -25.0
+x_max = 25.0
+y_min = -25.0
+y_max = 25.0
+
+[[case]]
+id = 1
+start = { x = -18.0, y = 0.0, theta = 0.0 }
+goal = { x = 14.0, y = 0.0, theta = 0.0 }
+t0_s = 2.0
+obstacles = [
+  { x = [0.0, 1.0, 1.0, 0.0], y = [-4.0, -4.0, 4.0, 4.0] },
+  { x = [-5.0, -4.0, -4.0, -5.0], y = [15.0, 15.0, 16.0, 16.0] },
+]
+"#;
+
+    /// The scene in a file of its own per test (tests run in parallel).
+    fn scene_file(name: &str) -> PathBuf {
+        let dir = std::env::temp_dir().join(format!("hsc_blocked_{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join(format!("{name}.toml"));
+        std::fs::write(&p, SCENE).unwrap();
+        p
+    }
+
+    fn model() -> GaussianHmm {
+        let ws = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+        GaussianHmm::load(ws.join("models/hir_default.toml")).expect("shipped HMM model")
+    }
+
+    /// The simulated think with injected failures: the initial plan always goes through;
+    /// splices and fresh plans from rest fail unless allowed.
+    struct Faulty {
+        inner: SimThink<SessionPlanner>,
+        allow_splices: bool,
+        allow_restarts: bool,
+        latest: u64,
+        failed: Option<(u64, u64)>,
+        submitted: Vec<(u64, bool)>,
+    }
+
+    impl ThinkPort for Faulty {
+        fn submit(&mut self, now_ns: u64, job: Job) -> Result<(), String> {
+            self.latest = job.version;
+            let splice = job.current.samples.len() > 1;
+            self.submitted.push((job.version, splice));
+            let allowed = job.version == 1
+                || (splice && self.allow_splices)
+                || (!splice && self.allow_restarts);
+            if allowed {
+                self.inner.submit(now_ns, job)
+            } else {
+                self.failed = Some((now_ns + 500_000_000, job.version));
+                Ok(())
+            }
+        }
+
+        fn poll(&mut self, now_ns: u64) -> Option<ThinkDone> {
+            if let Some((due, version)) = self.failed.filter(|(due, _)| *due <= now_ns) {
+                let _ = due;
+                self.failed = None;
+                return Some(ThinkDone {
+                    version,
+                    think_ms: 500.0,
+                    result: Err("injected think failure".into()),
+                });
+            }
+            self.inner.poll(now_ns)
+        }
+
+        fn latest_version(&self) -> u64 {
+            self.latest
+        }
+    }
+
+    fn run(allow_splices: bool, allow_restarts: bool, max_s: f64) -> (SimOutcome, Faulty) {
+        let setup = setup_case(&SetupOptions {
+            reveal: Some(0),
+            ..SetupOptions {
+                scenario: scene_file(&format!("wall_{allow_splices}_{allow_restarts}")),
+                ..SetupOptions::paper(1)
+            }
+        })
+        .expect("wall scene");
+        let mut think = Faulty {
+            inner: SimThink::new(SessionPlanner::new(setup.config.vehicle), 0.5),
+            allow_splices,
+            allow_restarts,
+            latest: 0,
+            failed: None,
+            submitted: Vec::new(),
+        };
+        let out = run_with_think(
+            &setup,
+            &model(),
+            &mut think,
+            &SimOptions {
+                max_duration_s: max_s,
+                ..SimOptions::default()
+            },
+        )
+        .expect("lockstep run");
+        (out, think)
+    }
+
+    fn states(out: &SimOutcome) -> Vec<VehicleStateRec> {
+        out.records
+            .iter()
+            .filter_map(|(_, r)| match r {
+                Record::Vehicle(v) => Some(*v),
+                _ => None,
+            })
+            .collect()
+    }
+
+    fn fault_codes(out: &SimOutcome) -> Vec<String> {
+        out.records
+            .iter()
+            .filter_map(|(_, r)| match r {
+                Record::Fault(f) => Some(f.code.clone()),
+                _ => None,
+            })
+            .collect()
+    }
+
+    /// Smallest footprint clearance to the wall over the driven states, m.
+    fn wall_clearance(xs: &[VehicleStateRec]) -> f64 {
+        let wall = shared::scenario::Obstacle {
+            vertices: vec![[0.0, -4.0], [1.0, -4.0], [1.0, 4.0], [0.0, 4.0]],
+        };
+        let field = ObstacleField::new(&[wall]).unwrap();
+        let veh = shared::vehicle::VehicleParams::default();
+        xs.iter()
+            .map(|s| {
+                field
+                    .footprint_clearance_m(&veh, s.x_m, s.y_m, s.theta_rad)
+                    .0
+            })
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    #[test]
+    fn a_blocked_trajectory_with_every_think_failing_stops_short_and_stays() {
+        let (out, think) = run(false, false, 20.0);
+        let xs = states(&out);
+        let codes = fault_codes(&out);
+        assert!(
+            codes.iter().any(|c| c == "stop_before_obstacle"),
+            "no stop event: {codes:?}"
+        );
+        let clear = wall_clearance(&xs);
+        assert!(
+            clear > 0.05,
+            "the vehicle reached the wall: clearance {clear} m"
+        );
+        let last = xs.last().unwrap();
+        assert!(last.v_mps.abs() < 0.02, "not at rest: {last:?}");
+        assert!(out.stats.blocked_events >= 1 && out.stats.blocked_cycles > 0);
+        assert_eq!(out.stats.restarts, 0);
+        // It kept asking for a way out while blocked (every 0.5 s, both kinds).
+        let retries = think.submitted.iter().filter(|(v, _)| *v > 1).count();
+        assert!(
+            retries >= 10,
+            "only {retries} re-requests: {:?}",
+            think.submitted
+        );
+        assert!(think.submitted.iter().any(|(_, splice)| *splice));
+        assert!(think.submitted.iter().any(|(v, splice)| *v > 1 && !*splice));
+        // Before the reveal the vehicle was driving at the operator's reference (capped by the
+        // plan and the limits): the cap only binds once blocked.
+        let vmax = xs.iter().map(|s| s.v_mps).fold(0.0, f64::max);
+        assert!(vmax > 2.0, "never got going: {vmax}");
+        for s in &xs {
+            assert!(
+                s.v_mps <= s.v_ref_mps.max(0.0) + 0.35 && s.v_mps <= 3.0 + 1e-9,
+                "{s:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_blocked_vehicle_resumes_after_a_fresh_plan_and_reaches_the_goal() {
+        let (out, _) = run(false, true, 60.0);
+        let xs = states(&out);
+        let codes = fault_codes(&out);
+        assert!(
+            codes.iter().any(|c| c == "stop_before_obstacle"),
+            "{codes:?}"
+        );
+        assert!(
+            codes.iter().any(|c| c == "trajectory_unblocked"),
+            "{codes:?}"
+        );
+        assert!(out.stats.restarts >= 1, "{:?}", out.stats);
+        let clear = wall_clearance(&xs);
+        assert!(clear > 0.05, "clearance {clear} m");
+        let last = xs.last().unwrap();
+        assert!(
+            (last.x_m - 14.0).hypot(last.y_m) < 0.5 && last.v_mps.abs() < 0.02,
+            "goal not reached: {last:?}"
+        );
+    }
+
+    #[test]
+    fn with_a_working_think_the_blocked_vehicle_splices_around_without_stopping_for_ever() {
+        let (out, _) = run(true, true, 60.0);
+        let xs = states(&out);
+        assert!(out.stats.blocked_events >= 1);
+        assert!(out.stats.adoptions >= 2, "{:?}", out.stats);
+        assert!(wall_clearance(&xs) > 0.05);
+        let last = xs.last().unwrap();
+        assert!(
+            (last.x_m - 14.0).hypot(last.y_m) < 0.5,
+            "goal not reached: {last:?}"
+        );
+    }
+}

@@ -18,7 +18,7 @@ use shared::messages::{OperatorCommand, VehicleState};
 use shared::record::{LoopStatsRec, McapRecorder, Record, RecordError};
 
 use crate::hir::GaussianHmm;
-use crate::session::{Session, SimThink};
+use crate::session::{Session, SimThink, ThinkPort};
 use crate::splice::SplicePlanner;
 
 pub use setup::{CaseSetup, SetupError, SetupOptions};
@@ -77,11 +77,30 @@ pub struct SimOutcome {
 /// First simulated instant, ns (non-zero so "no time yet" stays distinguishable).
 pub const SIM_START_NS: u64 = 1_000_000_000;
 
-/// Runs one case in lockstep.
+/// Runs one case in lockstep with the simulated think ([`SimThink`], latency
+/// `opts.think_latency_s`).
 pub fn run<P: SplicePlanner>(
     setup: &CaseSetup,
     model: &GaussianHmm,
     planner: P,
+    opts: &SimOptions,
+) -> Result<SimOutcome, SimError> {
+    if !(opts.think_latency_s.is_finite() && opts.think_latency_s >= 0.0) {
+        return Err(SimError::Invalid(format!(
+            "think_latency_s = {}: must be a finite, non-negative time",
+            opts.think_latency_s
+        )));
+    }
+    let mut think = SimThink::new(planner, opts.think_latency_s);
+    run_with_think(setup, model, &mut think, opts)
+}
+
+/// Runs one case in lockstep with any [`ThinkPort`] (deterministic as long as the port is;
+/// tests inject failing or slow thinks here). `opts.think_latency_s` is not used.
+pub fn run_with_think(
+    setup: &CaseSetup,
+    model: &GaussianHmm,
+    think: &mut dyn ThinkPort,
     opts: &SimOptions,
 ) -> Result<SimOutcome, SimError> {
     let cfg = &setup.config;
@@ -101,7 +120,6 @@ pub fn run<P: SplicePlanner>(
         setup.seed,
     );
     let mut session = Session::new(setup.session.clone(), model, SIM_START_NS).map_err(invalid)?;
-    let mut think = SimThink::new(planner, opts.think_latency_s);
     let recorder = match &opts.recording {
         Some(p) => Some(McapRecorder::create(p)?),
         None => None,
@@ -136,7 +154,7 @@ pub fn run<P: SplicePlanner>(
         while let Some(r) = fwd.pop_due(now) {
             delivered_cmd = Some(r.item);
         }
-        let state = session.step(now, delivered_cmd.as_ref(), &mut think, &mut records);
+        let state = session.step(now, delivered_cmd.as_ref(), think, &mut records);
         back.push(state, state.stamp_ns);
         if k.is_multiple_of(50) {
             records.push((

@@ -175,6 +175,7 @@ pub fn setup_case(o: &SetupOptions) -> Result<CaseSetup, SetupError> {
             ..SamplingSettings::default()
         },
         think_deadline_s: None,
+        stop: crate::tracking::StopSettings::default(),
     };
     let operator_scene = OperatorScene {
         case_id: case.id,
