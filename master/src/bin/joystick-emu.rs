@@ -8,6 +8,11 @@
 //! joystick-emu --link /tmp/joy0 --csv forces.csv --duration-s 10 --summary-json emu.json
 //! master --joystick serial:/tmp/joy0 ...
 //! ```
+//!
+//! `--operator-case N` puts the scripted operator behind the stick, closed loop: it watches the
+//! vehicle state (iceoryx2 `VehicleState`, `--iox-prefix` of master and slave, delayed by
+//! `--delay-ms`) and pushes the way an operator of case N would
+//! (`master::emulator::operator_link`). `--csv` replays recorded forces instead (open loop).
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -17,7 +22,9 @@ use std::sync::Arc;
 use anyhow::{bail, Context, Result};
 use clap::Parser;
 use firmware_proto::Config;
+use master::emulator::operator_link::{OperatorLink, OperatorLinkSpec};
 use master::emulator::{self, DeviceSpec, EmulatorConfig, EndpointSpec, FaultPlan, ForceProfile};
+use master::operator::OperatorParams;
 
 /// Haptic joystick emulator (device side of firmware-proto/PROTOCOL.md) on a pty.
 #[derive(Debug, Parser)]
@@ -30,8 +37,24 @@ struct Args {
     #[arg(long, conflicts_with = "link")]
     device: Option<String>,
     /// Force CSV `t,f1,f2` (s, N, N); linear interpolation, last row held.
-    #[arg(long, conflicts_with = "profile")]
+    #[arg(long, conflicts_with_all = ["profile", "operator_case"])]
     csv: Option<PathBuf>,
+    /// Closed-loop scripted operator of this case of `--scenario` (sees the delayed vehicle
+    /// state over iceoryx2 and pushes the stick).
+    #[arg(long, value_name = "N", conflicts_with = "profile")]
+    operator_case: Option<u32>,
+    /// Scenario file of `--operator-case`.
+    #[arg(long, value_name = "FILE", default_value_os_t = shared::scenario::paper_scenario_path())]
+    scenario: PathBuf,
+    /// Obstacle index (0-based) the operator sees revealed at t0 (repeatable).
+    #[arg(long, value_name = "K")]
+    reveal: Vec<usize>,
+    /// iceoryx2 prefix of master and slave (the operator's screen).
+    #[arg(long, default_value = shared::cli::DEFAULT_IOX_PREFIX)]
+    iox_prefix: String,
+    /// One-way link delay, each way, ms: the operator's screen lags the vehicle by it.
+    #[arg(long, default_value_t = 0.0)]
+    delay_ms: f64,
     /// Scripted profile: `constant:F1,F2` or `sine:A1,A2,FREQ_HZ` (default constant:0,0).
     #[arg(long)]
     profile: Option<String>,
@@ -175,12 +198,51 @@ fn main() -> Result<()> {
         ctrlc::set_handler(move || stop.store(true, std::sync::atomic::Ordering::Relaxed))
             .context("installing the SIGINT/SIGTERM handler")?;
     }
-    let summary = emulator::run(&emu, &stop, |path| {
+    let on_path = |path: &std::path::Path| {
         let mut out = std::io::stdout().lock();
         let _ = writeln!(out, "{}", path.display());
         let _ = out.flush();
-    })?;
-    let json = serde_json::to_string_pretty(&summary)?;
+    };
+    let (summary, operator) = match args.operator_case {
+        Some(case_id) => {
+            if !(args.delay_ms.is_finite() && args.delay_ms >= 0.0) {
+                bail!(
+                    "--delay-ms must be a finite delay >= 0, got {}",
+                    args.delay_ms
+                );
+            }
+            let screen_delay = shared::delay_line::DelayProfile {
+                delay_ms: args.delay_ms,
+                ..Default::default()
+            };
+            let mut link = OperatorLink::open(&OperatorLinkSpec {
+                scenario: args.scenario.clone(),
+                case_id,
+                reveal: args.reveal.clone(),
+                iox_prefix: args.iox_prefix.clone(),
+                screen_delay,
+                forward_delay_ms: args.delay_ms,
+                seed: args.seed,
+                params: OperatorParams::default(),
+            })?;
+            let summary = emulator::run_with_forces(&emu, &stop, on_path, &mut |_t_s| {
+                link.force(master::serial_source::monotonic_ns())
+            })?;
+            let op = serde_json::json!({
+                "case": case_id,
+                "states_seen": link.states_seen(),
+                "session_seen": link.started(),
+                "receive_errors": link.receive_errors(),
+            });
+            (summary, Some(op))
+        }
+        None => (emulator::run(&emu, &stop, on_path)?, None),
+    };
+    let mut value = serde_json::to_value(&summary)?;
+    if let (Some(op), Some(obj)) = (operator, value.as_object_mut()) {
+        obj.insert("operator".into(), op);
+    }
+    let json = serde_json::to_string_pretty(&value)?;
     match &args.summary_json {
         Some(p) => std::fs::write(p, json + "\n")
             .with_context(|| format!("writing the summary to {}", p.display()))?,

@@ -12,10 +12,13 @@
 //! - [`faults`]: the seeded fault injector.
 //! - [`endpoint`]: the pty / serial line and the stable symlink.
 //! - [`runner`]: the timed loop and the run summary.
+//! - [`operator_link`]: the closed-loop scripted operator (sees the delayed vehicle state over
+//!   iceoryx2, pushes the emulated stick).
 
 pub mod device;
 pub mod endpoint;
 pub mod faults;
+pub mod operator_link;
 pub mod profile;
 pub mod runner;
 pub mod servo;
@@ -24,4 +27,6 @@ pub use device::{CommandRecord, DeviceModel, DeviceSpec};
 pub use endpoint::{Endpoint, EndpointSpec};
 pub use faults::{FaultInjector, FaultPlan};
 pub use profile::ForceProfile;
-pub use runner::{run, EmulatorConfig, EmulatorError, EmulatorSummary, RoundTripUs};
+pub use runner::{
+    run, run_with_forces, EmulatorConfig, EmulatorError, EmulatorSummary, RoundTripUs,
+};

@@ -183,7 +183,19 @@ fn round_trip(h: &Histogram<u64>) -> RoundTripUs {
 pub fn run(
     config: &EmulatorConfig,
     stop: &AtomicBool,
+    on_path: impl FnMut(&Path),
+) -> Result<EmulatorSummary, EmulatorError> {
+    run_with_forces(config, stop, on_path, &mut |t_s| config.profile.at(t_s))
+}
+
+/// [`run`] with the hand forces from `forces` (called once per sample tick with the time since
+/// the emulator started, s) instead of `config.profile`: the closed-loop scripted operator
+/// ([`super::operator_link`]) plugs in here.
+pub fn run_with_forces(
+    config: &EmulatorConfig,
+    stop: &AtomicBool,
     mut on_path: impl FnMut(&Path),
+    forces: &mut dyn FnMut(f64) -> (f64, f64),
 ) -> Result<EmulatorSummary, EmulatorError> {
     let mut log = match &config.command_log {
         Some(p) => {
@@ -281,7 +293,7 @@ pub fn run(
             let period = device.sample_period_us();
             let dt_s = t_us.saturating_sub(last_tick_us) as f64 * 1e-6;
             last_tick_us = t_us;
-            let f = config.profile.at(t_us as f64 * 1e-6);
+            let f = forces(t_us as f64 * 1e-6);
             device.tick(t_us, f, &mut out);
             next_tick_us += period;
             if t_us > next_tick_us + period {

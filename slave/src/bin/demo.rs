@@ -2,8 +2,11 @@
 //! and the summary into a new run folder `runs/<timestamp>-case<N>/`, whose path it prints.
 //!
 //! `--sim` runs the lockstep simulation in this process (simulated clock, deterministic for a
-//! seed). Without `--sim` the demo builds the binaries (`cargo build --release --bins`) and runs
-//! the case as separate processes: see `--help` and the README.
+//! seed; `--think-latency-s` sets the simulated think time). Without `--sim` the demo builds the
+//! binaries (`cargo build --release --bins`) and runs the case as separate processes, the
+//! scripted operator closed-loop inside `joystick-emu` (it watches the delayed vehicle state
+//! over iceoryx2); `--replay` instead replays the forces of a lockstep run open loop. See
+//! `--help` and the README.
 
 use std::path::{Path, PathBuf};
 use std::time::{SystemTime, UNIX_EPOCH};
@@ -50,6 +53,17 @@ struct Args {
     /// Process mode: do not run `cargo build --workspace --release --bins` first.
     #[arg(long)]
     no_build: bool,
+    /// `--sim`: simulated think time, s (the result is released this long after the submit;
+    /// deterministic).
+    #[arg(long, default_value_t = 0.5)]
+    think_latency_s: f64,
+    /// Process mode: how long master and slave run, s (default per case: 20, 35, 45).
+    #[arg(long)]
+    session_s: Option<f64>,
+    /// Process mode: replay the scripted operator's forces from a lockstep run of the same case
+    /// and seed (open loop) instead of running the operator closed-loop in the emulator.
+    #[arg(long)]
+    replay: bool,
 }
 
 /// The shipped HMM model.
@@ -123,6 +137,17 @@ fn run(args: Args) -> anyhow::Result<()> {
             args.case
         );
     }
+    if !(args.think_latency_s.is_finite() && args.think_latency_s >= 0.0) {
+        bail!(
+            "--think-latency-s {}: must be a finite time >= 0",
+            args.think_latency_s
+        );
+    }
+    if let Some(d) = args.session_s {
+        if !(d.is_finite() && d > 0.0) {
+            bail!("--session-s {d}: must be a finite time > 0");
+        }
+    }
     let model_path = args.hir_model.clone().unwrap_or_else(default_model_path);
     let model = GaussianHmm::load(&model_path)
         .with_context(|| format!("cannot load the HMM model {}", model_path.display()))?;
@@ -148,6 +173,7 @@ fn run(args: Args) -> anyhow::Result<()> {
         planner,
         &SimOptions {
             max_duration_s: args.max_duration_s,
+            think_latency_s: args.think_latency_s,
             recording: Some(recording.clone()),
             ..SimOptions::default()
         },
@@ -164,9 +190,9 @@ fn run(args: Args) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Process mode: the scripted operator's forces (from a lockstep run of the same case and seed)
-/// are played by `joystick-emu` on a pty; `master --joystick serial:PTY` and
-/// `slave --session --record` run as separate processes with the injected delay.
+/// Process mode: `slave --session --record`, `joystick-emu` on a pty with the closed-loop
+/// scripted operator (or, with `--replay`, the forces of a lockstep run) and
+/// `master --joystick serial:PTY` run as separate processes with the injected delay.
 fn run_processes(
     args: &Args,
     setup: &slave::sim::setup::CaseSetup,
@@ -192,33 +218,60 @@ fn run_processes(
         .parent()
         .context("demo binary has no directory")?
         .to_path_buf();
-    // The operator's hand forces: the scripted operator closed-loop in a lockstep run, replayed
-    // open-loop by the emulator (its timeline is the same case and seed).
-    let sim = slave::sim::run(
-        setup,
-        model,
-        SessionPlanner::new(setup.config.vehicle),
-        &SimOptions {
-            max_duration_s: args.max_duration_s,
-            ..SimOptions::default()
-        },
-    )?;
-    let mut csv = String::from("t,f1,f2\n");
-    for (_, r) in &sim.records {
-        if let shared::record::Record::Operator(c) = r {
-            csv.push_str(&format!(
-                "{},{},{}\n",
-                (c.t_s - c.age_ms * 1e-3).max(0.0),
-                c.f1_n,
-                c.f2_n
-            ));
-        }
-    }
-    let forces = dir.join("operator_forces.csv");
-    std::fs::write(&forces, csv).with_context(|| format!("writing {}", forces.display()))?;
-    let duration = sim.duration_s + 4.0;
     let prefix = format!("hscdemo_{}_", std::process::id());
     let delay = format!("{}", args.delay_ms);
+    // What drives the stick: the scripted operator closed-loop (default) or a replay.
+    let (emu_args, duration): (Vec<std::ffi::OsString>, f64) = if args.replay {
+        let sim = slave::sim::run(
+            setup,
+            model,
+            SessionPlanner::new(setup.config.vehicle),
+            &SimOptions {
+                max_duration_s: args.max_duration_s,
+                ..SimOptions::default()
+            },
+        )?;
+        let mut csv = String::from("t,f1,f2\n");
+        for (_, r) in &sim.records {
+            if let shared::record::Record::Operator(c) = r {
+                csv.push_str(&format!(
+                    "{},{},{}\n",
+                    (c.t_s - c.age_ms * 1e-3).max(0.0),
+                    c.f1_n,
+                    c.f2_n
+                ));
+            }
+        }
+        let forces = dir.join("operator_forces.csv");
+        std::fs::write(&forces, csv).with_context(|| format!("writing {}", forces.display()))?;
+        (
+            vec!["--csv".into(), forces.into_os_string()],
+            args.session_s.unwrap_or(sim.duration_s + 4.0),
+        )
+    } else {
+        let mut a: Vec<std::ffi::OsString> = vec![
+            "--operator-case".into(),
+            args.case.to_string().into(),
+            "--scenario".into(),
+            args.scenario.clone().into_os_string(),
+            "--iox-prefix".into(),
+            prefix.clone().into(),
+            "--delay-ms".into(),
+            delay.clone().into(),
+            "--seed".into(),
+            args.seed.to_string().into(),
+        ];
+        for k in &setup.meta.revealed_at_t0 {
+            a.push("--reveal".into());
+            a.push(k.to_string().into());
+        }
+        let default_s = match args.case {
+            1 => 20.0,
+            2 => 35.0,
+            _ => 45.0,
+        };
+        (a, args.session_s.unwrap_or(default_s))
+    };
     let recording = dir.join("recording.mcap");
     let mut slave = Command::new(bins.join("slave"))
         .args(["--scenario"])
@@ -244,8 +297,7 @@ fn run_processes(
         .context("cannot start the slave")?;
     std::thread::sleep(std::time::Duration::from_millis(500));
     let mut emu = Command::new(bins.join("joystick-emu"))
-        .arg("--csv")
-        .arg(&forces)
+        .args(&emu_args)
         .args(["--duration-s", &format!("{}", duration + 1.0)])
         .arg("--summary-json")
         .arg(dir.join("joystick-emu.json"))
