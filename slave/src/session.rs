@@ -69,6 +69,28 @@ pub const MAX_THINK_BUDGET_S: f64 = 4.0;
 /// Re-requests after an overrun or a passed junction, per intention change.
 pub const MAX_RETRIES: u32 = 3;
 
+/// Wall time, s, the tracker needs to cover `plan_s` of plan time when its playback rate is
+/// `sigma` now and rises at most `rate_per_s` per second up to 1 (the soonest the vehicle can
+/// reach a point `plan_s` ahead on its trajectory).
+pub fn time_to_cover_s(plan_s: f64, sigma: f64, rate_per_s: f64) -> f64 {
+    let d = plan_s.max(0.0);
+    let s0 = if sigma.is_finite() {
+        sigma.clamp(0.0, 1.0)
+    } else {
+        1.0
+    };
+    if !(rate_per_s.is_finite() && rate_per_s > 0.0) {
+        return if s0 > 0.0 { d / s0 } else { f64::INFINITY };
+    }
+    let t1 = (1.0 - s0) / rate_per_s;
+    let p1 = s0 * t1 + 0.5 * rate_per_s * t1 * t1;
+    if d <= p1 {
+        (-s0 + (s0 * s0 + 2.0 * rate_per_s * d).sqrt()) / rate_per_s
+    } else {
+        t1 + (d - p1)
+    }
+}
+
 /// Where a session writes its records.
 pub trait RecordSink {
     /// Takes one record at log time `t_ns`.
@@ -423,7 +445,7 @@ pub struct Session {
     restart: Option<(u64, [f64; 2])>,
     last_blocked_request_ns: Option<u64>,
     think_budget_s: f64,
-    last_change: Option<(f64, f64)>,
+    last_temp: Option<Pose>,
     retries: u32,
 }
 
@@ -497,7 +519,7 @@ impl Session {
             restart: None,
             last_blocked_request_ns: None,
             think_budget_s,
-            last_change: None,
+            last_temp: None,
             retries: 0,
         })
     }
@@ -548,12 +570,48 @@ impl Session {
     }
 
     /// Wall-clock deadline of a splice with budget `budget_s`: the earliest junction is
-    /// `budget_s` of plan time ahead, which the vehicle needs at least `budget_s` to reach.
+    /// `budget_s` of plan time ahead; the deadline is the soonest the vehicle can get there
+    /// ([`time_to_cover_s`] from the current playback rate) minus the margin.
     fn deadline(&self, budget_s: f64) -> Option<std::time::Instant> {
         self.p.think_deadline_s.map(|margin| {
+            let t = time_to_cover_s(
+                budget_s,
+                self.tracker.sigma,
+                self.p.tracker.sigma_rate_per_s,
+            );
             std::time::Instant::now()
-                + std::time::Duration::from_secs_f64((budget_s - margin.max(0.0)).max(0.0))
+                + std::time::Duration::from_secs_f64((t - margin.max(0.0)).clamp(0.0, 10.0))
         })
+    }
+
+    /// The temporary goal of eq. 18 for an intention (`sector_angle_rad`, force `mag_n`) from
+    /// the current state; a `temp_goal` fault and `None` when there is none.
+    fn temp_goal_for(
+        &self,
+        now_ns: u64,
+        t_s: f64,
+        (sector_angle_rad, mag_n): (f64, f64),
+        sink: &mut dyn RecordSink,
+    ) -> Option<Pose> {
+        let input = TempGoalInput {
+            vehicle: Pose {
+                x: self.state.x_m,
+                y: self.state.y_m,
+                theta: self.state.theta_rad,
+            },
+            sector_angle_rad,
+            force_n: mag_n,
+            delay_s: self.p.intent.intent_dt_s,
+            k_f_mps_per_n: self.p.intent.intent_gain_mps_per_n,
+        };
+        let obstacles = self.known_obstacles();
+        match temporary_goal(&input, &self.p.vehicle, &obstacles, &self.p.bounds) {
+            Ok(tg) => Some(tg.pose),
+            Err(e) => {
+                Self::fault(sink, now_ns, t_s, "temp_goal", e.to_string());
+                None
+            }
+        }
     }
 
     /// Re-checks the rest of the current trajectory against the known obstacles and engages
@@ -611,13 +669,12 @@ impl Session {
         self.blocked = plan;
     }
 
-    /// Submits a splice for the intention (`sector_angle_rad`, force `mag_n`) from the current
-    /// state with the current think budget.
+    /// Submits a splice through the temporary goal `temp` (none: straight to the goal and the
+    /// middle goals) from the current state with the current think budget.
     fn request_splice(
         &mut self,
         now_ns: u64,
-        t_s: f64,
-        intent: Option<(f64, f64)>,
+        temp: Option<Pose>,
         think: &mut dyn ThinkPort,
         sink: &mut dyn RecordSink,
     ) {
@@ -625,29 +682,6 @@ impl Session {
             return;
         };
         let obstacles = self.known_obstacles();
-        let temp = match intent {
-            Some((sector_angle_rad, mag_n)) => {
-                let input = TempGoalInput {
-                    vehicle: Pose {
-                        x: self.state.x_m,
-                        y: self.state.y_m,
-                        theta: self.state.theta_rad,
-                    },
-                    sector_angle_rad,
-                    force_n: mag_n,
-                    delay_s: self.p.intent.intent_dt_s,
-                    k_f_mps_per_n: self.p.intent.intent_gain_mps_per_n,
-                };
-                match temporary_goal(&input, &self.p.vehicle, &obstacles, &self.p.bounds) {
-                    Ok(tg) => Some(tg.pose),
-                    Err(e) => {
-                        Self::fault(sink, now_ns, t_s, "temp_goal", e.to_string());
-                        return;
-                    }
-                }
-            }
-            None => None,
-        };
         let mut sampling = self.p.sampling;
         sampling.t_think_s = self.think_budget_s;
         let job = Job {
@@ -850,7 +884,7 @@ impl Session {
         }
 
         // 4. Think results.
-        let mut retry_intent: Option<Option<(f64, f64)>> = None;
+        let mut retry_intent: Option<Option<Pose>> = None;
         let mut adopted_any = false;
         while let Some(done) = think.poll(now_ns) {
             let latest = think.latest_version();
@@ -928,7 +962,7 @@ impl Session {
                 if self.retries < MAX_RETRIES {
                     self.retries += 1;
                     self.stats.think_retries += 1;
-                    retry_intent = Some(self.last_change);
+                    retry_intent = Some(self.last_temp);
                 }
             }
             if let Some((traj, reason)) = adopted {
@@ -992,7 +1026,7 @@ impl Session {
                     self.tracker.tau_s, self.think_budget_s
                 ),
             );
-            self.request_splice(now_ns, t_s, intent, think, sink);
+            self.request_splice(now_ns, intent, think, sink);
         }
 
         // 5. HIR on every fresh command.
@@ -1028,9 +1062,14 @@ impl Session {
                 let replan = ch.sector_angle_rad.abs() >= self.p.intent.min_sector_angle_rad
                     && self.outstanding.is_none();
                 if replan && self.traj.is_some() {
-                    self.last_change = Some((ch.sector_angle_rad, mag));
-                    self.retries = 0;
-                    self.request_splice(now_ns, t_s, self.last_change, think, sink);
+                    // The operator's intention fixes the temporary goal; retries keep it.
+                    if let Some(temp) =
+                        self.temp_goal_for(now_ns, t_s, (ch.sector_angle_rad, mag), sink)
+                    {
+                        self.last_temp = Some(temp);
+                        self.retries = 0;
+                        self.request_splice(now_ns, Some(temp), think, sink);
+                    }
                 }
             }
         }
@@ -1046,7 +1085,7 @@ impl Session {
                 if at_stop && self.state.v_mps.abs() < 0.02 {
                     self.request_restart(now_ns, think, sink);
                 } else {
-                    self.request_splice(now_ns, t_s, None, think, sink);
+                    self.request_splice(now_ns, None, think, sink);
                 }
             }
         }
@@ -1134,5 +1173,28 @@ impl Session {
         };
         self.seq += 1;
         msg
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn session_time_to_cover_follows_the_playback_rate() {
+        // Full rate: plan time is wall time.
+        assert!((time_to_cover_s(1.2, 1.0, 1.0) - 1.2).abs() < 1e-12);
+        // From rest at 1/s: 0.5 s of plan time takes 1 s (area under the ramp).
+        assert!((time_to_cover_s(0.5, 0.0, 1.0) - 1.0).abs() < 1e-12);
+        // Past the ramp: 1 s ramp (0.5 s covered) plus the rest at full rate.
+        assert!((time_to_cover_s(2.0, 0.0, 1.0) - 2.5).abs() < 1e-12);
+        // Half rate, ramp 0.5 s covers 0.375 s; 1 s plan -> 0.5 + 0.625.
+        assert!((time_to_cover_s(1.0, 0.5, 1.0) - 1.125).abs() < 1e-12);
+        // Never less than the plan time; degenerate inputs do not panic.
+        for sigma in [0.0, 0.3, 1.0, f64::NAN] {
+            assert!(time_to_cover_s(1.0, sigma, 1.0) >= 1.0 - 1e-12);
+        }
+        assert_eq!(time_to_cover_s(1.0, 0.0, 0.0), f64::INFINITY);
+        assert_eq!(time_to_cover_s(-1.0, 0.5, 1.0), 0.0);
     }
 }

@@ -237,4 +237,20 @@ fn case_1_as_real_processes_over_an_emulated_joystick() {
         tests::num(&master, "/cycles").unwrap() > 100.0,
         "{master:#}"
     );
+    // The operator in the emulator ran closed loop: it watched the vehicle state over iceoryx2
+    // and saw the session start.
+    let emu = tests::read_json(&run.join("joystick-emu.json")).unwrap();
+    assert_eq!(
+        emu["operator"]["session_seen"],
+        serde_json::Value::Bool(true),
+        "{emu:#}"
+    );
+    assert!(
+        tests::num(&emu, "/operator/states_seen").unwrap() > 100.0,
+        "{emu:#}"
+    );
+    assert!(
+        !run.join("operator_forces.csv").exists(),
+        "no replay by default"
+    );
 }

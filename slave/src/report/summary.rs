@@ -92,6 +92,12 @@ pub struct Summary {
     pub cross_track_max_m: f64,
     /// Faults recorded.
     pub faults: usize,
+    /// Times the current trajectory was found blocked and the stop-before-obstacle cap engaged.
+    pub safety_stops: usize,
+    /// Fresh plans from the standing vehicle adopted while blocked.
+    pub restarts: usize,
+    /// Splices re-requested after an overrun or a passed junction.
+    pub think_retries: usize,
     /// Records the recorder dropped (from the last loop statistics record).
     pub dropped_records: u64,
     /// Vehicle state records.
@@ -231,7 +237,12 @@ pub fn summarise(rec: &Recording) -> Summary {
     for w in trajs.windows(2) {
         let (old, new) = (to_trajectory(&w[0]), to_trajectory(&w[1]));
         let tau = w[1].tau_at_adoption_s;
-        if let (Some(a), Some(b)) = (old.sample_at(tau), new.sample_at(tau)) {
+        // A restart (fresh plan from the standing vehicle while blocked) begins where the
+        // vehicle stands, not on its predecessor: no junction to compare.
+        let junction = (w[1].reason != "restart")
+            .then(|| old.sample_at(tau).zip(new.sample_at(tau)))
+            .flatten();
+        if let Some((a, b)) = junction {
             let (fa, fb) = (a.full_state(), b.full_state());
             // The controls (a, omega) are zero-order held: compare the state part only.
             for k in 0..5 {
@@ -372,6 +383,17 @@ pub fn summarise(rec: &Recording) -> Summary {
             .map(|s| s.cross_track_m.abs())
             .fold(0.0, f64::max),
         faults: rec.faults().len(),
+        safety_stops: rec
+            .faults()
+            .iter()
+            .filter(|f| f.code == "stop_before_obstacle")
+            .count(),
+        restarts: trajs.iter().filter(|t| t.reason == "restart").count(),
+        think_retries: rec
+            .faults()
+            .iter()
+            .filter(|f| f.code == "think_retry")
+            .count(),
         dropped_records,
         vehicle_samples: states.len(),
     }
