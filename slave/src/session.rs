@@ -32,9 +32,11 @@
 //!   `restart`). The operator's speed reference is still followed wherever it is below the cap.
 //! - **Think deadline** (real mode): the first junction of a splice lies `t_think` of plan time
 //!   after t0; the vehicle covers at most one second of plan time per second, so the deadline is
-//!   `t_think - margin` after the submit. A job that overran its deadline, or whose junction the
-//!   vehicle passed, is re-requested from the vehicle's new state with `t_think` grown by half
-//!   (up to [`MAX_THINK_BUDGET_S`], at most [`MAX_RETRIES`] times per intention change).
+//!   `t_think - margin` after the submit (longer while the playback runs below full rate). A
+//!   splice that failed, overran its deadline, or whose junction the vehicle passed, is
+//!   re-requested from the vehicle's new state through the same temporary goal with `t_think`
+//!   grown by half (up to [`MAX_THINK_BUDGET_S`], at most [`MAX_RETRIES`] times per intention
+//!   change).
 
 use std::sync::Arc;
 
@@ -66,7 +68,7 @@ pub const BLOCKED_RETRY_S: f64 = 0.5;
 /// Largest think budget (time from t0 to the first junction) a retry grows to, s.
 pub const MAX_THINK_BUDGET_S: f64 = 4.0;
 
-/// Re-requests after an overrun or a passed junction, per intention change.
+/// Re-requests after a failed or overrun splice or a passed junction, per intention change.
 pub const MAX_RETRIES: u32 = 3;
 
 /// Wall time, s, the tracker needs to cover `plan_s` of plan time when its playback rate is
@@ -950,7 +952,9 @@ impl Session {
                     }
                 }
                 Err(e) => {
-                    retry = e.contains("overran its deadline");
+                    // A failed or overrun splice (not the initial plan, not a restart) is
+                    // re-requested later, with the junctions further ahead.
+                    retry = done.version > 1 && !is_restart;
                     rec.message = e;
                     None
                 }
@@ -1022,7 +1026,7 @@ impl Session {
                 t_s,
                 "think_retry",
                 format!(
-                    "splice too late for its first junction: re-requested from plan time {:.2} s with t_think {:.2} s",
+                    "splice failed or too late for its first junction: re-requested from plan time {:.2} s with t_think {:.2} s",
                     self.tracker.tau_s, self.think_budget_s
                 ),
             );
