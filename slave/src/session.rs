@@ -54,6 +54,7 @@ use crate::bicycle::BicycleState;
 use crate::hir::{DecoderOptions, GaussianHmm, OnlineDecoder};
 use crate::planner::types::FullState;
 use crate::splice::error::BoxError;
+use crate::splice::intended::plan_start_pose;
 use crate::splice::planner_api::{IntendedRequest, OcpSplicePlanner, SplicePlanner};
 use crate::splice::temp_goal::{temporary_goal, TempGoalInput};
 use crate::splice::think::{decide_adoption, think, Adoption, Job, ThinkOutput, ThinkWorker};
@@ -320,6 +321,10 @@ impl SplicePlanner for SessionPlanner {
 
     fn intended(&self, req: &IntendedRequest<'_>) -> Result<Trajectory, BoxError> {
         self.splice.intended(req)
+    }
+
+    fn splice_intended(&self, req: &IntendedRequest<'_>) -> Result<Trajectory, BoxError> {
+        self.splice.splice_intended(req)
     }
 
     fn connector(
@@ -595,12 +600,20 @@ impl Session {
         (sector_angle_rad, mag_n): (f64, f64),
         sink: &mut dyn RecordSink,
     ) -> Option<Pose> {
+        // Eq. 18's X_prev is the node the intended plan starts from (the current trajectory's
+        // first node at or after the vehicle's progress), not the vehicle itself.
+        let vehicle = Pose {
+            x: self.state.x_m,
+            y: self.state.y_m,
+            theta: self.state.theta_rad,
+        };
+        let x_prev = self
+            .traj
+            .as_deref()
+            .and_then(|traj| plan_start_pose(traj, self.tracker.tau_s))
+            .unwrap_or(vehicle);
         let input = TempGoalInput {
-            vehicle: Pose {
-                x: self.state.x_m,
-                y: self.state.y_m,
-                theta: self.state.theta_rad,
-            },
+            vehicle: x_prev,
             sector_angle_rad,
             force_n: mag_n,
             delay_s: self.p.intent.intent_dt_s,

@@ -62,8 +62,12 @@ pub trait SplicePlanner: Sync {
 /// connectors of case 2 last 2-5 s, so 25 intervals give 0.1-0.2 s nodes.
 pub const DEFAULT_CONNECTOR_INTERVALS: usize = 25;
 
-/// SQP iteration cap of a connector OCP.
-pub const CONNECTOR_MAX_SQP_ITERATIONS: usize = 30;
+/// SQP iteration cap of a connector OCP, all of `solve_connector`'s paced attempts together.
+/// 30 left every one of the nine candidates of the session's case-3 splice unsolved (they need
+/// a manoeuvre towards the first middle goal; the previous session's 3 attempts x 30 solved
+/// them); 60 solves them, and the cheapest-bound-first pruning keeps most candidates from being
+/// solved at all.
+pub const CONNECTOR_MAX_SQP_ITERATIONS: usize = 60;
 
 /// How many intervals a connector OCP gets.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
@@ -235,22 +239,16 @@ impl SplicePlanner for OcpSplicePlanner {
         goal: FullState,
         deadline: Option<Instant>,
     ) -> Result<Trajectory, BoxError> {
-        use crate::planner::ocp::{connector_guess, solve_ocp, OcpSpec};
+        use crate::planner::ocp::connector_guess;
         let mut opts = self.connector_options.clone();
         opts.deadline = deadline;
         // The expected duration is the guess's own (trapezoidal profile along a Hermite curve);
         // the OCP resamples the guess to its n + 1 nodes.
         let guess = connector_guess(&self.vehicle, &start, &goal, DEFAULT_CONNECTOR_INTERVALS);
         let n = self.connector_nodes.intervals(guess.duration_s());
-        let spec = OcpSpec {
-            vehicle: &self.vehicle,
-            start,
-            goal,
-            boxes: None,
-            guess: &guess,
-            n_intervals: n,
-        };
-        Ok(solve_ocp(&spec, &opts)?.trajectory)
+        // `solve_connector` tries slower-paced guesses when the full-pace one does not converge,
+        // all attempts together within the one iteration cap.
+        Ok(crate::planner::ocp::solve_connector(&self.vehicle, start, goal, n, &opts)?.trajectory)
     }
 
     fn collision_free(&self, traj: &Trajectory, obstacles: &[Obstacle], bounds: &Bounds) -> bool {
