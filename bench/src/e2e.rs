@@ -160,8 +160,24 @@ pub fn spawn_emulator(
     command_log: Option<&Path>,
     duration_s: f64,
 ) -> Result<ChildGuard, String> {
+    let source = [
+        std::ffi::OsString::from("--csv"),
+        csv.as_os_str().to_owned(),
+    ];
+    spawn_emulator_with(emu, link, &source, command_log, duration_s)
+}
+
+/// [`spawn_emulator`] with the hand-force source given as joystick-emu arguments (`--csv F`,
+/// or `--operator-case N ...` for the closed-loop scripted operator).
+pub fn spawn_emulator_with(
+    emu: &Path,
+    link: &Path,
+    force_source: &[std::ffi::OsString],
+    command_log: Option<&Path>,
+    duration_s: f64,
+) -> Result<ChildGuard, String> {
     let mut c = Command::new(emu);
-    c.arg("--link").arg(link).arg("--csv").arg(csv);
+    c.arg("--link").arg(link).args(force_source);
     if let Some(log) = command_log {
         c.arg("--command-log").arg(log);
     }

@@ -1,6 +1,7 @@
 //! The `e2e` row *intention change -> adopted spliced trajectory*: the real wired session
-//! (`slave --session --record`, `joystick-emu` replaying the scripted operator's forces on a
-//! pty, `master --joystick serial:LINK`, 0 ms injected delay, as `demo` runs it) and, from the
+//! (`slave --session --record`, `joystick-emu --operator-case 2` running the scripted operator
+//! closed loop on a pty, `master --joystick serial:LINK`, 0 ms injected delay, as `demo` runs
+//! it) and, from the
 //! slave's MCAP recording, per intention change the time until the control loop adopted the
 //! splice its think job produced.
 //!
@@ -25,7 +26,7 @@ use std::time::Duration;
 
 use shared::record::{Record, Recording};
 
-use crate::e2e::{spawn_emulator, spawn_master};
+use crate::e2e::{spawn_emulator_with, spawn_master};
 use crate::procs::{scratch_dir, ChildGuard};
 use crate::project_link::unique_prefix;
 use crate::stats::Recorder;
@@ -190,18 +191,16 @@ pub fn operator_forces_csv(scenario: &Path) -> Result<(String, f64), String> {
 }
 
 /// Runs one wired session as real processes (slave, emulator, master; 0 ms injected delay) for
-/// `duration_s`, replaying `forces_csv`, and returns the slave's recorded records.
+/// `duration_s`, the emulator driven by the closed-loop scripted operator, and returns the
+/// slave's recorded records.
 pub fn run_session(
     bins: (&Path, &Path, &Path),
     scenario: &Path,
-    forces_csv: &str,
     duration_s: f64,
 ) -> Result<Vec<(u64, Record)>, String> {
     let (slave, emu, master) = bins;
     let dir = scratch_dir("splice").map_err(|e| format!("scratch dir: {e}"))?;
     let result = (|| {
-        let csv = dir.join("operator_forces.csv");
-        std::fs::write(&csv, forces_csv).map_err(|e| format!("{}: {e}", csv.display()))?;
         let link = dir.join("joystick");
         let recording = dir.join("recording.mcap");
         let prefix = unique_prefix("splice");
@@ -216,7 +215,25 @@ pub fn run_session(
             .stdout(Stdio::null())
             .stderr(Stdio::null());
         let slave_child = ChildGuard::spawn(c).map_err(|e| e.to_string())?;
-        let emu_child = spawn_emulator(emu, &link, &csv, None, duration_s + 1.0)?;
+        // The closed-loop scripted operator (as `demo` runs it): it watches the vehicle state
+        // over iceoryx2 and steers around the obstacle revealed at t0.
+        let source: Vec<std::ffi::OsString> = vec![
+            "--operator-case".into(),
+            CASE.to_string().into(),
+            "--scenario".into(),
+            scenario.as_os_str().to_owned(),
+            "--iox-prefix".into(),
+            prefix.clone().into(),
+            "--delay-ms".into(),
+            "0".into(),
+            "--seed".into(),
+            seed.clone().into(),
+            "--reveal".into(),
+            slave::splice::cases::CASE2_REVEAL_OBSTACLE
+                .to_string()
+                .into(),
+        ];
+        let emu_child = spawn_emulator_with(emu, &link, &source, None, duration_s + 1.0)?;
         let master_child = spawn_master(master, &link, &prefix, duration_s)?;
         let limit = Duration::from_secs_f64(duration_s + 20.0);
         master_child
@@ -241,11 +258,12 @@ pub fn measure(
     progress: &mut dyn FnMut(&str),
 ) -> Result<SpliceLatencies, String> {
     let scenario = shared::scenario::paper_scenario_path();
-    let (csv, sim_duration_s) = operator_forces_csv(&scenario)?;
+    // The lockstep run of the same case gives the session length.
+    let (_, sim_duration_s) = operator_forces_csv(&scenario)?;
     let mut all = SpliceLatencies::default();
     for k in 0..runs {
         progress(&format!("{ROW_ID} (session {} of {runs})", k + 1));
-        let records = run_session(bins, &scenario, &csv, sim_duration_s + 3.0)?;
+        let records = run_session(bins, &scenario, sim_duration_s + 3.0)?;
         all.merge(analyse(&records));
     }
     Ok(all)
