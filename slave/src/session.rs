@@ -722,17 +722,26 @@ impl Session {
         think: &mut dyn ThinkPort,
         sink: &mut dyn RecordSink,
     ) {
+        let version = self.next_version;
+        let job = self.plan_from_rest_job(self.tracker.tau_s, self.state.phi_rad);
+        self.restart = Some((version, [self.state.x_m, self.state.y_m]));
+        let goal = self.p.goal;
+        self.submit(now_ns, job, goal, think, sink);
+    }
+
+    /// A think job that plans from the standing vehicle (steering angle `phi_rad`) to the goal
+    /// through the middle goals, stamped `t0_s`; takes the next version.
+    fn plan_from_rest_job(&mut self, t0_s: f64, phi_rad: f64) -> Job {
         let start = crate::trajectory::TrajectorySample {
             x_m: self.state.x_m,
             y_m: self.state.y_m,
             theta_rad: self.state.theta_rad,
-            phi_rad: self.state.phi_rad,
+            phi_rad,
             ..Default::default()
         };
-        let version = self.next_version;
         let job = Job {
-            version,
-            t0_s: self.tracker.tau_s,
+            version: self.next_version,
+            t0_s,
             current: Arc::new(Trajectory {
                 samples: vec![start],
             }),
@@ -744,9 +753,7 @@ impl Session {
             deadline: None,
         };
         self.next_version += 1;
-        self.restart = Some((version, [self.state.x_m, self.state.y_m]));
-        let goal = self.p.goal;
-        self.submit(now_ns, job, goal, think, sink);
+        job
     }
 
     fn via(&self, temp: Option<Pose>) -> Vec<Pose> {
@@ -874,26 +881,7 @@ impl Session {
 
         // 3. The initial plan.
         if self.traj.is_none() && self.outstanding.is_none() && self.next_version == 1 {
-            let start = crate::trajectory::TrajectorySample {
-                x_m: self.state.x_m,
-                y_m: self.state.y_m,
-                theta_rad: self.state.theta_rad,
-                ..Default::default()
-            };
-            let job = Job {
-                version: self.next_version,
-                t0_s: 0.0,
-                current: Arc::new(Trajectory {
-                    samples: vec![start],
-                }),
-                via: self.via(None),
-                goal: self.p.goal,
-                obstacles: Arc::new(self.known_obstacles()),
-                bounds: self.p.bounds,
-                sampling: self.p.sampling,
-                deadline: None,
-            };
-            self.next_version += 1;
+            let job = self.plan_from_rest_job(0.0, 0.0);
             let goal = self.p.goal;
             self.submit(now_ns, job, goal, think, sink);
         }
