@@ -106,6 +106,13 @@ impl Layout {
     pub fn n_qp(&self) -> usize {
         self.nz() + self.n_dyn_slacks() + self.n_box_slacks()
     }
+    /// Node k's state `[x, y, theta, v, phi]`, interval k's control `[a, omega]` and its step
+    /// length `h_k`, read from `z` (the inputs of the interval's RK4 map).
+    pub fn interval_inputs(&self, z: &[f64], k: usize) -> ([f64; 5], [f64; 2], f64) {
+        let s = std::array::from_fn(|i| z[self.s(k, i)]);
+        (s, [z[self.u(k, 0)], z[self.u(k, 1)]], z[self.h(k)])
+    }
+
     /// The six active inputs of interval k: theta_k, v_k, phi_k, a_k, omega_k, h_k.
     pub fn active(&self, k: usize) -> [usize; 6] {
         [
@@ -122,6 +129,21 @@ impl Layout {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn interval_inputs_reads_node_state_control_and_step() {
+        let l = Layout {
+            n: 3,
+            with_boxes: false,
+            elastic: false,
+            box_slacks: false,
+        };
+        let z: Vec<f64> = (0..l.nz()).map(|i| i as f64).collect();
+        let (s, u, h) = l.interval_inputs(&z, 1);
+        assert_eq!(s, [8.0, 9.0, 10.0, 11.0, 12.0]);
+        assert_eq!(u, [13.0, 14.0]);
+        assert_eq!(h, 15.0);
+    }
 
     #[test]
     fn indices_are_a_bijection() {

@@ -352,15 +352,7 @@ impl<'a> Sqp<'a> {
     fn defects(&self, z: &[f64], out: &mut [f64]) {
         let lay = self.lay;
         for k in 0..lay.n {
-            let h = z[lay.h(k)];
-            let s = [
-                z[lay.s(k, 0)],
-                z[lay.s(k, 1)],
-                z[lay.s(k, 2)],
-                z[lay.s(k, 3)],
-                z[lay.s(k, 4)],
-            ];
-            let u = [z[lay.u(k, 0)], z[lay.u(k, 1)]];
+            let (s, u, h) = lay.interval_inputs(z, k);
             let f = interval_value(&s, &u, h, self.opts.rk4_substeps, self.wheelbase());
             for i in 0..5 {
                 out[5 * k + i] = f[i] - z[lay.s(k + 1, i)];
@@ -533,15 +525,7 @@ impl<'a> Sqp<'a> {
         let n = lay.n;
         for k in 0..n {
             let z = &self.z;
-            let h = z[lay.h(k)];
-            let s = [
-                z[lay.s(k, 0)],
-                z[lay.s(k, 1)],
-                z[lay.s(k, 2)],
-                z[lay.s(k, 3)],
-                z[lay.s(k, 4)],
-            ];
-            let u = [z[lay.u(k, 0)], z[lay.u(k, 1)]];
+            let (s, u, h) = lay.interval_inputs(z, k);
             let d = interval_derivatives(&s, &u, h, self.opts.rk4_substeps, self.wheelbase());
             for i in 0..5 {
                 for p in 0..NP {
