@@ -103,8 +103,9 @@ fn assert_ends(traj: &Trajectory, start: &FullState, goal: &FullState) {
 
 /// Rest-to-rest straight drive of length d. Continuous optimum (bang-bang, speed cap):
 /// `2 sqrt(d / a)` if `d <= v^2 / a`, else `d / v + v / a`. The transcription holds the start's
-/// a = 0 on the first interval, so with N intervals the discrete optimum is at least
-/// `t* N / (N - 1)`; ZOH switching off the grid and the regularisation add a little more.
+/// a = 0 on the first interval; with free boundary steps that interval shrinks, so
+/// the discrete optimum approaches `t*` from above (with one uniform step it was at least
+/// `t* N / (N - 1)`); ZOH switching off the grid and the regularisation add a little more.
 fn straight_drive(d_m: f64, n: usize) -> (f64, OcpSolution) {
     let veh = VehicleParams::default();
     let (a, v) = (veh.a_max_mps2, veh.v_max_mps);
@@ -115,7 +116,11 @@ fn straight_drive(d_m: f64, n: usize) -> (f64, OcpSolution) {
     };
     let s = FullState::at_rest(0.0, 0.0, 0.0);
     let g = FullState::at_rest(d_m, 0.0, 0.0);
-    let sol = solve_connector(&veh, s, g, n, &OcpOptions::default()).expect("straight drive");
+    let free = OcpOptions {
+        free_boundary_steps: true,
+        ..OcpOptions::default()
+    };
+    let sol = solve_connector(&veh, s, g, n, &free).expect("straight drive");
     assert_bounds(&sol.trajectory, &veh);
     assert_ends(&sol.trajectory, &s, &g);
     (t_star, sol)
@@ -126,13 +131,14 @@ fn straight_drive_with_speed_cap_matches_bang_bang() {
     let n = 50;
     let (t_star, sol) = straight_drive(10.0, n);
     report("straight 10 m", &sol);
-    let lower = t_star * n as f64 / (n - 1) as f64;
+    // No transcription beats the continuous optimum; the free first step gets within 0.3 % of it
+    // (one uniform step could not: t* N / (N - 1) is 2 % above t* at N = 50).
     assert!(
-        sol.t_f_s >= lower - 1e-6,
-        "t_f {} below the bound {lower}",
+        sol.t_f_s >= t_star - 1e-6,
+        "t_f {} below the continuous optimum {t_star}",
         sol.t_f_s
     );
-    assert!(sol.t_f_s <= lower * 1.003, "t_f {} vs {lower}", sol.t_f_s);
+    assert!(sol.t_f_s <= t_star * 1.003, "t_f {} vs {t_star}", sol.t_f_s);
     // Bang-bang: full acceleration at the start, full braking at the end, cruise at v_max.
     let samples = &sol.trajectory.samples;
     assert!(
@@ -157,13 +163,12 @@ fn short_straight_drive_without_cruise_matches_bang_bang() {
     let n = 40;
     let (t_star, sol) = straight_drive(3.0, n);
     report("straight 3 m", &sol);
-    let lower = t_star * n as f64 / (n - 1) as f64;
     assert!(
-        sol.t_f_s >= lower - 1e-6,
-        "t_f {} below the bound {lower}",
+        sol.t_f_s >= t_star - 1e-6,
+        "t_f {} below the continuous optimum {t_star}",
         sol.t_f_s
     );
-    assert!(sol.t_f_s <= lower * 1.01, "t_f {} vs {lower}", sol.t_f_s);
+    assert!(sol.t_f_s <= t_star * 1.01, "t_f {} vs {t_star}", sol.t_f_s);
     let vmax = sol
         .trajectory
         .samples
@@ -248,11 +253,28 @@ fn lateral_shift_reverses_within_two_percent_of_ipopt() {
         guess: &guess,
         n_intervals: 100,
     };
-    let sol = solve_ocp(&spec, &OcpOptions::default()).expect("lateral shift solves");
+    // IPOPT solved the uniform-step transcription (the first interval, which holds the start's
+    // control, as long as every other one, the default): compare on that one.
+    let uniform = OcpOptions::default();
+    let sol = solve_ocp(&spec, &uniform).expect("lateral shift solves");
     report("lateral shift", &sol);
     assert!(
         (sol.t_f_s - 6.958).abs() <= 0.02 * 6.958,
         "t_f = {}",
+        sol.t_f_s
+    );
+    // Free boundary steps let that idle first interval shrink: never slower (to the SQP's
+    // tolerance).
+    let free_opts = OcpOptions {
+        free_boundary_steps: true,
+        ..OcpOptions::default()
+    };
+    let free = solve_ocp(&spec, &free_opts).expect("lateral shift solves");
+    report("lateral shift, free boundary steps", &free);
+    assert!(
+        free.t_f_s <= sol.t_f_s * 1.001,
+        "{} vs {}",
+        free.t_f_s,
         sol.t_f_s
     );
     assert!(
@@ -672,4 +694,113 @@ fn a_non_converging_connector_fails_within_its_iteration_cap() {
             Err(e) => panic!("unexpected error {e}"),
         }
     }
+}
+
+/// A connector of the session's case-3 splice (original node 9 -> intended node 9): the goal is
+/// at full speed while the intended trajectory brakes (`a = -1.61 m/s^2`). Holding that braking
+/// control over the connector's last interval needs `v > v_max` one node earlier, so with
+/// `fix_last_interval_control` the problem is infeasible (by `|a| h_min`) for every step length:
+/// the SQP must say so quickly (the stalled elastic QP, not the whole iteration cap). Without the
+/// fixed last control (the splicer's options) it is solved, and meets both full states.
+fn braking_at_full_speed() -> (FullState, FullState) {
+    let s = FullState {
+        x_m: 4.194235964727055,
+        y_m: -14.512911751156963,
+        theta_rad: 0.7178168678339009,
+        v_mps: 1.9766228439412699,
+        phi_rad: 0.3008811922536899,
+        a_mps2: 0.5811349182456214,
+        omega_radps: -0.057527034809269226,
+    };
+    let g = FullState {
+        x_m: 11.929259600358456,
+        y_m: -9.323086945569704,
+        theta_rad: 0.4101089414010327,
+        v_mps: 2.9999999998980877,
+        phi_rad: -0.4111944621597545,
+        a_mps2: -1.6139929523444194,
+        omega_radps: -0.6999999882179366,
+    };
+    (s, g)
+}
+
+#[test]
+fn an_infeasible_fixed_last_control_fails_fast_and_the_free_one_solves() {
+    let veh = VehicleParams::default();
+    let (s, g) = braking_at_full_speed();
+    let cap = 60;
+    let fixed = OcpOptions {
+        fix_last_interval_control: true,
+        max_sqp_iterations: cap,
+        ..OcpOptions::default()
+    };
+    match solve_connector(&veh, s, g, 20, &fixed) {
+        Err(OcpError::NotConverged {
+            iterations,
+            violation,
+        }) => {
+            eprintln!("fixed last control: {iterations} iterations, violation {violation:.2e}");
+            assert!(violation > 1e-4, "violation {violation}");
+            // Without the stall rule the attempts shrink the trust region to nothing instead.
+            let patient = OcpOptions {
+                max_infeasible_stalls: usize::MAX,
+                ..fixed.clone()
+            };
+            let slow = match solve_connector(&veh, s, g, 20, &patient) {
+                Err(OcpError::NotConverged { iterations, .. }) => iterations,
+                other => panic!("expected NotConverged, got {other:?}"),
+            };
+            eprintln!("without the stall rule: {slow} iterations");
+            assert!(iterations < slow, "{iterations} vs {slow}");
+        }
+        other => panic!("expected NotConverged, got {other:?}"),
+    }
+    let free = OcpOptions {
+        fix_last_interval_control: false,
+        free_boundary_steps: true,
+        max_sqp_iterations: cap,
+        ..OcpOptions::default()
+    };
+    let sol = solve_connector(&veh, s, g, 20, &free).expect("free last control solves");
+    report("braking at full speed", &sol);
+    assert!(sol.max_defect <= 1e-6);
+    assert_bounds(&sol.trajectory, &veh);
+    assert_ends(&sol.trajectory, &s, &g);
+}
+
+/// With free boundary steps the first interval, which holds the start's control, may be shorter
+/// than the others: a start braking hard (`a = -2`) although the goal lies ahead wants that
+/// interval as short as possible; with one uniform step it brakes (and reverses) for a whole
+/// tenth of the manoeuvre.
+#[test]
+fn the_first_interval_may_be_shorter_than_the_rest() {
+    let veh = VehicleParams::default();
+    let s = FullState {
+        v_mps: 0.3,
+        a_mps2: -2.0,
+        ..FullState::at_rest(0.0, 0.0, 0.0)
+    };
+    let g = FullState::at_rest(8.0, 2.0, 0.0);
+    let free = OcpOptions {
+        free_boundary_steps: true,
+        ..OcpOptions::default()
+    };
+    let sol = solve_connector(&veh, s, g, 10, &free).expect("solves");
+    report("braking start, free boundary steps", &sol);
+    let p = &sol.trajectory.samples;
+    let h0 = p[1].t_s - p[0].t_s;
+    let h1 = p[2].t_s - p[1].t_s;
+    assert!(h0 < 0.15, "first step {h0} s");
+    assert!(h1 > 2.0 * h0, "h0 {h0} h1 {h1}");
+    for w in p[1..].windows(2) {
+        assert!(
+            ((w[1].t_s - w[0].t_s) - h1).abs() < 1e-9,
+            "interior steps are uniform"
+        );
+    }
+    assert_bounds(&sol.trajectory, &veh);
+    assert_ends(&sol.trajectory, &s, &g);
+    let u = solve_connector(&veh, s, g, 10, &OcpOptions::default()).expect("solves");
+    report("braking start, uniform steps", &u);
+    assert!(sol.t_f_s < u.t_f_s, "{} vs {}", sol.t_f_s, u.t_f_s);
 }

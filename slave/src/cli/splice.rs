@@ -96,6 +96,10 @@ pub struct Args {
     /// Smallest intervals per leg of the think's intended plan.
     #[arg(long)]
     pub intended_min_intervals: Option<usize>,
+    /// RK4 sub-steps per interval of the think's intended plan (default
+    /// `splice::planner_api::SPLICE_INTENDED_RK4_SUBSTEPS`).
+    #[arg(long)]
+    pub intended_rk4_substeps: Option<usize>,
     /// Corridor rebuilds of the think's intended plan.
     #[arg(long)]
     pub intended_corridor_rebuilds: Option<usize>,
@@ -143,6 +147,11 @@ fn parse_xy(s: &str) -> Result<[f64; 2], String> {
 
 /// Runs the `splice` subcommand.
 pub fn run(args: Args) -> anyhow::Result<()> {
+    // Diagnostics of the planner and the think: RUST_LOG=slave=debug.
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(tracing_subscriber::EnvFilter::from_default_env())
+        .with_writer(std::io::stderr)
+        .try_init();
     let scenario = Scenario::load(&args.scenario)?;
     let planner = think_planner(&args, &scenario)?;
     if args.find_reveal {
@@ -179,6 +188,12 @@ fn think_planner(args: &Args, scenario: &Scenario) -> anyhow::Result<OcpSplicePl
             bail!("--intended-min-intervals must be >= 1");
         }
         planner.splice_min_intervals = n;
+    }
+    if let Some(n) = args.intended_rk4_substeps {
+        if n == 0 {
+            bail!("--intended-rk4-substeps must be >= 1");
+        }
+        planner.splice_rk4_substeps = n;
     }
     if let Some(n) = args.intended_corridor_rebuilds {
         planner.splice_corridor_rebuilds = n;
@@ -430,6 +445,7 @@ fn write_outputs(
         "connector_nodes": planner.connector_nodes,
         "intended_intervals_per_s": planner.splice_intervals_per_s,
         "intended_min_intervals": planner.splice_min_intervals,
+        "intended_rk4_substeps": planner.splice_rk4_substeps,
         "intended_corridor_rebuilds": planner.splice_corridor_rebuilds,
         "intended_ms": out.intended_ms,
         "connectors_ms": out.connectors_ms,

@@ -635,6 +635,11 @@ fn first_box_reaches_start(boxes: &mut [NodeBoxes], guess: &Trajectory, vehicle:
 }
 
 /// Solves every leg between consecutive `states` along its warm-start path.
+///
+/// The legs are independent (each one's end states are fixed), so they are solved in parallel on
+/// the current rayon pool (the think worker's own pool inside a think); the result and the report
+/// do not depend on the schedule: the legs are merged in order and the first failing leg's error
+/// is returned. The report's stage times are summed over the legs (thread time, not wall time).
 fn solve_legs(
     req: &PlanRequest,
     field: &ObstacleField,
@@ -642,13 +647,62 @@ fn solve_legs(
     states: &[FullState],
     report: &mut PlanReport,
 ) -> Result<Vec<Trajectory>, PlanError> {
+    use rayon::prelude::*;
+    let solved: Vec<(Result<Trajectory, PlanError>, LegReport)> = paths
+        .par_iter()
+        .enumerate()
+        .map(|(leg, path)| {
+            let (s0, s1) = (states[leg], states[leg + 1]);
+            let warm =
+                time_parametrise(path, req.vehicle, &req.options.profile, s0.v_mps, s1.v_mps);
+            let mut lr = LegReport::default();
+            let r = solve_leg(req, field, leg, s0, s1, &warm, &mut lr);
+            (r, lr)
+        })
+        .collect();
     let mut legs = Vec::with_capacity(paths.len());
-    for (leg, path) in paths.iter().enumerate() {
-        let (s0, s1) = (states[leg], states[leg + 1]);
-        let warm = time_parametrise(path, req.vehicle, &req.options.profile, s0.v_mps, s1.v_mps);
-        legs.push(solve_leg(req, field, leg, s0, s1, &warm, report)?);
+    let mut first_err = None;
+    for (r, lr) in solved {
+        lr.merge_into(report);
+        match r {
+            Ok(t) => legs.push(t),
+            Err(e) => {
+                first_err.get_or_insert(e);
+            }
+        }
     }
-    Ok(legs)
+    match first_err {
+        Some(e) => Err(e),
+        None => Ok(legs),
+    }
+}
+
+/// What one leg adds to the [`PlanReport`] (kept per leg so the legs can run in parallel).
+#[derive(Debug, Default)]
+struct LegReport {
+    corridor_ms: f64,
+    ocp_ms: f64,
+    verify_ms: f64,
+    ocp_solves: usize,
+    sqp_iterations: usize,
+    qp_solves: usize,
+    /// Intervals and attempts of the accepted OCP (none when the leg failed).
+    accepted: Option<(usize, usize)>,
+}
+
+impl LegReport {
+    fn merge_into(&self, r: &mut PlanReport) {
+        r.corridor_ms += self.corridor_ms;
+        r.ocp_ms += self.ocp_ms;
+        r.verify_ms += self.verify_ms;
+        r.ocp_solves += self.ocp_solves;
+        r.sqp_iterations += self.sqp_iterations;
+        r.qp_solves += self.qp_solves;
+        if let Some((n, attempts)) = self.accepted {
+            r.n_intervals.push(n);
+            r.attempts.push(attempts);
+        }
+    }
 }
 
 /// Warm start -> corridor -> OCP -> rebuilt corridor -> OCP ... -> verify, with retries.
@@ -659,8 +713,9 @@ fn solve_leg(
     s0: FullState,
     s1: FullState,
     warm: &Trajectory,
-    report: &mut PlanReport,
+    report: &mut LegReport,
 ) -> Result<Trajectory, PlanError> {
+    let t_leg = Instant::now();
     let opts = &req.options;
     let base_n = ((warm.duration_s() * opts.intervals_per_s).ceil() as usize)
         .clamp(opts.min_intervals, opts.max_intervals);
@@ -777,8 +832,16 @@ fn solve_leg(
         );
         report.verify_ms += ms_since(t_v);
         if vr.passed {
-            report.n_intervals.push(n);
-            report.attempts.push(attempt + 1);
+            tracing::debug!(
+                leg,
+                attempt,
+                n,
+                t_f_s = sol.t_f_s,
+                sqp_iterations = sol.sqp_iterations,
+                ms = ms_since(t_leg),
+                "leg planned"
+            );
+            report.accepted = Some((n, attempt + 1));
             return Ok(sol.trajectory);
         }
         tracing::debug!(leg, attempt, n, violations = ?&vr.violations[..vr.violations.len().min(4)], "verification failed");

@@ -139,6 +139,9 @@ pub struct OcpSplicePlanner {
     /// Smallest intervals per leg of the think's intended plan (`plan_options.min_intervals`
     /// otherwise).
     pub splice_min_intervals: usize,
+    /// RK4 sub-steps per interval of the think's intended plan (`plan_options.ocp` otherwise).
+    /// Default [`SPLICE_INTENDED_RK4_SUBSTEPS`].
+    pub splice_rk4_substeps: usize,
     /// Corridor rebuilds of the think's intended plan (`plan_options.corridor_rebuilds`
     /// otherwise).
     pub splice_corridor_rebuilds: usize,
@@ -154,20 +157,27 @@ impl OcpSplicePlanner {
         Self {
             vehicle,
             plan_options: Default::default(),
-            // The last connector interval keeps the intended trajectory's control at the second
-            // junction, so the control is constant across both junctions (the first interval's
-            // control is the original's by eq. 20's boundary condition).
+            // Eq. 20's two-point constraint is on the state; the first interval holds the
+            // original's control at the first junction (the vehicle's command there), with its
+            // own step length. The last interval's control is free: holding the intended
+            // trajectory's control there (session 2) made every junction where the intended
+            // trajectory brakes at full speed infeasible (v_max + |a| h one node earlier), and
+            // those failing candidates dominated case 3's think (150 ms of connectors -> 21 ms).
+            // Both junction samples still equal the full states they join (a, omega included);
+            // the control switches at the second junction as it does at every node.
             // A deterministic iteration cap instead of a wall-clock budget: connectors that need
             // more SQP iterations are the long detours no selection would keep, and they
             // dominated the think time (1-3 s each against 15-120 ms for the rest).
             connector_options: crate::planner::ocp::OcpOptions {
-                fix_last_interval_control: true,
+                fix_last_interval_control: false,
+                free_boundary_steps: true,
                 max_sqp_iterations: CONNECTOR_MAX_SQP_ITERATIONS,
                 ..Default::default()
             },
             connector_nodes: ConnectorNodes::DEFAULT,
             splice_intervals_per_s: SPLICE_INTENDED_INTERVALS_PER_S,
             splice_min_intervals: SPLICE_INTENDED_MIN_INTERVALS,
+            splice_rk4_substeps: SPLICE_INTENDED_RK4_SUBSTEPS,
             splice_corridor_rebuilds: crate::planner::plan::PlanOptions::default()
                 .corridor_rebuilds,
         }
@@ -193,28 +203,37 @@ impl OcpSplicePlanner {
     }
 }
 
-/// Intervals per second of the think's intended plan (the planner's default for initial plans is
-/// 3). Measured with `slave splice --scenario scenarios/paper.toml --case C
-/// --intended-intervals-per-s X --intended-min-intervals M` (release, 2 threads, s2-ocp's SQP
-/// merged), intended plan wall time and integrated total:
+/// Intervals per second (of warm-start duration) of the think's intended plan; the planner's
+/// default for initial plans is 3. With [`SPLICE_INTENDED_RK4_SUBSTEPS`] RK4 sub-steps per
+/// interval the coarse grid still meets the verifier's defect tolerance (1e-3 against a fine
+/// re-integration): with one sub-step, legs at about 1.4 per s failed it and were re-planned with
+/// 50 % more intervals. Measured with `slave splice --scenario scenarios/paper.toml --case C
+/// --intended-intervals-per-s X --intended-min-intervals M --intended-rk4-substeps R` (release,
+/// 2 threads, legs in parallel, free boundary steps; best of 5 on an otherwise idle 2-core
+/// machine), intended plan wall time and integrated total:
 ///
-/// | setting                 | case 2          | case 3          |
-/// |-------------------------|-----------------|-----------------|
-/// | 3 per s, min 20 (plan)  | 649 ms, 18.69 s | 1308 ms*, 22.23 s |
-/// | 2 per s, min 20         | 168 ms, 18.35 s | 135 ms, 21.09 s |
-/// | 2 per s, min 10 (used)  | 129 ms, 18.35 s | 49 ms, 19.07 s  |
-/// | 2 per s, min 10, no corridor rebuild | 77 ms, 19.71 s | 51 ms, 21.05 s |
-/// | 1.5 per s, min 10       | 103 ms, 18.10 s | 83 ms, 19.20 s  |
+/// | setting                               | case 2           | case 3           |
+/// |---------------------------------------|------------------|------------------|
+/// | 3 per s, min 20, 1 RK4 step (plan's)  | 199 ms, 17.97 s  | 86 ms, 21.43 s   |
+/// | 2 per s, min 10, 1 step (session 2)   | 68 ms, 17.93 s   | 34 ms, 19.45 s   |
+/// | 1.5 per s, min 8, 2 steps             | 49 ms, 17.93 s   | 34 ms, 18.41 s   |
+/// | 1 per s, min 8, 1 step                | 66 ms, 18.14 s   | 45 ms, 18.41 s   |
+/// | 1 per s, min 8, 2 steps (used)        | 26 ms, 17.99 s   | 25 ms, 18.47 s   |
 ///
-/// (* before the s2-ocp merge.) Every intended plan is verified by the planner (fine RK4
-/// re-integration, footprint against every obstacle) before it is returned, so fewer nodes cost
-/// no safety; a leg that fails is retried by the planner with 50 % more nodes. The corridor
-/// rebuild is kept: without it the total is 1.4 s worse on case 2.
-pub const SPLICE_INTENDED_INTERVALS_PER_S: f64 = 2.0;
+/// The totals differ by a few percent between settings in both directions (different local
+/// optima of the intended plan), not systematically. Every intended plan is verified by the
+/// planner (fine RK4 re-integration, footprint against every obstacle every 5 cm) before it is
+/// returned, so fewer nodes cost no safety; a leg that fails is retried with 50 % more nodes.
+/// The corridor rebuild is kept: without it the total was 1.4 s worse on case 2.
+pub const SPLICE_INTENDED_INTERVALS_PER_S: f64 = 1.0;
 
 /// Smallest intervals per leg of the think's intended plan (the planner's default is 20, which
 /// over-resolves the short leg to a temporary goal); see [`SPLICE_INTENDED_INTERVALS_PER_S`].
-pub const SPLICE_INTENDED_MIN_INTERVALS: usize = 10;
+pub const SPLICE_INTENDED_MIN_INTERVALS: usize = 8;
+
+/// RK4 sub-steps per interval of the think's intended plan (the planner's default is 1); see
+/// [`SPLICE_INTENDED_INTERVALS_PER_S`].
+pub const SPLICE_INTENDED_RK4_SUBSTEPS: usize = 2;
 
 impl SplicePlanner for OcpSplicePlanner {
     fn vehicle(&self) -> &VehicleParams {
@@ -230,6 +249,10 @@ impl SplicePlanner for OcpSplicePlanner {
         options.intervals_per_s = self.splice_intervals_per_s;
         options.min_intervals = self.splice_min_intervals.clamp(1, options.max_intervals);
         options.corridor_rebuilds = self.splice_corridor_rebuilds;
+        options.ocp.rk4_substeps = self.splice_rk4_substeps.max(1);
+        // From the moving vehicle the first leg's first interval holds the original's control:
+        // its own step length keeps it feasible (see `OcpOptions::free_boundary_steps`).
+        options.ocp.free_boundary_steps = true;
         self.plan_with(req, options)
     }
 

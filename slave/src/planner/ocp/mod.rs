@@ -23,7 +23,8 @@
 //!   sample, whose control is informative only under ZOH; with
 //!   [`OcpOptions::fix_last_interval_control`] the last interval `u_{N-1}` must equal them too.
 //!   Consequence for rest-to-rest problems: the first interval is idle, so the optimum on `N`
-//!   intervals is (at least) the continuous optimum times `N / (N - 1)`.
+//!   intervals is (at least) the continuous optimum times `N / (N - 1)`, unless
+//!   [`OcpOptions::free_boundary_steps`] gives that interval its own step length.
 //! - The map `F` is [`crate::bicycle::rk4_step`] applied `rk4_substeps` times; its Jacobian and
 //!   Hessians come from exact forward-mode second-order AD ([`ad`]) of the same operations.
 //! - Heading is continuous (not wrapped): the guess is unwrapped and shifted to start at
@@ -149,6 +150,20 @@ pub struct OcpOptions {
     /// Rejected or stalled steps in a row at a feasible iterate after which the SQP stops with
     /// that iterate (the model no longer predicts the functions at any radius tried).
     pub max_failed_steps_when_feasible: usize,
+    /// The first interval (and, with `fix_last_interval_control`, the last) gets its own step
+    /// length instead of the uniform one: their controls are fixed by the boundary states, and
+    /// held for a whole uniform step they can make the problem infeasible (see `step_ties` in
+    /// [`sqp`]) or, from rest, idle for `t_f / N`. On for the think's plans (connectors and the
+    /// intended plan, which start from the moving vehicle: the intended plan's first leg at 10
+    /// intervals was infeasible without it). Off by default: the initial plan of case 3 lands in
+    /// a much slower local optimum with it (t_f 22.45 s against 16.23 s), while case 1 gains
+    /// 2.5 % (10.13 against 10.39 s).
+    pub free_boundary_steps: bool,
+    /// Consecutive infeasible iterates at which the elastic QP cannot reduce the linearised
+    /// violation (each one raises the penalty tenfold) after which the SQP stops with
+    /// [`OcpError::NotConverged`]: a local infeasibility, which a smaller trust region cannot
+    /// cure. 0 = stop at the first one.
+    pub max_infeasible_stalls: usize,
     /// A second-order correction is tried only when the plain step's ratio of actual to
     /// predicted merit decrease is below this (the step would be rejected: Maratos effect).
     pub soc_below_rho: f64,
@@ -192,6 +207,8 @@ impl Default for OcpOptions {
             tol_objective_change: 1e-5,
             flat_steps_to_converge: 2,
             max_failed_steps_when_feasible: 3,
+            max_infeasible_stalls: 2,
+            free_boundary_steps: false,
             soc_below_rho: 0.1,
             penalty_saturation: 0.99,
             penalty_growth: 4.0,

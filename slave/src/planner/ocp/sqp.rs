@@ -78,6 +78,8 @@ struct Sqp<'a> {
     ub: Vec<f64>,
     scale: Vec<f64>,
     fixed: Vec<(usize, f64)>,
+    /// Intervals `k` with an equality row `h_k = h_{k+1}` (see [`step_ties`]).
+    ties: Vec<usize>,
     free: Vec<usize>,
     /// Current iterate and trial point.
     z: Vec<f64>,
@@ -199,6 +201,24 @@ impl Form {
     }
 }
 
+/// The intervals `k` whose step length is tied to the next one's (`h_k = h_{k+1}`). All of them
+/// by default (one step length, `t_f = N h`). With [`OcpOptions::free_boundary_steps`] and at
+/// least 3 intervals, the first interval (whose control is the start's) and, with
+/// `fix_last_interval_control`, the last one (the goal's control) have their own step lengths:
+/// a fixed control held for a whole uniform step can push the neighbouring node past a bound
+/// (a connector ending at full lock with the steering still turning, `phi_N - omega h` past
+/// `phi_max` for a long `h`), which made such OCPs locally infeasible.
+fn step_ties(n: usize, opts: &OcpOptions) -> Vec<usize> {
+    let free = opts.free_boundary_steps && n >= 3;
+    let first = usize::from(free);
+    let last = if free && opts.fix_last_interval_control {
+        n - 2
+    } else {
+        n - 1
+    };
+    (first..last).collect()
+}
+
 impl<'a> Sqp<'a> {
     fn new(spec: &'a OcpSpec<'a>, opts: &'a OcpOptions) -> Self {
         let lay = Layout {
@@ -247,10 +267,14 @@ impl<'a> Sqp<'a> {
         for &(j, _) in &fixed {
             is_fixed[j] = true;
         }
-        // Variables with bound and trust-region rows: all but the fixed ones and h_1..h_{N-1},
-        // which the equality rows tie to h_0.
-        for k in 1..n {
-            is_fixed[lay.h(k)] = true;
+        // Step-length ties h_k = h_{k+1}: all of them, or (`free_boundary_steps`) all but those
+        // of the first interval and, with a fixed last control, the last one, whose controls
+        // are fixed by the boundary states.
+        let ties = step_ties(n, opts);
+        // Variables with bound and trust-region rows: all but the fixed ones and the step
+        // lengths tied to the previous one.
+        for &k in &ties {
+            is_fixed[lay.h(k + 1)] = true;
         }
         let free: Vec<usize> = (0..nz).filter(|&j| !is_fixed[j]).collect();
         let n_box = lay.n_box_nodes();
@@ -263,6 +287,7 @@ impl<'a> Sqp<'a> {
             ub,
             scale,
             fixed,
+            ties,
             free,
             zt: z.clone(),
             z,
@@ -291,7 +316,7 @@ impl<'a> Sqp<'a> {
                 ..lay
             };
             let n_fixed = s.fixed.len();
-            let row_dyn = n_fixed + (n - 1);
+            let row_dyn = n_fixed + s.ties.len();
             let n_eq = row_dyn + 5 * n;
             let row_box = n_eq + flay.n_dyn_slacks() + 2 * s.free.len();
             let m = row_box + 4 * flay.box_rows() * n_box;
@@ -438,7 +463,7 @@ impl<'a> Sqp<'a> {
             put(r, j, 1.0);
             r += 1;
         }
-        for k in 0..lay.n - 1 {
+        for &k in &self.ties {
             put(r, lay.h(k), 1.0);
             put(r, lay.h(k + 1), -1.0);
             r += 1;
@@ -629,7 +654,7 @@ impl<'a> Sqp<'a> {
             self.form.b[row] = v - self.z[j];
             row += 1;
         }
-        for k in 0..lay.n - 1 {
+        for &k in &self.ties {
             self.form.b[row] = self.z[lay.h(k + 1)] - self.z[lay.h(k)];
             row += 1;
         }
@@ -877,6 +902,9 @@ impl<'a> Sqp<'a> {
         // relative objective change was below `tol_objective_change`.
         let mut failed_in_row = 0usize;
         let mut flat_in_row = 0usize;
+        // Consecutive elastic QPs that could not reduce the linearised violation (see
+        // `OcpOptions::max_infeasible_stalls`).
+        let mut stalled_infeasible = 0usize;
         loop {
             let (merit_z, viol_z) = self.merit(&self.z, &self.c);
             let feasible = viol_z <= opts.tol_feasibility;
@@ -956,6 +984,38 @@ impl<'a> Sqp<'a> {
             let dq = -model_f;
             let h_lin = self.qp_slack_sum(&self.form.x);
             let step_norm = self.scaled_norm(&step);
+            // An infeasible iterate at which the elastic QP, not limited by the trust region,
+            // cannot reduce the linearised violation: a stationary point of the violation for
+            // this penalty. The penalty is raised tenfold (the multipliers of active elastic
+            // rows saturate at mu, so `update_penalty` never raises it here); when that does not
+            // help either, the iterate is a local infeasibility and the SQP gives up instead of
+            // shrinking the trust region to nothing (which cost failing connectors 20-40
+            // iterations).
+            let stuck = !feasible
+                && self.form.lay.elastic
+                && h_lin >= (1.0 - 1e-3) * h_z
+                && step_norm < 0.5 * radius;
+            if stuck {
+                stalled_infeasible += 1;
+                tracing::trace!(
+                    iteration = iterations,
+                    h_z,
+                    h_lin,
+                    mu = self.mu,
+                    stalled_infeasible,
+                    "elastic QP cannot reduce the violation"
+                );
+                if stalled_infeasible > opts.max_infeasible_stalls || self.mu >= opts.penalty_max {
+                    return Err(OcpError::NotConverged {
+                        iterations,
+                        violation: viol_z,
+                    });
+                }
+                self.mu = (10.0 * self.mu).min(opts.penalty_max);
+                need_linearise = true;
+                continue;
+            }
+            stalled_infeasible = 0;
             let done = if self.filter_on {
                 dq <= tol_f && h_lin <= opts.tol_feasibility
             } else {
