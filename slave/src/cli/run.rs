@@ -107,6 +107,11 @@ pub struct SlaveSummary {
 
 /// Runs the slave until `--duration-s` passes or SIGINT/SIGTERM.
 pub fn run(args: Args) -> anyhow::Result<()> {
+    // Diagnostics of the session, the think worker and the planner: RUST_LOG=slave=debug.
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(tracing_subscriber::EnvFilter::from_default_env())
+        .with_writer(std::io::stderr)
+        .try_init();
     let config = args.common.load_config()?;
     let (start, obstacles) = match &args.scenario {
         Some(path) => {

@@ -185,6 +185,10 @@ pub const PUSH_SEARCH_M: f64 = 3.0;
 /// Step of that search, m.
 pub const PUSH_STEP_M: f64 = 0.05;
 
+/// Ray steps between the poses from which the push's fallback searches a free pose sideways
+/// (every 0.25 m with [`PUSH_STEP_M`] = 0.05 m).
+pub const PUSH_FALLBACK_STRIDE: usize = 5;
+
 /// Largest sideways move of a pushed pose that is not clear on the ray itself, m.
 pub const PUSH_MOVE_M: f64 = 1.0;
 
@@ -273,17 +277,23 @@ pub fn reachable_via(
             // Near obstacles (the double-circle model is conservative) no ray pose may be clear:
             // then the nearest free pose (same heading) within PUSH_MOVE_M of a ray pose, as the
             // planner itself moves a colliding middle goal, provided it keeps the reach.
+            // The ray poses of this fallback are PUSH_FALLBACK_STRIDE steps apart: each
+            // `nearest_free` that finds nothing checks ~13,000 poses, and at every 5 cm the
+            // failing search cost a session's think ~140 ms.
             let field = ObstacleField::new(obstacles).ok()?;
-            (0..=steps).map(on_ray).find_map(|p| {
-                let (q, _) =
-                    nearest_free(vehicle, &field, bounds, [p.x, p.y, p.theta], PUSH_MOVE_M)?;
-                let q = Pose {
-                    x: q[0],
-                    y: q[1],
-                    theta: q[2],
-                };
-                (dist(&q) >= reach_m).then_some(q)
-            })
+            (0..=steps)
+                .step_by(PUSH_FALLBACK_STRIDE)
+                .map(on_ray)
+                .find_map(|p| {
+                    let (q, _) =
+                        nearest_free(vehicle, &field, bounds, [p.x, p.y, p.theta], PUSH_MOVE_M)?;
+                    let q = Pose {
+                        x: q[0],
+                        y: q[1],
+                        theta: q[2],
+                    };
+                    (dist(&q) >= reach_m).then_some(q)
+                })
         })
         .map(|p| (p, dist(&p)));
     match pushed {
