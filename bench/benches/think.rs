@@ -11,16 +11,13 @@
 //! temporary goal are computed once outside the timed loop; each timed run is one
 //! [`slave::splice::think::think`] call inside the pool, exactly what the think worker runs.
 
-use std::sync::Arc;
 use std::time::Instant;
 
 use hdrhistogram::Histogram;
 use shared::scenario::{paper_scenario_path, Scenario};
-use slave::planner::types::FullState;
-use slave::splice::cases::{splice_case, CASE2_REVEAL_OBSTACLE, CASE2_TEMP_GOAL};
-use slave::splice::planner_api::{IntendedRequest, OcpSplicePlanner, SplicePlanner};
-use slave::splice::temp_goal::farthest_feasible_on_segment;
-use slave::splice::think::{think, Job};
+use slave::splice::cases::case2_think;
+use slave::splice::planner_api::OcpSplicePlanner;
+use slave::splice::think::think;
 use slave::splice::SamplingSettings;
 
 const RUNS: usize = 20;
@@ -34,41 +31,10 @@ fn main() -> anyhow::Result<()> {
         }
     }
     let scenario = Scenario::load(paper_scenario_path())?;
-    let case = scenario.case(2)?;
-    let sc = splice_case(case, Some(CASE2_REVEAL_OBSTACLE))?;
     let planner = OcpSplicePlanner::new(scenario.vehicle);
-    let original = planner
-        .intended(&IntendedRequest {
-            start: FullState::at_rest(case.start.x, case.start.y, case.start.theta),
-            via: &[],
-            goal: FullState::at_rest(case.goal.x, case.goal.y, case.goal.theta),
-            obstacles: &sc.known_before,
-            bounds: &scenario.bounds,
-            deadline: None,
-        })
-        .map_err(|e| anyhow::anyhow!("original: {e}"))?;
-    // Eq. 18's X_prev: the intended plan's start node (as `slave splice`).
-    let at_t0 = slave::splice::intended::plan_start_pose(&original, sc.t0_s)
-        .ok_or_else(|| anyhow::anyhow!("empty original"))?;
-    let temp = farthest_feasible_on_segment(
-        [at_t0.x, at_t0.y],
-        at_t0.theta,
-        CASE2_TEMP_GOAL,
-        &scenario.vehicle,
-        &sc.all,
-        &scenario.bounds,
-    )?;
-    let job = Job {
-        version: 1,
-        t0_s: sc.t0_s,
-        current: Arc::new(original),
-        via: vec![temp.pose],
-        goal: case.goal,
-        obstacles: Arc::new(sc.all.clone()),
-        bounds: scenario.bounds,
-        sampling: SamplingSettings::default(),
-        deadline: None,
-    };
+    let job = case2_think(&scenario, &planner, SamplingSettings::default())
+        .map_err(|e| anyhow::anyhow!(slave::session::error_chain(&e)))?
+        .job;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(THREADS)
         .build()?;

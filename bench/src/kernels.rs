@@ -17,10 +17,8 @@ use slave::planner::ocp::{solve_connector, OcpOptions};
 use slave::planner::plan::{plan, PlanOptions, PlanRequest};
 use slave::planner::types::FullState;
 use slave::planner::verify::{verify, VerifyTolerances};
-use slave::splice::cases::{splice_case, CASE2_REVEAL_OBSTACLE, CASE2_TEMP_GOAL};
-use slave::splice::planner_api::{IntendedRequest, OcpSplicePlanner, SplicePlanner};
-use slave::splice::temp_goal::farthest_feasible_on_segment;
-use slave::splice::think::{think, Job};
+use slave::splice::planner_api::OcpSplicePlanner;
+use slave::splice::think::think;
 use slave::splice::SamplingSettings;
 use slave::trajectory::Trajectory;
 
@@ -290,42 +288,10 @@ fn case2_think(settings: &Settings, scenario: &Scenario) -> Row {
         sampling.n_original, sampling.n_intention
     );
     let run = || -> Result<(Summary, f64, ThinkSplit), String> {
-        let case = scenario.case(2).map_err(|e| e.to_string())?;
-        let sc = splice_case(case, Some(CASE2_REVEAL_OBSTACLE)).map_err(|e| e.to_string())?;
         let planner = OcpSplicePlanner::new(scenario.vehicle);
-        let original = planner
-            .intended(&IntendedRequest {
-                start: FullState::at_rest(case.start.x, case.start.y, case.start.theta),
-                via: &[],
-                goal: FullState::at_rest(case.goal.x, case.goal.y, case.goal.theta),
-                obstacles: &sc.known_before,
-                bounds: &scenario.bounds,
-                deadline: None,
-            })
-            .map_err(|e| format!("original: {e}"))?;
-        // Eq. 18's X_prev: the intended plan's start node (as `slave splice`).
-        let at_t0 = slave::splice::intended::plan_start_pose(&original, sc.t0_s)
-            .ok_or_else(|| "empty original".to_string())?;
-        let temp = farthest_feasible_on_segment(
-            [at_t0.x, at_t0.y],
-            at_t0.theta,
-            CASE2_TEMP_GOAL,
-            &scenario.vehicle,
-            &sc.all,
-            &scenario.bounds,
-        )
-        .map_err(|e| e.to_string())?;
-        let job = Job {
-            version: 1,
-            t0_s: sc.t0_s,
-            current: std::sync::Arc::new(original),
-            via: vec![temp.pose],
-            goal: case.goal,
-            obstacles: std::sync::Arc::new(sc.all.clone()),
-            bounds: scenario.bounds,
-            sampling,
-            deadline: None,
-        };
+        let job = slave::splice::cases::case2_think(scenario, &planner, sampling)
+            .map_err(|e| slave::session::error_chain(&e))?
+            .job;
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(2)
             .build()

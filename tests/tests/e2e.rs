@@ -52,10 +52,11 @@ fn assert_success(s: &Summary) {
     assert!(s.limits_respected, "limits: {s:#?}");
     assert!(s.splice_continuous, "splice: {s:#?}");
     // Cross-track error is what separates the footprint from the verified plan; the full
-    // error also counts the along-track lag, which reaches ~0.64 m in case 3's long reverse
-    // segment at 3 m/s (about 0.2 s of lag) and only shifts the vehicle along the plan.
-    assert!(s.cross_track_max_m < 0.5, "cross-track: {s:#?}");
-    assert!(s.tracking_error_max_m < 0.75, "tracking: {s:#?}");
+    // error also counts the along-track lag. Seed 1 gives 0.04-0.19 m cross-track and
+    // 0.08-0.20 m in all (session 3; session 2's case-3 splice had a long reverse leg at 3 m/s
+    // with 0.64 m of lag, and these bounds were 0.5 / 0.75 m).
+    assert!(s.cross_track_max_m < 0.3, "cross-track: {s:#?}");
+    assert!(s.tracking_error_max_m < 0.5, "tracking: {s:#?}");
 }
 
 #[test]

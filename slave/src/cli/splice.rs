@@ -17,16 +17,13 @@ use anyhow::{bail, Context};
 use serde_json::json;
 use shared::scenario::{Bounds, Obstacle, Pose, Scenario};
 
-use crate::planner::types::FullState;
 use crate::planner::verify::{verify, VerifyTolerances};
 use crate::splice::cases::{
-    default_reveal, splice_case, splice_case_at, SpliceCase, CASE2_TEMP_GOAL,
+    default_reveal, plan_original, splice_case, splice_case_at, SpliceCase, CASE2_TEMP_GOAL,
 };
 use crate::splice::figure::{draw_png, draw_svg, SpliceFigure};
 use crate::splice::intended::plan_start_pose;
-use crate::splice::planner_api::{
-    ConnectorNodes, IntendedRequest, OcpSplicePlanner, SplicePlanner,
-};
+use crate::splice::planner_api::{ConnectorNodes, OcpSplicePlanner, SplicePlanner};
 use crate::splice::temp_goal::{
     farthest_feasible_on_segment, sector_angle_rad, temporary_goal, TempGoal, TempGoalInput,
 };
@@ -247,12 +244,11 @@ impl Setup {
         // node-policy overrides of the think do not change the baseline.
         let original = plan_original(
             &OcpSplicePlanner::new(scenario.vehicle),
-            case.start,
-            case.goal,
+            case,
             &sc.known_before,
             &scenario.bounds,
         )
-        .with_context(|| format!("case {}: planning the original", case.id))?;
+        .map_err(|e| anyhow::anyhow!(crate::session::error_chain(&e)))?;
         let original_plan_ms = t.elapsed().as_secs_f64() * 1e3;
         // Eq. 18's X_prev: the node the intended plan starts from (see `splice::intended`).
         let vehicle_pose =
@@ -328,25 +324,6 @@ impl Setup {
                 .map(|ms| Instant::now() + Duration::from_secs_f64(ms.max(0.0) / 1e3)),
         }
     }
-}
-
-fn plan_original<P: SplicePlanner>(
-    planner: &P,
-    start: Pose,
-    goal: Pose,
-    obstacles: &[Obstacle],
-    bounds: &Bounds,
-) -> anyhow::Result<Trajectory> {
-    planner
-        .intended(&IntendedRequest {
-            start: FullState::at_rest(start.x, start.y, start.theta),
-            via: &[],
-            goal: FullState::at_rest(goal.x, goal.y, goal.theta),
-            obstacles,
-            bounds,
-            deadline: None,
-        })
-        .map_err(|e| anyhow::anyhow!("{e}"))
 }
 
 fn sampling(args: &Args, n_original: usize, n_intention: usize) -> SamplingSettings {
@@ -581,7 +558,7 @@ fn find_reveal(args: &Args, scenario: &Scenario, planner: &OcpSplicePlanner) -> 
             .filter(|(i, _)| *i != k)
             .map(|(_, o)| o.clone())
             .collect();
-        match plan_original(planner, case.start, case.goal, &without, &scenario.bounds) {
+        match plan_original(planner, case, &without, &scenario.bounds) {
             Ok(t) => {
                 let only_k = std::slice::from_ref(&case.obstacles[k]);
                 let r = verify(
@@ -609,7 +586,11 @@ fn find_reveal(args: &Args, scenario: &Scenario, planner: &OcpSplicePlanner) -> 
                     r.min_clearance_m
                 );
             }
-            Err(e) => println!("{:>11}  plan failed: {e:#}", k + 1),
+            Err(e) => println!(
+                "{:>11}  plan failed: {}",
+                k + 1,
+                crate::session::error_chain(&e)
+            ),
         }
     }
     Ok(())

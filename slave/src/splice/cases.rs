@@ -4,22 +4,38 @@
 //! - **Case 2** ("a new obstacle is discovered at t0 = 2.8205 s"): the paper does not say which of
 //!   the five obstacles appears. We planned the original once without each obstacle K and checked
 //!   whether it crosses K (`slave splice --scenario scenarios/paper.toml --case 2 --find-reveal`,
-//!   1-based K as in `slave plan --without-obstacle`). Result (planner of this repository):
-//!   only the original planned without obstacle 4 crosses it (t_f 16.38 s), and it touches it
-//!   from t = 0: the published start pose overlaps obstacle 4 (0.167 m^2, see
-//!   `scenarios/paper.toml`), so obstacle 4 cannot be "discovered" at t0 with the rear-axle pose
-//!   convention (the intended plan from inside it fails). The originals planned without
-//!   obstacles 1, 2, 3 or 5 do not cross them; the closest is obstacle 5, the slab across the
-//!   direct route (0.35 m clearance, t_f 17.61 s). We therefore reveal **obstacle 5** (index 4) at
-//!   t0 and document that the paper's choice cannot be reproduced from its data. The original is
-//!   planned without it, it is revealed at t0, and the operator steers around it through a
-//!   temporary goal ([`CASE2_TEMP_GOAL`] unless the operator gives one).
+//!   1-based K as in `slave plan --without-obstacle`). Result (planner of this repository,
+//!   session 3):
+//!
+//!   | K | original t_f without K | crosses K | first contact | clear until t0 |
+//!   |---|---|---|---|---|
+//!   | 1, 2, 3 | 17.99 s | no | - | - |
+//!   | 4 | 16.18 s | yes | 0.00 s | no |
+//!   | 5 | 17.35 s | yes | 6.15 s | yes |
+//!
+//!   Obstacle 4 is touched from t = 0: the published start pose overlaps it (0.167 m^2, see
+//!   `scenarios/paper.toml`), so it cannot be "discovered" at t0 with the rear-axle pose
+//!   convention (the intended plan from inside it fails). Obstacle 5, the slab across the direct
+//!   route, is the one the original planned without it crosses after t0. We therefore reveal
+//!   **obstacle 5** (index 4) at t0, as the rule asks. (When this choice was first made,
+//!   the original without obstacle 5 passed it at 0.35 m, t_f 17.61 s; the current SQP finds the
+//!   shorter route through it.) The
+//!   original is planned without it, it is revealed at t0, and the operator steers around it
+//!   through a temporary goal ([`CASE2_TEMP_GOAL`] unless the operator gives one).
 //! - **Case 3** ("two middle goals are added at t0 = 2.3797 s"): nothing is revealed; the
 //!   intended trajectory passes through the middle goals.
 
-use shared::scenario::{Case, Obstacle, Pose};
+use std::sync::Arc;
+
+use shared::scenario::{Bounds, Case, Obstacle, Pose, Scenario};
 
 use super::error::SpliceError;
+use super::planner_api::{IntendedRequest, SplicePlanner};
+use super::temp_goal::{farthest_feasible_on_segment, TempGoal};
+use super::think::Job;
+use super::SamplingSettings;
+use crate::planner::types::FullState;
+use crate::trajectory::Trajectory;
 
 /// Index (0-based, in `scenarios/paper.toml` order; obstacle 5 in 1-based numbering) of case 2's
 /// obstacle revealed at t0 (see the module doc for why).
@@ -106,6 +122,84 @@ pub fn splice_case_at(
         all: case.obstacles.clone(),
         revealed: reveal,
         middle_goals: case.middle_goals.clone(),
+    })
+}
+
+/// Plans the original of a splice case: from the case's start to its goal, at rest at both
+/// ends, around the obstacles known before t0, with `planner`'s initial-plan options (what the
+/// vehicle drives until t0).
+pub fn plan_original<P: SplicePlanner + ?Sized>(
+    planner: &P,
+    case: &Case,
+    known_before: &[Obstacle],
+    bounds: &Bounds,
+) -> Result<Trajectory, SpliceError> {
+    let (s, g) = (case.start, case.goal);
+    planner
+        .intended(&IntendedRequest {
+            start: FullState::at_rest(s.x, s.y, s.theta),
+            via: &[],
+            goal: FullState::at_rest(g.x, g.y, g.theta),
+            obstacles: known_before,
+            bounds,
+            deadline: None,
+        })
+        .map_err(|source| SpliceError::Original {
+            case: case.id,
+            source,
+        })
+}
+
+/// Case 2's think as `slave splice --case 2` runs it by default and the think benches time it:
+/// the original planned without [`CASE2_REVEAL_OBSTACLE`], the obstacle revealed at the paper's
+/// t0, and the temporary goal [`CASE2_TEMP_GOAL`] measured from eq. 18's `X_prev` (the intended
+/// plan's start node, [`super::intended::plan_start_pose`]) through the segment fallback.
+#[derive(Debug, Clone)]
+pub struct Case2Think {
+    /// The job (version 1, no deadline).
+    pub job: Job,
+    /// The temporary goal used.
+    pub temp_goal: TempGoal,
+}
+
+/// Builds [`Case2Think`] for `scenario` (the paper's scenario file) with `planner`'s
+/// initial-plan options for the original.
+pub fn case2_think<P: SplicePlanner + ?Sized>(
+    scenario: &Scenario,
+    planner: &P,
+    sampling: SamplingSettings,
+) -> Result<Case2Think, SpliceError> {
+    let case = scenario.case(2).map_err(|e| SpliceError::InvalidInput {
+        what: format!("scenario: {e}"),
+    })?;
+    let sc = splice_case(case, Some(CASE2_REVEAL_OBSTACLE))?;
+    let original = plan_original(planner, case, &sc.known_before, &scenario.bounds)?;
+    let at_t0 = super::intended::plan_start_pose(&original, sc.t0_s).ok_or_else(|| {
+        SpliceError::InvalidInput {
+            what: "case 2: the original trajectory is empty".into(),
+        }
+    })?;
+    let temp_goal = farthest_feasible_on_segment(
+        [at_t0.x, at_t0.y],
+        at_t0.theta,
+        CASE2_TEMP_GOAL,
+        &scenario.vehicle,
+        &sc.all,
+        &scenario.bounds,
+    )?;
+    Ok(Case2Think {
+        job: Job {
+            version: 1,
+            t0_s: sc.t0_s,
+            current: Arc::new(original),
+            via: vec![temp_goal.pose],
+            goal: case.goal,
+            obstacles: Arc::new(sc.all),
+            bounds: scenario.bounds,
+            sampling,
+            deadline: None,
+        },
+        temp_goal,
     })
 }
 

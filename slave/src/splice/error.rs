@@ -28,6 +28,16 @@ pub enum SpliceError {
         /// Requested temporary goal, y, m.
         to_y_m: f64,
     },
+    /// The original trajectory of a splice case (what the vehicle drives before t0) could not
+    /// be planned.
+    #[error("original trajectory of case {case} failed")]
+    Original {
+        /// Case id.
+        case: u32,
+        /// The planner's error.
+        #[source]
+        source: BoxError,
+    },
     /// The intended trajectory could not be planned.
     #[error("intended trajectory from t0 = {t0_s:.4} s failed")]
     Intended {
