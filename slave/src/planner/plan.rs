@@ -124,8 +124,8 @@ pub struct PlanReport {
     pub t_f_s: f64,
     /// Wall time of the whole plan, ms.
     pub solve_ms: f64,
-    /// CPU time of the planning thread for the whole plan, ms (robust against other load on a
-    /// shared machine).
+    /// CPU time of the whole plan, ms: the planning thread's plus that of the threads that
+    /// solved legs in parallel (robust against other load on a shared machine).
     pub solve_cpu_ms: f64,
     /// SQP iterations over all OCP solves.
     pub sqp_iterations: usize,
@@ -562,7 +562,8 @@ pub fn plan(req: &PlanRequest) -> Result<PlanOutput, PlanError> {
     report.min_clearance_m = vr.min_clearance_m;
     report.t_f_s = trajectory.duration_s();
     report.solve_ms = ms_since(t_start);
-    report.solve_cpu_ms = thread_cpu_ms() - cpu_start;
+    // The legs solved on other threads were added by `solve_legs`.
+    report.solve_cpu_ms += thread_cpu_ms() - cpu_start;
     Ok(PlanOutput {
         trajectory,
         warm_start: whole_traj,
@@ -648,15 +649,19 @@ fn solve_legs(
     report: &mut PlanReport,
 ) -> Result<Vec<Trajectory>, PlanError> {
     use rayon::prelude::*;
+    let caller = std::thread::current().id();
     let solved: Vec<(Result<Trajectory, PlanError>, LegReport)> = paths
         .par_iter()
         .enumerate()
         .map(|(leg, path)| {
+            let cpu0 = thread_cpu_ms();
             let (s0, s1) = (states[leg], states[leg + 1]);
             let warm =
                 time_parametrise(path, req.vehicle, &req.options.profile, s0.v_mps, s1.v_mps);
             let mut lr = LegReport::default();
             let r = solve_leg(req, field, leg, s0, s1, &warm, &mut lr);
+            lr.cpu_ms = thread_cpu_ms() - cpu0;
+            lr.on_caller = std::thread::current().id() == caller;
             (r, lr)
         })
         .collect();
@@ -680,6 +685,10 @@ fn solve_legs(
 /// What one leg adds to the [`PlanReport`] (kept per leg so the legs can run in parallel).
 #[derive(Debug, Default)]
 struct LegReport {
+    /// CPU time of the thread that solved the leg, ms.
+    cpu_ms: f64,
+    /// Whether that was the planning (calling) thread, whose own CPU time already counts it.
+    on_caller: bool,
     corridor_ms: f64,
     ocp_ms: f64,
     verify_ms: f64,
@@ -692,6 +701,9 @@ struct LegReport {
 
 impl LegReport {
     fn merge_into(&self, r: &mut PlanReport) {
+        if !self.on_caller {
+            r.solve_cpu_ms += self.cpu_ms;
+        }
         r.corridor_ms += self.corridor_ms;
         r.ocp_ms += self.ocp_ms;
         r.verify_ms += self.verify_ms;
