@@ -254,8 +254,11 @@ fn lateral_shift_reverses_within_two_percent_of_ipopt() {
         n_intervals: 100,
     };
     // IPOPT solved the uniform-step transcription (the first interval, which holds the start's
-    // control, as long as every other one, the default): compare on that one.
-    let uniform = OcpOptions::default();
+    // control, as long as every other one): compare on that one.
+    let uniform = OcpOptions {
+        free_boundary_steps: false,
+        ..OcpOptions::default()
+    };
     let sol = solve_ocp(&spec, &uniform).expect("lateral shift solves");
     report("lateral shift", &sol);
     assert!(
@@ -800,7 +803,11 @@ fn the_first_interval_may_be_shorter_than_the_rest() {
     }
     assert_bounds(&sol.trajectory, &veh);
     assert_ends(&sol.trajectory, &s, &g);
-    let u = solve_connector(&veh, s, g, 10, &OcpOptions::default()).expect("solves");
+    let uniform = OcpOptions {
+        free_boundary_steps: false,
+        ..OcpOptions::default()
+    };
+    let u = solve_connector(&veh, s, g, 10, &uniform).expect("solves");
     report("braking start, uniform steps", &u);
     assert!(sol.t_f_s < u.t_f_s, "{} vs {}", sol.t_f_s, u.t_f_s);
 }

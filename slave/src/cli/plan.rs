@@ -69,6 +69,10 @@ pub struct Args {
     /// Corridor rebuilds around the OCP solution (LIOM outer loop; default: the planner's).
     #[arg(long)]
     pub corridor_rebuilds: Option<usize>,
+    /// Give the first interval its own step length (`OcpOptions::free_boundary_steps`, which
+    /// the think's plans use; off for initial plans by default).
+    #[arg(long)]
+    pub free_boundary_steps: bool,
 }
 
 /// Runs the `plan` subcommand.
@@ -114,7 +118,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             bail!("--intervals-per-s must be finite and > 0, got {r}");
         }
     }
+    let mut ocp = defaults.ocp.clone();
+    ocp.free_boundary_steps = args.free_boundary_steps;
     let options = PlanOptions {
+        ocp,
         intervals_per_s: args.intervals_per_s.unwrap_or(defaults.intervals_per_s),
         corridor_rebuilds: args.corridor_rebuilds.unwrap_or(defaults.corridor_rebuilds),
         pose_policy: match args.colliding_pose {

@@ -410,10 +410,18 @@ pub fn check_boundary(spec: &OcpSpec) -> Result<(), OcpError> {
     }
     if let Some(boxes) = spec.boxes {
         let n = spec.n_intervals;
+        // Within a tenth of the feasibility tolerance: a box grown around the end pose of an
+        // earlier solution (a corridor rebuild) that is blocked at once has the disk centre on
+        // its edge up to rounding; such a rebuild used to be refused as infeasible.
+        const END_TOL_M: f64 = 1e-7;
         for (name, s, k) in [("start", &spec.start, 0), ("goal", &spec.goal, n)] {
             let (f, r) = veh.disk_centres(s.x_m, s.y_m, s.theta_rad);
             for (which, c, bx) in [("front", f, &boxes[k].front), ("rear", r, &boxes[k].rear)] {
-                if !bx.contains(c[0], c[1]) {
+                let inside = c[0] >= bx.x_min - END_TOL_M
+                    && c[0] <= bx.x_max + END_TOL_M
+                    && c[1] >= bx.y_min - END_TOL_M
+                    && c[1] <= bx.y_max + END_TOL_M;
+                if !inside {
                     return Err(OcpError::Infeasible {
                         what: format!(
                             "{name} {which} disk centre ({:.4}, {:.4}) lies outside boxes[{k}].{which} {bx:?}",

@@ -155,9 +155,12 @@ pub struct OcpOptions {
     /// held for a whole uniform step they can make the problem infeasible (see `step_ties` in
     /// [`sqp`]) or, from rest, idle for `t_f / N`. On for the think's plans (connectors and the
     /// intended plan, which start from the moving vehicle: the intended plan's first leg at 10
-    /// intervals was infeasible without it). Off by default: the initial plan of case 3 lands in
-    /// a much slower local optimum with it (t_f 22.45 s against 16.23 s), while case 1 gains
-    /// 2.5 % (10.13 against 10.39 s).
+    /// intervals was infeasible without it). Off by default for initial plans, although every
+    /// paper plan is shorter with it (`slave plan --case C --free-boundary-steps`, see
+    /// `docs/planner/README.md`, "Session 3"): with it the case-2 think bench measured 56-71 ms
+    /// p50 instead of 42 ms (a harder intended plan from the changed original), and the N = 50
+    /// connector bench 18 ms instead of 12 ms. The real-process sessions' splice jobs were
+    /// faster with it (94 ms p50 against 182 ms). Which way to go is open.
     pub free_boundary_steps: bool,
     /// Consecutive infeasible iterates at which the elastic QP cannot reduce the linearised
     /// violation (each one raises the penalty tenfold) after which the SQP stops with
