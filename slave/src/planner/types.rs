@@ -77,7 +77,15 @@ pub struct Aabb {
 impl Aabb {
     /// True when (x, y) lies inside (inclusive).
     pub fn contains(&self, x_m: f64, y_m: f64) -> bool {
-        x_m >= self.x_min && x_m <= self.x_max && y_m >= self.y_min && y_m <= self.y_max
+        self.contains_within(x_m, y_m, 0.0)
+    }
+
+    /// True when (x, y) lies inside the box grown by `tol_m` on every side.
+    pub fn contains_within(&self, x_m: f64, y_m: f64, tol_m: f64) -> bool {
+        x_m >= self.x_min - tol_m
+            && x_m <= self.x_max + tol_m
+            && y_m >= self.y_min - tol_m
+            && y_m <= self.y_max + tol_m
     }
 }
 

@@ -410,18 +410,14 @@ pub fn check_boundary(spec: &OcpSpec) -> Result<(), OcpError> {
     }
     if let Some(boxes) = spec.boxes {
         let n = spec.n_intervals;
-        // Within a tenth of the feasibility tolerance: a box grown around the end pose of an
-        // earlier solution (a corridor rebuild) that is blocked at once has the disk centre on
-        // its edge up to rounding; such a rebuild used to be refused as infeasible.
-        const END_TOL_M: f64 = 1e-7;
+        // Within a tenth of the feasibility tolerance: a box grown around a pose of an earlier
+        // solution (a corridor rebuild) that is blocked at once has the disk centre on its edge
+        // up to rounding; such a rebuild used to be refused as infeasible at the goal.
+        const TOL_M: f64 = 1e-7;
         for (name, s, k) in [("start", &spec.start, 0), ("goal", &spec.goal, n)] {
             let (f, r) = veh.disk_centres(s.x_m, s.y_m, s.theta_rad);
             for (which, c, bx) in [("front", f, &boxes[k].front), ("rear", r, &boxes[k].rear)] {
-                let inside = c[0] >= bx.x_min - END_TOL_M
-                    && c[0] <= bx.x_max + END_TOL_M
-                    && c[1] >= bx.y_min - END_TOL_M
-                    && c[1] <= bx.y_max + END_TOL_M;
-                if !inside {
+                if !bx.contains_within(c[0], c[1], TOL_M) {
                     return Err(OcpError::Infeasible {
                         what: format!(
                             "{name} {which} disk centre ({:.4}, {:.4}) lies outside boxes[{k}].{which} {bx:?}",
@@ -436,15 +432,8 @@ pub fn check_boundary(spec: &OcpSpec) -> Result<(), OcpError> {
         let s = &spec.start;
         if n >= 2 && s.v_mps == 0.0 && s.a_mps2 == 0.0 {
             let (f, r) = veh.disk_centres(s.x_m, s.y_m, s.theta_rad);
-            // Within a tenth of the feasibility tolerance: a box grown around node 1 of an
-            // earlier solution has the start on its edge up to rounding.
-            const TOL_M: f64 = 1e-7;
             for (which, c, bx) in [("front", f, &boxes[1].front), ("rear", r, &boxes[1].rear)] {
-                let inside = c[0] >= bx.x_min - TOL_M
-                    && c[0] <= bx.x_max + TOL_M
-                    && c[1] >= bx.y_min - TOL_M
-                    && c[1] <= bx.y_max + TOL_M;
-                if !inside {
+                if !bx.contains_within(c[0], c[1], TOL_M) {
                     return Err(OcpError::Infeasible {
                         what: format!(
                             "the start is at rest, so node 1 keeps its pose, but its {which} disk centre ({:.4}, {:.4}) lies outside boxes[1].{which} {bx:?}",
