@@ -334,6 +334,9 @@ fn run_processes(
         .context("cannot run the master")?;
     let slave_status = slave.wait()?;
     let _ = emu.wait();
+    // Every process of this run has exited: iceoryx2 leaves its global management segment of
+    // the run's prefix behind (one file per run in /dev/shm), so remove what carries the prefix.
+    remove_run_shm(&prefix);
     if !master.success() || !slave_status.success() {
         bail!(
             "master ({master}) or slave ({slave_status}) failed; logs in {}",
@@ -344,4 +347,19 @@ fn run_processes(
     println!("{}", serde_json::to_string_pretty(&report.summary)?);
     println!("run folder: {}", dir.display());
     Ok(())
+}
+
+/// Removes the shared-memory files of this run's iceoryx2 prefix (`/dev/shm/<prefix>*`) once
+/// all of its processes have exited; a file that cannot be removed is reported, not fatal.
+fn remove_run_shm(prefix: &str) {
+    let Ok(entries) = std::fs::read_dir("/dev/shm") else {
+        return;
+    };
+    for e in entries.flatten() {
+        if e.file_name().to_string_lossy().starts_with(prefix) {
+            if let Err(err) = std::fs::remove_file(e.path()) {
+                eprintln!("demo: cannot remove {}: {err}", e.path().display());
+            }
+        }
+    }
 }
