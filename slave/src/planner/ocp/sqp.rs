@@ -1012,7 +1012,9 @@ impl<'a> Sqp<'a> {
                     });
                 }
                 self.mu = (10.0 * self.mu).min(opts.penalty_max);
-                need_linearise = true;
+                // z and the multipliers are unchanged, so the linearisation is too: only the
+                // slacks' cost (mu) in q changes (a form switch refills everything anyway).
+                self.fill_q();
                 continue;
             }
             stalled_infeasible = 0;
