@@ -39,6 +39,16 @@ pub struct Bounds {
 }
 
 impl Bounds {
+    /// The square `[-half_m, half_m]^2` around the origin (the paper's maps are 50 m x 50 m).
+    pub fn square(half_m: f64) -> Self {
+        Self {
+            x_min: -half_m,
+            x_max: half_m,
+            y_min: -half_m,
+            y_max: half_m,
+        }
+    }
+
     /// True when the point lies inside the bounds (inclusive).
     pub fn contains(&self, x_m: f64, y_m: f64) -> bool {
         x_m >= self.x_min && x_m <= self.x_max && y_m >= self.y_min && y_m <= self.y_max

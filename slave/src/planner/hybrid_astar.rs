@@ -523,12 +523,7 @@ mod tests {
     use shared::scenario::Obstacle;
 
     fn bounds() -> Bounds {
-        Bounds {
-            x_min: -25.0,
-            x_max: 25.0,
-            y_min: -25.0,
-            y_max: 25.0,
-        }
+        Bounds::square(25.0)
     }
 
     /// `search` inside [`bounds`] without a deadline.

@@ -358,12 +358,7 @@ mod tests {
     use crate::trajectory::TrajectorySample;
 
     fn bounds() -> Bounds {
-        Bounds {
-            x_min: -25.0,
-            x_max: 25.0,
-            y_min: -25.0,
-            y_max: 25.0,
-        }
+        Bounds::square(25.0)
     }
 
     /// A consistent trajectory: accelerate from rest along +x, integrated with the model.

@@ -470,12 +470,7 @@ mod tests {
     use crate::splice::planner_api::test_support::{lerp_trajectory, LerpPlanner};
 
     fn bounds() -> Bounds {
-        Bounds {
-            x_min: -30.0,
-            x_max: 30.0,
-            y_min: -30.0,
-            y_max: 30.0,
-        }
+        Bounds::square(30.0)
     }
 
     fn moving(x: f64, y: f64) -> FullState {

@@ -162,12 +162,7 @@ mod tests {
     use crate::splice::geometry::clearance_m;
 
     fn bounds() -> Bounds {
-        Bounds {
-            x_min: -25.0,
-            x_max: 25.0,
-            y_min: -25.0,
-            y_max: 25.0,
-        }
+        Bounds::square(25.0)
     }
 
     fn input(sector: f64) -> TempGoalInput {

@@ -232,12 +232,7 @@ mod tests {
     }
 
     fn bounds() -> Bounds {
-        Bounds {
-            x_min: -25.0,
-            x_max: 25.0,
-            y_min: -25.0,
-            y_max: 25.0,
-        }
+        Bounds::square(25.0)
     }
 
     #[test]
