@@ -1,18 +1,6 @@
-//! The monotonic clock every bench stamps with (CLOCK_MONOTONIC, the clock the project's
-//! messages carry) and absolute-deadline sleeping (`clock_nanosleep` with `TIMER_ABSTIME`).
-
-/// Monotonic time, ns (CLOCK_MONOTONIC; comparable across processes on one host).
-pub fn mono_ns() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: `ts` is a valid, writable timespec; CLOCK_MONOTONIC always exists on Linux.
-    unsafe {
-        libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts);
-    }
-    (ts.tv_sec as u64) * 1_000_000_000 + ts.tv_nsec as u64
-}
+//! Absolute-deadline sleeping (`clock_nanosleep` with `TIMER_ABSTIME`, retried on signals) on
+//! the clock every bench stamps with, [`shared::clock::monotonic_ns`] (CLOCK_MONOTONIC, the
+//! clock the project's messages carry).
 
 /// Sleeps until the absolute monotonic time `deadline_ns` (returns at once if it has passed).
 /// Retries on signal interruption; never allocates.
@@ -40,16 +28,17 @@ pub fn sleep_until_ns(deadline_ns: u64) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use shared::clock::monotonic_ns;
 
     #[test]
     fn monotonic_and_sleep_until_does_not_return_early() {
-        let t0 = mono_ns();
+        let t0 = monotonic_ns();
         let deadline = t0 + 2_000_000;
         sleep_until_ns(deadline);
-        let t1 = mono_ns();
+        let t1 = monotonic_ns();
         assert!(t1 >= deadline, "woke {} ns early", deadline - t1);
         // a deadline in the past returns immediately (no wall-clock assert on how fast)
         sleep_until_ns(t0);
-        assert!(mono_ns() >= t1);
+        assert!(monotonic_ns() >= t1);
     }
 }

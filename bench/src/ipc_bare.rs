@@ -9,8 +9,8 @@ use std::time::Duration;
 
 use iceoryx2::prelude::*;
 
-use crate::clock::mono_ns;
 use crate::stats::{Recorder, Summary};
+use shared::clock::monotonic_ns;
 
 /// How the receiving side learns that a sample arrived.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -241,7 +241,7 @@ fn receive_until<const O: usize, const I: usize>(
                 return Ok(Some(*sample));
             }
         }
-        if stop.load(Ordering::Relaxed) || mono_ns() > deadline_ns {
+        if stop.load(Ordering::Relaxed) || monotonic_ns() > deadline_ns {
             return Ok(None);
         }
         match (waitset, &ports.listener) {
@@ -289,7 +289,7 @@ fn respond<const A: usize, const B: usize>(
         _ => None,
     };
     while !stop.load(Ordering::Relaxed) {
-        let deadline = mono_ns() + 100_000_000;
+        let deadline = monotonic_ns() + 100_000_000;
         if let Some(p) = receive_until(&ports, waitset.as_ref(), deadline, stop, |_| true)? {
             let mut reply = [0u64; B];
             let n = A.min(B);
@@ -322,7 +322,7 @@ fn initiate<const A: usize, const B: usize>(
     let never = AtomicBool::new(false);
     for seq in 0..warmup + round_trips {
         let mut payload = [0u64; A];
-        let t0 = mono_ns();
+        let t0 = monotonic_ns();
         payload[0] = seq;
         if A > 1 && B > 1 {
             payload[1] = t0;
@@ -331,7 +331,7 @@ fn initiate<const A: usize, const B: usize>(
         let got = receive_until(&ports, waitset.as_ref(), t0 + timeout_ns, &never, |p| {
             p[0] == seq
         })?;
-        let t1 = mono_ns();
+        let t1 = monotonic_ns();
         if got.is_none() || stop.load(Ordering::Relaxed) {
             return Err(IpcBenchError::Timeout {
                 seq,

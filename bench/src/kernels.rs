@@ -23,9 +23,9 @@ use slave::splice::SamplingSettings;
 use slave::trajectory::Trajectory;
 
 use crate::cli::Settings;
-use crate::clock::mono_ns;
 use crate::stats::{Recorder, Summary};
 use crate::table::{Baseline, Outcome, Row};
+use shared::clock::monotonic_ns;
 
 const GROUP: &str = "kernels";
 
@@ -52,9 +52,9 @@ where
     }
     let mut rec = Recorder::new();
     for _ in 0..reps {
-        let t0 = mono_ns();
+        let t0 = monotonic_ns();
         f()?;
-        rec.record_ns(mono_ns() - t0);
+        rec.record_ns(monotonic_ns() - t0);
     }
     rec.summary().ok_or_else(|| "no repetitions".to_string())
 }
@@ -112,13 +112,13 @@ fn online_step(settings: &Settings) -> Row {
         let batches = (settings.kernel_reps_fast / ONLINE_BATCH).max(1);
         let mut k = 0usize;
         for b in 0..batches + 10 {
-            let t0 = mono_ns();
+            let t0 = monotonic_ns();
             for _ in 0..ONLINE_BATCH {
                 let f = forces[k];
                 k = (k + 1) % forces.len();
                 black_box(dec.step(black_box(f[0]), black_box(f[1])));
             }
-            let dt = mono_ns() - t0;
+            let dt = monotonic_ns() - t0;
             if b >= 10 {
                 rec.record_ns(dt / ONLINE_BATCH);
             }

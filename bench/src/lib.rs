@@ -5,7 +5,7 @@
 //! - [`cli`]: options, validation and run settings.
 //! - [`stats`]: the hdrhistogram recorder and summaries.
 //! - [`table`]: rows, ratios, text and Markdown rendering.
-//! - [`clock`], [`rt`]: monotonic stamps, absolute sleeps, SCHED_FIFO.
+//! - [`clock`], [`rt`]: absolute sleeps, SCHED_FIFO.
 //! - [`machine`]: what the run was measured on.
 //! - [`ipc_bare`], [`sleep_loop`], [`cyclictest`]: the baselines.
 //! - [`procs`], [`master_loop`]: the project's binaries as real processes.

@@ -24,9 +24,10 @@ use shared::ipc::{Ipc, IpcNode, LinkReceiver, LinkSender};
 use shared::link::{link_qos, LinkConfig, OPERATOR_COMMAND_SERVICE, VEHICLE_STATE_SERVICE};
 use shared::messages::{OperatorCommand, VehicleState};
 
-use crate::clock::{mono_ns, sleep_until_ns};
+use crate::clock::sleep_until_ns;
 use crate::ipc_bare::{iox, IpcBenchError, Wake, REPLY_TIMEOUT};
 use crate::stats::{Recorder, Summary};
+use shared::clock::monotonic_ns;
 
 /// Bytes of `OperatorCommand` (the outbound payload).
 pub const COMMAND_BYTES: usize = std::mem::size_of::<OperatorCommand>();
@@ -185,13 +186,13 @@ pub fn round_trip(round_trips: u64, warmup: u64, wake: Wake) -> Result<Summary, 
             while !stop.load(Ordering::Relaxed) {
                 side.rx.pump().map_err(map_ipc)?;
                 let mut echoed = false;
-                while let Some(r) = side.rx.pop_due(mono_ns()) {
+                while let Some(r) = side.rx.pop_due(monotonic_ns()) {
                     let cmd: OperatorCommand = *r.item.payload();
                     seq += 1;
                     side.tx
                         .send(VehicleState {
                             seq,
-                            stamp_ns: mono_ns(),
+                            stamp_ns: monotonic_ns(),
                             applied_command_seq: cmd.seq,
                             v_mps: cmd.speed_ref_mps,
                             ..VehicleState::default()
@@ -227,7 +228,7 @@ pub fn round_trip(round_trips: u64, warmup: u64, wake: Wake) -> Result<Summary, 
         let mut rec = Recorder::new();
         let timeout_ns = REPLY_TIMEOUT.as_nanos() as u64;
         for seq in 1..=warmup + round_trips {
-            let t0 = mono_ns();
+            let t0 = monotonic_ns();
             side.tx
                 .send(OperatorCommand {
                     seq,
@@ -242,12 +243,12 @@ pub fn round_trip(round_trips: u64, warmup: u64, wake: Wake) -> Result<Summary, 
             }
             'wait: loop {
                 side.rx.pump().map_err(map_ipc)?;
-                while let Some(r) = side.rx.pop_due(mono_ns()) {
+                while let Some(r) = side.rx.pop_due(monotonic_ns()) {
                     if r.item.payload().applied_command_seq == seq {
                         break 'wait;
                     }
                 }
-                if mono_ns() > t0 + timeout_ns {
+                if monotonic_ns() > t0 + timeout_ns {
                     return Err(IpcBenchError::Timeout {
                         seq,
                         timeout_ms: REPLY_TIMEOUT.as_millis() as u64,
@@ -259,7 +260,7 @@ pub fn round_trip(round_trips: u64, warmup: u64, wake: Wake) -> Result<Summary, 
                     None => std::hint::spin_loop(),
                 }
             }
-            let t1 = mono_ns();
+            let t1 = monotonic_ns();
             if seq > warmup {
                 rec.record_ns(t1 - t0);
             }
@@ -313,13 +314,13 @@ pub fn delay_accuracy(delay_ms: f64, duration_s: f64) -> Result<DelayRun, IpcBen
             });
             ready.wait();
             let (_node, mut tx) = setup.map_err(map_ipc)?;
-            let mut deadline = mono_ns() + period_ns;
+            let mut deadline = monotonic_ns() + period_ns;
             for seq in 1..=n {
                 sleep_until_ns(deadline);
                 deadline += period_ns;
                 tx.send(OperatorCommand {
                     seq,
-                    stamp_ns: mono_ns(),
+                    stamp_ns: monotonic_ns(),
                     ..OperatorCommand::default()
                 })
                 .map_err(map_ipc)?;
@@ -344,9 +345,9 @@ pub fn delay_accuracy(delay_ms: f64, duration_s: f64) -> Result<DelayRun, IpcBen
         let poll_ns = rates.receive_poll_period_ns();
         let mut rec = Recorder::new();
         let mut delivered = 0u64;
-        let mut deadline = mono_ns();
+        let mut deadline = monotonic_ns();
         let mut drain_until: Option<u64> = None;
-        let limit = mono_ns() + (duration_s * 1e9) as u64 + ms(delay_ms) + 5_000_000_000;
+        let limit = monotonic_ns() + (duration_s * 1e9) as u64 + ms(delay_ms) + 5_000_000_000;
         loop {
             // as the slave: wake at the receive-poll rate and at the next held release time
             let wake = rx.next_release_ns().map_or(deadline, |r| r.min(deadline));
@@ -355,7 +356,7 @@ pub fn delay_accuracy(delay_ms: f64, duration_s: f64) -> Result<DelayRun, IpcBen
                 deadline += poll_ns;
             }
             rx.pump().map_err(map_ipc)?;
-            let now = mono_ns();
+            let now = monotonic_ns();
             while let Some(r) = rx.pop_due(now) {
                 rec.record_ns(now.saturating_sub(r.stamp_ns));
                 delivered += 1;

@@ -2,9 +2,10 @@
 //! skip-and-count of missed periods and nothing else, the floor any hard-rate loop of the
 //! project (the master's) is compared with.
 
-use crate::clock::{mono_ns, sleep_until_ns};
+use crate::clock::sleep_until_ns;
 use crate::rt::{enter_realtime, leave_realtime, RtGrant};
 use crate::stats::{Recorder, Summary};
+use shared::clock::monotonic_ns;
 
 /// Result of one bare loop run.
 #[derive(Debug, Clone)]
@@ -28,10 +29,10 @@ pub fn run_bare_loop(period_ns: u64, cycles: u64, realtime: bool) -> LoopRun {
         let mut missed = 0u64;
         let mut done = 0u64;
         let period = period_ns.max(1);
-        let mut deadline = mono_ns() + period;
+        let mut deadline = monotonic_ns() + period;
         while done < cycles {
             sleep_until_ns(deadline);
-            let woke = mono_ns();
+            let woke = monotonic_ns();
             lateness.record_ns(woke.saturating_sub(deadline));
             done += 1;
             deadline += period;

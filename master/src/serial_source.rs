@@ -29,16 +29,6 @@ use crate::force_source::{status, ForceReading, ForceSource, HapticCue};
 pub use spec::{SerialSpec, SerialSpecError, DEFAULT_BAUD};
 pub use stats::{AgeMs, LinkCounters, LinkStats};
 
-/// Monotonic time (CLOCK_MONOTONIC), ns: the clock of the master loop and of sample stamps.
-pub fn monotonic_ns() -> u64 {
-    match nix::time::clock_gettime(nix::time::ClockId::CLOCK_MONOTONIC) {
-        Ok(ts) => (ts.tv_sec() as u64)
-            .saturating_mul(1_000_000_000)
-            .saturating_add(ts.tv_nsec() as u64),
-        Err(_) => 0,
-    }
-}
-
 /// Tunables of the serial source.
 #[derive(Debug, Clone)]
 pub struct SerialSourceConfig {
@@ -338,6 +328,7 @@ mod tests {
     use crate::emulator::{
         self, DeviceSpec, EmulatorConfig, EndpointSpec, FaultPlan, ForceProfile,
     };
+    use shared::clock::monotonic_ns;
     use std::path::PathBuf;
     use std::sync::atomic::AtomicBool;
 

@@ -13,6 +13,21 @@ pub const NS_PER_S: u64 = 1_000_000_000;
 /// Nanoseconds per millisecond.
 pub const NS_PER_MS: u64 = 1_000_000;
 
+/// `CLOCK_MONOTONIC`, ns: the clock of every loop, link stamp and joystick sample of the
+/// project (never fails on Linux; returns 0 if it ever did).
+pub fn monotonic_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `ts` is a valid, writable timespec.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    if rc != 0 {
+        return 0;
+    }
+    (ts.tv_sec as u64) * NS_PER_S + ts.tv_nsec as u64
+}
+
 /// A monotonic time source that can also wait until an absolute time.
 pub trait Clock {
     /// Current monotonic time, ns.
@@ -26,25 +41,9 @@ pub trait Clock {
 #[derive(Debug, Clone, Copy, Default)]
 pub struct MonotonicClock;
 
-impl MonotonicClock {
-    /// Reads `CLOCK_MONOTONIC` (never fails on Linux; returns 0 if it ever did).
-    pub fn read_ns() -> u64 {
-        let mut ts = libc::timespec {
-            tv_sec: 0,
-            tv_nsec: 0,
-        };
-        // SAFETY: `ts` is a valid, writable timespec.
-        let rc = unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
-        if rc != 0 {
-            return 0;
-        }
-        (ts.tv_sec as u64) * NS_PER_S + ts.tv_nsec as u64
-    }
-}
-
 impl Clock for MonotonicClock {
     fn now_ns(&self) -> u64 {
-        Self::read_ns()
+        monotonic_ns()
     }
 
     fn sleep_until_ns(&self, deadline_ns: u64) {

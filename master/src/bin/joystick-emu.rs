@@ -226,7 +226,7 @@ fn main() -> Result<()> {
                 params: OperatorParams::default(),
             })?;
             let summary = emulator::run_with_forces(&emu, &stop, on_path, &mut |_t_s| {
-                link.force(master::serial_source::monotonic_ns())
+                link.force(shared::clock::monotonic_ns())
             })?;
             let op = serde_json::json!({
                 "case": case_id,

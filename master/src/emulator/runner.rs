@@ -16,7 +16,7 @@ use super::device::{DeviceCounters, DeviceModel, DeviceSpec};
 use super::endpoint::{Endpoint, EndpointError, EndpointSpec};
 use super::faults::{FaultInjector, FaultPlan, FrameFate, InjectedFaults, LinkPhase};
 use super::profile::ForceProfile;
-use crate::serial_source::monotonic_ns;
+use shared::clock::monotonic_ns;
 
 /// Everything a run needs.
 #[derive(Debug, Clone)]

@@ -16,7 +16,9 @@ use serialport::{DataBits, FlowControl, Parity, StopBits, TTYPort};
 
 use super::slot::SlotWriter;
 use super::stats::LinkCounters;
-use super::{monotonic_ns, SerialSourceConfig, Shared, SlotSample};
+use shared::clock::monotonic_ns;
+
+use super::{SerialSourceConfig, Shared, SlotSample};
 
 /// Software version the host announces in its Hello.
 const HOST_SOFTWARE_VERSION: [u8; 3] = [0, 1, 0];
