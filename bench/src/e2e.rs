@@ -14,10 +14,10 @@
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use crate::cli::Settings;
-use crate::procs::{find_bin, scratch_dir, ChildGuard};
+use crate::procs::{find_bin, scratch_dir, spawn_emulator, spawn_master, ChildGuard};
 use crate::project_link::unique_prefix;
 use crate::stats::{Recorder, Summary};
 use crate::table::{Outcome, Row};
@@ -136,77 +136,6 @@ fn slave_has(slave: &Path, option: &str) -> bool {
         .output()
         .map(|o| String::from_utf8_lossy(&o.stdout).contains(option))
         .unwrap_or(false)
-}
-
-/// Waits until `path` exists (true) or `timeout` passes (false).
-pub fn wait_for(path: &Path, timeout: Duration) -> bool {
-    let t0 = Instant::now();
-    while t0.elapsed() < timeout {
-        if path.exists() {
-            return true;
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    false
-}
-
-/// Starts `joystick-emu` replaying the force CSV `csv` for `duration_s` on a pty reachable at
-/// `link` (logging the PositionCommands it receives to `command_log`) and waits for the link.
-/// Output is discarded.
-pub fn spawn_emulator(
-    emu: &Path,
-    link: &Path,
-    csv: &Path,
-    command_log: Option<&Path>,
-    duration_s: f64,
-) -> Result<ChildGuard, String> {
-    let source = [
-        std::ffi::OsString::from("--csv"),
-        csv.as_os_str().to_owned(),
-    ];
-    spawn_emulator_with(emu, link, &source, command_log, duration_s)
-}
-
-/// [`spawn_emulator`] with the hand-force source given as joystick-emu arguments (`--csv F`,
-/// or `--operator-case N ...` for the closed-loop scripted operator).
-pub fn spawn_emulator_with(
-    emu: &Path,
-    link: &Path,
-    force_source: &[std::ffi::OsString],
-    command_log: Option<&Path>,
-    duration_s: f64,
-) -> Result<ChildGuard, String> {
-    let mut c = Command::new(emu);
-    c.arg("--link").arg(link).args(force_source);
-    if let Some(log) = command_log {
-        c.arg("--command-log").arg(log);
-    }
-    c.args(["--duration-s", &format!("{duration_s}")])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null());
-    let child = ChildGuard::spawn(c).map_err(|e| e.to_string())?;
-    if !wait_for(link, Duration::from_secs(5)) {
-        return Err(format!("joystick-emu did not create {}", link.display()));
-    }
-    Ok(child)
-}
-
-/// Starts `master --joystick serial:LINK` on the iceoryx2 `prefix` with 0 ms injected delay for
-/// `duration_s`. Output is discarded.
-pub fn spawn_master(
-    master: &Path,
-    link: &Path,
-    prefix: &str,
-    duration_s: f64,
-) -> Result<ChildGuard, String> {
-    let mut c = Command::new(master);
-    c.arg("--joystick")
-        .arg(format!("serial:{}", link.display()))
-        .args(["--duration-s", &format!("{duration_s}")])
-        .args(["--delay-ms", "0", "--iox-prefix", prefix])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null());
-    ChildGuard::spawn(c).map_err(|e| e.to_string())
 }
 
 /// Runs the three processes for `duration_s` and returns the cue-latency distribution, the

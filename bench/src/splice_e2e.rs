@@ -26,8 +26,7 @@ use std::time::Duration;
 
 use shared::record::{Record, Recording};
 
-use crate::e2e::{spawn_emulator_with, spawn_master};
-use crate::procs::{scratch_dir, ChildGuard};
+use crate::procs::{scratch_dir, spawn_emulator_with, spawn_master, ChildGuard};
 use crate::project_link::unique_prefix;
 use crate::stats::Recorder;
 use crate::table::{Outcome, Row};

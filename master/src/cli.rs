@@ -86,7 +86,7 @@ pub struct MasterSummary {
     pub config: Config,
     /// Serial joystick link statistics (`--joystick serial:...` only).
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub joystick_link: Option<crate::serial_source::LinkStats>,
+    pub joystick_link: Option<crate::force_source::LinkStats>,
 }
 
 /// Runs the master until `--duration-s` passes or SIGINT/SIGTERM.

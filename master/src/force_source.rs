@@ -6,6 +6,8 @@
 //! speed reference, cue `p1` <- vehicle speed), axis 2 is steering (force `f2_n` -> steering
 //! reference, cue `p2` <- steering angle); positive f2 steers left (counter-clockwise).
 
+use serde::Serialize;
+
 /// Status bits of a [`ForceReading`].
 pub mod status {
     /// The reading is valid.
@@ -53,7 +55,62 @@ pub trait ForceSource {
     fn send_cue(&mut self, cue: HapticCue, now_ns: u64);
     /// Link statistics of a device-backed source (the serial joystick); `None` otherwise.
     /// Not called inside the hard-rate loop.
-    fn link_stats(&self) -> Option<crate::serial_source::LinkStats> {
+    fn link_stats(&self) -> Option<LinkStats> {
         None
     }
+}
+
+/// Percentiles of the age of the sample the loop used, ms.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
+pub struct AgeMs {
+    /// Median.
+    pub p50: f64,
+    /// 99th percentile.
+    pub p99: f64,
+    /// Maximum.
+    pub max: f64,
+    /// Loop cycles with a fresh sample (the population of the percentiles).
+    pub count: u64,
+}
+
+/// Link statistics of a device-backed force source (the serial joystick): its part of the
+/// master's summary JSON.
+#[derive(Debug, Clone, PartialEq, Serialize, Default)]
+pub struct LinkStats {
+    /// Device path.
+    pub path: String,
+    /// Frames accepted.
+    pub frames_ok: u64,
+    /// CRC errors.
+    pub crc_errors: u64,
+    /// Discarded chunks (each one resynchronisation).
+    pub resyncs: u64,
+    /// Bytes discarded.
+    pub bytes_discarded: u64,
+    /// Age of the sample the loop used, at the loop's read, over fresh cycles.
+    pub sample_age_ms: AgeMs,
+    /// Port failures.
+    pub disconnects: u64,
+    /// Successful reopenings.
+    pub reconnects: u64,
+    /// COBS / length / oversize errors.
+    pub framing_errors: u64,
+    /// Payload errors.
+    pub payload_errors: u64,
+    /// Version mismatches.
+    pub version_mismatches: u64,
+    /// ForceSamples accepted.
+    pub samples: u64,
+    /// Frames lost by sequence gaps.
+    pub frames_lost: u64,
+    /// Completed handshakes.
+    pub handshakes: u64,
+    /// PositionCommands written.
+    pub commands_sent: u64,
+    /// PositionCommands dropped.
+    pub commands_dropped: u64,
+    /// Loop reads that found no fresh sample (stale, absent or faulted joystick).
+    pub stale_cycles: u64,
+    /// Latched device fault bits (firmware_proto::message::fault).
+    pub device_faults_latched: u64,
 }

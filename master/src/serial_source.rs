@@ -25,9 +25,9 @@ use firmware_proto::message::{command_flags, sample_status};
 use firmware_proto::{encode_frame, Header, Message, PositionCommand, MAX_WIRE_FRAME_LEN};
 use hdrhistogram::Histogram;
 
-use crate::force_source::{status, ForceReading, ForceSource, HapticCue};
+use crate::force_source::{status, AgeMs, ForceReading, ForceSource, HapticCue, LinkStats};
 pub use spec::{SerialSpec, SerialSpecError, DEFAULT_BAUD};
-pub use stats::{AgeMs, LinkCounters, LinkStats};
+use stats::LinkCounters;
 
 /// Tunables of the serial source.
 #[derive(Debug, Clone)]

@@ -1,9 +1,8 @@
-//! Link statistics of the serial joystick: counters shared between the reader thread and the
-//! loop (relaxed atomics, wait-free), and the serialisable summary the master reports.
+//! Link counters of the serial joystick, shared between the reader thread and the loop (relaxed
+//! atomics, wait-free). The serialisable summary built from them is
+//! [`crate::force_source::LinkStats`].
 
 use std::sync::atomic::{AtomicU64, Ordering};
-
-use serde::Serialize;
 
 /// Counters updated by the reader thread and read by anyone, lock-free.
 #[derive(Debug, Default)]
@@ -50,58 +49,4 @@ impl LinkCounters {
     pub fn get(counter: &AtomicU64) -> u64 {
         counter.load(Ordering::Relaxed)
     }
-}
-
-/// Percentiles of the age of the sample the loop used, ms.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
-pub struct AgeMs {
-    /// Median.
-    pub p50: f64,
-    /// 99th percentile.
-    pub p99: f64,
-    /// Maximum.
-    pub max: f64,
-    /// Loop cycles with a fresh sample (the population of the percentiles).
-    pub count: u64,
-}
-
-/// The serial link's part of the master's summary JSON.
-#[derive(Debug, Clone, PartialEq, Serialize, Default)]
-pub struct LinkStats {
-    /// Device path.
-    pub path: String,
-    /// Frames accepted.
-    pub frames_ok: u64,
-    /// CRC errors.
-    pub crc_errors: u64,
-    /// Discarded chunks (each one resynchronisation).
-    pub resyncs: u64,
-    /// Bytes discarded.
-    pub bytes_discarded: u64,
-    /// Age of the sample the loop used, at the loop's read, over fresh cycles.
-    pub sample_age_ms: AgeMs,
-    /// Port failures.
-    pub disconnects: u64,
-    /// Successful reopenings.
-    pub reconnects: u64,
-    /// COBS / length / oversize errors.
-    pub framing_errors: u64,
-    /// Payload errors.
-    pub payload_errors: u64,
-    /// Version mismatches.
-    pub version_mismatches: u64,
-    /// ForceSamples accepted.
-    pub samples: u64,
-    /// Frames lost by sequence gaps.
-    pub frames_lost: u64,
-    /// Completed handshakes.
-    pub handshakes: u64,
-    /// PositionCommands written.
-    pub commands_sent: u64,
-    /// PositionCommands dropped.
-    pub commands_dropped: u64,
-    /// Loop reads that found no fresh sample (stale, absent or faulted joystick).
-    pub stale_cycles: u64,
-    /// Latched device fault bits (firmware_proto::message::fault).
-    pub device_faults_latched: u64,
 }
