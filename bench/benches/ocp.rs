@@ -12,11 +12,11 @@
 
 use std::time::Instant;
 
+use shared::state::FullState;
 use shared::vehicle::VehicleParams;
 use slave::planner::ocp::{
     chained_guess, solve_connector, solve_ocp, OcpOptions, OcpSolution, OcpSpec,
 };
-use slave::planner::types::FullState;
 
 fn percentile(sorted: &[f64], p: f64) -> f64 {
     if sorted.is_empty() {

@@ -10,10 +10,10 @@
 use std::time::Instant;
 
 use shared::scenario::{paper_scenario_path, Scenario};
+use shared::state::FullState;
 use shared::vehicle::VehicleParams;
 use slave::planner::plan::{plan, PlanOptions, PlanRequest};
 use slave::planner::scenes::{random_scene, SceneSpec};
-use slave::planner::types::FullState;
 
 fn percentile(sorted: &[f64], p: f64) -> f64 {
     if sorted.is_empty() {

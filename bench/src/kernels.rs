@@ -8,14 +8,15 @@
 
 use std::hint::black_box;
 
+use shared::clock::monotonic_ns;
 use shared::scenario::Scenario;
+use shared::state::FullState;
 use shared::vehicle::VehicleParams;
 use slave::hir::baum_welch::{em_iteration, TrainOptions};
 use slave::hir::generator::{generate, true_model, GeneratorOptions};
 use slave::hir::online::{DecoderOptions, OnlineDecoder};
 use slave::planner::ocp::{solve_connector, OcpOptions};
 use slave::planner::plan::{plan, PlanOptions, PlanRequest};
-use slave::planner::types::FullState;
 use slave::planner::verify::{verify, VerifyTolerances};
 use slave::splice::planner_api::OcpSplicePlanner;
 use slave::splice::think::think;
@@ -25,7 +26,6 @@ use slave::trajectory::Trajectory;
 use crate::cli::Settings;
 use crate::stats::{Recorder, Summary};
 use crate::table::{Baseline, Outcome, Row};
-use shared::clock::monotonic_ns;
 
 const GROUP: &str = "kernels";
 

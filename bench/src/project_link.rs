@@ -18,16 +18,17 @@ use std::time::Duration;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::*;
+use shared::clock::monotonic_ns;
 use shared::config::Rates;
 use shared::delay_line::DelayProfile;
 use shared::ipc::{Ipc, IpcNode, LinkReceiver, LinkSender};
 use shared::link::{link_qos, LinkConfig, OPERATOR_COMMAND_SERVICE, VEHICLE_STATE_SERVICE};
 use shared::messages::{OperatorCommand, VehicleState};
+use shared::state::FullState;
 
 use crate::clock::sleep_until_ns;
 use crate::ipc_bare::{iox, IpcBenchError, Wake, REPLY_TIMEOUT};
 use crate::stats::{Recorder, Summary};
-use shared::clock::monotonic_ns;
 
 /// Bytes of `OperatorCommand` (the outbound payload).
 pub const COMMAND_BYTES: usize = std::mem::size_of::<OperatorCommand>();
@@ -194,7 +195,10 @@ pub fn round_trip(round_trips: u64, warmup: u64, wake: Wake) -> Result<Summary, 
                             seq,
                             stamp_ns: monotonic_ns(),
                             applied_command_seq: cmd.seq,
-                            v_mps: cmd.speed_ref_mps,
+                            state: FullState {
+                                v_mps: cmd.speed_ref_mps,
+                                ..Default::default()
+                            },
                             ..VehicleState::default()
                         })
                         .map_err(map_ipc)?;

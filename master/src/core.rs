@@ -94,7 +94,7 @@ impl MasterCore {
             }
             Some(s) => {
                 self.stale = false;
-                haptic_cue(s.v_mps, s.phi_rad, &self.gains)
+                haptic_cue(s.state.v_mps, s.state.phi_rad, &self.gains)
             }
         };
         let limit = self.gains.force_limit_n;
@@ -162,6 +162,8 @@ impl MasterCore {
 
 #[cfg(test)]
 mod tests {
+    use shared::state::FullState;
+
     use super::*;
 
     const MS: u64 = 1_000_000;
@@ -178,8 +180,11 @@ mod tests {
     fn state(stamp_ns: u64, v: f64, phi: f64) -> VehicleState {
         VehicleState {
             stamp_ns,
-            v_mps: v,
-            phi_rad: phi,
+            state: FullState {
+                v_mps: v,
+                phi_rad: phi,
+                ..FullState::default()
+            },
             ..VehicleState::default()
         }
     }

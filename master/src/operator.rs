@@ -23,6 +23,7 @@
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
+use shared::state::FullState;
 
 use crate::force_source::{status, ForceReading, ForceSource, HapticCue};
 
@@ -94,6 +95,18 @@ pub struct OperatorView {
     pub theta_rad: f64,
     /// Speed, m/s.
     pub v_mps: f64,
+}
+
+impl From<&FullState> for OperatorView {
+    /// What the operator's screen shows of a (delayed) vehicle state.
+    fn from(s: &FullState) -> Self {
+        Self {
+            x_m: s.x_m,
+            y_m: s.y_m,
+            theta_rad: s.theta_rad,
+            v_mps: s.v_mps,
+        }
+    }
 }
 
 /// What the operator is doing.

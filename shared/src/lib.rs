@@ -3,6 +3,7 @@
 //! - [`vehicle`]: the vehicle of Table 1 of the paper and its double-circle footprint (eq. 16).
 //! - [`scenario`]: loader for scenario files in the `scenarios/paper.toml` format.
 //! - [`angle`]: heading wrapping helpers.
+//! - [`state`]: the one vehicle-state type `FullState` and the time-stamped trajectory sample.
 //! - [`messages`]: the zero-copy link messages `OperatorCommand` and `VehicleState`.
 //! - [`link`]: service names, the QoS both sides request, sequence tracking.
 //! - [`config`]: the run configuration (TOML): vehicle, gains, rates, delay profiles, timeouts.
@@ -25,5 +26,6 @@ pub mod messages;
 pub mod record;
 pub mod rt;
 pub mod scenario;
+pub mod state;
 pub mod stats;
 pub mod vehicle;

@@ -7,6 +7,8 @@
 
 use iceoryx2::prelude::ZeroCopySend;
 
+use crate::state::FullState;
+
 /// Bits of [`OperatorCommand::joystick_status`] (the master's `ForceReading::status` bits).
 pub mod joystick_status {
     /// The reading is valid.
@@ -93,20 +95,9 @@ pub struct VehicleState {
     pub stamp_ns: u64,
     /// Sequence number of the operator command applied in this cycle (`u64::MAX` if none yet).
     pub applied_command_seq: u64,
-    /// Rear-axle x, m.
-    pub x_m: f64,
-    /// Rear-axle y, m.
-    pub y_m: f64,
-    /// Heading, rad, wrapped to (-pi, pi].
-    pub theta_rad: f64,
-    /// Longitudinal speed, m/s.
-    pub v_mps: f64,
-    /// Steering angle, rad.
-    pub phi_rad: f64,
-    /// Applied acceleration, m/s^2.
-    pub a_mps2: f64,
-    /// Applied steering rate, rad/s.
-    pub omega_radps: f64,
+    /// The vehicle state after this cycle's step: pose (heading wrapped to (-pi, pi]), speed,
+    /// steering angle, and the acceleration and steering rate applied in the step.
+    pub state: FullState,
     /// Decoded human intention state ([`INTENTION_NONE`] when none).
     pub intention_state: u32,
     /// Planner status ([`planner_status`]).
@@ -164,6 +155,10 @@ mod tests {
         );
         assert_eq!(core::mem::size_of::<VehicleState>(), 3 * 8 + 7 * 8 + 4 * 4);
         assert_eq!(core::mem::align_of::<VehicleState>(), 8);
+        // The embedded state keeps the v1 wire layout: x_m .. omega_radps at bytes 24..80.
+        assert_eq!(core::mem::offset_of!(VehicleState, state.x_m), 24);
+        assert_eq!(core::mem::offset_of!(VehicleState, state.omega_radps), 72);
+        assert_eq!(core::mem::offset_of!(VehicleState, intention_state), 80);
     }
 
     #[test]

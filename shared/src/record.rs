@@ -29,6 +29,7 @@ use std::thread::JoinHandle;
 use serde::{Deserialize, Serialize};
 
 use crate::scenario::{Bounds, Pose};
+use crate::state::{FullState, TrajectorySample};
 use crate::vehicle::VehicleParams;
 
 /// Topic of [`SessionMeta`].
@@ -109,20 +110,10 @@ pub struct OperatorCommandRec {
 pub struct VehicleStateRec {
     /// Session time, s.
     pub t_s: f64,
-    /// Rear-axle x, m.
-    pub x_m: f64,
-    /// Rear-axle y, m.
-    pub y_m: f64,
-    /// Heading, rad.
-    pub theta_rad: f64,
-    /// Speed, m/s.
-    pub v_mps: f64,
-    /// Steering angle, rad.
-    pub phi_rad: f64,
-    /// Applied acceleration, m/s^2.
-    pub a_mps2: f64,
-    /// Applied steering rate, rad/s.
-    pub omega_radps: f64,
+    /// The state at `t_s` and the control applied from `t_s` to the next step (recorded flat:
+    /// `x_m .. omega_radps`).
+    #[serde(flatten)]
+    pub state: FullState,
     /// Operator speed reference the slave used, m/s.
     pub v_ref_mps: f64,
     /// Lateral tracking error to the reference, m.
@@ -135,27 +126,6 @@ pub struct VehicleStateRec {
     pub tau_s: f64,
     /// Version of the trajectory being tracked.
     pub traj_version: u32,
-}
-
-/// One sample of a recorded trajectory (same fields as the slave's `TrajectorySample`).
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
-pub struct TrajSampleRec {
-    /// Trajectory time, s.
-    pub t_s: f64,
-    /// x, m.
-    pub x_m: f64,
-    /// y, m.
-    pub y_m: f64,
-    /// Heading, rad.
-    pub theta_rad: f64,
-    /// Speed, m/s.
-    pub v_mps: f64,
-    /// Steering angle, rad.
-    pub phi_rad: f64,
-    /// Acceleration, m/s^2.
-    pub a_mps2: f64,
-    /// Steering rate, rad/s.
-    pub omega_radps: f64,
 }
 
 /// A trajectory adopted by the control loop (initial plan or spliced replacement).
@@ -171,7 +141,7 @@ pub struct TrajectoryRec {
     /// axis of the trajectory they replace).
     pub tau_at_adoption_s: f64,
     /// Samples; their time is on the trajectory's own clock (see `TrajectoryRec::t_s`).
-    pub samples: Vec<TrajSampleRec>,
+    pub samples: Vec<TrajectorySample>,
 }
 
 /// The decoded intention after one command.
@@ -902,8 +872,11 @@ mod tests {
                 20_000_000,
                 Record::Vehicle(VehicleStateRec {
                     t_s: 0.02,
-                    x_m: 1.5,
-                    v_mps: 0.1,
+                    state: FullState {
+                        x_m: 1.5,
+                        v_mps: 0.1,
+                        ..Default::default()
+                    },
                     ..Default::default()
                 }),
             ),
@@ -914,7 +887,7 @@ mod tests {
                     version: 1,
                     reason: "splice".into(),
                     tau_at_adoption_s: 1.0,
-                    samples: vec![TrajSampleRec::default(); 3],
+                    samples: vec![TrajectorySample::default(); 3],
                 })),
             ),
             (
@@ -1051,6 +1024,29 @@ mod tests {
         assert_eq!(
             schema(TOPIC_THINK_RESULT)["properties"]["adopted"]["type"],
             "boolean"
+        );
+    }
+
+    #[test]
+    fn vehicle_state_records_keep_their_flat_json_layout() {
+        let r = Record::Vehicle(VehicleStateRec {
+            t_s: 0.02,
+            state: FullState {
+                x_m: 1.5,
+                v_mps: 0.25,
+                ..Default::default()
+            },
+            traj_version: 2,
+            ..Default::default()
+        });
+        let json = String::from_utf8(r.to_json().unwrap()).unwrap();
+        assert_eq!(
+            json,
+            r#"{"t_s":0.02,"x_m":1.5,"y_m":0.0,"theta_rad":0.0,"v_mps":0.25,"phi_rad":0.0,"a_mps2":0.0,"omega_radps":0.0,"v_ref_mps":0.0,"cross_track_m":0.0,"tracking_error_m":0.0,"heading_error_rad":0.0,"tau_s":0.0,"traj_version":2}"#
+        );
+        assert_eq!(
+            Record::from_json(TOPIC_VEHICLE, json.as_bytes()).unwrap(),
+            Some(r)
         );
     }
 

@@ -3,6 +3,8 @@
 //! State `[x, y, theta, v, phi]` at the rear-axle centre; controls `[a, omega]`:
 //! x' = v cos(theta), y' = v sin(theta), theta' = v tan(phi) / L, v' = a, phi' = omega.
 
+use shared::state::FullState;
+
 /// Vehicle state of the kinematic bicycle.
 #[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct BicycleState {
@@ -33,6 +35,19 @@ impl BicycleState {
         [self.x_m, self.y_m, self.theta_rad, self.v_mps, self.phi_rad]
     }
 
+    /// The full state with the control `u` applied from this state on.
+    pub fn with_control(&self, u: &BicycleControl) -> FullState {
+        FullState {
+            x_m: self.x_m,
+            y_m: self.y_m,
+            theta_rad: self.theta_rad,
+            v_mps: self.v_mps,
+            phi_rad: self.phi_rad,
+            a_mps2: u.a_mps2,
+            omega_radps: u.omega_radps,
+        }
+    }
+
     /// From an array `[x, y, theta, v, phi]`.
     pub fn from_array(s: [f64; 5]) -> Self {
         Self {
@@ -41,6 +56,19 @@ impl BicycleState {
             theta_rad: s[2],
             v_mps: s[3],
             phi_rad: s[4],
+        }
+    }
+}
+
+impl From<FullState> for BicycleState {
+    /// The state part `[x, y, theta, v, phi]` (the control is dropped).
+    fn from(s: FullState) -> Self {
+        Self {
+            x_m: s.x_m,
+            y_m: s.y_m,
+            theta_rad: s.theta_rad,
+            v_mps: s.v_mps,
+            phi_rad: s.phi_rad,
         }
     }
 }

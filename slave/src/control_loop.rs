@@ -127,13 +127,7 @@ impl SlaveCore {
             seq: self.seq,
             stamp_ns: now_ns,
             applied_command_seq: fresh.map(|c| c.seq).unwrap_or(u64::MAX),
-            x_m: next.x_m,
-            y_m: next.y_m,
-            theta_rad: next.theta_rad,
-            v_mps: next.v_mps,
-            phi_rad: next.phi_rad,
-            a_mps2: u.a_mps2,
-            omega_radps: u.omega_radps,
+            state: next.with_control(&u),
             intention_state: INTENTION_NONE,
             planner_status: planner_status::DIRECT_DRIVE,
             fault_flags: faults,
@@ -198,7 +192,7 @@ mod tests {
     fn holds_still_without_commands() {
         let mut c = core();
         let s = c.step(0, None);
-        assert_eq!((s.x_m, s.y_m, s.v_mps), (1.0, 2.0, 0.0));
+        assert_eq!((s.state.x_m, s.state.y_m, s.state.v_mps), (1.0, 2.0, 0.0));
         assert_ne!(s.fault_flags & vehicle_fault::NO_COMMAND_YET, 0);
         assert_eq!(c.stats().stops_for_stale_link, 0);
     }
@@ -213,9 +207,9 @@ mod tests {
             assert_eq!(last.seq, i);
             assert_eq!(last.applied_command_seq, i);
         }
-        assert!((last.v_mps - 2.0).abs() < 1e-9);
-        assert!(last.x_m > 1.0 + 2.0);
-        assert!((c.stats().distance_m - (last.x_m - 1.0)).abs() < 1e-9);
+        assert!((last.state.v_mps - 2.0).abs() < 1e-9);
+        assert!(last.state.x_m > 1.0 + 2.0);
+        assert!((c.stats().distance_m - (last.state.x_m - 1.0)).abs() < 1e-9);
         assert_eq!(last.fault_flags, 0);
     }
 
@@ -236,7 +230,7 @@ mod tests {
             let s = c.step(now, None);
             if s.fault_flags & vehicle_fault::COMMAND_STALE != 0 && braking_started.is_none() {
                 braking_started = Some(now - t_last);
-                assert!((s.a_mps2 + 2.0).abs() < 1e-12, "brakes at a_max");
+                assert!((s.state.a_mps2 + 2.0).abs() < 1e-12, "brakes at a_max");
             }
         }
         let after = braking_started.unwrap();
@@ -250,7 +244,7 @@ mod tests {
         now += DT_NS;
         let s = c.step(now, Some(&cmd(0, now, 1.0, 0.0)));
         assert_eq!(s.fault_flags, 0);
-        assert!(s.v_mps > 0.0);
+        assert!(s.state.v_mps > 0.0);
         assert!(!c.is_stale());
     }
 
@@ -261,7 +255,7 @@ mod tests {
         let s = c.step(DT_NS, Some(&cmd(1, DT_NS, f64::NAN, 0.0)));
         assert_ne!(s.fault_flags & vehicle_fault::COMMAND_REJECTED, 0);
         assert!(
-            s.v_mps.is_finite() && s.v_mps > 0.0,
+            s.state.v_mps.is_finite() && s.state.v_mps > 0.0,
             "keeps the last valid command"
         );
         assert_eq!(c.stats().rejected_commands, 1);

@@ -45,14 +45,14 @@ use shared::messages::{
 };
 use shared::record::{
     FaultRec, IntentionChangeRec, IntentionRec, OperatorCommandRec, Record, RevealRec, ThinkJobRec,
-    ThinkResultRec, TrajSampleRec, TrajectoryRec, VehicleStateRec,
+    ThinkResultRec, TrajectoryRec, VehicleStateRec,
 };
 use shared::scenario::{Bounds, Obstacle, Pose};
+use shared::state::FullState;
 use shared::vehicle::VehicleParams;
 
 use crate::bicycle::BicycleState;
 use crate::hir::{DecoderOptions, GaussianHmm, OnlineDecoder};
-use crate::planner::types::FullState;
 use crate::splice::error::BoxError;
 use crate::splice::intended::plan_start_pose;
 use crate::splice::planner_api::{IntendedRequest, OcpSplicePlanner, SplicePlanner};
@@ -176,7 +176,7 @@ pub fn run_job<P: SplicePlanner + ?Sized>(
     if job.current.samples.len() == 1 {
         let s = &job.current.samples[0];
         let req = IntendedRequest {
-            start: FullState::from_sample(s),
+            start: s.state,
             via: &job.via,
             goal: FullState::at_rest(job.goal.x, job.goal.y, job.goal.theta),
             obstacles: &job.obstacles,
@@ -456,22 +456,6 @@ pub struct Session {
     retries: u32,
 }
 
-fn rec_samples(t: &Trajectory) -> Vec<TrajSampleRec> {
-    t.samples
-        .iter()
-        .map(|s| TrajSampleRec {
-            t_s: s.t_s,
-            x_m: s.x_m,
-            y_m: s.y_m,
-            theta_rad: s.theta_rad,
-            v_mps: s.v_mps,
-            phi_rad: s.phi_rad,
-            a_mps2: s.a_mps2,
-            omega_radps: s.omega_radps,
-        })
-        .collect()
-}
-
 impl Session {
     /// A session at `start_ns` with the HMM `model` (decoder options default).
     pub fn new(p: SessionParams, model: &GaussianHmm, start_ns: u64) -> Result<Self, String> {
@@ -732,11 +716,14 @@ impl Session {
     /// A think job that plans from the standing vehicle (steering angle `phi_rad`) to the goal
     /// through the middle goals, stamped `t0_s`; takes the next version.
     fn plan_from_rest_job(&mut self, t0_s: f64, phi_rad: f64) -> Job {
-        let start = crate::trajectory::TrajectorySample {
-            x_m: self.state.x_m,
-            y_m: self.state.y_m,
-            theta_rad: self.state.theta_rad,
-            phi_rad,
+        let start = shared::state::TrajectorySample {
+            state: FullState {
+                x_m: self.state.x_m,
+                y_m: self.state.y_m,
+                theta_rad: self.state.theta_rad,
+                phi_rad,
+                ..Default::default()
+            },
             ..Default::default()
         };
         let job = Job {
@@ -918,7 +905,7 @@ impl Session {
                     let from = traj
                         .samples
                         .first()
-                        .map_or([f64::NAN; 2], |f| [f.x_m, f.y_m]);
+                        .map_or([f64::NAN; 2], |f| [f.state.x_m, f.state.y_m]);
                     let moved = (from[0] - self.state.x_m).hypot(from[1] - self.state.y_m);
                     if self.blocked.is_some() && self.state.v_mps.abs() < 0.05 && moved < 0.1 {
                         Some((traj, "restart"))
@@ -982,7 +969,8 @@ impl Session {
                     // The planner may have moved a colliding start pose to the nearest free one
                     // (see scenarios/paper.toml): place the resting vehicle there.
                     if let Some(first) = traj.samples.first() {
-                        let moved = (first.x_m - self.state.x_m).hypot(first.y_m - self.state.y_m);
+                        let moved = (first.state.x_m - self.state.x_m)
+                            .hypot(first.state.y_m - self.state.y_m);
                         if self.state.v_mps == 0.0 && moved > 1e-9 {
                             Self::fault(
                                 sink,
@@ -991,9 +979,9 @@ impl Session {
                                 "start_moved",
                                 format!("vehicle placed at the planner's collision-free start, {moved:.3} m from the requested one"),
                             );
-                            self.state.x_m = first.x_m;
-                            self.state.y_m = first.y_m;
-                            self.state.theta_rad = first.theta_rad;
+                            self.state.x_m = first.state.x_m;
+                            self.state.y_m = first.state.y_m;
+                            self.state.theta_rad = first.state.theta_rad;
                         }
                     }
                 } else {
@@ -1008,7 +996,7 @@ impl Session {
                         version: self.traj_version,
                         reason: reason.into(),
                         tau_at_adoption_s: self.tracker.tau_s,
-                        samples: rec_samples(&traj),
+                        samples: traj.samples.clone(),
                     })),
                 );
                 self.traj = Some(Arc::new(traj));
@@ -1138,13 +1126,7 @@ impl Session {
             now_ns,
             Record::Vehicle(VehicleStateRec {
                 t_s,
-                x_m: now_state.x_m,
-                y_m: now_state.y_m,
-                theta_rad: now_state.theta_rad,
-                v_mps: now_state.v_mps,
-                phi_rad: now_state.phi_rad,
-                a_mps2: u.a_mps2,
-                omega_radps: u.omega_radps,
+                state: now_state.with_control(&u),
                 v_ref_mps: v_ref,
                 cross_track_m: out.cross_track_m,
                 tracking_error_m: out.distance_error_m,
@@ -1164,13 +1146,7 @@ impl Session {
             seq: self.seq,
             stamp_ns: now_ns,
             applied_command_seq: fresh.map_or(u64::MAX, |c| c.seq),
-            x_m: next.x_m,
-            y_m: next.y_m,
-            theta_rad: next.theta_rad,
-            v_mps: next.v_mps,
-            phi_rad: next.phi_rad,
-            a_mps2: u.a_mps2,
-            omega_radps: u.omega_radps,
+            state: next.with_control(&u),
             intention_state: self.intention.map_or(INTENTION_NONE, |i| i as u32),
             planner_status: status,
             fault_flags: faults,

@@ -21,10 +21,11 @@
 //! also at most the braking-curve cap, and the reference time never passes the stop point.
 
 use shared::angle::wrap_to_pi;
+use shared::state::TrajectorySample;
 use shared::vehicle::VehicleParams;
 
 use crate::bicycle::{BicycleControl, BicycleState};
-use crate::trajectory::{Trajectory, TrajectorySample};
+use crate::trajectory::Trajectory;
 
 pub mod stop;
 
@@ -93,13 +94,13 @@ pub struct TrackingOutput {
 
 /// Errors of the vehicle relative to a reference sample: (along, lateral, heading).
 pub fn pose_errors(x: &BicycleState, r: &TrajectorySample) -> (f64, f64, f64) {
-    let (s, c) = r.theta_rad.sin_cos();
-    let dx = x.x_m - r.x_m;
-    let dy = x.y_m - r.y_m;
+    let (s, c) = r.state.theta_rad.sin_cos();
+    let dx = x.x_m - r.state.x_m;
+    let dy = x.y_m - r.state.y_m;
     (
         c * dx + s * dy,
         -s * dx + c * dy,
-        wrap_to_pi(x.theta_rad - r.theta_rad),
+        wrap_to_pi(x.theta_rad - r.state.theta_rad),
     )
 }
 
@@ -184,7 +185,7 @@ pub fn track_step_capped(
     };
     let t_end = last.t_s;
     let here = traj.sample_at(mem.tau_s).unwrap_or(*last);
-    let v_plan = here.v_mps.abs();
+    let v_plan = here.state.v_mps.abs();
     let sigma_des = if v_plan < 0.3 {
         // At rest in the plan (start, cusp): follow it while the operator asks to move.
         if v_op > 0.05 {
@@ -228,10 +229,10 @@ pub fn track_step_capped(
     let r = traj.sample_at(mem.tau_s).unwrap_or(*last);
     let (e_along, e_lat, e_head) = pose_errors(x, &r);
     let sigma = mem.sigma;
-    let v_ff = sigma * r.v_mps;
+    let v_ff = sigma * r.state.v_mps;
     // Never drive against the plan's direction to correct an along-track error.
     let v_des = v_ff - gains.k_along_per_s * e_along;
-    let v_des = if r.v_mps >= 0.0 {
+    let v_des = if r.state.v_mps >= 0.0 {
         v_des.max(0.0)
     } else {
         v_des.min(0.0)
@@ -240,7 +241,11 @@ pub fn track_step_capped(
     // reference): distance left = the reference's distance left minus the vehicle's lead.
     let v_des = match cap {
         Some(c) => {
-            let lead = if r.v_mps < -1e-3 { -e_along } else { e_along };
+            let lead = if r.state.v_mps < -1e-3 {
+                -e_along
+            } else {
+                e_along
+            };
             let left = (finite_or_zero(c.remaining_m) - lead).max(0.0);
             let v_lim = (2.0 * finite_or_zero(c.decel_mps2) * left).sqrt();
             v_des.clamp(-v_lim, v_lim)
@@ -249,19 +254,19 @@ pub fn track_step_capped(
     };
     // Under a binding cap the reference brakes on the cap's curve while it still moves, and
     // holds (no feedforward) once it has stopped.
-    let a_ff = sigma * sigma * r.a_mps2;
+    let a_ff = sigma * sigma * r.state.a_mps2;
     let a_ff = match cap {
         Some(c) if capped && sigma > 0.0 => a_ff.min(-finite_or_zero(c.decel_mps2)),
         Some(_) if capped => 0.0,
         _ => a_ff,
     };
     let a = a_ff + gains.k_v_per_s * (v_des - x.v_mps);
-    let s = if r.v_mps < -1e-3 { -1.0 } else { 1.0 };
-    let phi_des = (r.phi_rad
+    let s = if r.state.v_mps < -1e-3 { -1.0 } else { 1.0 };
+    let phi_des = (r.state.phi_rad
         - s * gains.k_heading * e_head
         - (gains.k_lat_per_s * e_lat / (x.v_mps.abs() + gains.v_soft_mps)).atan())
     .clamp(-vehicle.phi_max_rad, vehicle.phi_max_rad);
-    let w = sigma * r.omega_radps + gains.k_phi_per_s * (phi_des - x.phi_rad);
+    let w = sigma * r.state.omega_radps + gains.k_phi_per_s * (phi_des - x.phi_rad);
     TrackingOutput {
         control: BicycleControl {
             a_mps2: clamp_accel(a, x.v_mps, vehicle, dt_s),
@@ -278,6 +283,8 @@ pub fn track_step_capped(
 
 #[cfg(test)]
 mod tests {
+    use shared::state::FullState;
+
     use super::*;
     use crate::bicycle::rk4_step;
 
@@ -289,26 +296,30 @@ mod tests {
         for &(a, w) in controls {
             samples.push(TrajectorySample {
                 t_s: t,
-                x_m: s[0],
-                y_m: s[1],
-                theta_rad: s[2],
-                v_mps: s[3],
-                phi_rad: s[4],
-                a_mps2: a,
-                omega_radps: w,
+                state: FullState {
+                    x_m: s[0],
+                    y_m: s[1],
+                    theta_rad: s[2],
+                    v_mps: s[3],
+                    phi_rad: s[4],
+                    a_mps2: a,
+                    omega_radps: w,
+                },
             });
             s = rk4_step(&s, &[a, w], l, dt);
             t += dt;
         }
         samples.push(TrajectorySample {
             t_s: t,
-            x_m: s[0],
-            y_m: s[1],
-            theta_rad: s[2],
-            v_mps: s[3],
-            phi_rad: s[4],
-            a_mps2: 0.0,
-            omega_radps: 0.0,
+            state: FullState {
+                x_m: s[0],
+                y_m: s[1],
+                theta_rad: s[2],
+                v_mps: s[3],
+                phi_rad: s[4],
+                a_mps2: 0.0,
+                omega_radps: 0.0,
+            },
         });
         Trajectory { samples }
     }
@@ -360,11 +371,11 @@ mod tests {
     fn tracks_a_feasible_plan_closely_and_stops_at_its_end() {
         let veh = VehicleParams::default();
         let traj = s_curve(&veh);
-        let x0 = traj.samples[0].state();
+        let x0 = BicycleState::from(traj.samples[0].state);
         let (x, worst, us, _) = run(&traj, &veh, x0, |_| 3.0, traj.duration_s() + 3.0);
         let end = traj.samples.last().unwrap();
         assert!(worst < 0.15, "worst tracking error {worst}");
-        assert!((x.x_m - end.x_m).hypot(x.y_m - end.y_m) < 0.1);
+        assert!((x.x_m - end.state.x_m).hypot(x.y_m - end.state.y_m) < 0.1);
         assert!(x.v_mps.abs() < 0.05);
         for u in us {
             assert!(u.a_mps2.abs() <= veh.a_max_mps2 + 1e-12);
@@ -376,13 +387,13 @@ mod tests {
     fn converges_from_an_offset_start_within_limits() {
         let veh = VehicleParams::default();
         let traj = s_curve(&veh);
-        let mut x0 = traj.samples[0].state();
+        let mut x0 = BicycleState::from(traj.samples[0].state);
         x0.y_m += 0.6;
         x0.theta_rad -= 0.15;
         let (_, _, _, xs) = run(&traj, &veh, x0, |_| 3.0, traj.duration_s() + 3.0);
         let last = xs.last().unwrap();
         let end = traj.samples.last().unwrap();
-        assert!((last.x_m - end.x_m).hypot(last.y_m - end.y_m) < 0.2);
+        assert!((last.x_m - end.state.x_m).hypot(last.y_m - end.state.y_m) < 0.2);
         for s in xs {
             assert!(s.v_mps.abs() <= veh.v_max_mps + 1e-9);
             assert!(s.phi_rad.abs() <= veh.phi_max_rad + 1e-9);
@@ -393,7 +404,7 @@ mod tests {
     fn operator_speed_scales_the_playback_and_zero_stops() {
         let veh = VehicleParams::default();
         let traj = s_curve(&veh);
-        let x0 = traj.samples[0].state();
+        let x0 = BicycleState::from(traj.samples[0].state);
         // Slow operator: about 1 m/s (the rate-limited sigma overshoots while the plan accelerates).
         let (_, _, _, xs) = run(&traj, &veh, x0, |_| 1.0, 6.0);
         let vmax = xs.iter().map(|s| s.v_mps).fold(0.0, f64::max);
@@ -402,7 +413,7 @@ mod tests {
         let (x, _, _, _) = run(&traj, &veh, x0, |t| if t < 2.0 { 3.0 } else { 0.0 }, 8.0);
         let end = traj.samples.last().unwrap();
         assert!(x.v_mps.abs() < 0.05);
-        assert!((x.x_m - end.x_m).hypot(x.y_m - end.y_m) > 3.0);
+        assert!((x.x_m - end.state.x_m).hypot(x.y_m - end.state.y_m) > 3.0);
     }
 
     /// Runs the capped tracker with a fixed [`StopPlan`] recomputed never (as the session does).
@@ -415,7 +426,7 @@ mod tests {
     ) -> (Vec<BicycleState>, Vec<f64>) {
         let g = TrackerGains::default();
         let mut mem = TrackerState::default();
-        let mut x = traj.samples[0].state();
+        let mut x = BicycleState::from(traj.samples[0].state);
         let dt = 0.02;
         let (mut xs, mut caps) = (vec![], vec![]);
         for _ in 0..(secs / dt) as usize {
@@ -440,8 +451,8 @@ mod tests {
         let traj = s_curve(&veh);
         // A wall across the path after the curve (the plan drives through it).
         let end = traj.samples.last().unwrap();
-        let (c, s) = (end.theta_rad.cos(), end.theta_rad.sin());
-        let (cx, cy) = (end.x_m - 1.0 * c, end.y_m - 1.0 * s);
+        let (c, s) = (end.state.theta_rad.cos(), end.state.theta_rad.sin());
+        let (cx, cy) = (end.state.x_m - 1.0 * c, end.state.y_m - 1.0 * s);
         let wall = shared::scenario::Obstacle {
             vertices: vec![
                 [cx + 3.0 * s, cy - 3.0 * c],
@@ -489,7 +500,13 @@ mod tests {
             "along {along} m, lateral {lat} m"
         );
         // Uncapped, the same run drives into the wall.
-        let (_, _, _, free) = run(&traj, &veh, traj.samples[0].state(), |_| 3.0, 8.0);
+        let (_, _, _, free) = run(
+            &traj,
+            &veh,
+            BicycleState::from(traj.samples[0].state),
+            |_| 3.0,
+            8.0,
+        );
         assert!(free.iter().any(|x| field
             .footprint_clearance_m(&veh, x.x_m, x.y_m, x.theta_rad)
             .0
@@ -501,7 +518,7 @@ mod tests {
         let veh = VehicleParams::default();
         let traj = s_curve(&veh);
         let g = TrackerGains::default();
-        let x0 = traj.samples[0].state();
+        let x0 = BicycleState::from(traj.samples[0].state);
         let loose = SpeedCap {
             v_cap_mps: 10.0,
             tau_max_s: f64::INFINITY,
@@ -547,14 +564,14 @@ mod tests {
         u.extend(std::iter::repeat_n((-1.0, 0.3), 40));
         u.extend(std::iter::repeat_n((1.0, -0.3), 40));
         let traj = rollout([0.0, 0.0, 0.0, 0.0, 0.0], &u, 0.05, veh.wheelbase_m);
-        let mut x0 = traj.samples[0].state();
+        let mut x0 = BicycleState::from(traj.samples[0].state);
         x0.y_m += 0.3;
         let (x, _, _, _) = run(&traj, &veh, x0, |_| 3.0, traj.duration_s() + 3.0);
         let end = traj.samples.last().unwrap();
         assert!(
-            (x.x_m - end.x_m).hypot(x.y_m - end.y_m) < 0.15,
+            (x.x_m - end.state.x_m).hypot(x.y_m - end.state.y_m) < 0.15,
             "end error {}",
-            (x.x_m - end.x_m).hypot(x.y_m - end.y_m)
+            (x.x_m - end.state.x_m).hypot(x.y_m - end.state.y_m)
         );
     }
 

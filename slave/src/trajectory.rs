@@ -1,62 +1,15 @@
 //! Time-stamped trajectories: the common currency of the planner, splicer, think worker,
 //! tracking controller and recordings.
 //!
-//! A [`Trajectory`] is a sequence of [`TrajectorySample`]s with strictly increasing time. The
-//! control `(a, omega)` of sample k is the one applied from `t_k` to `t_{k+1}` (zero-order hold);
-//! the last sample's control is informative only. CSV columns:
+//! A [`Trajectory`] is a sequence of [`TrajectorySample`]s (`shared::state`) with strictly
+//! increasing time. The control `(a, omega)` of sample k is the one applied from `t_k` to
+//! `t_{k+1}` (zero-order hold); the last sample's control is informative only. CSV columns:
 //! `t_s,x_m,y_m,theta_rad,v_mps,phi_rad,a_mps2,omega_radps`.
 
 use std::io::Write;
 use std::path::Path;
 
-use crate::bicycle::BicycleState;
-
-/// One sample of a trajectory.
-#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
-pub struct TrajectorySample {
-    /// Time, s.
-    pub t_s: f64,
-    /// Rear-axle x, m.
-    pub x_m: f64,
-    /// Rear-axle y, m.
-    pub y_m: f64,
-    /// Heading, rad.
-    pub theta_rad: f64,
-    /// Speed, m/s.
-    pub v_mps: f64,
-    /// Steering angle, rad.
-    pub phi_rad: f64,
-    /// Acceleration, m/s^2.
-    pub a_mps2: f64,
-    /// Steering rate, rad/s.
-    pub omega_radps: f64,
-}
-
-impl TrajectorySample {
-    /// The state part `[x, y, theta, v, phi]`.
-    pub fn state(&self) -> BicycleState {
-        BicycleState {
-            x_m: self.x_m,
-            y_m: self.y_m,
-            theta_rad: self.theta_rad,
-            v_mps: self.v_mps,
-            phi_rad: self.phi_rad,
-        }
-    }
-
-    /// The full state `[x, y, theta, v, phi, a, omega]` used for splice continuity.
-    pub fn full_state(&self) -> [f64; 7] {
-        [
-            self.x_m,
-            self.y_m,
-            self.theta_rad,
-            self.v_mps,
-            self.phi_rad,
-            self.a_mps2,
-            self.omega_radps,
-        ]
-    }
-}
+use shared::state::{FullState, TrajectorySample};
 
 /// CSV header of trajectory files.
 pub const CSV_HEADER: &str = "t_s,x_m,y_m,theta_rad,v_mps,phi_rad,a_mps2,omega_radps";
@@ -99,15 +52,18 @@ impl Trajectory {
         let b = &self.samples[k];
         let w = (t_s - a.t_s) / (b.t_s - a.t_s);
         let lerp = |p: f64, q: f64| p + w * (q - p);
+        let (a, b) = (&a.state, &b.state);
         Some(TrajectorySample {
             t_s,
-            x_m: lerp(a.x_m, b.x_m),
-            y_m: lerp(a.y_m, b.y_m),
-            theta_rad: a.theta_rad + w * shared::angle::wrap_to_pi(b.theta_rad - a.theta_rad),
-            v_mps: lerp(a.v_mps, b.v_mps),
-            phi_rad: lerp(a.phi_rad, b.phi_rad),
-            a_mps2: a.a_mps2,
-            omega_radps: a.omega_radps,
+            state: FullState {
+                x_m: lerp(a.x_m, b.x_m),
+                y_m: lerp(a.y_m, b.y_m),
+                theta_rad: a.theta_rad + w * shared::angle::wrap_to_pi(b.theta_rad - a.theta_rad),
+                v_mps: lerp(a.v_mps, b.v_mps),
+                phi_rad: lerp(a.phi_rad, b.phi_rad),
+                a_mps2: a.a_mps2,
+                omega_radps: a.omega_radps,
+            },
         })
     }
 
@@ -116,10 +72,12 @@ impl Trajectory {
         let mut w = std::io::BufWriter::new(std::fs::File::create(path)?);
         writeln!(w, "{CSV_HEADER}")?;
         for s in &self.samples {
+            let t = s.t_s;
+            let s = &s.state;
             writeln!(
                 w,
                 "{},{},{},{},{},{},{},{}",
-                s.t_s, s.x_m, s.y_m, s.theta_rad, s.v_mps, s.phi_rad, s.a_mps2, s.omega_radps
+                t, s.x_m, s.y_m, s.theta_rad, s.v_mps, s.phi_rad, s.a_mps2, s.omega_radps
             )?;
         }
         w.flush()
@@ -155,13 +113,15 @@ impl Trajectory {
             }
             samples.push(TrajectorySample {
                 t_s: vals[0],
-                x_m: vals[1],
-                y_m: vals[2],
-                theta_rad: vals[3],
-                v_mps: vals[4],
-                phi_rad: vals[5],
-                a_mps2: vals[6],
-                omega_radps: vals[7],
+                state: FullState {
+                    x_m: vals[1],
+                    y_m: vals[2],
+                    theta_rad: vals[3],
+                    v_mps: vals[4],
+                    phi_rad: vals[5],
+                    a_mps2: vals[6],
+                    omega_radps: vals[7],
+                },
             });
         }
         Ok(Self { samples })
@@ -194,20 +154,24 @@ mod tests {
             samples: vec![
                 TrajectorySample {
                     t_s: 0.0,
-                    x_m: 0.0,
-                    ..Default::default()
+                    state: FullState {
+                        x_m: 0.0,
+                        ..Default::default()
+                    },
                 },
                 TrajectorySample {
                     t_s: 1.0,
-                    x_m: 2.0,
-                    v_mps: 1.0,
-                    ..Default::default()
+                    state: FullState {
+                        x_m: 2.0,
+                        v_mps: 1.0,
+                        ..Default::default()
+                    },
                 },
             ],
         };
         let m = t.sample_at(0.25).unwrap();
-        assert!((m.x_m - 0.5).abs() < 1e-12 && (m.v_mps - 0.25).abs() < 1e-12);
-        assert_eq!(t.sample_at(5.0).unwrap().x_m, 2.0);
+        assert!((m.state.x_m - 0.5).abs() < 1e-12 && (m.state.v_mps - 0.25).abs() < 1e-12);
+        assert_eq!(t.sample_at(5.0).unwrap().state.x_m, 2.0);
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("t.csv");
         t.write_csv(&p).unwrap();

@@ -5,13 +5,14 @@
 
 use std::time::Instant;
 
+use shared::state::FullState;
 use shared::vehicle::VehicleParams;
-use slave::bicycle::rk4_step;
+use slave::bicycle::{rk4_step, BicycleState};
 use slave::planner::ocp::{
     chained_guess, connector_guess, solve_connector, solve_ocp, OcpError, OcpOptions, OcpSolution,
     OcpSpec,
 };
-use slave::planner::types::{Aabb, FullState, NodeBoxes};
+use slave::planner::types::{Aabb, NodeBoxes};
 use slave::trajectory::Trajectory;
 
 fn connector_start_goal() -> (FullState, FullState) {
@@ -44,12 +45,12 @@ fn fine_reintegration_error(traj: &Trajectory, wheelbase_m: f64) -> f64 {
     let mut worst = 0.0f64;
     for w in traj.samples.windows(2) {
         let h = w[1].t_s - w[0].t_s;
-        let mut s = w[0].state().to_array();
-        let u = [w[0].a_mps2, w[0].omega_radps];
+        let mut s = BicycleState::from(w[0].state).to_array();
+        let u = [w[0].state.a_mps2, w[0].state.omega_radps];
         for _ in 0..200 {
             s = rk4_step(&s, &u, wheelbase_m, h / 200.0);
         }
-        let e = w[1].state().to_array();
+        let e = BicycleState::from(w[1].state).to_array();
         for i in 0..5 {
             worst = worst.max((s[i] - e[i]).abs());
         }
@@ -61,21 +62,25 @@ fn fine_reintegration_error(traj: &Trajectory, wheelbase_m: f64) -> f64 {
 fn assert_bounds(traj: &Trajectory, veh: &VehicleParams) {
     let tol = 1e-7;
     for (k, p) in traj.samples.iter().enumerate() {
-        assert!(p.v_mps.abs() <= veh.v_max_mps + tol, "v[{k}] = {}", p.v_mps);
         assert!(
-            p.phi_rad.abs() <= veh.phi_max_rad + tol,
+            p.state.v_mps.abs() <= veh.v_max_mps + tol,
+            "v[{k}] = {}",
+            p.state.v_mps
+        );
+        assert!(
+            p.state.phi_rad.abs() <= veh.phi_max_rad + tol,
             "phi[{k}] = {}",
-            p.phi_rad
+            p.state.phi_rad
         );
         assert!(
-            p.a_mps2.abs() <= veh.a_max_mps2 + tol,
+            p.state.a_mps2.abs() <= veh.a_max_mps2 + tol,
             "a[{k}] = {}",
-            p.a_mps2
+            p.state.a_mps2
         );
         assert!(
-            p.omega_radps.abs() <= veh.omega_max_radps + tol,
+            p.state.omega_radps.abs() <= veh.omega_max_radps + tol,
             "omega[{k}] = {}",
-            p.omega_radps
+            p.state.omega_radps
         );
     }
     for w in traj.samples.windows(2) {
@@ -84,8 +89,8 @@ fn assert_bounds(traj: &Trajectory, veh: &VehicleParams) {
 }
 
 fn assert_ends(traj: &Trajectory, start: &FullState, goal: &FullState) {
-    let first = FullState::from_sample(&traj.samples[0]);
-    let last = FullState::from_sample(traj.samples.last().unwrap());
+    let first = traj.samples[0].state;
+    let last = traj.samples.last().unwrap().state;
     for (a, b) in first.to_array().iter().zip(start.to_array()) {
         assert!((a - b).abs() < 1e-9, "start {first:?} vs {start:?}");
     }
@@ -142,19 +147,19 @@ fn straight_drive_with_speed_cap_matches_bang_bang() {
     // Bang-bang: full acceleration at the start, full braking at the end, cruise at v_max.
     let samples = &sol.trajectory.samples;
     assert!(
-        (samples[2].a_mps2 - 2.0).abs() < 0.05,
+        (samples[2].state.a_mps2 - 2.0).abs() < 0.05,
         "a = {}",
-        samples[2].a_mps2
+        samples[2].state.a_mps2
     );
     assert!(
-        (samples[n - 2].a_mps2 + 2.0).abs() < 0.05,
+        (samples[n - 2].state.a_mps2 + 2.0).abs() < 0.05,
         "a = {}",
-        samples[n - 2].a_mps2
+        samples[n - 2].state.a_mps2
     );
     assert!(
-        (samples[n / 2].v_mps - 3.0).abs() < 1e-3,
+        (samples[n / 2].state.v_mps - 3.0).abs() < 1e-3,
         "v = {}",
-        samples[n / 2].v_mps
+        samples[n / 2].state.v_mps
     );
 }
 
@@ -173,7 +178,7 @@ fn short_straight_drive_without_cruise_matches_bang_bang() {
         .trajectory
         .samples
         .iter()
-        .map(|p| p.v_mps)
+        .map(|p| p.state.v_mps)
         .fold(0.0, f64::max);
     assert!(vmax < 3.0 - 0.1, "never reaches the cap: {vmax}");
 }
@@ -281,7 +286,7 @@ fn lateral_shift_reverses_within_two_percent_of_ipopt() {
         sol.t_f_s
     );
     assert!(
-        sol.trajectory.samples.iter().any(|p| p.v_mps < -0.1),
+        sol.trajectory.samples.iter().any(|p| p.state.v_mps < -0.1),
         "no reversing"
     );
     assert_bounds(&sol.trajectory, &veh);
@@ -335,7 +340,7 @@ fn corridor_boxes_force_a_detour_and_hold() {
         sol.max_box_violation_m
     );
     for (k, p) in sol.trajectory.samples.iter().enumerate() {
-        let (f, r) = veh.disk_centres(p.x_m, p.y_m, p.theta_rad);
+        let (f, r) = veh.disk_centres(p.state.x_m, p.state.y_m, p.state.theta_rad);
         assert!(
             boxes[k].front.contains(f[0], f[1] + 1e-6),
             "front {k}: {f:?}"
@@ -489,7 +494,7 @@ fn invalid_inputs_are_typed_errors() {
         "{e}"
     );
     let mut bad_guess = connector_guess(&veh, &s, &g, 10);
-    bad_guess.samples[3].x_m = f64::INFINITY;
+    bad_guess.samples[3].state.x_m = f64::INFINITY;
     let spec = OcpSpec {
         boxes: None,
         guess: &bad_guess,
@@ -557,8 +562,10 @@ fn fixing_the_last_interval_control_holds_the_goal_controls() {
     };
     let sol = solve_connector(&veh, s, g, 30, &o).unwrap();
     let p = &sol.trajectory.samples;
-    assert!((p[0].a_mps2 - 0.5).abs() < 1e-9 && (p[0].omega_radps - 0.1).abs() < 1e-9);
-    assert!((p[29].a_mps2 + 0.5).abs() < 1e-9 && (p[29].omega_radps + 0.2).abs() < 1e-9);
+    assert!((p[0].state.a_mps2 - 0.5).abs() < 1e-9 && (p[0].state.omega_radps - 0.1).abs() < 1e-9);
+    assert!(
+        (p[29].state.a_mps2 + 0.5).abs() < 1e-9 && (p[29].state.omega_radps + 0.2).abs() < 1e-9
+    );
     assert_ends(&sol.trajectory, &s, &g);
 }
 
@@ -575,7 +582,7 @@ fn heading_wraps_to_the_nearest_turn() {
         ..FullState::at_rest(-8.0, -1.0, -std::f64::consts::PI + 0.1)
     };
     let sol = solve_connector(&veh, s, g, 30, &OcpOptions::default()).unwrap();
-    let th = sol.trajectory.samples.last().unwrap().theta_rad;
+    let th = sol.trajectory.samples.last().unwrap().state.theta_rad;
     assert!((th - (std::f64::consts::PI + 0.1)).abs() < 1e-9, "{th}");
     assert!(sol.t_f_s < 6.0, "{}", sol.t_f_s);
 }
@@ -643,8 +650,11 @@ fn random_connectors_are_solved_or_typed_errors() {
                 assert_ends(&sol.trajectory, &s, &g);
                 if splice_like {
                     let p = &sol.trajectory.samples;
-                    assert!((p[39].a_mps2 - g.a_mps2).abs() < 1e-9, "case {i}");
-                    assert!((p[39].omega_radps - g.omega_radps).abs() < 1e-9, "case {i}");
+                    assert!((p[39].state.a_mps2 - g.a_mps2).abs() < 1e-9, "case {i}");
+                    assert!(
+                        (p[39].state.omega_radps - g.omega_radps).abs() < 1e-9,
+                        "case {i}"
+                    );
                 }
             }
             Err(e) => eprintln!("case {i}: {e} ({s:?} -> {g:?})"),

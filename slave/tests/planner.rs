@@ -6,6 +6,7 @@
 use std::time::{Duration, Instant};
 
 use shared::scenario::{paper_scenario_path, Bounds, Obstacle, Pose, Scenario};
+use shared::state::FullState;
 use shared::vehicle::VehicleParams;
 use slave::planner::geometry::{disks_free, ObstacleField};
 use slave::planner::hybrid_astar::{HybridAstarConfig, HybridAstarError};
@@ -13,7 +14,6 @@ use slave::planner::plan::{
     nearest_free, plan, PlanError, PlanOptions, PlanRequest, PosePolicy, MOVED_POSE_MARGIN_M,
 };
 use slave::planner::scenes::{random_scene, SceneSpec};
-use slave::planner::types::FullState;
 use slave::planner::verify::{verify, VerifyTolerances};
 
 fn paper() -> Scenario {
@@ -66,8 +66,8 @@ fn paper_case_1_is_planned_verified_and_faster_than_its_warm_start() {
     );
     assert!(again.passed, "{again:?}");
     let last = out.trajectory.samples.last().unwrap();
-    assert!((last.x_m - c.goal.x).hypot(last.y_m - c.goal.y) < 1e-4);
-    assert!(last.v_mps.abs() < 1e-4);
+    assert!((last.state.x_m - c.goal.x).hypot(last.state.y_m - c.goal.y) < 1e-4);
+    assert!(last.state.v_mps.abs() < 1e-4);
     // The minimum-time OCP beats the hybrid A* warm start and the straight-line lower bound
     // holds (21.9 m at <= 3 m/s after accelerating from rest).
     assert!(r.t_f_s < r.warm_start_t_f_s, "{r:?}");
@@ -306,7 +306,7 @@ fn paper_case_3_via_middle_goals_passes_them_in_order() {
         out.trajectory
             .samples
             .iter()
-            .find(|q| (q.x_m - p.x).hypot(q.y_m - p.y) <= tol)
+            .find(|q| (q.state.x_m - p.x).hypot(q.state.y_m - p.y) <= tol)
             .map(|q| q.t_s)
     };
     let t1 = pass_time(c.middle_goals[0], 1e-4).expect("passes middle goal 1 exactly");

@@ -333,7 +333,7 @@ fn unplugging_the_joystick_stops_the_vehicle_and_replugging_recovers() {
     let mut probe = tests::StateProbe::new(&pre).expect("state probe");
     let wait = |probe: &mut tests::StateProbe, what: &str, pred: fn(f64) -> bool| {
         probe
-            .wait_for(Duration::from_secs(12), |s| pred(s.v_mps))
+            .wait_for(Duration::from_secs(12), |s| pred(s.state.v_mps))
             .unwrap_or_else(|e| panic!("vehicle never {what}: {e:#}"));
     };
     wait(&mut probe, "reached 1.5 m/s", |v| (v - 1.5).abs() < 0.05);

@@ -125,12 +125,12 @@ fn killing_the_master_stops_the_vehicle_and_a_restart_resumes() -> anyhow::Resul
         &["--joystick", "scripted:constant:20,0"],
     )?;
     // 20 N -> 2 m/s.
-    probe.wait_for(Duration::from_secs(15), |s| s.v_mps > 1.9)?;
+    probe.wait_for(Duration::from_secs(15), |s| s.state.v_mps > 1.9)?;
     master.kill9()?;
     let t_kill = Instant::now();
     // Stale after 250 ms, then 2 m/s at a_max = 2 m/s^2 stops in 1 s.
     let stopped = probe.wait_for(Duration::from_secs(15), |s| {
-        s.v_mps == 0.0 && s.fault_flags & vehicle_fault::COMMAND_STALE != 0
+        s.state.v_mps == 0.0 && s.fault_flags & vehicle_fault::COMMAND_STALE != 0
     })?;
     let stop_time = t_kill.elapsed();
     assert!(
@@ -138,9 +138,10 @@ fn killing_the_master_stops_the_vehicle_and_a_restart_resumes() -> anyhow::Resul
         "stopped too fast: {stop_time:?}"
     );
     assert_eq!(
-        stopped.x_m,
+        stopped.state.x_m,
         probe
             .wait_for(Duration::from_secs(5), |s| s.seq > stopped.seq + 10)?
+            .state
             .x_m,
         "stays stopped"
     );
@@ -152,7 +153,7 @@ fn killing_the_master_stops_the_vehicle_and_a_restart_resumes() -> anyhow::Resul
         &["--duration-s", "6", "--joystick", "scripted:constant:10,0"],
     )?;
     let resumed = probe.wait_for(Duration::from_secs(15), |s| {
-        s.v_mps > 0.9 && s.fault_flags == 0
+        s.state.v_mps > 0.9 && s.fault_flags == 0
     })?;
     assert!(
         resumed.applied_command_seq < 1_000,

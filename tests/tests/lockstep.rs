@@ -66,7 +66,7 @@ fn simulate(seed: u64, delay_ms: f64, loss: f64, steps: u64) -> Run {
             newest_cmd = Some(r.item);
         }
         let st = slave.step(now, newest_cmd.as_ref());
-        if st.v_mps > 0.0 && run.first_move_ns.is_none() {
+        if st.state.v_mps > 0.0 && run.first_move_ns.is_none() {
             run.first_move_ns = Some(now - start);
         }
         to_master.push(st, st.stamp_ns);
@@ -105,7 +105,7 @@ fn the_injected_delay_delays_the_vehicle_and_the_cue() {
     let (p1, _) = *slow.cues.last().unwrap();
     assert!((p1 - 1.0 / 3.0).abs() < 1e-6, "cue {p1}");
     let last = slow.states.last().unwrap();
-    assert!((last.v_mps - 1.0).abs() < 1e-9 && last.phi_rad > 0.0);
+    assert!((last.state.v_mps - 1.0).abs() < 1e-9 && last.state.phi_rad > 0.0);
 }
 
 // ---- The wired session's stop before an obstacle that blocks its trajectory (issue 7). ----
@@ -260,7 +260,7 @@ obstacles = [
         xs.iter()
             .map(|s| {
                 field
-                    .footprint_clearance_m(&veh, s.x_m, s.y_m, s.theta_rad)
+                    .footprint_clearance_m(&veh, s.state.x_m, s.state.y_m, s.state.theta_rad)
                     .0
             })
             .fold(f64::INFINITY, f64::min)
@@ -281,7 +281,7 @@ obstacles = [
             "the vehicle reached the wall: clearance {clear} m"
         );
         let last = xs.last().unwrap();
-        assert!(last.v_mps.abs() < 0.02, "not at rest: {last:?}");
+        assert!(last.state.v_mps.abs() < 0.02, "not at rest: {last:?}");
         assert!(out.stats.blocked_events >= 1 && out.stats.blocked_cycles > 0);
         assert_eq!(out.stats.restarts, 0);
         // It kept asking for a way out while blocked (every 0.5 s, both kinds).
@@ -295,11 +295,11 @@ obstacles = [
         assert!(think.submitted.iter().any(|(v, splice)| *v > 1 && !*splice));
         // Before the reveal the vehicle was driving at the operator's reference (capped by the
         // plan and the limits): the cap only binds once blocked.
-        let vmax = xs.iter().map(|s| s.v_mps).fold(0.0, f64::max);
+        let vmax = xs.iter().map(|s| s.state.v_mps).fold(0.0, f64::max);
         assert!(vmax > 2.0, "never got going: {vmax}");
         for s in &xs {
             assert!(
-                s.v_mps <= s.v_ref_mps.max(0.0) + 0.35 && s.v_mps <= 3.0 + 1e-9,
+                s.state.v_mps <= s.v_ref_mps.max(0.0) + 0.35 && s.state.v_mps <= 3.0 + 1e-9,
                 "{s:?}"
             );
         }
@@ -323,7 +323,7 @@ obstacles = [
         assert!(clear > 0.05, "clearance {clear} m");
         let last = xs.last().unwrap();
         assert!(
-            (last.x_m - 14.0).hypot(last.y_m) < 0.5 && last.v_mps.abs() < 0.02,
+            (last.state.x_m - 14.0).hypot(last.state.y_m) < 0.5 && last.state.v_mps.abs() < 0.02,
             "goal not reached: {last:?}"
         );
     }
@@ -337,7 +337,7 @@ obstacles = [
         assert!(wall_clearance(&xs) > 0.05);
         let last = xs.last().unwrap();
         assert!(
-            (last.x_m - 14.0).hypot(last.y_m) < 0.5,
+            (last.state.x_m - 14.0).hypot(last.state.y_m) < 0.5,
             "goal not reached: {last:?}"
         );
     }

@@ -154,12 +154,7 @@ impl OperatorLink {
             if self.origin_ns.is_none() && s.applied_command_seq != u64::MAX {
                 self.origin_ns = Some(s.stamp_ns.saturating_sub(self.forward_delay_ns));
             }
-            self.operator.observe(OperatorView {
-                x_m: s.x_m,
-                y_m: s.y_m,
-                theta_rad: s.theta_rad,
-                v_mps: s.v_mps,
-            });
+            self.operator.observe(OperatorView::from(&s.state));
         }
         match self.origin_ns {
             Some(o) => self

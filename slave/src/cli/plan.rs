@@ -7,10 +7,10 @@ use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context};
 use shared::scenario::{Pose, Scenario};
+use shared::state::FullState;
 
 use crate::planner::plan::{plan, PlanOptions, PlanRequest, PosePolicy};
 use crate::planner::svg::{draw, Scene};
-use crate::planner::types::FullState;
 
 /// Which middle goals to pass.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]

@@ -234,7 +234,7 @@ pub fn build_corridor(
     let mut out = Vec::with_capacity(nodes.samples.len());
     let last = nodes.samples.len().saturating_sub(1);
     for (k, s) in nodes.samples.iter().enumerate() {
-        let (f, rr) = vehicle.disk_centres(s.x_m, s.y_m, s.theta_rad);
+        let (f, rr) = vehicle.disk_centres(s.state.x_m, s.state.y_m, s.state.theta_rad);
         let mut boxes = [None, None];
         // The two end nodes hold the fixed boundary states: their boxes are grown with the bare
         // radius R and never nudged, so they always contain the boundary disk centres (the
@@ -271,9 +271,10 @@ pub fn build_corridor(
 
 #[cfg(test)]
 mod tests {
-    use super::*;
-    use crate::trajectory::TrajectorySample;
     use shared::scenario::Obstacle;
+    use shared::state::{FullState, TrajectorySample};
+
+    use super::*;
 
     fn bounds() -> Bounds {
         Bounds::square(25.0)
@@ -282,9 +283,12 @@ mod tests {
     fn one(x: f64, y: f64, th: f64) -> Trajectory {
         Trajectory {
             samples: vec![TrajectorySample {
-                x_m: x,
-                y_m: y,
-                theta_rad: th,
+                state: FullState {
+                    x_m: x,
+                    y_m: y,
+                    theta_rad: th,
+                    ..Default::default()
+                },
                 ..Default::default()
             }],
         }
@@ -377,7 +381,10 @@ mod tests {
             samples: [-10.0, 0.0, 10.0]
                 .iter()
                 .map(|&x| TrajectorySample {
-                    x_m: x,
+                    state: FullState {
+                        x_m: x,
+                        ..Default::default()
+                    },
                     ..Default::default()
                 })
                 .collect(),

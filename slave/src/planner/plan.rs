@@ -17,13 +17,14 @@ use std::time::Instant;
 
 use serde::Serialize;
 use shared::scenario::{Bounds, Obstacle, Pose};
+use shared::state::FullState;
 use shared::vehicle::VehicleParams;
 
 use super::corridor::{build_corridor, CorridorConfig, CorridorError};
 use super::geometry::{disks_free, GeometryError, ObstacleField};
 use super::hybrid_astar::{search, HybridAstarConfig, HybridAstarError, PathPose};
 use super::ocp::{solve_ocp, OcpError, OcpOptions, OcpSpec};
-use super::types::{FullState, NodeBoxes};
+use super::types::NodeBoxes;
 use super::verify::{verify_with_field, VerifyTolerances, Violation};
 use super::warm_start::{resample_uniform, time_parametrise, ProfileConfig};
 use crate::bicycle::rk4_step;
@@ -493,8 +494,8 @@ pub fn plan(req: &PlanRequest) -> Result<PlanOutput, PlanError> {
         let v = whole_traj
             .samples
             .iter()
-            .find(|s| (s.x_m - c.pose[0]).hypot(s.y_m - c.pose[1]) < 1e-6)
-            .map_or(0.0, |s| s.v_mps);
+            .find(|s| (s.state.x_m - c.pose[0]).hypot(s.state.y_m - c.pose[1]) < 1e-6)
+            .map_or(0.0, |s| s.state.v_mps);
         leg_states.push(FullState {
             v_mps: v,
             ..FullState::at_rest(c.pose[0], c.pose[1], c.pose[2])
@@ -578,7 +579,7 @@ fn boxes_active(vehicle: &VehicleParams, t: &Trajectory, boxes: &[NodeBoxes]) ->
     let n = t.samples.len().min(boxes.len());
     (1..n.saturating_sub(1)).any(|k| {
         let s = &t.samples[k];
-        let (f, r) = vehicle.disk_centres(s.x_m, s.y_m, s.theta_rad);
+        let (f, r) = vehicle.disk_centres(s.state.x_m, s.state.y_m, s.state.theta_rad);
         [(f, boxes[k].front), (r, boxes[k].rear)]
             .iter()
             .any(|(c, b)| {
@@ -593,12 +594,12 @@ fn boxes_active(vehicle: &VehicleParams, t: &Trajectory, boxes: &[NodeBoxes]) ->
 /// Sets the pose of the first and last sample to the boundary states'.
 fn pin_ends(t: &mut Trajectory, s0: &FullState, s1: &FullState) {
     if let Some(f) = t.samples.first_mut() {
-        (f.x_m, f.y_m, f.theta_rad) = (s0.x_m, s0.y_m, s0.theta_rad);
+        (f.state.x_m, f.state.y_m, f.state.theta_rad) = (s0.x_m, s0.y_m, s0.theta_rad);
     }
     if let Some(l) = t.samples.last_mut() {
         // Keep the heading's unwrapped representative nearest to the guess.
-        let th = l.theta_rad + shared::angle::wrap_to_pi(s1.theta_rad - l.theta_rad);
-        (l.x_m, l.y_m, l.theta_rad) = (s1.x_m, s1.y_m, th);
+        let th = l.state.theta_rad + shared::angle::wrap_to_pi(s1.theta_rad - l.state.theta_rad);
+        (l.state.x_m, l.state.y_m, l.state.theta_rad) = (s1.x_m, s1.y_m, th);
     }
 }
 
@@ -615,7 +616,13 @@ fn pin_first_interval(t: &mut Trajectory, s0: &FullState, wheelbase_m: f64) {
     let s = [s0.x_m, s0.y_m, s0.theta_rad, s0.v_mps, s0.phi_rad];
     let s = rk4_step(&s, &[s0.a_mps2, s0.omega_radps], wheelbase_m, h_s);
     let p = &mut t.samples[1];
-    (p.x_m, p.y_m, p.theta_rad, p.v_mps, p.phi_rad) = (s[0], s[1], s[2], s[3], s[4]);
+    (
+        p.state.x_m,
+        p.state.y_m,
+        p.state.theta_rad,
+        p.state.v_mps,
+        p.state.phi_rad,
+    ) = (s[0], s[1], s[2], s[3], s[4]);
 }
 
 /// When the box of node 1 misses the disk centres of the guess's node 1 (set by
@@ -628,7 +635,7 @@ fn first_box_reaches_start(boxes: &mut [NodeBoxes], guess: &Trajectory, vehicle:
     let (Some(p), true) = (guess.samples.get(1), boxes.len() >= 3) else {
         return;
     };
-    let (f, r) = vehicle.disk_centres(p.x_m, p.y_m, p.theta_rad);
+    let (f, r) = vehicle.disk_centres(p.state.x_m, p.state.y_m, p.state.theta_rad);
     let holds = |b: &NodeBoxes| b.front.contains(f[0], f[1]) && b.rear.contains(r[0], r[1]);
     if !holds(&boxes[1]) && holds(&boxes[0]) {
         boxes[1] = boxes[0];

@@ -134,7 +134,7 @@ fn draw_on<DB: DrawingBackend>(
     if let Some(r) = scene.reference {
         chart
             .draw_series(DashedLineSeries::new(
-                r.samples.iter().map(|s| (s.x_m, s.y_m)),
+                r.samples.iter().map(|s| (s.state.x_m, s.state.y_m)),
                 6,
                 4,
                 RGBColor(120, 120, 120).stroke_width(1),
@@ -147,14 +147,14 @@ fn draw_on<DB: DrawingBackend>(
     let mut next_t = t.start_time_s();
     for s in &t.samples {
         if s.t_s + 1e-9 >= next_t {
-            let colour = if s.v_mps < 0.0 {
+            let colour = if s.state.v_mps < 0.0 {
                 RED.mix(0.5)
             } else {
                 BLUE.mix(0.35)
             };
             chart
                 .draw_series(std::iter::once(PathElement::new(
-                    rect(scene.vehicle, s.x_m, s.y_m, s.theta_rad),
+                    rect(scene.vehicle, s.state.x_m, s.state.y_m, s.state.theta_rad),
                     colour,
                 )))
                 .map_err(|e| err(&e))?;
@@ -163,7 +163,7 @@ fn draw_on<DB: DrawingBackend>(
     }
     chart
         .draw_series(LineSeries::new(
-            t.samples.iter().map(|s| (s.x_m, s.y_m)),
+            t.samples.iter().map(|s| (s.state.x_m, s.state.y_m)),
             BLACK.stroke_width(2),
         ))
         .map_err(|e| err(&e))?
@@ -190,8 +190,9 @@ fn draw_on<DB: DrawingBackend>(
 
 #[cfg(test)]
 mod tests {
+    use shared::state::{FullState, TrajectorySample};
+
     use super::*;
-    use crate::trajectory::TrajectorySample;
 
     #[test]
     fn writes_an_svg_and_reports_a_bad_path() {
@@ -200,9 +201,11 @@ mod tests {
             samples: (0..10)
                 .map(|k| TrajectorySample {
                     t_s: k as f64 * 0.5,
-                    x_m: k as f64,
-                    v_mps: 1.0,
-                    ..Default::default()
+                    state: FullState {
+                        x_m: k as f64,
+                        v_mps: 1.0,
+                        ..Default::default()
+                    },
                 })
                 .collect(),
         };

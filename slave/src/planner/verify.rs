@@ -11,7 +11,7 @@ use shared::scenario::{Bounds, Obstacle};
 use shared::vehicle::VehicleParams;
 
 use super::geometry::{footprint_in_bounds, ObstacleField};
-use crate::bicycle::rk4_step;
+use crate::bicycle::{rk4_step, BicycleState};
 use crate::trajectory::Trajectory;
 
 /// Tolerances of [`verify`].
@@ -171,13 +171,13 @@ pub fn verify_with_field(
     for (i, p) in s.iter().enumerate() {
         let vals = [
             p.t_s,
-            p.x_m,
-            p.y_m,
-            p.theta_rad,
-            p.v_mps,
-            p.phi_rad,
-            p.a_mps2,
-            p.omega_radps,
+            p.state.x_m,
+            p.state.y_m,
+            p.state.theta_rad,
+            p.state.v_mps,
+            p.state.phi_rad,
+            p.state.a_mps2,
+            p.state.omega_radps,
         ];
         if vals.iter().any(|v| !v.is_finite()) {
             c.push(Violation::Malformed {
@@ -232,25 +232,25 @@ pub fn verify_with_field(
         }
     };
     for (k, p) in s.iter().enumerate() {
-        let x0 = p.state().to_array();
+        let x0 = BicycleState::from(p.state).to_array();
         check_state(&mut c, p.t_s, &x0);
         // The last sample's control is informative only (see `trajectory`), so it is checked
         // only when it drives an interval.
         let Some(q) = s.get(k + 1) else { break };
-        bound(&mut c, "a_mps2", p.t_s, p.a_mps2, vehicle.a_max_mps2);
+        bound(&mut c, "a_mps2", p.t_s, p.state.a_mps2, vehicle.a_max_mps2);
         bound(
             &mut c,
             "omega_radps",
             p.t_s,
-            p.omega_radps,
+            p.state.omega_radps,
             vehicle.omega_max_radps,
         );
         let h = q.t_s - p.t_s;
-        let travel = p.v_mps.abs().max(q.v_mps.abs()) * h;
+        let travel = p.state.v_mps.abs().max(q.state.v_mps.abs()) * h;
         let m = ((travel / tol.check_spacing_m.max(1e-3)).ceil() as usize)
             .clamp(tol.min_substeps.max(1), 4096);
         let dt = h / m as f64;
-        let u = [p.a_mps2, p.omega_radps];
+        let u = [p.state.a_mps2, p.state.omega_radps];
         let mut x = x0;
         for j in 1..=m {
             x = rk4_step(&x, &u, vehicle.wheelbase_m, dt);
@@ -258,7 +258,7 @@ pub fn verify_with_field(
                 check_state(&mut c, p.t_s + j as f64 * dt, &x);
             }
         }
-        let xq = q.state().to_array();
+        let xq = BicycleState::from(q.state).to_array();
         let d = (0..5)
             .map(|i| {
                 let e = x[i] - xq[i];
@@ -326,7 +326,7 @@ pub fn min_clearance_with_field(
         true
     };
     let p0 = &s[0];
-    if !check(p0.x_m, p0.y_m, p0.theta_rad) {
+    if !check(p0.state.x_m, p0.state.y_m, p0.state.theta_rad) {
         return None;
     }
     for w in s.windows(2) {
@@ -334,16 +334,16 @@ pub fn min_clearance_with_field(
         if q.t_s.partial_cmp(&p.t_s) != Some(std::cmp::Ordering::Greater) {
             return None;
         }
-        let dist = (q.x_m - p.x_m).hypot(q.y_m - p.y_m);
-        let dth = wrap_to_pi(q.theta_rad - p.theta_rad);
+        let dist = (q.state.x_m - p.state.x_m).hypot(q.state.y_m - p.state.y_m);
+        let dth = wrap_to_pi(q.state.theta_rad - p.state.theta_rad);
         // Heading change sweeps the bumper corners by up to ~3 m per radian.
         let m = (((dist + 3.0 * dth.abs()) / SPACING_M).ceil() as usize).clamp(1, 100_000);
         for j in 1..=m {
             let f = j as f64 / m as f64;
             if !check(
-                p.x_m + f * (q.x_m - p.x_m),
-                p.y_m + f * (q.y_m - p.y_m),
-                p.theta_rad + f * dth,
+                p.state.x_m + f * (q.state.x_m - p.state.x_m),
+                p.state.y_m + f * (q.state.y_m - p.state.y_m),
+                p.state.theta_rad + f * dth,
             ) {
                 return None;
             }
@@ -354,8 +354,9 @@ pub fn min_clearance_with_field(
 
 #[cfg(test)]
 mod tests {
+    use shared::state::{FullState, TrajectorySample};
+
     use super::*;
-    use crate::trajectory::TrajectorySample;
 
     fn bounds() -> Bounds {
         Bounds::square(25.0)
@@ -369,13 +370,15 @@ mod tests {
         for k in 0..=n {
             samples.push(TrajectorySample {
                 t_s: k as f64 * dt,
-                x_m: x[0],
-                y_m: x[1],
-                theta_rad: x[2],
-                v_mps: x[3],
-                phi_rad: x[4],
-                a_mps2: a,
-                omega_radps: 0.0,
+                state: FullState {
+                    x_m: x[0],
+                    y_m: x[1],
+                    theta_rad: x[2],
+                    v_mps: x[3],
+                    phi_rad: x[4],
+                    a_mps2: a,
+                    omega_radps: 0.0,
+                },
             });
             for _ in 0..50 {
                 x = rk4_step(&x, &[a, 0.0], v.wheelbase_m, dt / 50.0);
@@ -431,7 +434,7 @@ mod tests {
         let obstacle = square(-5.9, 0.0, 0.2);
         let field = ObstacleField::new(std::slice::from_ref(&obstacle)).unwrap();
         for p in &t.samples {
-            assert!(!field.footprint_collides(&v, p.x_m, p.y_m, p.theta_rad));
+            assert!(!field.footprint_collides(&v, p.state.x_m, p.state.y_m, p.state.theta_rad));
         }
         let r = verify(
             &t,
@@ -455,8 +458,8 @@ mod tests {
     fn defects_bounds_and_map_are_caught() {
         let v = VehicleParams::default();
         let mut t = straight(20, 0.1, 1.0);
-        t.samples[10].y_m += 0.01;
-        t.samples[5].omega_radps = 0.9;
+        t.samples[10].state.y_m += 0.01;
+        t.samples[5].state.omega_radps = 0.9;
         let r = verify(&t, &v, &[], &bounds(), &VerifyTolerances::default());
         assert!(
             r.violations
@@ -503,7 +506,7 @@ mod tests {
         assert!(!r.passed && matches!(r.violations[0], Violation::Malformed { .. }));
         let mut t = straight(3, 0.1, 0.0);
         t.samples[2].t_s = t.samples[1].t_s;
-        t.samples[3].x_m = f64::NAN;
+        t.samples[3].state.x_m = f64::NAN;
         let r = verify(&t, &v, &[], &bounds(), &VerifyTolerances::default());
         assert_eq!(r.violations.len(), 2);
         assert!(!collision_free(&t, &v, &[], &bounds()));

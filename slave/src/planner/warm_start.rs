@@ -5,10 +5,11 @@
 //! as its initial guess. Also uniform resampling to the OCP's node times.
 
 use shared::angle::wrap_to_pi;
+use shared::state::{FullState, TrajectorySample};
 use shared::vehicle::VehicleParams;
 
 use super::hybrid_astar::PathPose;
-use crate::trajectory::{Trajectory, TrajectorySample};
+use crate::trajectory::Trajectory;
 
 /// Speed and acceleration of the trapezoidal profile as fractions of the vehicle's limits.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -149,13 +150,15 @@ pub fn time_parametrise(
             }
             samples.push(TrajectorySample {
                 t_s: t,
-                x_m: p.x_m,
-                y_m: p.y_m,
-                theta_rad: p.theta_rad,
-                v_mps: dir * v[k],
-                phi_rad: phi[k],
-                a_mps2: 0.0,
-                omega_radps: 0.0,
+                state: FullState {
+                    x_m: p.x_m,
+                    y_m: p.y_m,
+                    theta_rad: p.theta_rad,
+                    v_mps: dir * v[k],
+                    phi_rad: phi[k],
+                    a_mps2: 0.0,
+                    omega_radps: 0.0,
+                },
             });
         }
         t0 = t;
@@ -163,15 +166,16 @@ pub fn time_parametrise(
     // Controls: finite differences over each interval, within the bounds.
     for k in 0..samples.len().saturating_sub(1) {
         let dt = samples[k + 1].t_s - samples[k].t_s;
-        samples[k].a_mps2 = ((samples[k + 1].v_mps - samples[k].v_mps) / dt)
+        samples[k].state.a_mps2 = ((samples[k + 1].state.v_mps - samples[k].state.v_mps) / dt)
             .clamp(-vehicle.a_max_mps2, vehicle.a_max_mps2);
-        samples[k].omega_radps = ((samples[k + 1].phi_rad - samples[k].phi_rad) / dt)
+        samples[k].state.omega_radps = ((samples[k + 1].state.phi_rad - samples[k].state.phi_rad)
+            / dt)
             .clamp(-vehicle.omega_max_radps, vehicle.omega_max_radps);
     }
     // Make the heading continuous (unwrapped) so interpolation and the OCP see no 2 pi jumps.
     for i in 1..samples.len() {
-        let d = wrap_to_pi(samples[i].theta_rad - samples[i - 1].theta_rad);
-        samples[i].theta_rad = samples[i - 1].theta_rad + d;
+        let d = wrap_to_pi(samples[i].state.theta_rad - samples[i - 1].state.theta_rad);
+        samples[i].state.theta_rad = samples[i - 1].state.theta_rad + d;
     }
     Trajectory { samples }
 }
@@ -221,14 +225,14 @@ mod tests {
         assert!(t
             .samples
             .iter()
-            .all(|s| s.v_mps >= 0.0 && s.v_mps <= 3.0 + 1e-9));
+            .all(|s| s.state.v_mps >= 0.0 && s.state.v_mps <= 3.0 + 1e-9));
         // Short and reversing: 2 m, peak sqrt(a d) = 2 m/s, total 2 s.
         let t = time_parametrise(&line(20, -1.0), &v, &cfg, 0.0, 0.0);
         assert!((t.duration_s() - 2.0).abs() < 1e-2, "{}", t.duration_s());
-        assert!(t.samples.iter().all(|s| s.v_mps <= 0.0));
+        assert!(t.samples.iter().all(|s| s.state.v_mps <= 0.0));
         let r = resample_uniform(&t, 10);
         assert_eq!(r.samples.len(), 11);
-        assert!((r.samples[10].x_m + 2.0).abs() < 1e-9);
+        assert!((r.samples[10].state.x_m + 2.0).abs() < 1e-9);
     }
 
     #[test]
@@ -244,17 +248,20 @@ mod tests {
         let mid = t
             .samples
             .iter()
-            .find(|s| (s.x_m - 10.0).abs() < 1e-9)
+            .find(|s| (s.state.x_m - 10.0).abs() < 1e-9)
             .unwrap();
         // Smoothed over 1.5 m: dphi/ds = 0.68 / 1.5, so v <= 0.9 * 0.7 / (0.68 / 1.5) = 1.39.
-        assert!(mid.v_mps <= 0.9 * 0.7 * 1.5 / 0.68 + 1e-9, "{mid:?}");
-        assert!(t.samples.iter().any(|s| s.v_mps > 2.6), "cruises elsewhere");
+        assert!(mid.state.v_mps <= 0.9 * 0.7 * 1.5 / 0.68 + 1e-9, "{mid:?}");
+        assert!(
+            t.samples.iter().any(|s| s.state.v_mps > 2.6),
+            "cruises elsewhere"
+        );
         assert!(t
             .samples
             .iter()
-            .all(|s| s.omega_radps.abs() <= 0.7 && s.a_mps2.abs() <= 2.0));
+            .all(|s| s.state.omega_radps.abs() <= 0.7 && s.state.a_mps2.abs() <= 2.0));
         let last = t.samples.last().unwrap();
-        assert!((last.phi_rad - 0.68).abs() < 1e-9);
+        assert!((last.state.phi_rad - 0.68).abs() < 1e-9);
     }
 
     #[test]
@@ -273,9 +280,9 @@ mod tests {
         let turn = t
             .samples
             .iter()
-            .find(|s| (s.x_m - 2.0).abs() < 1e-9)
+            .find(|s| (s.state.x_m - 2.0).abs() < 1e-9)
             .unwrap();
-        assert_eq!(turn.v_mps, 0.0);
+        assert_eq!(turn.state.v_mps, 0.0);
         assert!(t.samples.windows(2).all(|w| w[1].t_s > w[0].t_s));
         assert!(
             time_parametrise(&[], &v, &ProfileConfig::default(), 0.0, 0.0)

@@ -11,7 +11,6 @@ use std::path::{Path, PathBuf};
 use plotters::coord::Shift;
 use plotters::element::DashedPathElement;
 use plotters::prelude::*;
-
 use shared::record::{OperatorCommandRec, Record, Recording, TrajectoryRec, VehicleStateRec};
 use shared::scenario::Pose;
 
@@ -65,8 +64,8 @@ fn scene_window(d: &FigureData) -> (f64, f64, f64, f64) {
         }
     }
     for s in &d.states {
-        xs.push(s.x_m);
-        ys.push(s.y_m);
+        xs.push(s.state.x_m);
+        ys.push(s.state.y_m);
     }
     for p in [d.rec.meta.start, d.rec.meta.goal] {
         xs.push(p.x);
@@ -155,7 +154,7 @@ fn draw_scene<DB: DrawingBackend>(
                 continue;
             }
             last_t = s.t_s;
-            let c = veh.footprint_corners(s.x_m, s.y_m, s.theta_rad);
+            let c = veh.footprint_corners(s.state.x_m, s.state.y_m, s.state.theta_rad);
             let mut pts: Vec<(f64, f64)> = c.iter().map(|p| (p[0], p[1])).collect();
             pts.push(pts[0]);
             chart
@@ -167,7 +166,11 @@ fn draw_scene<DB: DrawingBackend>(
         }
     } else {
         for (k, t) in d.trajectories.iter().enumerate() {
-            let pts: Vec<(f64, f64)> = t.samples.iter().map(|s| (s.x_m, s.y_m)).collect();
+            let pts: Vec<(f64, f64)> = t
+                .samples
+                .iter()
+                .map(|s| (s.state.x_m, s.state.y_m))
+                .collect();
             let (label, style) = if k == 0 {
                 ("original plan", RGBColor(40, 90, 220).stroke_width(2))
             } else {
@@ -190,7 +193,11 @@ fn draw_scene<DB: DrawingBackend>(
                     .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], style));
             }
         }
-        let driven: Vec<(f64, f64)> = d.states.iter().map(|s| (s.x_m, s.y_m)).collect();
+        let driven: Vec<(f64, f64)> = d
+            .states
+            .iter()
+            .map(|s| (s.state.x_m, s.state.y_m))
+            .collect();
         let red = RGBColor(220, 40, 40).stroke_width(1);
         chart
             .draw_series(std::iter::once(PathElement::new(driven, red)))
@@ -329,28 +336,28 @@ fn draw_states<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, d: &FigureData
         &panels[0],
         "velocity",
         "v (m/s)",
-        &[("v", blue, pick(|s| s.v_mps))],
+        &[("v", blue, pick(|s| s.state.v_mps))],
         Some(veh.v_max_mps),
     )?;
     draw_panel(
         &panels[1],
         "steering angle",
         "phi (rad)",
-        &[("phi", blue, pick(|s| s.phi_rad))],
+        &[("phi", blue, pick(|s| s.state.phi_rad))],
         Some(veh.phi_max_rad),
     )?;
     draw_panel(
         &panels[2],
         "acceleration",
         "a (m/s^2)",
-        &[("a", blue, pick(|s| s.a_mps2))],
+        &[("a", blue, pick(|s| s.state.a_mps2))],
         Some(veh.a_max_mps2),
     )?;
     draw_panel(
         &panels[3],
         "steering rate (angular acceleration of the paper)",
         "omega (rad/s)",
-        &[("omega", blue, pick(|s| s.omega_radps))],
+        &[("omega", blue, pick(|s| s.state.omega_radps))],
         Some(veh.omega_max_radps),
     )?;
     area.present().map_err(err)
@@ -359,7 +366,7 @@ fn draw_states<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, d: &FigureData
 fn draw_feedback<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, d: &FigureData) -> DrawResult {
     area.fill(&WHITE).map_err(err)?;
     let vref: Vec<(f64, f64)> = d.commands.iter().map(|c| (c.t_s, c.v_ref_mps)).collect();
-    let v: Vec<(f64, f64)> = d.states.iter().map(|s| (s.t_s, s.v_mps)).collect();
+    let v: Vec<(f64, f64)> = d.states.iter().map(|s| (s.t_s, s.state.v_mps)).collect();
     let force: Vec<(f64, f64)> = d.commands.iter().map(|c| (c.t_s, c.f2_n)).collect();
     let panels = area.split_evenly((2, 1));
     draw_panel(

@@ -4,9 +4,10 @@
 
 use shared::record::{Recording, TrajectoryRec, VehicleStateRec};
 use shared::scenario::{Obstacle, Pose};
+use shared::state::TrajectorySample;
 
 use crate::planner::verify::{verify, VerifyTolerances, Violation};
-use crate::trajectory::{Trajectory, TrajectorySample};
+use crate::trajectory::Trajectory;
 
 /// A goal counts as reached within this distance of the rear-axle centre, m.
 pub const GOAL_TOLERANCE_M: f64 = 0.5;
@@ -122,13 +123,7 @@ pub fn driven_trajectory(states: &[VehicleStateRec], rate_hz: f64) -> Trajectory
         }
         samples.push(TrajectorySample {
             t_s: t,
-            x_m: s.x_m,
-            y_m: s.y_m,
-            theta_rad: s.theta_rad,
-            v_mps: s.v_mps,
-            phi_rad: s.phi_rad,
-            a_mps2: s.a_mps2,
-            omega_radps: s.omega_radps,
+            state: s.state,
         });
     }
     Trajectory { samples }
@@ -137,20 +132,7 @@ pub fn driven_trajectory(states: &[VehicleStateRec], rate_hz: f64) -> Trajectory
 /// A recorded trajectory as a [`Trajectory`].
 pub fn to_trajectory(t: &TrajectoryRec) -> Trajectory {
     Trajectory {
-        samples: t
-            .samples
-            .iter()
-            .map(|s| TrajectorySample {
-                t_s: s.t_s,
-                x_m: s.x_m,
-                y_m: s.y_m,
-                theta_rad: s.theta_rad,
-                v_mps: s.v_mps,
-                phi_rad: s.phi_rad,
-                a_mps2: s.a_mps2,
-                omega_radps: s.omega_radps,
-            })
-            .collect(),
+        samples: t.samples.clone(),
     }
 }
 
@@ -166,9 +148,10 @@ pub fn obstacles_of(rec: &Recording) -> Vec<Obstacle> {
 }
 
 fn at_goal(s: &VehicleStateRec, goal: &Pose) -> bool {
-    (s.x_m - goal.x).hypot(s.y_m - goal.y) <= GOAL_TOLERANCE_M
-        && shared::angle::wrap_to_pi(s.theta_rad - goal.theta).abs() <= GOAL_HEADING_TOLERANCE_RAD
-        && s.v_mps.abs() <= GOAL_SPEED_TOLERANCE_MPS
+    (s.state.x_m - goal.x).hypot(s.state.y_m - goal.y) <= GOAL_TOLERANCE_M
+        && shared::angle::wrap_to_pi(s.state.theta_rad - goal.theta).abs()
+            <= GOAL_HEADING_TOLERANCE_RAD
+        && s.state.v_mps.abs() <= GOAL_SPEED_TOLERANCE_MPS
 }
 
 fn percentile(sorted: &[f64], q: f64) -> Option<f64> {
@@ -208,10 +191,10 @@ pub fn summarise(rec: &Recording) -> Summary {
     let slack = 1.0 + 1e-6;
     let max_abs =
         |f: fn(&VehicleStateRec) -> f64| states.iter().map(|s| f(s).abs()).fold(0.0, f64::max);
-    let max_abs_v_mps = max_abs(|s| s.v_mps);
-    let max_abs_phi_rad = max_abs(|s| s.phi_rad);
-    let max_abs_a_mps2 = max_abs(|s| s.a_mps2);
-    let max_abs_omega_radps = max_abs(|s| s.omega_radps);
+    let max_abs_v_mps = max_abs(|s| s.state.v_mps);
+    let max_abs_phi_rad = max_abs(|s| s.state.phi_rad);
+    let max_abs_a_mps2 = max_abs(|s| s.state.a_mps2);
+    let max_abs_omega_radps = max_abs(|s| s.state.omega_radps);
     let limits_respected = max_abs_v_mps <= veh.v_max_mps * slack
         && max_abs_phi_rad <= veh.phi_max_rad * slack
         && max_abs_a_mps2 <= veh.a_max_mps2 * slack
@@ -224,9 +207,9 @@ pub fn summarise(rec: &Recording) -> Summary {
         .last()
         .and_then(|t| t.samples.last())
         .map(|s| Pose {
-            x: s.x_m,
-            y: s.y_m,
-            theta: s.theta_rad,
+            x: s.state.x_m,
+            y: s.state.y_m,
+            theta: s.state.theta_rad,
         })
         .unwrap_or(meta.goal);
     let goal_moved_m = (goal.x - meta.goal.x).hypot(goal.y - meta.goal.y);
@@ -243,7 +226,7 @@ pub fn summarise(rec: &Recording) -> Summary {
             .then(|| old.sample_at(tau).zip(new.sample_at(tau)))
             .flatten();
         if let Some((a, b)) = junction {
-            let (fa, fb) = (a.full_state(), b.full_state());
+            let (fa, fb) = (a.state.to_array(), b.state.to_array());
             // The controls (a, omega) are zero-order held: compare the state part only.
             for k in 0..5 {
                 let d = if k == 2 {
@@ -291,7 +274,7 @@ pub fn summarise(rec: &Recording) -> Summary {
         .map(|g| {
             states
                 .iter()
-                .map(|s| (s.x_m - g.x).hypot(s.y_m - g.y))
+                .map(|s| (s.state.x_m - g.x).hypot(s.state.y_m - g.y))
                 .fold(f64::INFINITY, f64::min)
         })
         .collect();
@@ -331,8 +314,9 @@ pub fn summarise(rec: &Recording) -> Summary {
             _ => 0.0,
         },
         goal_moved_m,
-        final_goal_distance_m: (last.x_m - goal.x).hypot(last.y_m - goal.y),
-        final_goal_heading_error_rad: shared::angle::wrap_to_pi(last.theta_rad - goal.theta).abs(),
+        final_goal_distance_m: (last.state.x_m - goal.x).hypot(last.state.y_m - goal.y),
+        final_goal_heading_error_rad: shared::angle::wrap_to_pi(last.state.theta_rad - goal.theta)
+            .abs(),
         min_clearance_m: report.as_ref().map_or(f64::INFINITY, |r| r.min_clearance_m),
         collisions,
         driven_verified: report.as_ref().is_some_and(|r| r.passed),

@@ -138,12 +138,7 @@ pub fn run_with_think(
             delivered_state = Some(r.item);
         }
         if let Some(s) = delivered_state {
-            operator.observe(OperatorView {
-                x_m: s.x_m,
-                y_m: s.y_m,
-                theta_rad: s.theta_rad,
-                v_mps: s.v_mps,
-            });
+            operator.observe(OperatorView::from(&s.state));
         }
         let force = operator.read(now);
         let (cmd, cue) = master.step(now, force, delivered_state.as_ref());
@@ -173,7 +168,7 @@ pub fn run_with_think(
         let at_end = session
             .trajectory()
             .is_some_and(|t| session.tau_s() >= t.end_time_s() - 1e-9);
-        if at_end && state.v_mps.abs() < 1e-3 {
+        if at_end && state.state.v_mps.abs() < 1e-3 {
             at_rest_cycles += 1;
             if at_rest_cycles >= settle_cycles {
                 k += 1;

@@ -54,7 +54,6 @@ use super::error::SpliceError;
 use super::integrate::{integrate, Integrated};
 use super::intended::node_at_or_after;
 use super::planner_api::SplicePlanner;
-use crate::planner::types::FullState;
 use crate::trajectory::Trajectory;
 
 /// How junctions are sampled (see the module doc).
@@ -291,11 +290,11 @@ pub fn select<P: SplicePlanner + ?Sized>(
             let jn = int_nodes[j];
             let o = &original.samples[on];
             let q = &intended.samples[jn];
-            let chord_m = (q.x_m - o.x_m).hypot(q.y_m - o.y_m);
+            let chord_m = (q.state.x_m - o.state.x_m).hypot(q.state.y_m - o.state.y_m);
             let lb_conn = min_connector_time_s(
                 chord_m,
-                o.v_mps,
-                q.v_mps,
+                o.state.v_mps,
+                q.state.v_mps,
                 vehicle.v_max_mps,
                 vehicle.a_max_mps2,
             );
@@ -357,11 +356,7 @@ pub fn select<P: SplicePlanner + ?Sized>(
         let o = &original.samples[on];
         let q = &intended.samples[jn];
         let t = Instant::now();
-        let res = planner.connector(
-            FullState::from_sample(o),
-            FullState::from_sample(q),
-            deadline,
-        );
+        let res = planner.connector(o.state, q.state, deadline);
         ev.solve_ms = t.elapsed().as_secs_f64() * 1e3;
         let c = match res {
             Ok(c) => c,
@@ -466,6 +461,8 @@ pub fn select<P: SplicePlanner + ?Sized>(
 
 #[cfg(test)]
 mod tests {
+    use shared::state::FullState;
+
     use super::*;
     use crate::splice::planner_api::test_support::{lerp_trajectory, LerpPlanner};
 
@@ -632,7 +629,9 @@ mod tests {
         // A small obstacle on the best connector's midpoint, away from both trajectories.
         let conn = free.connectors[best].as_ref().unwrap();
         let mid = conn.sample_at(conn.duration_s() / 2.0).unwrap();
-        let (c, _) = p.vehicle.disk_centres(mid.x_m, mid.y_m, mid.theta_rad);
+        let (c, _) = p
+            .vehicle
+            .disk_centres(mid.state.x_m, mid.state.y_m, mid.state.theta_rad);
         let obstacle = Obstacle {
             vertices: vec![
                 [c[0] - 0.1, c[1] - 0.1],

@@ -28,13 +28,13 @@
 use std::sync::Arc;
 
 use shared::scenario::{Bounds, Case, Obstacle, Pose, Scenario};
+use shared::state::FullState;
 
 use super::error::SpliceError;
 use super::planner_api::{IntendedRequest, SplicePlanner};
 use super::temp_goal::{farthest_feasible_on_segment, TempGoal};
 use super::think::Job;
 use super::SamplingSettings;
-use crate::planner::types::FullState;
 use crate::trajectory::Trajectory;
 
 /// Index (0-based, in `scenarios/paper.toml` order; obstacle 5 in 1-based numbering) of case 2's
@@ -205,8 +205,9 @@ pub fn case2_think<P: SplicePlanner + ?Sized>(
 
 #[cfg(test)]
 mod tests {
-    use super::*;
     use shared::scenario::{paper_scenario_path, Scenario};
+
+    use super::*;
 
     #[test]
     fn case2_reveals_one_obstacle_and_case3_adds_middle_goals() {

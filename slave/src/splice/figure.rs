@@ -49,7 +49,10 @@ pub struct SpliceFigure<'a> {
 }
 
 fn xy(t: &Trajectory) -> Vec<(f64, f64)> {
-    t.samples.iter().map(|s| (s.x_m, s.y_m)).collect()
+    t.samples
+        .iter()
+        .map(|s| (s.state.x_m, s.state.y_m))
+        .collect()
 }
 
 /// Draws `fig` to the SVG file `path` (800 x 800 px, equal axes around the content).
@@ -193,8 +196,9 @@ fn draw_on<DB: DrawingBackend>(
 
 #[cfg(test)]
 mod tests {
+    use shared::state::FullState;
+
     use super::*;
-    use crate::planner::types::FullState;
     use crate::splice::planner_api::test_support::lerp_trajectory;
 
     #[test]

@@ -10,8 +10,10 @@
 //! control (equal to the original's by the boundary condition) and the control of the second
 //! junction sample is the intended's.
 
+use shared::state::{FullState, TrajectorySample};
+
 use super::error::SpliceError;
-use crate::trajectory::{Trajectory, TrajectorySample};
+use crate::trajectory::Trajectory;
 
 /// Largest allowed jump in the full state at a junction (heading wrapped).
 pub const JUNCTION_TOLERANCE: f64 = 1e-6;
@@ -31,8 +33,8 @@ pub struct Integrated {
 
 /// Largest absolute difference between two samples over the full state, heading wrapped.
 pub fn full_state_jump(a: &TrajectorySample, b: &TrajectorySample) -> f64 {
-    let x = a.full_state();
-    let y = b.full_state();
+    let x = a.state.to_array();
+    let y = b.state.to_array();
     (0..7)
         .map(|k| {
             let d = y[k] - x[k];
@@ -105,8 +107,11 @@ pub fn integrate(
     samples.extend_from_slice(&original.samples[..i]);
     // Junction 1: the original's node state with the connector's first control.
     samples.push(TrajectorySample {
-        a_mps2: c0.a_mps2,
-        omega_radps: c0.omega_radps,
+        state: FullState {
+            a_mps2: c0.state.a_mps2,
+            omega_radps: c0.state.omega_radps,
+            ..o.state
+        },
         ..*o
     });
     let n_c = connector.samples.len();
@@ -134,7 +139,6 @@ pub fn integrate(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::planner::types::FullState;
     use crate::splice::planner_api::test_support::lerp_trajectory;
 
     fn state(x: f64, y: f64, v: f64) -> FullState {
@@ -153,8 +157,8 @@ mod tests {
         let intended =
             lerp_trajectory(state(0.0, 0.0, 1.0), state(10.0, 4.0, 1.0), 20).shifted(1.0);
         let (i, j) = (6, 12);
-        let start = FullState::from_sample(&original.samples[i]);
-        let goal = FullState::from_sample(&intended.samples[j]);
+        let start = original.samples[i].state;
+        let goal = intended.samples[j].state;
         let conn = lerp_trajectory(start, goal, 10);
         let out = integrate(&original, i, &conn, &intended, j).unwrap();
         assert!(out.jumps.iter().all(|&j| j <= JUNCTION_TOLERANCE));
@@ -180,8 +184,8 @@ mod tests {
     fn a_connector_that_misses_a_junction_is_refused() {
         let original = lerp_trajectory(state(0.0, 0.0, 1.0), state(10.0, 0.0, 1.0), 20);
         let intended = lerp_trajectory(state(0.0, 0.0, 1.0), state(10.0, 4.0, 1.0), 20);
-        let start = FullState::from_sample(&original.samples[5]);
-        let mut goal = FullState::from_sample(&intended.samples[10]);
+        let start = original.samples[5].state;
+        let mut goal = intended.samples[10].state;
         goal.phi_rad += 1e-3;
         let conn = lerp_trajectory(start, goal, 10);
         let e = integrate(&original, 5, &conn, &intended, 10).unwrap_err();

@@ -21,6 +21,7 @@
 use std::time::Instant;
 
 use shared::scenario::{Bounds, Obstacle, Pose};
+use shared::state::FullState;
 use shared::vehicle::VehicleParams;
 
 use super::error::SpliceError;
@@ -28,7 +29,6 @@ use super::geometry::pose_is_clear;
 use super::planner_api::{IntendedRequest, SplicePlanner};
 use crate::planner::geometry::ObstacleField;
 use crate::planner::plan::nearest_free;
-use crate::planner::types::FullState;
 use crate::trajectory::Trajectory;
 
 /// Index of the first sample at or after `t_s` (the last one when `t_s` is past the end).
@@ -46,9 +46,9 @@ pub fn node_at_or_after(traj: &Trajectory, t_s: f64) -> Option<usize> {
 pub fn plan_start_pose(current: &Trajectory, t0_s: f64) -> Option<Pose> {
     let s = &current.samples[node_at_or_after(current, t0_s)?];
     Some(Pose {
-        x: s.x_m,
-        y: s.y_m,
-        theta: s.theta_rad,
+        x: s.state.x_m,
+        y: s.state.y_m,
+        theta: s.state.theta_rad,
     })
 }
 
@@ -126,7 +126,7 @@ pub fn plan_intended<P: SplicePlanner + ?Sized>(
         ),
     })?;
     let node = &current.samples[start_index];
-    let exact = FullState::from_sample(node);
+    let exact = node.state;
     let (via, via_adjustment) = reachable_via(planner.vehicle(), obstacles, bounds, &exact, via);
     let via = via.as_slice();
     let mut last_err = None;
@@ -522,7 +522,7 @@ mod tests {
             .trajectory
             .samples
             .iter()
-            .map(|s| s.y_m)
+            .map(|s| s.state.y_m)
             .fold(f64::MIN, f64::max);
         assert!(
             max_y > (1.0 + PUSH_MARGIN_M) * psi.sin() - 1e-9,

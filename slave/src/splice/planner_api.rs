@@ -5,10 +5,10 @@
 use std::time::Instant;
 
 use shared::scenario::{Bounds, Obstacle, Pose};
+use shared::state::FullState;
 use shared::vehicle::VehicleParams;
 
 use super::error::BoxError;
-use crate::planner::types::FullState;
 use crate::trajectory::Trajectory;
 
 /// What the intended trajectory must do.
@@ -283,9 +283,10 @@ impl SplicePlanner for OcpSplicePlanner {
 /// circle collision check at every sample.
 #[cfg(test)]
 pub(crate) mod test_support {
+    use shared::state::TrajectorySample;
+
     use super::*;
     use crate::splice::geometry::pose_is_clear;
-    use crate::trajectory::TrajectorySample;
 
     /// Interpolates the full state linearly over `2 + distance / 2` seconds in `n` intervals.
     pub fn lerp_trajectory(start: FullState, goal: FullState, n: usize) -> Trajectory {
@@ -308,13 +309,15 @@ pub(crate) mod test_support {
                 let l = |i: usize| a[i] + w * (b[i] - a[i]);
                 TrajectorySample {
                     t_s: w * t_f,
-                    x_m: l(0),
-                    y_m: l(1),
-                    theta_rad: l(2),
-                    v_mps: l(3),
-                    phi_rad: l(4),
-                    a_mps2: l(5),
-                    omega_radps: l(6),
+                    state: FullState {
+                        x_m: l(0),
+                        y_m: l(1),
+                        theta_rad: l(2),
+                        v_mps: l(3),
+                        phi_rad: l(4),
+                        a_mps2: l(5),
+                        omega_radps: l(6),
+                    },
                 }
             })
             .collect();
@@ -397,7 +400,7 @@ pub(crate) mod test_support {
                     &self.vehicle,
                     obstacles,
                     bounds,
-                    [s.x_m, s.y_m, s.theta_rad],
+                    [s.state.x_m, s.state.y_m, s.state.theta_rad],
                     0.0,
                 )
             })
@@ -433,8 +436,8 @@ mod real_tests {
             c.duration_s(),
             t.elapsed().as_secs_f64() * 1e3
         );
-        let first = FullState::from_sample(&c.samples[0]).to_array();
-        let last = FullState::from_sample(c.samples.last().unwrap()).to_array();
+        let first = c.samples[0].state.to_array();
+        let last = c.samples.last().unwrap().state.to_array();
         for k in 0..7 {
             assert!(
                 (first[k] - start.to_array()[k]).abs() < 1e-6,

@@ -390,8 +390,9 @@ where
 
 #[cfg(test)]
 mod tests {
+    use shared::state::FullState;
+
     use super::*;
-    use crate::planner::types::FullState;
     use crate::splice::planner_api::test_support::{lerp_trajectory, LerpPlanner};
 
     fn job(version: u64, deadline: Option<Instant>) -> Job {

@@ -84,15 +84,26 @@ impl StopPlan {
         loop {
             let p = traj.sample_at(tau)?;
             if let Some((px, py)) = prev {
-                s_m += (p.x_m - px).hypot(p.y_m - py);
+                s_m += (p.state.x_m - px).hypot(p.state.y_m - py);
             }
-            prev = Some((p.x_m, p.y_m));
+            prev = Some((p.state.x_m, p.state.y_m));
             arc.push((tau, s_m));
             let contact = match &field {
                 None => Some(None),
                 Some(f) => {
-                    let (d, idx) = f.footprint_clearance_m(vehicle, p.x_m, p.y_m, p.theta_rad);
-                    if !footprint_in_bounds(vehicle, bounds, p.x_m, p.y_m, p.theta_rad) {
+                    let (d, idx) = f.footprint_clearance_m(
+                        vehicle,
+                        p.state.x_m,
+                        p.state.y_m,
+                        p.state.theta_rad,
+                    );
+                    if !footprint_in_bounds(
+                        vehicle,
+                        bounds,
+                        p.state.x_m,
+                        p.state.y_m,
+                        p.state.theta_rad,
+                    ) {
                         Some(None)
                     } else if d <= 0.0 {
                         Some(idx)
@@ -206,8 +217,9 @@ pub struct SpeedCap {
 
 #[cfg(test)]
 mod tests {
+    use shared::state::{FullState, TrajectorySample};
+
     use super::*;
-    use crate::trajectory::TrajectorySample;
 
     /// Straight along +x at a constant 2 m/s from x = -20 for 15 s.
     fn straight() -> Trajectory {
@@ -217,9 +229,11 @@ mod tests {
                     let t = k as f64 * 0.1;
                     TrajectorySample {
                         t_s: t,
-                        x_m: -20.0 + 2.0 * t,
-                        v_mps: 2.0,
-                        ..Default::default()
+                        state: FullState {
+                            x_m: -20.0 + 2.0 * t,
+                            v_mps: 2.0,
+                            ..Default::default()
+                        },
                     }
                 })
                 .collect(),

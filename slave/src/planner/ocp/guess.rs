@@ -2,12 +2,12 @@
 //! onto the shooting nodes.
 
 use shared::angle::wrap_to_pi;
+use shared::state::{FullState, TrajectorySample};
 use shared::vehicle::VehicleParams;
 
 use super::layout::{Layout, PHI, TH, V, X, Y};
 use super::{OcpError, OcpOptions, OcpSpec};
-use crate::planner::types::FullState;
-use crate::trajectory::{Trajectory, TrajectorySample};
+use crate::trajectory::Trajectory;
 
 /// Direction of travel (+1 forward, -1 reverse) at boundary state `s` of a move from `from` to
 /// `to`: the sign of its speed, or, at rest, whether the move's chord points along its heading.
@@ -199,35 +199,37 @@ pub fn paced_connector_guess(
         prev_theta = theta;
         samples.push(TrajectorySample {
             t_s: k as f64 * h_s,
-            x_m: p[0],
-            y_m: p[1],
-            theta_rad: theta,
-            v_mps: v.clamp(-vehicle.v_max_mps, vehicle.v_max_mps),
-            phi_rad: phi,
-            a_mps2: 0.0,
-            omega_radps: 0.0,
+            state: FullState {
+                x_m: p[0],
+                y_m: p[1],
+                theta_rad: theta,
+                v_mps: v.clamp(-vehicle.v_max_mps, vehicle.v_max_mps),
+                phi_rad: phi,
+                a_mps2: 0.0,
+                omega_radps: 0.0,
+            },
         });
     }
     // Boundary values exactly, heading of the goal continuous with the curve.
     let first = &mut samples[0];
-    first.theta_rad = start.theta_rad;
-    first.v_mps = start.v_mps;
-    first.phi_rad = start.phi_rad;
+    first.state.theta_rad = start.theta_rad;
+    first.state.v_mps = start.v_mps;
+    first.state.phi_rad = start.phi_rad;
     let last = &mut samples[n];
-    last.theta_rad = goal.theta_rad + nearest_turns(last.theta_rad - goal.theta_rad);
-    last.v_mps = goal.v_mps;
-    last.phi_rad = goal.phi_rad;
+    last.state.theta_rad = goal.theta_rad + nearest_turns(last.state.theta_rad - goal.theta_rad);
+    last.state.v_mps = goal.v_mps;
+    last.state.phi_rad = goal.phi_rad;
     for k in 0..n {
         let (a, b) = (samples[k], samples[k + 1]);
-        samples[k].a_mps2 =
-            ((b.v_mps - a.v_mps) / h_s).clamp(-vehicle.a_max_mps2, vehicle.a_max_mps2);
-        samples[k].omega_radps = ((b.phi_rad - a.phi_rad) / h_s)
+        samples[k].state.a_mps2 =
+            ((b.state.v_mps - a.state.v_mps) / h_s).clamp(-vehicle.a_max_mps2, vehicle.a_max_mps2);
+        samples[k].state.omega_radps = ((b.state.phi_rad - a.state.phi_rad) / h_s)
             .clamp(-vehicle.omega_max_radps, vehicle.omega_max_radps);
     }
-    samples[0].a_mps2 = start.a_mps2;
-    samples[0].omega_radps = start.omega_radps;
-    samples[n].a_mps2 = goal.a_mps2;
-    samples[n].omega_radps = goal.omega_radps;
+    samples[0].state.a_mps2 = start.a_mps2;
+    samples[0].state.omega_radps = start.omega_radps;
+    samples[n].state.a_mps2 = goal.a_mps2;
+    samples[n].state.omega_radps = goal.omega_radps;
     Trajectory { samples }
 }
 
@@ -251,8 +253,8 @@ pub fn chained_guess(
         let skip = usize::from(!out.samples.is_empty());
         if let Some(last) = out.samples.last_mut() {
             // The junction sample takes the next leg's first control.
-            last.a_mps2 = leg.samples[0].a_mps2;
-            last.omega_radps = leg.samples[0].omega_radps;
+            last.state.a_mps2 = leg.samples[0].state.a_mps2;
+            last.state.omega_radps = leg.samples[0].state.omega_radps;
         }
         out.samples
             .extend(leg.samples.iter().skip(skip).map(|s| TrajectorySample {
@@ -368,13 +370,13 @@ pub fn validate(spec: &OcpSpec, opts: &OcpOptions) -> Result<(), OcpError> {
     for (i, s) in spec.guess.samples.iter().enumerate() {
         let vals = [
             s.t_s,
-            s.x_m,
-            s.y_m,
-            s.theta_rad,
-            s.v_mps,
-            s.phi_rad,
-            s.a_mps2,
-            s.omega_radps,
+            s.state.x_m,
+            s.state.y_m,
+            s.state.theta_rad,
+            s.state.v_mps,
+            s.state.phi_rad,
+            s.state.a_mps2,
+            s.state.omega_radps,
         ];
         if vals.iter().any(|v| !v.is_finite()) {
             return bad(format!("guess.samples[{i}] has a non-finite field: {s:?}"));
@@ -471,16 +473,16 @@ pub fn initial_iterate(spec: &OcpSpec, opts: &OcpOptions, lay: &Layout) -> Vec<f
             continue;
         };
         let theta = if k == 0 {
-            smp.theta_rad
+            smp.state.theta_rad
         } else {
-            prev_theta + wrap_to_pi(smp.theta_rad - prev_theta)
+            prev_theta + wrap_to_pi(smp.state.theta_rad - prev_theta)
         };
         prev_theta = theta;
-        z[lay.s(k, X)] = smp.x_m;
-        z[lay.s(k, Y)] = smp.y_m;
+        z[lay.s(k, X)] = smp.state.x_m;
+        z[lay.s(k, Y)] = smp.state.y_m;
         z[lay.s(k, TH)] = theta;
-        z[lay.s(k, V)] = smp.v_mps.clamp(-veh.v_max_mps, veh.v_max_mps);
-        z[lay.s(k, PHI)] = smp.phi_rad.clamp(-veh.phi_max_rad, veh.phi_max_rad);
+        z[lay.s(k, V)] = smp.state.v_mps.clamp(-veh.v_max_mps, veh.v_max_mps);
+        z[lay.s(k, PHI)] = smp.state.phi_rad.clamp(-veh.phi_max_rad, veh.phi_max_rad);
     }
     // Align the whole heading sequence with the start (whole turns only).
     let shift = nearest_turns(spec.start.theta_rad - z[lay.s(0, TH)]);
@@ -533,9 +535,12 @@ mod tests {
         let t = connector_guess(&veh, &s, &g, 50);
         assert_eq!(t.samples.len(), 51);
         let l = t.samples.last().unwrap();
-        assert!((l.x_m - 12.0).abs() < 1e-12 && (l.y_m - 3.0).abs() < 1e-12);
-        assert!((l.theta_rad - 0.4).abs() < 1e-12);
-        assert!(t.samples.iter().all(|p| p.phi_rad.abs() <= veh.phi_max_rad));
+        assert!((l.state.x_m - 12.0).abs() < 1e-12 && (l.state.y_m - 3.0).abs() < 1e-12);
+        assert!((l.state.theta_rad - 0.4).abs() < 1e-12);
+        assert!(t
+            .samples
+            .iter()
+            .all(|p| p.state.phi_rad.abs() <= veh.phi_max_rad));
         assert!(t.duration_s() > 12.0 / veh.v_max_mps);
         assert!(t.duration_s() < 1.3 * 4.3406, "{}", t.duration_s());
     }
@@ -546,7 +551,7 @@ mod tests {
         let s = FullState::at_rest(0.0, 0.0, 0.0);
         let g = FullState::at_rest(-6.0, 0.0, 0.0);
         let t = connector_guess(&veh, &s, &g, 20);
-        assert!(t.samples[10].v_mps < 0.0);
-        assert!(t.samples[10].theta_rad.abs() < 1e-9);
+        assert!(t.samples[10].state.v_mps < 0.0);
+        assert!(t.samples[10].state.theta_rad.abs() < 1e-9);
     }
 }

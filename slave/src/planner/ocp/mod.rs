@@ -63,9 +63,10 @@ pub mod sqp;
 
 use std::time::Instant;
 
+use shared::state::FullState;
 use shared::vehicle::VehicleParams;
 
-use crate::planner::types::{FullState, NodeBoxes};
+use crate::planner::types::NodeBoxes;
 use crate::trajectory::Trajectory;
 
 pub use guess::{chained_guess, connector_guess, paced_connector_guess};

@@ -56,6 +56,7 @@
 use std::time::Instant;
 
 use nalgebra::{Matrix6, SymmetricEigen};
+use shared::state::{FullState, TrajectorySample};
 
 use super::ad::{interval_derivatives, interval_value, packed, NH, NP};
 use super::guess::{check_boundary, initial_iterate, validate};
@@ -63,7 +64,7 @@ use super::layout::{Layout, PHI, TH, V, X, Y};
 use super::qp::{Pattern, QpFailure, QpSolver, Rows};
 use super::{OcpError, OcpOptions, OcpSolution, OcpSpec};
 use crate::planner::types::NodeBoxes;
-use crate::trajectory::{Trajectory, TrajectorySample};
+use crate::trajectory::Trajectory;
 
 /// Large finite stand-in for "no bound" (clarabel rows must stay finite for data updates).
 const BIG: f64 = 1e9;
@@ -1194,13 +1195,15 @@ impl<'a> Sqp<'a> {
             };
             samples.push(TrajectorySample {
                 t_s,
-                x_m: z[lay.s(k, X)],
-                y_m: z[lay.s(k, Y)],
-                theta_rad: z[lay.s(k, TH)],
-                v_mps: z[lay.s(k, V)],
-                phi_rad: z[lay.s(k, PHI)],
-                a_mps2: a,
-                omega_radps: w,
+                state: FullState {
+                    x_m: z[lay.s(k, X)],
+                    y_m: z[lay.s(k, Y)],
+                    theta_rad: z[lay.s(k, TH)],
+                    v_mps: z[lay.s(k, V)],
+                    phi_rad: z[lay.s(k, PHI)],
+                    a_mps2: a,
+                    omega_radps: w,
+                },
             });
             if k < lay.n {
                 t_s += z[lay.h(k)];
