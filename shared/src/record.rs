@@ -1,6 +1,11 @@
 //! Session recording to MCAP: the channel layout, the typed payloads, a background writer fed
 //! from the hard-rate loops through a bounded queue, and the reader used by the report.
 //!
+//! The channels are one table ([`channels`], made by the `channel_table!` macro): each row gives a
+//! record kind's [`Record`] variant and payload type, its topic and its schema name; the topic
+//! constants, [`Record::topic`], [`Record::to_json`], [`Record::from_json`] and the JSON Schemas
+//! all come from that row.
+//!
 //! Every channel uses JSON message encoding with a JSON Schema (`jsonschema` schema encoding),
 //! which Foxglove and PlotJuggler open without plugins. Log times are the session's monotonic
 //! nanoseconds (the simulated clock in `--sim`), so a lockstep run with the same seed writes a
@@ -31,29 +36,6 @@ use serde::{Deserialize, Serialize};
 use crate::scenario::{Bounds, Pose};
 use crate::state::{FullState, TrajectorySample};
 use crate::vehicle::VehicleParams;
-
-/// Topic of [`SessionMeta`].
-pub const TOPIC_META: &str = "/session/meta";
-/// Topic of [`OperatorCommandRec`].
-pub const TOPIC_OPERATOR: &str = "/operator/command";
-/// Topic of [`VehicleStateRec`].
-pub const TOPIC_VEHICLE: &str = "/vehicle/state";
-/// Topic of [`TrajectoryRec`].
-pub const TOPIC_TRAJECTORY: &str = "/plan/trajectory";
-/// Topic of [`IntentionRec`].
-pub const TOPIC_INTENTION: &str = "/hir/intention";
-/// Topic of [`IntentionChangeRec`].
-pub const TOPIC_INTENTION_CHANGE: &str = "/hir/change";
-/// Topic of [`ThinkJobRec`].
-pub const TOPIC_THINK_JOB: &str = "/think/job";
-/// Topic of [`ThinkResultRec`].
-pub const TOPIC_THINK_RESULT: &str = "/think/result";
-/// Topic of [`FaultRec`].
-pub const TOPIC_FAULT: &str = "/faults";
-/// Topic of [`LoopStatsRec`].
-pub const TOPIC_LOOP_STATS: &str = "/loop/stats";
-/// Topic of [`RevealRec`].
-pub const TOPIC_REVEAL: &str = "/perception/reveal";
 
 /// Static description of a session, written once at the start.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -241,31 +223,112 @@ pub struct RevealRec {
     pub obstacle_index: usize,
 }
 
-/// Everything a loop can record. Large payloads are boxed so the queue slots stay small.
-#[derive(Debug, Clone, PartialEq)]
-pub enum Record {
+/// The channel table: one row per record kind, and everything derived from it (the topic
+/// constants, the [`Record`] enum, its topic / JSON encoding / decoding, and [`channels`]).
+///
+/// Row: `Variant(payload) => TOPIC_CONST = "topic", "schema name", sample;` where `sample` is a
+/// value of the payload's record type from which the channel's JSON Schema is derived (see
+/// [`schema_of`]). Rows are in channel-id order: a writer registers the channels in this order.
+macro_rules! channel_table {
+    ($(
+        $(#[$doc:meta])*
+        $variant:ident($payload:ty) => $topic_const:ident = $topic:literal, $schema_name:literal,
+            $sample:expr;
+    )*) => {
+        $(
+            #[doc = concat!("Topic of [`Record::", stringify!($variant), "`] (`", $topic, "`).")]
+            pub const $topic_const: &str = $topic;
+        )*
+
+        /// Everything a loop can record. Large payloads are boxed so the queue slots stay small.
+        #[derive(Debug, Clone, PartialEq)]
+        pub enum Record {
+            $( $(#[$doc])* $variant($payload), )*
+        }
+
+        impl Record {
+            /// The topic of the record's channel.
+            pub fn topic(&self) -> &'static str {
+                match self {
+                    $( Record::$variant(_) => $topic_const, )*
+                }
+            }
+
+            /// The record's JSON payload (the channel's message encoding).
+            pub fn to_json(&self) -> Result<Vec<u8>, serde_json::Error> {
+                match self {
+                    $( Record::$variant(m) => serde_json::to_vec(m), )*
+                }
+            }
+
+            /// Decodes a JSON payload read from channel `topic`; `None` for a topic that is not
+            /// one of the table's (a foreign channel in the file).
+            pub fn from_json(topic: &str, data: &[u8]) -> Result<Option<Self>, serde_json::Error> {
+                Ok(Some(match topic {
+                    $( $topic_const => Record::$variant(serde_json::from_slice(data)?), )*
+                    _ => return Ok(None),
+                }))
+            }
+        }
+
+        /// The channels of a recording, in channel-id order.
+        pub fn channels() -> Vec<Channel> {
+            vec![
+                $( Channel {
+                    topic: $topic_const,
+                    schema_name: $schema_name,
+                    schema: schema_of(&$sample),
+                }, )*
+            ]
+        }
+    };
+}
+
+channel_table! {
     /// Session description.
-    Meta(Box<SessionMeta>),
+    Meta(Box<SessionMeta>) => TOPIC_META = "/session/meta", "teleop.SessionMeta",
+        SessionMeta::schema_sample();
     /// Operator command.
-    Operator(OperatorCommandRec),
+    Operator(OperatorCommandRec) => TOPIC_OPERATOR = "/operator/command", "teleop.OperatorCommand",
+        OperatorCommandRec::default();
     /// Vehicle state.
-    Vehicle(VehicleStateRec),
+    Vehicle(VehicleStateRec) => TOPIC_VEHICLE = "/vehicle/state", "teleop.VehicleState",
+        VehicleStateRec::default();
     /// Adopted trajectory.
-    Trajectory(Box<TrajectoryRec>),
+    Trajectory(Box<TrajectoryRec>) => TOPIC_TRAJECTORY = "/plan/trajectory", "teleop.Trajectory",
+        TrajectoryRec::default();
     /// Decoded intention.
-    Intention(IntentionRec),
+    Intention(IntentionRec) => TOPIC_INTENTION = "/hir/intention", "teleop.Intention",
+        IntentionRec::default();
     /// Intention change.
-    IntentionChange(IntentionChangeRec),
+    IntentionChange(IntentionChangeRec) => TOPIC_INTENTION_CHANGE = "/hir/change",
+        "teleop.IntentionChange", IntentionChangeRec::default();
     /// Think job.
-    ThinkJob(ThinkJobRec),
+    ThinkJob(ThinkJobRec) => TOPIC_THINK_JOB = "/think/job", "teleop.ThinkJob",
+        ThinkJobRec::schema_sample();
     /// Think result.
-    ThinkResult(Box<ThinkResultRec>),
+    ThinkResult(Box<ThinkResultRec>) => TOPIC_THINK_RESULT = "/think/result", "teleop.ThinkResult",
+        ThinkResultRec::default();
     /// Fault.
-    Fault(Box<FaultRec>),
+    Fault(Box<FaultRec>) => TOPIC_FAULT = "/faults", "teleop.Fault",
+        FaultRec::default();
     /// Loop statistics.
-    LoopStats(LoopStatsRec),
+    LoopStats(LoopStatsRec) => TOPIC_LOOP_STATS = "/loop/stats", "teleop.LoopStats",
+        LoopStatsRec::default();
     /// Obstacle revealed.
-    Reveal(RevealRec),
+    Reveal(RevealRec) => TOPIC_REVEAL = "/perception/reveal", "teleop.Reveal",
+        RevealRec::default();
+}
+
+/// One channel of a recording: its topic and the JSON Schema of its messages.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Channel {
+    /// Topic.
+    pub topic: &'static str,
+    /// Schema name (`teleop.*`).
+    pub schema_name: &'static str,
+    /// JSON Schema (`jsonschema` encoding) of the messages.
+    pub schema: String,
 }
 
 /// The JSON type name of a serialised value.
@@ -295,135 +358,51 @@ fn schema_of<T: Serialize>(sample: &T) -> String {
     serde_json::json!({ "type": "object", "properties": props }).to_string()
 }
 
-/// The channels of a recording: (topic, schema name, JSON schema).
-fn channel_table() -> Vec<(&'static str, &'static str, String)> {
-    let pose = Pose {
-        x: 0.0,
-        y: 0.0,
-        theta: 0.0,
-    };
-    let meta = SessionMeta {
-        writer: String::new(),
-        case_id: 0,
-        seed: 0,
-        delay_fwd_ms: 0.0,
-        delay_back_ms: 0.0,
-        rate_hz: 0.0,
-        vehicle: VehicleParams::default(),
-        bounds: Bounds {
-            x_min: 0.0,
-            x_max: 0.0,
-            y_min: 0.0,
-            y_max: 0.0,
-        },
-        start: pose,
-        goal: pose,
-        middle_goals: Vec::new(),
-        obstacles: Vec::new(),
-        revealed_at_t0: Vec::new(),
-        t0_s: Some(0.0),
-    };
-    let job = ThinkJobRec {
-        t_s: 0.0,
-        job_id: 0,
-        goal: pose,
-        t0_traj_s: 0.0,
-    };
-    vec![
-        (TOPIC_META, "teleop.SessionMeta", schema_of(&meta)),
-        (
-            TOPIC_OPERATOR,
-            "teleop.OperatorCommand",
-            schema_of(&OperatorCommandRec::default()),
-        ),
-        (
-            TOPIC_VEHICLE,
-            "teleop.VehicleState",
-            schema_of(&VehicleStateRec::default()),
-        ),
-        (
-            TOPIC_TRAJECTORY,
-            "teleop.Trajectory",
-            schema_of(&TrajectoryRec::default()),
-        ),
-        (
-            TOPIC_INTENTION,
-            "teleop.Intention",
-            schema_of(&IntentionRec::default()),
-        ),
-        (
-            TOPIC_INTENTION_CHANGE,
-            "teleop.IntentionChange",
-            schema_of(&IntentionChangeRec::default()),
-        ),
-        (TOPIC_THINK_JOB, "teleop.ThinkJob", schema_of(&job)),
-        (
-            TOPIC_THINK_RESULT,
-            "teleop.ThinkResult",
-            schema_of(&ThinkResultRec::default()),
-        ),
-        (TOPIC_FAULT, "teleop.Fault", schema_of(&FaultRec::default())),
-        (
-            TOPIC_LOOP_STATS,
-            "teleop.LoopStats",
-            schema_of(&LoopStatsRec::default()),
-        ),
-        (
-            TOPIC_REVEAL,
-            "teleop.Reveal",
-            schema_of(&RevealRec::default()),
-        ),
-    ]
+impl SessionMeta {
+    /// The value the channel schema is derived from (`t0_s` set, so it is typed `number`).
+    fn schema_sample() -> Self {
+        let pose = Pose {
+            x: 0.0,
+            y: 0.0,
+            theta: 0.0,
+        };
+        SessionMeta {
+            writer: String::new(),
+            case_id: 0,
+            seed: 0,
+            delay_fwd_ms: 0.0,
+            delay_back_ms: 0.0,
+            rate_hz: 0.0,
+            vehicle: VehicleParams::default(),
+            bounds: Bounds {
+                x_min: 0.0,
+                x_max: 0.0,
+                y_min: 0.0,
+                y_max: 0.0,
+            },
+            start: pose,
+            goal: pose,
+            middle_goals: Vec::new(),
+            obstacles: Vec::new(),
+            revealed_at_t0: Vec::new(),
+            t0_s: Some(0.0),
+        }
+    }
 }
 
-impl Record {
-    fn topic(&self) -> &'static str {
-        match self {
-            Record::Meta(_) => TOPIC_META,
-            Record::Operator(_) => TOPIC_OPERATOR,
-            Record::Vehicle(_) => TOPIC_VEHICLE,
-            Record::Trajectory(_) => TOPIC_TRAJECTORY,
-            Record::Intention(_) => TOPIC_INTENTION,
-            Record::IntentionChange(_) => TOPIC_INTENTION_CHANGE,
-            Record::ThinkJob(_) => TOPIC_THINK_JOB,
-            Record::ThinkResult(_) => TOPIC_THINK_RESULT,
-            Record::Fault(_) => TOPIC_FAULT,
-            Record::LoopStats(_) => TOPIC_LOOP_STATS,
-            Record::Reveal(_) => TOPIC_REVEAL,
+impl ThinkJobRec {
+    /// The value the channel schema is derived from (`Pose` has no default).
+    fn schema_sample() -> Self {
+        ThinkJobRec {
+            t_s: 0.0,
+            job_id: 0,
+            goal: Pose {
+                x: 0.0,
+                y: 0.0,
+                theta: 0.0,
+            },
+            t0_traj_s: 0.0,
         }
-    }
-
-    fn to_json(&self) -> Result<Vec<u8>, serde_json::Error> {
-        match self {
-            Record::Meta(m) => serde_json::to_vec(m),
-            Record::Operator(m) => serde_json::to_vec(m),
-            Record::Vehicle(m) => serde_json::to_vec(m),
-            Record::Trajectory(m) => serde_json::to_vec(m),
-            Record::Intention(m) => serde_json::to_vec(m),
-            Record::IntentionChange(m) => serde_json::to_vec(m),
-            Record::ThinkJob(m) => serde_json::to_vec(m),
-            Record::ThinkResult(m) => serde_json::to_vec(m),
-            Record::Fault(m) => serde_json::to_vec(m),
-            Record::LoopStats(m) => serde_json::to_vec(m),
-            Record::Reveal(m) => serde_json::to_vec(m),
-        }
-    }
-
-    fn from_json(topic: &str, data: &[u8]) -> Result<Option<Self>, serde_json::Error> {
-        Ok(Some(match topic {
-            TOPIC_META => Record::Meta(Box::new(serde_json::from_slice(data)?)),
-            TOPIC_OPERATOR => Record::Operator(serde_json::from_slice(data)?),
-            TOPIC_VEHICLE => Record::Vehicle(serde_json::from_slice(data)?),
-            TOPIC_TRAJECTORY => Record::Trajectory(Box::new(serde_json::from_slice(data)?)),
-            TOPIC_INTENTION => Record::Intention(serde_json::from_slice(data)?),
-            TOPIC_INTENTION_CHANGE => Record::IntentionChange(serde_json::from_slice(data)?),
-            TOPIC_THINK_JOB => Record::ThinkJob(serde_json::from_slice(data)?),
-            TOPIC_THINK_RESULT => Record::ThinkResult(Box::new(serde_json::from_slice(data)?)),
-            TOPIC_FAULT => Record::Fault(Box::new(serde_json::from_slice(data)?)),
-            TOPIC_LOOP_STATS => Record::LoopStats(serde_json::from_slice(data)?),
-            TOPIC_REVEAL => Record::Reveal(serde_json::from_slice(data)?),
-            _ => return Ok(None),
-        }))
     }
 }
 
@@ -513,14 +492,14 @@ impl McapRecorder {
             .create(BufWriter::new(file))
             .map_err(|e| mcap_err("create", e))?;
         let mut channel_ids = BTreeMap::new();
-        for (topic, schema_name, schema) in channel_table() {
+        for c in channels() {
             let sid = writer
-                .add_schema(schema_name, "jsonschema", schema.as_bytes())
+                .add_schema(c.schema_name, "jsonschema", c.schema.as_bytes())
                 .map_err(|e| mcap_err("add schema", e))?;
             let cid = writer
-                .add_channel(sid, topic, "json", &BTreeMap::new())
+                .add_channel(sid, c.topic, "json", &BTreeMap::new())
                 .map_err(|e| mcap_err("add channel", e))?;
-            channel_ids.insert(topic, cid);
+            channel_ids.insert(c.topic, cid);
         }
         Ok(Self {
             path,
@@ -1001,11 +980,11 @@ mod tests {
 
     #[test]
     fn schemas_list_every_serialised_field_with_its_type() {
-        let table = channel_table();
+        let table = channels();
         assert_eq!(table.len(), 11, "one channel per record kind");
         let schema = |topic: &str| -> serde_json::Value {
-            let (_, _, s) = table.iter().find(|(t, _, _)| *t == topic).expect(topic);
-            serde_json::from_str(s).expect("valid JSON")
+            let c = table.iter().find(|c| c.topic == topic).expect(topic);
+            serde_json::from_str(&c.schema).expect("valid JSON")
         };
         let vehicle = schema(TOPIC_VEHICLE);
         let props = vehicle["properties"].as_object().expect("properties");
