@@ -1,6 +1,6 @@
-//! Benches over the project's own link: `shared::ipc::{IpcNode, LinkSender, LinkReceiver}` on the
+//! Benches over the project's own link: `hsc_ipc::node::{IpcNode, LinkSender, LinkReceiver}` on the
 //! services `shared::link::{OPERATOR_COMMAND_SERVICE, VEHICLE_STATE_SERVICE}` with the QoS both
-//! processes request (`shared::link::link_qos`), carrying `OperatorCommand` out and
+//! processes request (`hsc_ipc::qos::link_qos`), carrying `OperatorCommand` out and
 //! `VehicleState` back.
 //!
 //! - [`round_trip`]: master -> slave -> master with zero injected delay; the "slave" thread echoes
@@ -15,14 +15,15 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Barrier};
 use std::time::Duration;
 
+use hsc_ipc::node::{Ipc, IpcNode, LinkReceiver, LinkSender};
+use hsc_ipc::qos::link_qos;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::*;
 use shared::clock::monotonic_ns;
 use shared::config::Rates;
 use shared::delay_line::DelayProfile;
-use shared::ipc::{Ipc, IpcNode, LinkReceiver, LinkSender};
-use shared::link::{link_qos, LinkConfig, OPERATOR_COMMAND_SERVICE, VEHICLE_STATE_SERVICE};
+use shared::link::{LinkConfig, OPERATOR_COMMAND_SERVICE, VEHICLE_STATE_SERVICE};
 use shared::messages::{OperatorCommand, VehicleState};
 use shared::state::FullState;
 
@@ -50,7 +51,7 @@ pub fn unique_prefix(what: &str) -> String {
     )
 }
 
-fn map_ipc(e: shared::ipc::IpcError) -> IpcBenchError {
+fn map_ipc(e: hsc_ipc::node::IpcError) -> IpcBenchError {
     IpcBenchError::Iceoryx {
         what: "project link".into(),
         detail: e.to_string(),
@@ -65,7 +66,7 @@ struct Events {
 }
 
 fn events(prefix: &str, out_service: &str, in_service: &str) -> Result<Events, IpcBenchError> {
-    let config = shared::ipc::iox_config(prefix).map_err(map_ipc)?;
+    let config = hsc_ipc::node::iox_config(prefix).map_err(map_ipc)?;
     let node = NodeBuilder::new()
         .config(&config)
         .signal_handling_mode(SignalHandlingMode::Disabled)

@@ -24,7 +24,8 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
-use shared::record::{Record, Recording};
+use hsc_record::Recording;
+use shared::record::Record;
 
 use crate::procs::{scratch_dir, spawn_emulator_with, spawn_master, ChildGuard};
 use crate::project_link::unique_prefix;

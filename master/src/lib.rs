@@ -8,7 +8,6 @@
 //! - [`core`]: the master's per-cycle step function (pure; used by the binary and the simulation).
 //! - [`scripted`]: scripted force profiles (constant, steps, sine, CSV).
 //! - [`joystick`]: the `--joystick SPEC` syntax and opening of force sources.
-//! - [`rt`]: re-export of `shared::rt` (absolute deadlines, skip-and-count, SCHED_FIFO / mlockall).
 //! - [`cli`]: the `master` binary's options and runner.
 
 pub mod cli;
@@ -18,6 +17,5 @@ pub mod force_source;
 pub mod haptics;
 pub mod joystick;
 pub mod operator;
-pub use shared::rt;
 pub mod scripted;
 pub mod serial_source;

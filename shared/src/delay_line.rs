@@ -6,7 +6,7 @@
 //! [`DelayProfile::allow_reorder`] is set, release times are made non-decreasing
 //! (`release_i = max(stamp_i + d_i, release_{i-1})`), so jitter never reorders items and never
 //! pushes one later than `stamp + delay + jitter`. The line has a fixed capacity chosen by the
-//! caller (see [`crate::link::LinkQos`]); when a push would overflow it, the oldest held item is
+//! caller (see `hsc_ipc::qos::LinkQos`); when a push would overflow it, the oldest held item is
 //! dropped and counted in [`DelayLineStats::overflow_dropped`], never silently.
 //!
 //! The logic is generic over the held item, so it is unit-tested on plain values and used

@@ -1,11 +1,14 @@
 //! The two messages that cross the master <-> slave link, as fixed-size `#[repr(C)]` payloads
-//! that iceoryx2 can place in shared memory ([`ZeroCopySend`], stable `#[type_name]`).
+//! that iceoryx2 can place in shared memory ([`ZeroCopySend`] from iceoryx2's own
+//! `iceoryx2-bb-elementary-traits`, derived; stable `#[type_name]`). This crate does not depend
+//! on iceoryx2 itself: `hsc-ipc` sends and receives these types.
 //!
 //! Every message carries a sequence number and a source timestamp (monotonic ns, stamped by the
 //! sender) so that the receiver can measure age and loss. Fields are ordered largest-first so the
 //! layout has no implicit padding.
 
-use iceoryx2::prelude::ZeroCopySend;
+use iceoryx2_bb_derive_macros::ZeroCopySend;
+use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
 
 use crate::state::FullState;
 

@@ -7,7 +7,8 @@
 //! flatten it, so the recorded JSON keeps the field names `x_m .. omega_radps`). The kinematic
 //! bicycle's own 5-state `[x, y, theta, v, phi]` converts at that edge (the `vehicle` crate).
 
-use iceoryx2::prelude::ZeroCopySend;
+use iceoryx2_bb_derive_macros::ZeroCopySend;
+use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
 use serde::{Deserialize, Serialize};
 
 /// The full state used at the two ends of an OCP, at splice junctions, in trajectories, on the

@@ -1,6 +1,6 @@
 //! The fully wired session inside the deployed `slave` process (`slave --session`): the
 //! [`Session`] step with the asynchronous think worker ([`WorkerThink`]) and the background MCAP
-//! recorder ([`shared::record::spawn_recorder`]).
+//! recorder ([`hsc_record::spawn_recorder`]).
 //!
 //! The session clock starts at the source stamp of the first operator command (master and slave
 //! share CLOCK_MONOTONIC on one host), so the case's t0 (obstacle reveal, middle goals) is measured
@@ -10,12 +10,13 @@
 use std::path::Path;
 
 use anyhow::Context;
+use hsc_record::{spawn_recorder, RecordSender, RecorderThread};
 use shared::config::Config;
 use shared::messages::{OperatorCommand, VehicleState};
-use shared::record::{spawn_recorder, Record, RecordSender, RecorderThread};
+use shared::record::{NullSink, Record, RecordSink};
 
 use crate::hir::GaussianHmm;
-use crate::session::{NullSink, RecordSink, Session, SessionPlanner, WorkerThink};
+use crate::session::{Session, SessionPlanner, WorkerThink};
 use crate::sim::setup::{setup_case, CaseSetup, SetupOptions};
 
 /// Margin between a think's deadline and the vehicle reaching the splice's first junction, s.

@@ -44,8 +44,8 @@ use shared::messages::{
     planner_status, vehicle_fault, OperatorCommand, VehicleState, INTENTION_NONE,
 };
 use shared::record::{
-    FaultRec, IntentionChangeRec, IntentionRec, OperatorCommandRec, Record, RevealRec, ThinkJobRec,
-    ThinkResultRec, TrajectoryRec, VehicleStateRec,
+    FaultRec, IntentionChangeRec, IntentionRec, OperatorCommandRec, Record, RecordSink, RevealRec,
+    ThinkJobRec, ThinkResultRec, TrajectoryRec, VehicleStateRec,
 };
 use shared::scenario::{Bounds, Obstacle, Pose};
 use shared::state::FullState;
@@ -92,31 +92,6 @@ pub fn time_to_cover_s(plan_s: f64, sigma: f64, rate_per_s: f64) -> f64 {
     } else {
         t1 + (d - p1)
     }
-}
-
-/// Where a session writes its records.
-pub trait RecordSink {
-    /// Takes one record at log time `t_ns`.
-    fn record(&mut self, t_ns: u64, record: Record);
-}
-
-impl RecordSink for Vec<(u64, Record)> {
-    fn record(&mut self, t_ns: u64, record: Record) {
-        self.push((t_ns, record));
-    }
-}
-
-impl RecordSink for shared::record::RecordSender {
-    fn record(&mut self, t_ns: u64, record: Record) {
-        self.push(t_ns, record);
-    }
-}
-
-/// A sink that drops everything.
-pub struct NullSink;
-
-impl RecordSink for NullSink {
-    fn record(&mut self, _t_ns: u64, _record: Record) {}
 }
 
 /// What a think produced.

@@ -174,19 +174,19 @@ impl Drop for Proc {
 /// Follows the slave's `VehicleState` stream from the test process (a real iceoryx2 subscriber
 /// with the link's QoS and no injected delay).
 pub struct StateProbe {
-    _node: shared::ipc::IpcNode,
-    rx: shared::ipc::LinkReceiver<shared::messages::VehicleState>,
+    _node: hsc_ipc::node::IpcNode,
+    rx: hsc_ipc::node::LinkReceiver<shared::messages::VehicleState>,
     last: Option<shared::messages::VehicleState>,
 }
 
 impl StateProbe {
     /// Subscribes under `prefix`.
     pub fn new(prefix: &str) -> anyhow::Result<Self> {
-        let node = shared::ipc::IpcNode::new(prefix, "probe")?;
+        let node = hsc_ipc::node::IpcNode::new(prefix, "probe")?;
         let c = shared::config::Config::default();
         let rx = node.receiver(
             shared::link::VEHICLE_STATE_SERVICE,
-            &shared::link::link_qos(&c.link, c.rates.slave_hz),
+            &hsc_ipc::qos::link_qos(&c.link, c.rates.slave_hz),
             shared::delay_line::DelayProfile::default(),
             0,
         )?;
@@ -312,7 +312,7 @@ mod tests {
         let b = unique_prefix("a b/c");
         assert_ne!(a, b);
         assert!(a.starts_with("hsct_a_b_c_"));
-        assert!(shared::ipc::validate_prefix(&a).is_ok());
+        assert!(hsc_ipc::node::validate_prefix(&a).is_ok());
     }
 
     #[test]

@@ -38,7 +38,7 @@ fn sim(case: u32, seed: u64, dir: &Path) -> (Vec<u8>, Summary) {
         },
     )
     .expect("simulation");
-    let rec = shared::record::Recording::read(&path).expect("recording readable");
+    let rec = hsc_record::Recording::read(&path).expect("recording readable");
     (std::fs::read(&path).expect("bytes"), summarise(&rec))
 }
 

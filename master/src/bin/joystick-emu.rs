@@ -50,7 +50,7 @@ struct Args {
     #[arg(long, value_name = "K")]
     reveal: Vec<usize>,
     /// iceoryx2 prefix of master and slave (the operator's screen).
-    #[arg(long, default_value = shared::cli::DEFAULT_IOX_PREFIX)]
+    #[arg(long, default_value = hsc_cli::DEFAULT_IOX_PREFIX)]
     iox_prefix: String,
     /// One-way link delay, each way, ms: the operator's screen lags the vehicle by it.
     #[arg(long, default_value_t = 0.0)]

@@ -11,10 +11,11 @@
 
 use std::path::PathBuf;
 
+use hsc_ipc::node::{IpcError, IpcNode, LinkReceiver};
+use hsc_ipc::qos::link_qos;
 use shared::config::Config;
 use shared::delay_line::DelayProfile;
-use shared::ipc::{IpcError, IpcNode, LinkReceiver};
-use shared::link::{link_qos, VEHICLE_STATE_SERVICE};
+use shared::link::VEHICLE_STATE_SERVICE;
 use shared::messages::VehicleState;
 use shared::scenario::{Case, Scenario, ScenarioError};
 

@@ -10,14 +10,15 @@ use std::path::PathBuf;
 use std::sync::atomic::Ordering;
 
 use anyhow::Context;
+use hsc_cli::CommonArgs;
+use hsc_ipc::node::{start_node, StartedNode};
+use hsc_ipc::qos::link_qos;
+use hsc_ipc::rt::{enable_realtime, Periodic};
 use serde::Serialize;
-use shared::cli::CommonArgs;
 use shared::clock::{Clock, MonotonicClock, NS_PER_S};
 use shared::config::Config;
-use shared::ipc::{start_node, StartedNode};
-use shared::link::{link_qos, OPERATOR_COMMAND_SERVICE, VEHICLE_STATE_SERVICE};
+use shared::link::{OPERATOR_COMMAND_SERVICE, VEHICLE_STATE_SERVICE};
 use shared::messages::{OperatorCommand, VehicleState};
-use shared::rt::{enable_realtime, Periodic};
 use shared::scenario::{Pose, Scenario};
 use shared::stats::{Event, EventLog, PercentilesMs, PercentilesUs, UsHistogram};
 

@@ -8,10 +8,11 @@
 
 use std::path::{Path, PathBuf};
 
+use hsc_record::Recording;
 use plotters::coord::Shift;
 use plotters::element::DashedPathElement;
 use plotters::prelude::*;
-use shared::record::{OperatorCommandRec, Record, Recording, TrajectoryRec, VehicleStateRec};
+use shared::record::{OperatorCommandRec, Record, TrajectoryRec, VehicleStateRec};
 use shared::scenario::Pose;
 
 /// What the figures are drawn from, extracted once from a recording.

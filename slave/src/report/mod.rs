@@ -9,7 +9,7 @@ pub mod summary;
 
 use std::path::{Path, PathBuf};
 
-use shared::record::{RecordError, Recording};
+use hsc_record::{RecordError, Recording};
 
 pub use summary::{summarise, Summary};
 

@@ -2,7 +2,8 @@
 //! the driven footprint (checked with the planner's independent verifier), limits, replans,
 //! think timings, tracking error, splice continuity.
 
-use shared::record::{Recording, TrajectoryRec, VehicleStateRec};
+use hsc_record::Recording;
+use shared::record::{TrajectoryRec, VehicleStateRec};
 use shared::scenario::{Obstacle, Pose};
 use shared::state::TrajectorySample;
 

@@ -10,12 +10,13 @@ pub mod setup;
 
 use std::path::{Path, PathBuf};
 
+use hsc_record::{McapRecorder, RecordError};
 use master::core::MasterCore;
 use master::force_source::ForceSource;
 use master::operator::{OperatorView, ScriptedOperator};
 use shared::delay_line::{DelayLine, DelayProfile};
 use shared::messages::{OperatorCommand, VehicleState};
-use shared::record::{LoopStatsRec, McapRecorder, Record, RecordError};
+use shared::record::{LoopStatsRec, Record};
 
 use crate::hir::GaussianHmm;
 use crate::session::{Session, SimThink, ThinkPort};

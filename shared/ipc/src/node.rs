@@ -2,7 +2,7 @@
 //! [`LinkSender`] and a [`LinkReceiver`] that moves every received iceoryx2 sample (not a copy)
 //! into a [`DelayLine`] and hands it out when due, tracking sequence gaps and peer restarts.
 //!
-//! Both sides open the services with [`crate::link::link_qos`]. Crashed peers leave stale
+//! Both sides open the services with [`crate::qos::link_qos`]. Crashed peers leave stale
 //! resources; [`IpcNode::cleanup_dead_nodes`] removes them (iceoryx2 dead-node cleanup), and a
 //! new node also cleans up dead ones when it is created.
 //!
@@ -18,12 +18,13 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use iceoryx2::sample::Sample;
-
-use crate::delay_line::{
+use shared::delay_line::{
     Admission, DelayLine, DelayLineError, DelayLineStats, DelayProfile, Released,
 };
-use crate::link::{LinkQos, SeqTracker};
-use crate::messages::Stamped;
+use shared::link::SeqTracker;
+use shared::messages::Stamped;
+
+use crate::qos::LinkQos;
 
 /// The iceoryx2 service type used between the processes (inter-process, single-threaded ports).
 pub type Ipc = iceoryx2::service::ipc::Service;
@@ -434,9 +435,10 @@ impl<T: Debug + ZeroCopySend + Stamped + 'static> LinkReceiver<T> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::clock::{Clock, MonotonicClock, NS_PER_S};
-    use crate::link::{link_qos, LinkConfig};
-    use crate::messages::OperatorCommand;
+    use crate::qos::link_qos;
+    use shared::clock::{Clock, MonotonicClock, NS_PER_S};
+    use shared::link::LinkConfig;
+    use shared::messages::OperatorCommand;
 
     fn prefix(name: &str) -> String {
         format!("hsct_unit_{name}_{}_", std::process::id())

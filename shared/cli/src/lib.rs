@@ -1,8 +1,9 @@
-//! Command-line options both binaries share (clap), and how they turn into a [`Config`].
+//! Command-line options the `master` and `slave` binaries share (clap), and how they turn into a
+//! [`Config`]. Only binary packages depend on this crate: libraries take a `Config`, not flags.
 
 use std::path::PathBuf;
 
-use crate::config::{Config, ConfigError, Overrides};
+use shared::config::{Config, ConfigError, Overrides};
 
 /// Default iceoryx2 prefix; tests and parallel runs pass their own with `--iox-prefix`.
 pub const DEFAULT_IOX_PREFIX: &str = "hsc_";
