@@ -162,9 +162,8 @@ impl MasterCore {
 
 #[cfg(test)]
 mod tests {
-    use shared::state::FullState;
-
     use super::*;
+    use shared::state::FullState;
 
     const MS: u64 = 1_000_000;
 

@@ -283,10 +283,9 @@ pub fn track_step_capped(
 
 #[cfg(test)]
 mod tests {
-    use shared::state::FullState;
-
     use super::*;
     use crate::bicycle::rk4_step;
+    use shared::state::FullState;
 
     /// Drives an open-loop control sequence through RK4 and records it as a trajectory.
     fn rollout(x0: [f64; 5], controls: &[(f64, f64)], dt: f64, l: f64) -> Trajectory {

@@ -271,10 +271,9 @@ pub fn build_corridor(
 
 #[cfg(test)]
 mod tests {
+    use super::*;
     use shared::scenario::Obstacle;
     use shared::state::{FullState, TrajectorySample};
-
-    use super::*;
 
     fn bounds() -> Bounds {
         Bounds::square(25.0)

@@ -190,9 +190,8 @@ fn draw_on<DB: DrawingBackend>(
 
 #[cfg(test)]
 mod tests {
-    use shared::state::{FullState, TrajectorySample};
-
     use super::*;
+    use shared::state::{FullState, TrajectorySample};
 
     #[test]
     fn writes_an_svg_and_reports_a_bad_path() {

@@ -354,9 +354,8 @@ pub fn min_clearance_with_field(
 
 #[cfg(test)]
 mod tests {
-    use shared::state::{FullState, TrajectorySample};
-
     use super::*;
+    use shared::state::{FullState, TrajectorySample};
 
     fn bounds() -> Bounds {
         Bounds::square(25.0)

@@ -461,10 +461,9 @@ pub fn select<P: SplicePlanner + ?Sized>(
 
 #[cfg(test)]
 mod tests {
-    use shared::state::FullState;
-
     use super::*;
     use crate::splice::planner_api::test_support::{lerp_trajectory, LerpPlanner};
+    use shared::state::FullState;
 
     fn bounds() -> Bounds {
         Bounds::square(30.0)

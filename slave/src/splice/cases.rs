@@ -205,9 +205,8 @@ pub fn case2_think<P: SplicePlanner + ?Sized>(
 
 #[cfg(test)]
 mod tests {
-    use shared::scenario::{paper_scenario_path, Scenario};
-
     use super::*;
+    use shared::scenario::{paper_scenario_path, Scenario};
 
     #[test]
     fn case2_reveals_one_obstacle_and_case3_adds_middle_goals() {

@@ -196,10 +196,9 @@ fn draw_on<DB: DrawingBackend>(
 
 #[cfg(test)]
 mod tests {
-    use shared::state::FullState;
-
     use super::*;
     use crate::splice::planner_api::test_support::lerp_trajectory;
+    use shared::state::FullState;
 
     #[test]
     fn draws_an_svg_and_reports_unwritable_paths() {

@@ -283,10 +283,9 @@ impl SplicePlanner for OcpSplicePlanner {
 /// circle collision check at every sample.
 #[cfg(test)]
 pub(crate) mod test_support {
-    use shared::state::TrajectorySample;
-
     use super::*;
     use crate::splice::geometry::pose_is_clear;
+    use shared::state::TrajectorySample;
 
     /// Interpolates the full state linearly over `2 + distance / 2` seconds in `n` intervals.
     pub fn lerp_trajectory(start: FullState, goal: FullState, n: usize) -> Trajectory {

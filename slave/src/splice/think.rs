@@ -390,10 +390,9 @@ where
 
 #[cfg(test)]
 mod tests {
-    use shared::state::FullState;
-
     use super::*;
     use crate::splice::planner_api::test_support::{lerp_trajectory, LerpPlanner};
+    use shared::state::FullState;
 
     fn job(version: u64, deadline: Option<Instant>) -> Job {
         let current = lerp_trajectory(

@@ -217,9 +217,8 @@ pub struct SpeedCap {
 
 #[cfg(test)]
 mod tests {
-    use shared::state::{FullState, TrajectorySample};
-
     use super::*;
+    use shared::state::{FullState, TrajectorySample};
 
     /// Straight along +x at a constant 2 m/s from x = -20 for 15 s.
     fn straight() -> Trajectory {
