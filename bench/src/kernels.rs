@@ -21,7 +21,7 @@ use slave::planner::verify::{verify, VerifyTolerances};
 use slave::splice::planner_api::OcpSplicePlanner;
 use slave::splice::think::think;
 use slave::splice::SamplingSettings;
-use slave::trajectory::Trajectory;
+use vehicle_model::trajectory::Trajectory;
 
 use crate::cli::Settings;
 use crate::stats::{Recorder, Summary};
@@ -139,7 +139,7 @@ fn online_step(settings: &Settings) -> Row {
 fn connector_n50(
     settings: &Settings,
     vehicle: &VehicleParams,
-) -> (Row, Option<slave::trajectory::Trajectory>) {
+) -> (Row, Option<vehicle_model::trajectory::Trajectory>) {
     let id = "kernels.ocp.connector_n50";
     let name = "connector OCP, N = 50 ((0,0,0,v=2) -> (12,3,0.4,v=2))";
     let start = FullState {

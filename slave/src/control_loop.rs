@@ -2,7 +2,7 @@
 //! clocks): newest operator command -> control -> limited RK4 vehicle step -> [`VehicleState`].
 //!
 //! Until the planner is wired in, axis 1's speed reference drives the speed and axis 2's
-//! steering reference the steering angle ([`crate::vehicle_sim::direct_drive`]). When the newest
+//! steering reference the steering angle ([`vehicle_model::vehicle_sim::direct_drive`]). When the newest
 //! command is older than the timeout, the vehicle brakes to a stop at a_max and recovers as soon
 //! as a fresh command arrives. The binary's loop and the lockstep simulation both drive
 //! [`SlaveCore::step`].
@@ -14,9 +14,8 @@ use shared::messages::{
 };
 use shared::scenario::Pose;
 use shared::vehicle::VehicleParams;
-
-use crate::bicycle::BicycleState;
-use crate::vehicle_sim::{brake, direct_drive, step};
+use vehicle_model::bicycle::BicycleState;
+use vehicle_model::vehicle_sim::{brake, direct_drive, step};
 
 /// Counters of a [`SlaveCore`].
 #[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]

@@ -50,8 +50,10 @@ use shared::record::{
 use shared::scenario::{Bounds, Obstacle, Pose};
 use shared::state::FullState;
 use shared::vehicle::VehicleParams;
+use vehicle_model::bicycle::BicycleState;
+use vehicle_model::trajectory::Trajectory;
+use vehicle_model::vehicle_sim::{brake, step as vehicle_step};
 
-use crate::bicycle::BicycleState;
 use crate::hir::{DecoderOptions, GaussianHmm, OnlineDecoder};
 use crate::splice::error::BoxError;
 use crate::splice::intended::plan_start_pose;
@@ -60,8 +62,6 @@ use crate::splice::temp_goal::{temporary_goal, TempGoalInput};
 use crate::splice::think::{decide_adoption, think, Adoption, Job, ThinkOutput, ThinkWorker};
 use crate::splice::{SamplingSettings, SpliceError};
 use crate::tracking::{track_step_capped, StopPlan, StopSettings, TrackerGains, TrackerState};
-use crate::trajectory::Trajectory;
-use crate::vehicle_sim::{brake, step as vehicle_step};
 
 /// Interval between think requests while the trajectory is blocked, s.
 pub const BLOCKED_RETRY_S: f64 = 0.5;

@@ -23,9 +23,8 @@
 use shared::angle::wrap_to_pi;
 use shared::state::TrajectorySample;
 use shared::vehicle::VehicleParams;
-
-use crate::bicycle::{BicycleControl, BicycleState};
-use crate::trajectory::Trajectory;
+use vehicle_model::bicycle::{BicycleControl, BicycleState};
+use vehicle_model::trajectory::Trajectory;
 
 pub mod stop;
 
@@ -284,8 +283,8 @@ pub fn track_step_capped(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::bicycle::rk4_step;
     use shared::state::FullState;
+    use vehicle_model::bicycle::rk4_step;
 
     /// Drives an open-loop control sequence through RK4 and records it as a trajectory.
     fn rollout(x0: [f64; 5], controls: &[(f64, f64)], dt: f64, l: f64) -> Trajectory {

@@ -7,13 +7,13 @@ use std::time::Instant;
 
 use shared::state::FullState;
 use shared::vehicle::VehicleParams;
-use slave::bicycle::{rk4_step, BicycleState};
 use slave::planner::ocp::{
     chained_guess, connector_guess, solve_connector, solve_ocp, OcpError, OcpOptions, OcpSolution,
     OcpSpec,
 };
 use slave::planner::types::{Aabb, NodeBoxes};
-use slave::trajectory::Trajectory;
+use vehicle_model::bicycle::{rk4_step, BicycleState};
+use vehicle_model::trajectory::Trajectory;
 
 fn connector_start_goal() -> (FullState, FullState) {
     let s = FullState {

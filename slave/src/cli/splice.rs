@@ -16,6 +16,7 @@ use std::time::{Duration, Instant};
 use anyhow::{bail, Context};
 use serde_json::json;
 use shared::scenario::{Bounds, Obstacle, Pose, Scenario};
+use vehicle_model::trajectory::Trajectory;
 
 use crate::planner::verify::{verify, VerifyTolerances};
 use crate::splice::cases::{
@@ -29,7 +30,6 @@ use crate::splice::temp_goal::{
 };
 use crate::splice::think::{planner_think_fn, Job, ThinkOutput, ThinkReport, ThinkWorker};
 use crate::splice::SamplingSettings;
-use crate::trajectory::Trajectory;
 
 /// Arguments of the `splice` subcommand.
 #[derive(Debug, clap::Args)]

@@ -12,10 +12,10 @@
 
 use shared::scenario::Bounds;
 use shared::vehicle::VehicleParams;
+use vehicle_model::trajectory::Trajectory;
 
 use super::geometry::ObstacleField;
 use super::types::{Aabb, NodeBoxes};
-use crate::trajectory::Trajectory;
 
 /// Tuning of the corridor.
 #[derive(Debug, Clone, Copy, PartialEq)]

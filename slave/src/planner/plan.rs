@@ -19,6 +19,8 @@ use serde::Serialize;
 use shared::scenario::{Bounds, Obstacle, Pose};
 use shared::state::FullState;
 use shared::vehicle::VehicleParams;
+use vehicle_model::bicycle::rk4_step;
+use vehicle_model::trajectory::Trajectory;
 
 use super::corridor::{build_corridor, CorridorConfig, CorridorError};
 use super::geometry::{disks_free, GeometryError, ObstacleField};
@@ -27,8 +29,6 @@ use super::ocp::{solve_ocp, OcpError, OcpOptions, OcpSpec};
 use super::types::NodeBoxes;
 use super::verify::{verify_with_field, VerifyTolerances, Violation};
 use super::warm_start::{resample_uniform, time_parametrise, ProfileConfig};
-use crate::bicycle::rk4_step;
-use crate::trajectory::Trajectory;
 
 /// What to do with a start, goal or middle goal whose footprint disks touch an obstacle.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -7,9 +7,9 @@ use std::path::Path;
 use plotters::prelude::*;
 use shared::scenario::{Bounds, Obstacle, Pose};
 use shared::vehicle::VehicleParams;
+use vehicle_model::trajectory::Trajectory;
 
 use super::types::NodeBoxes;
-use crate::trajectory::Trajectory;
 
 /// Why a drawing could not be written.
 #[derive(Debug, thiserror::Error)]

@@ -9,10 +9,10 @@
 use shared::angle::wrap_to_pi;
 use shared::scenario::{Bounds, Obstacle};
 use shared::vehicle::VehicleParams;
+use vehicle_model::bicycle::{rk4_step, BicycleState};
+use vehicle_model::trajectory::Trajectory;
 
 use super::geometry::{footprint_in_bounds, ObstacleField};
-use crate::bicycle::{rk4_step, BicycleState};
-use crate::trajectory::Trajectory;
 
 /// Tolerances of [`verify`].
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -7,9 +7,9 @@
 use shared::angle::wrap_to_pi;
 use shared::state::{FullState, TrajectorySample};
 use shared::vehicle::VehicleParams;
+use vehicle_model::trajectory::Trajectory;
 
 use super::hybrid_astar::PathPose;
-use crate::trajectory::Trajectory;
 
 /// Speed and acceleration of the trapezoidal profile as fractions of the vehicle's limits.
 #[derive(Debug, Clone, Copy, PartialEq)]

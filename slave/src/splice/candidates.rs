@@ -48,13 +48,13 @@ use std::time::Instant;
 
 use rayon::prelude::*;
 use shared::scenario::{Bounds, Obstacle};
+use vehicle_model::trajectory::Trajectory;
 
 use super::bound::min_connector_time_s;
 use super::error::SpliceError;
 use super::integrate::{integrate, Integrated};
 use super::intended::node_at_or_after;
 use super::planner_api::SplicePlanner;
-use crate::trajectory::Trajectory;
 
 /// How junctions are sampled (see the module doc).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]

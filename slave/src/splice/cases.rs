@@ -29,13 +29,13 @@ use std::sync::Arc;
 
 use shared::scenario::{Bounds, Case, Obstacle, Pose, Scenario};
 use shared::state::FullState;
+use vehicle_model::trajectory::Trajectory;
 
 use super::error::SpliceError;
 use super::planner_api::{IntendedRequest, SplicePlanner};
 use super::temp_goal::{farthest_feasible_on_segment, TempGoal};
 use super::think::Job;
 use super::SamplingSettings;
-use crate::trajectory::Trajectory;
 
 /// Index (0-based, in `scenarios/paper.toml` order; obstacle 5 in 1-based numbering) of case 2's
 /// obstacle revealed at t0 (see the module doc for why).

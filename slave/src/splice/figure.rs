@@ -7,8 +7,7 @@ use std::path::Path;
 
 use plotters::prelude::*;
 use shared::scenario::{Obstacle, Pose};
-
-use crate::trajectory::Trajectory;
+use vehicle_model::trajectory::Trajectory;
 
 /// Why the figure could not be drawn.
 #[derive(Debug, thiserror::Error)]

@@ -6,14 +6,14 @@
 //! ends exactly at those full states (eq. 20 fixes `x, y, theta, v, phi, a, omega` at both ends);
 //! this module measures the jump at both junctions and refuses to build a trajectory whose jump
 //! exceeds [`JUNCTION_TOLERANCE`]. With the zero-order hold convention of
-//! [`crate::trajectory`], the control of the first junction sample is the connector's first
+//! [`vehicle_model::trajectory`], the control of the first junction sample is the connector's first
 //! control (equal to the original's by the boundary condition) and the control of the second
 //! junction sample is the intended's.
 
 use shared::state::{FullState, TrajectorySample};
+use vehicle_model::trajectory::Trajectory;
 
 use super::error::SpliceError;
-use crate::trajectory::Trajectory;
 
 /// Largest allowed jump in the full state at a junction (heading wrapped).
 pub const JUNCTION_TOLERANCE: f64 = 1e-6;

@@ -23,13 +23,13 @@ use std::time::Instant;
 use shared::scenario::{Bounds, Obstacle, Pose};
 use shared::state::FullState;
 use shared::vehicle::VehicleParams;
+use vehicle_model::trajectory::Trajectory;
 
 use super::error::SpliceError;
 use super::geometry::pose_is_clear;
 use super::planner_api::{IntendedRequest, SplicePlanner};
 use crate::planner::geometry::ObstacleField;
 use crate::planner::plan::nearest_free;
-use crate::trajectory::Trajectory;
 
 /// Index of the first sample at or after `t_s` (the last one when `t_s` is past the end).
 /// `None` for an empty trajectory or a non-finite time.

@@ -7,9 +7,9 @@ use std::time::Instant;
 use shared::scenario::{Bounds, Obstacle, Pose};
 use shared::state::FullState;
 use shared::vehicle::VehicleParams;
+use vehicle_model::trajectory::Trajectory;
 
 use super::error::BoxError;
-use crate::trajectory::Trajectory;
 
 /// What the intended trajectory must do.
 #[derive(Debug, Clone, Copy)]

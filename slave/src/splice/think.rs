@@ -24,12 +24,12 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use shared::scenario::{Bounds, Obstacle, Pose};
+use vehicle_model::trajectory::Trajectory;
 
 use super::candidates::{select, SamplingSettings, Selection};
 use super::error::SpliceError;
 use super::intended::{plan_intended, StartRelaxation, ViaAdjustment};
 use super::planner_api::SplicePlanner;
-use crate::trajectory::Trajectory;
 
 /// One think request.
 #[derive(Debug, Clone)]

@@ -16,9 +16,9 @@
 
 use shared::scenario::{Bounds, Obstacle};
 use shared::vehicle::VehicleParams;
+use vehicle_model::trajectory::Trajectory;
 
 use crate::planner::geometry::{footprint_in_bounds, ObstacleField};
-use crate::trajectory::Trajectory;
 
 /// Largest plan-time step between two footprint checks, s (6 cm at 3 m/s).
 pub const CHECK_STEP_S: f64 = 0.02;

@@ -6,7 +6,7 @@
 //! `F` only through the identity (translation invariance of eq. 15), so they are not AD inputs.
 //!
 //! The generic RK4 ([`rk4_step_generic`]) performs the same floating-point operations in the same
-//! order as [`crate::bicycle::rk4_step`], so its `f64` instance reproduces the model bit for bit
+//! order as [`vehicle_model::bicycle::rk4_step`], so its `f64` instance reproduces the model bit for bit
 //! (tested), and the derivatives are exact derivatives of the function the solver evaluates.
 
 /// Number of active inputs of one interval: theta, v, phi, a, omega, h.
@@ -174,7 +174,7 @@ impl Scalar for Hd {
     }
 }
 
-/// Eq. 15 over a generic scalar, same operations as [`crate::bicycle::derivative`].
+/// Eq. 15 over a generic scalar, same operations as [`vehicle_model::bicycle::derivative`].
 fn derivative_generic<S: Scalar>(s: &[S; 5], u: &[S; 2], wheelbase_m: f64) -> [S; 5] {
     let (sin_t, cos_t) = s[2].sin_cos();
     [
@@ -186,7 +186,7 @@ fn derivative_generic<S: Scalar>(s: &[S; 5], u: &[S; 2], wheelbase_m: f64) -> [S
     ]
 }
 
-/// One RK4 step over a generic scalar, same operations as [`crate::bicycle::rk4_step`].
+/// One RK4 step over a generic scalar, same operations as [`vehicle_model::bicycle::rk4_step`].
 pub fn rk4_step_generic<S: Scalar>(s: &[S; 5], u: &[S; 2], wheelbase_m: f64, dt: S) -> [S; 5] {
     let add = |a: &[S; 5], k: &[S; 5], h: S| -> [S; 5] {
         [
@@ -222,7 +222,7 @@ pub fn interval_value(
     let dt = h_s / substeps as f64;
     let mut x = *s;
     for _ in 0..substeps {
-        x = crate::bicycle::rk4_step(&x, u, wheelbase_m, dt);
+        x = vehicle_model::bicycle::rk4_step(&x, u, wheelbase_m, dt);
     }
     x
 }
@@ -273,7 +273,7 @@ mod tests {
         let s = [1.0, -2.0, 0.7, 2.3, -0.4];
         let u = [1.1, -0.3];
         let a = rk4_step_generic(&s, &u, 2.8, 0.13);
-        let b = crate::bicycle::rk4_step(&s, &u, 2.8, 0.13);
+        let b = vehicle_model::bicycle::rk4_step(&s, &u, 2.8, 0.13);
         assert_eq!(a, b);
         let h = interval_derivatives(&s, &u, 0.13, 1, 2.8);
         for i in 0..5 {

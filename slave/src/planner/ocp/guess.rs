@@ -4,10 +4,10 @@
 use shared::angle::wrap_to_pi;
 use shared::state::{FullState, TrajectorySample};
 use shared::vehicle::VehicleParams;
+use vehicle_model::trajectory::Trajectory;
 
 use super::layout::{Layout, PHI, TH, V, X, Y};
 use super::{OcpError, OcpOptions, OcpSpec};
-use crate::trajectory::Trajectory;
 
 /// Direction of travel (+1 forward, -1 reverse) at boundary state `s` of a move from `from` to
 /// `to`: the sign of its speed, or, at rest, whether the move's chord points along its heading.

@@ -15,7 +15,7 @@
 //!
 //! # Transcription (documented choices)
 //! - Multiple shooting, one interval per node pair, controls piecewise constant (zero-order hold)
-//!   as in [`crate::trajectory::Trajectory`]: sample `k`'s control acts on `[t_k, t_{k+1})`.
+//!   as in [`vehicle_model::trajectory::Trajectory`]: sample `k`'s control acts on `[t_k, t_{k+1})`.
 //!   Because `v' = a` and `phi' = omega` with constant controls, `v` and `phi` are linear in
 //!   time inside an interval, so the node bounds on `v` and `phi` hold on the whole trajectory.
 //! - Boundary `a, omega`: the start's are the control of the first interval (`u_0`), so the
@@ -25,7 +25,7 @@
 //!   Consequence for rest-to-rest problems: the first interval is idle, so the optimum on `N`
 //!   intervals is (at least) the continuous optimum times `N / (N - 1)`, unless
 //!   [`OcpOptions::free_boundary_steps`] gives that interval its own step length.
-//! - The map `F` is [`crate::bicycle::rk4_step`] applied `rk4_substeps` times; its Jacobian and
+//! - The map `F` is [`vehicle_model::bicycle::rk4_step`] applied `rk4_substeps` times; its Jacobian and
 //!   Hessians come from exact forward-mode second-order AD ([`ad`]) of the same operations.
 //! - Heading is continuous (not wrapped): the guess is unwrapped and shifted to start at
 //!   `start.theta`, and the goal heading is the representative `goal.theta + 2 pi n` nearest to the
@@ -65,9 +65,9 @@ use std::time::Instant;
 
 use shared::state::FullState;
 use shared::vehicle::VehicleParams;
+use vehicle_model::trajectory::Trajectory;
 
 use crate::planner::types::NodeBoxes;
-use crate::trajectory::Trajectory;
 
 pub use guess::{chained_guess, connector_guess, paced_connector_guess};
 

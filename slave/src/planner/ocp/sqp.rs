@@ -57,6 +57,7 @@ use std::time::Instant;
 
 use nalgebra::{Matrix6, SymmetricEigen};
 use shared::state::{FullState, TrajectorySample};
+use vehicle_model::trajectory::Trajectory;
 
 use super::ad::{interval_derivatives, interval_value, packed, NH, NP};
 use super::guess::{check_boundary, initial_iterate, validate};
@@ -64,7 +65,6 @@ use super::layout::{Layout, PHI, TH, V, X, Y};
 use super::qp::{Pattern, QpFailure, QpSolver, Rows};
 use super::{OcpError, OcpOptions, OcpSolution, OcpSpec};
 use crate::planner::types::NodeBoxes;
-use crate::trajectory::Trajectory;
 
 /// Large finite stand-in for "no bound" (clarabel rows must stay finite for data updates).
 const BIG: f64 = 1e9;
