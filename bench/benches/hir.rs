@@ -1,4 +1,4 @@
-//! Criterion kernels of the human intention recognition (slave::hir):
+//! Criterion kernels of the human intention recognition (hir):
 //! - `hir/baum_welch_iteration_n8_12000`: one Baum-Welch iteration (E step over 8 sequences x 1500
 //!   samples, parallel over sequences with rayon, then the M step) for an 8-state model;
 //! - `hir/online_step_n8`: one 50 Hz sample through the online decoder (forward filter, online
@@ -11,9 +11,9 @@
 use std::hint::black_box;
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use slave::hir::baum_welch::{em_iteration, TrainOptions};
-use slave::hir::generator::{generate, true_model, GeneratorOptions};
-use slave::hir::online::{DecoderOptions, OnlineDecoder};
+use hir::baum_welch::{em_iteration, TrainOptions};
+use hir::generator::{generate, true_model, GeneratorOptions};
+use hir::online::{DecoderOptions, OnlineDecoder};
 
 fn bench_hir(c: &mut Criterion) {
     let options = GeneratorOptions::default();

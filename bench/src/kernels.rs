@@ -8,13 +8,13 @@
 
 use std::hint::black_box;
 
+use hir::baum_welch::{em_iteration, TrainOptions};
+use hir::generator::{generate, true_model, GeneratorOptions};
+use hir::online::{DecoderOptions, OnlineDecoder};
 use shared::clock::monotonic_ns;
 use shared::scenario::Scenario;
 use shared::state::FullState;
 use shared::vehicle::VehicleParams;
-use slave::hir::baum_welch::{em_iteration, TrainOptions};
-use slave::hir::generator::{generate, true_model, GeneratorOptions};
-use slave::hir::online::{DecoderOptions, OnlineDecoder};
 use slave::planner::ocp::{solve_connector, OcpOptions};
 use slave::planner::plan::{plan, PlanOptions, PlanRequest};
 use slave::planner::verify::{verify, VerifyTolerances};

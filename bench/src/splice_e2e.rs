@@ -167,7 +167,7 @@ pub fn operator_forces_csv(scenario: &Path) -> Result<(String, f64), String> {
     })
     .map_err(|e| format!("case {CASE} set-up: {e}"))?;
     let model_path = slave::deployed::default_model_path();
-    let model = slave::hir::GaussianHmm::load(&model_path)
+    let model = hir::GaussianHmm::load(&model_path)
         .map_err(|e| format!("HMM model {}: {e}", model_path.display()))?;
     let sim = slave::sim::run(
         &setup,

@@ -2,7 +2,7 @@
 //! paper's three cases would, from what an operator sees (the delayed vehicle state, the scene,
 //! obstacles revealed at t0), with seeded noise.
 //!
-//! Force model (consistent with the sector model of the HMM, `slave::hir`): the hand force is
+//! Force model (consistent with the sector model of the HMM, `hir`): the hand force is
 //! `F = |F| (cos alpha, sin alpha)` in the joystick plane, `alpha` measured from axis 1 (push
 //! forward) toward axis 2 (left), inside the +-`fan_half_angle_rad` fan split into `n_sectors`
 //! equal sectors. An intention is a sector: the operator holds the sector's centre angle, plus

@@ -10,12 +10,12 @@
 use std::path::Path;
 
 use anyhow::Context;
+use hir::GaussianHmm;
 use hsc_record::{spawn_recorder, RecordSender, RecorderThread};
 use shared::config::Config;
 use shared::messages::{OperatorCommand, VehicleState};
 use shared::record::{NullSink, Record, RecordSink};
 
-use crate::hir::GaussianHmm;
 use crate::session::{Session, SessionPlanner, WorkerThink};
 use crate::sim::setup::{setup_case, CaseSetup, SetupOptions};
 

@@ -1,6 +1,5 @@
 //! The vehicle side of the teleoperation stack.
 //!
-//! - [`hir`]: human intention recognition (Gaussian HMM, Baum-Welch, BIC, online decoding).
 //! - [`planner`]: hybrid A* warm start, corridor, minimum-time OCP solved by SQP on clarabel, verifier.
 //! - [`splice`]: temporary goal, connectors and the integrated trajectory; the think worker.
 //! - [`session`]: the fully wired slave step (HIR, temporary goal, think, adoption, tracking).
@@ -14,7 +13,6 @@
 pub mod cli;
 pub mod control_loop;
 pub mod deployed;
-pub mod hir;
 pub mod planner;
 pub mod report;
 pub mod session;

@@ -40,6 +40,7 @@
 
 use std::sync::Arc;
 
+use hir::{DecoderOptions, GaussianHmm, OnlineDecoder};
 use shared::messages::{
     planner_status, vehicle_fault, OperatorCommand, VehicleState, INTENTION_NONE,
 };
@@ -54,7 +55,6 @@ use vehicle_model::bicycle::BicycleState;
 use vehicle_model::trajectory::Trajectory;
 use vehicle_model::vehicle_sim::{brake, step as vehicle_step};
 
-use crate::hir::{DecoderOptions, GaussianHmm, OnlineDecoder};
 use crate::splice::error::BoxError;
 use crate::splice::intended::plan_start_pose;
 use crate::splice::planner_api::{IntendedRequest, OcpSplicePlanner, SplicePlanner};

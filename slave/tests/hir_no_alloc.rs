@@ -4,8 +4,8 @@
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
-use slave::hir::generator::{generate, true_model, GeneratorOptions};
-use slave::hir::online::{DecoderOptions, OnlineDecoder};
+use hir::generator::{generate, true_model, GeneratorOptions};
+use hir::online::{DecoderOptions, OnlineDecoder};
 
 struct Counting;
 

@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use slave::hir::GaussianHmm;
+use hir::GaussianHmm;
 use slave::report::{summarise, Summary};
 use slave::session::SessionPlanner;
 use slave::sim::setup::{setup_case, SetupOptions};

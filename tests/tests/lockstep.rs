@@ -113,8 +113,8 @@ fn the_injected_delay_delays_the_vehicle_and_the_cue() {
 mod blocked {
     use std::path::{Path, PathBuf};
 
+    use hir::GaussianHmm;
     use shared::record::{Record, VehicleStateRec};
-    use slave::hir::GaussianHmm;
     use slave::planner::geometry::ObstacleField;
     use slave::session::{SessionPlanner, SimThink, ThinkDone, ThinkPort};
     use slave::sim::setup::{setup_case, SetupOptions};

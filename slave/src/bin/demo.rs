@@ -13,8 +13,7 @@ use std::time::{SystemTime, UNIX_EPOCH};
 
 use anyhow::{bail, Context};
 use clap::Parser;
-
-use slave::hir::GaussianHmm;
+use hir::GaussianHmm;
 use slave::session::SessionPlanner;
 use slave::sim::setup::{setup_case, SetupOptions};
 use slave::sim::SimOptions;

@@ -17,17 +17,17 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Context};
 use clap::{Parser, Subcommand};
-
-use crate::hir::baum_welch::TrainOptions;
-use crate::hir::bic::{select_by_bic, BicSelection};
-use crate::hir::csv_io::{
+use hir::baum_welch::TrainOptions;
+use hir::bic::{select_by_bic, BicSelection};
+use hir::csv_io::{
     read_force_csv, write_decoded_csv, write_force_csv, DecodedRow, RecordedSequence,
 };
-use crate::hir::figure::write_hir_figure;
-use crate::hir::generator::{generate, GeneratorOptions};
-use crate::hir::metrics::{evaluate, DecodeMetrics, ScoredSequence};
-use crate::hir::online::{DecoderOptions, OnlineDecoder, StartDistribution};
-use crate::hir::GaussianHmm;
+use hir::generator::{generate, GeneratorOptions};
+use hir::metrics::{evaluate, DecodeMetrics, ScoredSequence};
+use hir::online::{DecoderOptions, OnlineDecoder, StartDistribution};
+use hir::GaussianHmm;
+
+use crate::report::hir_figure::write_hir_figure;
 
 /// Arguments of the `hir` subcommand.
 #[derive(Debug, clap::Args)]

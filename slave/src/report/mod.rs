@@ -3,8 +3,11 @@
 //! - [`summary`]: goal, time, clearance and collisions (the planner's verifier on the driven
 //!   footprint), limits, replans, think timings, tracking error, splice continuity.
 //! - [`figures`]: SVG and PNG figures with plotters.
+//! - [`hir_figure`]: the paper's HIR figures (Fig. 3b BIC curve, Fig. 4b Gaussians over the
+//!   forces) as SVG.
 
 pub mod figures;
+pub mod hir_figure;
 pub mod summary;
 
 use std::path::{Path, PathBuf};

@@ -10,6 +10,7 @@ pub mod setup;
 
 use std::path::{Path, PathBuf};
 
+use hir::GaussianHmm;
 use hsc_record::{McapRecorder, RecordError};
 use master::core::MasterCore;
 use master::force_source::ForceSource;
@@ -18,7 +19,6 @@ use shared::delay_line::{DelayLine, DelayProfile};
 use shared::messages::{OperatorCommand, VehicleState};
 use shared::record::{LoopStatsRec, Record};
 
-use crate::hir::GaussianHmm;
 use crate::session::{Session, SimThink, ThinkPort};
 use crate::splice::SplicePlanner;
 

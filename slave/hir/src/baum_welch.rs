@@ -32,8 +32,10 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
 use super::hmm::{check_sequence, predict, GaussianHmm, TrainingInfo, MAX_STATES};
-use super::sectors::DEFAULT_FAN_HALF_ANGLE_RAD;
-use super::sectors::{force_angle_rad, force_magnitude_n, sector_centre_rad, sector_of_angle};
+use super::sectors::{
+    force_angle_rad, force_magnitude_n, sector_centre_rad, sector_of_angle,
+    DEFAULT_FAN_HALF_ANGLE_RAD,
+};
 use super::HirError;
 
 /// Options of [`train`].
@@ -701,7 +703,7 @@ fn kmeans_labels(xs: &[[f64; 2]], k: usize, rng: &mut ChaCha8Rng) -> Vec<usize> 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::hir::generator::{generate, true_model, GeneratorOptions};
+    use crate::generator::{generate, true_model, GeneratorOptions};
 
     fn data(n_sequences: usize, samples: usize, seed: u64) -> Vec<Vec<[f64; 2]>> {
         let o = GeneratorOptions {

@@ -219,7 +219,7 @@ impl GaussianHmm {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::hir::generator::{true_model, GeneratorOptions};
+    use crate::generator::{true_model, GeneratorOptions};
 
     fn model() -> GaussianHmm {
         true_model(&GeneratorOptions::default())

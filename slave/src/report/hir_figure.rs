@@ -4,11 +4,9 @@
 
 use std::path::Path;
 
+use hir::bic::BicRow;
+use hir::{GaussianHmm, HirError};
 use plotters::prelude::*;
-
-use super::bic::BicRow;
-use super::GaussianHmm;
-use super::HirError;
 
 /// Largest number of force samples drawn (a strided subsample keeps the SVG small).
 pub const MAX_SCATTER_POINTS: usize = 3000;
@@ -183,7 +181,7 @@ fn draw<DB: DrawingBackend>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::hir::generator::{generate, true_model, GeneratorOptions};
+    use hir::generator::{generate, true_model, GeneratorOptions};
 
     #[test]
     fn ellipse_has_the_right_radii() {

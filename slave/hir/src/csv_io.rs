@@ -238,7 +238,7 @@ pub fn write_decoded_csv(path: impl AsRef<Path>, rows: &[DecodedRow]) -> Result<
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::hir::generator::{generate, GeneratorOptions};
+    use crate::generator::{generate, GeneratorOptions};
 
     fn read(text: &str) -> Result<Vec<RecordedSequence>, HirError> {
         read_force_csv_from(text.as_bytes(), Path::new("data.csv"))

@@ -120,7 +120,7 @@ mod tests {
 #[cfg(test)]
 mod selection_tests {
     use super::*;
-    use crate::hir::generator::{generate, GeneratorOptions};
+    use crate::generator::{generate, GeneratorOptions};
 
     #[test]
     fn bic_picks_8_states_on_8_sector_data() {

@@ -231,7 +231,7 @@ fn current_angle(from: f64, to: f64, since: usize, sweep: usize) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::hir::sectors::{force_angle_rad, sector_of_angle};
+    use crate::sectors::{force_angle_rad, sector_of_angle};
 
     #[test]
     fn same_seed_same_data_different_seed_different_data() {

@@ -312,8 +312,8 @@ impl OnlineDecoder {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::hir::generator::{generate, true_model, GeneratorOptions};
-    use crate::hir::GaussianHmm;
+    use crate::generator::{generate, true_model, GeneratorOptions};
+    use crate::GaussianHmm;
 
     fn decoder() -> OnlineDecoder {
         OnlineDecoder::new(
@@ -404,8 +404,8 @@ mod tests {
 
     #[test]
     fn shipped_default_model_meets_the_targets_on_held_out_data() {
-        use crate::hir::metrics::{evaluate, ScoredSequence};
-        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../models/hir_default.toml");
+        use crate::metrics::{evaluate, ScoredSequence};
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../models/hir_default.toml");
         let model = GaussianHmm::load(path).unwrap();
         assert_eq!(model.n_states(), 8);
         // Held out: the model was trained on seed 1.
@@ -449,7 +449,7 @@ mod tests {
             vec![vec![0.99, 0.01], vec![0.01, 0.99]],
             vec![[10.0, -2.0], [10.0, 2.0]],
             vec![nalgebra::Matrix2::identity(); 2],
-            crate::hir::sectors::DEFAULT_FAN_HALF_ANGLE_RAD,
+            crate::sectors::DEFAULT_FAN_HALF_ANGLE_RAD,
         )
         .unwrap();
         let first = |start| {

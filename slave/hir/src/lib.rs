@@ -1,4 +1,5 @@
-//! Human intention recognition (paper section 3, Algorithm 1, eqs. 2-14).
+//! Human intention recognition (paper section 3, Algorithm 1, eqs. 2-14). Pure: no IPC,
+//! recording, CLI or plotting (the HIR figures are drawn by the `report` crate).
 //!
 //! The operator's joystick force `F = [f1, f2]` (N) is the observation of a hidden intention: the
 //! sector of the steering fan the operator wants the vehicle to head for. A Gaussian HMM with full
@@ -28,14 +29,12 @@
 //! - [`generator`]: the synthetic 8-sector operator with ground-truth labels.
 //! - [`metrics`]: accuracy, change-detection latency and false triggers of a decoded stream.
 //! - [`model_io`]: the model file (TOML or JSON).
-//! - [`figure`]: the paper's HIR figures (Fig. 3b BIC curve, Fig. 4b Gaussians over the forces) as SVG.
 //! - [`csv_io`]: force CSV files (`seq_id,t_s,f1_n,f2_n[,label]`) with line-numbered errors.
 
 pub mod baum_welch;
 pub mod bic;
 pub mod csv_io;
 pub mod error;
-pub mod figure;
 pub mod gaussian;
 pub mod generator;
 pub mod hmm;
