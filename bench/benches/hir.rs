@@ -12,8 +12,8 @@ use std::hint::black_box;
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use hir::baum_welch::{em_iteration, TrainOptions};
-use hir::generator::{generate, true_model, GeneratorOptions};
 use hir::online::{DecoderOptions, OnlineDecoder};
+use operator_model::generator::{generate, true_model, GeneratorOptions};
 
 fn bench_hir(c: &mut Criterion) {
     let options = GeneratorOptions::default();

@@ -9,8 +9,8 @@
 use std::hint::black_box;
 
 use hir::baum_welch::{em_iteration, TrainOptions};
-use hir::generator::{generate, true_model, GeneratorOptions};
 use hir::online::{DecoderOptions, OnlineDecoder};
+use operator_model::generator::{generate, true_model, GeneratorOptions};
 use shared::clock::monotonic_ns;
 use shared::scenario::Scenario;
 use shared::state::FullState;

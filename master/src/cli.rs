@@ -12,6 +12,7 @@ use hsc_cli::CommonArgs;
 use hsc_ipc::node::{start_node, StartedNode};
 use hsc_ipc::qos::link_qos;
 use hsc_ipc::rt::{enable_realtime, Periodic};
+use master_core::step::{MasterCore, MasterCoreStats};
 use serde::Serialize;
 use shared::clock::{Clock, MonotonicClock, NS_PER_S};
 use shared::config::Config;
@@ -21,7 +22,6 @@ use shared::stats::{
     CycleLog, CycleRecord, Event, EventLog, PercentilesMs, PercentilesUs, UsHistogram,
 };
 
-use crate::core::{MasterCore, MasterCoreStats};
 use crate::joystick::JoystickSpec;
 
 /// Operator side of the haptic shared-control teleoperation stack.
@@ -87,7 +87,7 @@ pub struct MasterSummary {
     pub config: Config,
     /// Serial joystick link statistics (`--joystick serial:...` only).
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub joystick_link: Option<crate::force_source::LinkStats>,
+    pub joystick_link: Option<master_core::force_source::LinkStats>,
 }
 
 /// Runs the master until `--duration-s` passes or SIGINT/SIGTERM.

@@ -10,8 +10,10 @@
 
 use std::path::PathBuf;
 
-use crate::force_source::ForceSource;
-use crate::scripted::{CsvProfileError, ForcePoint, ForceProfile, ProfileError, ScriptedSource};
+use master_core::force_source::ForceSource;
+use master_core::scripted::{
+    CsvProfileError, ForcePoint, ForceProfile, ProfileError, ScriptedSource,
+};
 
 /// A parsed `--joystick` value.
 #[derive(Debug, Clone, PartialEq)]

@@ -24,10 +24,10 @@ use std::time::Duration;
 use firmware_proto::message::{command_flags, sample_status};
 use firmware_proto::{encode_frame, Header, Message, PositionCommand, MAX_WIRE_FRAME_LEN};
 use hdrhistogram::Histogram;
-
-use crate::force_source::{status, AgeMs, ForceReading, ForceSource, HapticCue, LinkStats};
-pub use spec::{SerialSpec, SerialSpecError, DEFAULT_BAUD};
+use master_core::force_source::{status, AgeMs, ForceReading, ForceSource, HapticCue, LinkStats};
 use stats::LinkCounters;
+
+pub use spec::{SerialSpec, SerialSpecError, DEFAULT_BAUD};
 
 /// Tunables of the serial source.
 #[derive(Debug, Clone)]

@@ -2,8 +2,8 @@
 //! MasterCore on a simulated clock (the shape of the lockstep `--sim` mode). Same seed, same
 //! result bit for bit; the delay line's delay shows up in the loop as expected.
 
-use master::core::MasterCore;
-use master::force_source::{status, ForceReading};
+use master_core::force_source::{status, ForceReading};
+use master_core::step::MasterCore;
 use shared::clock::{Clock, SimClock};
 use shared::config::Config;
 use shared::delay_line::{DelayLine, DelayProfile, JitterKind};

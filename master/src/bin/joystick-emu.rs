@@ -24,7 +24,7 @@ use clap::Parser;
 use firmware_proto::Config;
 use master::emulator::operator_link::{OperatorLink, OperatorLinkSpec};
 use master::emulator::{self, DeviceSpec, EmulatorConfig, EndpointSpec, FaultPlan, ForceProfile};
-use master::operator::OperatorParams;
+use operator_model::operator::OperatorParams;
 
 /// Haptic joystick emulator (device side of firmware-proto/PROTOCOL.md) on a pty.
 #[derive(Debug, Parser)]

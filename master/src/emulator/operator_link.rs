@@ -13,13 +13,12 @@ use std::path::PathBuf;
 
 use hsc_ipc::node::{IpcError, IpcNode, LinkReceiver};
 use hsc_ipc::qos::link_qos;
+use operator_model::operator::{OperatorParams, OperatorScene, OperatorView, ScriptedOperator};
 use shared::config::Config;
 use shared::delay_line::DelayProfile;
 use shared::link::VEHICLE_STATE_SERVICE;
 use shared::messages::VehicleState;
 use shared::scenario::{Case, Scenario, ScenarioError};
-
-use crate::operator::{OperatorParams, OperatorScene, OperatorView, ScriptedOperator};
 
 /// What the closed-loop operator needs.
 #[derive(Debug, Clone, PartialEq)]

@@ -1,6 +1,6 @@
 //! Link counters of the serial joystick, shared between the reader thread and the loop (relaxed
 //! atomics, wait-free). The serialisable summary built from them is
-//! [`crate::force_source::LinkStats`].
+//! [`master_core::force_source::LinkStats`].
 
 use std::sync::atomic::{AtomicU64, Ordering};
 

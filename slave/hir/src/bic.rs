@@ -116,39 +116,3 @@ mod tests {
         ));
     }
 }
-
-#[cfg(test)]
-mod selection_tests {
-    use super::*;
-    use crate::generator::{generate, GeneratorOptions};
-
-    #[test]
-    fn bic_picks_8_states_on_8_sector_data() {
-        let o = GeneratorOptions {
-            n_sequences: 8,
-            samples_per_sequence: 1000,
-            ..Default::default()
-        };
-        let seqs: Vec<Vec<[f64; 2]>> = generate(&o, 21)
-            .unwrap()
-            .into_iter()
-            .map(|s| s.forces_n)
-            .collect();
-        let mut calls = 0;
-        let sel = select_by_bic(
-            &seqs,
-            6..=10,
-            &TrainOptions {
-                restarts: 2,
-                ..Default::default()
-            },
-            &mut |_, _| calls += 1,
-        )
-        .unwrap();
-        let table: Vec<(usize, f64)> = sel.rows.iter().map(|r| (r.n_states, r.bic)).collect();
-        assert_eq!(sel.best_n_states, 8, "{table:?}");
-        assert_eq!(sel.rows.len(), 5);
-        assert_eq!(calls, 10);
-        assert_eq!(sel.best.model.n_states(), 8);
-    }
-}

@@ -7,8 +7,21 @@
 use std::io::{Read, Write};
 use std::path::Path;
 
-use super::generator::LabelledSequence;
 use super::HirError;
+
+/// A force sequence with its ground-truth sector per sample, as [`write_force_csv`] writes it
+/// (the synthetic operator of the `operator-model` crate generates these).
+#[derive(Debug, Clone, PartialEq)]
+pub struct LabelledSequence {
+    /// Sequence id (0-based).
+    pub seq_id: u64,
+    /// Sample times from the start of the sequence (s).
+    pub t_s: Vec<f64>,
+    /// Forces `[f1, f2]` (N).
+    pub forces_n: Vec<[f64; 2]>,
+    /// True sector per sample (0 = rightmost).
+    pub labels: Vec<usize>,
+}
 
 /// One sequence read from a CSV file.
 #[derive(Debug, Clone, PartialEq)]
@@ -238,7 +251,6 @@ pub fn write_decoded_csv(path: impl AsRef<Path>, rows: &[DecodedRow]) -> Result<
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::generator::{generate, GeneratorOptions};
 
     fn read(text: &str) -> Result<Vec<RecordedSequence>, HirError> {
         read_force_csv_from(text.as_bytes(), Path::new("data.csv"))
@@ -249,29 +261,6 @@ mod tests {
             HirError::Csv { line, .. } => line,
             other => panic!("expected a CSV error, got {other}"),
         }
-    }
-
-    #[test]
-    fn generated_data_round_trips_through_a_file() {
-        let o = GeneratorOptions {
-            n_sequences: 3,
-            samples_per_sequence: 50,
-            ..Default::default()
-        };
-        let seqs = generate(&o, 5).unwrap();
-        let dir = tempfile::tempdir().unwrap();
-        let p = dir.path().join("d.csv");
-        write_force_csv(&p, &seqs).unwrap();
-        let back = read_force_csv(&p).unwrap();
-        assert_eq!(back.len(), 3);
-        for (a, b) in seqs.iter().zip(&back) {
-            assert_eq!(a.seq_id, b.seq_id);
-            assert_eq!(Some(&a.labels), b.labels.as_ref());
-            for (x, y) in a.forces_n.iter().zip(&b.forces_n) {
-                assert!((x[0] - y[0]).abs() < 1e-6 && (x[1] - y[1]).abs() < 1e-6);
-            }
-        }
-        assert_eq!(back[1].first_line, 52);
     }
 
     #[test]

@@ -26,17 +26,18 @@
 //! - [`bic`]: the BIC sweep over the number of states (eqs. 10-12).
 //! - [`sectors`]: fan geometry and the state-to-sector ordering.
 //! - [`online`]: the allocation-free per-sample decoder and change detector.
-//! - [`generator`]: the synthetic 8-sector operator with ground-truth labels.
 //! - [`metrics`]: accuracy, change-detection latency and false triggers of a decoded stream.
 //! - [`model_io`]: the model file (TOML or JSON).
 //! - [`csv_io`]: force CSV files (`seq_id,t_s,f1_n,f2_n[,label]`) with line-numbered errors.
+//!
+//! The synthetic operator that generates labelled training data from the same sector model is
+//! the `operator-model` crate's `generator`.
 
 pub mod baum_welch;
 pub mod bic;
 pub mod csv_io;
 pub mod error;
 pub mod gaussian;
-pub mod generator;
 pub mod hmm;
 pub mod metrics;
 pub mod model_io;
@@ -45,7 +46,7 @@ pub mod sectors;
 
 pub use baum_welch::{train, TrainOptions, TrainResult};
 pub use bic::{select_by_bic, BicRow, BicSelection};
+pub use csv_io::LabelledSequence;
 pub use error::HirError;
-pub use generator::{generate, GeneratorOptions, LabelledSequence};
 pub use hmm::{GaussianHmm, HmmModel, HmmState};
 pub use online::{DecodeStep, DecoderOptions, IntentionChange, OnlineDecoder, StartDistribution};

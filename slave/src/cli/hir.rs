@@ -22,10 +22,10 @@ use hir::bic::{select_by_bic, BicSelection};
 use hir::csv_io::{
     read_force_csv, write_decoded_csv, write_force_csv, DecodedRow, RecordedSequence,
 };
-use hir::generator::{generate, GeneratorOptions};
 use hir::metrics::{evaluate, DecodeMetrics, ScoredSequence};
 use hir::online::{DecoderOptions, OnlineDecoder, StartDistribution};
 use hir::GaussianHmm;
+use operator_model::generator::{generate, GeneratorOptions};
 
 use crate::report::hir_figure::write_hir_figure;
 

@@ -181,7 +181,7 @@ fn draw<DB: DrawingBackend>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use hir::generator::{generate, true_model, GeneratorOptions};
+    use operator_model::generator::{generate, true_model, GeneratorOptions};
 
     #[test]
     fn ellipse_has_the_right_radii() {

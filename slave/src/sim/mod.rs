@@ -12,9 +12,9 @@ use std::path::{Path, PathBuf};
 
 use hir::GaussianHmm;
 use hsc_record::{McapRecorder, RecordError};
-use master::core::MasterCore;
-use master::force_source::ForceSource;
-use master::operator::{OperatorView, ScriptedOperator};
+use master_core::force_source::ForceSource;
+use master_core::step::MasterCore;
+use operator_model::operator::{OperatorView, ScriptedOperator};
 use shared::delay_line::{DelayLine, DelayProfile};
 use shared::messages::{OperatorCommand, VehicleState};
 use shared::record::{LoopStatsRec, Record};

@@ -7,7 +7,7 @@
 
 use std::path::PathBuf;
 
-use master::operator::{OperatorParams, OperatorScene};
+use operator_model::operator::{OperatorParams, OperatorScene};
 use shared::config::Config;
 use shared::record::SessionMeta;
 use shared::scenario::{Case, Scenario, ScenarioError};

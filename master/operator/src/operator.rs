@@ -20,12 +20,11 @@
 //! the newest (delayed) vehicle state, [`ScriptedOperator::force_at`] gives the force at a time.
 //! Nothing allocates after construction.
 
+use master_core::force_source::{status, ForceReading, ForceSource, HapticCue};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 use shared::state::FullState;
-
-use crate::force_source::{status, ForceReading, ForceSource, HapticCue};
 
 /// What the operator knows about the scene.
 #[derive(Debug, Clone, PartialEq)]

@@ -10,14 +10,14 @@
 //! switches at the start of the sweep, so the generated data are harder than the model.
 //! Deterministic for a seed (ChaCha8).
 
+use hir::csv_io::LabelledSequence;
+use hir::hmm::{GaussianHmm, MAX_STATES};
+use hir::sectors::{sector_centre_rad, DEFAULT_FAN_HALF_ANGLE_RAD};
+use hir::HirError;
 use nalgebra::Matrix2;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
-
-use super::hmm::{GaussianHmm, MAX_STATES};
-use super::sectors::{sector_centre_rad, DEFAULT_FAN_HALF_ANGLE_RAD};
-use super::HirError;
 
 /// Parameters of the synthetic operator.
 #[derive(Debug, Clone, PartialEq)]
@@ -120,19 +120,6 @@ impl GeneratorOptions {
     }
 }
 
-/// A generated force sequence with its ground-truth sector per sample.
-#[derive(Debug, Clone, PartialEq)]
-pub struct LabelledSequence {
-    /// Sequence id (0-based).
-    pub seq_id: u64,
-    /// Sample times from the start of the sequence (s).
-    pub t_s: Vec<f64>,
-    /// Forces `[f1, f2]` (N).
-    pub forces_n: Vec<[f64; 2]>,
-    /// True sector per sample (0 = rightmost).
-    pub labels: Vec<usize>,
-}
-
 /// The HMM the generator samples from when `transition_s = 0` (uniform initial sector).
 pub fn true_model(options: &GeneratorOptions) -> Result<GaussianHmm, HirError> {
     options.validate()?;
@@ -231,7 +218,7 @@ fn current_angle(from: f64, to: f64, since: usize, sweep: usize) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sectors::{force_angle_rad, sector_of_angle};
+    use hir::sectors::{force_angle_rad, sector_of_angle};
 
     #[test]
     fn same_seed_same_data_different_seed_different_data() {

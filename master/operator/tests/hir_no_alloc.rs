@@ -4,8 +4,8 @@
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
-use hir::generator::{generate, true_model, GeneratorOptions};
 use hir::online::{DecoderOptions, OnlineDecoder};
+use operator_model::generator::{generate, true_model, GeneratorOptions};
 
 struct Counting;
 
