@@ -12,6 +12,7 @@ use hsc_cli::CommonArgs;
 use hsc_ipc::node::{start_node, StartedNode};
 use hsc_ipc::qos::link_qos;
 use hsc_ipc::rt::{enable_realtime, Periodic};
+use master::joystick::JoystickSpec;
 use master_core::step::{MasterCore, MasterCoreStats};
 use serde::Serialize;
 use shared::clock::{Clock, MonotonicClock, NS_PER_S};
@@ -21,8 +22,6 @@ use shared::messages::{OperatorCommand, VehicleState};
 use shared::stats::{
     CycleLog, CycleRecord, Event, EventLog, PercentilesMs, PercentilesUs, UsHistogram,
 };
-
-use crate::joystick::JoystickSpec;
 
 /// Operator side of the haptic shared-control teleoperation stack.
 #[derive(Debug, clap::Parser)]
