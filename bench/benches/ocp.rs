@@ -12,11 +12,9 @@
 
 use std::time::Instant;
 
+use planner::ocp::{chained_guess, solve_connector, solve_ocp, OcpOptions, OcpSolution, OcpSpec};
 use shared::state::FullState;
 use shared::vehicle::VehicleParams;
-use slave::planner::ocp::{
-    chained_guess, solve_connector, solve_ocp, OcpOptions, OcpSolution, OcpSpec,
-};
 
 fn percentile(sorted: &[f64], p: f64) -> f64 {
     if sorted.is_empty() {

@@ -9,11 +9,11 @@
 
 use std::time::Instant;
 
+use planner::plan::{plan, PlanOptions, PlanRequest};
+use planner::scenes::{random_scene, SceneSpec};
 use shared::scenario::{paper_scenario_path, Scenario};
 use shared::state::FullState;
 use shared::vehicle::VehicleParams;
-use slave::planner::plan::{plan, PlanOptions, PlanRequest};
-use slave::planner::scenes::{random_scene, SceneSpec};
 
 fn percentile(sorted: &[f64], p: f64) -> f64 {
     if sorted.is_empty() {

@@ -1,6 +1,5 @@
 //! The vehicle side of the teleoperation stack.
 //!
-//! - [`planner`]: hybrid A* warm start, corridor, minimum-time OCP solved by SQP on clarabel, verifier.
 //! - [`splice`]: temporary goal, connectors and the integrated trajectory; the think worker.
 //! - [`session`]: the fully wired slave step (HIR, temporary goal, think, adoption, tracking).
 //! - [`sim`]: the lockstep simulation of master, link and slave on a simulated clock.
@@ -13,7 +12,6 @@
 pub mod cli;
 pub mod control_loop;
 pub mod deployed;
-pub mod planner;
 pub mod report;
 pub mod session;
 pub mod sim;

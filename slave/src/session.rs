@@ -270,7 +270,7 @@ impl ThinkPort for WorkerThink {
     }
 }
 
-/// The product planner of a session: [`crate::planner::plan::plan`] for initial and intended
+/// The product planner of a session: [`planner::plan::plan`] for initial and intended
 /// trajectories, the splice module's [`OcpSplicePlanner`] (connector OCPs of eq. 20, footprint
 /// collision filter) for the rest.
 #[derive(Debug, Clone)]

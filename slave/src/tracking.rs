@@ -475,7 +475,7 @@ mod tests {
         )
         .expect("the wall blocks the plan");
         let (xs, caps) = run_capped(&traj, &veh, &plan, 3.0, traj.duration_s() + 4.0);
-        let field = crate::planner::geometry::ObstacleField::new(&[wall]).unwrap();
+        let field = planner::geometry::ObstacleField::new(&[wall]).unwrap();
         for (k, x) in xs.iter().enumerate() {
             let (d, _) = field.footprint_clearance_m(&veh, x.x_m, x.y_m, x.theta_rad);
             assert!(d > 0.1, "step {k}: clearance {d} m");

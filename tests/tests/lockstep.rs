@@ -114,8 +114,8 @@ mod blocked {
     use std::path::{Path, PathBuf};
 
     use hir::GaussianHmm;
+    use planner::geometry::ObstacleField;
     use shared::record::{Record, VehicleStateRec};
-    use slave::planner::geometry::ObstacleField;
     use slave::session::{SessionPlanner, SimThink, ThinkDone, ThinkPort};
     use slave::sim::setup::{setup_case, SetupOptions};
     use slave::sim::{run_with_think, SimOptions, SimOutcome};

@@ -1,16 +1,16 @@
 //! The `plan` subcommand of the `slave` binary: plans a scenario case with
-//! [`crate::planner::plan::plan`], writes the trajectory CSV, a JSON summary and optionally an
+//! [`planner::plan::plan`], writes the trajectory CSV, a JSON summary and optionally an
 //! SVG drawing.
 
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context};
+use planner::plan::{plan, PlanOptions, PlanRequest, PosePolicy};
 use shared::scenario::{Pose, Scenario};
 use shared::state::FullState;
 
-use crate::planner::plan::{plan, PlanOptions, PlanRequest, PosePolicy};
-use crate::planner::svg::{draw, Scene};
+use crate::report::plan_svg::{draw, Scene};
 
 /// Which middle goals to pass.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]

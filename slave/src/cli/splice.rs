@@ -14,11 +14,11 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context};
+use planner::verify::{verify, VerifyTolerances};
 use serde_json::json;
 use shared::scenario::{Bounds, Obstacle, Pose, Scenario};
 use vehicle_model::trajectory::Trajectory;
 
-use crate::planner::verify::{verify, VerifyTolerances};
 use crate::splice::cases::{
     default_reveal, plan_original, splice_case, splice_case_at, SpliceCase, CASE2_TEMP_GOAL,
 };

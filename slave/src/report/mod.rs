@@ -5,9 +5,11 @@
 //! - [`figures`]: SVG and PNG figures with plotters.
 //! - [`hir_figure`]: the paper's HIR figures (Fig. 3b BIC curve, Fig. 4b Gaussians over the
 //!   forces) as SVG.
+//! - [`plan_svg`]: SVG (or PNG) drawings of plans: bounds, obstacles, corridor boxes, footprints.
 
 pub mod figures;
 pub mod hir_figure;
+pub mod plan_svg;
 pub mod summary;
 
 use std::path::{Path, PathBuf};

@@ -3,12 +3,11 @@
 //! think timings, tracking error, splice continuity.
 
 use hsc_record::Recording;
+use planner::verify::{verify, VerifyTolerances, Violation};
 use shared::record::{TrajectoryRec, VehicleStateRec};
 use shared::scenario::{Obstacle, Pose};
 use shared::state::TrajectorySample;
 use vehicle_model::trajectory::Trajectory;
-
-use crate::planner::verify::{verify, VerifyTolerances, Violation};
 
 /// A goal counts as reached within this distance of the rear-axle centre, m.
 pub const GOAL_TOLERANCE_M: f64 = 0.5;

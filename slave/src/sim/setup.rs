@@ -133,14 +133,14 @@ pub fn setup_case(o: &SetupOptions) -> Result<CaseSetup, SetupError> {
     config.delay.slave_to_master = super::constant_delay(o.delay_back_ms);
     // The vehicle cannot stand inside an obstacle (revealed later or not): a colliding start
     // (case 2, see scenarios/paper.toml) is moved to the nearest free pose, as the planner would.
-    let field = crate::planner::geometry::ObstacleField::new(&case.obstacles).map_err(|e| {
+    let field = planner::geometry::ObstacleField::new(&case.obstacles).map_err(|e| {
         SetupError::Invalid {
             field: "obstacles",
             value: format!("case {}", case.id),
             message: e.to_string(),
         }
     })?;
-    let (moved, start_moved_m) = crate::planner::plan::nearest_free(
+    let (moved, start_moved_m) = planner::plan::nearest_free(
         &scenario.vehicle,
         &field,
         &scenario.bounds,

@@ -20,6 +20,8 @@
 
 use std::time::Instant;
 
+use planner::geometry::ObstacleField;
+use planner::plan::nearest_free;
 use shared::scenario::{Bounds, Obstacle, Pose};
 use shared::state::FullState;
 use shared::vehicle::VehicleParams;
@@ -28,8 +30,6 @@ use vehicle_model::trajectory::Trajectory;
 use super::error::SpliceError;
 use super::geometry::pose_is_clear;
 use super::planner_api::{IntendedRequest, SplicePlanner};
-use crate::planner::geometry::ObstacleField;
-use crate::planner::plan::nearest_free;
 
 /// Index of the first sample at or after `t_s` (the last one when `t_s` is past the end).
 /// `None` for an empty trajectory or a non-finite time.
@@ -236,7 +236,7 @@ pub enum ViaAdjustment {
 /// the first clear point farther along the ray (steps of [`PUSH_STEP_M`], up to
 /// [`PUSH_SEARCH_M`] beyond `r`) is used; if no ray point is clear (close to an obstacle the
 /// double-circle model is conservative), the first ray point whose nearest free pose (same
-/// heading, at most [`PUSH_MOVE_M`] away, [`crate::planner::plan::nearest_free`]) still lies at
+/// heading, at most [`PUSH_MOVE_M`] away, [`planner::plan::nearest_free`]) still lies at
 /// least `r` from the start node; if there is none, the pose is dropped (reported). Later via
 /// poses (case 3's middle goals) are never moved.
 pub fn reachable_via(

@@ -75,7 +75,7 @@ pub enum ConnectorNodes {
     /// Always this many.
     Fixed(usize),
     /// `ceil(expected_s * intervals_per_s)` clamped to `[min, max]`, with the expected duration
-    /// the connector guess's (chord and speeds, see [`crate::planner::ocp::connector_guess`]),
+    /// the connector guess's (chord and speeds, see [`planner::ocp::connector_guess`]),
     /// like the planner's nodes per second of warm-start duration.
     PerSecond {
         /// Intervals per second of expected duration.
@@ -117,9 +117,9 @@ impl ConnectorNodes {
     }
 }
 
-/// The product's [`SplicePlanner`]: [`crate::planner::plan::plan`] for the intended trajectory,
-/// one [`crate::planner::ocp::solve_ocp`] from the connector guess for each connector, and
-/// [`crate::planner::verify::collision_free`] (true rectangular footprint, parry2d) for the
+/// The product's [`SplicePlanner`]: [`planner::plan::plan`] for the intended trajectory,
+/// one [`planner::ocp::solve_ocp`] from the connector guess for each connector, and
+/// [`planner::verify::collision_free`] (true rectangular footprint, parry2d) for the
 /// collision filter.
 ///
 /// Connectors fail fast: one SQP run of at most [`CONNECTOR_MAX_SQP_ITERATIONS`] from the
@@ -132,7 +132,7 @@ pub struct OcpSplicePlanner {
     /// The vehicle.
     pub vehicle: VehicleParams,
     /// Options of [`SplicePlanner::intended`] (initial plans; deadline replaced by the request's).
-    pub plan_options: crate::planner::plan::PlanOptions,
+    pub plan_options: planner::plan::PlanOptions,
     /// Intervals per second of [`SplicePlanner::splice_intended`] (the think's intended plan;
     /// otherwise `plan_options`). Default [`SPLICE_INTENDED_INTERVALS_PER_S`].
     pub splice_intervals_per_s: f64,
@@ -146,7 +146,7 @@ pub struct OcpSplicePlanner {
     /// otherwise).
     pub splice_corridor_rebuilds: usize,
     /// Options of the connector OCPs (deadline replaced by the job's).
-    pub connector_options: crate::planner::ocp::OcpOptions,
+    pub connector_options: planner::ocp::OcpOptions,
     /// Intervals of each connector OCP.
     pub connector_nodes: ConnectorNodes,
 }
@@ -168,7 +168,7 @@ impl OcpSplicePlanner {
             // A deterministic iteration cap instead of a wall-clock budget: connectors that need
             // more SQP iterations are the long detours no selection would keep, and they
             // dominated the think time (1-3 s each against 15-120 ms for the rest).
-            connector_options: crate::planner::ocp::OcpOptions {
+            connector_options: planner::ocp::OcpOptions {
                 fix_last_interval_control: false,
                 free_boundary_steps: true,
                 max_sqp_iterations: CONNECTOR_MAX_SQP_ITERATIONS,
@@ -178,18 +178,17 @@ impl OcpSplicePlanner {
             splice_intervals_per_s: SPLICE_INTENDED_INTERVALS_PER_S,
             splice_min_intervals: SPLICE_INTENDED_MIN_INTERVALS,
             splice_rk4_substeps: SPLICE_INTENDED_RK4_SUBSTEPS,
-            splice_corridor_rebuilds: crate::planner::plan::PlanOptions::default()
-                .corridor_rebuilds,
+            splice_corridor_rebuilds: planner::plan::PlanOptions::default().corridor_rebuilds,
         }
     }
 
     fn plan_with(
         &self,
         req: &IntendedRequest<'_>,
-        mut options: crate::planner::plan::PlanOptions,
+        mut options: planner::plan::PlanOptions,
     ) -> Result<Trajectory, BoxError> {
         options.deadline = req.deadline;
-        let out = crate::planner::plan::plan(&crate::planner::plan::PlanRequest {
+        let out = planner::plan::plan(&planner::plan::PlanRequest {
             vehicle: &self.vehicle,
             bounds: *req.bounds,
             obstacles: req.obstacles,
@@ -262,7 +261,7 @@ impl SplicePlanner for OcpSplicePlanner {
         goal: FullState,
         deadline: Option<Instant>,
     ) -> Result<Trajectory, BoxError> {
-        use crate::planner::ocp::connector_guess;
+        use planner::ocp::connector_guess;
         let mut opts = self.connector_options.clone();
         opts.deadline = deadline;
         // The expected duration is the guess's own (trapezoidal profile along a Hermite curve);
@@ -271,11 +270,11 @@ impl SplicePlanner for OcpSplicePlanner {
         let n = self.connector_nodes.intervals(guess.duration_s());
         // `solve_connector` tries slower-paced guesses when the full-pace one does not converge,
         // all attempts together within the one iteration cap.
-        Ok(crate::planner::ocp::solve_connector(&self.vehicle, start, goal, n, &opts)?.trajectory)
+        Ok(planner::ocp::solve_connector(&self.vehicle, start, goal, n, &opts)?.trajectory)
     }
 
     fn collision_free(&self, traj: &Trajectory, obstacles: &[Obstacle], bounds: &Bounds) -> bool {
-        crate::planner::verify::collision_free(traj, &self.vehicle, obstacles, bounds)
+        planner::verify::collision_free(traj, &self.vehicle, obstacles, bounds)
     }
 }
 

@@ -14,11 +14,10 @@
 //! Pure functions over plain data; [`StopPlan::find`] allocates the arc-length table once per
 //! blocked trajectory (not per control step).
 
+use planner::geometry::{footprint_in_bounds, ObstacleField};
 use shared::scenario::{Bounds, Obstacle};
 use shared::vehicle::VehicleParams;
 use vehicle_model::trajectory::Trajectory;
-
-use crate::planner::geometry::{footprint_in_bounds, ObstacleField};
 
 /// Largest plan-time step between two footprint checks, s (6 cm at 3 m/s).
 pub const CHECK_STEP_S: f64 = 0.02;

@@ -1,20 +1,20 @@
-//! Behaviour of the whole planner (`slave::planner::plan`): paper cases planned and verified,
+//! Behaviour of the whole planner (`planner::plan`): paper cases planned and verified,
 //! colliding published poses moved or refused, infeasible requests rejected with typed errors,
 //! and every returned trajectory passing the independent verifier (paper case 1 and seeded
 //! random scenes).
 
 use std::time::{Duration, Instant};
 
+use planner::geometry::{disks_free, ObstacleField};
+use planner::hybrid_astar::{HybridAstarConfig, HybridAstarError};
+use planner::plan::{
+    nearest_free, plan, PlanError, PlanOptions, PlanRequest, PosePolicy, MOVED_POSE_MARGIN_M,
+};
+use planner::scenes::{random_scene, SceneSpec};
+use planner::verify::{verify, VerifyTolerances};
 use shared::scenario::{paper_scenario_path, Bounds, Obstacle, Pose, Scenario};
 use shared::state::FullState;
 use shared::vehicle::VehicleParams;
-use slave::planner::geometry::{disks_free, ObstacleField};
-use slave::planner::hybrid_astar::{HybridAstarConfig, HybridAstarError};
-use slave::planner::plan::{
-    nearest_free, plan, PlanError, PlanOptions, PlanRequest, PosePolicy, MOVED_POSE_MARGIN_M,
-};
-use slave::planner::scenes::{random_scene, SceneSpec};
-use slave::planner::verify::{verify, VerifyTolerances};
 
 fn paper() -> Scenario {
     Scenario::load(paper_scenario_path()).expect("paper scenarios load")

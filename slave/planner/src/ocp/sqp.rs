@@ -64,7 +64,7 @@ use super::guess::{check_boundary, initial_iterate, validate};
 use super::layout::{Layout, PHI, TH, V, X, Y};
 use super::qp::{Pattern, QpFailure, QpSolver, Rows};
 use super::{OcpError, OcpOptions, OcpSolution, OcpSpec};
-use crate::planner::types::NodeBoxes;
+use crate::types::NodeBoxes;
 
 /// Large finite stand-in for "no bound" (clarabel rows must stay finite for data updates).
 const BIG: f64 = 1e9;

@@ -67,7 +67,7 @@ use shared::state::FullState;
 use shared::vehicle::VehicleParams;
 use vehicle_model::trajectory::Trajectory;
 
-use crate::planner::types::NodeBoxes;
+use crate::types::NodeBoxes;
 
 pub use guess::{chained_guess, connector_guess, paced_connector_guess};
 

@@ -5,13 +5,13 @@
 
 use std::time::Instant;
 
-use shared::state::FullState;
-use shared::vehicle::VehicleParams;
-use slave::planner::ocp::{
+use planner::ocp::{
     chained_guess, connector_guess, solve_connector, solve_ocp, OcpError, OcpOptions, OcpSolution,
     OcpSpec,
 };
-use slave::planner::types::{Aabb, NodeBoxes};
+use planner::types::{Aabb, NodeBoxes};
+use shared::state::FullState;
+use shared::vehicle::VehicleParams;
 use vehicle_model::bicycle::{rk4_step, BicycleState};
 use vehicle_model::trajectory::Trajectory;
 

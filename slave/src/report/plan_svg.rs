@@ -4,12 +4,11 @@
 
 use std::path::Path;
 
+use planner::types::NodeBoxes;
 use plotters::prelude::*;
 use shared::scenario::{Bounds, Obstacle, Pose};
 use shared::vehicle::VehicleParams;
 use vehicle_model::trajectory::Trajectory;
-
-use super::types::NodeBoxes;
 
 /// Why a drawing could not be written.
 #[derive(Debug, thiserror::Error)]
