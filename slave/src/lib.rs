@@ -3,7 +3,6 @@
 //! - [`splice`]: temporary goal, connectors and the integrated trajectory; the think worker.
 //! - [`session`]: the fully wired slave step (HIR, temporary goal, think, adoption, tracking).
 //! - [`sim`]: the lockstep simulation of master, link and slave on a simulated clock.
-//! - [`tracking`]: time-scaled Stanley-type trajectory tracking within the vehicle limits.
 //! - [`report`]: recording -> paper figures (SVG/PNG) and run summary.
 //! - [`deployed`]: the wired session inside the `slave` process (think worker, recorder).
 //! - [`cli`]: the subcommands of the `slave` binary.
@@ -16,4 +15,3 @@ pub mod report;
 pub mod session;
 pub mod sim;
 pub mod splice;
-pub mod tracking;

@@ -23,7 +23,7 @@
 //! - **Stale commands**: the vehicle brakes to a stop at a_max and the trajectory clock stops.
 //! - **Blocked trajectory** (safety): whenever an obstacle is revealed or a trajectory adopted,
 //!   the rest of the current trajectory is checked against the known obstacles
-//!   ([`crate::tracking::StopPlan`]). If it is blocked, the speed reference along it is capped by
+//!   ([`tracking::StopPlan`]). If it is blocked, the speed reference along it is capped by
 //!   a braking curve (0.6 a_max) that ends at rest 0.5 m of path before the first contact, the
 //!   reference never passes that stop, and a `stop_before_obstacle` fault records it. The cap
 //!   holds until a collision-free trajectory is adopted (`trajectory_unblocked`). While blocked
@@ -51,6 +51,7 @@ use shared::record::{
 use shared::scenario::{Bounds, Obstacle, Pose};
 use shared::state::FullState;
 use shared::vehicle::VehicleParams;
+use tracking::{track_step_capped, StopPlan, StopSettings, TrackerGains, TrackerState};
 use vehicle_model::bicycle::BicycleState;
 use vehicle_model::trajectory::Trajectory;
 use vehicle_model::vehicle_sim::{brake, step as vehicle_step};
@@ -61,7 +62,6 @@ use crate::splice::planner_api::{IntendedRequest, OcpSplicePlanner, SplicePlanne
 use crate::splice::temp_goal::{temporary_goal, TempGoalInput};
 use crate::splice::think::{decide_adoption, think, Adoption, Job, ThinkOutput, ThinkWorker};
 use crate::splice::{SamplingSettings, SpliceError};
-use crate::tracking::{track_step_capped, StopPlan, StopSettings, TrackerGains, TrackerState};
 
 /// Interval between think requests while the trajectory is blocked, s.
 pub const BLOCKED_RETRY_S: f64 = 0.5;
@@ -1059,7 +1059,7 @@ impl Session {
         }
 
         // 6. Control.
-        let mut out = crate::tracking::TrackingOutput::default();
+        let mut out = tracking::TrackingOutput::default();
         let demand = match (&fresh, &self.traj) {
             (Some(c), Some(traj)) => {
                 let cap = self.blocked.as_ref().map(|b| b.cap(self.tracker.tau_s));

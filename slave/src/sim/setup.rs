@@ -11,10 +11,10 @@ use operator_model::operator::{OperatorParams, OperatorScene};
 use shared::config::Config;
 use shared::record::SessionMeta;
 use shared::scenario::{Case, Scenario, ScenarioError};
+use tracking::TrackerGains;
 
 use crate::session::{IntentParams, SessionParams};
 use crate::splice::SamplingSettings;
-use crate::tracking::TrackerGains;
 
 /// What to set up.
 #[derive(Debug, Clone, PartialEq)]
@@ -175,7 +175,7 @@ pub fn setup_case(o: &SetupOptions) -> Result<CaseSetup, SetupError> {
             ..SamplingSettings::default()
         },
         think_deadline_s: None,
-        stop: crate::tracking::StopSettings::default(),
+        stop: tracking::StopSettings::default(),
     };
     let operator_scene = OperatorScene {
         case_id: case.id,

@@ -1,5 +1,8 @@
 //! Trajectory tracking for the slave's control loop: time-scaled reference + Stanley-type
-//! feedback on the kinematic bicycle, with every control clamped to the vehicle limits.
+//! feedback on the kinematic bicycle, with every control clamped to the vehicle limits, and the
+//! stop before an obstacle that blocks the trajectory ([`stop`], on the planner's exact
+//! footprint geometry, hence its own crate above `planner`). Pure: no IPC, recording, CLI or
+//! plotting.
 //!
 //! The operator's speed reference moves the vehicle along the planned trajectory (paper,
 //! section 2): the tracker plays the trajectory back at a rate `sigma` in [0, 1] of plan time per
