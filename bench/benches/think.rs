@@ -9,16 +9,16 @@
 //!
 //! `cargo bench --workspace --bench think` (release profile). The original trajectory and the
 //! temporary goal are computed once outside the timed loop; each timed run is one
-//! [`slave::splice::think::think`] call inside the pool, exactly what the think worker runs.
+//! [`splice::think::think`] call inside the pool, exactly what the think worker runs.
 
 use std::time::Instant;
 
 use hdrhistogram::Histogram;
 use shared::scenario::{paper_scenario_path, Scenario};
-use slave::splice::cases::case2_think;
-use slave::splice::planner_api::OcpSplicePlanner;
-use slave::splice::think::think;
-use slave::splice::SamplingSettings;
+use splice::cases::case2_think;
+use splice::planner_api::OcpSplicePlanner;
+use splice::think::think;
+use splice::SamplingSettings;
 
 const RUNS: usize = 20;
 const THREADS: usize = 2;

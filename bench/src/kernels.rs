@@ -18,9 +18,9 @@ use shared::clock::monotonic_ns;
 use shared::scenario::Scenario;
 use shared::state::FullState;
 use shared::vehicle::VehicleParams;
-use slave::splice::planner_api::OcpSplicePlanner;
-use slave::splice::think::think;
-use slave::splice::SamplingSettings;
+use splice::planner_api::OcpSplicePlanner;
+use splice::think::think;
+use splice::SamplingSettings;
 use vehicle_model::trajectory::Trajectory;
 
 use crate::cli::Settings;
@@ -289,7 +289,7 @@ fn case2_think(settings: &Settings, scenario: &Scenario) -> Row {
     );
     let run = || -> Result<(Summary, f64, ThinkSplit), String> {
         let planner = OcpSplicePlanner::new(scenario.vehicle);
-        let job = slave::splice::cases::case2_think(scenario, &planner, sampling)
+        let job = splice::cases::case2_think(scenario, &planner, sampling)
             .map_err(|e| slave::session::error_chain(&e))?
             .job;
         let pool = rayon::ThreadPoolBuilder::new()

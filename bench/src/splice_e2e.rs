@@ -229,9 +229,7 @@ pub fn run_session(
             "--seed".into(),
             seed.clone().into(),
             "--reveal".into(),
-            slave::splice::cases::CASE2_REVEAL_OBSTACLE
-                .to_string()
-                .into(),
+            splice::cases::CASE2_REVEAL_OBSTACLE.to_string().into(),
         ];
         let emu_child = spawn_emulator_with(emu, &link, &source, None, duration_s + 1.0)?;
         let master_child = spawn_master(master, &link, &prefix, duration_s)?;

@@ -1,6 +1,5 @@
 //! The vehicle side of the teleoperation stack.
 //!
-//! - [`splice`]: temporary goal, connectors and the integrated trajectory; the think worker.
 //! - [`session`]: the fully wired slave step (HIR, temporary goal, think, adoption, tracking).
 //! - [`sim`]: the lockstep simulation of master, link and slave on a simulated clock.
 //! - [`report`]: recording -> paper figures (SVG/PNG) and run summary.
@@ -14,4 +13,3 @@ pub mod deployed;
 pub mod report;
 pub mod session;
 pub mod sim;
-pub mod splice;

@@ -51,17 +51,16 @@ use shared::record::{
 use shared::scenario::{Bounds, Obstacle, Pose};
 use shared::state::FullState;
 use shared::vehicle::VehicleParams;
+use splice::error::BoxError;
+use splice::intended::plan_start_pose;
+use splice::planner_api::{IntendedRequest, OcpSplicePlanner, SplicePlanner};
+use splice::temp_goal::{temporary_goal, TempGoalInput};
+use splice::think::{decide_adoption, think, Adoption, Job, ThinkOutput, ThinkWorker};
+use splice::{SamplingSettings, SpliceError};
 use tracking::{track_step_capped, StopPlan, StopSettings, TrackerGains, TrackerState};
 use vehicle_model::bicycle::BicycleState;
 use vehicle_model::trajectory::Trajectory;
 use vehicle_model::vehicle_sim::{brake, step as vehicle_step};
-
-use crate::splice::error::BoxError;
-use crate::splice::intended::plan_start_pose;
-use crate::splice::planner_api::{IntendedRequest, OcpSplicePlanner, SplicePlanner};
-use crate::splice::temp_goal::{temporary_goal, TempGoalInput};
-use crate::splice::think::{decide_adoption, think, Adoption, Job, ThinkOutput, ThinkWorker};
-use crate::splice::{SamplingSettings, SpliceError};
 
 /// Interval between think requests while the trajectory is blocked, s.
 pub const BLOCKED_RETRY_S: f64 = 0.5;
@@ -242,11 +241,9 @@ impl WorkerThink {
             .thread_name(|k| format!("think-{k}"))
             .build()
             .map_err(|e| e.to_string())?;
-        let worker = ThinkWorker::spawn(
-            move |job: &Job, token: &crate::splice::think::CancelToken| {
-                pool.install(|| run_job(&planner, job, &|| token.is_cancelled()))
-            },
-        )
+        let worker = ThinkWorker::spawn(move |job: &Job, token: &splice::think::CancelToken| {
+            pool.install(|| run_job(&planner, job, &|| token.is_cancelled()))
+        })
         .map_err(|e| e.to_string())?;
         Ok(Self { worker })
     }

@@ -119,7 +119,7 @@ mod blocked {
     use slave::session::{SessionPlanner, SimThink, ThinkDone, ThinkPort};
     use slave::sim::setup::{setup_case, SetupOptions};
     use slave::sim::{run_with_think, SimOptions, SimOutcome};
-    use slave::splice::think::Job;
+    use splice::think::Job;
 
     /// A straight drive from x = -18 to x = 14; a wall across it (x in [0, 1], |y| <= 4) is
     /// revealed at t0 = 2 s, after the vehicle has started on the straight original.

@@ -17,19 +17,19 @@ use anyhow::{bail, Context};
 use planner::verify::{verify, VerifyTolerances};
 use serde_json::json;
 use shared::scenario::{Bounds, Obstacle, Pose, Scenario};
-use vehicle_model::trajectory::Trajectory;
-
-use crate::splice::cases::{
+use splice::cases::{
     default_reveal, plan_original, splice_case, splice_case_at, SpliceCase, CASE2_TEMP_GOAL,
 };
-use crate::splice::figure::{draw_png, draw_svg, SpliceFigure};
-use crate::splice::intended::plan_start_pose;
-use crate::splice::planner_api::{ConnectorNodes, OcpSplicePlanner, SplicePlanner};
-use crate::splice::temp_goal::{
+use splice::intended::plan_start_pose;
+use splice::planner_api::{ConnectorNodes, OcpSplicePlanner, SplicePlanner};
+use splice::temp_goal::{
     farthest_feasible_on_segment, sector_angle_rad, temporary_goal, TempGoal, TempGoalInput,
 };
-use crate::splice::think::{planner_think_fn, Job, ThinkOutput, ThinkReport, ThinkWorker};
-use crate::splice::SamplingSettings;
+use splice::think::{planner_think_fn, Job, ThinkOutput, ThinkReport, ThinkWorker};
+use splice::SamplingSettings;
+use vehicle_model::trajectory::Trajectory;
+
+use crate::report::splice_figure::{draw_png, draw_svg, SpliceFigure};
 
 /// Arguments of the `splice` subcommand.
 #[derive(Debug, clap::Args)]

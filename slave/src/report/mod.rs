@@ -6,10 +6,13 @@
 //! - [`hir_figure`]: the paper's HIR figures (Fig. 3b BIC curve, Fig. 4b Gaussians over the
 //!   forces) as SVG.
 //! - [`plan_svg`]: SVG (or PNG) drawings of plans: bounds, obstacles, corridor boxes, footprints.
+//! - [`splice_figure`]: the splice figure (Fig. 8b): original, intended, candidate connectors,
+//!   the chosen one and the integrated trajectory.
 
 pub mod figures;
 pub mod hir_figure;
 pub mod plan_svg;
+pub mod splice_figure;
 pub mod summary;
 
 use std::path::{Path, PathBuf};

@@ -18,9 +18,9 @@ use operator_model::operator::{OperatorView, ScriptedOperator};
 use shared::delay_line::{DelayLine, DelayProfile};
 use shared::messages::{OperatorCommand, VehicleState};
 use shared::record::{LoopStatsRec, Record};
+use splice::SplicePlanner;
 
 use crate::session::{Session, SimThink, ThinkPort};
-use crate::splice::SplicePlanner;
 
 pub use setup::{CaseSetup, SetupError, SetupOptions};
 

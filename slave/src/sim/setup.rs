@@ -2,7 +2,7 @@
 //! configuration, the slave's [`SessionParams`], the scripted operator's view of the scene and the
 //! recording's [`SessionMeta`].
 //!
-//! Case 2 reveals [`crate::splice::cases::CASE2_REVEAL_OBSTACLE`] at t0 (the obstacle the
+//! Case 2 reveals [`splice::cases::CASE2_REVEAL_OBSTACLE`] at t0 (the obstacle the
 //! original trajectory, planned without it, crosses); other cases reveal nothing.
 
 use std::path::PathBuf;
@@ -11,10 +11,10 @@ use operator_model::operator::{OperatorParams, OperatorScene};
 use shared::config::Config;
 use shared::record::SessionMeta;
 use shared::scenario::{Case, Scenario, ScenarioError};
+use splice::SamplingSettings;
 use tracking::TrackerGains;
 
 use crate::session::{IntentParams, SessionParams};
-use crate::splice::SamplingSettings;
 
 /// What to set up.
 #[derive(Debug, Clone, PartialEq)]
@@ -107,7 +107,7 @@ pub fn setup_case(o: &SetupOptions) -> Result<CaseSetup, SetupError> {
     let case = scenario.case(o.case_id)?.clone();
     let reveal: Vec<usize> = match (o.reveal, case.id) {
         (Some(k), _) => vec![k],
-        (None, 2) => vec![crate::splice::cases::CASE2_REVEAL_OBSTACLE],
+        (None, 2) => vec![splice::cases::CASE2_REVEAL_OBSTACLE],
         _ => vec![],
     };
     if let Some(&k) = reveal.iter().find(|&&k| k >= case.obstacles.len()) {

@@ -139,7 +139,7 @@ pub fn integrate(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::splice::planner_api::test_support::lerp_trajectory;
+    use crate::planner_api::test_support::lerp_trajectory;
 
     fn state(x: f64, y: f64, v: f64) -> FullState {
         FullState {

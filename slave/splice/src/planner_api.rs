@@ -283,7 +283,7 @@ impl SplicePlanner for OcpSplicePlanner {
 #[cfg(test)]
 pub(crate) mod test_support {
     use super::*;
-    use crate::splice::geometry::pose_is_clear;
+    use crate::geometry::pose_is_clear;
     use shared::state::TrajectorySample;
 
     /// Interpolates the full state linearly over `2 + distance / 2` seconds in `n` intervals.

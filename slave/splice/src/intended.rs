@@ -324,7 +324,7 @@ pub fn reachable_via(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::splice::planner_api::test_support::{lerp_trajectory, LerpPlanner};
+    use crate::planner_api::test_support::{lerp_trajectory, LerpPlanner};
 
     #[test]
     fn starts_at_the_node_after_t0_in_the_current_time_base() {

@@ -196,12 +196,27 @@ fn draw_on<DB: DrawingBackend>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::splice::planner_api::test_support::lerp_trajectory;
-    use shared::state::FullState;
+    use shared::state::{FullState, TrajectorySample};
+
+    /// A straight 10-interval trajectory from the origin to (5, 1).
+    fn straight() -> Trajectory {
+        Trajectory {
+            samples: (0..=10)
+                .map(|k| TrajectorySample {
+                    t_s: 0.3 * k as f64,
+                    state: FullState {
+                        x_m: 0.5 * k as f64,
+                        y_m: 0.1 * k as f64,
+                        ..FullState::default()
+                    },
+                })
+                .collect(),
+        }
+    }
 
     #[test]
     fn draws_an_svg_and_reports_unwritable_paths() {
-        let a = lerp_trajectory(FullState::default(), FullState::at_rest(5.0, 1.0, 0.0), 10);
+        let a = straight();
         let pose = Pose {
             x: 0.0,
             y: 0.0,

@@ -17,13 +17,13 @@
 //! [`cases`] says what the paper's cases 2 and 3 change at t0 (including which obstacle case 2
 //! reveals); [`planner_api`] is the seam to the real planner (the [`SplicePlanner`] trait and its
 //! implementation on `planner::plan` / `planner::ocp::solve_connector` / `planner::verify`);
-//! [`geometry`] holds the small point-versus-polygon helpers; [`figure`] draws Fig. 8b.
+//! [`geometry`] holds the small point-versus-polygon helpers. Pure apart from [`think`]'s worker
+//! thread: no IPC, recording, CLI or plotting (Fig. 8b is drawn by the `report` crate).
 
 pub mod bound;
 pub mod candidates;
 pub mod cases;
 pub mod error;
-pub mod figure;
 pub mod geometry;
 pub mod integrate;
 pub mod intended;

@@ -462,7 +462,7 @@ pub fn select<P: SplicePlanner + ?Sized>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::splice::planner_api::test_support::{lerp_trajectory, LerpPlanner};
+    use crate::planner_api::test_support::{lerp_trajectory, LerpPlanner};
     use shared::state::FullState;
 
     fn bounds() -> Bounds {

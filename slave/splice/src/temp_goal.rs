@@ -159,7 +159,7 @@ pub fn farthest_feasible_on_segment(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::splice::geometry::clearance_m;
+    use crate::geometry::clearance_m;
 
     fn bounds() -> Bounds {
         Bounds::square(25.0)

@@ -391,7 +391,7 @@ where
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::splice::planner_api::test_support::{lerp_trajectory, LerpPlanner};
+    use crate::planner_api::test_support::{lerp_trajectory, LerpPlanner};
     use shared::state::FullState;
 
     fn job(version: u64, deadline: Option<Instant>) -> Job {
