@@ -33,7 +33,7 @@ fn main() -> anyhow::Result<()> {
     let scenario = Scenario::load(paper_scenario_path())?;
     let planner = OcpSplicePlanner::new(scenario.vehicle);
     let job = case2_think(&scenario, &planner, SamplingSettings::default())
-        .map_err(|e| anyhow::anyhow!(slave::session::error_chain(&e)))?
+        .map_err(|e| anyhow::anyhow!(session::error_chain(&e)))?
         .job;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(THREADS)

@@ -155,7 +155,7 @@ pub fn analyse(records: &[(u64, Record)]) -> SpliceLatencies {
 /// lockstep run of the same case and seed with 0 ms delay (as `demo` does), and the simulated
 /// session length, s.
 pub fn operator_forces_csv(scenario: &Path) -> Result<(String, f64), String> {
-    use slave::sim::setup::{setup_case, SetupOptions};
+    use session::setup::{setup_case, SetupOptions};
     let setup = setup_case(&SetupOptions {
         scenario: scenario.to_path_buf(),
         case_id: CASE,
@@ -172,7 +172,7 @@ pub fn operator_forces_csv(scenario: &Path) -> Result<(String, f64), String> {
     let sim = slave::sim::run(
         &setup,
         &model,
-        slave::session::SessionPlanner::new(setup.config.vehicle),
+        session::SessionPlanner::new(setup.config.vehicle),
         &slave::sim::SimOptions::default(),
     )
     .map_err(|e| format!("lockstep run of case {CASE}: {e}"))?;

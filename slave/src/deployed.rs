@@ -12,12 +12,11 @@ use std::path::Path;
 use anyhow::Context;
 use hir::GaussianHmm;
 use hsc_record::{spawn_recorder, RecordSender, RecorderThread};
+use session::setup::{setup_case, CaseSetup, SetupOptions};
+use session::{Session, SessionPlanner, WorkerThink};
 use shared::config::Config;
 use shared::messages::{OperatorCommand, VehicleState};
 use shared::record::{NullSink, Record, RecordSink};
-
-use crate::session::{Session, SessionPlanner, WorkerThink};
-use crate::sim::setup::{setup_case, CaseSetup, SetupOptions};
 
 /// Margin between a think's deadline and the vehicle reaching the splice's first junction, s.
 pub const THINK_DEADLINE_MARGIN_S: f64 = 0.1;

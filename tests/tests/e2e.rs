@@ -6,9 +6,9 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use hir::GaussianHmm;
+use session::setup::{setup_case, SetupOptions};
+use session::SessionPlanner;
 use slave::report::{summarise, Summary};
-use slave::session::SessionPlanner;
-use slave::sim::setup::{setup_case, SetupOptions};
 use slave::sim::SimOptions;
 
 fn workspace() -> PathBuf {

@@ -4,12 +4,12 @@
 
 use master_core::force_source::{status, ForceReading};
 use master_core::step::MasterCore;
+use session::control_loop::SlaveCore;
 use shared::clock::{Clock, SimClock};
 use shared::config::Config;
 use shared::delay_line::{DelayLine, DelayProfile, JitterKind};
 use shared::messages::{OperatorCommand, VehicleState};
 use shared::scenario::Pose;
-use slave::control_loop::SlaveCore;
 
 struct Run {
     states: Vec<VehicleState>,
@@ -115,9 +115,9 @@ mod blocked {
 
     use hir::GaussianHmm;
     use planner::geometry::ObstacleField;
+    use session::setup::{setup_case, SetupOptions};
+    use session::{SessionPlanner, SimThink, ThinkDone, ThinkPort};
     use shared::record::{Record, VehicleStateRec};
-    use slave::session::{SessionPlanner, SimThink, ThinkDone, ThinkPort};
-    use slave::sim::setup::{setup_case, SetupOptions};
     use slave::sim::{run_with_think, SimOptions, SimOutcome};
     use splice::think::Job;
 

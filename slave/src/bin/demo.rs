@@ -14,8 +14,8 @@ use std::time::{SystemTime, UNIX_EPOCH};
 use anyhow::{bail, Context};
 use clap::Parser;
 use hir::GaussianHmm;
-use slave::session::SessionPlanner;
-use slave::sim::setup::{setup_case, SetupOptions};
+use session::setup::{setup_case, SetupOptions};
+use session::SessionPlanner;
 use slave::sim::SimOptions;
 
 /// Run one of the paper's navigation cases end to end and report it.
@@ -194,7 +194,7 @@ fn run(args: Args) -> anyhow::Result<()> {
 /// `master --joystick serial:PTY` run as separate processes with the injected delay.
 fn run_processes(
     args: &Args,
-    setup: &slave::sim::setup::CaseSetup,
+    setup: &session::setup::CaseSetup,
     model: &GaussianHmm,
     dir: &Path,
 ) -> anyhow::Result<()> {

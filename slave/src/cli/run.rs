@@ -15,14 +15,13 @@ use hsc_ipc::node::{start_node, StartedNode};
 use hsc_ipc::qos::link_qos;
 use hsc_ipc::rt::{enable_realtime, Periodic};
 use serde::Serialize;
+use session::control_loop::{SlaveCore, SlaveCoreStats};
 use shared::clock::{Clock, MonotonicClock, NS_PER_S};
 use shared::config::Config;
 use shared::link::{OPERATOR_COMMAND_SERVICE, VEHICLE_STATE_SERVICE};
 use shared::messages::{OperatorCommand, VehicleState};
 use shared::scenario::{Pose, Scenario};
 use shared::stats::{Event, EventLog, PercentilesMs, PercentilesUs, UsHistogram};
-
-use crate::control_loop::{SlaveCore, SlaveCoreStats};
 
 /// Arguments of the default (`run`) mode.
 #[derive(Debug, clap::Args)]

@@ -248,7 +248,7 @@ impl Setup {
             &sc.known_before,
             &scenario.bounds,
         )
-        .map_err(|e| anyhow::anyhow!(crate::session::error_chain(&e)))?;
+        .map_err(|e| anyhow::anyhow!(session::error_chain(&e)))?;
         let original_plan_ms = t.elapsed().as_secs_f64() * 1e3;
         // Eq. 18's X_prev: the node the intended plan starts from (see `splice::intended`).
         let vehicle_pose =
@@ -586,11 +586,7 @@ fn find_reveal(args: &Args, scenario: &Scenario, planner: &OcpSplicePlanner) -> 
                     r.min_clearance_m
                 );
             }
-            Err(e) => println!(
-                "{:>11}  plan failed: {}",
-                k + 1,
-                crate::session::error_chain(&e)
-            ),
+            Err(e) => println!("{:>11}  plan failed: {}", k + 1, session::error_chain(&e)),
         }
     }
     Ok(())

@@ -4,9 +4,8 @@
 //! threads: the think is computed synchronously by [`SimThink`] and released after a fixed
 //! simulated latency). The same seed gives a bit-identical recording.
 //!
-//! - [`setup`]: the session, operator and recording metadata of a scenario case.
-
-pub mod setup;
+//! The case itself (configuration, session parameters, recording metadata) comes from
+//! `session::setup`; [`operator_scene`] adds what the scripted operator sees of it.
 
 use std::path::{Path, PathBuf};
 
@@ -14,15 +13,13 @@ use hir::GaussianHmm;
 use hsc_record::{McapRecorder, RecordError};
 use master_core::force_source::ForceSource;
 use master_core::step::MasterCore;
-use operator_model::operator::{OperatorView, ScriptedOperator};
-use shared::delay_line::{DelayLine, DelayProfile};
+use operator_model::operator::{OperatorParams, OperatorScene, OperatorView, ScriptedOperator};
+use session::setup::{CaseSetup, SetupError};
+use session::{Session, SimThink, ThinkPort};
+use shared::delay_line::DelayLine;
 use shared::messages::{OperatorCommand, VehicleState};
 use shared::record::{LoopStatsRec, Record};
 use splice::SplicePlanner;
-
-use crate::session::{Session, SimThink, ThinkPort};
-
-pub use setup::{CaseSetup, SetupError, SetupOptions};
 
 /// Options of a lockstep run.
 #[derive(Debug, Clone)]
@@ -70,7 +67,7 @@ pub struct SimOutcome {
     /// Simulated duration, s.
     pub duration_s: f64,
     /// Session counters.
-    pub stats: crate::session::SessionStats,
+    pub stats: session::SessionStats,
     /// The recording file, when one was written.
     pub recording: Option<PathBuf>,
 }
@@ -115,11 +112,8 @@ pub fn run_with_think(
         DelayLine::new(cfg.delay.slave_to_master, cap, setup.seed.wrapping_add(2))
             .map_err(|e| invalid(e.to_string()))?;
     let mut master = MasterCore::new(cfg);
-    let mut operator = ScriptedOperator::new(
-        setup.operator_scene.clone(),
-        setup.operator_params,
-        setup.seed,
-    );
+    let mut operator =
+        ScriptedOperator::new(operator_scene(setup), OperatorParams::default(), setup.seed);
     let mut session = Session::new(setup.session.clone(), model, SIM_START_NS).map_err(invalid)?;
     let recorder = match &opts.recording {
         Some(p) => Some(McapRecorder::create(p)?),
@@ -194,11 +188,20 @@ pub fn run_with_think(
     })
 }
 
-/// A constant-delay profile of `ms` milliseconds.
-pub fn constant_delay(ms: f64) -> DelayProfile {
-    DelayProfile {
-        delay_ms: ms,
-        ..DelayProfile::default()
+/// The scripted operator's view of a case: goal, middle goals, t0 and the obstacles revealed at
+/// t0 (those of the setup's recording metadata).
+pub fn operator_scene(setup: &CaseSetup) -> OperatorScene {
+    let case = &setup.case;
+    let reveal = &setup.meta.revealed_at_t0;
+    OperatorScene {
+        case_id: case.id,
+        t0_s: case.t0_s,
+        goal_xy_m: [case.goal.x, case.goal.y],
+        middle_goals_xy_m: case.middle_goals.iter().map(|p| [p.x, p.y]).collect(),
+        revealed_obstacles: reveal
+            .iter()
+            .map(|&k| case.obstacles[k].vertices.clone())
+            .collect(),
     }
 }
 

@@ -1,6 +1,14 @@
-//! The fully wired slave step: operator command -> HIR decoding -> (on an intention change) the
-//! temporary goal of eq. 18 and a think job -> adoption of the spliced trajectory -> tracking of
-//! the current trajectory at the operator's speed -> limited RK4 vehicle step -> recorded state.
+//! The slave's session core (pure: no IPC, recording file, CLI or plotting; the think runs behind
+//! the [`ThinkPort`] seam): the fully wired slave step, operator command -> HIR decoding -> (on an
+//! intention change) the temporary goal of eq. 18 and a think job -> adoption of the spliced
+//! trajectory -> tracking of the current trajectory at the operator's speed -> limited RK4
+//! vehicle step -> recorded state.
+//!
+//! - this module: [`Session`], its parameters and counters, the think port with its lockstep
+//!   ([`SimThink`]) and deployed ([`WorkerThink`]) implementations, the product planner.
+//! - [`control_loop`]: the direct-drive per-cycle step `SlaveCore` (no planner in the loop).
+//! - [`setup`]: one of the paper's cases as session parameters, run configuration and recording
+//!   metadata (lockstep and deployed).
 //!
 //! [`Session::step`] is a step function over plain data with an injected time (`now_ns`); the
 //! think worker sits behind [`ThinkPort`], so the same step runs
@@ -37,6 +45,9 @@
 //!   re-requested from the vehicle's new state through the same temporary goal with `t_think`
 //!   grown by half (up to [`MAX_THINK_BUDGET_S`], at most [`MAX_RETRIES`] times per intention
 //!   change).
+
+pub mod control_loop;
+pub mod setup;
 
 use std::sync::Arc;
 

@@ -1,20 +1,20 @@
 //! Setting up one of the paper's cases for a session (lockstep or deployed): the run
-//! configuration, the slave's [`SessionParams`], the scripted operator's view of the scene and the
-//! recording's [`SessionMeta`].
+//! configuration, the slave's [`SessionParams`] and the recording's [`SessionMeta`]. (What the
+//! scripted operator of the lockstep simulation sees of the case is the `lockstep` crate's.)
 //!
 //! Case 2 reveals [`splice::cases::CASE2_REVEAL_OBSTACLE`] at t0 (the obstacle the
 //! original trajectory, planned without it, crosses); other cases reveal nothing.
 
 use std::path::PathBuf;
 
-use operator_model::operator::{OperatorParams, OperatorScene};
 use shared::config::Config;
+use shared::delay_line::DelayProfile;
 use shared::record::SessionMeta;
 use shared::scenario::{Case, Scenario, ScenarioError};
 use splice::SamplingSettings;
 use tracking::TrackerGains;
 
-use crate::session::{IntentParams, SessionParams};
+use crate::{IntentParams, SessionParams};
 
 /// What to set up.
 #[derive(Debug, Clone, PartialEq)]
@@ -81,10 +81,6 @@ pub struct CaseSetup {
     pub config: Config,
     /// The slave session's parameters.
     pub session: SessionParams,
-    /// The scripted operator's scene.
-    pub operator_scene: OperatorScene,
-    /// The scripted operator's parameters.
-    pub operator_params: OperatorParams,
     /// Recording metadata.
     pub meta: SessionMeta,
 }
@@ -129,8 +125,8 @@ pub fn setup_case(o: &SetupOptions) -> Result<CaseSetup, SetupError> {
         vehicle: scenario.vehicle,
         ..Config::default()
     };
-    config.delay.master_to_slave = super::constant_delay(o.delay_fwd_ms);
-    config.delay.slave_to_master = super::constant_delay(o.delay_back_ms);
+    config.delay.master_to_slave = constant_delay(o.delay_fwd_ms);
+    config.delay.slave_to_master = constant_delay(o.delay_back_ms);
     // The vehicle cannot stand inside an obstacle (revealed later or not): a colliding start
     // (case 2, see scenarios/paper.toml) is moved to the nearest free pose, as the planner would.
     let field = planner::geometry::ObstacleField::new(&case.obstacles).map_err(|e| {
@@ -177,16 +173,6 @@ pub fn setup_case(o: &SetupOptions) -> Result<CaseSetup, SetupError> {
         think_deadline_s: None,
         stop: tracking::StopSettings::default(),
     };
-    let operator_scene = OperatorScene {
-        case_id: case.id,
-        t0_s: case.t0_s,
-        goal_xy_m: [case.goal.x, case.goal.y],
-        middle_goals_xy_m: case.middle_goals.iter().map(|p| [p.x, p.y]).collect(),
-        revealed_obstacles: reveal
-            .iter()
-            .map(|&k| case.obstacles[k].vertices.clone())
-            .collect(),
-    };
     let meta = SessionMeta {
         writer: o.writer.clone(),
         case_id: case.id,
@@ -209,8 +195,14 @@ pub fn setup_case(o: &SetupOptions) -> Result<CaseSetup, SetupError> {
         case,
         config,
         session,
-        operator_scene,
-        operator_params: OperatorParams::default(),
         meta,
     })
+}
+
+/// A constant-delay profile of `ms` milliseconds.
+pub fn constant_delay(ms: f64) -> DelayProfile {
+    DelayProfile {
+        delay_ms: ms,
+        ..DelayProfile::default()
+    }
 }
