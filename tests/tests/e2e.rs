@@ -6,9 +6,9 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use hir::GaussianHmm;
+use report::{summarise, Summary};
 use session::setup::{setup_case, SetupOptions};
 use session::SessionPlanner;
-use slave::report::{summarise, Summary};
 use slave::sim::SimOptions;
 
 fn workspace() -> PathBuf {

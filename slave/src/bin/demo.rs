@@ -183,7 +183,7 @@ fn run(args: Args) -> anyhow::Result<()> {
         outcome.duration_s,
         t.elapsed().as_secs_f64()
     );
-    let report = slave::report::write_report(&recording, &dir)?;
+    let report = report::write_report(&recording, &dir)?;
     println!("{}", serde_json::to_string_pretty(&report.summary)?);
     println!("run folder: {}", dir.display());
     Ok(())
@@ -342,7 +342,7 @@ fn run_processes(
             dir.display()
         );
     }
-    let report = slave::report::write_report(&recording, dir)?;
+    let report = report::write_report(&recording, dir)?;
     println!("{}", serde_json::to_string_pretty(&report.summary)?);
     println!("run folder: {}", dir.display());
     Ok(())

@@ -26,8 +26,7 @@ use hir::metrics::{evaluate, DecodeMetrics, ScoredSequence};
 use hir::online::{DecoderOptions, OnlineDecoder, StartDistribution};
 use hir::GaussianHmm;
 use operator_model::generator::{generate, GeneratorOptions};
-
-use crate::report::hir_figure::write_hir_figure;
+use report::hir_figure::write_hir_figure;
 
 /// Arguments of the `hir` subcommand.
 #[derive(Debug, clap::Args)]

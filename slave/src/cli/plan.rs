@@ -7,10 +7,9 @@ use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context};
 use planner::plan::{plan, PlanOptions, PlanRequest, PosePolicy};
+use report::plan_svg::{draw, Scene};
 use shared::scenario::{Pose, Scenario};
 use shared::state::FullState;
-
-use crate::report::plan_svg::{draw, Scene};
 
 /// Which middle goals to pass.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]

@@ -22,7 +22,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             .map(|p| p.to_path_buf())
             .unwrap_or_else(|| PathBuf::from("."))
     });
-    let report = crate::report::write_report(&args.recording, &out)
+    let report = report::write_report(&args.recording, &out)
         .with_context(|| format!("cannot report on {}", args.recording.display()))?;
     println!("{}", serde_json::to_string_pretty(&report.summary)?);
     for f in &report.files {

@@ -15,6 +15,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context};
 use planner::verify::{verify, VerifyTolerances};
+use report::splice_figure::{draw_png, draw_svg, SpliceFigure};
 use serde_json::json;
 use shared::scenario::{Bounds, Obstacle, Pose, Scenario};
 use splice::cases::{
@@ -28,8 +29,6 @@ use splice::temp_goal::{
 use splice::think::{planner_think_fn, Job, ThinkOutput, ThinkReport, ThinkWorker};
 use splice::SamplingSettings;
 use vehicle_model::trajectory::Trajectory;
-
-use crate::report::splice_figure::{draw_png, draw_svg, SpliceFigure};
 
 /// Arguments of the `splice` subcommand.
 #[derive(Debug, clap::Args)]

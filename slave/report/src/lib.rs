@@ -1,4 +1,6 @@
-//! Recording -> the paper's figures and a run summary.
+//! Recording -> the paper's figures and a run summary, and the figures of the algorithm crates
+//! (HIR, plans, splices). Not pure: reads MCAP recordings (`hsc-record`), draws with plotters,
+//! writes files. The algorithm crates it draws for depend on no plotting crate.
 //!
 //! - [`summary`]: goal, time, clearance and collisions (the planner's verifier on the driven
 //!   footprint), limits, replans, think timings, tracking error, splice continuity.
