@@ -11,7 +11,7 @@ use std::time::Instant;
 
 use planner::plan::{plan, PlanOptions, PlanRequest};
 use planner::scenes::{random_scene, SceneSpec};
-use shared::scenario::{paper_scenario_path, Scenario};
+use shared::scenario::Scenario;
 use shared::state::FullState;
 use shared::vehicle::VehicleParams;
 
@@ -58,7 +58,7 @@ fn summary(name: &str, wall_ms: &mut [f64], cpu_ms: &mut [f64]) {
 }
 
 fn main() -> anyhow::Result<()> {
-    let s = Scenario::load(paper_scenario_path())?;
+    let s = Scenario::paper()?;
     let c = s.case(1)?;
     let req = PlanRequest {
         vehicle: &s.vehicle,

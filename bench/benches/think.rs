@@ -14,7 +14,7 @@
 use std::time::Instant;
 
 use hdrhistogram::Histogram;
-use shared::scenario::{paper_scenario_path, Scenario};
+use shared::scenario::Scenario;
 use splice::cases::case2_think;
 use splice::planner_api::OcpSplicePlanner;
 use splice::think::think;
@@ -30,7 +30,7 @@ fn main() -> anyhow::Result<()> {
             return Ok(());
         }
     }
-    let scenario = Scenario::load(paper_scenario_path())?;
+    let scenario = Scenario::paper()?;
     let planner = OcpSplicePlanner::new(scenario.vehicle);
     let job = case2_think(&scenario, &planner, SamplingSettings::default())
         .map_err(|e| anyhow::anyhow!(session::error_chain(&e)))?

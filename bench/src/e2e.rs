@@ -154,7 +154,9 @@ pub fn force_to_cue(
         let link = dir.join("joystick");
         let log = dir.join("commands.csv");
         let prefix = unique_prefix("e2e");
-        let scenario = shared::scenario::paper_scenario_path();
+        let scenario = dir.join("paper.toml");
+        std::fs::write(&scenario, shared::scenario::PAPER_SCENARIO_TOML)
+            .map_err(|e| format!("{}: {e}", scenario.display()))?;
         let quiet = |c: &mut Command| {
             c.stdout(Stdio::null()).stderr(Stdio::null());
         };

@@ -341,7 +341,7 @@ pub fn run(settings: &Settings, progress: &mut dyn FnMut(&str)) -> Vec<Row> {
     rows.push(baum_welch(settings));
     progress("kernels.hir.online_step");
     rows.push(online_step(settings));
-    let scenario = Scenario::load(shared::scenario::paper_scenario_path());
+    let scenario = Scenario::paper();
     let vehicle = scenario.as_ref().map(|s| s.vehicle).unwrap_or_default();
     progress("kernels.planner.case1");
     let case1_traj = match &scenario {

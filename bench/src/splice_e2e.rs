@@ -151,13 +151,13 @@ pub fn analyse(records: &[(u64, Record)]) -> SpliceLatencies {
     out
 }
 
-/// The scripted operator's hand forces for the case as the emulator's CSV (`t,f1,f2`), from a
-/// lockstep run of the same case and seed with 0 ms delay (as `demo` does), and the simulated
-/// session length, s.
-pub fn operator_forces_csv(scenario: &Path) -> Result<(String, f64), String> {
+/// The scripted operator's hand forces for the case (of the built-in paper scenarios) as the
+/// emulator's CSV (`t,f1,f2`), from a lockstep run of the same case and seed with 0 ms delay (as
+/// `demo` does), and the simulated session length, s.
+pub fn operator_forces_csv() -> Result<(String, f64), String> {
     use session::setup::{setup_case, SetupOptions};
     let setup = setup_case(&SetupOptions {
-        scenario: scenario.to_path_buf(),
+        scenario: None,
         case_id: CASE,
         seed: SEED,
         delay_fwd_ms: 0.0,
@@ -166,9 +166,7 @@ pub fn operator_forces_csv(scenario: &Path) -> Result<(String, f64), String> {
         writer: "sim".into(),
     })
     .map_err(|e| format!("case {CASE} set-up: {e}"))?;
-    let model_path = slave::deployed::default_model_path();
-    let model = hir::GaussianHmm::load(&model_path)
-        .map_err(|e| format!("HMM model {}: {e}", model_path.display()))?;
+    let model = hir::GaussianHmm::shipped().map_err(|e| format!("shipped HMM model: {e}"))?;
     let sim = slave::sim::run(
         &setup,
         &model,
@@ -191,11 +189,10 @@ pub fn operator_forces_csv(scenario: &Path) -> Result<(String, f64), String> {
 }
 
 /// Runs one wired session as real processes (slave, emulator, master; 0 ms injected delay) for
-/// `duration_s`, the emulator driven by the closed-loop scripted operator, and returns the
-/// slave's recorded records.
+/// `duration_s`, the emulator driven by the closed-loop scripted operator, on the built-in paper
+/// scenarios, and returns the slave's recorded records.
 pub fn run_session(
     bins: (&Path, &Path, &Path),
-    scenario: &Path,
     duration_s: f64,
 ) -> Result<Vec<(u64, Record)>, String> {
     let (slave, emu, master) = bins;
@@ -203,11 +200,14 @@ pub fn run_session(
     let result = (|| {
         let link = dir.join("joystick");
         let recording = dir.join("recording.mcap");
+        let scenario = dir.join("paper.toml");
+        std::fs::write(&scenario, shared::scenario::PAPER_SCENARIO_TOML)
+            .map_err(|e| format!("{}: {e}", scenario.display()))?;
         let prefix = unique_prefix("splice");
         let seed = SEED.to_string();
         let mut c = Command::new(slave);
         c.arg("--scenario")
-            .arg(scenario)
+            .arg(&scenario)
             .args(["--case", &CASE.to_string(), "--session", "--record"])
             .arg(&recording)
             .args(["--delay-ms", "0", "--seed", &seed, "--iox-prefix", &prefix])
@@ -255,13 +255,12 @@ pub fn measure(
     runs: u64,
     progress: &mut dyn FnMut(&str),
 ) -> Result<SpliceLatencies, String> {
-    let scenario = shared::scenario::paper_scenario_path();
     // The lockstep run of the same case gives the session length.
-    let (_, sim_duration_s) = operator_forces_csv(&scenario)?;
+    let (_, sim_duration_s) = operator_forces_csv()?;
     let mut all = SpliceLatencies::default();
     for k in 0..runs {
         progress(&format!("{ROW_ID} (session {} of {runs})", k + 1));
-        let records = run_session(bins, &scenario, sim_duration_s + 3.0)?;
+        let records = run_session(bins, sim_duration_s + 3.0)?;
         all.merge(analyse(&records));
     }
     Ok(all)

@@ -257,6 +257,19 @@ impl Scenario {
         Self::parse(&text, path)
     }
 
+    /// The built-in copy of the paper's scenarios ([`PAPER_SCENARIO_TOML`]).
+    pub fn paper() -> Result<Self, ScenarioError> {
+        Self::parse(PAPER_SCENARIO_TOML, PathBuf::from(PAPER_SCENARIO_NAME))
+    }
+
+    /// The scenario file at `path`, or the built-in paper scenarios when `path` is `None`.
+    pub fn load_or_paper(path: Option<&Path>) -> Result<Self, ScenarioError> {
+        match path {
+            Some(p) => Self::load(p),
+            None => Self::paper(),
+        }
+    }
+
     /// Parses and validates scenario TOML; `path` is used in error messages only.
     pub fn parse(text: &str, path: PathBuf) -> Result<Self, ScenarioError> {
         let raw: RawScenario = toml::from_str(text).map_err(|e| ScenarioError::Parse {
@@ -412,13 +425,12 @@ impl Scenario {
     }
 }
 
-/// Path of the project's copy of the paper scenarios (`scenarios/paper.toml` at the workspace root).
-pub fn paper_scenario_path() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("..")
-        .join("scenarios")
-        .join("paper.toml")
-}
+/// The paper's scenarios, `scenarios/paper.toml` of the workspace, embedded at build time: the
+/// default of every binary that takes a `--scenario`, so no binary depends on where it was built.
+pub const PAPER_SCENARIO_TOML: &str = include_str!("../../scenarios/paper.toml");
+
+/// The name [`Scenario::paper`] gives the built-in copy in error messages and `Scenario::path`.
+pub const PAPER_SCENARIO_NAME: &str = "scenarios/paper.toml (built in)";
 
 #[cfg(test)]
 mod tests {
@@ -426,7 +438,13 @@ mod tests {
 
     #[test]
     fn loads_the_paper_scenarios() {
-        let s = Scenario::load(paper_scenario_path()).unwrap();
+        let s = Scenario::paper().unwrap();
+        let file = concat!(env!("CARGO_MANIFEST_DIR"), "/../scenarios/paper.toml");
+        assert_eq!(
+            Scenario::load(file).unwrap().cases,
+            s.cases,
+            "built-in copy = the file"
+        );
         assert_eq!(s.cases.len(), 3);
         let c1 = s.case(1).unwrap();
         assert_eq!(c1.obstacles.len(), 5);

@@ -24,14 +24,6 @@ pub const THINK_DEADLINE_MARGIN_S: f64 = 0.1;
 /// Records queued between the loop and the writer thread.
 pub const RECORD_QUEUE: usize = 16 * 1024;
 
-/// The shipped HMM model.
-pub fn default_model_path() -> std::path::PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("..")
-        .join("models")
-        .join("hir_default.toml")
-}
-
 /// A session not yet started (no command yet) or running.
 pub struct Wired {
     setup: CaseSetup,
@@ -50,11 +42,12 @@ impl Wired {
         hir_model: Option<&Path>,
         record: Option<&Path>,
     ) -> anyhow::Result<Self> {
-        let model_path = hir_model.map_or_else(default_model_path, Path::to_path_buf);
-        let model = GaussianHmm::load(&model_path)
-            .with_context(|| format!("cannot load the HMM model {}", model_path.display()))?;
+        let model = GaussianHmm::load_or_shipped(hir_model).with_context(|| match hir_model {
+            Some(p) => format!("cannot load the HMM model {}", p.display()),
+            None => "cannot load the shipped HMM model".into(),
+        })?;
         let mut setup = setup_case(&SetupOptions {
-            scenario: scenario.to_path_buf(),
+            scenario: Some(scenario.to_path_buf()),
             case_id,
             seed: config.seed,
             delay_fwd_ms: config.delay.master_to_slave.delay_ms,

@@ -31,6 +31,13 @@ pub fn bin_path(name: &str) -> anyhow::Result<PathBuf> {
     Ok(p)
 }
 
+/// A file of this workspace (`scenarios/paper.toml`, `models/hir_default.toml`, ...).
+pub fn workspace_file(relative: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("..")
+        .join(relative)
+}
+
 /// A prefix no other test or run uses: `hsct_<name>_<pid>_<n>_`.
 pub fn unique_prefix(name: &str) -> String {
     static N: AtomicU32 = AtomicU32::new(0);

@@ -355,7 +355,7 @@ fn bad_input_is_rejected_with_clear_messages_and_no_panic() -> anyhow::Result<()
         &["--iox-prefix", p, "--scenario", "/nonexistent/scn.toml"],
         &["/nonexistent/scn.toml"],
     )?;
-    let paper = shared::scenario::paper_scenario_path()
+    let paper = tests::workspace_file("scenarios/paper.toml")
         .display()
         .to_string();
     assert_clean_error(
@@ -369,7 +369,7 @@ fn bad_input_is_rejected_with_clear_messages_and_no_panic() -> anyhow::Result<()
 #[test]
 fn slave_starts_at_the_scenario_case_pose() -> anyhow::Result<()> {
     let env = TestEnv::new("scenario")?;
-    let paper = shared::scenario::paper_scenario_path()
+    let paper = tests::workspace_file("scenarios/paper.toml")
         .display()
         .to_string();
     let mut slave = env.spawn(

@@ -204,7 +204,9 @@ obstacles = [
         let setup = setup_case(&SetupOptions {
             reveal: Some(0),
             ..SetupOptions {
-                scenario: scene_file(&format!("wall_{allow_splices}_{allow_restarts}")),
+                scenario: Some(scene_file(&format!(
+                    "wall_{allow_splices}_{allow_restarts}"
+                ))),
                 ..SetupOptions::paper(1)
             }
         })

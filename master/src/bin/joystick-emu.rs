@@ -43,9 +43,9 @@ struct Args {
     /// state over iceoryx2 and pushes the stick).
     #[arg(long, value_name = "N", conflicts_with = "profile")]
     operator_case: Option<u32>,
-    /// Scenario file of `--operator-case`.
-    #[arg(long, value_name = "FILE", default_value_os_t = shared::scenario::paper_scenario_path())]
-    scenario: PathBuf,
+    /// Scenario file of `--operator-case` (default: the built-in copy of `scenarios/paper.toml`).
+    #[arg(long, value_name = "FILE")]
+    scenario: Option<PathBuf>,
     /// Obstacle index (0-based) the operator sees revealed at t0 (repeatable).
     #[arg(long, value_name = "K")]
     reveal: Vec<usize>,

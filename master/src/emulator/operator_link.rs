@@ -23,8 +23,9 @@ use shared::scenario::{Case, Scenario, ScenarioError};
 /// What the closed-loop operator needs.
 #[derive(Debug, Clone, PartialEq)]
 pub struct OperatorLinkSpec {
-    /// Scenario file (the `scenarios/paper.toml` format).
-    pub scenario: PathBuf,
+    /// Scenario file (the `scenarios/paper.toml` format); `None`: the built-in paper scenarios
+    /// (`shared::scenario::PAPER_SCENARIO_TOML`).
+    pub scenario: Option<PathBuf>,
     /// Case id within it.
     pub case_id: u32,
     /// Indices of the obstacles revealed at t0 (the operator sees them from then on).
@@ -111,7 +112,7 @@ impl OperatorLink {
                 message: "must be a finite delay >= 0".into(),
             });
         }
-        let scenario = Scenario::load(&spec.scenario)?;
+        let scenario = Scenario::load_or_paper(spec.scenario.as_deref())?;
         let case = scenario.case(spec.case_id)?;
         let scene = scene_of(case, &spec.reveal)?;
         let ipc = |source| OperatorLinkError::Ipc {
@@ -186,7 +187,7 @@ mod tests {
 
     #[test]
     fn the_scene_of_case_2_carries_the_revealed_obstacle_and_bad_indices_are_refused() {
-        let sc = Scenario::load(shared::scenario::paper_scenario_path()).unwrap();
+        let sc = Scenario::paper().unwrap();
         let case = sc.case(2).unwrap();
         let scene = scene_of(case, &[4]).unwrap();
         assert_eq!(scene.case_id, 2);
@@ -200,7 +201,7 @@ mod tests {
     #[test]
     fn open_refuses_a_missing_scenario_and_a_bad_delay() {
         let spec = OperatorLinkSpec {
-            scenario: PathBuf::from("/nonexistent/scene.toml"),
+            scenario: Some(PathBuf::from("/nonexistent/scene.toml")),
             case_id: 1,
             reveal: vec![],
             iox_prefix: "hsc_oplink_test_".into(),

@@ -19,6 +19,11 @@ use super::HirError;
 /// Format tag written to and required in model files.
 pub const MODEL_FORMAT: &str = "hir-gaussian-hmm/1";
 
+/// The shipped model, `models/hir_default.toml` of the workspace, embedded at build time (BIC
+/// chose N = 8 on generated data; how it was made is in `slave/hir/README.md`): the default of
+/// every binary that takes a `--hir-model`, so no binary depends on where it was built.
+pub const SHIPPED_MODEL_TOML: &str = include_str!("../../../models/hir_default.toml");
+
 #[derive(Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct ModelFile {
@@ -68,6 +73,19 @@ impl GaussianHmm {
                 error: Box::new(other),
             },
         })
+    }
+
+    /// The shipped model ([`SHIPPED_MODEL_TOML`]).
+    pub fn shipped() -> Result<Self, HirError> {
+        Self::from_model_text(SHIPPED_MODEL_TOML, false)
+    }
+
+    /// The model file at `path`, or the shipped model when `path` is `None`.
+    pub fn load_or_shipped(path: Option<&Path>) -> Result<Self, HirError> {
+        match path {
+            Some(p) => Self::load(p),
+            None => Self::shipped(),
+        }
     }
 
     /// Parses a model from text (`json = false` for TOML). Parse errors carry an empty path.
@@ -213,5 +231,19 @@ impl GaussianHmm {
             path: path.into(),
             error,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_shipped_model_is_the_workspace_file() {
+        let file = concat!(env!("CARGO_MANIFEST_DIR"), "/../../models/hir_default.toml");
+        let shipped = GaussianHmm::shipped().unwrap();
+        assert_eq!(shipped, GaussianHmm::load(file).unwrap());
+        assert_eq!(shipped.n_states(), 8);
+        assert_eq!(GaussianHmm::load_or_shipped(None).unwrap(), shipped);
     }
 }

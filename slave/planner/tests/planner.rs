@@ -12,12 +12,12 @@ use planner::plan::{
 };
 use planner::scenes::{random_scene, SceneSpec};
 use planner::verify::{verify, VerifyTolerances};
-use shared::scenario::{paper_scenario_path, Bounds, Obstacle, Pose, Scenario};
+use shared::scenario::{Bounds, Obstacle, Pose, Scenario};
 use shared::state::FullState;
 use shared::vehicle::VehicleParams;
 
 fn paper() -> Scenario {
-    Scenario::load(paper_scenario_path()).expect("paper scenarios load")
+    Scenario::paper().expect("paper scenarios load")
 }
 
 fn at_rest(p: Pose) -> FullState {

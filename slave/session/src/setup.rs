@@ -19,8 +19,9 @@ use crate::{IntentParams, SessionParams};
 /// What to set up.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SetupOptions {
-    /// Scenario file.
-    pub scenario: PathBuf,
+    /// Scenario file; `None`: the built-in paper scenarios
+    /// (`shared::scenario::PAPER_SCENARIO_TOML`).
+    pub scenario: Option<PathBuf>,
     /// Case id.
     pub case_id: u32,
     /// Seed of every random source.
@@ -36,10 +37,10 @@ pub struct SetupOptions {
 }
 
 impl SetupOptions {
-    /// The paper's scenario file, case `case_id`, 100 ms each way, seed 1.
+    /// The paper's scenarios (built in), case `case_id`, 100 ms each way, seed 1.
     pub fn paper(case_id: u32) -> Self {
         Self {
-            scenario: shared::scenario::paper_scenario_path(),
+            scenario: None,
             case_id,
             seed: 1,
             delay_fwd_ms: 100.0,
@@ -99,7 +100,7 @@ pub fn setup_case(o: &SetupOptions) -> Result<CaseSetup, SetupError> {
             });
         }
     }
-    let scenario = Scenario::load(&o.scenario)?;
+    let scenario = Scenario::load_or_paper(o.scenario.as_deref())?;
     let case = scenario.case(o.case_id)?.clone();
     let reveal: Vec<usize> = match (o.reveal, case.id) {
         (Some(k), _) => vec![k],

@@ -206,11 +206,11 @@ pub fn case2_think<P: SplicePlanner + ?Sized>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use shared::scenario::{paper_scenario_path, Scenario};
+    use shared::scenario::Scenario;
 
     #[test]
     fn case2_reveals_one_obstacle_and_case3_adds_middle_goals() {
-        let s = Scenario::load(paper_scenario_path()).unwrap();
+        let s = Scenario::paper().unwrap();
         let c2 = splice_case(s.case(2).unwrap(), Some(CASE2_REVEAL_OBSTACLE)).unwrap();
         assert_eq!((c2.known_before.len(), c2.all.len()), (4, 5));
         assert!(!c2.known_before.contains(&c2.all[CASE2_REVEAL_OBSTACLE]));

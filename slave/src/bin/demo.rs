@@ -34,10 +34,10 @@ struct Args {
     /// Lockstep simulation in one process on a simulated clock (deterministic).
     #[arg(long)]
     sim: bool,
-    /// Scenario file.
-    #[arg(long, default_value_os_t = shared::scenario::paper_scenario_path())]
-    scenario: PathBuf,
-    /// HMM model file (default: models/hir_default.toml of the workspace).
+    /// Scenario file (default: the built-in copy of scenarios/paper.toml).
+    #[arg(long)]
+    scenario: Option<PathBuf>,
+    /// HMM model file (default: the built-in copy of models/hir_default.toml).
     #[arg(long)]
     hir_model: Option<PathBuf>,
     /// Parent folder of the run folders.
@@ -63,14 +63,6 @@ struct Args {
     /// and seed (open loop) instead of running the operator closed-loop in the emulator.
     #[arg(long)]
     replay: bool,
-}
-
-/// The shipped HMM model.
-pub fn default_model_path() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("..")
-        .join("models")
-        .join("hir_default.toml")
 }
 
 fn timestamp() -> String {
@@ -147,9 +139,13 @@ fn run(args: Args) -> anyhow::Result<()> {
             bail!("--session-s {d}: must be a finite time > 0");
         }
     }
-    let model_path = args.hir_model.clone().unwrap_or_else(default_model_path);
-    let model = GaussianHmm::load(&model_path)
-        .with_context(|| format!("cannot load the HMM model {}", model_path.display()))?;
+    let model =
+        GaussianHmm::load_or_shipped(args.hir_model.as_deref()).with_context(|| {
+            match &args.hir_model {
+                Some(p) => format!("cannot load the HMM model {}", p.display()),
+                None => "cannot load the shipped HMM model".into(),
+            }
+        })?;
     let setup = setup_case(&SetupOptions {
         scenario: args.scenario.clone(),
         case_id: args.case,
@@ -200,16 +196,18 @@ fn run_processes(
 ) -> anyhow::Result<()> {
     use std::io::BufRead;
     use std::process::{Command, Stdio};
-    let workspace = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     if !args.no_build {
+        // In the current directory: `cargo run --release --bin demo` runs from the workspace.
         eprintln!("demo: cargo build --workspace --release --bins");
         let st = Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()))
             .args(["build", "--workspace", "--release", "--bins"])
-            .current_dir(&workspace)
             .status()
             .context("cannot run cargo build")?;
         if !st.success() {
-            bail!("cargo build --workspace --release --bins failed ({st})");
+            bail!(
+                "cargo build --workspace --release --bins failed ({st}); run the demo from the \
+                 workspace, or build first and pass --no-build"
+            );
         }
     }
     let exe = std::env::current_exe().context("locating the demo binary")?;
@@ -217,6 +215,17 @@ fn run_processes(
         .parent()
         .context("demo binary has no directory")?
         .to_path_buf();
+    // The slave and the emulator read the scenario from a file: the one given, or the built-in
+    // copy written into the run folder.
+    let scenario = match &args.scenario {
+        Some(p) => p.clone(),
+        None => {
+            let p = dir.join("scenario.toml");
+            std::fs::write(&p, shared::scenario::PAPER_SCENARIO_TOML)
+                .with_context(|| format!("writing {}", p.display()))?;
+            p
+        }
+    };
     let prefix = format!("hscdemo_{}_", std::process::id());
     let delay = format!("{}", args.delay_ms);
     // What drives the stick: the scripted operator closed-loop (default) or a replay.
@@ -252,7 +261,7 @@ fn run_processes(
             "--operator-case".into(),
             args.case.to_string().into(),
             "--scenario".into(),
-            args.scenario.clone().into_os_string(),
+            scenario.clone().into_os_string(),
             "--iox-prefix".into(),
             prefix.clone().into(),
             "--delay-ms".into(),
@@ -274,7 +283,7 @@ fn run_processes(
     let recording = dir.join("recording.mcap");
     let mut slave = Command::new(bins.join("slave"))
         .args(["--scenario"])
-        .arg(&args.scenario)
+        .arg(&scenario)
         .args(["--case", &args.case.to_string(), "--session", "--record"])
         .arg(&recording)
         .args(["--delay-ms", &delay, "--seed", &args.seed.to_string()])

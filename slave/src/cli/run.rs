@@ -41,7 +41,7 @@ pub struct Args {
     /// Run the full session (plan, HIR, splice, tracking; issue 7) instead of direct drive.
     #[arg(long, requires = "scenario")]
     pub session: bool,
-    /// HMM model for the session (default: models/hir_default.toml of the workspace).
+    /// HMM model for the session (default: the built-in copy of models/hir_default.toml).
     #[arg(long, value_name = "FILE")]
     pub hir_model: Option<PathBuf>,
     /// Record every channel of the session to this MCAP file (finished on SIGINT/SIGTERM).
