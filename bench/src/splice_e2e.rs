@@ -167,11 +167,11 @@ pub fn operator_forces_csv() -> Result<(String, f64), String> {
     })
     .map_err(|e| format!("case {CASE} set-up: {e}"))?;
     let model = hir::GaussianHmm::shipped().map_err(|e| format!("shipped HMM model: {e}"))?;
-    let sim = slave::sim::run(
+    let sim = lockstep::run(
         &setup,
         &model,
         session::SessionPlanner::new(setup.config.vehicle),
-        &slave::sim::SimOptions::default(),
+        &lockstep::SimOptions::default(),
     )
     .map_err(|e| format!("lockstep run of case {CASE}: {e}"))?;
     let mut csv = String::from("t,f1,f2\n");

@@ -1,4 +1,13 @@
-//! The `slave` binary: runs the vehicle side (default), or an offline subcommand.
+//! The `slave` binary: runs the vehicle side (default), or an offline subcommand. The package is
+//! binary-only: the vehicle side's libraries are `session`, `planner`, `splice`, `hir`,
+//! `tracking`, `vehicle-model` and `report`; this binary is their shell (iceoryx2 loop, think
+//! worker and recorder wiring, command line).
+//!
+//! - [`cli`]: one module per subcommand (`run` is the default mode).
+//! - [`deployed`]: the wired session inside the `slave` process (think worker, recorder).
+
+mod cli;
+mod deployed;
 
 use clap::{Parser, Subcommand};
 
@@ -9,29 +18,29 @@ struct Cli {
     #[command(subcommand)]
     command: Option<Command>,
     #[command(flatten)]
-    run: slave::cli::run::Args,
+    run: cli::run::Args,
 }
 
 #[derive(Debug, Subcommand)]
 enum Command {
-    /// Human intention recognition: generate data, train, decode.
-    Hir(slave::cli::hir::Args),
+    /// Human intention recognition: train, decode.
+    Hir(cli::hir::Args),
     /// Plan a minimum-time trajectory for a scenario case.
-    Plan(slave::cli::plan::Args),
+    Plan(cli::plan::Args),
     /// Splice an intended trajectory into the original (offline).
-    Splice(slave::cli::splice::Args),
+    Splice(cli::splice::Args),
     /// Turn a session recording into the paper's figures and a summary.
-    Report(slave::cli::report::Args),
+    Report(cli::report::Args),
 }
 
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
-        None => slave::cli::run::run(cli.run),
-        Some(Command::Hir(a)) => slave::cli::hir::run(a),
-        Some(Command::Plan(a)) => slave::cli::plan::run(a),
-        Some(Command::Splice(a)) => slave::cli::splice::run(a),
-        Some(Command::Report(a)) => slave::cli::report::run(a),
+        None => cli::run::run(cli.run),
+        Some(Command::Hir(a)) => cli::hir::run(a),
+        Some(Command::Plan(a)) => cli::plan::run(a),
+        Some(Command::Splice(a)) => cli::splice::run(a),
+        Some(Command::Report(a)) => cli::report::run(a),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -6,10 +6,10 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use hir::GaussianHmm;
+use lockstep::SimOptions;
 use report::{summarise, Summary};
 use session::setup::{setup_case, SetupOptions};
 use session::SessionPlanner;
-use slave::sim::SimOptions;
 
 fn workspace() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
@@ -28,7 +28,7 @@ fn sim(case: u32, seed: u64, dir: &Path) -> (Vec<u8>, Summary) {
     })
     .expect("case setup");
     let path = dir.join(format!("case{case}-seed{seed}.mcap"));
-    slave::sim::run(
+    lockstep::run(
         &setup,
         &model(),
         SessionPlanner::new(setup.config.vehicle),

@@ -114,11 +114,11 @@ mod blocked {
     use std::path::{Path, PathBuf};
 
     use hir::GaussianHmm;
+    use lockstep::{run_with_think, SimOptions, SimOutcome};
     use planner::geometry::ObstacleField;
     use session::setup::{setup_case, SetupOptions};
     use session::{SessionPlanner, SimThink, ThinkDone, ThinkPort};
     use shared::record::{Record, VehicleStateRec};
-    use slave::sim::{run_with_think, SimOptions, SimOutcome};
     use splice::think::Job;
 
     /// A straight drive from x = -18 to x = 14; a wall across it (x in [0, 1], |y| <= 4) is

@@ -1,7 +1,7 @@
-//! The `hir` subcommand of the `slave` binary: human intention recognition tools.
+//! The `hir` subcommand of the `slave` binary: human intention recognition tools. (Synthetic
+//! training data come from the operator side's `hir-generate` binary: the vehicle binary does not
+//! carry the operator model.)
 //!
-//! - `slave hir generate --out data.csv --sequences 8 --samples 1500 --seed S` writes synthetic
-//!   operator forces with ground truth as `seq_id,t_s,f1_n,f2_n,label`.
 //! - `slave hir train --data data.csv --states 2..12 --restarts 5 --seed S --out model.toml
 //!   --bic-csv bic.csv` sweeps the number of states (inclusive range; `8` or `2..=12` work too),
 //!   prints the BIC table, writes it as CSV (`n_states,log_likelihood,kappa,bic,iterations,fit_s`)
@@ -19,13 +19,10 @@ use anyhow::{bail, Context};
 use clap::{Parser, Subcommand};
 use hir::baum_welch::TrainOptions;
 use hir::bic::{select_by_bic, BicSelection};
-use hir::csv_io::{
-    read_force_csv, write_decoded_csv, write_force_csv, DecodedRow, RecordedSequence,
-};
+use hir::csv_io::{read_force_csv, write_decoded_csv, DecodedRow, RecordedSequence};
 use hir::metrics::{evaluate, DecodeMetrics, ScoredSequence};
 use hir::online::{DecoderOptions, OnlineDecoder, StartDistribution};
 use hir::GaussianHmm;
-use operator_model::generator::{generate, GeneratorOptions};
 use report::hir_figure::write_hir_figure;
 
 /// Arguments of the `hir` subcommand.
@@ -39,53 +36,10 @@ pub struct Args {
 /// The `hir` tools.
 #[derive(Debug, Subcommand)]
 pub enum HirCommand {
-    /// Write synthetic operator force sequences with ground-truth sectors.
-    Generate(GenerateArgs),
     /// Train Gaussian HMMs over a range of state counts and keep the BIC-optimal one.
     Train(TrainArgs),
     /// Decode force sequences online with a trained model.
     Decode(DecodeArgs),
-}
-
-/// Options of `hir generate`.
-#[derive(Debug, Parser)]
-pub struct GenerateArgs {
-    /// Output CSV file.
-    #[arg(long)]
-    pub out: PathBuf,
-    /// Number of sequences.
-    #[arg(long, default_value_t = 8)]
-    pub sequences: usize,
-    /// Samples per sequence.
-    #[arg(long, default_value_t = 1500)]
-    pub samples: usize,
-    /// Random seed.
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
-    /// Number of intention sectors.
-    #[arg(long, default_value_t = 8)]
-    pub sectors: usize,
-    /// Sample rate (Hz).
-    #[arg(long, default_value_t = 50.0)]
-    pub rate_hz: f64,
-    /// Half angle of the intention fan (deg).
-    #[arg(long, default_value_t = 40.0)]
-    pub fan_half_angle_deg: f64,
-    /// Nominal push magnitude (N).
-    #[arg(long, default_value_t = 10.0)]
-    pub force_n: f64,
-    /// Noise along the push direction (N, standard deviation).
-    #[arg(long, default_value_t = 1.0)]
-    pub radial_sigma_n: f64,
-    /// Noise across the push direction (N, standard deviation).
-    #[arg(long, default_value_t = 0.5)]
-    pub tangential_sigma_n: f64,
-    /// Mean time an intention is held (s).
-    #[arg(long, default_value_t = 2.0)]
-    pub mean_dwell_s: f64,
-    /// Duration of the direction sweep after an intention switch (s); 0 = jump.
-    #[arg(long, default_value_t = 0.0)]
-    pub transition_s: f64,
 }
 
 /// Options of `hir train`.
@@ -191,39 +145,9 @@ pub fn parse_state_range(s: &str) -> Result<StateRange, String> {
 /// Runs the `hir` subcommand.
 pub fn run(args: Args) -> anyhow::Result<()> {
     match args.command {
-        HirCommand::Generate(a) => run_generate(a),
         HirCommand::Train(a) => run_train(a),
         HirCommand::Decode(a) => run_decode(a),
     }
-}
-
-fn run_generate(a: GenerateArgs) -> anyhow::Result<()> {
-    let options = GeneratorOptions {
-        n_sequences: a.sequences,
-        samples_per_sequence: a.samples,
-        sample_rate_hz: a.rate_hz,
-        n_sectors: a.sectors,
-        fan_half_angle_rad: a.fan_half_angle_deg.to_radians(),
-        force_magnitude_n: a.force_n,
-        radial_sigma_n: a.radial_sigma_n,
-        tangential_sigma_n: a.tangential_sigma_n,
-        mean_dwell_s: a.mean_dwell_s,
-        transition_s: a.transition_s,
-    };
-    let seqs = generate(&options, a.seed).context("generating operator data")?;
-    write_force_csv(&a.out, &seqs)?;
-    let total: usize = seqs.iter().map(|s| s.labels.len()).sum();
-    let changes: usize = seqs
-        .iter()
-        .map(|s| s.labels.windows(2).filter(|w| w[0] != w[1]).count())
-        .sum();
-    println!(
-        "wrote {}: {} sequences, {total} samples, {changes} intention changes (seed {})",
-        a.out.display(),
-        seqs.len(),
-        a.seed
-    );
-    Ok(())
 }
 
 fn forces(seqs: &[RecordedSequence]) -> Vec<Vec<[f64; 2]>> {
@@ -474,6 +398,8 @@ fn print_metrics(m: &DecodeMetrics) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use hir::csv_io::write_force_csv;
+    use operator_model::generator::{generate, GeneratorOptions};
 
     #[derive(Debug, Parser)]
     struct TestCli {
@@ -488,6 +414,24 @@ mod tests {
         })
     }
 
+    /// What `hir-generate --out PATH --sequences 4 --samples 600 --seed 3` writes.
+    fn generate_data(path: &str) {
+        let options = GeneratorOptions {
+            n_sequences: 4,
+            samples_per_sequence: 600,
+            sample_rate_hz: 50.0,
+            n_sectors: 8,
+            fan_half_angle_rad: 40f64.to_radians(),
+            force_magnitude_n: 10.0,
+            radial_sigma_n: 1.0,
+            tangential_sigma_n: 0.5,
+            mean_dwell_s: 2.0,
+            transition_s: 0.0,
+        };
+        let seqs = generate(&options, 3).unwrap();
+        write_force_csv(std::path::Path::new(path), &seqs).unwrap();
+    }
+
     #[test]
     fn generate_train_decode_round_trip_through_real_files() {
         let dir = tempfile::tempdir().unwrap();
@@ -498,18 +442,7 @@ mod tests {
             p("bic.csv"),
             p("decoded.csv"),
         );
-        run_cli(&[
-            "generate",
-            "--out",
-            &data,
-            "--sequences",
-            "4",
-            "--samples",
-            "600",
-            "--seed",
-            "3",
-        ])
-        .unwrap();
+        generate_data(&data);
         run_cli(&[
             "train",
             "--data",

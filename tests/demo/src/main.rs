@@ -14,9 +14,9 @@ use std::time::{SystemTime, UNIX_EPOCH};
 use anyhow::{bail, Context};
 use clap::Parser;
 use hir::GaussianHmm;
+use lockstep::SimOptions;
 use session::setup::{setup_case, SetupOptions};
 use session::SessionPlanner;
-use slave::sim::SimOptions;
 
 /// Run one of the paper's navigation cases end to end and report it.
 #[derive(Debug, Parser)]
@@ -162,7 +162,7 @@ fn run(args: Args) -> anyhow::Result<()> {
     let recording = dir.join("recording.mcap");
     let planner = SessionPlanner::new(setup.config.vehicle);
     let t = std::time::Instant::now();
-    let outcome = slave::sim::run(
+    let outcome = lockstep::run(
         &setup,
         &model,
         planner,
@@ -230,7 +230,7 @@ fn run_processes(
     let delay = format!("{}", args.delay_ms);
     // What drives the stick: the scripted operator closed-loop (default) or a replay.
     let (emu_args, duration): (Vec<std::ffi::OsString>, f64) = if args.replay {
-        let sim = slave::sim::run(
+        let sim = lockstep::run(
             setup,
             model,
             SessionPlanner::new(setup.config.vehicle),

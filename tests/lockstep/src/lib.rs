@@ -6,6 +6,10 @@
 //!
 //! The case itself (configuration, session parameters, recording metadata) comes from
 //! `session::setup`; [`operator_scene`] adds what the scripted operator sees of it.
+//!
+//! This crate is the only place where both sides' cores meet (`master-core`, `operator-model`
+//! and `session`), so that neither the `slave` nor the `master` package depends on the other
+//! side. Pure apart from writing the recording (`hsc-record`) when asked to.
 
 use std::path::{Path, PathBuf};
 
