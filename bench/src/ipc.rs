@@ -51,7 +51,7 @@ pub fn run(settings: &Settings, progress: &mut dyn FnMut(&str)) -> Vec<Row> {
             Err(e) => Row::with_outcome(&id, GROUP, name, Outcome::Failed(e.to_string())),
         };
         let note = match wake {
-            Wake::BusyPoll => "shared::ipc LinkSender/LinkReceiver + DelayLine (0 ms), link_qos",
+            Wake::BusyPoll => "hsc_ipc::node LinkSender/LinkReceiver + DelayLine (0 ms), link_qos",
             Wake::Event => {
                 "as busy-poll + a bench-added iceoryx2 event per direction (the link has none)"
             }

@@ -87,7 +87,7 @@ fn baum_welch(settings: &Settings) -> Row {
     };
     match run() {
         Ok((s, n)) => Row::measured(id, GROUP, name, s).note(format!(
-            "slave::hir::baum_welch::em_iteration, {n} samples in 8 sequences, rayon E step on {} threads",
+            "hir::baum_welch::em_iteration, {n} samples in 8 sequences, rayon E step on {} threads",
             rayon::current_num_threads()
         )),
         Err(e) => Row::with_outcome(id, GROUP, name, Outcome::Failed(e)),
@@ -166,7 +166,7 @@ fn connector_n50(
         .as_ref()
         .map(|s| {
             format!(
-                "slave::planner::ocp::solve_connector; t_f {:.4} s, {} SQP iterations, {} QP solves",
+                "planner::ocp::solve_connector; t_f {:.4} s, {} SQP iterations, {} QP solves",
                 s.t_f_s, iters, s.qp_solves
             )
         })
@@ -217,7 +217,7 @@ fn verifier(
         Ok(())
     });
     row_from(id, name, r).note(format!(
-        "slave::planner::verify::verify on {what} ({} samples) vs the {} case-1 obstacles; passed = {passed}",
+        "planner::verify::verify on {what} ({} samples) vs the {} case-1 obstacles; passed = {passed}",
         traj.samples.len(),
         case.obstacles.len()
     ))
@@ -259,7 +259,7 @@ fn case1_plan(settings: &Settings, scenario: &Scenario) -> (Row, Option<Trajecto
         .as_ref()
         .map(|o| {
             format!(
-                "slave::planner::plan::plan; t_f {:.3} s, {} OCP solves, {} SQP iterations, verified {}",
+                "planner::plan::plan; t_f {:.3} s, {} OCP solves, {} SQP iterations, verified {}",
                 o.report.t_f_s, o.report.ocp_solves, o.report.sqp_iterations, o.report.verified
             )
         })
@@ -317,17 +317,17 @@ fn case2_think(settings: &Settings, scenario: &Scenario) -> Row {
     match run() {
         Ok((s, cost, (int_ms, conn_ms, solved))) => {
             Row::measured(id, GROUP, name, s).note(format!(
-            "slave::splice::think::think with OcpSplicePlanner; mean intended {int_ms:.0} ms + \
+                "splice::think::think with OcpSplicePlanner; mean intended {int_ms:.0} ms + \
              connectors {conn_ms:.0} ms ({solved:.1} of 9 solved, rest pruned); integrated cost \
              {cost:.3} s; target p99 <= 50 ms"
-        ))
+            ))
         }
         // The splicer's planner adapter reports this until `plan` is wired into it.
         Err(e) if e.contains("not merged yet") => Row::not_built(
             id,
             GROUP,
             name,
-            "slave::splice OcpSplicePlanner::intended (plan not wired)",
+            "splice OcpSplicePlanner::intended (plan not wired)",
         ),
         Err(e) => Row::with_outcome(id, GROUP, name, Outcome::Failed(e)),
     }
