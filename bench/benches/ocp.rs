@@ -1,6 +1,6 @@
-//! OCP solver bench (issue 5): the connector of eq. 20 at N = 50 (baseline: CasADi/IPOPT with
-//! MUMPS and exact Hessian, about 27 ms on these machines), with clarabel's in-place data update
-//! versus a fresh clarabel setup every QP, plus the rest-to-rest lateral shift (N = 100) and a
+//! OCP solver bench (issue 5): the connector of eq. 20 at N = 50 (`bench kernels` measures its
+//! CasADi/IPOPT baseline in the same run), with clarabel's in-place data update versus a fresh
+//! clarabel setup every QP, plus the rest-to-rest lateral shift (N = 100) and a
 //! straight 10 m drive. Prints p50 / p99 / max of the wall time of whole solves.
 //!
 //! `cargo bench --workspace --bench ocp` (optionally `-- --runs 50 --only connector`).
@@ -90,7 +90,7 @@ fn main() {
         v_mps: 2.0,
         ..FullState::at_rest(12.0, 3.0, 0.4)
     };
-    println!("baseline: CasADi/IPOPT connector N=50 ~ 27 ms (issue 5)");
+    println!("baseline: CasADi/IPOPT connector N=50, same run: `bench kernels`");
     let opts = OcpOptions::default();
     run("connector N=50 (update in place)", runs, || {
         solve_connector(&veh, start, goal, 50, &opts).expect("connector")

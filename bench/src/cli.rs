@@ -28,6 +28,9 @@ pub struct Cli {
     /// directory of this executable (target/release after `cargo build --workspace --release --bins`).
     #[arg(long, global = true)]
     pub bin_dir: Option<PathBuf>,
+    /// Skip the CasADi/IPOPT reference of the kernels rows (no venv, no pip; its rows say n/a).
+    #[arg(long, global = true)]
+    pub no_ipopt: bool,
 }
 
 /// The benches.
@@ -133,6 +136,8 @@ pub struct Settings {
     pub splice_runs: u64,
     /// Where the project's binaries are.
     pub bin_dir: PathBuf,
+    /// Run the CasADi/IPOPT reference (`bench/ipopt/ocp_ref.py`) of the kernels rows.
+    pub ipopt: bool,
 }
 
 impl Settings {
@@ -156,6 +161,7 @@ impl Settings {
             e2e_duration_s: if quick { 8.0 } else { 20.0 },
             splice_runs: if quick { 1 } else { 3 },
             bin_dir,
+            ipopt: !cli.no_ipopt,
         }
     }
 }
@@ -176,6 +182,14 @@ mod tests {
         let cli = parse(["bench", "--quick", "--duration-s", "2.5", "loop"]).expect("parses");
         assert_eq!(Settings::from_cli(&cli).loop_duration_s, 2.5);
         assert_eq!(BenchName::All.groups().len(), 5);
+    }
+
+    #[test]
+    fn ipopt_reference_is_on_unless_no_ipopt() {
+        let on = parse(["bench", "kernels", "--quick"]).expect("parses");
+        assert!(Settings::from_cli(&on).ipopt);
+        let off = parse(["bench", "kernels", "--no-ipopt"]).expect("parses");
+        assert!(!Settings::from_cli(&off).ipopt);
     }
 
     #[test]

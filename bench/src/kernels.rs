@@ -1,6 +1,8 @@
 //! The `kernels` bench group: in-process timings of the algorithmic kernels (HMM Baum-Welch per
 //! iteration and the online step, case-1 plan, connector OCP at N = 50, the whole case-2 think,
-//! the collision verifier per trajectory), against the reference figures the issues quote.
+//! the collision verifier per trajectory), against the reference figures the issues quote; the
+//! case-1 plan and the connector against CasADi/IPOPT solving the same OCP in the same run
+//! ([`crate::ipopt`]).
 //!
 //! Each repetition is timed with the monotonic clock around one call; the online step, far
 //! shorter than a clock read, is timed in batches of [`ONLINE_BATCH`] steps and each batch
@@ -24,13 +26,16 @@ use slave::trajectory::Trajectory;
 
 use crate::cli::Settings;
 use crate::clock::mono_ns;
+use crate::ipopt::{self, Reference};
 use crate::stats::{Recorder, Summary};
 use crate::table::{Baseline, Outcome, Row};
 
 const GROUP: &str = "kernels";
 
-/// CasADi/IPOPT on the connector at N = 50 on these machines (issue 5), ns.
-pub const IPOPT_CONNECTOR_NS: u64 = 27_000_000;
+/// Row id of IPOPT's connector solve (the baseline of the connector row).
+pub const IPOPT_CONNECTOR_ID: &str = "kernels.ipopt.connector_n50";
+/// Row id of IPOPT's case-1 solve (the baseline of the case-1 plan row).
+pub const IPOPT_CASE1_ID: &str = "kernels.ipopt.case1";
 /// The paper's connecting-trajectory time in MATLAB (section 5.3.2), ns.
 pub const PAPER_THINK_NS: u64 = 3_865_700_000;
 /// Target for the case-1 plan (issue 5), ns.
@@ -139,6 +144,7 @@ fn online_step(settings: &Settings) -> Row {
 fn connector_n50(
     settings: &Settings,
     vehicle: &VehicleParams,
+    ipopt: &Result<Reference, String>,
 ) -> (Row, Option<slave::trajectory::Trajectory>) {
     let id = "kernels.ocp.connector_n50";
     let name = "connector OCP, N = 50 ((0,0,0,v=2) -> (12,3,0.4,v=2))";
@@ -166,18 +172,16 @@ fn connector_n50(
         .as_ref()
         .map(|s| {
             format!(
-                "slave::planner::ocp::solve_connector; t_f {:.4} s, {} SQP iterations, {} QP solves",
-                s.t_f_s, iters, s.qp_solves
+                "slave::planner::ocp::solve_connector; t_f {:.4} s{}, {} SQP iterations, {} QP solves",
+                s.t_f_s,
+                t_f_vs_ipopt(s.t_f_s, ipopt),
+                iters,
+                s.qp_solves
             )
         })
         .unwrap_or_default();
     (
-        row_from(id, name, r)
-            .note(note)
-            .baseline(Baseline::Constant {
-                ns: IPOPT_CONNECTOR_NS,
-                label: "IPOPT 27 ms".into(),
-            }),
+        row_from(id, name, r).note(note).vs(IPOPT_CONNECTOR_ID),
         last.map(|s| s.trajectory),
     )
 }
@@ -224,12 +228,20 @@ fn verifier(
 }
 
 /// The case-1 plan start -> goal with the planner's default options.
-fn case1_plan(settings: &Settings, scenario: &Scenario) -> (Row, Option<Trajectory>) {
+fn case1_plan(
+    settings: &Settings,
+    scenario: &Scenario,
+    ipopt: &Result<Reference, String>,
+) -> (Row, Option<Trajectory>) {
     let id = "kernels.planner.case1";
     let name = "planner: case-1 plan start -> goal (hybrid A* + corridor + OCP + verify)";
-    let target = Baseline::Constant {
-        ns: CASE1_TARGET_NS,
-        label: "100 ms target".into(),
+    // against IPOPT's solve of the same case when it ran, else against the target
+    let target = match ipopt {
+        Ok(_) => Baseline::Row(IPOPT_CASE1_ID.into()),
+        Err(_) => Baseline::Constant {
+            ns: CASE1_TARGET_NS,
+            label: "100 ms target".into(),
+        },
     };
     let case = match scenario.case(1) {
         Ok(c) => c,
@@ -259,8 +271,13 @@ fn case1_plan(settings: &Settings, scenario: &Scenario) -> (Row, Option<Trajecto
         .as_ref()
         .map(|o| {
             format!(
-                "slave::planner::plan::plan; t_f {:.3} s, {} OCP solves, {} SQP iterations, verified {}",
-                o.report.t_f_s, o.report.ocp_solves, o.report.sqp_iterations, o.report.verified
+                "slave::planner::plan::plan; t_f {:.3} s{}, {} OCP solves, {} SQP iterations, \
+                 verified {}; target 100 ms",
+                o.report.t_f_s,
+                t_f_vs_ipopt(o.report.t_f_s, ipopt),
+                o.report.ocp_solves,
+                o.report.sqp_iterations,
+                o.report.verified
             )
         })
         .unwrap_or_default();
@@ -268,6 +285,14 @@ fn case1_plan(settings: &Settings, scenario: &Scenario) -> (Row, Option<Trajecto
         row_from(id, name, r).note(note).baseline(target),
         last.map(|o| o.trajectory),
     )
+}
+
+/// ` (IPOPT 4.3375 s, x1.000)`: our t_f against IPOPT's, or nothing without a reference.
+fn t_f_vs_ipopt(t_f_s: f64, ipopt: &Result<Reference, String>) -> String {
+    match ipopt {
+        Ok(r) => format!(" (IPOPT {:.4} s, x{:.3})", r.t_f_s, t_f_s / r.t_f_s),
+        Err(_) => String::new(),
+    }
 }
 
 /// Mean intended ms, mean connectors ms, mean connectors solved of a think row.
@@ -343,10 +368,21 @@ pub fn run(settings: &Settings, progress: &mut dyn FnMut(&str)) -> Vec<Row> {
     rows.push(online_step(settings));
     let scenario = Scenario::load(shared::scenario::paper_scenario_path());
     let vehicle = scenario.as_ref().map(|s| s.vehicle).unwrap_or_default();
+    progress("kernels.ipopt.setup");
+    let python = ipopt::prepare(settings.ipopt, &mut *progress);
+    progress(IPOPT_CASE1_ID);
+    let reps = if settings.quick { 10 } else { 30 };
+    let ipopt_case1 = ipopt::solve(&python, &["case", "--case", "1"], reps);
+    rows.push(ipopt::row(
+        IPOPT_CASE1_ID,
+        GROUP,
+        "CasADi/IPOPT: case-1 OCP start -> goal, N = 100, exact footprint distances",
+        &ipopt_case1,
+    ));
     progress("kernels.planner.case1");
     let case1_traj = match &scenario {
         Ok(sc) => {
-            let (row, traj) = case1_plan(settings, sc);
+            let (row, traj) = case1_plan(settings, sc, &ipopt_case1);
             rows.push(row);
             traj
         }
@@ -360,8 +396,16 @@ pub fn run(settings: &Settings, progress: &mut dyn FnMut(&str)) -> Vec<Row> {
             None
         }
     };
+    progress(IPOPT_CONNECTOR_ID);
+    let ipopt_connector = ipopt::solve(&python, &["connector"], settings.kernel_reps_slow);
+    rows.push(ipopt::row(
+        IPOPT_CONNECTOR_ID,
+        GROUP,
+        "CasADi/IPOPT: connector OCP, N = 50 ((0,0,0,v=2) -> (12,3,0.4,v=2))",
+        &ipopt_connector,
+    ));
     progress("kernels.ocp.connector_n50");
-    let (row, connector_traj) = connector_n50(settings, &vehicle);
+    let (row, connector_traj) = connector_n50(settings, &vehicle, &ipopt_connector);
     rows.push(row);
     progress("kernels.splice.think_case2");
     rows.push(match &scenario {

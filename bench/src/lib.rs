@@ -12,6 +12,7 @@
 //! - [`project_link`]: round trip and DelayLine accuracy over the project's own link.
 //! - [`ipc`], [`delay`], [`loops`], [`kernels`], [`e2e`]: the bench groups ([`splice_e2e`]:
 //!   the intention -> splice row of `e2e`).
+//! - [`ipopt`]: the CasADi/IPOPT reference of the `kernels` rows (Python venv, same run).
 //! - [`suite`]: runs the groups a bench name selects.
 
 pub mod cli;
@@ -21,6 +22,7 @@ pub mod delay;
 pub mod e2e;
 pub mod ipc;
 pub mod ipc_bare;
+pub mod ipopt;
 pub mod kernels;
 pub mod loops;
 pub mod machine;
