@@ -14,6 +14,20 @@ pub fn mono_ns() -> u64 {
     (ts.tv_sec as u64) * 1_000_000_000 + ts.tv_nsec as u64
 }
 
+/// CPU time of this process, all threads, ns (CLOCK_PROCESS_CPUTIME_ID, as Python's
+/// `time.process_time`): the load-robust figure beside a wall time on a shared machine.
+pub fn process_cpu_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `ts` is a valid, writable timespec; the process CPU clock always exists on Linux.
+    unsafe {
+        libc::clock_gettime(libc::CLOCK_PROCESS_CPUTIME_ID, &mut ts);
+    }
+    (ts.tv_sec as u64) * 1_000_000_000 + ts.tv_nsec as u64
+}
+
 /// Sleeps until the absolute monotonic time `deadline_ns` (returns at once if it has passed).
 /// Retries on signal interruption; never allocates.
 pub fn sleep_until_ns(deadline_ns: u64) {

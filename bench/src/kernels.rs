@@ -25,7 +25,7 @@ use slave::splice::SamplingSettings;
 use slave::trajectory::Trajectory;
 
 use crate::cli::Settings;
-use crate::clock::mono_ns;
+use crate::clock::{mono_ns, process_cpu_ns};
 use crate::ipopt::{self, Reference};
 use crate::stats::{Recorder, Summary};
 use crate::table::{Baseline, Outcome, Row};
@@ -162,8 +162,11 @@ fn connector_n50(
     let opts = OcpOptions::default();
     let mut last = None;
     let mut iters = 0usize;
+    let mut cpu = Vec::new();
     let r = time_reps(settings.kernel_reps_slow, 1, || {
+        let c0 = process_cpu_ns();
         let sol = solve_connector(vehicle, start, goal, 50, &opts).map_err(|e| e.to_string())?;
+        cpu.push(process_cpu_ns() - c0);
         iters = sol.sqp_iterations;
         last = Some(sol);
         Ok(())
@@ -172,11 +175,13 @@ fn connector_n50(
         .as_ref()
         .map(|s| {
             format!(
-                "slave::planner::ocp::solve_connector; t_f {:.4} s{}, {} SQP iterations, {} QP solves",
+                "slave::planner::ocp::solve_connector; t_f {:.4} s{}, {} SQP iterations, {} QP \
+                 solves; CPU p50 {:.1} ms",
                 s.t_f_s,
                 t_f_vs_ipopt(s.t_f_s, ipopt),
                 iters,
-                s.qp_solves
+                s.qp_solves,
+                median_ms(&mut cpu)
             )
         })
         .unwrap_or_default();
@@ -262,8 +267,11 @@ fn case1_plan(
         options: PlanOptions::default(),
     };
     let mut last = None;
+    let mut cpu = Vec::new();
     let r = time_reps(settings.kernel_reps_slow, 1, || {
+        let c0 = process_cpu_ns();
         let out = plan(&req).map_err(|e| e.to_string())?;
+        cpu.push(process_cpu_ns() - c0);
         last = Some(out);
         Ok(())
     });
@@ -272,12 +280,13 @@ fn case1_plan(
         .map(|o| {
             format!(
                 "slave::planner::plan::plan; t_f {:.3} s{}, {} OCP solves, {} SQP iterations, \
-                 verified {}; target 100 ms",
+                 verified {}; CPU p50 {:.1} ms; target 100 ms",
                 o.report.t_f_s,
                 t_f_vs_ipopt(o.report.t_f_s, ipopt),
                 o.report.ocp_solves,
                 o.report.sqp_iterations,
-                o.report.verified
+                o.report.verified,
+                median_ms(&mut cpu)
             )
         })
         .unwrap_or_default();
@@ -285,6 +294,12 @@ fn case1_plan(
         row_from(id, name, r).note(note).baseline(target),
         last.map(|o| o.trajectory),
     )
+}
+
+/// Median of CPU times (ns) in ms; NaN when empty.
+fn median_ms(ns: &mut [u64]) -> f64 {
+    ns.sort_unstable();
+    ns.get(ns.len() / 2).map_or(f64::NAN, |&v| v as f64 / 1e6)
 }
 
 /// ` (IPOPT 4.3375 s, x1.000)`: our t_f against IPOPT's, or nothing without a reference.
