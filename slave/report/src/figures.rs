@@ -407,6 +407,7 @@ fn render(
     draw_svg: impl Fn(&DrawingArea<SVGBackend, Shift>) -> DrawResult,
     draw_png: impl Fn(&DrawingArea<BitMapBackend, Shift>) -> DrawResult,
 ) -> Result<Vec<PathBuf>, FigureError> {
+    crate::fonts::register();
     let svg = dir.join(format!("{name}.svg"));
     let png = dir.join(format!("{name}.png"));
     {

@@ -81,6 +81,7 @@ fn draw<DB: DrawingBackend>(
     model: &GaussianHmm,
     forces_n: &[[f64; 2]],
 ) -> Result<(), HirError> {
+    crate::fonts::register();
     let e = draw_err(path);
     root.fill(&WHITE).map_err(&e)?;
     let (left, right) = root.split_horizontally(560);

@@ -2,6 +2,7 @@
 //! (HIR, plans, splices). Not pure: reads MCAP recordings (`hsc-record`), draws with plotters,
 //! writes files. The algorithm crates it draws for depend on no plotting crate.
 //!
+//! - [`fonts`]: the built-in font (DejaVu Sans) the figures draw their text with: no system font.
 //! - [`summary`]: goal, time, clearance and collisions (the planner's verifier on the driven
 //!   footprint), limits, replans, think timings, tracking error, splice continuity.
 //! - [`figures`]: SVG and PNG figures with plotters.
@@ -12,6 +13,7 @@
 //!   the chosen one and the integrated trajectory.
 
 pub mod figures;
+pub mod fonts;
 pub mod hir_figure;
 pub mod plan_svg;
 pub mod splice_figure;

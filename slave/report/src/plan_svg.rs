@@ -80,6 +80,7 @@ fn draw_on<DB: DrawingBackend>(
     root: DrawingArea<DB, plotters::coord::Shift>,
     scene: &Scene,
 ) -> Result<(), SvgError> {
+    crate::fonts::register();
     let err = |e: &dyn std::fmt::Display| SvgError {
         path: path.display().to_string(),
         message: e.to_string(),

@@ -77,6 +77,7 @@ fn draw_on<DB: DrawingBackend>(
     path: &Path,
     fig: &SpliceFigure<'_>,
 ) -> Result<(), FigureError> {
+    crate::fonts::register();
     let err = |e: String| FigureError::Draw {
         path: path.display().to_string(),
         message: e,
