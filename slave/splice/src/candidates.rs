@@ -12,19 +12,16 @@
 //!   junctions are node states (see [`super::integrate`]).
 //!
 //! Table 3 (`slave splice --case 2 --sweep`) with these default windows gives the same total for
-//! every setting (17.989 s in session 3; 18.350 s in session 2; 19.53 s before): the winner is
-//! always the first original sample (`t0 + t_think`) and the last intended sample (`t0 + 4.5 s`),
-//! both window ends are sampled for every `N >= 2`, and the intended plan's nodes are 0.5-0.7 s
-//! apart (1 interval per second of its warm start, see
+//! every setting: the winner is always the first original sample (`t0 + t_think`) and the last
+//! intended sample (`t0 + 4.5 s`), both window ends are sampled for every `N >= 2`, and the
+//! intended plan's nodes are 0.5-0.7 s apart (1 interval per second of its warm start, see
 //! [`super::planner_api::SPLICE_INTENDED_INTERVALS_PER_S`]), so the 2 s window holds at most 4
 //! distinct intended junctions: more samples only add interior candidates that never win, or
-//! duplicates. The settings become meaningful when the intended samples spread over more of the
-//! intended trajectory: in session 2, `--intention-window-s 6` gave 17.77-18.34 s (best at 3 x 9,
-//! 5 x 9 and 5 x 20) while 1 x 3 and 5 x 3 failed (their intended samples 3 s apart all collided
-//! or did not converge). The defaults stay
-//! (they fit the think's time budget: 2-3 connectors solved instead of 4-35); the sweep is
-//! reported as it is, not tuned towards the paper's 12.46-16.35 s (the paper's original is a
-//! different trajectory).
+//! duplicates. The settings matter when the intended samples spread over more of the intended
+//! trajectory (`--intention-window-s`). The defaults fit the think's time budget (2-3
+//! connectors solved instead of 4-35); the sweep is reported as it is, not tuned towards the
+//! paper's 12.46-16.35 s (the paper's original is a different trajectory). The sweep's numbers
+//! are in `docs/splice/README.md`.
 //!
 //! The cost of a candidate is the total time of its integrated trajectory,
 //! `(t_i - t_start) + T_connector + (t_end_intended - t_j)` (Table 3's cost); only `T_connector`

@@ -2,24 +2,14 @@
 //! share.
 //!
 //! - **Case 2** ("a new obstacle is discovered at t0 = 2.8205 s"): the paper does not say which of
-//!   the five obstacles appears. We planned the original once without each obstacle K and checked
-//!   whether it crosses K (`slave splice --scenario scenarios/paper.toml --case 2 --find-reveal`,
-//!   1-based K as in `slave plan --without-obstacle`). Result (planner of this repository,
-//!   session 3):
-//!
-//!   | K | original t_f without K | crosses K | first contact | clear until t0 |
-//!   |---|---|---|---|---|
-//!   | 1, 2, 3 | 17.99 s | no | - | - |
-//!   | 4 | 16.18 s | yes | 0.00 s | no |
-//!   | 5 | 17.35 s | yes | 6.15 s | yes |
-//!
-//!   Obstacle 4 is touched from t = 0: the published start pose overlaps it (0.167 m^2, see
-//!   `scenarios/paper.toml`), so it cannot be "discovered" at t0 with the rear-axle pose
-//!   convention (the intended plan from inside it fails). Obstacle 5, the slab across the direct
-//!   route, is the one the original planned without it crosses after t0. We therefore reveal
-//!   **obstacle 5** (index 4) at t0, as the rule asks. (When this choice was first made,
-//!   the original without obstacle 5 passed it at 0.35 m, t_f 17.61 s; the current SQP finds the
-//!   shorter route through it.) The
+//!   the five obstacles appears. The revealed obstacle must be one that the original, planned
+//!   without it, crosses after t0 and that is clear of the vehicle until t0; `slave splice
+//!   --scenario scenarios/paper.toml --case 2 --find-reveal` plans the original once without each
+//!   obstacle K and checks (results in `docs/splice/README.md`). Obstacle 4 is touched from
+//!   t = 0: the published start pose overlaps it (0.167 m^2, see `scenarios/paper.toml`), so it
+//!   cannot be "discovered" at t0 with the rear-axle pose convention (the intended plan from
+//!   inside it fails). Obstacle 5, the slab across the direct route, is the one the original
+//!   planned without it crosses after t0, so case 2 reveals **obstacle 5** (index 4). The
 //!   original is planned without it, it is revealed at t0, and the operator steers around it
 //!   through a temporary goal ([`CASE2_TEMP_GOAL`] unless the operator gives one).
 //! - **Case 3** ("two middle goals are added at t0 = 2.3797 s"): nothing is revealed; the

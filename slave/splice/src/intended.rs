@@ -228,8 +228,8 @@ pub enum ViaAdjustment {
 ///
 /// Rule: with `b = v^2 / (2 a_max)` the braking distance at the plan's start node, a first via
 /// pose closer than `r = b + PUSH_MARGIN_M` to that node cannot be passed without stopping and
-/// reversing (which the min-time OCP from the moving start does not plan; before this rule it was
-/// silently dropped, so a small operator force did nothing). It is pushed along its own heading
+/// reversing (which the min-time OCP from the moving start does not plan; dropping it would make
+/// a small operator force do nothing). It is pushed along its own heading
 /// (the operator's direction `psi` of eq. 18: the temporary goal's heading is its approach
 /// direction) to distance `r` from the start node: `X = start + r (cos psi, sin psi)`. If that
 /// footprint is not collision-free (double-circle model, obstacles inflated by R, map bounds),
@@ -279,7 +279,7 @@ pub fn reachable_via(
             // planner itself moves a colliding middle goal, provided it keeps the reach.
             // The ray poses of this fallback are PUSH_FALLBACK_STRIDE steps apart: each
             // `nearest_free` that finds nothing checks ~13,000 poses, and at every 5 cm the
-            // failing search cost a session's think ~140 ms.
+            // failing search costs a session's think ~140 ms.
             let field = ObstacleField::new(obstacles).ok()?;
             (0..=steps)
                 .step_by(PUSH_FALLBACK_STRIDE)

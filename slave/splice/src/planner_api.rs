@@ -58,15 +58,15 @@ pub trait SplicePlanner: Sync {
     fn collision_free(&self, traj: &Trajectory, obstacles: &[Obstacle], bounds: &Bounds) -> bool;
 }
 
-/// Intervals of a connector OCP under [`ConnectorNodes::Fixed`] (the previous default): the
-/// connectors of case 2 last 2-5 s, so 25 intervals give 0.1-0.2 s nodes.
+/// Intervals of a connector OCP under [`ConnectorNodes::Fixed`], and the most under
+/// [`ConnectorNodes::DEFAULT`]: the connectors of case 2 last 2-5 s, so 25 intervals give
+/// 0.1-0.2 s nodes.
 pub const DEFAULT_CONNECTOR_INTERVALS: usize = 25;
 
 /// SQP iteration cap of a connector OCP, all of `solve_connector`'s paced attempts together.
-/// 30 left every one of the nine candidates of the session's case-3 splice unsolved (they need
-/// a manoeuvre towards the first middle goal; the previous session's 3 attempts x 30 solved
-/// them); 60 solves them, and the cheapest-bound-first pruning keeps most candidates from being
-/// solved at all.
+/// 30 leaves the candidates of a real-process case-3 splice unsolved (they need a manoeuvre
+/// towards the first middle goal); 60 solves them, and the cheapest-bound-first pruning keeps
+/// most candidates from being solved at all (`docs/splice/README.md`).
 pub const CONNECTOR_MAX_SQP_ITERATIONS: usize = 60;
 
 /// How many intervals a connector OCP gets.
@@ -160,14 +160,14 @@ impl OcpSplicePlanner {
             // Eq. 20's two-point constraint is on the state; the first interval holds the
             // original's control at the first junction (the vehicle's command there), with its
             // own step length. The last interval's control is free: holding the intended
-            // trajectory's control there (session 2) made every junction where the intended
-            // trajectory brakes at full speed infeasible (v_max + |a| h one node earlier), and
-            // those failing candidates dominated case 3's think (150 ms of connectors -> 21 ms).
+            // trajectory's control there makes every junction where the intended trajectory
+            // brakes at full speed infeasible (v_max + |a| h one node earlier), and those failing
+            // candidates dominate case 3's think (`docs/splice/README.md`).
             // Both junction samples still equal the full states they join (a, omega included);
             // the control switches at the second junction as it does at every node.
             // A deterministic iteration cap instead of a wall-clock budget: connectors that need
             // more SQP iterations are the long detours no selection would keep, and they
-            // dominated the think time (1-3 s each against 15-120 ms for the rest).
+            // dominate the think time.
             connector_options: planner::ocp::OcpOptions {
                 fix_last_interval_control: false,
                 free_boundary_steps: true,
@@ -205,25 +205,15 @@ impl OcpSplicePlanner {
 /// Intervals per second (of warm-start duration) of the think's intended plan; the planner's
 /// default for initial plans is 3. With [`SPLICE_INTENDED_RK4_SUBSTEPS`] RK4 sub-steps per
 /// interval the coarse grid still meets the verifier's defect tolerance (1e-3 against a fine
-/// re-integration): with one sub-step, legs at about 1.4 per s failed it and were re-planned with
-/// 50 % more intervals. Measured with `slave splice --scenario scenarios/paper.toml --case C
-/// --intended-intervals-per-s X --intended-min-intervals M --intended-rk4-substeps R` (release,
-/// 2 threads, legs in parallel, free boundary steps; best of 5 on an otherwise idle 2-core
-/// machine), intended plan wall time and integrated total:
-///
-/// | setting                               | case 2           | case 3           |
-/// |---------------------------------------|------------------|------------------|
-/// | 3 per s, min 20, 1 RK4 step (plan's)  | 199 ms, 17.97 s  | 86 ms, 21.43 s   |
-/// | 2 per s, min 10, 1 step (session 2)   | 68 ms, 17.93 s   | 34 ms, 19.45 s   |
-/// | 1.5 per s, min 8, 2 steps             | 49 ms, 17.93 s   | 34 ms, 18.41 s   |
-/// | 1 per s, min 8, 1 step                | 66 ms, 18.14 s   | 45 ms, 18.41 s   |
-/// | 1 per s, min 8, 2 steps (used)        | 26 ms, 17.99 s   | 25 ms, 18.47 s   |
-///
-/// The totals differ by a few percent between settings in both directions (different local
-/// optima of the intended plan), not systematically. Every intended plan is verified by the
-/// planner (fine RK4 re-integration, footprint against every obstacle every 5 cm) before it is
-/// returned, so fewer nodes cost no safety; a leg that fails is retried with 50 % more nodes.
-/// The corridor rebuild is kept: without it the total was 1.4 s worse on case 2.
+/// re-integration): with one sub-step, legs at about 1.4 per s fail it and are re-planned with
+/// 50 % more intervals. Of the settings measured (`slave splice --intended-intervals-per-s X
+/// --intended-min-intervals M --intended-rk4-substeps R`, table in `docs/splice/README.md`),
+/// this one gives the fastest intended plan on cases 2 and 3 with integrated totals within a
+/// few percent of the others (different local optima, not systematically better or worse).
+/// Every intended plan is verified by the planner (fine RK4 re-integration, footprint against
+/// every obstacle every 5 cm) before it is returned, so fewer nodes cost no safety; a leg that
+/// fails is retried with 50 % more nodes. The corridor rebuild is kept: without it the total is
+/// 1.4 s worse on case 2.
 pub const SPLICE_INTENDED_INTERVALS_PER_S: f64 = 1.0;
 
 /// Smallest intervals per leg of the think's intended plan (the planner's default is 20, which
