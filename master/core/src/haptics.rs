@@ -1,9 +1,9 @@
 //! The paper's eq. (1) per axis: admittance v_r = k_F F (hand force -> reference) and haptic cue
 //! P_r = k_P v (vehicle motion -> joystick target position).
 //!
-//! Axis 1 (longitudinal): f1 [N] -> speed reference [m/s]; vehicle speed v [m/s] -> cue p1.
-//! Axis 2 (steering): f2 [N] -> steering-angle reference [rad], positive left; steering angle
-//! phi [rad] -> cue p2. Cue positions are normalised joystick deflections, clamped to [-1, 1].
+//! Axis 1 (longitudinal): f1 (N) -> speed reference (m/s); vehicle speed v (m/s) -> cue p1.
+//! Axis 2 (steering): f2 (N) -> steering-angle reference (rad), positive left; steering angle
+//! phi (rad) -> cue p2. Cue positions are normalised joystick deflections, clamped to [-1, 1].
 //! The references are not clamped here: the slave enforces the vehicle limits of Table 1.
 
 use shared::config::Gains;
