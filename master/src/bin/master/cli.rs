@@ -45,7 +45,7 @@ pub struct Args {
     pub cycle_log: Option<PathBuf>,
 }
 
-/// The master's summary JSON (fields of issue 2, plus extras).
+/// The master's summary JSON (`--summary-json`; the fields the README lists, plus extras).
 #[derive(Debug, Clone, Serialize)]
 pub struct MasterSummary {
     /// Cycles run.
