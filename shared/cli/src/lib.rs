@@ -1,5 +1,7 @@
 //! Command-line options the `master` and `slave` binaries share (clap), and how they turn into a
 //! [`Config`]. Only binary packages depend on this crate: libraries take a `Config`, not flags.
+//! Not pure: a shell for the binaries (clap; [`CommonArgs::load_config`] reads the `--config`
+//! file). It does no other I/O.
 
 use std::path::PathBuf;
 
