@@ -38,7 +38,7 @@ pub struct Args {
     /// Request SCHED_FIFO and mlockall (warns and continues if refused).
     #[arg(long)]
     pub realtime: bool,
-    /// Run the full session (plan, HIR, splice, tracking; issue 7) instead of direct drive.
+    /// Run the full session (plan, HIR, splice, tracking) instead of direct drive.
     #[arg(long, requires = "scenario")]
     pub session: bool,
     /// HMM model for the session (default: the built-in copy of models/hir_default.toml).
@@ -60,7 +60,7 @@ pub struct FinalPose {
     pub theta: f64,
 }
 
-/// The slave's summary JSON (fields of issue 2, plus extras).
+/// The slave's summary JSON (`--summary-json`; the fields the README lists, plus extras).
 #[derive(Debug, Clone, Serialize)]
 pub struct SlaveSummary {
     /// Control cycles run.

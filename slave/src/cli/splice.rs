@@ -102,7 +102,7 @@ pub struct Args {
     /// Connector intervals per second of expected duration (default: the splice default policy).
     #[arg(long, conflicts_with = "connector_intervals")]
     pub connector_intervals_per_s: Option<f64>,
-    /// Fixed connector intervals (the previous policy used 25).
+    /// Fixed connector intervals (e.g. 25, the most the default policy gives).
     #[arg(long)]
     pub connector_intervals: Option<usize>,
     /// Worker threads for the connectors.
