@@ -1,5 +1,6 @@
 //! Helpers for the integration tests: locating the built binaries, unique iceoryx2 prefixes,
-//! starting, signalling and waiting for processes, reading summary JSON files.
+//! starting, signalling and waiting for processes, reading summary JSON files. Not pure: this
+//! crate is the process-level test harness (it spawns and kills the real binaries).
 //!
 //! The binaries must be built first (`cargo build --workspace --bins`); they are found next to
 //! the test executable (`target/<profile>/deps/<test>` -> `target/<profile>/<bin>`).

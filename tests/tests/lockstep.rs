@@ -108,7 +108,7 @@ fn the_injected_delay_delays_the_vehicle_and_the_cue() {
     assert!((last.state.v_mps - 1.0).abs() < 1e-9 && last.state.phi_rad > 0.0);
 }
 
-// ---- The wired session's stop before an obstacle that blocks its trajectory (issue 7). ----
+// ---- The wired session's stop before an obstacle that blocks its trajectory. ----
 
 mod blocked {
     use std::path::{Path, PathBuf};
