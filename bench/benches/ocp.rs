@@ -1,14 +1,11 @@
-//! OCP solver bench (issue 5): the connector of eq. 20 at N = 50 (`bench kernels` measures its
+//! OCP solver bench: the connector of eq. 20 at N = 50 (`bench kernels` measures its
 //! CasADi/IPOPT baseline in the same run), with clarabel's in-place data update versus a fresh
 //! clarabel setup every QP, plus the rest-to-rest lateral shift (N = 100) and a
 //! straight 10 m drive. Prints p50 / p99 / max of the wall time of whole solves.
 //!
-//! `cargo bench --workspace --bench ocp` (optionally `-- --runs 50 --only connector`).
-//!
-//! Measured 2026-12-13 on the shared 2-core Xeon VM under load ~10 (other builds running), so
-//! thread CPU time is the meaningful column: connector N=50 CPU p50 19.2 ms / p99 20.9 ms
-//! (wall p50 38 ms); rebuilding clarabel every QP 24.8 ms; elastic QPs only 30.7 ms; lateral
-//! shift N=100 CPU p50 0.59 s (75 SQP iterations; IPOPT: 203 iterations, 0.5 s).
+//! `cargo bench --workspace --bench ocp` (optionally `-- --runs 50 --only connector`). On a
+//! loaded machine the thread CPU time is the meaningful column; the numbers and what they decide
+//! are in `docs/planner/README.md` ("Bench").
 
 use std::time::Instant;
 

@@ -1,4 +1,4 @@
-//! Planner bench (issue 5): the start-to-goal plan of paper case 1 (target < 100 ms), and the
+//! Planner bench: the start-to-goal plan of paper case 1 (target < 100 ms), and the
 //! robustness run over seeded random scenes like the paper's (5 convex polygons, 50 m square,
 //! start and goal in free space): success rate, mean t_f, solve-time p50 / p99 / max. Every
 //! success is a trajectory that passed the independent verifier (the planner never returns

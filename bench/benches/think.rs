@@ -1,11 +1,7 @@
 //! The whole think of case 2 (intended trajectory + 3 x 3 connectors in parallel + selection +
 //! integration), p50/p99 over 20 runs on a 2-thread pool. Baseline: the paper's 3.8657 s for the
-//! connecting trajectory (MATLAB, i7-7700); target <= 50 ms p99.
-//!
-//! Measured by `./target/release/bench kernels --quick` (same think, 2 threads, shared loaded
-//! machine): p50 / p99 2.34 s / 2.83 s before the branch-and-bound selection, fail-fast
-//! connectors and the think's cheaper intended node policy; 204 ms / 239 ms after (mean intended
-//! 183 ms + connectors 15 ms, 2 of 9 connectors solved, the rest pruned).
+//! connecting trajectory (MATLAB, i7-7700); target <= 50 ms p99. `bench kernels` times the same
+//! think (its row in `BENCHMARKS.md`).
 //!
 //! `cargo bench --workspace --bench think` (release profile). The original trajectory and the
 //! temporary goal are computed once outside the timed loop; each timed run is one

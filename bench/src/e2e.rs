@@ -238,7 +238,7 @@ pub fn run(settings: &Settings, progress: &mut dyn FnMut(&str)) -> Vec<Row> {
             crate::splice_e2e::ROW_ID,
             GROUP,
             splice_name,
-            "slave --session (issue 7)",
+            "slave --session",
         )],
         Ok((slave, emu, master)) => {
             let runs = settings.splice_runs;

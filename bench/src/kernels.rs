@@ -1,6 +1,6 @@
 //! The `kernels` bench group: in-process timings of the algorithmic kernels (HMM Baum-Welch per
 //! iteration and the online step, case-1 plan, connector OCP at N = 50, the whole case-2 think,
-//! the collision verifier per trajectory), against the reference figures the issues quote; the
+//! the collision verifier per trajectory), against the paper's figure and the design targets; the
 //! case-1 plan and the connector against CasADi/IPOPT solving the same OCP in the same run
 //! ([`crate::ipopt`]).
 //!
@@ -39,9 +39,9 @@ pub const IPOPT_CONNECTOR_ID: &str = "kernels.ipopt.connector_n50";
 pub const IPOPT_CASE1_ID: &str = "kernels.ipopt.case1";
 /// The paper's connecting-trajectory time in MATLAB (section 5.3.2), ns.
 pub const PAPER_THINK_NS: u64 = 3_865_700_000;
-/// Target for the case-1 plan (issue 5), ns.
+/// The planner's design target for the case-1 plan, ns.
 pub const CASE1_TARGET_NS: u64 = 100_000_000;
-/// Target p99 for the case-2 think (issue 6), ns.
+/// The splicer's design target for the case-2 think (p99), ns.
 pub const THINK_TARGET_NS: u64 = 50_000_000;
 /// Target for the HMM online step (design brief: well under a microsecond), ns.
 pub const ONLINE_STEP_TARGET_NS: u64 = 1_000;
@@ -141,7 +141,8 @@ fn online_step(settings: &Settings) -> Row {
         })
 }
 
-/// The connector of issue 5: (0,0,0,2,0,0,0) -> (12,3,0.4,2,0,0,0), N = 50, no obstacles.
+/// The reference connector: (0,0,0,2,0,0,0) -> (12,3,0.4,2,0,0,0), N = 50, no obstacles (the
+/// one `bench/ipopt/ocp_ref.py connector` solves).
 fn connector_n50(
     settings: &Settings,
     vehicle: &VehicleParams,

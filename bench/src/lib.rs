@@ -1,6 +1,9 @@
 //! Latency benches of the teleoperation stack. Every figure is a distribution (p50, p99,
 //! p99.9, max from an hdrhistogram) and, wherever a baseline exists, a ratio against that
-//! baseline measured in the same run, because the machines are shared and noisy.
+//! baseline measured in the same run, because the machines are shared and noisy. Not pure: it
+//! starts the project's binaries as processes, opens iceoryx2 services, sets SCHED_FIFO, runs
+//! `cyclictest` and the Python IPOPT reference; only [`table`], [`stats`] and the analysis in
+//! [`splice_e2e`] are plain functions over data.
 //!
 //! - [`cli`]: options, validation and run settings.
 //! - [`stats`]: the hdrhistogram recorder and summaries.
