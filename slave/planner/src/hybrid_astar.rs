@@ -1,4 +1,4 @@
-//! Hybrid A* over (x, y, theta) (issue 5, item 2): the geometric warm start of the OCP.
+//! Hybrid A* over (x, y, theta): the geometric warm start of the OCP.
 //!
 //! Motion primitives are arcs of fixed length at a few steering angles (full lock left, straight,
 //! full lock right, at a fraction of `phi_max`), driven forward and in reverse. Each primitive is

@@ -187,7 +187,7 @@ pub enum PlanError {
     /// The start lies outside the map bounds.
     #[error("{what} ({x_m:.3}, {y_m:.3}) lies outside the map bounds {bounds:?}")]
     OutOfBounds {
-        /// "start", "goal" or "via[i]".
+        /// `"start"`, `"goal"` or `"via[i]"`.
         what: String,
         /// x, m.
         x_m: f64,
@@ -209,7 +209,7 @@ pub enum PlanError {
     /// The goal (or a middle goal, named in `what`) is in collision and could not be moved.
     #[error("{what} ({x_m:.3}, {y_m:.3}) is in collision (no free pose within {searched_m} m)")]
     GoalInCollision {
-        /// "goal" or "via[i]".
+        /// `"goal"` or `"via[i]"`.
         what: String,
         /// x, m.
         x_m: f64,

@@ -1,4 +1,4 @@
-//! Independent verification of a trajectory (issue 5, item 5): it does not look at any solver
+//! Independent verification of a trajectory: it does not look at any solver
 //! value. It re-integrates the zero-order-hold controls with fine RK4 from every sample and
 //! compares with the next sample (the defect), checks every bound of Table 1 at the samples and
 //! along the re-integrated motion, and checks the true rectangular footprint (length N + L + M,

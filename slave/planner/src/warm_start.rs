@@ -1,4 +1,4 @@
-//! Time parametrisation of the geometric warm start (issue 5, item 2): a hybrid A* path is cut
+//! Time parametrisation of the geometric warm start: a hybrid A* path is cut
 //! at its direction changes, each piece gets a trapezoidal speed profile (accelerate, cruise,
 //! brake; at rest at every change of direction) that also slows down where the smoothed steering
 //! changes faster than `omega_max` allows, and the result is a [`Trajectory`] that the OCP takes

@@ -1,4 +1,4 @@
-//! Optimality and robustness tests of the OCP solver (issue 5): closed-form bang-bang straight
+//! Optimality and robustness tests of the OCP solver: closed-form bang-bang straight
 //! drive, the connector of eq. 20 against IPOPT's optimum, the reversing lateral shift, bounds,
 //! dynamics defects against an independent fine RK4 re-integration, corridor boxes, and typed
 //! errors for invalid input, infeasible boxes and deadlines.
@@ -109,7 +109,7 @@ fn assert_ends(traj: &Trajectory, start: &FullState, goal: &FullState) {
 /// Rest-to-rest straight drive of length d. Continuous optimum (bang-bang, speed cap):
 /// `2 sqrt(d / a)` if `d <= v^2 / a`, else `d / v + v / a`. The transcription holds the start's
 /// a = 0 on the first interval; with free boundary steps that interval shrinks, so
-/// the discrete optimum approaches `t*` from above (with one uniform step it was at least
+/// the discrete optimum approaches `t*` from above (with one uniform step it is at least
 /// `t* N / (N - 1)`); ZOH switching off the grid and the regularisation add a little more.
 fn straight_drive(d_m: f64, n: usize) -> (f64, OcpSolution) {
     let veh = VehicleParams::default();
@@ -666,7 +666,7 @@ fn random_connectors_are_solved_or_typed_errors() {
 
 /// A connector from the case-2 splice that does not converge (original node 17 -> intended
 /// node 16): with the splicer's options its attempts together stay within the iteration cap
-/// (the retries from slower guesses used to get the full cap each: 3 x 30 iterations).
+/// (the retries from slower guesses share one cap, rather than 3 x 30 iterations).
 #[test]
 fn a_non_converging_connector_fails_within_its_iteration_cap() {
     let veh = VehicleParams::default();

@@ -414,7 +414,7 @@ pub fn check_boundary(spec: &OcpSpec) -> Result<(), OcpError> {
         let n = spec.n_intervals;
         // Within a tenth of the feasibility tolerance: a box grown around a pose of an earlier
         // solution (a corridor rebuild) that is blocked at once has the disk centre on its edge
-        // up to rounding; such a rebuild used to be refused as infeasible at the goal.
+        // up to rounding; without the tolerance such a rebuild is refused as infeasible.
         const TOL_M: f64 = 1e-7;
         for (name, s, k) in [("start", &spec.start, 0), ("goal", &spec.goal, n)] {
             let (f, r) = veh.disk_centres(s.x_m, s.y_m, s.theta_rad);

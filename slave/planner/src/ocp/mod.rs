@@ -155,13 +155,11 @@ pub struct OcpOptions {
     /// length instead of the uniform one: their controls are fixed by the boundary states, and
     /// held for a whole uniform step they can make the problem infeasible (see `step_ties` in
     /// [`sqp`]) or, from rest, idle for `t_f / N`. On for the think's plans (connectors and the
-    /// intended plan, which start from the moving vehicle: the intended plan's first leg at 10
-    /// intervals was infeasible without it). Off by default for initial plans, although every
-    /// paper plan is shorter with it (`slave plan --case C --free-boundary-steps`, see
-    /// `docs/planner/README.md`, "Session 3"): with it the case-2 think bench measured 56-71 ms
-    /// p50 instead of 42 ms (a harder intended plan from the changed original), and the N = 50
-    /// connector bench 18 ms instead of 12 ms. The real-process sessions' splice jobs were
-    /// faster with it (94 ms p50 against 182 ms). Which way to go is open.
+    /// intended plan, which start from the moving vehicle, where a held first control can make
+    /// the first leg infeasible). Off by default for initial plans, an open decision: every
+    /// paper plan is shorter with it (`slave plan --case C --free-boundary-steps`), but the
+    /// think and connector benches are slower (measurements in `docs/planner/README.md`, "Free
+    /// boundary steps").
     pub free_boundary_steps: bool,
     /// Consecutive infeasible iterates at which the elastic QP cannot reduce the linearised
     /// violation (each one raises the penalty tenfold) after which the SQP stops with

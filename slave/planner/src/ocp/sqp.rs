@@ -29,8 +29,8 @@
 //! point to the filter. Unlike an l1 merit function with a large penalty, the filter accepts the
 //! full SQP step although its second-order defect growth (summed over all `5N` defects) is large
 //! compared with the predicted objective decrease: with the merit function almost every plain
-//! step was rejected (Maratos effect), so every iteration solved a second QP and the radius
-//! oscillated. The merit mode (`phi = f + mu (||c||_1 + ||box violation||_1)`, ratio of actual
+//! step is rejected (Maratos effect), so every iteration solves a second QP and the radius
+//! oscillates. The merit mode (`phi = f + mu (||c||_1 + ||box violation||_1)`, ratio of actual
 //! to predicted merit decrease) is kept as an option.
 //!
 //! A second-order correction (same QP, constraints re-centred on the values at the trial point,
