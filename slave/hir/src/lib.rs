@@ -18,6 +18,35 @@
 //!   its `sector_angle_rad` (angle of its mean, clamped into the fan), which the temporary goal uses
 //!   relative to the vehicle heading.
 //!
+//! # Example
+//!
+//! Load the shipped model (or train one with [`train`]) and decode a force stream online, one
+//! 50 Hz sample at a time: a steady push along one state's mean force commits that state's
+//! sector after the detector's dwell.
+//!
+//! ```
+//! use hir::{DecoderOptions, GaussianHmm, OnlineDecoder};
+//!
+//! let model = GaussianHmm::shipped().expect("the shipped model is valid");
+//! let leftmost = model.n_states() - 1; // state index = sector index, 0 is the rightmost
+//! let [f1_n, f2_n] = model.states()[leftmost].emission.mean_n();
+//!
+//! let mut decoder = OnlineDecoder::new(&model, DecoderOptions::default()).expect("valid");
+//! let mut changes = Vec::new();
+//! for _ in 0..10 {
+//!     let step = decoder.step(f1_n, f2_n); // one sample, N; never allocates
+//!     changes.extend(step.change);
+//! }
+//! assert_eq!(decoder.intention(), Some(leftmost));
+//! assert_eq!(changes.len(), 1); // the first commitment, `from: None`
+//! assert_eq!((changes[0].from, changes[0].to), (None, leftmost));
+//! assert!(changes[0].sector_angle_rad > 0.0); // left of straight ahead
+//!
+//! // Letting go (below the deadband) carries no intention: nothing changes.
+//! assert!(decoder.step(0.0, 0.0).change.is_none());
+//! assert_eq!(decoder.intention(), Some(leftmost));
+//! ```
+//!
 //! # Modules
 //! - [`error`]: the [`HirError`] enum of this module.
 //! - [`gaussian`]: the 2-D Gaussian emission density (eq. 2).
