@@ -12,8 +12,38 @@
 //! - [`checksum`]: the CRC parameters.
 //! - [`error`]: the encode and decode error enums.
 //!
-//! Nothing here allocates or panics on input; the `std` feature (default) only adds
-//! `std::error::Error`-compatible helpers for host code.
+//! Pure: no I/O, no allocation, no clock; nothing here panics on input. The serial port, the
+//! timing and the link policy are the host's (`master::serial_source`) or the firmware's. The
+//! `std` feature (default) only adds `std::error::Error`-compatible helpers for host code.
+//!
+//! # Example
+//!
+//! Encode a force sample into a stack buffer and decode it back, byte by byte as it would
+//! arrive from the serial port:
+//!
+//! ```
+//! use firmware_proto::{
+//!     encode_frame, ForceSample, FrameDecoder, Header, Message, MAX_WIRE_FRAME_LEN,
+//! };
+//!
+//! let header = Header::new(42, 840_000); // seq 42, sampled at t = 0.84 s (us)
+//! let message = Message::ForceSample(ForceSample { f1_n: 12.5, f2_n: -3.0, status: 0 });
+//!
+//! let mut wire = [0u8; MAX_WIRE_FRAME_LEN];
+//! let n = encode_frame(&header, &message, &mut wire).expect("a valid message encodes");
+//! assert_eq!((wire[0], wire[n - 1]), (0x00, 0x00)); // delimited on both sides
+//!
+//! let mut decoder = FrameDecoder::new();
+//! let frames: Vec<_> = wire[..n].iter().filter_map(|&b| decoder.push(b)).collect();
+//! assert_eq!(frames.len(), 1);
+//! let frame = frames[0].expect("the frame decodes");
+//! assert_eq!((frame.header, frame.message), (header, message));
+//!
+//! // A flipped bit (here in the CRC trailer) is rejected, never handed out as a frame.
+//! wire[n - 2] ^= 0x01;
+//! assert!(decoder.feed(&wire[..n]).all(|r| r.is_err()));
+//! assert_eq!((decoder.stats().frames_ok, decoder.stats().crc_errors), (1, 1));
+//! ```
 #![no_std]
 #![forbid(unsafe_code)]
 
@@ -42,7 +72,8 @@ pub const HEADER_LEN: usize = 13;
 /// Length of the CRC trailer.
 pub const CRC_LEN: usize = 4;
 
-/// Largest postcard-encoded message accepted (the largest message today, PositionCommand, is 30 bytes).
+/// Largest postcard-encoded message accepted (the largest version-1 message, PositionCommand, is
+/// at most 30 bytes).
 pub const MAX_PAYLOAD_LEN: usize = 32;
 
 /// Largest raw (un-stuffed) frame: header + payload + CRC.
