@@ -1,5 +1,5 @@
 //! The `bench` command line: which bench to run (`ipc`, `delay`, `loop`, `kernels`, `e2e`,
-//! `all`), the global options, their validation, and the run settings derived from them.
+//! `bridge`, `all`), the global options, their validation, and the run settings derived from them.
 
 use std::path::PathBuf;
 
@@ -46,24 +46,30 @@ pub enum BenchName {
     Kernels,
     /// End to end: joystick force step -> slave -> cue back; intention change -> adopted splice.
     E2e,
+    /// Two hosts: 50 Hz round trip through the bridge pair vs a bare Zenoh ping-pong, on
+    /// loopback and across network namespaces; command-age error through a 50 ms relay.
+    Bridge,
     /// Everything above, one table.
     All,
 }
 
 impl BenchName {
     /// All bench names as typed on the command line.
-    pub const NAMES: [&'static str; 6] = ["ipc", "delay", "loop", "kernels", "e2e", "all"];
+    pub const NAMES: [&'static str; 7] = [
+        "ipc", "delay", "loop", "kernels", "e2e", "bridge", "all",
+    ];
 
     /// The groups this bench runs, in table order.
     pub fn groups(self) -> &'static [BenchName] {
         use BenchName::*;
         match self {
-            All => &[Ipc, Delay, Loop, Kernels, E2e],
+            All => &[Ipc, Delay, Loop, Kernels, E2e, Bridge],
             Ipc => &[Ipc],
             Delay => &[Delay],
             Loop => &[Loop],
             Kernels => &[Kernels],
             E2e => &[E2e],
+            Bridge => &[Bridge],
         }
     }
 }
@@ -175,7 +181,7 @@ mod tests {
         // options are global: before or after the bench name
         let cli = parse(["bench", "--quick", "--duration-s", "2.5", "loop"]).expect("parses");
         assert_eq!(Settings::from_cli(&cli).loop_duration_s, 2.5);
-        assert_eq!(BenchName::All.groups().len(), 5);
+        assert_eq!(BenchName::All.groups().len(), 6);
     }
 
     #[test]

@@ -10,10 +10,11 @@
 //! - [`ipc_bare`], [`sleep_loop`], [`cyclictest`]: the baselines.
 //! - [`procs`], [`master_loop`]: the project's binaries as real processes.
 //! - [`project_link`]: round trip and DelayLine accuracy over the project's own link.
-//! - [`ipc`], [`delay`], [`loops`], [`kernels`], [`e2e`]: the bench groups ([`splice_e2e`]:
-//!   the intention -> splice row of `e2e`).
+//! - [`ipc`], [`delay`], [`loops`], [`kernels`], [`e2e`], [`bridge`]: the bench groups
+//!   ([`splice_e2e`]: the intention -> splice row of `e2e`; [`bridge`]: the two-host link).
 //! - [`suite`]: runs the groups a bench name selects.
 
+pub mod bridge;
 pub mod cli;
 pub mod clock;
 pub mod cyclictest;

@@ -13,6 +13,7 @@ pub fn run(bench: BenchName, settings: &Settings, progress: &mut dyn FnMut(&str)
             BenchName::Loop => crate::loops::run(settings, progress),
             BenchName::Kernels => crate::kernels::run(settings, progress),
             BenchName::E2e => crate::e2e::run(settings, progress),
+            BenchName::Bridge => crate::bridge::run(settings, progress),
             BenchName::All => Vec::new(),
         };
         rows.append(&mut part);

@@ -11,6 +11,8 @@ use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context};
 
+pub mod netns;
+
 /// Common start of every prefix the tests use (`.ci/run` removes `/dev/shm/hsct_*`).
 pub const TEST_PREFIX_ROOT: &str = "hsct_";
 
