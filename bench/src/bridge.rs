@@ -88,8 +88,20 @@ fn pki(link: &Path, station_addr: &str, listen_ip: &str) -> anyhow::Result<Pki> 
     let c = certs.to_string_lossy().into_owned();
     run_ok(Command::new(link).args(["certs", "ca", "--out", &c, "--days", "2"]))?;
     run_ok(Command::new(link).args([
-        "certs", "device", "--ca-dir", &c, "--role", "station", "--device", "desk", "--san",
-        station_addr, "--days", "2", "--out", &c,
+        "certs",
+        "device",
+        "--ca-dir",
+        &c,
+        "--role",
+        "station",
+        "--device",
+        "desk",
+        "--san",
+        station_addr,
+        "--days",
+        "2",
+        "--out",
+        &c,
     ]))?;
     run_ok(Command::new(link).args([
         "certs", "device", "--ca-dir", &c, "--role", "vehicle", "--device", "car", "--days", "2",
@@ -181,7 +193,14 @@ fn bare_zenoh(
         hosts.map(|h| &h.vehicle),
         link,
         &[
-            "probe", "ping", "--config", &vehicle_cfg, "--count", &count, "--json", &json_s,
+            "probe",
+            "ping",
+            "--config",
+            &vehicle_cfg,
+            "--count",
+            &count,
+            "--json",
+            &json_s,
         ],
         &pki.dir.join("ping.err"),
     )?;
@@ -260,7 +279,10 @@ fn bridge_pair(
     let signed = if errors_ms.is_empty() {
         (0.0, 0.0)
     } else {
-        (errors_ms[errors_ms.len() / 2], errors_ms[errors_ms.len() - 1])
+        (
+            errors_ms[errors_ms.len() / 2],
+            errors_ms[errors_ms.len() - 1],
+        )
     };
     let age_error = abs.summary();
     Ok(PairResult {
@@ -273,7 +295,11 @@ fn bridge_pair(
 
 /// The slave stand-in: every command back as a state with `applied_command_seq` = its seq;
 /// returns the command-age errors (age - injected, ms) when `injected_ms` is given.
-fn echo_slave(prefix: &str, stop: &AtomicBool, injected_ms: Option<f64>) -> anyhow::Result<Vec<f64>> {
+fn echo_slave(
+    prefix: &str,
+    stop: &AtomicBool,
+    injected_ms: Option<f64>,
+) -> anyhow::Result<Vec<f64>> {
     let c = shared::config::Config::default();
     let node = IpcNode::new(prefix, "bench_slave")?;
     let mut rx = node.receiver::<OperatorCommand>(
@@ -282,7 +308,8 @@ fn echo_slave(prefix: &str, stop: &AtomicBool, injected_ms: Option<f64>) -> anyh
         DelayProfile::default(),
         0,
     )?;
-    let mut tx = node.sender::<VehicleState>(VEHICLE_STATE_SERVICE, &link_qos(&c.link, c.rates.slave_hz))?;
+    let mut tx =
+        node.sender::<VehicleState>(VEHICLE_STATE_SERVICE, &link_qos(&c.link, c.rates.slave_hz))?;
     let mut errors = Vec::new();
     let mut seq = 0;
     while !stop.load(Ordering::Relaxed) {
@@ -327,21 +354,23 @@ fn ping_master(prefix: &str, pings: u64) -> anyhow::Result<(Option<Summary>, u64
     const RING: usize = 1 << 14;
     let mut sent_at = vec![0u64; RING];
     let mut seq = 0u64;
-    let send = |tx: &mut shared::ipc::LinkSender<OperatorCommand>,
-                sent_at: &mut [u64],
-                seq: &mut u64| {
-        let now = mono_ns();
-        sent_at[(*seq as usize) % RING] = now;
-        let r = tx.send(OperatorCommand {
-            seq: *seq,
-            stamp_ns: now,
-            ..Default::default()
-        });
-        *seq += 1;
-        r
-    };
+    let send =
+        |tx: &mut shared::ipc::LinkSender<OperatorCommand>, sent_at: &mut [u64], seq: &mut u64| {
+            let now = mono_ns();
+            sent_at[(*seq as usize) % RING] = now;
+            let r = tx.send(OperatorCommand {
+                seq: *seq,
+                stamp_ns: now,
+                ..Default::default()
+            });
+            *seq += 1;
+            r
+        };
     // Replies (seq, arrival) until `until`, polling every 50 us.
-    let poll = |rx: &mut shared::ipc::LinkReceiver<VehicleState>, until: u64, out: &mut Vec<(u64, u64)>| -> anyhow::Result<()> {
+    let poll = |rx: &mut shared::ipc::LinkReceiver<VehicleState>,
+                until: u64,
+                out: &mut Vec<(u64, u64)>|
+     -> anyhow::Result<()> {
         loop {
             rx.pump()?;
             while let Some(r) = rx.pop_due(u64::MAX) {
@@ -394,7 +423,10 @@ fn place_rows(place: Place, link: &Path, pings: u64, progress: &mut dyn FnMut(&s
     let zid = format!("bridge.zenoh.{}", place.id());
     let pid = format!("bridge.pair.{}", place.id());
     let zname = format!("bare zenoh ping-pong 104 B, 50 Hz, {}", place.label());
-    let pname = format!("bridge pair master->slave->master, 50 Hz, {}", place.label());
+    let pname = format!(
+        "bridge pair master->slave->master, 50 Hz, {}",
+        place.label()
+    );
     let hosts = match place {
         Place::Loopback => None,
         Place::Namespaces => {
@@ -447,26 +479,44 @@ fn place_rows(place: Place, link: &Path, pings: u64, progress: &mut dyn FnMut(&s
 
 fn age_row(link: &Path, relay: Option<PathBuf>, pings: u64, progress: &mut dyn FnMut(&str)) -> Row {
     let id = "bridge.age.netns50";
-    let name = "command-age error |measured - injected|, 50 ms each way, vehicle clock +5 s/100 ppm";
+    let name =
+        "command-age error |measured - injected|, 50 ms each way, vehicle clock +5 s/100 ppm";
     progress(id);
     if let Some(why) = netns::missing(Need::Namespaces) {
         return Row::with_outcome(id, GROUP, name, Outcome::Unavailable(why));
     }
     let Some(relay) = relay else {
-        return Row::not_built(id, GROUP, name, "delay-relay (cargo build --workspace --release --bins)");
+        return Row::not_built(
+            id,
+            GROUP,
+            name,
+            "delay-relay (cargo build --workspace --release --bins)",
+        );
     };
     let run = || -> anyhow::Result<(PairResult, Vec<netns::RelayPacket>)> {
         let hosts = TwoHosts::relayed("benchage")?;
         let pki = pki(link, netns::RELAY_IP, "0.0.0.0")?;
         let log = pki.dir.join("relay.csv");
-        let _relay = hosts.spawn_relay(&relay, &[STREAM_PORT, DATAGRAM_PORT], INJECTED_MS, INJECTED_MS, 0.0, 1, &log)?;
+        let _relay = hosts.spawn_relay(
+            &relay,
+            &[STREAM_PORT, DATAGRAM_PORT],
+            netns::RelayDelays::new(INJECTED_MS, INJECTED_MS, 0.0),
+            &log,
+        )?;
         let origin = mono_ns().to_string();
         let r = bridge_pair(
             link,
             Some(&hosts),
             &pki,
             pings,
-            &["--test-clock-offset-ns", "5000000000", "--test-clock-drift-ppm", "100", "--test-clock-origin-ns", &origin],
+            &[
+                "--test-clock-offset-ns",
+                "5000000000",
+                "--test-clock-drift-ppm",
+                "100",
+                "--test-clock-origin-ns",
+                &origin,
+            ],
             Some(INJECTED_MS),
         )?;
         Ok((r, netns::read_relay_log(&log)?))
@@ -504,10 +554,23 @@ fn age_row(link: &Path, relay: Option<PathBuf>, pings: u64, progress: &mut dyn F
 pub fn run(settings: &Settings, progress: &mut dyn FnMut(&str)) -> Vec<Row> {
     let pings = if settings.quick { 250 } else { 1_500 };
     let Some(link) = find_bin(&settings.bin_dir, "hsc-link") else {
-        return ["bridge.zenoh.loopback", "bridge.pair.loopback", "bridge.zenoh.netns", "bridge.pair.netns", "bridge.age.netns50"]
-            .iter()
-            .map(|id| Row::not_built(id, GROUP, *id, "hsc-link (cargo build --workspace --release --bins)"))
-            .collect();
+        return [
+            "bridge.zenoh.loopback",
+            "bridge.pair.loopback",
+            "bridge.zenoh.netns",
+            "bridge.pair.netns",
+            "bridge.age.netns50",
+        ]
+        .iter()
+        .map(|id| {
+            Row::not_built(
+                id,
+                GROUP,
+                *id,
+                "hsc-link (cargo build --workspace --release --bins)",
+            )
+        })
+        .collect();
     };
     let relay = find_bin(&settings.bin_dir, "delay-relay");
     let mut rows = place_rows(Place::Loopback, &link, pings, progress);

@@ -55,9 +55,8 @@ pub enum BenchName {
 
 impl BenchName {
     /// All bench names as typed on the command line.
-    pub const NAMES: [&'static str; 7] = [
-        "ipc", "delay", "loop", "kernels", "e2e", "bridge", "all",
-    ];
+    pub const NAMES: [&'static str; 7] =
+        ["ipc", "delay", "loop", "kernels", "e2e", "bridge", "all"];
 
     /// The groups this bench runs, in table order.
     pub fn groups(self) -> &'static [BenchName] {

@@ -151,7 +151,10 @@ impl Netns {
 
     /// Loads an nftables script in the namespace.
     pub fn nft(&self, script: &str) -> anyhow::Result<()> {
-        run_stdin(&["ip", "netns", "exec", &self.name, "nft", "-f", "-"], script)
+        run_stdin(
+            &["ip", "netns", "exec", &self.name, "nft", "-f", "-"],
+            script,
+        )
     }
 
     /// A command that runs `program` inside the namespace.
@@ -182,10 +185,28 @@ fn unique(tag: &str) -> String {
     )
 }
 
-fn veth(a: &Netns, a_if: &str, a_ip: &str, b: &Netns, b_if: &str, b_ip: &str) -> anyhow::Result<()> {
+fn veth(
+    a: &Netns,
+    a_if: &str,
+    a_ip: &str,
+    b: &Netns,
+    b_if: &str,
+    b_ip: &str,
+) -> anyhow::Result<()> {
     run(&[
-        "ip", "link", "add", a_if, "netns", a.name(), "type", "veth", "peer", "name", b_if,
-        "netns", b.name(),
+        "ip",
+        "link",
+        "add",
+        a_if,
+        "netns",
+        a.name(),
+        "type",
+        "veth",
+        "peer",
+        "name",
+        b_if,
+        "netns",
+        b.name(),
     ])?;
     a.ip(&["addr", "add", a_ip, "dev", a_if])?;
     b.ip(&["addr", "add", b_ip, "dev", b_if])?;
@@ -216,7 +237,14 @@ impl TwoHosts {
         let base = unique(tag);
         let station = Netns::create(&format!("{base}s"))?;
         let vehicle = Netns::create(&format!("{base}v"))?;
-        veth(&station, "hs0", "10.231.0.1/30", &vehicle, "hv0", "10.231.0.2/30")?;
+        veth(
+            &station,
+            "hs0",
+            "10.231.0.1/30",
+            &vehicle,
+            "hv0",
+            "10.231.0.2/30",
+        )?;
         let h = Self {
             station,
             vehicle,
@@ -234,8 +262,22 @@ impl TwoHosts {
         let station = Netns::create(&format!("{base}s"))?;
         let vehicle = Netns::create(&format!("{base}v"))?;
         let net = Netns::create(&format!("{base}n"))?;
-        veth(&vehicle, "hv0", "10.231.1.2/24", &net, "hn1", "10.231.1.1/24")?;
-        veth(&net, "hn2", "10.231.2.1/24", &station, "hs0", "10.231.2.2/24")?;
+        veth(
+            &vehicle,
+            "hv0",
+            "10.231.1.2/24",
+            &net,
+            "hn1",
+            "10.231.1.1/24",
+        )?;
+        veth(
+            &net,
+            "hn2",
+            "10.231.2.1/24",
+            &station,
+            "hs0",
+            "10.231.2.2/24",
+        )?;
         let h = Self {
             station,
             vehicle,
@@ -268,7 +310,9 @@ impl TwoHosts {
         } else {
             &["input", "output"]
         };
-        let mut s = format!("table inet {NFT_TABLE}\ndelete table inet {NFT_TABLE}\ntable inet {NFT_TABLE} {{\n");
+        let mut s = format!(
+            "table inet {NFT_TABLE}\ndelete table inet {NFT_TABLE}\ntable inet {NFT_TABLE} {{\n"
+        );
         for c in chains {
             s.push_str(&format!(
                 "  chain {c} {{\n    type filter hook {c} priority 0; policy accept;\n"
@@ -298,31 +342,56 @@ impl TwoHosts {
         self.filter_ns().nft(&self.ruleset(false))
     }
 
-    /// Starts the relay in the middle namespace for the station's ports, with the given delays
-    /// (vehicle -> station, station -> vehicle) and jitter; it logs to `log`.
+    /// Starts the relay in the middle namespace for the station's ports with `delays`; it logs
+    /// every packet to `log`.
     pub fn spawn_relay(
         &self,
         relay_bin: &Path,
         ports: &[u16],
-        to_station_ms: f64,
-        to_vehicle_ms: f64,
-        jitter_ms: f64,
-        seed: u64,
+        delays: RelayDelays,
         log: &Path,
     ) -> anyhow::Result<NsChild> {
-        let net = self.net.as_ref().context("the direct topology has no relay")?;
+        let net = self
+            .net
+            .as_ref()
+            .context("the direct topology has no relay")?;
         let mut c = net.command(relay_bin);
         for p in ports {
             c.arg("--pair")
                 .arg(format!("{RELAY_IP}:{p}={RELAYED_STATION_IP}:{p}"));
         }
-        c.args(["--to-upstream-ms", &to_station_ms.to_string()])
-            .args(["--to-client-ms", &to_vehicle_ms.to_string()])
-            .args(["--jitter-ms", &jitter_ms.to_string()])
-            .args(["--seed", &seed.to_string()])
+        c.args(["--to-upstream-ms", &delays.to_station_ms.to_string()])
+            .args(["--to-client-ms", &delays.to_vehicle_ms.to_string()])
+            .args(["--jitter-ms", &delays.jitter_ms.to_string()])
+            .args(["--seed", &delays.seed.to_string()])
             .arg("--log")
             .arg(log);
         NsChild::spawn(c, "relay", log.parent().unwrap_or(Path::new(".")))
+    }
+}
+
+/// What the relay applies.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RelayDelays {
+    /// Vehicle -> station, ms.
+    pub to_station_ms: f64,
+    /// Station -> vehicle, ms.
+    pub to_vehicle_ms: f64,
+    /// Uniform jitter half-width, ms (never reorders).
+    pub jitter_ms: f64,
+    /// Jitter seed.
+    pub seed: u64,
+}
+
+impl RelayDelays {
+    /// `to_station_ms` and `to_vehicle_ms` with jitter `jitter_ms` (seed 1).
+    pub fn new(to_station_ms: f64, to_vehicle_ms: f64, jitter_ms: f64) -> Self {
+        Self {
+            to_station_ms,
+            to_vehicle_ms,
+            jitter_ms,
+            seed: 1,
+        }
     }
 }
 
@@ -428,7 +497,8 @@ pub struct RelayPacket {
 
 /// Reads the relay's log.
 pub fn read_relay_log(path: &Path) -> anyhow::Result<Vec<RelayPacket>> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     let mut out = Vec::new();
     for line in text.lines().skip(1) {
         let f: Vec<&str> = line.split(',').collect();

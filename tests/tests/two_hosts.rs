@@ -15,7 +15,9 @@ use shared::delay_line::DelayProfile;
 use shared::ipc::{IpcNode, LinkReceiver, LinkSender};
 use shared::link::{link_qos, OPERATOR_COMMAND_SERVICE, VEHICLE_STATE_SERVICE};
 use shared::messages::{OperatorCommand, VehicleState};
-use tests::netns::{read_relay_log, require, Need, NsChild, TwoHosts, DIRECT_STATION_IP, RELAY_IP};
+use tests::netns::{
+    read_relay_log, require, Need, NsChild, RelayDelays, TwoHosts, DIRECT_STATION_IP, RELAY_IP,
+};
 use tests::{bin_path, remove_iox_files, unique_prefix};
 
 const STREAM_PORT: u16 = 7447;
@@ -39,7 +41,11 @@ fn hsc_link(args: &[&str]) {
         .args(args)
         .output()
         .unwrap();
-    assert!(out.status.success(), "hsc-link {args:?}: {}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "hsc-link {args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
 }
 
 impl Setup {
@@ -49,8 +55,22 @@ impl Setup {
         let c = certs.to_str().unwrap();
         hsc_link(&["certs", "ca", "--out", c, "--days", "2"]);
         hsc_link(&[
-            "certs", "device", "--ca-dir", c, "--role", "station", "--device", "desk", "--san",
-            RELAY_IP, "--san", DIRECT_STATION_IP, "--days", "2", "--out", c,
+            "certs",
+            "device",
+            "--ca-dir",
+            c,
+            "--role",
+            "station",
+            "--device",
+            "desk",
+            "--san",
+            RELAY_IP,
+            "--san",
+            DIRECT_STATION_IP,
+            "--days",
+            "2",
+            "--out",
+            c,
         ]);
         hsc_link(&[
             "certs", "device", "--ca-dir", c, "--role", "vehicle", "--device", "car", "--days",
@@ -215,13 +235,26 @@ fn relay_medians_ms(log: &Path) -> (f64, f64) {
     (pick(true), pick(false))
 }
 
+/// What a relayed run produced.
+struct RelayedRun {
+    setup: Setup,
+    cmds: Arrivals,
+    states: Arrivals,
+    /// Median delay the relay applied toward the station, ms.
+    to_station_ms: f64,
+    /// ... toward the vehicle, ms.
+    to_vehicle_ms: f64,
+    /// Arrivals after this time are past the start-up, ns.
+    settled_ns: u64,
+}
+
 fn relayed_run(
     tag: &str,
     to_station_ms: f64,
     to_vehicle_ms: f64,
     jitter_ms: f64,
     vehicle_clock: &[&str],
-) -> Option<(Setup, Arrivals, Arrivals, (f64, f64), u64)> {
+) -> Option<RelayedRun> {
     if !require(Need::NamespacesAndNft, tag) {
         return None;
     }
@@ -232,10 +265,10 @@ fn relayed_run(
         .spawn_relay(
             &bin_path("delay-relay").unwrap(),
             &[STREAM_PORT, DATAGRAM_PORT],
-            to_station_ms,
-            to_vehicle_ms,
-            jitter_ms,
-            7,
+            RelayDelays {
+                seed: 7,
+                ..RelayDelays::new(to_station_ms, to_vehicle_ms, jitter_ms)
+            },
             &log,
         )
         .unwrap();
@@ -253,14 +286,28 @@ fn relayed_run(
         cmds.len(),
         vehicle.stderr()
     );
-    let medians = relay_medians_ms(&log);
-    Some((s, cmds, states, medians, settled))
+    let (to_station_ms, to_vehicle_ms) = relay_medians_ms(&log);
+    Some(RelayedRun {
+        setup: s,
+        cmds,
+        states,
+        to_station_ms,
+        to_vehicle_ms,
+        settled_ns: settled,
+    })
 }
 
 #[test]
 fn command_ages_match_the_relay_delay_with_a_skewed_peer_clock() {
     let origin = mono_ns().to_string();
-    let Some((s, cmds, states, (to_station, to_vehicle), settled)) = relayed_run(
+    let Some(RelayedRun {
+        setup: s,
+        cmds,
+        states,
+        to_station_ms: to_station,
+        to_vehicle_ms: to_vehicle,
+        settled_ns: settled,
+    }) = relayed_run(
         "skew",
         50.0,
         50.0,
@@ -273,7 +320,8 @@ fn command_ages_match_the_relay_delay_with_a_skewed_peer_clock() {
             "--test-clock-origin-ns",
             &origin,
         ],
-    ) else {
+    )
+    else {
         return;
     };
     let cmd_age = median(ages_ms(&cmds, settled));
@@ -291,10 +339,11 @@ fn command_ages_match_the_relay_delay_with_a_skewed_peer_clock() {
         "state age {state_age} ms vs relay {to_station} ms"
     );
     // Every restamped command is at least as old as the network made it (errs older).
-    let youngest = ages_ms(&cmds, settled)
-        .into_iter()
-        .fold(f64::MAX, f64::min);
-    assert!(youngest > to_vehicle - 5.0, "youngest command {youngest} ms");
+    let youngest = ages_ms(&cmds, settled).into_iter().fold(f64::MAX, f64::min);
+    assert!(
+        youngest > to_vehicle - 5.0,
+        "youngest command {youngest} ms"
+    );
     // The station's estimate of the vehicle clock: +5 s plus 100 ppm since the origin.
     let ss = s.summary("station");
     let est = ss["last_offset_ns"].as_f64().unwrap();
@@ -302,12 +351,18 @@ fn command_ages_match_the_relay_delay_with_a_skewed_peer_clock() {
     // The estimate was taken at the station's exit, moments ago (100 ppm: 0.1 ms per second).
     let truth = 5e9 + 100e-6 * (mono_ns() as f64 - origin);
     let err = (est - truth).abs();
+    eprintln!("offset estimate {est:.0} ns, true {truth:.0} ns, error {err:.0} ns");
     assert!(err < 1e6, "offset estimate {est} ns, true {truth} ns: {ss}");
 }
 
 #[test]
 fn asymmetric_delay_biases_the_offset_by_half_the_difference() {
-    let Some((s, _, _, (to_station, to_vehicle), _)) = relayed_run("asym", 70.0, 30.0, 0.0, &[])
+    let Some(RelayedRun {
+        setup: s,
+        to_station_ms: to_station,
+        to_vehicle_ms: to_vehicle,
+        ..
+    }) = relayed_run("asym", 70.0, 30.0, 0.0, &[])
     else {
         return;
     };
@@ -315,14 +370,21 @@ fn asymmetric_delay_biases_the_offset_by_half_the_difference() {
     let expected = (to_vehicle - to_station) / 2.0 * 1e6;
     let ss = s.summary("station");
     let est = ss["last_offset_ns"].as_f64().unwrap();
-    eprintln!("offset estimate {:.3} ms, expected bias {:.3} ms", est * 1e-6, expected * 1e-6);
+    eprintln!(
+        "offset estimate {:.3} ms, expected bias {:.3} ms",
+        est * 1e-6,
+        expected * 1e-6
+    );
     assert!(
         (est - expected).abs() < 1e6,
         "offset {est} ns vs bias {expected} ns: {ss}"
     );
     let vs = s.summary("vehicle");
     let est_v = vs["last_offset_ns"].as_f64().unwrap();
-    assert!((est_v + expected).abs() < 1e6, "vehicle's estimate {est_v} ns: {vs}");
+    assert!(
+        (est_v + expected).abs() < 1e6,
+        "vehicle's estimate {est_v} ns: {vs}"
+    );
 }
 
 #[test]
@@ -336,7 +398,11 @@ fn a_link_cut_stops_forwarding_and_the_link_recovers_by_itself() {
     let mut vehicle = s.bridge(&hosts, "vehicle", &[]);
     let mut p = Probes::new(&s.sp, &s.vp);
     let (before, _) = p.run(Duration::from_secs(6), |_| {});
-    assert!(before.len() > 150, "no flow before the cut: {}", vehicle.stderr());
+    assert!(
+        before.len() > 150,
+        "no flow before the cut: {}",
+        vehicle.stderr()
+    );
     hosts.cut().unwrap();
     let cut_at = mono_ns();
     let (during, _) = p.run(Duration::from_secs(4), |_| {});
@@ -350,10 +416,21 @@ fn a_link_cut_stops_forwarding_and_the_link_recovers_by_itself() {
         during.iter().all(|(_, at)| *at < cut_at + 100_000_000),
         "commands crossed a cut link"
     );
-    let first_back = after.first().map(|(_, at)| (*at - restored_at) as f64 * 1e-9);
+    let first_back = after
+        .first()
+        .map(|(_, at)| (*at - restored_at) as f64 * 1e-9);
     eprintln!("forwarding resumed {first_back:?} s after the link came back");
-    assert!(first_back.is_some_and(|t| t < 6.0), "no recovery: {}", vehicle.stderr());
-    assert!(after.len() > 150 && after_states.len() > 150, "{} / {}", after.len(), after_states.len());
+    assert!(
+        first_back.is_some_and(|t| t < 6.0),
+        "no recovery: {}",
+        vehicle.stderr()
+    );
+    assert!(
+        after.len() > 150 && after_states.len() > 150,
+        "{} / {}",
+        after.len(),
+        after_states.len()
+    );
     for side in ["station", "vehicle"] {
         let j = s.summary(side);
         assert!(j["peer_lost"].as_u64().unwrap() >= 1, "{side}: {j}");
@@ -374,10 +451,10 @@ fn two_percent_loss_with_50_ms_each_way_keeps_the_link_up() {
         .spawn_relay(
             &bin_path("delay-relay").unwrap(),
             &[STREAM_PORT, DATAGRAM_PORT],
-            50.0,
-            50.0,
-            0.0,
-            3,
+            RelayDelays {
+                seed: 3,
+                ..RelayDelays::new(50.0, 50.0, 0.0)
+            },
             &log,
         )
         .unwrap();
@@ -394,7 +471,10 @@ fn two_percent_loss_with_50_ms_each_way_keeps_the_link_up() {
     assert!(crossed > 450, "{crossed} commands crossed");
     let age = median(ages_ms(&cmds, settled));
     let (_, to_vehicle) = relay_medians_ms(&log);
-    assert!((age - to_vehicle).abs() < 5.0, "age {age} vs relay {to_vehicle}");
+    assert!(
+        (age - to_vehicle).abs() < 5.0,
+        "age {age} vs relay {to_vehicle}"
+    );
     assert!(ages_ms(&states, settled).len() > 450);
     let vs = s.summary("vehicle");
     let lost = vs["downlink"]["frames_lost"].as_f64().unwrap();
@@ -421,10 +501,10 @@ fn demo_case_1_reaches_the_goal_across_the_link() {
         .spawn_relay(
             &bin_path("delay-relay").unwrap(),
             &[STREAM_PORT, DATAGRAM_PORT],
-            50.0,
-            50.0,
-            0.0,
-            11,
+            RelayDelays {
+                seed: 11,
+                ..RelayDelays::new(50.0, 50.0, 0.0)
+            },
             &log,
         )
         .unwrap();
@@ -439,9 +519,20 @@ fn demo_case_1_reaches_the_goal_across_the_link() {
         "slave",
         s.dir.path(),
         &[
-            "--scenario", scenario, "--case", "1", "--session", "--record",
-            rec.to_str().unwrap(), "--seed", "4", "--iox-prefix", &s.vp, "--duration-s",
-            &format!("{}", duration + 2.0), "--summary-json",
+            "--scenario",
+            scenario,
+            "--case",
+            "1",
+            "--session",
+            "--record",
+            rec.to_str().unwrap(),
+            "--seed",
+            "4",
+            "--iox-prefix",
+            &s.vp,
+            "--duration-s",
+            &format!("{}", duration + 2.0),
+            "--summary-json",
             s.path("slave.json").to_str().unwrap(),
         ]
         .map(String::from),
@@ -450,8 +541,17 @@ fn demo_case_1_reaches_the_goal_across_the_link() {
     std::thread::sleep(Duration::from_millis(500));
     let mut emu = Command::new(bin_path("joystick-emu").unwrap())
         .args([
-            "--operator-case", "1", "--scenario", scenario, "--iox-prefix", &s.sp, "--seed", "4",
-            "--duration-s", &format!("{}", duration + 1.0), "--summary-json",
+            "--operator-case",
+            "1",
+            "--scenario",
+            scenario,
+            "--iox-prefix",
+            &s.sp,
+            "--seed",
+            "4",
+            "--duration-s",
+            &format!("{}", duration + 1.0),
+            "--summary-json",
             s.path("emu.json").to_str().unwrap(),
         ])
         .stdout(std::process::Stdio::piped())
@@ -492,13 +592,24 @@ fn demo_case_1_reaches_the_goal_across_the_link() {
         .arg(s.path("report"))
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let summary = tests::read_json(&s.path("report/summary.json")).unwrap();
-    assert_eq!(summary["reached_goal"], serde_json::Value::Bool(true), "{summary:#}");
+    assert_eq!(
+        summary["reached_goal"],
+        serde_json::Value::Bool(true),
+        "{summary:#}"
+    );
     assert_eq!(summary["collisions"], serde_json::json!(0), "{summary:#}");
     let slave_json = tests::read_json(&s.path("slave.json")).unwrap();
     let age = tests::num(&slave_json, "/command_age_ms/p50").unwrap();
     let (_, to_vehicle) = relay_medians_ms(&log);
     eprintln!("slave command age p50 {age:.2} ms, relay to the vehicle {to_vehicle:.2} ms");
-    assert!((age - to_vehicle).abs() < 5.0, "measured {age} ms vs relay {to_vehicle} ms");
+    assert!(
+        (age - to_vehicle).abs() < 5.0,
+        "measured {age} ms vs relay {to_vehicle} ms"
+    );
 }

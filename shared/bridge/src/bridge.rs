@@ -414,7 +414,7 @@ impl<M: LinkMessage> DownlinkShell<M> {
             Outcome::Malformed(reason) => {
                 self.malformed_logged += 1;
                 let n = self.malformed_logged;
-                if n <= 10 || n % 1_000 == 0 {
+                if n <= 10 || n.is_multiple_of(1_000) {
                     tracing::warn!(
                         "malformed frame from the peer ({reason:?}, {} bytes); {n} so far",
                         raw.len

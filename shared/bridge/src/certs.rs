@@ -127,7 +127,9 @@ pub fn make_device(
     p.not_before = from;
     p.not_after = to;
     let key = KeyPair::generate().map_err(rc("device key"))?;
-    let cert = p.signed_by(&key, &issuer).map_err(rc("device certificate"))?;
+    let cert = p
+        .signed_by(&key, &issuer)
+        .map_err(rc("device certificate"))?;
     Ok(CertAndKey {
         cert_pem: cert.pem(),
         key_pem: key.serialize_pem(),
@@ -197,19 +199,23 @@ mod tests {
         let st = make_device(&ca, Side::Station, "desk", &["10.0.0.1".into()], 10).unwrap();
         let (ca_pem, _) = write_pair(d.path(), "ca", &ca, false).unwrap();
         let (st_pem, st_key) = write_pair(d.path(), "station.desk", &st, false).unwrap();
-        let report = check_files(&ca_pem, &st_pem, &st_key, Side::Station, unix_now_s(), 30)
-            .unwrap();
+        let report =
+            check_files(&ca_pem, &st_pem, &st_key, Side::Station, unix_now_s(), 30).unwrap();
         assert_eq!(report.common_name, "station.desk");
-        assert_eq!(report.expiring().len(), 2, "10 and 20 days are inside 30 days: {report:?}");
+        assert_eq!(
+            report.expiring().len(),
+            2,
+            "10 and 20 days are inside 30 days: {report:?}"
+        );
         // The same certificate is not a vehicle identity.
-        let e = check_files(&ca_pem, &st_pem, &st_key, Side::Vehicle, unix_now_s(), 30)
-            .unwrap_err();
+        let e =
+            check_files(&ca_pem, &st_pem, &st_key, Side::Vehicle, unix_now_s(), 30).unwrap_err();
         assert!(matches!(e, TlsError::Identity { .. }), "{e}");
         // A certificate of another CA is refused.
         let other = make_ca("other CA", 30).unwrap();
         let (other_pem, _) = write_pair(d.path(), "other", &other, false).unwrap();
-        let e = check_files(&other_pem, &st_pem, &st_key, Side::Station, unix_now_s(), 1)
-            .unwrap_err();
+        let e =
+            check_files(&other_pem, &st_pem, &st_key, Side::Station, unix_now_s(), 1).unwrap_err();
         assert!(matches!(e, TlsError::NotIssuedByCa { .. }), "{e}");
         let st_der = &read_certs(&st_pem).unwrap()[0].der;
         let ca_der = &read_certs(&ca_pem).unwrap()[0].der;

@@ -453,18 +453,35 @@ common_names = ["vehicle.car-07"]
         let d = tempfile::tempdir().unwrap();
         let cases = [
             (STATION.replace("listen = [", "connect = ["), "zenoh.listen"),
-            (STATION.replace("quic/0.0.0.0:7447", "tcp/0.0.0.0:7447"), "quic/"),
+            (
+                STATION.replace("quic/0.0.0.0:7447", "tcp/0.0.0.0:7447"),
+                "quic/",
+            ),
             (
                 STATION.replace("vehicle.car-07", "station.car-07"),
                 "peer.common_names",
             ),
-            (STATION.replace("link = \"car-07\"", "link = \"a/b\""), "link"),
-            (format!("{STATION}\n[timing]\nlocal_poll_us = 1\n"), "timing.local_poll_us"),
-            (format!("{STATION}\n[clock]\nwindow_buckets = 40\n"), "clock.window_buckets"),
-            (STATION.replace("cert = \"certs/station.pem\"\n", ""), "tls.cert"),
+            (
+                STATION.replace("link = \"car-07\"", "link = \"a/b\""),
+                "link",
+            ),
+            (
+                format!("{STATION}\n[timing]\nlocal_poll_us = 1\n"),
+                "timing.local_poll_us",
+            ),
+            (
+                format!("{STATION}\n[clock]\nwindow_buckets = 40\n"),
+                "clock.window_buckets",
+            ),
+            (
+                STATION.replace("cert = \"certs/station.pem\"\n", ""),
+                "tls.cert",
+            ),
         ];
         for (text, needle) in cases {
-            let e = BridgeConfig::load(&write(d.path(), &text)).unwrap_err().to_string();
+            let e = BridgeConfig::load(&write(d.path(), &text))
+                .unwrap_err()
+                .to_string();
             assert!(e.contains(needle), "{needle}: {e}");
         }
         let e = BridgeConfig::load(&write(d.path(), &format!("{STATION}\nbogus = 1\n")))

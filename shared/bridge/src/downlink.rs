@@ -8,9 +8,7 @@ use std::marker::PhantomData;
 use crate::message::LinkMessage;
 use crate::restamp::{restamp, RestampPolicy};
 use crate::sync::echo::LastPeerFrame;
-use crate::sync::estimator::{
-    sample_from_echo, EstimatorConfig, OffsetEstimate, OffsetEstimator,
-};
+use crate::sync::estimator::{sample_from_echo, EstimatorConfig, OffsetEstimate, OffsetEstimator};
 use crate::sync::window::{Window, WindowSummary};
 use crate::wire::{decode, FrameKind, MalformedReason, Payload};
 
@@ -306,8 +304,7 @@ impl<M: LinkMessage> Downlink<M> {
         let now_index = now_ns / bucket_ns;
         let (mut rx, mut lost) = (0u64, 0u64);
         for &(index, r, l) in &self.loss {
-            if index != u64::MAX && index <= now_index && index + LOSS_BUCKETS as u64 > now_index
-            {
+            if index != u64::MAX && index <= now_index && index + LOSS_BUCKETS as u64 > now_index {
                 rx += r;
                 lost += l;
             }

@@ -2,16 +2,14 @@
 //! service names and QoS, the monotonic clock and the iceoryx2 ports. Every other module imports
 //! these names from here, so a change of where the project keeps them touches only this file.
 
+pub use shared::cli::DEFAULT_IOX_PREFIX;
 pub use shared::clock::{MonotonicClock, NS_PER_MS, NS_PER_S};
 pub use shared::config::Config as RunConfig;
-pub use shared::cli::DEFAULT_IOX_PREFIX;
 pub use shared::delay_line::DelayProfile;
 pub use shared::ipc::{
     stop_flag, validate_prefix, IpcError, IpcNode, LinkReceiver, LinkRxStats, LinkSender,
 };
-pub use shared::link::{
-    link_qos, LinkQos, OPERATOR_COMMAND_SERVICE, VEHICLE_STATE_SERVICE,
-};
+pub use shared::link::{link_qos, LinkQos, OPERATOR_COMMAND_SERVICE, VEHICLE_STATE_SERVICE};
 pub use shared::messages::{OperatorCommand, Stamped, VehicleState};
 
 /// Reads `CLOCK_MONOTONIC`, ns.

@@ -153,8 +153,10 @@ enum ProbeCmd {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn,hsc_link=info"));
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
+        // Zenoh's warning that gossip is off (we turn it off on purpose) is noise here.
+        tracing_subscriber::EnvFilter::new("warn,hsc_link=info,zenoh::net::routing::hat=error")
+    });
     tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
@@ -226,7 +228,10 @@ fn run_bridge(a: BridgeArgs) -> anyhow::Result<()> {
     let run_path = a.run_config.clone().or_else(|| cfg.run_config.clone());
     let run_cfg = load_run_config(run_path.as_deref()).map_err(anyhow::Error::msg)?;
     let cn = check_tls(&cfg)?;
-    tracing::info!("identity {cn}, peer must be one of {:?}", cfg.peer.common_names);
+    tracing::info!(
+        "identity {cn}, peer must be one of {:?}",
+        cfg.peer.common_names
+    );
     let clock = match (a.test_clock_offset_ns, a.test_clock_drift_ppm) {
         (None, None) => WireClock::real(),
         (offset, drift) => {
@@ -290,7 +295,11 @@ fn run_certs(c: CertsCmd) -> anyhow::Result<()> {
         } => {
             let ca = certs::make_ca(&name, days)?;
             let (cert, key) = certs::write_pair(&out, "ca", &ca, force)?;
-            println!("CA certificate {}\nCA key {} (keep it offline)", cert.display(), key.display());
+            println!(
+                "CA certificate {}\nCA key {} (keep it offline)",
+                cert.display(),
+                key.display()
+            );
         }
         CertsCmd::Device {
             ca_dir,
@@ -305,7 +314,11 @@ fn run_certs(c: CertsCmd) -> anyhow::Result<()> {
             let dev = certs::make_device(&ca, role, &device, &sans, days)?;
             let stem = format!("{}.{device}", role.role());
             let (cert, key) = certs::write_pair(&out, &stem, &dev, force)?;
-            println!("device certificate {} (CN {stem})\ndevice key {}", cert.display(), key.display());
+            println!(
+                "device certificate {} (CN {stem})\ndevice key {}",
+                cert.display(),
+                key.display()
+            );
         }
     }
     Ok(())

@@ -170,8 +170,16 @@ pub fn ping(
         received: hist.len(),
         rtt: RunPercentiles {
             count: hist.len(),
-            p50_ns: if hist.is_empty() { 0 } else { hist.value_at_quantile(0.5) },
-            p99_ns: if hist.is_empty() { 0 } else { hist.value_at_quantile(0.99) },
+            p50_ns: if hist.is_empty() {
+                0
+            } else {
+                hist.value_at_quantile(0.5)
+            },
+            p99_ns: if hist.is_empty() {
+                0
+            } else {
+                hist.value_at_quantile(0.99)
+            },
             max_ns: hist.max(),
         },
         first_echo_s,

@@ -140,8 +140,7 @@ mod tests {
     /// on echoed stamps with 50 ms each way (jittered); restamped commands read their true age.
     fn command_ages_with_peer_clock(offset_ns: i64, drift_ppb: i64) {
         let peer = |t: u64| {
-            (t as i128 + offset_ns as i128 + (t as i128 * drift_ppb as i128) / 1_000_000_000)
-                as u64
+            (t as i128 + offset_ns as i128 + (t as i128 * drift_ppb as i128) / 1_000_000_000) as u64
         };
         let mut e = OffsetEstimator::new(EstimatorConfig::default());
         let p = RestampPolicy::default();

@@ -53,9 +53,7 @@ impl StalenessPolicy {
     /// The command timeout for a measured one-way delay, ms.
     pub fn timeout_ms(&self, one_way_ms: Option<f64>) -> f64 {
         match one_way_ms {
-            Some(d) if d.is_finite() && d >= 0.0 => {
-                (self.base_ms + self.gain * d).min(self.cap_ms)
-            }
+            Some(d) if d.is_finite() && d >= 0.0 => (self.base_ms + self.gain * d).min(self.cap_ms),
             _ => self.base_ms.min(self.cap_ms),
         }
     }

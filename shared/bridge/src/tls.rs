@@ -109,7 +109,9 @@ pub enum TlsError {
         source: std::io::Error,
     },
     /// The private key may be read by group or others.
-    #[error("private key {path} is readable by group or others (mode {mode:o}): run `chmod 600 {path}`")]
+    #[error(
+        "private key {path} is readable by group or others (mode {mode:o}): run `chmod 600 {path}`"
+    )]
     KeyPermissions {
         /// File.
         path: PathBuf,
@@ -274,10 +276,13 @@ pub fn check_files(
     let cas = read_certs(ca)?;
     let device = read_certs(cert)?;
     let own = &device[0];
-    let cn = own.common_name.clone().ok_or_else(|| TlsError::Certificate {
-        path: cert.to_path_buf(),
-        message: "the certificate has no CN".into(),
-    })?;
+    let cn = own
+        .common_name
+        .clone()
+        .ok_or_else(|| TlsError::Certificate {
+            path: cert.to_path_buf(),
+            message: "the certificate has no CN".into(),
+        })?;
     check_role(&cn, side).map_err(|source| TlsError::Identity {
         path: cert.to_path_buf(),
         source,
@@ -327,9 +332,19 @@ mod tests {
             check_role("station.op", Side::Vehicle),
             Err(IdentityError::WrongRole { .. })
         ));
-        for bad in ["station", "station.", ".x", "robot.x", "vehicle.a.b", "vehicle.a b"] {
+        for bad in [
+            "station",
+            "station.",
+            ".x",
+            "robot.x",
+            "vehicle.a.b",
+            "vehicle.a b",
+        ] {
             assert!(
-                matches!(check_role(bad, Side::Vehicle), Err(IdentityError::Format { .. })),
+                matches!(
+                    check_role(bad, Side::Vehicle),
+                    Err(IdentityError::Format { .. })
+                ),
                 "{bad}"
             );
         }
@@ -338,12 +353,18 @@ mod tests {
     #[test]
     fn expiry_classes() {
         let d = DAY_S;
-        assert_eq!(expiry(0, 100 * d, 50 * d, 30), Expiry::Valid { days_left: 50 });
+        assert_eq!(
+            expiry(0, 100 * d, 50 * d, 30),
+            Expiry::Valid { days_left: 50 }
+        );
         assert_eq!(
             expiry(0, 100 * d, 80 * d, 30),
             Expiry::ExpiresSoon { days_left: 20 }
         );
-        assert_eq!(expiry(0, 100 * d, 102 * d, 30), Expiry::Expired { days_ago: 2 });
+        assert_eq!(
+            expiry(0, 100 * d, 102 * d, 30),
+            Expiry::Expired { days_ago: 2 }
+        );
         assert_eq!(expiry(10 * d, 100 * d, 0, 30), Expiry::NotYetValid);
     }
 
@@ -354,7 +375,10 @@ mod tests {
         std::fs::write(&p, "x").unwrap();
         std::fs::set_permissions(&p, std::fs::Permissions::from_mode(0o640)).unwrap();
         let e = check_key_file(&p).unwrap_err();
-        assert!(matches!(e, TlsError::KeyPermissions { mode: 0o640, .. }), "{e}");
+        assert!(
+            matches!(e, TlsError::KeyPermissions { mode: 0o640, .. }),
+            "{e}"
+        );
         assert!(e.to_string().contains("chmod 600"), "{e}");
         std::fs::set_permissions(&p, std::fs::Permissions::from_mode(0o600)).unwrap();
         assert!(check_key_file(&p).is_ok());

@@ -526,10 +526,7 @@ mod tests {
             header: header(),
             payload: Payload::Heartbeat,
         });
-        assert_eq!(
-            decode(&good[..10]),
-            Err(DecodeError::Truncated { got: 10 })
-        );
+        assert_eq!(decode(&good[..10]), Err(DecodeError::Truncated { got: 10 }));
         let mut b = good.clone();
         b[0] = 2;
         assert_eq!(decode(&b), Err(DecodeError::UnsupportedVersion { got: 2 }));

@@ -148,10 +148,19 @@ mod tests {
         assert_eq!(a["rules"][0]["flows"], json!(["ingress"]));
         assert_eq!(
             a["rules"][1]["key_exprs"],
-            json!(["hsc/v1/car/operator_command", "hsc/v1/car/heartbeat/station"])
+            json!([
+                "hsc/v1/car/operator_command",
+                "hsc/v1/car/heartbeat/station"
+            ])
         );
-        assert_eq!(a["subjects"][0]["cert_common_names"], json!(["vehicle.car"]));
+        assert_eq!(
+            a["subjects"][0]["cert_common_names"],
+            json!(["vehicle.car"])
+        );
         let p = acl(Side::Vehicle, &k, &["station.x".into()], AclScope::Probe);
-        assert_eq!(p["rules"][0]["key_exprs"], json!(["hsc/v1/car/probe/station"]));
+        assert_eq!(
+            p["rules"][0]["key_exprs"],
+            json!(["hsc/v1/car/probe/station"])
+        );
     }
 }

@@ -54,11 +54,23 @@ impl Pair {
     }
 
     fn station(&self, extra: &[&str]) -> Bridge {
-        Bridge::start(self.pki.dir.path(), "station", &self.station_cfg, &self.sp, extra)
+        Bridge::start(
+            self.pki.dir.path(),
+            "station",
+            &self.station_cfg,
+            &self.sp,
+            extra,
+        )
     }
 
     fn vehicle(&self, extra: &[&str]) -> Bridge {
-        Bridge::start(self.pki.dir.path(), "vehicle", &self.vehicle_cfg, &self.vp, extra)
+        Bridge::start(
+            self.pki.dir.path(),
+            "vehicle",
+            &self.vehicle_cfg,
+            &self.vp,
+            extra,
+        )
     }
 }
 
@@ -92,15 +104,31 @@ fn commands_and_states_cross_the_pair_with_their_true_age() {
     let (cmds, states) = exchange(&mut m, &mut s, Duration::from_secs(8), |_| {});
     let ss = station.stop();
     let vs = vehicle.stop();
-    assert!(cmds.len() > 200, "{} commands crossed; {}", cmds.len(), vehicle.log());
-    assert!(states.len() > 200, "{} states crossed; {}", states.len(), station.log());
+    assert!(
+        cmds.len() > 200,
+        "{} commands crossed; {}",
+        cmds.len(),
+        vehicle.log()
+    );
+    assert!(
+        states.len() > 200,
+        "{} states crossed; {}",
+        states.len(),
+        station.log()
+    );
     let a = ages_ms(&cmds);
-    assert!(a[0] >= 0.0, "a restamped command is never younger than zero");
+    assert!(
+        a[0] >= 0.0,
+        "a restamped command is never younger than zero"
+    );
     assert!(pct(&a, 0.5) < 5.0, "command age p50 {} ms", pct(&a, 0.5));
     // Same clock: the offset estimate is ~0.
     let off = vs["last_offset_ns"].as_f64().unwrap();
     assert!(off.abs() < 1e6, "offset {off} ns: {vs}");
-    assert_eq!(ss["downlink"]["malformed"], serde_json::json!([0, 0, 0, 0, 0, 0, 0, 0]));
+    assert_eq!(
+        ss["downlink"]["malformed"],
+        serde_json::json!([0, 0, 0, 0, 0, 0, 0, 0])
+    );
     assert!(vs["downlink"]["forwarded"].as_u64().unwrap() > 200, "{vs}");
     assert!(ss["rtt"]["p50_ns"].as_u64().unwrap() < 10_000_000, "{ss}");
 }
@@ -128,16 +156,29 @@ fn synthetic_clock(offset_ns: i64, drift_ppm: f64) {
     let stop_at = hsc_link::hsc::mono_now_ns();
     let ss = station.stop();
     let _ = vehicle.stop();
-    assert!(cmds.len() > 200 && states.len() > 200, "{} / {}", cmds.len(), states.len());
+    assert!(
+        cmds.len() > 200 && states.len() > 200,
+        "{} / {}",
+        cmds.len(),
+        states.len()
+    );
     let a = ages_ms(&cmds);
     assert!(a[0] >= 0.0, "age {} ms < 0", a[0]);
-    assert!(pct(&a, 0.5) < 5.0, "command age p50 {} ms with a skewed vehicle clock", pct(&a, 0.5));
+    assert!(
+        pct(&a, 0.5) < 5.0,
+        "command age p50 {} ms with a skewed vehicle clock",
+        pct(&a, 0.5)
+    );
     let mut sa: Vec<f64> = states
         .iter()
         .map(|(st, at)| (*at as i64 - st.stamp_ns as i64) as f64 * 1e-6)
         .collect();
     sa.sort_by(f64::total_cmp);
-    assert!(sa[0] >= 0.0 && pct(&sa, 0.5) < 5.0, "state age p50 {}", pct(&sa, 0.5));
+    assert!(
+        sa[0] >= 0.0 && pct(&sa, 0.5) < 5.0,
+        "state age p50 {}",
+        pct(&sa, 0.5)
+    );
     // The station sees the vehicle's clock ahead by offset + drift x elapsed.
     let truth = offset_ns as f64 + drift_ppm * 1e-6 * (stop_at - origin) as f64;
     let est = ss["last_offset_ns"].as_f64().unwrap();
@@ -169,7 +210,10 @@ fn kill_9_of_either_bridge_and_a_restart_resume_forwarding() {
 
     vehicle.kill9();
     let (cmds, _) = exchange(&mut m, &mut s, Duration::from_secs(2), |_| {});
-    assert!(cmds.is_empty(), "nothing crosses without the vehicle bridge");
+    assert!(
+        cmds.is_empty(),
+        "nothing crosses without the vehicle bridge"
+    );
     let mut vehicle = p.vehicle(&[]);
     let (cmds, states) = exchange(&mut m, &mut s, Duration::from_secs(10), |_| {});
     assert!(
@@ -193,7 +237,10 @@ fn kill_9_of_either_bridge_and_a_restart_resume_forwarding() {
     );
     let vs = vehicle.stop();
     let ss = station.stop();
-    assert!(vs["downlink"]["peer_restarts"].as_u64().unwrap() >= 1, "{vs}");
+    assert!(
+        vs["downlink"]["peer_restarts"].as_u64().unwrap() >= 1,
+        "{vs}"
+    );
     assert!(vs["peer_lost"].as_u64().unwrap() >= 1, "{vs}");
     assert!(vs["peer_returned"].as_u64().unwrap() >= 1, "{vs}");
     assert!(ss["downlink"]["forwarded"].as_u64().unwrap() > 200, "{ss}");

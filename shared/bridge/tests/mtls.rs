@@ -49,7 +49,13 @@ impl Station {
     }
 
     /// A vehicle configuration pointing at this station with the given files.
-    fn vehicle_cfg(&self, name: &str, ca: &std::path::Path, cert: &std::path::Path, key: &std::path::Path) -> std::path::PathBuf {
+    fn vehicle_cfg(
+        &self,
+        name: &str,
+        ca: &std::path::Path,
+        cert: &std::path::Path,
+        key: &std::path::Path,
+    ) -> std::path::PathBuf {
         write_config(
             self.pki.dir.path(),
             name,
@@ -99,14 +105,21 @@ fn a_vehicle_of_a_foreign_ca_is_refused() {
     let mut m = MasterProbe::new(&st.prefix);
     let mut s = SlaveProbe::new(&vp);
     let (cmds, states) = exchange(&mut m, &mut s, Duration::from_secs(5), |_| {});
-    assert!(cmds.is_empty() && states.is_empty(), "data crossed a foreign-CA link");
+    assert!(
+        cmds.is_empty() && states.is_empty(),
+        "data crossed a foreign-CA link"
+    );
     let log = st.bridge.log();
     assert!(
-        log.contains("UnknownIssuer") || log.contains("unknown issuer") || log.contains("BadCertificate"),
+        log.contains("UnknownIssuer")
+            || log.contains("unknown issuer")
+            || log.contains("BadCertificate"),
         "the station logs why: {log}"
     );
     let vs = vehicle.stop();
     assert_eq!(vs["links_up"], 0, "{vs}");
+    eprintln!("station log:\n{log}\nvehicle log:\n{}", vehicle.log());
+    drop((m, s));
     remove_iox(&vp);
 }
 
@@ -114,16 +127,27 @@ fn a_vehicle_of_a_foreign_ca_is_refused() {
 fn a_client_without_a_certificate_is_refused() {
     let st = Station::start("nocert");
     let (c, k) = st.pki.device(Side::Vehicle, "car", &[]);
-    let cfg = BridgeConfig::load(&st.vehicle_cfg("nocert", &st.pki.path("ca.pem"), &c, &k)).unwrap();
+    let cfg =
+        BridgeConfig::load(&st.vehicle_cfg("nocert", &st.pki.path("ca.pem"), &c, &k)).unwrap();
     let mut json = session_config(&cfg, AclScope::Bridge);
     let tls = &mut json["transport"]["link"]["tls"];
-    for f in ["connect_private_key", "connect_certificate", "listen_private_key", "listen_certificate"] {
+    for f in [
+        "connect_private_key",
+        "connect_certificate",
+        "listen_private_key",
+        "listen_certificate",
+    ] {
         tls.as_object_mut().unwrap().remove(f);
     }
     tls["enable_mtls"] = serde_json::json!(false);
     let session = raw_session(json);
     std::thread::sleep(Duration::from_secs(4));
-    assert_eq!(transports(&session), 0, "a transport opened without a client certificate");
+    assert_eq!(
+        transports(&session),
+        0,
+        "a transport opened without a client certificate"
+    );
+    eprintln!("station log:\n{}", st.bridge.log());
     assert!(
         st.wait_log("QUIC", Duration::from_secs(2)),
         "the station logs the refused handshake: {}",
@@ -149,7 +173,10 @@ fn an_identity_with_the_wrong_role_gets_nothing_and_is_logged() {
         })
         .wait()
         .unwrap();
-    let publisher = session.declare_publisher(keys.vehicle_state.clone()).wait().unwrap();
+    let publisher = session
+        .declare_publisher(keys.vehicle_state.clone())
+        .wait()
+        .unwrap();
     let mut m = MasterProbe::new(&st.prefix);
     let t0 = Instant::now();
     let mut seq = 0;
@@ -175,10 +202,17 @@ fn an_identity_with_the_wrong_role_gets_nothing_and_is_logged() {
         std::thread::sleep(Duration::from_millis(20));
     }
     assert!(transports(&session) >= 1, "TLS itself succeeds: same CA");
-    assert_eq!(got.load(std::sync::atomic::Ordering::Relaxed), 0, "commands reached a station identity");
+    assert_eq!(
+        got.load(std::sync::atomic::Ordering::Relaxed),
+        0,
+        "commands reached a station identity"
+    );
     assert_eq!(states, 0, "states from a station identity were forwarded");
     assert!(
-        st.wait_log("refused peer identity \"station.rogue\"", Duration::from_secs(2)),
+        st.wait_log(
+            "refused peer identity \"station.rogue\"",
+            Duration::from_secs(2)
+        ),
         "{}",
         st.bridge.log()
     );
@@ -207,7 +241,11 @@ fn a_bridge_refuses_to_start_with_an_exposed_key_or_the_other_roles_certificate(
     let p = prefix("refuse");
     let mut b = Bridge::start(pki.dir.path(), "v", &cfg, &p, &[]);
     assert_eq!(b.wait_exit(Duration::from_secs(10)), Some(1));
-    assert!(b.log().contains("readable by group or others"), "{}", b.log());
+    assert!(
+        b.log().contains("readable by group or others"),
+        "{}",
+        b.log()
+    );
     std::fs::set_permissions(&k, std::fs::Permissions::from_mode(0o600)).unwrap();
     // A station certificate on the vehicle side.
     let (sc, sk) = pki.device(Side::Station, "desk", &[]);
@@ -223,6 +261,11 @@ fn a_bridge_refuses_to_start_with_an_exposed_key_or_the_other_roles_certificate(
     );
     let mut b = Bridge::start(pki.dir.path(), "v2", &cfg, &p, &[]);
     assert_eq!(b.wait_exit(Duration::from_secs(10)), Some(1));
-    assert!(b.log().contains("has role \"station\", expected \"vehicle\""), "{}", b.log());
+    assert!(
+        b.log()
+            .contains("has role \"station\", expected \"vehicle\""),
+        "{}",
+        b.log()
+    );
     remove_iox(&p);
 }

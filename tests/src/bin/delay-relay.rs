@@ -212,7 +212,12 @@ fn main() -> anyhow::Result<()> {
         log.lock().expect("log lock"),
         "dir,pair,len,arrival_ns,release_ns,sent_ns,delay_ns"
     )?;
-    let up = Arc::new(Lane::new(Dir::ToUpstream, o.to_upstream_ms, o.jitter_ms, o.seed));
+    let up = Arc::new(Lane::new(
+        Dir::ToUpstream,
+        o.to_upstream_ms,
+        o.jitter_ms,
+        o.seed,
+    ));
     let down = Arc::new(Lane::new(
         Dir::ToClient,
         o.to_client_ms,
@@ -225,9 +230,8 @@ fn main() -> anyhow::Result<()> {
     }
     let mut handles = Vec::new();
     for (pair, (listen, upstream)) in o.pairs.iter().copied().enumerate() {
-        let listener = Arc::new(
-            UdpSocket::bind(listen).with_context(|| format!("binding {listen}"))?,
-        );
+        let listener =
+            Arc::new(UdpSocket::bind(listen).with_context(|| format!("binding {listen}"))?);
         let (up, down) = (up.clone(), down.clone());
         handles.push(std::thread::spawn(move || {
             let mut clients: HashMap<SocketAddr, Arc<UdpSocket>> = HashMap::new();
@@ -244,7 +248,9 @@ fn main() -> anyhow::Result<()> {
                         } else {
                             "[::]:0".parse().expect("valid")
                         };
-                        let Ok(s) = UdpSocket::bind(bind) else { continue };
+                        let Ok(s) = UdpSocket::bind(bind) else {
+                            continue;
+                        };
                         if s.connect(upstream).is_err() {
                             continue;
                         }

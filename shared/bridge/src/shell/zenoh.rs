@@ -324,10 +324,13 @@ impl ZenohLink {
 
     /// Puts a heartbeat frame.
     pub fn put_heartbeat(&self, frame: &[u8]) -> Result<(), ZenohError> {
-        self.heartbeat.put(frame).wait().map_err(|e| ZenohError::Put {
-            key: self.heartbeat_key.clone(),
-            reason: e.to_string(),
-        })
+        self.heartbeat
+            .put(frame)
+            .wait()
+            .map_err(|e| ZenohError::Put {
+                key: self.heartbeat_key.clone(),
+                reason: e.to_string(),
+            })
     }
 
     /// Closes the session.

@@ -67,7 +67,7 @@ impl EchoCell {
     pub fn load(&self) -> Option<LastPeerFrame> {
         loop {
             let v0 = self.version.load(Ordering::Acquire);
-            if v0 % 2 == 1 {
+            if !v0.is_multiple_of(2) {
                 std::hint::spin_loop();
                 continue;
             }

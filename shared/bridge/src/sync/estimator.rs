@@ -181,9 +181,8 @@ impl OffsetEstimator {
     /// The estimate at our time `now_ns`, or `None` while there are too few recent samples.
     pub fn estimate(&self, now_ns: u64) -> Option<OffsetEstimate> {
         let now_index = now_ns / self.cfg.bucket_ns;
-        let in_span = |b: &&Bucket| {
-            b.index <= now_index && b.index + self.cfg.fit_buckets as u64 > now_index
-        };
+        let in_span =
+            |b: &&Bucket| b.index <= now_index && b.index + self.cfg.fit_buckets as u64 > now_index;
         let mut samples = 0u32;
         let mut best: Option<RttSample> = None;
         for b in self.buckets.iter().flatten().filter(in_span) {
@@ -200,8 +199,7 @@ impl OffsetEstimator {
         }
         let (drift_ppb, drift_fitted) = self.fit_drift_ppb(now_index);
         let age = now_ns.saturating_sub(best.at_ns);
-        let projected =
-            best.offset_ns as i128 + age as i128 * drift_ppb as i128 / 1_000_000_000;
+        let projected = best.offset_ns as i128 + age as i128 * drift_ppb as i128 / 1_000_000_000;
         Some(OffsetEstimate {
             offset_ns: projected as i64,
             drift_ppb,
@@ -295,7 +293,10 @@ mod tests {
 
     #[test]
     fn inconsistent_echoes_are_refused() {
-        assert!(sample_from_echo(100, 50, 0, 0).is_none(), "reply before request");
+        assert!(
+            sample_from_echo(100, 50, 0, 0).is_none(),
+            "reply before request"
+        );
         assert!(
             sample_from_echo(0, 10 * MS, 0, 20 * MS).is_none(),
             "hold longer than the trip"
@@ -310,7 +311,10 @@ mod tests {
         assert!(e.estimate(t).is_none());
         e.add(exchange(t, 1_000, 0, 30 * MS, 0, 10 * MS)); // biased +10 ms
         e.add(exchange(t + 20 * MS, 1_000, 0, 12 * MS, 0, 10 * MS)); // nearly symmetric
-        assert!(e.estimate(t + 100 * MS).is_none(), "two samples < min_samples");
+        assert!(
+            e.estimate(t + 100 * MS).is_none(),
+            "two samples < min_samples"
+        );
         e.add(exchange(t + 40 * MS, 1_000, 0, 10 * MS, 0, 25 * MS));
         let est = e.estimate(t + 100 * MS).unwrap();
         assert_eq!(est.rtt_min_ns, 22 * MS);
@@ -341,7 +345,9 @@ mod tests {
         let drift = 100_000; // 100 ppm in ppb
         let mut rng = 12345u64;
         let mut jitter = || {
-            rng = rng.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            rng = rng
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             (rng >> 33) % (5 * MS)
         };
         let mut t = t0;

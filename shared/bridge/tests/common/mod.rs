@@ -19,6 +19,7 @@ use hsc_link::side::Side;
 /// A unique iceoryx2 prefix (`hsct_` so CI removes leftovers).
 pub fn prefix(tag: &str) -> String {
     static N: AtomicU32 = AtomicU32::new(0);
+    iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
     format!(
         "hsct_link_{tag}_{}_{}_",
         std::process::id(),
@@ -81,7 +82,13 @@ impl Pki {
     pub fn device(&self, role: Side, device: &str, sans: &[&str]) -> (PathBuf, PathBuf) {
         let sans: Vec<String> = sans.iter().map(|s| s.to_string()).collect();
         let d = make_device(&self.ca, role, device, &sans, 30).unwrap();
-        write_pair(self.dir.path(), &format!("{}.{device}", role.role()), &d, true).unwrap()
+        write_pair(
+            self.dir.path(),
+            &format!("{}.{device}", role.role()),
+            &d,
+            true,
+        )
+        .unwrap()
     }
 
     /// A device of a different CA, written with that CA as `foreign-ca.pem`.
@@ -89,9 +96,13 @@ impl Pki {
         let other = make_ca("foreign CA", 30).unwrap();
         let (ca, _) = write_pair(self.dir.path(), "foreign-ca", &other, true).unwrap();
         let d = make_device(&other, role, device, &[], 30).unwrap();
-        let (c, k) =
-            write_pair(self.dir.path(), &format!("foreign.{}.{device}", role.role()), &d, true)
-                .unwrap();
+        let (c, k) = write_pair(
+            self.dir.path(),
+            &format!("foreign.{}.{device}", role.role()),
+            &d,
+            true,
+        )
+        .unwrap();
         (ca, c, k)
     }
 }
@@ -186,7 +197,11 @@ impl Bridge {
                 assert!(st.success(), "bridge exited {st}: {}", self.log());
                 break;
             }
-            assert!(t0.elapsed() < Duration::from_secs(20), "bridge did not stop: {}", self.log());
+            assert!(
+                t0.elapsed() < Duration::from_secs(20),
+                "bridge did not stop: {}",
+                self.log()
+            );
             std::thread::sleep(Duration::from_millis(20));
         }
         let text = std::fs::read_to_string(&self.summary).unwrap();
@@ -226,7 +241,10 @@ impl MasterProbe {
         let run = RunConfig::default();
         let node = IpcNode::new(prefix, "test_master").unwrap();
         let tx = node
-            .sender(OPERATOR_COMMAND_SERVICE, &link_qos(&run.link, run.rates.master_hz))
+            .sender(
+                OPERATOR_COMMAND_SERVICE,
+                &link_qos(&run.link, run.rates.master_hz),
+            )
             .unwrap();
         let rx = node
             .receiver(
@@ -278,7 +296,10 @@ impl SlaveProbe {
         let run = RunConfig::default();
         let node = IpcNode::new(prefix, "test_slave").unwrap();
         let tx = node
-            .sender(VEHICLE_STATE_SERVICE, &link_qos(&run.link, run.rates.slave_hz))
+            .sender(
+                VEHICLE_STATE_SERVICE,
+                &link_qos(&run.link, run.rates.slave_hz),
+            )
             .unwrap();
         let rx = node
             .receiver(
@@ -317,6 +338,9 @@ impl SlaveProbe {
     }
 }
 
+/// Messages with the time they were taken, ns.
+pub type Timed<T> = Vec<(T, u64)>;
+
 /// Runs master and slave probes at 50 Hz for `dur`, calling `each` every cycle; returns the
 /// commands the slave got and the states the master got.
 pub fn exchange(
@@ -324,7 +348,7 @@ pub fn exchange(
     s: &mut SlaveProbe,
     dur: Duration,
     mut each: impl FnMut(Duration),
-) -> (Vec<(OperatorCommand, u64)>, Vec<(VehicleState, u64)>) {
+) -> (Timed<OperatorCommand>, Timed<VehicleState>) {
     let t0 = Instant::now();
     let (mut cmds, mut states) = (Vec::new(), Vec::new());
     while t0.elapsed() < dur {
