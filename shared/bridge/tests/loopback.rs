@@ -7,7 +7,9 @@ mod common;
 use std::time::Duration;
 
 use common::*;
+use hsc_link::shell::local::LinkStatsReader;
 use hsc_link::side::Side;
+use hsc_link::stats::link_flags;
 
 struct Pair {
     pki: Pki,
@@ -101,7 +103,38 @@ fn commands_and_states_cross_the_pair_with_their_true_age() {
     let mut vehicle = p.vehicle(&[]);
     let mut m = MasterProbe::new(&p.sp);
     let mut s = SlaveProbe::new(&p.vp);
+    let mut stats = LinkStatsReader::open(&p.sp, "test_stats").unwrap();
     let (cmds, states) = exchange(&mut m, &mut s, Duration::from_secs(8), |_| {});
+    // The station's link statistics on its own host.
+    let st = stats
+        .latest()
+        .unwrap()
+        .expect("the station publishes link statistics");
+    assert!(
+        st.has(link_flags::PEER_PRESENT) && st.has(link_flags::ESTIMATE_VALID),
+        "{st:?}"
+    );
+    assert!(st.has(link_flags::TRANSPORT_UP), "{st:?}");
+    assert_eq!(st.side, Side::Station.code());
+    assert!(
+        st.rtt_min_ns > 0 && st.rtt_min_ns <= st.rtt_p50_ns && st.rtt_p50_ns <= st.rtt_p90_ns,
+        "{st:?}"
+    );
+    assert!(
+        st.frames_received > 200 && st.forwarded > 200 && st.frames_sent > 200,
+        "{st:?}"
+    );
+    assert!(
+        st.rx_age_p50_ns > 0 && st.rx_age_p50_ns < 5_000_000,
+        "{st:?}"
+    );
+    assert_eq!(
+        (st.malformed, st.dropped, st.peer_restarts),
+        (0, 0, 0),
+        "{st:?}"
+    );
+    assert!(st.peer_silence_ns < 200_000_000, "{st:?}");
+    drop(stats);
     let ss = station.stop();
     let vs = vehicle.stop();
     assert!(
