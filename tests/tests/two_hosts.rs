@@ -613,3 +613,88 @@ fn demo_case_1_reaches_the_goal_across_the_link() {
         "measured {age} ms vs relay {to_vehicle} ms"
     );
 }
+
+/// The safety path across hosts, with the real master and slave: a link cut makes the slave
+/// brake on stale commands and the master raise its stale-state fault; a `kill -9` of the
+/// vehicle's bridge and a restart do the same; both times the link returns and both processes
+/// resume without a restart of their own.
+#[test]
+fn a_link_cut_and_a_bridge_crash_brake_the_vehicle_and_both_sides_resume() {
+    if !require(Need::NamespacesAndNft, "safety") {
+        return;
+    }
+    let hosts = TwoHosts::direct("safety").unwrap();
+    let s = Setup::new("safety", DIRECT_STATION_IP);
+    let mut station = s.bridge(&hosts, "station", &[]);
+    let mut vehicle = s.bridge(&hosts, "vehicle", &[]);
+    let mut slave = tests::Proc::spawn(
+        "slave",
+        "slave",
+        s.dir.path(),
+        &[
+            "--iox-prefix",
+            &s.vp,
+            "--duration-s",
+            "24",
+            "--summary-json",
+            s.path("slave.json").to_str().unwrap(),
+        ]
+        .map(String::from),
+    )
+    .unwrap();
+    tests::StateProbe::wait_until_slave_runs(&s.vp, Duration::from_secs(15)).unwrap();
+    let mut master = tests::Proc::spawn(
+        "master",
+        "master",
+        s.dir.path(),
+        &[
+            "--iox-prefix",
+            &s.sp,
+            "--duration-s",
+            "20",
+            "--joystick",
+            "scripted:constant:10,0",
+            "--summary-json",
+            s.path("master.json").to_str().unwrap(),
+        ]
+        .map(String::from),
+    )
+    .unwrap();
+    std::thread::sleep(Duration::from_secs(5));
+    hosts.cut().unwrap();
+    std::thread::sleep(Duration::from_secs(3));
+    hosts.restore().unwrap();
+    std::thread::sleep(Duration::from_secs(4));
+    vehicle.kill9().unwrap();
+    std::thread::sleep(Duration::from_secs(2));
+    let mut vehicle = s.bridge(&hosts, "vehicle", &[]);
+    master.wait_success(Duration::from_secs(60)).unwrap();
+    slave.wait_success(Duration::from_secs(60)).unwrap();
+    vehicle.stop(Duration::from_secs(20)).unwrap();
+    station.stop(Duration::from_secs(20)).unwrap();
+    let m = tests::read_json(&s.path("master.json")).unwrap();
+    let sl = tests::read_json(&s.path("slave.json")).unwrap();
+    eprintln!(
+        "slave: stops {} received {} distance {} m; master: faults {} stale cycles {}",
+        sl["stops_for_stale_link"],
+        sl["commands_received"],
+        sl["distance_m"],
+        m["faults"],
+        m["stale_cycles"]
+    );
+    // The cut and the crash each made the commands stale (the master's exit adds one more).
+    assert!(
+        tests::num(&sl, "/stops_for_stale_link").unwrap() >= 2.0,
+        "{sl}"
+    );
+    assert!(tests::num(&m, "/faults").unwrap() >= 2.0, "{m}");
+    assert_eq!(
+        m["stale_at_exit"],
+        serde_json::Value::Bool(false),
+        "recovered: {m}"
+    );
+    // 20 s at 50 Hz minus about 3 s of cut, 3 s of crash and the start-up.
+    let received = tests::num(&sl, "/commands_received").unwrap();
+    assert!(received > 450.0, "{sl}");
+    assert!(tests::num(&sl, "/distance_m").unwrap() > 5.0, "{sl}");
+}

@@ -437,7 +437,6 @@ impl<M: LinkMessage> DownlinkShell<M> {
                     "peer absent: no frame for {} ms",
                     snap.peer_silence_ns.unwrap_or(0) / 1_000_000
                 );
-                let _ = self.sink.cleanup_dead_nodes();
             }
             self.peer_present = snap.peer_present;
         }

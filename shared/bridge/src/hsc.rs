@@ -4,7 +4,7 @@
 
 pub use shared::cli::DEFAULT_IOX_PREFIX;
 pub use shared::clock::{MonotonicClock, NS_PER_MS, NS_PER_S};
-pub use shared::config::Config as RunConfig;
+pub use shared::config::{Config as RunConfig, ConfigError as RunConfigError};
 pub use shared::delay_line::DelayProfile;
 pub use shared::ipc::{
     stop_flag, validate_prefix, IpcError, IpcNode, LinkReceiver, LinkRxStats, LinkSender,
@@ -24,9 +24,9 @@ pub fn sleep_until_mono_ns(deadline_ns: u64) {
 }
 
 /// Loads the run configuration (the master's and slave's `--config` file), or the defaults.
-pub fn load_run_config(path: Option<&std::path::Path>) -> Result<RunConfig, String> {
+pub fn load_run_config(path: Option<&std::path::Path>) -> Result<RunConfig, RunConfigError> {
     match path {
-        Some(p) => RunConfig::load(p).map_err(|e| e.to_string()),
+        Some(p) => RunConfig::load(p),
         None => Ok(RunConfig::default()),
     }
 }

@@ -226,7 +226,7 @@ fn run_bridge(a: BridgeArgs) -> anyhow::Result<()> {
     validate_prefix(&a.iox_prefix)?;
     let duration_ns = duration_ns(a.duration_s)?;
     let run_path = a.run_config.clone().or_else(|| cfg.run_config.clone());
-    let run_cfg = load_run_config(run_path.as_deref()).map_err(anyhow::Error::msg)?;
+    let run_cfg = load_run_config(run_path.as_deref())?;
     let cn = check_tls(&cfg)?;
     tracing::info!(
         "identity {cn}, peer must be one of {:?}",

@@ -65,7 +65,7 @@ impl<M: LinkMessage> LocalSource<M> {
 /// Publishes the peer's messages of type `M` and the link statistics on this host.
 #[derive(Debug)]
 pub struct LocalSink<M: LinkMessage> {
-    node: IpcNode,
+    _node: IpcNode,
     tx: LinkSender<M>,
     stats: LinkSender<LinkStats>,
 }
@@ -76,7 +76,11 @@ impl<M: LinkMessage> LocalSink<M> {
         let node = IpcNode::new(prefix, node_name)?;
         let tx = node.sender::<M>(M::SERVICE, &link_qos(&run.link, M::rate_hz(run)))?;
         let stats = node.sender::<LinkStats>(LINK_STATS_SERVICE, &link_stats_qos())?;
-        Ok(Self { node, tx, stats })
+        Ok(Self {
+            _node: node,
+            tx,
+            stats,
+        })
     }
 
     /// Publishes a message.
@@ -87,11 +91,6 @@ impl<M: LinkMessage> LocalSink<M> {
     /// Publishes the statistics.
     pub fn publish_stats(&mut self, s: LinkStats) -> Result<usize, IpcError> {
         self.stats.send(s)
-    }
-
-    /// Removes resources of dead nodes under the prefix (a crashed local process).
-    pub fn cleanup_dead_nodes(&self) -> u64 {
-        self.node.cleanup_dead_nodes().cleaned
     }
 }
 
