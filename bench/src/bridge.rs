@@ -135,6 +135,16 @@ enum Proc {
 }
 
 impl Proc {
+    /// SIGTERM and wait (a bridge writes its summary at exit).
+    fn stop(self) {
+        match self {
+            Proc::Host(g) => drop(g),
+            Proc::Ns(mut c) => {
+                let _ = c.stop(Duration::from_secs(10));
+            }
+        }
+    }
+
     /// Waits for a successful exit (killed after `timeout`).
     fn wait(self, timeout: Duration, what: &str) -> anyhow::Result<()> {
         match self {
@@ -225,6 +235,9 @@ fn bare_zenoh(
 
 /// Round trips and command ages through the bridge pair.
 struct PairResult {
+    /// Median time in each bridge from local stamp to Zenoh put and from arrival to local
+    /// publication, station then vehicle (from their summaries), ns.
+    inside_ns: [(u64, u64); 2],
     rtt: Option<Summary>,
     age_error: Option<Summary>,
     age_error_signed_ms: (f64, f64),
@@ -246,15 +259,31 @@ fn bridge_pair(
     let vp = unique_prefix("bridge_ve");
     let station_cfg = pki.station.to_string_lossy().into_owned();
     let vehicle_cfg = pki.vehicle.to_string_lossy().into_owned();
-    let _station = spawn(
+    let station_json = pki.dir.join("station.json").to_string_lossy().into_owned();
+    let vehicle_json = pki.dir.join("vehicle.json").to_string_lossy().into_owned();
+    let station = spawn(
         hosts.map(|h| &h.station),
         link,
-        &["--config", &station_cfg, "--iox-prefix", &sp],
+        &[
+            "--config",
+            &station_cfg,
+            "--iox-prefix",
+            &sp,
+            "--summary-json",
+            &station_json,
+        ],
         &pki.dir.join("station.err"),
     )?;
-    let mut vargs = vec!["--config", &vehicle_cfg, "--iox-prefix", &vp];
+    let mut vargs = vec![
+        "--config",
+        &vehicle_cfg,
+        "--iox-prefix",
+        &vp,
+        "--summary-json",
+        &vehicle_json,
+    ];
     vargs.extend_from_slice(vehicle_extra);
-    let _vehicle = spawn(
+    let vehicle = spawn(
         hosts.map(|h| &h.vehicle),
         link,
         &vargs,
@@ -285,7 +314,21 @@ fn bridge_pair(
         )
     };
     let age_error = abs.summary();
+    // SIGTERM both bridges (their summaries are written at exit), then read the summaries.
+    vehicle.stop();
+    station.stop();
+    let inside = |path: &str| -> (u64, u64) {
+        let v: serde_json::Value = std::fs::read_to_string(path)
+            .ok()
+            .and_then(|t| serde_json::from_str(&t).ok())
+            .unwrap_or_default();
+        (
+            v["uplink_latency"]["p50_ns"].as_u64().unwrap_or(0),
+            v["downlink_latency"]["p50_ns"].as_u64().unwrap_or(0),
+        )
+    };
     Ok(PairResult {
+        inside_ns: [inside(&station_json), inside(&vehicle_json)],
         rtt,
         age_error,
         age_error_signed_ms: signed,
@@ -465,8 +508,12 @@ fn place_rows(place: Place, link: &Path, pings: u64, progress: &mut dyn FnMut(&s
         match bridge_pair(link, hosts.as_ref(), &pki, pings, &[], None) {
             Ok(r) => match r.rtt {
                 Some(s) => Row::measured(&pid, GROUP, &pname, s).note(format!(
-                    "iceoryx2 -> hsc-link -> zenoh -> hsc-link -> iceoryx2 and back; {} lost; both bridges poll their local service every 200 us, the stand-ins every 50 us",
-                    r.lost
+                    "iceoryx2 -> hsc-link -> zenoh -> hsc-link -> iceoryx2 and back; {} lost; inside the bridges p50: local stamp -> put {} / {}, arrival -> local publish {} / {} (station / vehicle); bridges poll their local service every 200 us, the stand-ins every 50 us",
+                    r.lost,
+                    crate::stats::format_ns(r.inside_ns[0].0),
+                    crate::stats::format_ns(r.inside_ns[1].0),
+                    crate::stats::format_ns(r.inside_ns[0].1),
+                    crate::stats::format_ns(r.inside_ns[1].1),
                 )),
                 None => failed(&pid, &pname, "no round trip completed"),
             },

@@ -116,6 +116,11 @@ pub struct BridgeSummary {
     pub rtt: RunPercentiles,
     /// Restamped ages of forwarded messages over the whole run.
     pub rx_age: RunPercentiles,
+    /// Time from a local message's stamp to its put on Zenoh (local polling + encoding).
+    pub uplink_latency: RunPercentiles,
+    /// Time from a frame's arrival (Zenoh callback) to its local publication (queue hand-off,
+    /// decode, restamp, iceoryx2 send).
+    pub downlink_latency: RunPercentiles,
     /// Last offset estimate (peer - ours), ns.
     pub last_offset_ns: Option<i64>,
     /// Times the peer went absent (link cut, peer crash).
@@ -173,6 +178,7 @@ struct DownlinkResult {
     counters: DownlinkCounters,
     rtt: RunPercentiles,
     rx_age: RunPercentiles,
+    latency: RunPercentiles,
     last_offset_ns: Option<i64>,
     peer_lost: u64,
     peer_returned: u64,
@@ -248,13 +254,12 @@ fn run_typed<Out: LinkMessage, In: LinkMessage>(
         }
     }
     halt.store(true, Ordering::SeqCst);
-    let up_res = up.join();
+    let up_res = up
+        .join()
+        .map_err(|_| BridgeError::Thread("uplink panicked".into()))?;
     let down_res = down
         .join()
         .map_err(|_| BridgeError::Thread("downlink panicked".into()))?;
-    if up_res.is_err() {
-        return Err(BridgeError::Thread("uplink panicked".into()));
-    }
     startup?;
     let down_res = down_res?;
     let zc = link.counters().clone();
@@ -281,6 +286,8 @@ fn run_typed<Out: LinkMessage, In: LinkMessage>(
         publish_failed: down_res.publish_failed,
         rtt: down_res.rtt,
         rx_age: down_res.rx_age,
+        uplink_latency: up_res,
+        downlink_latency: down_res.latency,
         last_offset_ns: down_res.last_offset_ns,
         peer_lost: down_res.peer_lost,
         peer_returned: down_res.peer_returned,
@@ -299,7 +306,7 @@ fn uplink_thread<M: LinkMessage>(
     halt: Arc<AtomicBool>,
     counters: Arc<UplinkCounters>,
     ready: std::sync::mpsc::SyncSender<Result<(), BridgeError>>,
-) {
+) -> RunPercentiles {
     let cfg = &opts.config;
     let node_name = format!("hsc_link_{}_up", cfg.side);
     let mut source = match LocalSource::<M>::open(&opts.iox_prefix, &node_name, &opts.run) {
@@ -312,9 +319,10 @@ fn uplink_thread<M: LinkMessage>(
                 what: "local source",
                 source,
             }));
-            return;
+            return RunPercentiles::default();
         }
     };
+    let mut latency = histogram();
     let clock = opts.clock;
     let poll_ns = cfg.timing.local_poll_us * 1_000;
     let mut up = Uplink::new(
@@ -339,10 +347,13 @@ fn uplink_thread<M: LinkMessage>(
     while !halt.load(Ordering::Relaxed) {
         let drained = source.drain(|msg| {
             counters.local_received.fetch_add(1, Ordering::Relaxed);
-            let msg = msg.with_stamp(clock.to_wire(msg.stamp_ns()));
+            let stamp_mono = msg.stamp_ns();
+            let msg = msg.with_stamp(clock.to_wire(stamp_mono));
             let now = clock.now_ns();
             let n = encode(&up.data(msg, now, echo.load()), &mut buf);
             put(link.put_data(&buf[..n]), &counters.data_sent);
+            let waited = mono_now_ns().saturating_sub(stamp_mono);
+            let _ = latency.record(waited.clamp(1_000, 600_000_000_000));
         });
         if let Err(e) = drained {
             tracing::warn!("local receive: {e}");
@@ -359,6 +370,7 @@ fn uplink_thread<M: LinkMessage>(
             .store(st.peer_restarts, Ordering::Relaxed);
         sleep_until_mono_ns(mono_now_ns() + poll_ns);
     }
+    percentiles(&latency)
 }
 
 /// The downlink thread's state: the pure core plus the shell's counters and histograms.
@@ -369,6 +381,7 @@ struct DownlinkShell<M: LinkMessage> {
     echo: Arc<EchoCell>,
     rtt_hist: hdrhistogram::Histogram<u64>,
     age_hist: hdrhistogram::Histogram<u64>,
+    latency_hist: hdrhistogram::Histogram<u64>,
     publish_failed: u64,
     malformed_logged: u64,
     holding_logged: bool,
@@ -405,6 +418,8 @@ impl<M: LinkMessage> DownlinkShell<M> {
                 if self.sink.publish(local).is_err() {
                     self.publish_failed += 1;
                 }
+                let took = mono_now_ns().saturating_sub(self.clock.to_mono(raw.arrival_ns));
+                let _ = self.latency_hist.record(took.clamp(1_000, 600_000_000_000));
                 self.holding_logged = false;
             }
             Outcome::Held if !self.holding_logged => {
@@ -496,6 +511,7 @@ impl<M: LinkMessage> DownlinkShell<M> {
             counters: snap.counters,
             rtt: percentiles(&self.rtt_hist),
             rx_age: percentiles(&self.age_hist),
+            latency: percentiles(&self.latency_hist),
             last_offset_ns: snap.estimate.map(|e| e.offset_ns),
             peer_lost: self.peer_lost,
             peer_returned: self.peer_returned,
@@ -544,6 +560,7 @@ fn downlink_thread<M: LinkMessage>(
         echo,
         rtt_hist: histogram(),
         age_hist: histogram(),
+        latency_hist: histogram(),
         publish_failed: 0,
         malformed_logged: 0,
         holding_logged: false,
