@@ -3,6 +3,9 @@
 //!
 //! The binaries must be built first (`cargo build --workspace --bins`); they are found next to
 //! the test executable (`target/<profile>/deps/<test>` -> `target/<profile>/<bin>`).
+//!
+//! [`netns`]: two hosts on one machine (network namespaces, the `delay-relay` binary of this
+//! crate, nftables), shared with the bridge benches.
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
