@@ -14,14 +14,16 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 
+use hsc_ipc::node::IpcNode;
+use hsc_ipc::qos::link_qos;
+use shared::clock::monotonic_ns;
 use shared::delay_line::DelayProfile;
-use shared::ipc::IpcNode;
-use shared::link::{link_qos, OPERATOR_COMMAND_SERVICE, VEHICLE_STATE_SERVICE};
+use shared::link::{OPERATOR_COMMAND_SERVICE, VEHICLE_STATE_SERVICE};
 use shared::messages::{OperatorCommand, VehicleState};
 use tests::netns::{self, Need, NsChild, TwoHosts};
 
 use crate::cli::Settings;
-use crate::clock::{mono_ns, sleep_until_ns};
+use crate::clock::sleep_until_ns;
 use crate::procs::{find_bin, scratch_dir, ChildGuard};
 use crate::project_link::unique_prefix;
 use crate::stats::{Recorder, Summary};
@@ -359,7 +361,7 @@ fn echo_slave(
         rx.pump()?;
         while let Some(r) = rx.pop_due(u64::MAX) {
             let cmd = *r.item.payload();
-            let now = mono_ns();
+            let now = monotonic_ns();
             if let Some(inj) = injected_ms {
                 let age_ms = (now as i64 - cmd.stamp_ns as i64) as f64 * 1e-6;
                 errors.push(age_ms - inj);
@@ -372,7 +374,7 @@ fn echo_slave(
             })?;
             seq += 1;
         }
-        sleep_until_ns(mono_ns() + 50_000);
+        sleep_until_ns(monotonic_ns() + 50_000);
     }
     Ok(errors)
 }
@@ -397,56 +399,57 @@ fn ping_master(prefix: &str, pings: u64) -> anyhow::Result<(Option<Summary>, u64
     const RING: usize = 1 << 14;
     let mut sent_at = vec![0u64; RING];
     let mut seq = 0u64;
-    let send =
-        |tx: &mut shared::ipc::LinkSender<OperatorCommand>, sent_at: &mut [u64], seq: &mut u64| {
-            let now = mono_ns();
-            sent_at[(*seq as usize) % RING] = now;
-            let r = tx.send(OperatorCommand {
-                seq: *seq,
-                stamp_ns: now,
-                ..Default::default()
-            });
-            *seq += 1;
-            r
-        };
+    let send = |tx: &mut hsc_ipc::node::LinkSender<OperatorCommand>,
+                sent_at: &mut [u64],
+                seq: &mut u64| {
+        let now = monotonic_ns();
+        sent_at[(*seq as usize) % RING] = now;
+        let r = tx.send(OperatorCommand {
+            seq: *seq,
+            stamp_ns: now,
+            ..Default::default()
+        });
+        *seq += 1;
+        r
+    };
     // Replies (seq, arrival) until `until`, polling every 50 us.
-    let poll = |rx: &mut shared::ipc::LinkReceiver<VehicleState>,
+    let poll = |rx: &mut hsc_ipc::node::LinkReceiver<VehicleState>,
                 until: u64,
                 out: &mut Vec<(u64, u64)>|
      -> anyhow::Result<()> {
         loop {
             rx.pump()?;
             while let Some(r) = rx.pop_due(u64::MAX) {
-                out.push((r.item.payload().applied_command_seq, mono_ns()));
+                out.push((r.item.payload().applied_command_seq, monotonic_ns()));
             }
-            if mono_ns() >= until {
+            if monotonic_ns() >= until {
                 return Ok(());
             }
-            sleep_until_ns((mono_ns() + 50_000).min(until));
+            sleep_until_ns((monotonic_ns() + 50_000).min(until));
         }
     };
     let mut replies = Vec::new();
-    let t0 = mono_ns();
+    let t0 = monotonic_ns();
     while replies.is_empty() {
         send(&mut tx, &mut sent_at, &mut seq)?;
-        poll(&mut rx, mono_ns() + period, &mut replies)?;
-        if mono_ns() - t0 > 30_000_000_000 {
+        poll(&mut rx, monotonic_ns() + period, &mut replies)?;
+        if monotonic_ns() - t0 > 30_000_000_000 {
             anyhow::bail!("no echo through the bridge pair within 30 s");
         }
     }
-    let settle_end = mono_ns() + 2_000_000_000;
-    while mono_ns() < settle_end {
+    let settle_end = monotonic_ns() + 2_000_000_000;
+    while monotonic_ns() < settle_end {
         send(&mut tx, &mut sent_at, &mut seq)?;
-        poll(&mut rx, mono_ns() + period, &mut replies)?;
+        poll(&mut rx, monotonic_ns() + period, &mut replies)?;
     }
     replies.clear();
     let first = seq;
-    let start = mono_ns();
+    let start = monotonic_ns();
     for k in 0..pings {
         send(&mut tx, &mut sent_at, &mut seq)?;
         poll(&mut rx, start + (k + 1) * period, &mut replies)?;
     }
-    poll(&mut rx, mono_ns() + 1_000_000_000, &mut replies)?;
+    poll(&mut rx, monotonic_ns() + 1_000_000_000, &mut replies)?;
     let mut rec = Recorder::new();
     let mut got = 0u64;
     for (s, at) in replies {
@@ -550,7 +553,7 @@ fn age_row(link: &Path, relay: Option<PathBuf>, pings: u64, progress: &mut dyn F
             netns::RelayDelays::new(INJECTED_MS, INJECTED_MS, 0.0),
             &log,
         )?;
-        let origin = mono_ns().to_string();
+        let origin = monotonic_ns().to_string();
         let r = bridge_pair(
             link,
             Some(&hosts),

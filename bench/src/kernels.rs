@@ -1,6 +1,8 @@
 //! The `kernels` bench group: in-process timings of the algorithmic kernels (HMM Baum-Welch per
 //! iteration and the online step, case-1 plan, connector OCP at N = 50, the whole case-2 think,
-//! the collision verifier per trajectory), against the reference figures the issues quote.
+//! the collision verifier per trajectory), against the reference figures the issues quote; the
+//! case-1 plan and the connector against CasADi/IPOPT solving the same OCP in the same run
+//! ([`crate::ipopt`]).
 //!
 //! Each repetition is timed with the monotonic clock around one call; the online step, far
 //! shorter than a clock read, is timed in batches of [`ONLINE_BATCH`] steps and each batch
@@ -8,29 +10,33 @@
 
 use std::hint::black_box;
 
+use hir::baum_welch::{em_iteration, TrainOptions};
+use hir::online::{DecoderOptions, OnlineDecoder};
+use operator_model::generator::{generate, true_model, GeneratorOptions};
+use planner::ocp::{solve_connector, OcpOptions};
+use planner::plan::{plan, PlanOptions, PlanRequest};
+use planner::verify::{verify, VerifyTolerances};
+use shared::clock::monotonic_ns;
 use shared::scenario::Scenario;
+use shared::state::FullState;
 use shared::vehicle::VehicleParams;
-use slave::hir::baum_welch::{em_iteration, TrainOptions};
-use slave::hir::generator::{generate, true_model, GeneratorOptions};
-use slave::hir::online::{DecoderOptions, OnlineDecoder};
-use slave::planner::ocp::{solve_connector, OcpOptions};
-use slave::planner::plan::{plan, PlanOptions, PlanRequest};
-use slave::planner::types::FullState;
-use slave::planner::verify::{verify, VerifyTolerances};
-use slave::splice::planner_api::OcpSplicePlanner;
-use slave::splice::think::think;
-use slave::splice::SamplingSettings;
-use slave::trajectory::Trajectory;
+use splice::planner_api::OcpSplicePlanner;
+use splice::think::think;
+use splice::SamplingSettings;
+use vehicle_model::trajectory::Trajectory;
 
 use crate::cli::Settings;
-use crate::clock::mono_ns;
+use crate::clock::process_cpu_ns;
+use crate::ipopt::{self, Reference};
 use crate::stats::{Recorder, Summary};
 use crate::table::{Baseline, Outcome, Row};
 
 const GROUP: &str = "kernels";
 
-/// CasADi/IPOPT on the connector at N = 50 on these machines (issue 5), ns.
-pub const IPOPT_CONNECTOR_NS: u64 = 27_000_000;
+/// Row id of IPOPT's connector solve (the baseline of the connector row).
+pub const IPOPT_CONNECTOR_ID: &str = "kernels.ipopt.connector_n50";
+/// Row id of IPOPT's case-1 solve (the baseline of the case-1 plan row).
+pub const IPOPT_CASE1_ID: &str = "kernels.ipopt.case1";
 /// The paper's connecting-trajectory time in MATLAB (section 5.3.2), ns.
 pub const PAPER_THINK_NS: u64 = 3_865_700_000;
 /// Target for the case-1 plan (issue 5), ns.
@@ -52,9 +58,9 @@ where
     }
     let mut rec = Recorder::new();
     for _ in 0..reps {
-        let t0 = mono_ns();
+        let t0 = monotonic_ns();
         f()?;
-        rec.record_ns(mono_ns() - t0);
+        rec.record_ns(monotonic_ns() - t0);
     }
     rec.summary().ok_or_else(|| "no repetitions".to_string())
 }
@@ -87,7 +93,7 @@ fn baum_welch(settings: &Settings) -> Row {
     };
     match run() {
         Ok((s, n)) => Row::measured(id, GROUP, name, s).note(format!(
-            "slave::hir::baum_welch::em_iteration, {n} samples in 8 sequences, rayon E step on {} threads",
+            "hir::baum_welch::em_iteration, {n} samples in 8 sequences, rayon E step on {} threads",
             rayon::current_num_threads()
         )),
         Err(e) => Row::with_outcome(id, GROUP, name, Outcome::Failed(e)),
@@ -112,13 +118,13 @@ fn online_step(settings: &Settings) -> Row {
         let batches = (settings.kernel_reps_fast / ONLINE_BATCH).max(1);
         let mut k = 0usize;
         for b in 0..batches + 10 {
-            let t0 = mono_ns();
+            let t0 = monotonic_ns();
             for _ in 0..ONLINE_BATCH {
                 let f = forces[k];
                 k = (k + 1) % forces.len();
                 black_box(dec.step(black_box(f[0]), black_box(f[1])));
             }
-            let dt = mono_ns() - t0;
+            let dt = monotonic_ns() - t0;
             if b >= 10 {
                 rec.record_ns(dt / ONLINE_BATCH);
             }
@@ -139,7 +145,8 @@ fn online_step(settings: &Settings) -> Row {
 fn connector_n50(
     settings: &Settings,
     vehicle: &VehicleParams,
-) -> (Row, Option<slave::trajectory::Trajectory>) {
+    ipopt: &Result<Reference, String>,
+) -> (Row, Option<vehicle_model::trajectory::Trajectory>) {
     let id = "kernels.ocp.connector_n50";
     let name = "connector OCP, N = 50 ((0,0,0,v=2) -> (12,3,0.4,v=2))";
     let start = FullState {
@@ -156,8 +163,11 @@ fn connector_n50(
     let opts = OcpOptions::default();
     let mut last = None;
     let mut iters = 0usize;
+    let mut cpu = Vec::new();
     let r = time_reps(settings.kernel_reps_slow, 1, || {
+        let c0 = process_cpu_ns();
         let sol = solve_connector(vehicle, start, goal, 50, &opts).map_err(|e| e.to_string())?;
+        cpu.push(process_cpu_ns() - c0);
         iters = sol.sqp_iterations;
         last = Some(sol);
         Ok(())
@@ -166,18 +176,18 @@ fn connector_n50(
         .as_ref()
         .map(|s| {
             format!(
-                "slave::planner::ocp::solve_connector; t_f {:.4} s, {} SQP iterations, {} QP solves",
-                s.t_f_s, iters, s.qp_solves
+                "planner::ocp::solve_connector; t_f {:.4} s{}, {} SQP iterations, {} QP \
+                 solves; CPU p50 {:.1} ms",
+                s.t_f_s,
+                t_f_vs_ipopt(s.t_f_s, ipopt),
+                iters,
+                s.qp_solves,
+                median_ms(&mut cpu)
             )
         })
         .unwrap_or_default();
     (
-        row_from(id, name, r)
-            .note(note)
-            .baseline(Baseline::Constant {
-                ns: IPOPT_CONNECTOR_NS,
-                label: "IPOPT 27 ms".into(),
-            }),
+        row_from(id, name, r).note(note).vs(IPOPT_CONNECTOR_ID),
         last.map(|s| s.trajectory),
     )
 }
@@ -217,19 +227,27 @@ fn verifier(
         Ok(())
     });
     row_from(id, name, r).note(format!(
-        "slave::planner::verify::verify on {what} ({} samples) vs the {} case-1 obstacles; passed = {passed}",
+        "planner::verify::verify on {what} ({} samples) vs the {} case-1 obstacles; passed = {passed}",
         traj.samples.len(),
         case.obstacles.len()
     ))
 }
 
 /// The case-1 plan start -> goal with the planner's default options.
-fn case1_plan(settings: &Settings, scenario: &Scenario) -> (Row, Option<Trajectory>) {
+fn case1_plan(
+    settings: &Settings,
+    scenario: &Scenario,
+    ipopt: &Result<Reference, String>,
+) -> (Row, Option<Trajectory>) {
     let id = "kernels.planner.case1";
     let name = "planner: case-1 plan start -> goal (hybrid A* + corridor + OCP + verify)";
-    let target = Baseline::Constant {
-        ns: CASE1_TARGET_NS,
-        label: "100 ms target".into(),
+    // against IPOPT's solve of the same case when it ran, else against the target
+    let target = match ipopt {
+        Ok(_) => Baseline::Row(IPOPT_CASE1_ID.into()),
+        Err(_) => Baseline::Constant {
+            ns: CASE1_TARGET_NS,
+            label: "100 ms target".into(),
+        },
     };
     let case = match scenario.case(1) {
         Ok(c) => c,
@@ -250,8 +268,11 @@ fn case1_plan(settings: &Settings, scenario: &Scenario) -> (Row, Option<Trajecto
         options: PlanOptions::default(),
     };
     let mut last = None;
+    let mut cpu = Vec::new();
     let r = time_reps(settings.kernel_reps_slow, 1, || {
+        let c0 = process_cpu_ns();
         let out = plan(&req).map_err(|e| e.to_string())?;
+        cpu.push(process_cpu_ns() - c0);
         last = Some(out);
         Ok(())
     });
@@ -259,8 +280,14 @@ fn case1_plan(settings: &Settings, scenario: &Scenario) -> (Row, Option<Trajecto
         .as_ref()
         .map(|o| {
             format!(
-                "slave::planner::plan::plan; t_f {:.3} s, {} OCP solves, {} SQP iterations, verified {}",
-                o.report.t_f_s, o.report.ocp_solves, o.report.sqp_iterations, o.report.verified
+                "planner::plan::plan; t_f {:.3} s{}, {} OCP solves, {} SQP iterations, \
+                 verified {}; CPU p50 {:.1} ms; target 100 ms",
+                o.report.t_f_s,
+                t_f_vs_ipopt(o.report.t_f_s, ipopt),
+                o.report.ocp_solves,
+                o.report.sqp_iterations,
+                o.report.verified,
+                median_ms(&mut cpu)
             )
         })
         .unwrap_or_default();
@@ -268,6 +295,20 @@ fn case1_plan(settings: &Settings, scenario: &Scenario) -> (Row, Option<Trajecto
         row_from(id, name, r).note(note).baseline(target),
         last.map(|o| o.trajectory),
     )
+}
+
+/// Median of CPU times (ns) in ms; NaN when empty.
+fn median_ms(ns: &mut [u64]) -> f64 {
+    ns.sort_unstable();
+    ns.get(ns.len() / 2).map_or(f64::NAN, |&v| v as f64 / 1e6)
+}
+
+/// ` (IPOPT 4.3375 s, x1.000)`: our t_f against IPOPT's, or nothing without a reference.
+fn t_f_vs_ipopt(t_f_s: f64, ipopt: &Result<Reference, String>) -> String {
+    match ipopt {
+        Ok(r) => format!(" (IPOPT {:.4} s, x{:.3})", r.t_f_s, t_f_s / r.t_f_s),
+        Err(_) => String::new(),
+    }
 }
 
 /// Mean intended ms, mean connectors ms, mean connectors solved of a think row.
@@ -289,8 +330,8 @@ fn case2_think(settings: &Settings, scenario: &Scenario) -> Row {
     );
     let run = || -> Result<(Summary, f64, ThinkSplit), String> {
         let planner = OcpSplicePlanner::new(scenario.vehicle);
-        let job = slave::splice::cases::case2_think(scenario, &planner, sampling)
-            .map_err(|e| slave::session::error_chain(&e))?
+        let job = splice::cases::case2_think(scenario, &planner, sampling)
+            .map_err(|e| session::error_chain(&e))?
             .job;
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(2)
@@ -317,17 +358,17 @@ fn case2_think(settings: &Settings, scenario: &Scenario) -> Row {
     match run() {
         Ok((s, cost, (int_ms, conn_ms, solved))) => {
             Row::measured(id, GROUP, name, s).note(format!(
-            "slave::splice::think::think with OcpSplicePlanner; mean intended {int_ms:.0} ms + \
+                "splice::think::think with OcpSplicePlanner; mean intended {int_ms:.0} ms + \
              connectors {conn_ms:.0} ms ({solved:.1} of 9 solved, rest pruned); integrated cost \
              {cost:.3} s; target p99 <= 50 ms"
-        ))
+            ))
         }
         // The splicer's planner adapter reports this until `plan` is wired into it.
         Err(e) if e.contains("not merged yet") => Row::not_built(
             id,
             GROUP,
             name,
-            "slave::splice OcpSplicePlanner::intended (plan not wired)",
+            "splice OcpSplicePlanner::intended (plan not wired)",
         ),
         Err(e) => Row::with_outcome(id, GROUP, name, Outcome::Failed(e)),
     }
@@ -341,12 +382,23 @@ pub fn run(settings: &Settings, progress: &mut dyn FnMut(&str)) -> Vec<Row> {
     rows.push(baum_welch(settings));
     progress("kernels.hir.online_step");
     rows.push(online_step(settings));
-    let scenario = Scenario::load(shared::scenario::paper_scenario_path());
+    let scenario = Scenario::paper();
     let vehicle = scenario.as_ref().map(|s| s.vehicle).unwrap_or_default();
+    progress("kernels.ipopt.setup");
+    let python = ipopt::prepare(settings.ipopt, &mut *progress);
+    progress(IPOPT_CASE1_ID);
+    let reps = if settings.quick { 10 } else { 30 };
+    let ipopt_case1 = ipopt::solve(&python, &["case", "--case", "1"], reps);
+    rows.push(ipopt::row(
+        IPOPT_CASE1_ID,
+        GROUP,
+        "CasADi/IPOPT: case-1 OCP start -> goal, N = 100, exact footprint distances",
+        &ipopt_case1,
+    ));
     progress("kernels.planner.case1");
     let case1_traj = match &scenario {
         Ok(sc) => {
-            let (row, traj) = case1_plan(settings, sc);
+            let (row, traj) = case1_plan(settings, sc, &ipopt_case1);
             rows.push(row);
             traj
         }
@@ -360,8 +412,16 @@ pub fn run(settings: &Settings, progress: &mut dyn FnMut(&str)) -> Vec<Row> {
             None
         }
     };
+    progress(IPOPT_CONNECTOR_ID);
+    let ipopt_connector = ipopt::solve(&python, &["connector"], settings.kernel_reps_slow);
+    rows.push(ipopt::row(
+        IPOPT_CONNECTOR_ID,
+        GROUP,
+        "CasADi/IPOPT: connector OCP, N = 50 ((0,0,0,v=2) -> (12,3,0.4,v=2))",
+        &ipopt_connector,
+    ));
     progress("kernels.ocp.connector_n50");
-    let (row, connector_traj) = connector_n50(settings, &vehicle);
+    let (row, connector_traj) = connector_n50(settings, &vehicle, &ipopt_connector);
     rows.push(row);
     progress("kernels.splice.think_case2");
     rows.push(match &scenario {

@@ -5,13 +5,14 @@
 //! - [`cli`]: options, validation and run settings.
 //! - [`stats`]: the hdrhistogram recorder and summaries.
 //! - [`table`]: rows, ratios, text and Markdown rendering.
-//! - [`clock`], [`rt`]: monotonic stamps, absolute sleeps, SCHED_FIFO.
+//! - [`clock`], [`rt`]: absolute sleeps, SCHED_FIFO.
 //! - [`machine`]: what the run was measured on.
 //! - [`ipc_bare`], [`sleep_loop`], [`cyclictest`]: the baselines.
 //! - [`procs`], [`master_loop`]: the project's binaries as real processes.
 //! - [`project_link`]: round trip and DelayLine accuracy over the project's own link.
 //! - [`ipc`], [`delay`], [`loops`], [`kernels`], [`e2e`], [`bridge`]: the bench groups
 //!   ([`splice_e2e`]: the intention -> splice row of `e2e`; [`bridge`]: the two-host link).
+//! - [`ipopt`]: the CasADi/IPOPT reference of the `kernels` rows (Python venv, same run).
 //! - [`suite`]: runs the groups a bench name selects.
 
 pub mod bridge;
@@ -22,6 +23,7 @@ pub mod delay;
 pub mod e2e;
 pub mod ipc;
 pub mod ipc_bare;
+pub mod ipopt;
 pub mod kernels;
 pub mod loops;
 pub mod machine;

@@ -1,11 +1,16 @@
 //! The two messages that cross the master <-> slave link, as fixed-size `#[repr(C)]` payloads
-//! that iceoryx2 can place in shared memory ([`ZeroCopySend`], stable `#[type_name]`).
+//! that iceoryx2 can place in shared memory ([`ZeroCopySend`] from iceoryx2's own
+//! `iceoryx2-bb-elementary-traits`, derived; stable `#[type_name]`). This crate does not depend
+//! on iceoryx2 itself: `hsc-ipc` sends and receives these types.
 //!
 //! Every message carries a sequence number and a source timestamp (monotonic ns, stamped by the
 //! sender) so that the receiver can measure age and loss. Fields are ordered largest-first so the
 //! layout has no implicit padding.
 
-use iceoryx2::prelude::ZeroCopySend;
+use iceoryx2_bb_derive_macros::ZeroCopySend;
+use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
+
+use crate::state::FullState;
 
 /// Bits of [`OperatorCommand::joystick_status`] (the master's `ForceReading::status` bits).
 pub mod joystick_status {
@@ -93,20 +98,9 @@ pub struct VehicleState {
     pub stamp_ns: u64,
     /// Sequence number of the operator command applied in this cycle (`u64::MAX` if none yet).
     pub applied_command_seq: u64,
-    /// Rear-axle x, m.
-    pub x_m: f64,
-    /// Rear-axle y, m.
-    pub y_m: f64,
-    /// Heading, rad, wrapped to (-pi, pi].
-    pub theta_rad: f64,
-    /// Longitudinal speed, m/s.
-    pub v_mps: f64,
-    /// Steering angle, rad.
-    pub phi_rad: f64,
-    /// Applied acceleration, m/s^2.
-    pub a_mps2: f64,
-    /// Applied steering rate, rad/s.
-    pub omega_radps: f64,
+    /// The vehicle state after this cycle's step: pose (heading wrapped to (-pi, pi]), speed,
+    /// steering angle, and the acceleration and steering rate applied in the step.
+    pub state: FullState,
     /// Decoded human intention state ([`INTENTION_NONE`] when none).
     pub intention_state: u32,
     /// Planner status ([`planner_status`]).
@@ -164,6 +158,10 @@ mod tests {
         );
         assert_eq!(core::mem::size_of::<VehicleState>(), 3 * 8 + 7 * 8 + 4 * 4);
         assert_eq!(core::mem::align_of::<VehicleState>(), 8);
+        // The embedded state keeps the v1 wire layout: x_m .. omega_radps at bytes 24..80.
+        assert_eq!(core::mem::offset_of!(VehicleState, state.x_m), 24);
+        assert_eq!(core::mem::offset_of!(VehicleState, state.omega_radps), 72);
+        assert_eq!(core::mem::offset_of!(VehicleState, intention_state), 80);
     }
 
     #[test]

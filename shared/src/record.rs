@@ -1,58 +1,23 @@
-//! Session recording to MCAP: the channel layout, the typed payloads, a background writer fed
-//! from the hard-rate loops through a bounded queue, and the reader used by the report.
+//! What a session records: the typed payloads (`*Rec`), the [`Record`] enum, and the one
+//! channel table that gives each record kind its topic and JSON Schema. Pure data; the MCAP
+//! writer, the background recorder thread and the reader are the `hsc-record` crate.
 //!
-//! Every channel uses JSON message encoding with a JSON Schema (`jsonschema` schema encoding),
-//! which Foxglove and PlotJuggler open without plugins. Log times are the session's monotonic
-//! nanoseconds (the simulated clock in `--sim`), so a lockstep run with the same seed writes a
-//! bit-identical file.
+//! The channels are one table ([`channels`], made by the `channel_table!` macro): each row gives a
+//! record kind's [`Record`] variant and payload type, its topic and its schema name; the topic
+//! constants, [`Record::topic`], [`Record::to_json`], [`Record::from_json`] and the JSON Schemas
+//! all come from that row. Every channel uses JSON message encoding with a JSON Schema
+//! (`jsonschema` schema encoding), which Foxglove and PlotJuggler open without plugins.
 //!
-//! Real-time discipline: a loop never touches the file. It calls [`RecordSender::push`], a
-//! non-blocking `try_send` into a preallocated bounded queue; when the queue is full the record
-//! is dropped and counted ([`RecordSender::dropped`]). The writer thread serialises and writes.
-//! Per-cycle records are small fixed-size structs; only trajectory records (sent when a
-//! trajectory is adopted, not per cycle) carry a heap buffer, which the producer moves in.
-//!
-//! A recording is complete when [`RecorderThread::finish`] (or [`McapRecorder::finish`]) has
-//! run: binaries call it from their Ctrl-C / SIGTERM path, so a signal still leaves a readable
-//! file with summary and footer. [`Recording::read`] rejects truncated or corrupt files with a
-//! [`RecordError`] naming the file.
-
-use std::collections::BTreeMap;
-use std::fs::File;
-use std::io::BufWriter;
-use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::mpsc::{sync_channel, Receiver, SyncSender, TrySendError};
-use std::sync::Arc;
-use std::thread::JoinHandle;
+//! Loops hand records to a [`RecordSink`]: a `Vec` in the lockstep simulation, the background
+//! recorder's non-blocking sender in the deployed slave. Per-cycle records are small fixed-size
+//! structs; only trajectory records (sent when a trajectory is adopted, not per cycle) carry a
+//! heap buffer, which the producer moves in.
 
 use serde::{Deserialize, Serialize};
 
 use crate::scenario::{Bounds, Pose};
+use crate::state::{FullState, TrajectorySample};
 use crate::vehicle::VehicleParams;
-
-/// Topic of [`SessionMeta`].
-pub const TOPIC_META: &str = "/session/meta";
-/// Topic of [`OperatorCommandRec`].
-pub const TOPIC_OPERATOR: &str = "/operator/command";
-/// Topic of [`VehicleStateRec`].
-pub const TOPIC_VEHICLE: &str = "/vehicle/state";
-/// Topic of [`TrajectoryRec`].
-pub const TOPIC_TRAJECTORY: &str = "/plan/trajectory";
-/// Topic of [`IntentionRec`].
-pub const TOPIC_INTENTION: &str = "/hir/intention";
-/// Topic of [`IntentionChangeRec`].
-pub const TOPIC_INTENTION_CHANGE: &str = "/hir/change";
-/// Topic of [`ThinkJobRec`].
-pub const TOPIC_THINK_JOB: &str = "/think/job";
-/// Topic of [`ThinkResultRec`].
-pub const TOPIC_THINK_RESULT: &str = "/think/result";
-/// Topic of [`FaultRec`].
-pub const TOPIC_FAULT: &str = "/faults";
-/// Topic of [`LoopStatsRec`].
-pub const TOPIC_LOOP_STATS: &str = "/loop/stats";
-/// Topic of [`RevealRec`].
-pub const TOPIC_REVEAL: &str = "/perception/reveal";
 
 /// Static description of a session, written once at the start.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -109,20 +74,10 @@ pub struct OperatorCommandRec {
 pub struct VehicleStateRec {
     /// Session time, s.
     pub t_s: f64,
-    /// Rear-axle x, m.
-    pub x_m: f64,
-    /// Rear-axle y, m.
-    pub y_m: f64,
-    /// Heading, rad.
-    pub theta_rad: f64,
-    /// Speed, m/s.
-    pub v_mps: f64,
-    /// Steering angle, rad.
-    pub phi_rad: f64,
-    /// Applied acceleration, m/s^2.
-    pub a_mps2: f64,
-    /// Applied steering rate, rad/s.
-    pub omega_radps: f64,
+    /// The state at `t_s` and the control applied from `t_s` to the next step (recorded flat:
+    /// `x_m .. omega_radps`).
+    #[serde(flatten)]
+    pub state: FullState,
     /// Operator speed reference the slave used, m/s.
     pub v_ref_mps: f64,
     /// Lateral tracking error to the reference, m.
@@ -135,27 +90,6 @@ pub struct VehicleStateRec {
     pub tau_s: f64,
     /// Version of the trajectory being tracked.
     pub traj_version: u32,
-}
-
-/// One sample of a recorded trajectory (same fields as the slave's `TrajectorySample`).
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
-pub struct TrajSampleRec {
-    /// Trajectory time, s.
-    pub t_s: f64,
-    /// x, m.
-    pub x_m: f64,
-    /// y, m.
-    pub y_m: f64,
-    /// Heading, rad.
-    pub theta_rad: f64,
-    /// Speed, m/s.
-    pub v_mps: f64,
-    /// Steering angle, rad.
-    pub phi_rad: f64,
-    /// Acceleration, m/s^2.
-    pub a_mps2: f64,
-    /// Steering rate, rad/s.
-    pub omega_radps: f64,
 }
 
 /// A trajectory adopted by the control loop (initial plan or spliced replacement).
@@ -171,7 +105,7 @@ pub struct TrajectoryRec {
     /// axis of the trajectory they replace).
     pub tau_at_adoption_s: f64,
     /// Samples; their time is on the trajectory's own clock (see `TrajectoryRec::t_s`).
-    pub samples: Vec<TrajSampleRec>,
+    pub samples: Vec<TrajectorySample>,
 }
 
 /// The decoded intention after one command.
@@ -271,31 +205,112 @@ pub struct RevealRec {
     pub obstacle_index: usize,
 }
 
-/// Everything a loop can record. Large payloads are boxed so the queue slots stay small.
-#[derive(Debug, Clone, PartialEq)]
-pub enum Record {
+/// The channel table: one row per record kind, and everything derived from it (the topic
+/// constants, the [`Record`] enum, its topic / JSON encoding / decoding, and [`channels`]).
+///
+/// Row: `Variant(payload) => TOPIC_CONST = "topic", "schema name", sample;` where `sample` is a
+/// value of the payload's record type from which the channel's JSON Schema is derived (see
+/// [`schema_of`]). Rows are in channel-id order: a writer registers the channels in this order.
+macro_rules! channel_table {
+    ($(
+        $(#[$doc:meta])*
+        $variant:ident($payload:ty) => $topic_const:ident = $topic:literal, $schema_name:literal,
+            $sample:expr;
+    )*) => {
+        $(
+            #[doc = concat!("Topic of [`Record::", stringify!($variant), "`] (`", $topic, "`).")]
+            pub const $topic_const: &str = $topic;
+        )*
+
+        /// Everything a loop can record. Large payloads are boxed so the queue slots stay small.
+        #[derive(Debug, Clone, PartialEq)]
+        pub enum Record {
+            $( $(#[$doc])* $variant($payload), )*
+        }
+
+        impl Record {
+            /// The topic of the record's channel.
+            pub fn topic(&self) -> &'static str {
+                match self {
+                    $( Record::$variant(_) => $topic_const, )*
+                }
+            }
+
+            /// The record's JSON payload (the channel's message encoding).
+            pub fn to_json(&self) -> Result<Vec<u8>, serde_json::Error> {
+                match self {
+                    $( Record::$variant(m) => serde_json::to_vec(m), )*
+                }
+            }
+
+            /// Decodes a JSON payload read from channel `topic`; `None` for a topic that is not
+            /// one of the table's (a foreign channel in the file).
+            pub fn from_json(topic: &str, data: &[u8]) -> Result<Option<Self>, serde_json::Error> {
+                Ok(Some(match topic {
+                    $( $topic_const => Record::$variant(serde_json::from_slice(data)?), )*
+                    _ => return Ok(None),
+                }))
+            }
+        }
+
+        /// The channels of a recording, in channel-id order.
+        pub fn channels() -> Vec<Channel> {
+            vec![
+                $( Channel {
+                    topic: $topic_const,
+                    schema_name: $schema_name,
+                    schema: schema_of(&$sample),
+                }, )*
+            ]
+        }
+    };
+}
+
+channel_table! {
     /// Session description.
-    Meta(Box<SessionMeta>),
+    Meta(Box<SessionMeta>) => TOPIC_META = "/session/meta", "teleop.SessionMeta",
+        SessionMeta::schema_sample();
     /// Operator command.
-    Operator(OperatorCommandRec),
+    Operator(OperatorCommandRec) => TOPIC_OPERATOR = "/operator/command", "teleop.OperatorCommand",
+        OperatorCommandRec::default();
     /// Vehicle state.
-    Vehicle(VehicleStateRec),
+    Vehicle(VehicleStateRec) => TOPIC_VEHICLE = "/vehicle/state", "teleop.VehicleState",
+        VehicleStateRec::default();
     /// Adopted trajectory.
-    Trajectory(Box<TrajectoryRec>),
+    Trajectory(Box<TrajectoryRec>) => TOPIC_TRAJECTORY = "/plan/trajectory", "teleop.Trajectory",
+        TrajectoryRec::default();
     /// Decoded intention.
-    Intention(IntentionRec),
+    Intention(IntentionRec) => TOPIC_INTENTION = "/hir/intention", "teleop.Intention",
+        IntentionRec::default();
     /// Intention change.
-    IntentionChange(IntentionChangeRec),
+    IntentionChange(IntentionChangeRec) => TOPIC_INTENTION_CHANGE = "/hir/change",
+        "teleop.IntentionChange", IntentionChangeRec::default();
     /// Think job.
-    ThinkJob(ThinkJobRec),
+    ThinkJob(ThinkJobRec) => TOPIC_THINK_JOB = "/think/job", "teleop.ThinkJob",
+        ThinkJobRec::schema_sample();
     /// Think result.
-    ThinkResult(Box<ThinkResultRec>),
+    ThinkResult(Box<ThinkResultRec>) => TOPIC_THINK_RESULT = "/think/result", "teleop.ThinkResult",
+        ThinkResultRec::default();
     /// Fault.
-    Fault(Box<FaultRec>),
+    Fault(Box<FaultRec>) => TOPIC_FAULT = "/faults", "teleop.Fault",
+        FaultRec::default();
     /// Loop statistics.
-    LoopStats(LoopStatsRec),
+    LoopStats(LoopStatsRec) => TOPIC_LOOP_STATS = "/loop/stats", "teleop.LoopStats",
+        LoopStatsRec::default();
     /// Obstacle revealed.
-    Reveal(RevealRec),
+    Reveal(RevealRec) => TOPIC_REVEAL = "/perception/reveal", "teleop.Reveal",
+        RevealRec::default();
+}
+
+/// One channel of a recording: its topic and the JSON Schema of its messages.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Channel {
+    /// Topic.
+    pub topic: &'static str,
+    /// Schema name (`teleop.*`).
+    pub schema_name: &'static str,
+    /// JSON Schema (`jsonschema` encoding) of the messages.
+    pub schema: String,
 }
 
 /// The JSON type name of a serialised value.
@@ -325,714 +340,84 @@ fn schema_of<T: Serialize>(sample: &T) -> String {
     serde_json::json!({ "type": "object", "properties": props }).to_string()
 }
 
-/// The channels of a recording: (topic, schema name, JSON schema).
-fn channel_table() -> Vec<(&'static str, &'static str, String)> {
-    let pose = Pose {
-        x: 0.0,
-        y: 0.0,
-        theta: 0.0,
-    };
-    let meta = SessionMeta {
-        writer: String::new(),
-        case_id: 0,
-        seed: 0,
-        delay_fwd_ms: 0.0,
-        delay_back_ms: 0.0,
-        rate_hz: 0.0,
-        vehicle: VehicleParams::default(),
-        bounds: Bounds {
-            x_min: 0.0,
-            x_max: 0.0,
-            y_min: 0.0,
-            y_max: 0.0,
-        },
-        start: pose,
-        goal: pose,
-        middle_goals: Vec::new(),
-        obstacles: Vec::new(),
-        revealed_at_t0: Vec::new(),
-        t0_s: Some(0.0),
-    };
-    let job = ThinkJobRec {
-        t_s: 0.0,
-        job_id: 0,
-        goal: pose,
-        t0_traj_s: 0.0,
-    };
-    vec![
-        (TOPIC_META, "teleop.SessionMeta", schema_of(&meta)),
-        (
-            TOPIC_OPERATOR,
-            "teleop.OperatorCommand",
-            schema_of(&OperatorCommandRec::default()),
-        ),
-        (
-            TOPIC_VEHICLE,
-            "teleop.VehicleState",
-            schema_of(&VehicleStateRec::default()),
-        ),
-        (
-            TOPIC_TRAJECTORY,
-            "teleop.Trajectory",
-            schema_of(&TrajectoryRec::default()),
-        ),
-        (
-            TOPIC_INTENTION,
-            "teleop.Intention",
-            schema_of(&IntentionRec::default()),
-        ),
-        (
-            TOPIC_INTENTION_CHANGE,
-            "teleop.IntentionChange",
-            schema_of(&IntentionChangeRec::default()),
-        ),
-        (TOPIC_THINK_JOB, "teleop.ThinkJob", schema_of(&job)),
-        (
-            TOPIC_THINK_RESULT,
-            "teleop.ThinkResult",
-            schema_of(&ThinkResultRec::default()),
-        ),
-        (TOPIC_FAULT, "teleop.Fault", schema_of(&FaultRec::default())),
-        (
-            TOPIC_LOOP_STATS,
-            "teleop.LoopStats",
-            schema_of(&LoopStatsRec::default()),
-        ),
-        (
-            TOPIC_REVEAL,
-            "teleop.Reveal",
-            schema_of(&RevealRec::default()),
-        ),
-    ]
-}
-
-impl Record {
-    fn topic(&self) -> &'static str {
-        match self {
-            Record::Meta(_) => TOPIC_META,
-            Record::Operator(_) => TOPIC_OPERATOR,
-            Record::Vehicle(_) => TOPIC_VEHICLE,
-            Record::Trajectory(_) => TOPIC_TRAJECTORY,
-            Record::Intention(_) => TOPIC_INTENTION,
-            Record::IntentionChange(_) => TOPIC_INTENTION_CHANGE,
-            Record::ThinkJob(_) => TOPIC_THINK_JOB,
-            Record::ThinkResult(_) => TOPIC_THINK_RESULT,
-            Record::Fault(_) => TOPIC_FAULT,
-            Record::LoopStats(_) => TOPIC_LOOP_STATS,
-            Record::Reveal(_) => TOPIC_REVEAL,
-        }
-    }
-
-    fn to_json(&self) -> Result<Vec<u8>, serde_json::Error> {
-        match self {
-            Record::Meta(m) => serde_json::to_vec(m),
-            Record::Operator(m) => serde_json::to_vec(m),
-            Record::Vehicle(m) => serde_json::to_vec(m),
-            Record::Trajectory(m) => serde_json::to_vec(m),
-            Record::Intention(m) => serde_json::to_vec(m),
-            Record::IntentionChange(m) => serde_json::to_vec(m),
-            Record::ThinkJob(m) => serde_json::to_vec(m),
-            Record::ThinkResult(m) => serde_json::to_vec(m),
-            Record::Fault(m) => serde_json::to_vec(m),
-            Record::LoopStats(m) => serde_json::to_vec(m),
-            Record::Reveal(m) => serde_json::to_vec(m),
-        }
-    }
-
-    fn from_json(topic: &str, data: &[u8]) -> Result<Option<Self>, serde_json::Error> {
-        Ok(Some(match topic {
-            TOPIC_META => Record::Meta(Box::new(serde_json::from_slice(data)?)),
-            TOPIC_OPERATOR => Record::Operator(serde_json::from_slice(data)?),
-            TOPIC_VEHICLE => Record::Vehicle(serde_json::from_slice(data)?),
-            TOPIC_TRAJECTORY => Record::Trajectory(Box::new(serde_json::from_slice(data)?)),
-            TOPIC_INTENTION => Record::Intention(serde_json::from_slice(data)?),
-            TOPIC_INTENTION_CHANGE => Record::IntentionChange(serde_json::from_slice(data)?),
-            TOPIC_THINK_JOB => Record::ThinkJob(serde_json::from_slice(data)?),
-            TOPIC_THINK_RESULT => Record::ThinkResult(Box::new(serde_json::from_slice(data)?)),
-            TOPIC_FAULT => Record::Fault(Box::new(serde_json::from_slice(data)?)),
-            TOPIC_LOOP_STATS => Record::LoopStats(serde_json::from_slice(data)?),
-            TOPIC_REVEAL => Record::Reveal(serde_json::from_slice(data)?),
-            _ => return Ok(None),
-        }))
-    }
-}
-
-/// Why a recording could not be written or read.
-#[derive(Debug, thiserror::Error)]
-pub enum RecordError {
-    /// The file could not be created, written, or read.
-    #[error("recording {path}: {source}")]
-    Io {
-        /// File.
-        path: PathBuf,
-        /// Cause.
-        source: std::io::Error,
-    },
-    /// The MCAP layer failed (write) or the file is not a complete MCAP file (read).
-    #[error("recording {path}: not a complete MCAP recording ({what}): {source}")]
-    Mcap {
-        /// File.
-        path: PathBuf,
-        /// What was being done.
-        what: &'static str,
-        /// Cause.
-        source: mcap::McapError,
-    },
-    /// A message payload did not decode as its channel's type.
-    #[error("recording {path}: message {index} on {topic}: bad payload: {source}")]
-    Payload {
-        /// File.
-        path: PathBuf,
-        /// Message index in file order.
-        index: usize,
-        /// Topic.
-        topic: String,
-        /// Cause.
-        source: serde_json::Error,
-    },
-    /// A record could not be serialised.
-    #[error("recording {path}: cannot serialise a {topic} record: {source}")]
-    Serialise {
-        /// File.
-        path: PathBuf,
-        /// Topic.
-        topic: &'static str,
-        /// Cause.
-        source: serde_json::Error,
-    },
-    /// The file has no session description.
-    #[error("recording {path}: no {TOPIC_META} message (not a session recording)")]
-    NoMeta {
-        /// File.
-        path: PathBuf,
-    },
-    /// The writer thread panicked or vanished.
-    #[error("recording {path}: the writer thread stopped unexpectedly")]
-    WriterLost {
-        /// File.
-        path: PathBuf,
-    },
-}
-
-/// Synchronous MCAP writer with the project's channels. Used directly by `--sim` and by the
-/// background [`RecorderThread`].
-pub struct McapRecorder {
-    path: PathBuf,
-    writer: Option<mcap::Writer<BufWriter<File>>>,
-    channel_ids: BTreeMap<&'static str, u16>,
-    sequence: u32,
-}
-
-impl McapRecorder {
-    /// Creates the file and writes the header, schemas and channels.
-    pub fn create(path: impl AsRef<Path>) -> Result<Self, RecordError> {
-        let path = path.as_ref().to_path_buf();
-        let file = File::create(&path).map_err(|source| RecordError::Io {
-            path: path.clone(),
-            source,
-        })?;
-        let mcap_err = |what, source| RecordError::Mcap {
-            path: path.clone(),
-            what,
-            source,
+impl SessionMeta {
+    /// The value the channel schema is derived from (`t0_s` set, so it is typed `number`).
+    fn schema_sample() -> Self {
+        let pose = Pose {
+            x: 0.0,
+            y: 0.0,
+            theta: 0.0,
         };
-        let mut writer = mcap::WriteOptions::new()
-            .profile("")
-            .compression(Some(mcap::Compression::Zstd))
-            .compression_threads(0)
-            .create(BufWriter::new(file))
-            .map_err(|e| mcap_err("create", e))?;
-        let mut channel_ids = BTreeMap::new();
-        for (topic, schema_name, schema) in channel_table() {
-            let sid = writer
-                .add_schema(schema_name, "jsonschema", schema.as_bytes())
-                .map_err(|e| mcap_err("add schema", e))?;
-            let cid = writer
-                .add_channel(sid, topic, "json", &BTreeMap::new())
-                .map_err(|e| mcap_err("add channel", e))?;
-            channel_ids.insert(topic, cid);
-        }
-        Ok(Self {
-            path,
-            writer: Some(writer),
-            channel_ids,
-            sequence: 0,
-        })
-    }
-
-    /// The file being written.
-    pub fn path(&self) -> &Path {
-        &self.path
-    }
-
-    /// Writes one record at log time `log_time_ns`.
-    pub fn write(&mut self, log_time_ns: u64, record: &Record) -> Result<(), RecordError> {
-        let topic = record.topic();
-        let data = record.to_json().map_err(|source| RecordError::Serialise {
-            path: self.path.clone(),
-            topic,
-            source,
-        })?;
-        let channel_id = self.channel_ids.get(topic).copied().unwrap_or(0);
-        let Some(w) = self.writer.as_mut() else {
-            return Ok(());
-        };
-        self.sequence = self.sequence.wrapping_add(1);
-        w.write_to_known_channel(
-            &mcap::records::MessageHeader {
-                channel_id,
-                sequence: self.sequence,
-                log_time: log_time_ns,
-                publish_time: log_time_ns,
+        SessionMeta {
+            writer: String::new(),
+            case_id: 0,
+            seed: 0,
+            delay_fwd_ms: 0.0,
+            delay_back_ms: 0.0,
+            rate_hz: 0.0,
+            vehicle: VehicleParams::default(),
+            bounds: Bounds {
+                x_min: 0.0,
+                x_max: 0.0,
+                y_min: 0.0,
+                y_max: 0.0,
             },
-            &data,
-        )
-        .map_err(|source| RecordError::Mcap {
-            path: self.path.clone(),
-            what: "write message",
-            source,
-        })
-    }
-
-    /// Writes the summary and footer and flushes. Idempotent.
-    pub fn finish(&mut self) -> Result<(), RecordError> {
-        if let Some(mut w) = self.writer.take() {
-            w.finish().map_err(|source| RecordError::Mcap {
-                path: self.path.clone(),
-                what: "finish",
-                source,
-            })?;
-            let mut inner = w.into_inner();
-            std::io::Write::flush(&mut inner).map_err(|source| RecordError::Io {
-                path: self.path.clone(),
-                source,
-            })?;
-        }
-        Ok(())
-    }
-}
-
-impl Drop for McapRecorder {
-    fn drop(&mut self) {
-        let _ = self.finish();
-    }
-}
-
-/// A record with its log time, ns.
-type Timed = (u64, Record);
-
-/// The loop side of a background recorder: pushes records without blocking.
-#[derive(Clone)]
-pub struct RecordSender {
-    tx: SyncSender<(u64, Record)>,
-    dropped: Arc<AtomicU64>,
-}
-
-impl RecordSender {
-    /// Queues a record; never blocks. Returns false (and counts) when the queue was full or the
-    /// writer has gone.
-    pub fn push(&self, log_time_ns: u64, record: Record) -> bool {
-        match self.tx.try_send((log_time_ns, record)) {
-            Ok(()) => true,
-            Err(TrySendError::Full(_)) | Err(TrySendError::Disconnected(_)) => {
-                self.dropped.fetch_add(1, Ordering::Relaxed);
-                false
-            }
+            start: pose,
+            goal: pose,
+            middle_goals: Vec::new(),
+            obstacles: Vec::new(),
+            revealed_at_t0: Vec::new(),
+            t0_s: Some(0.0),
         }
     }
-
-    /// Records dropped so far because the queue was full.
-    pub fn dropped(&self) -> u64 {
-        self.dropped.load(Ordering::Relaxed)
-    }
 }
 
-/// Statistics of a finished background recording.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-pub struct RecorderStats {
-    /// Records written.
-    pub written: u64,
-    /// Records dropped on queue overflow.
-    pub dropped: u64,
-}
-
-/// The writer thread of a background recorder.
-pub struct RecorderThread {
-    path: PathBuf,
-    handle: Option<JoinHandle<Result<u64, RecordError>>>,
-    dropped: Arc<AtomicU64>,
-}
-
-/// Starts a background recorder writing to `path` with a queue of `capacity` records.
-pub fn spawn_recorder(
-    path: impl AsRef<Path>,
-    capacity: usize,
-) -> Result<(RecordSender, RecorderThread), RecordError> {
-    let mut rec = McapRecorder::create(path.as_ref())?;
-    let (tx, rx): (SyncSender<Timed>, Receiver<Timed>) = sync_channel(capacity.max(1));
-    let dropped = Arc::new(AtomicU64::new(0));
-    let handle = std::thread::Builder::new()
-        .name("mcap-writer".into())
-        .spawn(move || {
-            let mut written = 0u64;
-            while let Ok((t, r)) = rx.recv() {
-                rec.write(t, &r)?;
-                written += 1;
-            }
-            rec.finish()?;
-            Ok(written)
-        })
-        .map_err(|source| RecordError::Io {
-            path: path.as_ref().to_path_buf(),
-            source,
-        })?;
-    Ok((
-        RecordSender {
-            tx,
-            dropped: dropped.clone(),
-        },
-        RecorderThread {
-            path: path.as_ref().to_path_buf(),
-            handle: Some(handle),
-            dropped,
-        },
-    ))
-}
-
-impl RecorderThread {
-    /// Waits until every sender is dropped, then finishes the file. Drop all [`RecordSender`]
-    /// clones first (the thread drains the queue and stops when the last one is gone).
-    pub fn finish(mut self) -> Result<RecorderStats, RecordError> {
-        let lost = || RecordError::WriterLost {
-            path: self.path.clone(),
-        };
-        let handle = self.handle.take().ok_or_else(lost)?;
-        let written = handle.join().map_err(|_| lost())??;
-        Ok(RecorderStats {
-            written,
-            dropped: self.dropped.load(Ordering::Relaxed),
-        })
-    }
-}
-
-/// Checks the summary section CRC of the footer (the streaming reader skips the summary).
-fn check_summary_crc(bytes: &[u8], footer: &mcap::records::Footer) -> Result<(), mcap::McapError> {
-    if footer.summary_start == 0 || footer.summary_crc == 0 {
-        return Ok(());
-    }
-    // Footer body: summary_start u64, summary_offset_start u64, summary_crc u32; then the magic.
-    let crc_end = bytes.len().saturating_sub(mcap::MAGIC.len() + 4);
-    let start = usize::try_from(footer.summary_start).unwrap_or(usize::MAX);
-    if start >= crc_end {
-        return Err(mcap::McapError::BadFooter);
-    }
-    let calculated = crc::Crc::<u32>::new(&crc::CRC_32_ISO_HDLC).checksum(&bytes[start..crc_end]);
-    if calculated != footer.summary_crc {
-        return Err(mcap::McapError::BadSummaryCrc {
-            saved: footer.summary_crc,
-            calculated,
-        });
-    }
-    Ok(())
-}
-
-/// A recording read back into typed records, in file order.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Recording {
-    /// The file.
-    pub path: PathBuf,
-    /// Session description (the first [`Record::Meta`]).
-    pub meta: SessionMeta,
-    /// Every record with its log time, ns.
-    pub records: Vec<(u64, Record)>,
-}
-
-impl Recording {
-    /// Reads and decodes a whole recording. Truncated, corrupt or foreign files are errors.
-    pub fn read(path: impl AsRef<Path>) -> Result<Self, RecordError> {
-        let path = path.as_ref().to_path_buf();
-        let bytes = std::fs::read(&path).map_err(|source| RecordError::Io {
-            path: path.clone(),
-            source,
-        })?;
-        Self::from_bytes(&bytes, path)
-    }
-
-    /// Decodes a recording held in memory; `path` is used in errors only.
-    pub fn from_bytes(bytes: &[u8], path: PathBuf) -> Result<Self, RecordError> {
-        let mcap_err = |what, source| RecordError::Mcap {
-            path: path.clone(),
-            what,
-            source,
-        };
-        // A complete file ends with the footer and magic: check before streaming so a
-        // truncated file is reported as such even when its messages parse.
-        let footer = mcap::read::footer(bytes).map_err(|e| mcap_err("footer", e))?;
-        check_summary_crc(bytes, &footer).map_err(|e| mcap_err("summary", e))?;
-        let stream = mcap::MessageStream::new_with_options(
-            bytes,
-            mcap::read::Options::ValidateChunkCrcs.into(),
-        )
-        .map_err(|e| mcap_err("header", e))?;
-        let mut records = Vec::new();
-        let mut meta = None;
-        for (index, msg) in stream.enumerate() {
-            let msg = msg.map_err(|e| mcap_err("messages", e))?;
-            let topic = msg.channel.topic.clone();
-            match Record::from_json(&topic, &msg.data) {
-                Ok(Some(r)) => {
-                    if let (None, Record::Meta(m)) = (&meta, &r) {
-                        meta = Some((**m).clone());
-                    }
-                    records.push((msg.log_time, r));
-                }
-                Ok(None) => {}
-                Err(source) => {
-                    return Err(RecordError::Payload {
-                        path: path.clone(),
-                        index,
-                        topic,
-                        source,
-                    })
-                }
-            }
+impl ThinkJobRec {
+    /// The value the channel schema is derived from (`Pose` has no default).
+    fn schema_sample() -> Self {
+        ThinkJobRec {
+            t_s: 0.0,
+            job_id: 0,
+            goal: Pose {
+                x: 0.0,
+                y: 0.0,
+                theta: 0.0,
+            },
+            t0_traj_s: 0.0,
         }
-        let meta = meta.ok_or_else(|| RecordError::NoMeta { path: path.clone() })?;
-        Ok(Self {
-            path,
-            meta,
-            records,
-        })
     }
+}
 
-    /// Iterates the records of one kind, e.g. `rec.iter(|r| match r { Record::Vehicle(v) => Some(v), _ => None })`.
-    pub fn iter<'a, T: 'a>(
-        &'a self,
-        pick: impl Fn(&'a Record) -> Option<T> + 'a,
-    ) -> impl Iterator<Item = T> + 'a {
-        self.records.iter().filter_map(move |(_, r)| pick(r))
-    }
+/// Where a loop writes its records.
+pub trait RecordSink {
+    /// Takes one record at log time `t_ns`.
+    fn record(&mut self, t_ns: u64, record: Record);
+}
 
-    /// All vehicle states.
-    pub fn vehicle_states(&self) -> Vec<VehicleStateRec> {
-        self.iter(|r| match r {
-            Record::Vehicle(v) => Some(*v),
-            _ => None,
-        })
-        .collect()
+impl RecordSink for Vec<(u64, Record)> {
+    fn record(&mut self, t_ns: u64, record: Record) {
+        self.push((t_ns, record));
     }
+}
 
-    /// All operator commands.
-    pub fn operator_commands(&self) -> Vec<OperatorCommandRec> {
-        self.iter(|r| match r {
-            Record::Operator(v) => Some(*v),
-            _ => None,
-        })
-        .collect()
-    }
+/// A sink that drops everything.
+pub struct NullSink;
 
-    /// All adopted trajectories, in adoption order.
-    pub fn trajectories(&self) -> Vec<TrajectoryRec> {
-        self.iter(|r| match r {
-            Record::Trajectory(v) => Some((**v).clone()),
-            _ => None,
-        })
-        .collect()
-    }
-
-    /// All think results.
-    pub fn think_results(&self) -> Vec<ThinkResultRec> {
-        self.iter(|r| match r {
-            Record::ThinkResult(v) => Some((**v).clone()),
-            _ => None,
-        })
-        .collect()
-    }
-
-    /// All faults.
-    pub fn faults(&self) -> Vec<FaultRec> {
-        self.iter(|r| match r {
-            Record::Fault(v) => Some((**v).clone()),
-            _ => None,
-        })
-        .collect()
-    }
+impl RecordSink for NullSink {
+    fn record(&mut self, _t_ns: u64, _record: Record) {}
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    fn meta() -> SessionMeta {
-        SessionMeta {
-            writer: "test".into(),
-            case_id: 2,
-            seed: 7,
-            delay_fwd_ms: 100.0,
-            delay_back_ms: 100.0,
-            rate_hz: 50.0,
-            vehicle: VehicleParams::default(),
-            bounds: Bounds {
-                x_min: -25.0,
-                x_max: 25.0,
-                y_min: -25.0,
-                y_max: 25.0,
-            },
-            start: Pose {
-                x: 1.0,
-                y: 2.0,
-                theta: 0.5,
-            },
-            goal: Pose {
-                x: 3.0,
-                y: 4.0,
-                theta: -0.5,
-            },
-            middle_goals: vec![],
-            obstacles: vec![vec![[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]]],
-            revealed_at_t0: vec![0],
-            t0_s: Some(2.8),
-        }
-    }
-
-    fn sample_records() -> Vec<(u64, Record)> {
-        vec![
-            (0, Record::Meta(Box::new(meta()))),
-            (
-                20_000_000,
-                Record::Vehicle(VehicleStateRec {
-                    t_s: 0.02,
-                    x_m: 1.5,
-                    v_mps: 0.1,
-                    ..Default::default()
-                }),
-            ),
-            (
-                40_000_000,
-                Record::Trajectory(Box::new(TrajectoryRec {
-                    t_s: 0.04,
-                    version: 1,
-                    reason: "splice".into(),
-                    tau_at_adoption_s: 1.0,
-                    samples: vec![TrajSampleRec::default(); 3],
-                })),
-            ),
-            (
-                60_000_000,
-                Record::Fault(Box::new(FaultRec {
-                    t_s: 0.06,
-                    source: "slave".into(),
-                    code: "stale".into(),
-                    message: "no command".into(),
-                })),
-            ),
-        ]
-    }
-
-    #[test]
-    fn writes_and_reads_back_every_record() {
-        let dir = tempfile::tempdir().unwrap();
-        let p = dir.path().join("r.mcap");
-        let mut w = McapRecorder::create(&p).unwrap();
-        for (t, r) in sample_records() {
-            w.write(t, &r).unwrap();
-        }
-        w.finish().unwrap();
-        let rec = Recording::read(&p).unwrap();
-        assert_eq!(rec.records, sample_records());
-        assert_eq!(rec.meta, meta());
-        assert_eq!(rec.vehicle_states().len(), 1);
-        assert_eq!(rec.trajectories()[0].samples.len(), 3);
-    }
-
-    #[test]
-    fn background_recorder_drains_queue_and_counts_drops() {
-        let dir = tempfile::tempdir().unwrap();
-        let p = dir.path().join("bg.mcap");
-        let (tx, th) = spawn_recorder(&p, 4096).unwrap();
-        for (t, r) in sample_records() {
-            assert!(tx.push(t, r));
-        }
-        drop(tx);
-        let stats = th.finish().unwrap();
-        assert_eq!(stats.written, 4);
-        assert_eq!(stats.dropped, 0);
-        assert_eq!(Recording::read(&p).unwrap().records.len(), 4);
-    }
-
-    #[test]
-    fn full_queue_drops_and_counts() {
-        // A zero-consumer queue: create the channel pair directly to fill it deterministically.
-        let (tx, _rx) = sync_channel(2);
-        let s = RecordSender {
-            tx,
-            dropped: Arc::new(AtomicU64::new(0)),
-        };
-        let r = Record::Reveal(RevealRec::default());
-        assert!(s.push(0, r.clone()));
-        assert!(s.push(1, r.clone()));
-        assert!(!s.push(2, r));
-        assert_eq!(s.dropped(), 1);
-    }
-
-    #[test]
-    fn truncated_and_corrupt_files_are_clear_errors() {
-        let dir = tempfile::tempdir().unwrap();
-        let p = dir.path().join("r.mcap");
-        let mut w = McapRecorder::create(&p).unwrap();
-        for (t, r) in sample_records() {
-            w.write(t, &r).unwrap();
-        }
-        w.finish().unwrap();
-        let bytes = std::fs::read(&p).unwrap();
-        let cut = dir.path().join("cut.mcap");
-        std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
-        let e = Recording::read(&cut).unwrap_err().to_string();
-        assert!(
-            e.contains("cut.mcap") && e.contains("not a complete MCAP"),
-            "{e}"
-        );
-        let junk = dir.path().join("junk.mcap");
-        std::fs::write(
-            &junk,
-            b"this is not an mcap file at all, just some text bytes",
-        )
-        .unwrap();
-        let e = Recording::read(&junk).unwrap_err().to_string();
-        assert!(e.contains("junk.mcap"), "{e}");
-        let missing = dir.path().join("missing.mcap");
-        assert!(matches!(
-            Recording::read(&missing),
-            Err(RecordError::Io { .. })
-        ));
-        let mut flipped = bytes.clone();
-        let mid = flipped.len() / 2;
-        for b in &mut flipped[mid..mid + 16] {
-            *b ^= 0xA5;
-        }
-        assert!(Recording::from_bytes(&flipped, "flip.mcap".into()).is_err());
-    }
-
-    #[test]
-    fn recording_without_meta_is_rejected() {
-        let dir = tempfile::tempdir().unwrap();
-        let p = dir.path().join("nometa.mcap");
-        let mut w = McapRecorder::create(&p).unwrap();
-        w.write(0, &Record::Reveal(RevealRec::default())).unwrap();
-        w.finish().unwrap();
-        assert!(matches!(
-            Recording::read(&p),
-            Err(RecordError::NoMeta { .. })
-        ));
-    }
-
     #[test]
     fn schemas_list_every_serialised_field_with_its_type() {
-        let table = channel_table();
+        let table = channels();
         assert_eq!(table.len(), 11, "one channel per record kind");
         let schema = |topic: &str| -> serde_json::Value {
-            let (_, _, s) = table.iter().find(|(t, _, _)| *t == topic).expect(topic);
-            serde_json::from_str(s).expect("valid JSON")
+            let c = table.iter().find(|c| c.topic == topic).expect(topic);
+            serde_json::from_str(&c.schema).expect("valid JSON")
         };
         let vehicle = schema(TOPIC_VEHICLE);
         let props = vehicle["properties"].as_object().expect("properties");
@@ -1055,18 +440,25 @@ mod tests {
     }
 
     #[test]
-    fn same_records_give_identical_bytes() {
-        let dir = tempfile::tempdir().unwrap();
-        let mut files = vec![];
-        for name in ["a.mcap", "b.mcap"] {
-            let p = dir.path().join(name);
-            let mut w = McapRecorder::create(&p).unwrap();
-            for (t, r) in sample_records() {
-                w.write(t, &r).unwrap();
-            }
-            w.finish().unwrap();
-            files.push(std::fs::read(&p).unwrap());
-        }
-        assert_eq!(files[0], files[1]);
+    fn vehicle_state_records_keep_their_flat_json_layout() {
+        let r = Record::Vehicle(VehicleStateRec {
+            t_s: 0.02,
+            state: FullState {
+                x_m: 1.5,
+                v_mps: 0.25,
+                ..Default::default()
+            },
+            traj_version: 2,
+            ..Default::default()
+        });
+        let json = String::from_utf8(r.to_json().unwrap()).unwrap();
+        assert_eq!(
+            json,
+            r#"{"t_s":0.02,"x_m":1.5,"y_m":0.0,"theta_rad":0.0,"v_mps":0.25,"phi_rad":0.0,"a_mps2":0.0,"omega_radps":0.0,"v_ref_mps":0.0,"cross_track_m":0.0,"tracking_error_m":0.0,"heading_error_rad":0.0,"tau_s":0.0,"traj_version":2}"#
+        );
+        assert_eq!(
+            Record::from_json(TOPIC_VEHICLE, json.as_bytes()).unwrap(),
+            Some(r)
+        );
     }
 }

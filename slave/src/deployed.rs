@@ -1,6 +1,6 @@
 //! The fully wired session inside the deployed `slave` process (`slave --session`): the
 //! [`Session`] step with the asynchronous think worker ([`WorkerThink`]) and the background MCAP
-//! recorder ([`shared::record::spawn_recorder`]).
+//! recorder ([`hsc_record::spawn_recorder`]).
 //!
 //! The session clock starts at the source stamp of the first operator command (master and slave
 //! share CLOCK_MONOTONIC on one host), so the case's t0 (obstacle reveal, middle goals) is measured
@@ -10,27 +10,19 @@
 use std::path::Path;
 
 use anyhow::Context;
+use hir::GaussianHmm;
+use hsc_record::{spawn_recorder, RecordSender, RecorderThread};
+use session::setup::{setup_case, CaseSetup, SetupOptions};
+use session::{Session, SessionPlanner, WorkerThink};
 use shared::config::Config;
 use shared::messages::{OperatorCommand, VehicleState};
-use shared::record::{spawn_recorder, Record, RecordSender, RecorderThread};
-
-use crate::hir::GaussianHmm;
-use crate::session::{NullSink, RecordSink, Session, SessionPlanner, WorkerThink};
-use crate::sim::setup::{setup_case, CaseSetup, SetupOptions};
+use shared::record::{NullSink, Record, RecordSink};
 
 /// Margin between a think's deadline and the vehicle reaching the splice's first junction, s.
 pub const THINK_DEADLINE_MARGIN_S: f64 = 0.1;
 
 /// Records queued between the loop and the writer thread.
 pub const RECORD_QUEUE: usize = 16 * 1024;
-
-/// The shipped HMM model.
-pub fn default_model_path() -> std::path::PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("..")
-        .join("models")
-        .join("hir_default.toml")
-}
 
 /// A session not yet started (no command yet) or running.
 pub struct Wired {
@@ -50,11 +42,12 @@ impl Wired {
         hir_model: Option<&Path>,
         record: Option<&Path>,
     ) -> anyhow::Result<Self> {
-        let model_path = hir_model.map_or_else(default_model_path, Path::to_path_buf);
-        let model = GaussianHmm::load(&model_path)
-            .with_context(|| format!("cannot load the HMM model {}", model_path.display()))?;
+        let model = GaussianHmm::load_or_shipped(hir_model).with_context(|| match hir_model {
+            Some(p) => format!("cannot load the HMM model {}", p.display()),
+            None => "cannot load the shipped HMM model".into(),
+        })?;
         let mut setup = setup_case(&SetupOptions {
-            scenario: scenario.to_path_buf(),
+            scenario: Some(scenario.to_path_buf()),
             case_id,
             seed: config.seed,
             delay_fwd_ms: config.delay.master_to_slave.delay_ms,

@@ -36,6 +36,13 @@ pub fn bin_path(name: &str) -> anyhow::Result<PathBuf> {
     Ok(p)
 }
 
+/// A file of this workspace (`scenarios/paper.toml`, `models/hir_default.toml`, ...).
+pub fn workspace_file(relative: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("..")
+        .join(relative)
+}
+
 /// A prefix no other test or run uses: `hsct_<name>_<pid>_<n>_`.
 pub fn unique_prefix(name: &str) -> String {
     static N: AtomicU32 = AtomicU32::new(0);
@@ -179,19 +186,19 @@ impl Drop for Proc {
 /// Follows the slave's `VehicleState` stream from the test process (a real iceoryx2 subscriber
 /// with the link's QoS and no injected delay).
 pub struct StateProbe {
-    _node: shared::ipc::IpcNode,
-    rx: shared::ipc::LinkReceiver<shared::messages::VehicleState>,
+    _node: hsc_ipc::node::IpcNode,
+    rx: hsc_ipc::node::LinkReceiver<shared::messages::VehicleState>,
     last: Option<shared::messages::VehicleState>,
 }
 
 impl StateProbe {
     /// Subscribes under `prefix`.
     pub fn new(prefix: &str) -> anyhow::Result<Self> {
-        let node = shared::ipc::IpcNode::new(prefix, "probe")?;
+        let node = hsc_ipc::node::IpcNode::new(prefix, "probe")?;
         let c = shared::config::Config::default();
         let rx = node.receiver(
             shared::link::VEHICLE_STATE_SERVICE,
-            &shared::link::link_qos(&c.link, c.rates.slave_hz),
+            &hsc_ipc::qos::link_qos(&c.link, c.rates.slave_hz),
             shared::delay_line::DelayProfile::default(),
             0,
         )?;
@@ -317,7 +324,7 @@ mod tests {
         let b = unique_prefix("a b/c");
         assert_ne!(a, b);
         assert!(a.starts_with("hsct_a_b_c_"));
-        assert!(shared::ipc::validate_prefix(&a).is_ok());
+        assert!(hsc_ipc::node::validate_prefix(&a).is_ok());
     }
 
     #[test]

@@ -5,11 +5,11 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use slave::hir::GaussianHmm;
-use slave::report::{summarise, Summary};
-use slave::session::SessionPlanner;
-use slave::sim::setup::{setup_case, SetupOptions};
-use slave::sim::SimOptions;
+use hir::GaussianHmm;
+use lockstep::SimOptions;
+use report::{summarise, Summary};
+use session::setup::{setup_case, SetupOptions};
+use session::SessionPlanner;
 
 fn workspace() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
@@ -28,7 +28,7 @@ fn sim(case: u32, seed: u64, dir: &Path) -> (Vec<u8>, Summary) {
     })
     .expect("case setup");
     let path = dir.join(format!("case{case}-seed{seed}.mcap"));
-    slave::sim::run(
+    lockstep::run(
         &setup,
         &model(),
         SessionPlanner::new(setup.config.vehicle),
@@ -38,7 +38,7 @@ fn sim(case: u32, seed: u64, dir: &Path) -> (Vec<u8>, Summary) {
         },
     )
     .expect("simulation");
-    let rec = shared::record::Recording::read(&path).expect("recording readable");
+    let rec = hsc_record::Recording::read(&path).expect("recording readable");
     (std::fs::read(&path).expect("bytes"), summarise(&rec))
 }
 

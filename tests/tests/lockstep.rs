@@ -2,14 +2,14 @@
 //! MasterCore on a simulated clock (the shape of the lockstep `--sim` mode). Same seed, same
 //! result bit for bit; the delay line's delay shows up in the loop as expected.
 
-use master::core::MasterCore;
-use master::force_source::{status, ForceReading};
+use master_core::force_source::{status, ForceReading};
+use master_core::step::MasterCore;
+use session::control_loop::SlaveCore;
 use shared::clock::{Clock, SimClock};
 use shared::config::Config;
 use shared::delay_line::{DelayLine, DelayProfile, JitterKind};
 use shared::messages::{OperatorCommand, VehicleState};
 use shared::scenario::Pose;
-use slave::control_loop::SlaveCore;
 
 struct Run {
     states: Vec<VehicleState>,
@@ -66,7 +66,7 @@ fn simulate(seed: u64, delay_ms: f64, loss: f64, steps: u64) -> Run {
             newest_cmd = Some(r.item);
         }
         let st = slave.step(now, newest_cmd.as_ref());
-        if st.v_mps > 0.0 && run.first_move_ns.is_none() {
+        if st.state.v_mps > 0.0 && run.first_move_ns.is_none() {
             run.first_move_ns = Some(now - start);
         }
         to_master.push(st, st.stamp_ns);
@@ -105,7 +105,7 @@ fn the_injected_delay_delays_the_vehicle_and_the_cue() {
     let (p1, _) = *slow.cues.last().unwrap();
     assert!((p1 - 1.0 / 3.0).abs() < 1e-6, "cue {p1}");
     let last = slow.states.last().unwrap();
-    assert!((last.v_mps - 1.0).abs() < 1e-9 && last.phi_rad > 0.0);
+    assert!((last.state.v_mps - 1.0).abs() < 1e-9 && last.state.phi_rad > 0.0);
 }
 
 // ---- The wired session's stop before an obstacle that blocks its trajectory (issue 7). ----
@@ -113,13 +113,13 @@ fn the_injected_delay_delays_the_vehicle_and_the_cue() {
 mod blocked {
     use std::path::{Path, PathBuf};
 
+    use hir::GaussianHmm;
+    use lockstep::{run_with_think, SimOptions, SimOutcome};
+    use planner::geometry::ObstacleField;
+    use session::setup::{setup_case, SetupOptions};
+    use session::{SessionPlanner, SimThink, ThinkDone, ThinkPort};
     use shared::record::{Record, VehicleStateRec};
-    use slave::hir::GaussianHmm;
-    use slave::planner::geometry::ObstacleField;
-    use slave::session::{SessionPlanner, SimThink, ThinkDone, ThinkPort};
-    use slave::sim::setup::{setup_case, SetupOptions};
-    use slave::sim::{run_with_think, SimOptions, SimOutcome};
-    use slave::splice::think::Job;
+    use splice::think::Job;
 
     /// A straight drive from x = -18 to x = 14; a wall across it (x in [0, 1], |y| <= 4) is
     /// revealed at t0 = 2 s, after the vehicle has started on the straight original.
@@ -204,7 +204,9 @@ obstacles = [
         let setup = setup_case(&SetupOptions {
             reveal: Some(0),
             ..SetupOptions {
-                scenario: scene_file(&format!("wall_{allow_splices}_{allow_restarts}")),
+                scenario: Some(scene_file(&format!(
+                    "wall_{allow_splices}_{allow_restarts}"
+                ))),
                 ..SetupOptions::paper(1)
             }
         })
@@ -260,7 +262,7 @@ obstacles = [
         xs.iter()
             .map(|s| {
                 field
-                    .footprint_clearance_m(&veh, s.x_m, s.y_m, s.theta_rad)
+                    .footprint_clearance_m(&veh, s.state.x_m, s.state.y_m, s.state.theta_rad)
                     .0
             })
             .fold(f64::INFINITY, f64::min)
@@ -281,7 +283,7 @@ obstacles = [
             "the vehicle reached the wall: clearance {clear} m"
         );
         let last = xs.last().unwrap();
-        assert!(last.v_mps.abs() < 0.02, "not at rest: {last:?}");
+        assert!(last.state.v_mps.abs() < 0.02, "not at rest: {last:?}");
         assert!(out.stats.blocked_events >= 1 && out.stats.blocked_cycles > 0);
         assert_eq!(out.stats.restarts, 0);
         // It kept asking for a way out while blocked (every 0.5 s, both kinds).
@@ -295,11 +297,11 @@ obstacles = [
         assert!(think.submitted.iter().any(|(v, splice)| *v > 1 && !*splice));
         // Before the reveal the vehicle was driving at the operator's reference (capped by the
         // plan and the limits): the cap only binds once blocked.
-        let vmax = xs.iter().map(|s| s.v_mps).fold(0.0, f64::max);
+        let vmax = xs.iter().map(|s| s.state.v_mps).fold(0.0, f64::max);
         assert!(vmax > 2.0, "never got going: {vmax}");
         for s in &xs {
             assert!(
-                s.v_mps <= s.v_ref_mps.max(0.0) + 0.35 && s.v_mps <= 3.0 + 1e-9,
+                s.state.v_mps <= s.v_ref_mps.max(0.0) + 0.35 && s.state.v_mps <= 3.0 + 1e-9,
                 "{s:?}"
             );
         }
@@ -323,7 +325,7 @@ obstacles = [
         assert!(clear > 0.05, "clearance {clear} m");
         let last = xs.last().unwrap();
         assert!(
-            (last.x_m - 14.0).hypot(last.y_m) < 0.5 && last.v_mps.abs() < 0.02,
+            (last.state.x_m - 14.0).hypot(last.state.y_m) < 0.5 && last.state.v_mps.abs() < 0.02,
             "goal not reached: {last:?}"
         );
     }
@@ -337,7 +339,7 @@ obstacles = [
         assert!(wall_clearance(&xs) > 0.05);
         let last = xs.last().unwrap();
         assert!(
-            (last.x_m - 14.0).hypot(last.y_m) < 0.5,
+            (last.state.x_m - 14.0).hypot(last.state.y_m) < 0.5,
             "goal not reached: {last:?}"
         );
     }

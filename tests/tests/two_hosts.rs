@@ -11,9 +11,10 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
 
+use hsc_ipc::node::{IpcNode, LinkReceiver, LinkSender};
+use hsc_ipc::qos::link_qos;
 use shared::delay_line::DelayProfile;
-use shared::ipc::{IpcNode, LinkReceiver, LinkSender};
-use shared::link::{link_qos, OPERATOR_COMMAND_SERVICE, VEHICLE_STATE_SERVICE};
+use shared::link::{OPERATOR_COMMAND_SERVICE, VEHICLE_STATE_SERVICE};
 use shared::messages::{OperatorCommand, VehicleState};
 use tests::netns::{
     read_relay_log, require, Need, NsChild, RelayDelays, TwoHosts, DIRECT_STATION_IP, RELAY_IP,
@@ -24,7 +25,7 @@ const STREAM_PORT: u16 = 7447;
 const DATAGRAM_PORT: u16 = 7448;
 
 fn mono_ns() -> u64 {
-    shared::clock::MonotonicClock::read_ns()
+    shared::clock::monotonic_ns()
 }
 
 /// Certificates and both configurations in a temporary directory.

@@ -24,7 +24,7 @@ use clap::Parser;
 use firmware_proto::Config;
 use master::emulator::operator_link::{OperatorLink, OperatorLinkSpec};
 use master::emulator::{self, DeviceSpec, EmulatorConfig, EndpointSpec, FaultPlan, ForceProfile};
-use master::operator::OperatorParams;
+use operator_model::operator::OperatorParams;
 
 /// Haptic joystick emulator (device side of firmware-proto/PROTOCOL.md) on a pty.
 #[derive(Debug, Parser)]
@@ -43,14 +43,14 @@ struct Args {
     /// state over iceoryx2 and pushes the stick).
     #[arg(long, value_name = "N", conflicts_with = "profile")]
     operator_case: Option<u32>,
-    /// Scenario file of `--operator-case`.
-    #[arg(long, value_name = "FILE", default_value_os_t = shared::scenario::paper_scenario_path())]
-    scenario: PathBuf,
+    /// Scenario file of `--operator-case` (default: the built-in copy of `scenarios/paper.toml`).
+    #[arg(long, value_name = "FILE")]
+    scenario: Option<PathBuf>,
     /// Obstacle index (0-based) the operator sees revealed at t0 (repeatable).
     #[arg(long, value_name = "K")]
     reveal: Vec<usize>,
     /// iceoryx2 prefix of master and slave (the operator's screen).
-    #[arg(long, default_value = shared::cli::DEFAULT_IOX_PREFIX)]
+    #[arg(long, default_value = hsc_cli::DEFAULT_IOX_PREFIX)]
     iox_prefix: String,
     /// One-way link delay, each way, ms: the operator's screen lags the vehicle by it.
     #[arg(long, default_value_t = 0.0)]
@@ -226,7 +226,7 @@ fn main() -> Result<()> {
                 params: OperatorParams::default(),
             })?;
             let summary = emulator::run_with_forces(&emu, &stop, on_path, &mut |_t_s| {
-                link.force(master::serial_source::monotonic_ns())
+                link.force(shared::clock::monotonic_ns())
             })?;
             let op = serde_json::json!({
                 "case": case_id,

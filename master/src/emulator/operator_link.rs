@@ -11,20 +11,21 @@
 
 use std::path::PathBuf;
 
+use hsc_ipc::node::{IpcError, IpcNode, LinkReceiver};
+use hsc_ipc::qos::link_qos;
+use operator_model::operator::{OperatorParams, OperatorScene, OperatorView, ScriptedOperator};
 use shared::config::Config;
 use shared::delay_line::DelayProfile;
-use shared::ipc::{IpcError, IpcNode, LinkReceiver};
-use shared::link::{link_qos, VEHICLE_STATE_SERVICE};
+use shared::link::VEHICLE_STATE_SERVICE;
 use shared::messages::VehicleState;
 use shared::scenario::{Case, Scenario, ScenarioError};
-
-use crate::operator::{OperatorParams, OperatorScene, OperatorView, ScriptedOperator};
 
 /// What the closed-loop operator needs.
 #[derive(Debug, Clone, PartialEq)]
 pub struct OperatorLinkSpec {
-    /// Scenario file (the `scenarios/paper.toml` format).
-    pub scenario: PathBuf,
+    /// Scenario file (the `scenarios/paper.toml` format); `None`: the built-in paper scenarios
+    /// (`shared::scenario::PAPER_SCENARIO_TOML`).
+    pub scenario: Option<PathBuf>,
     /// Case id within it.
     pub case_id: u32,
     /// Indices of the obstacles revealed at t0 (the operator sees them from then on).
@@ -111,7 +112,7 @@ impl OperatorLink {
                 message: "must be a finite delay >= 0".into(),
             });
         }
-        let scenario = Scenario::load(&spec.scenario)?;
+        let scenario = Scenario::load_or_paper(spec.scenario.as_deref())?;
         let case = scenario.case(spec.case_id)?;
         let scene = scene_of(case, &spec.reveal)?;
         let ipc = |source| OperatorLinkError::Ipc {
@@ -154,12 +155,7 @@ impl OperatorLink {
             if self.origin_ns.is_none() && s.applied_command_seq != u64::MAX {
                 self.origin_ns = Some(s.stamp_ns.saturating_sub(self.forward_delay_ns));
             }
-            self.operator.observe(OperatorView {
-                x_m: s.x_m,
-                y_m: s.y_m,
-                theta_rad: s.theta_rad,
-                v_mps: s.v_mps,
-            });
+            self.operator.observe(OperatorView::from(&s.state));
         }
         match self.origin_ns {
             Some(o) => self
@@ -191,7 +187,7 @@ mod tests {
 
     #[test]
     fn the_scene_of_case_2_carries_the_revealed_obstacle_and_bad_indices_are_refused() {
-        let sc = Scenario::load(shared::scenario::paper_scenario_path()).unwrap();
+        let sc = Scenario::paper().unwrap();
         let case = sc.case(2).unwrap();
         let scene = scene_of(case, &[4]).unwrap();
         assert_eq!(scene.case_id, 2);
@@ -205,7 +201,7 @@ mod tests {
     #[test]
     fn open_refuses_a_missing_scenario_and_a_bad_delay() {
         let spec = OperatorLinkSpec {
-            scenario: PathBuf::from("/nonexistent/scene.toml"),
+            scenario: Some(PathBuf::from("/nonexistent/scene.toml")),
             case_id: 1,
             reveal: vec![],
             iox_prefix: "hsc_oplink_test_".into(),

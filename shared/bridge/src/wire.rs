@@ -21,6 +21,8 @@
 //! The payloads are the fields of `OperatorCommand` and `VehicleState` in declaration order; the
 //! message stamps are in the sender's clock (the receiver restamps them).
 
+use shared::state::FullState;
+
 use crate::hsc::{OperatorCommand, VehicleState};
 
 /// The encoding version this crate writes and reads.
@@ -318,13 +320,13 @@ pub fn encode(frame: &Frame, out: &mut [u8; MAX_FRAME_LEN]) -> usize {
             w.u64(s.seq);
             w.u64(s.stamp_ns);
             w.u64(s.applied_command_seq);
-            w.f64(s.x_m);
-            w.f64(s.y_m);
-            w.f64(s.theta_rad);
-            w.f64(s.v_mps);
-            w.f64(s.phi_rad);
-            w.f64(s.a_mps2);
-            w.f64(s.omega_radps);
+            w.f64(s.state.x_m);
+            w.f64(s.state.y_m);
+            w.f64(s.state.theta_rad);
+            w.f64(s.state.v_mps);
+            w.f64(s.state.phi_rad);
+            w.f64(s.state.a_mps2);
+            w.f64(s.state.omega_radps);
             w.u32(s.intention_state);
             w.u32(s.planner_status);
             w.u32(s.fault_flags);
@@ -405,13 +407,15 @@ pub fn decode(bytes: &[u8]) -> Result<Frame, DecodeError> {
             seq: r.u64(),
             stamp_ns: r.u64(),
             applied_command_seq: r.u64(),
-            x_m: r.f64(),
-            y_m: r.f64(),
-            theta_rad: r.f64(),
-            v_mps: r.f64(),
-            phi_rad: r.f64(),
-            a_mps2: r.f64(),
-            omega_radps: r.f64(),
+            state: FullState {
+                x_m: r.f64(),
+                y_m: r.f64(),
+                theta_rad: r.f64(),
+                v_mps: r.f64(),
+                phi_rad: r.f64(),
+                a_mps2: r.f64(),
+                omega_radps: r.f64(),
+            },
             intention_state: r.u32(),
             planner_status: r.u32(),
             fault_flags: r.u32(),
@@ -494,8 +498,11 @@ mod tests {
                 seq: 1,
                 stamp_ns: 2,
                 applied_command_seq: u64::MAX,
-                x_m: 1.0,
-                theta_rad: -3.0,
+                state: FullState {
+                    x_m: 1.0,
+                    theta_rad: -3.0,
+                    ..Default::default()
+                },
                 intention_state: u32::MAX,
                 fault_flags: 1,
                 ..Default::default()
@@ -621,7 +628,7 @@ mod tests {
 
         #[test]
         fn states_round_trip(h in any_header(), seq in any::<u64>(), x in -1e6f64..1e6, flags in any::<u32>()) {
-            let s = VehicleState { seq, x_m: x, fault_flags: flags, ..Default::default() };
+            let s = VehicleState { seq, state: FullState { x_m: x, ..Default::default() }, fault_flags: flags, ..Default::default() };
             let f = Frame { header: h, payload: Payload::VehicleState(s) };
             prop_assert_eq!(decode(&encoded(&f)).unwrap(), f);
         }

@@ -1,16 +1,15 @@
 //! The `plan` subcommand of the `slave` binary: plans a scenario case with
-//! [`crate::planner::plan::plan`], writes the trajectory CSV, a JSON summary and optionally an
+//! [`planner::plan::plan`], writes the trajectory CSV, a JSON summary and optionally an
 //! SVG drawing.
 
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context};
+use planner::plan::{plan, PlanOptions, PlanRequest, PosePolicy};
+use report::plan_svg::{draw, Scene};
 use shared::scenario::{Pose, Scenario};
-
-use crate::planner::plan::{plan, PlanOptions, PlanRequest, PosePolicy};
-use crate::planner::svg::{draw, Scene};
-use crate::planner::types::FullState;
+use shared::state::FullState;
 
 /// Which middle goals to pass.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]

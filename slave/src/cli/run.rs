@@ -10,18 +10,18 @@ use std::path::PathBuf;
 use std::sync::atomic::Ordering;
 
 use anyhow::Context;
+use hsc_cli::CommonArgs;
+use hsc_ipc::node::{start_node, StartedNode};
+use hsc_ipc::qos::link_qos;
+use hsc_ipc::rt::{enable_realtime, Periodic};
 use serde::Serialize;
-use shared::cli::CommonArgs;
+use session::control_loop::{SlaveCore, SlaveCoreStats};
 use shared::clock::{Clock, MonotonicClock, NS_PER_S};
 use shared::config::Config;
-use shared::ipc::{start_node, StartedNode};
-use shared::link::{link_qos, OPERATOR_COMMAND_SERVICE, VEHICLE_STATE_SERVICE};
+use shared::link::{OPERATOR_COMMAND_SERVICE, VEHICLE_STATE_SERVICE};
 use shared::messages::{OperatorCommand, VehicleState};
-use shared::rt::{enable_realtime, Periodic};
 use shared::scenario::{Pose, Scenario};
 use shared::stats::{Event, EventLog, PercentilesMs, PercentilesUs, UsHistogram};
-
-use crate::control_loop::{SlaveCore, SlaveCoreStats};
 
 /// Arguments of the default (`run`) mode.
 #[derive(Debug, clap::Args)]
@@ -41,7 +41,7 @@ pub struct Args {
     /// Run the full session (plan, HIR, splice, tracking; issue 7) instead of direct drive.
     #[arg(long, requires = "scenario")]
     pub session: bool,
-    /// HMM model for the session (default: models/hir_default.toml of the workspace).
+    /// HMM model for the session (default: the built-in copy of models/hir_default.toml).
     #[arg(long, value_name = "FILE")]
     pub hir_model: Option<PathBuf>,
     /// Record every channel of the session to this MCAP file (finished on SIGINT/SIGTERM).

@@ -14,22 +14,21 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context};
+use planner::verify::{verify, VerifyTolerances};
+use report::splice_figure::{draw_png, draw_svg, SpliceFigure};
 use serde_json::json;
 use shared::scenario::{Bounds, Obstacle, Pose, Scenario};
-
-use crate::planner::verify::{verify, VerifyTolerances};
-use crate::splice::cases::{
+use splice::cases::{
     default_reveal, plan_original, splice_case, splice_case_at, SpliceCase, CASE2_TEMP_GOAL,
 };
-use crate::splice::figure::{draw_png, draw_svg, SpliceFigure};
-use crate::splice::intended::plan_start_pose;
-use crate::splice::planner_api::{ConnectorNodes, OcpSplicePlanner, SplicePlanner};
-use crate::splice::temp_goal::{
+use splice::intended::plan_start_pose;
+use splice::planner_api::{ConnectorNodes, OcpSplicePlanner, SplicePlanner};
+use splice::temp_goal::{
     farthest_feasible_on_segment, sector_angle_rad, temporary_goal, TempGoal, TempGoalInput,
 };
-use crate::splice::think::{planner_think_fn, Job, ThinkOutput, ThinkReport, ThinkWorker};
-use crate::splice::SamplingSettings;
-use crate::trajectory::Trajectory;
+use splice::think::{planner_think_fn, Job, ThinkOutput, ThinkReport, ThinkWorker};
+use splice::SamplingSettings;
+use vehicle_model::trajectory::Trajectory;
 
 /// Arguments of the `splice` subcommand.
 #[derive(Debug, clap::Args)]
@@ -248,7 +247,7 @@ impl Setup {
             &sc.known_before,
             &scenario.bounds,
         )
-        .map_err(|e| anyhow::anyhow!(crate::session::error_chain(&e)))?;
+        .map_err(|e| anyhow::anyhow!(session::error_chain(&e)))?;
         let original_plan_ms = t.elapsed().as_secs_f64() * 1e3;
         // Eq. 18's X_prev: the node the intended plan starts from (see `splice::intended`).
         let vehicle_pose =
@@ -586,11 +585,7 @@ fn find_reveal(args: &Args, scenario: &Scenario, planner: &OcpSplicePlanner) -> 
                     r.min_clearance_m
                 );
             }
-            Err(e) => println!(
-                "{:>11}  plan failed: {}",
-                k + 1,
-                crate::session::error_chain(&e)
-            ),
+            Err(e) => println!("{:>11}  plan failed: {}", k + 1, session::error_chain(&e)),
         }
     }
     Ok(())

@@ -1,0 +1,749 @@
+//! Candidate connectors and their selection (eq. 20 and the two loops of Algorithm 2).
+//!
+//! Sampling (the paper only says it "reverts backwards" on both trajectories and picks points):
+//! - `N_orig` junction times on the **original** (current) trajectory, evenly spaced over
+//!   `[t0 + t_think, t0 + t_think + original_window_s]` (just the first for `N_orig = 1`): the
+//!   vehicle keeps driving the original while the worker thinks, so no junction may lie before
+//!   `t0 + t_think`.
+//! - `N_int` junction times on the **intended** trajectory, evenly spaced over
+//!   `[t0 + intention_start_s, t0 + intention_start_s + intention_window_s]` (clamped to the
+//!   intended trajectory).
+//! - Every time is snapped to the first trajectory node at or after it, duplicates removed, so
+//!   junctions are node states (see [`super::integrate`]).
+//!
+//! Table 3 (`slave splice --case 2 --sweep`) with these default windows gives the same total for
+//! every setting (17.989 s in session 3; 18.350 s in session 2; 19.53 s before): the winner is
+//! always the first original sample (`t0 + t_think`) and the last intended sample (`t0 + 4.5 s`),
+//! both window ends are sampled for every `N >= 2`, and the intended plan's nodes are 0.5-0.7 s
+//! apart (1 interval per second of its warm start, see
+//! [`super::planner_api::SPLICE_INTENDED_INTERVALS_PER_S`]), so the 2 s window holds at most 4
+//! distinct intended junctions: more samples only add interior candidates that never win, or
+//! duplicates. The settings become meaningful when the intended samples spread over more of the
+//! intended trajectory: in session 2, `--intention-window-s 6` gave 17.77-18.34 s (best at 3 x 9,
+//! 5 x 9 and 5 x 20) while 1 x 3 and 5 x 3 failed (their intended samples 3 s apart all collided
+//! or did not converge). The defaults stay
+//! (they fit the think's time budget: 2-3 connectors solved instead of 4-35); the sweep is
+//! reported as it is, not tuned towards the paper's 12.46-16.35 s (the paper's original is a
+//! different trajectory).
+//!
+//! The cost of a candidate is the total time of its integrated trajectory,
+//! `(t_i - t_start) + T_connector + (t_end_intended - t_j)` (Table 3's cost); only `T_connector`
+//! is unknown before its OCP is solved. A candidate is rejected when its connector fails, collides
+//! (planner's collision check against all known obstacles), when the original between
+//! `t0 + t_think` and its first junction collides, or when its whole future integrated trajectory
+//! (from `t0 + t_think`) collides. The cheapest verified candidate wins (ties: lower `(i, j)`).
+//!
+//! Search (branch and bound, exact): every candidate gets a lower bound on its total,
+//! `(t_i - t_start) + T_lb + (t_end_intended - t_j)` with `T_lb` from
+//! [`super::bound::min_connector_time_s`] (chord, junction speeds, `v_max`, `a_max`) minus
+//! [`LOWER_BOUND_SLACK_S`]. Candidates are solved in order of that bound, in batches as wide as
+//! the rayon pool (the pool the caller installs; the think worker owns one), connectors of a
+//! batch in parallel. Before each batch, a candidate whose bound cannot beat the best verified
+//! total found so far is marked `pruned` and not solved. Since the bound never exceeds the true
+//! total, the chosen candidate is the one exhaustive selection (`prune = false`, one batch of
+//! all candidates) chooses. Batches depend only on the pool width, so the result, including
+//! which candidates were pruned, is deterministic for a given width.
+
+use std::time::Instant;
+
+use rayon::prelude::*;
+use shared::scenario::{Bounds, Obstacle};
+use vehicle_model::trajectory::Trajectory;
+
+use super::bound::min_connector_time_s;
+use super::error::SpliceError;
+use super::integrate::{integrate, Integrated};
+use super::intended::node_at_or_after;
+use super::planner_api::SplicePlanner;
+
+/// How junctions are sampled (see the module doc).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct SamplingSettings {
+    /// Samples on the original trajectory, N_orig.
+    pub n_original: usize,
+    /// Samples on the intended trajectory, N_int.
+    pub n_intention: usize,
+    /// Think budget: no junction before `t0 + t_think_s`, s.
+    pub t_think_s: f64,
+    /// Span of the original samples after `t0 + t_think_s`, s.
+    pub original_window_s: f64,
+    /// First intended sample, s after t0.
+    pub intention_start_s: f64,
+    /// Span of the intended samples, s.
+    pub intention_window_s: f64,
+    /// Solve cheapest lower bound first and skip candidates that cannot beat the best verified
+    /// one (exact: the same candidate is chosen as without pruning).
+    #[serde(default = "prune_default")]
+    pub prune: bool,
+}
+
+fn prune_default() -> bool {
+    true
+}
+
+impl Default for SamplingSettings {
+    /// The paper's 3 x 3 (nine candidates).
+    fn default() -> Self {
+        Self {
+            n_original: 3,
+            n_intention: 3,
+            t_think_s: 0.2,
+            original_window_s: 1.0,
+            intention_start_s: 2.5,
+            intention_window_s: 2.0,
+            prune: true,
+        }
+    }
+}
+
+impl SamplingSettings {
+    /// Checks counts and times; names the offending field.
+    pub fn validate(&self) -> Result<(), SpliceError> {
+        let bad = |what: String| Err(SpliceError::InvalidInput { what });
+        if self.n_original == 0 || self.n_intention == 0 {
+            return bad(format!(
+                "sampling: n_original = {} and n_intention = {} must be >= 1",
+                self.n_original, self.n_intention
+            ));
+        }
+        for (name, v) in [
+            ("t_think_s", self.t_think_s),
+            ("original_window_s", self.original_window_s),
+            ("intention_start_s", self.intention_start_s),
+            ("intention_window_s", self.intention_window_s),
+        ] {
+            if !v.is_finite() || v < 0.0 {
+                return bad(format!("sampling: {name} = {v} must be finite and >= 0"));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Node indices for `n` times evenly spaced over `[from_s, from_s + span_s]`, deduplicated.
+pub fn sample_nodes(traj: &Trajectory, from_s: f64, span_s: f64, n: usize) -> Vec<usize> {
+    let mut out: Vec<usize> = Vec::with_capacity(n);
+    for k in 0..n {
+        let t = if n == 1 {
+            from_s
+        } else {
+            from_s + span_s * k as f64 / (n - 1) as f64
+        };
+        if t > traj.end_time_s() + 1e-9 {
+            break;
+        }
+        if let Some(idx) = node_at_or_after(traj, t) {
+            if out.last() != Some(&idx) {
+                out.push(idx);
+            }
+        }
+    }
+    out
+}
+
+/// One candidate connector and its verdict (a row of `splice.json`).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct CandidateReport {
+    /// Index among the original samples.
+    pub i: usize,
+    /// Index among the intended samples.
+    pub j: usize,
+    /// Node of the original at the first junction.
+    pub original_node: usize,
+    /// Node of the intended at the second junction.
+    pub intended_node: usize,
+    /// First junction time (original time base), s.
+    pub t_original_s: f64,
+    /// Second junction time on the intended trajectory (its own time base), s.
+    pub t_intended_s: f64,
+    /// Lower bound on the total time of this candidate (known original and intended parts plus
+    /// [`super::bound::min_connector_time_s`] for the connector), s.
+    pub lower_bound_s: f64,
+    /// Not solved: its lower bound cannot beat the best verified candidate found before it.
+    pub pruned: bool,
+    /// Connector duration, s (`None` when the solver failed or the candidate was pruned).
+    pub connector_s: Option<f64>,
+    /// Connector (or the original before it, or the integrated future) collides with a known
+    /// obstacle.
+    pub collision: bool,
+    /// Total integrated time, s (`None` when the solver failed or the candidate was pruned).
+    pub total_s: Option<f64>,
+    /// Solver (or integration) error text, when it failed.
+    pub error: Option<String>,
+    /// Solve wall time of this connector, ms.
+    pub solve_ms: f64,
+}
+
+/// The outcome of candidate selection.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Selection {
+    /// Every candidate, in (i, j) order.
+    pub candidates: Vec<CandidateReport>,
+    /// Index into `candidates` of the chosen one.
+    pub chosen: usize,
+    /// Every solved connector (times from 0), parallel to `candidates`.
+    pub connectors: Vec<Option<Trajectory>>,
+    /// The integrated trajectory of the chosen candidate.
+    pub integrated: Integrated,
+}
+
+impl Selection {
+    /// The chosen candidate's report.
+    pub fn chosen_report(&self) -> &CandidateReport {
+        &self.candidates[self.chosen]
+    }
+
+    /// Number of connectors actually solved (not pruned).
+    pub fn solved_count(&self) -> usize {
+        self.candidates.iter().filter(|c| !c.pruned).count()
+    }
+}
+
+/// Absolute slack subtracted from every connector lower bound, s: the OCP meets its bounds and
+/// boundary conditions only to `tol_feasibility` (1e-6), so a bound this much below the exact one
+/// can never exceed a returned connector's duration.
+pub const LOWER_BOUND_SLACK_S: f64 = 1e-4;
+
+/// What solving one candidate produced.
+struct Evaluated {
+    connector: Option<Trajectory>,
+    integrated: Option<Integrated>,
+    connector_s: Option<f64>,
+    total_s: Option<f64>,
+    collision: bool,
+    error: Option<SpliceError>,
+    solver_error: Option<String>,
+    solve_ms: f64,
+}
+
+/// True when candidate `k` with lower bound `lb_s` cannot beat `best = (total_s, index)` in the
+/// selection order `(total_s, index)`.
+fn cannot_beat(lb_s: f64, k: usize, best: Option<(f64, usize)>) -> bool {
+    best.is_some_and(|(t, b)| lb_s > t || (lb_s == t && k > b))
+}
+
+/// Samples, solves, checks and selects (see the module doc). `cancelled` is polled between
+/// batches and before each connector.
+#[allow(clippy::too_many_arguments)]
+pub fn select<P: SplicePlanner + ?Sized>(
+    planner: &P,
+    original: &Trajectory,
+    intended: &Trajectory,
+    t0_s: f64,
+    settings: &SamplingSettings,
+    obstacles: &[Obstacle],
+    bounds: &Bounds,
+    deadline: Option<Instant>,
+    cancelled: &(dyn Fn() -> bool + Sync),
+) -> Result<Selection, SpliceError> {
+    settings.validate()?;
+    if original.samples.len() < 2 || intended.samples.len() < 2 {
+        return Err(SpliceError::InvalidInput {
+            what: format!(
+                "select: original has {} and intended {} samples, both need >= 2",
+                original.samples.len(),
+                intended.samples.len()
+            ),
+        });
+    }
+    let t_from = t0_s + settings.t_think_s;
+    let orig_nodes = sample_nodes(
+        original,
+        t_from,
+        settings.original_window_s,
+        settings.n_original,
+    );
+    let int_nodes = sample_nodes(
+        intended,
+        t0_s + settings.intention_start_s,
+        settings.intention_window_s,
+        settings.n_intention,
+    );
+    if orig_nodes.is_empty() || int_nodes.is_empty() {
+        return Err(SpliceError::InvalidInput {
+            what: format!(
+                "select: no junction samples (original ends at {:.3} s, first junction {t_from:.3} s; \
+                 intended ends at {:.3} s)",
+                original.end_time_s(),
+                intended.end_time_s()
+            ),
+        });
+    }
+    let from_node = node_at_or_after(original, t_from).unwrap_or(0);
+    // The vehicle still drives the original from t_from to each first junction.
+    let prefix_clear: Vec<bool> = orig_nodes
+        .iter()
+        .map(|&i| {
+            let seg = Trajectory {
+                samples: original.samples[from_node.min(i)..=i].to_vec(),
+            };
+            planner.collision_free(&seg, obstacles, bounds)
+        })
+        .collect();
+    let t_start = original.start_time_s();
+    let t_end_int = intended.end_time_s();
+    let vehicle = planner.vehicle();
+    let mut candidates: Vec<CandidateReport> = (0..orig_nodes.len())
+        .flat_map(|i| (0..int_nodes.len()).map(move |j| (i, j)))
+        .map(|(i, j)| {
+            let on = orig_nodes[i];
+            let jn = int_nodes[j];
+            let o = &original.samples[on];
+            let q = &intended.samples[jn];
+            let chord_m = (q.state.x_m - o.state.x_m).hypot(q.state.y_m - o.state.y_m);
+            let lb_conn = min_connector_time_s(
+                chord_m,
+                o.state.v_mps,
+                q.state.v_mps,
+                vehicle.v_max_mps,
+                vehicle.a_max_mps2,
+            );
+            CandidateReport {
+                i,
+                j,
+                original_node: on,
+                intended_node: jn,
+                t_original_s: o.t_s,
+                t_intended_s: q.t_s,
+                lower_bound_s: (o.t_s - t_start)
+                    + (lb_conn - LOWER_BOUND_SLACK_S).max(0.0)
+                    + (t_end_int - q.t_s),
+                pruned: false,
+                connector_s: None,
+                collision: false,
+                total_s: None,
+                error: None,
+                solve_ms: 0.0,
+            }
+        })
+        .collect();
+    // Cheapest lower bound first; ties in candidate order.
+    let mut order: Vec<usize> = (0..candidates.len()).collect();
+    order.sort_by(|&a, &b| {
+        candidates[a]
+            .lower_bound_s
+            .total_cmp(&candidates[b].lower_bound_s)
+            .then(a.cmp(&b))
+    });
+    // One batch per pool width keeps both threads busy and the result independent of timing;
+    // without pruning everything is one batch.
+    let batch = if settings.prune {
+        rayon::current_num_threads().max(1)
+    } else {
+        order.len()
+    };
+    // (i, original node, intended node) of every candidate, for the solving closure.
+    let keys: Vec<(usize, usize, usize)> = candidates
+        .iter()
+        .map(|c| (c.i, c.original_node, c.intended_node))
+        .collect();
+    let evaluate = |k: usize| -> Evaluated {
+        let (ci, on, jn) = keys[k];
+        let mut ev = Evaluated {
+            connector: None,
+            integrated: None,
+            connector_s: None,
+            total_s: None,
+            collision: false,
+            error: None,
+            solver_error: None,
+            solve_ms: 0.0,
+        };
+        if cancelled() {
+            ev.solver_error = Some("cancelled".into());
+            return ev;
+        }
+        let o = &original.samples[on];
+        let q = &intended.samples[jn];
+        let t = Instant::now();
+        let res = planner.connector(o.state, q.state, deadline);
+        ev.solve_ms = t.elapsed().as_secs_f64() * 1e3;
+        let c = match res {
+            Ok(c) => c,
+            Err(e) => {
+                ev.solver_error = Some(e.to_string());
+                return ev;
+            }
+        };
+        let t_c = c.duration_s();
+        ev.connector_s = Some(t_c);
+        ev.total_s = Some((o.t_s - t_start) + t_c + (t_end_int - q.t_s));
+        ev.collision =
+            !prefix_clear[ci] || !planner.collision_free(&c.shifted(o.t_s), obstacles, bounds);
+        if !ev.collision {
+            match integrate(original, on, &c, intended, jn) {
+                Ok(x) => {
+                    let future = Trajectory {
+                        samples: x.trajectory.samples[from_node.min(on)..].to_vec(),
+                    };
+                    if planner.collision_free(&future, obstacles, bounds) {
+                        ev.integrated = Some(x);
+                    } else {
+                        ev.collision = true;
+                    }
+                }
+                Err(e) => ev.error = Some(e),
+            }
+        }
+        ev.connector = Some(c);
+        ev
+    };
+    let mut connectors: Vec<Option<Trajectory>> = vec![None; candidates.len()];
+    let mut best: Option<(f64, usize, Integrated)> = None;
+    let mut first_error = None;
+    for chunk in order.chunks(batch) {
+        if cancelled() {
+            return Err(SpliceError::Cancelled {
+                stage: "connectors",
+            });
+        }
+        let key = best.as_ref().map(|(t, k, _)| (*t, *k));
+        let todo: Vec<usize> = chunk
+            .iter()
+            .copied()
+            .filter(|&k| {
+                let skip = settings.prune && cannot_beat(candidates[k].lower_bound_s, k, key);
+                candidates[k].pruned = skip;
+                !skip
+            })
+            .collect();
+        let results: Vec<(usize, Evaluated)> = todo.par_iter().map(|&k| (k, evaluate(k))).collect();
+        for (k, ev) in results {
+            let rep = &mut candidates[k];
+            rep.connector_s = ev.connector_s;
+            rep.total_s = ev.total_s;
+            rep.collision = ev.collision;
+            rep.solve_ms = ev.solve_ms;
+            rep.error = ev
+                .solver_error
+                .or_else(|| ev.error.as_ref().map(|e| e.to_string()));
+            if let Some(e) = ev.error {
+                first_error.get_or_insert(e);
+            }
+            connectors[k] = ev.connector;
+            if let (Some(x), Some(t)) = (ev.integrated, ev.total_s) {
+                let better = best
+                    .as_ref()
+                    .is_none_or(|(bt, bk, _)| t < *bt || (t == *bt && k < *bk));
+                if better {
+                    best = Some((t, k, x));
+                }
+            }
+        }
+    }
+    if cancelled() {
+        return Err(SpliceError::Cancelled {
+            stage: "connectors",
+        });
+    }
+    if let Some((_, chosen, integrated)) = best {
+        return Ok(Selection {
+            candidates,
+            chosen,
+            connectors,
+            integrated,
+        });
+    }
+    if let Some(e) = first_error {
+        return Err(e);
+    }
+    let colliding = candidates.iter().filter(|c| c.collision).count();
+    let failed = candidates
+        .iter()
+        .filter(|c| !c.pruned && c.total_s.is_none())
+        .count();
+    Err(SpliceError::AllCandidatesRejected {
+        total: candidates.len(),
+        colliding,
+        failed,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::planner_api::test_support::{lerp_trajectory, LerpPlanner};
+    use shared::state::FullState;
+
+    fn bounds() -> Bounds {
+        Bounds::square(30.0)
+    }
+
+    fn moving(x: f64, y: f64) -> FullState {
+        FullState {
+            v_mps: 1.0,
+            ..FullState::at_rest(x, y, 0.0)
+        }
+    }
+
+    /// Original along y = 0, intended along y = 6 after a ramp; total times make the candidates
+    /// with the latest intended junction cheapest.
+    fn setup() -> (Trajectory, Trajectory) {
+        let original = lerp_trajectory(moving(0.0, 0.0), moving(20.0, 0.0), 60);
+        let intended = lerp_trajectory(moving(0.0, 0.0), moving(20.0, 6.0), 60);
+        (original, intended)
+    }
+
+    fn settings() -> SamplingSettings {
+        SamplingSettings {
+            n_original: 3,
+            n_intention: 3,
+            t_think_s: 0.5,
+            original_window_s: 1.0,
+            intention_start_s: 2.0,
+            intention_window_s: 4.0,
+            prune: true,
+        }
+    }
+
+    fn exhaustive() -> SamplingSettings {
+        SamplingSettings {
+            prune: false,
+            ..settings()
+        }
+    }
+
+    /// A state at `v_max` (3 m/s) and the stand-in whose connectors drive the chord at `v_max`:
+    /// the lower bound equals the connector time, as tight as it gets.
+    fn fast(x: f64, y: f64) -> FullState {
+        FullState {
+            v_mps: 3.0,
+            ..FullState::at_rest(x, y, 0.0)
+        }
+    }
+
+    fn fast_planner() -> LerpPlanner {
+        LerpPlanner {
+            connector_speed_mps: Some(3.0),
+            ..LerpPlanner::default()
+        }
+    }
+
+    #[test]
+    fn pruning_skips_candidates_and_chooses_what_exhaustive_selection_chooses() {
+        let o = lerp_trajectory(fast(0.0, 0.0), fast(20.0, 0.0), 60);
+        let q = lerp_trajectory(fast(0.0, 0.0), fast(20.0, 6.0), 60);
+        let p = fast_planner();
+        let run = |s: &SamplingSettings| {
+            select(&p, &o, &q, 0.0, s, &[], &bounds(), None, &|| false).unwrap()
+        };
+        let pruned = run(&settings());
+        let full = run(&exhaustive());
+        assert_eq!(pruned.chosen, full.chosen);
+        assert_eq!(pruned.integrated, full.integrated);
+        assert_eq!(full.solved_count(), 9);
+        assert!(pruned.solved_count() < 9, "nothing pruned");
+        let best = pruned.chosen_report().total_s.unwrap();
+        for (c, f) in pruned.candidates.iter().zip(&full.candidates) {
+            // Every bound is below the candidate's true total ...
+            assert!(f.lower_bound_s <= f.total_s.unwrap(), "{f:?}");
+            // ... and a pruned candidate's bound is above the best total.
+            if c.pruned {
+                assert!(c.lower_bound_s >= best && c.total_s.is_none(), "{c:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn pruning_is_exact_on_random_scenes_with_failures_and_obstacles() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(6);
+        let mut pruned_any = 0;
+        for _ in 0..40 {
+            let end = fast(rng.random_range(12.0..25.0), rng.random_range(-8.0..8.0));
+            let o = lerp_trajectory(fast(0.0, 0.0), fast(20.0, 0.0), 60);
+            let q = lerp_trajectory(fast(0.0, 0.0), end, 60);
+            let p = LerpPlanner {
+                fail_connector_beyond_x_m: rng.random_range(3.0..30.0),
+                ..fast_planner()
+            };
+            let c = [rng.random_range(2.0..12.0), rng.random_range(-4.0..4.0)];
+            let obs = [Obstacle {
+                vertices: vec![
+                    [c[0] - 0.3, c[1] - 0.3],
+                    [c[0] + 0.3, c[1] - 0.3],
+                    [c[0] + 0.3, c[1] + 0.3],
+                    [c[0] - 0.3, c[1] + 0.3],
+                ],
+            }];
+            let s = SamplingSettings {
+                n_original: rng.random_range(1..5),
+                n_intention: rng.random_range(1..5),
+                ..settings()
+            };
+            let run =
+                |s: &SamplingSettings| select(&p, &o, &q, 0.0, s, &obs, &bounds(), None, &|| false);
+            let a = run(&s);
+            let b = run(&SamplingSettings { prune: false, ..s });
+            match (a, b) {
+                (Ok(a), Ok(b)) => {
+                    assert_eq!((a.chosen, &a.integrated), (b.chosen, &b.integrated));
+                    pruned_any += usize::from(a.solved_count() < b.solved_count());
+                }
+                (Err(a), Err(b)) => assert_eq!(a.to_string(), b.to_string()),
+                (a, b) => panic!("pruned {:?} vs exhaustive {:?}", a.is_ok(), b.is_ok()),
+            }
+        }
+        assert!(pruned_any > 0, "pruning never skipped a candidate");
+    }
+
+    #[test]
+    fn picks_the_shortest_collision_free_candidate() {
+        let (o, q) = setup();
+        let p = LerpPlanner::default();
+        let s = select(&p, &o, &q, 0.0, &settings(), &[], &bounds(), None, &|| {
+            false
+        })
+        .unwrap();
+        assert_eq!(s.candidates.len(), 9);
+        let best = s
+            .candidates
+            .iter()
+            .filter_map(|c| c.total_s)
+            .fold(f64::INFINITY, f64::min);
+        assert_eq!(s.chosen_report().total_s, Some(best));
+        assert!((s.integrated.trajectory.duration_s() - best).abs() < 1e-9);
+        assert!(s.candidates.iter().all(|c| c.t_original_s >= 0.5));
+    }
+
+    #[test]
+    fn a_candidate_crossing_an_obstacle_is_never_chosen() {
+        let (o, q) = setup();
+        // A tiny vehicle (R ~ 0.07 m) so a small obstacle can block exactly one connector.
+        let p = LerpPlanner {
+            vehicle: shared::vehicle::VehicleParams {
+                wheelbase_m: 0.1,
+                front_overhang_m: 0.05,
+                rear_overhang_m: 0.05,
+                width_m: 0.1,
+                ..Default::default()
+            },
+            ..LerpPlanner::default()
+        };
+        let free = select(&p, &o, &q, 0.0, &settings(), &[], &bounds(), None, &|| {
+            false
+        })
+        .unwrap();
+        let best = free.chosen;
+        // A small obstacle on the best connector's midpoint, away from both trajectories.
+        let conn = free.connectors[best].as_ref().unwrap();
+        let mid = conn.sample_at(conn.duration_s() / 2.0).unwrap();
+        let (c, _) = p
+            .vehicle
+            .disk_centres(mid.state.x_m, mid.state.y_m, mid.state.theta_rad);
+        let obstacle = Obstacle {
+            vertices: vec![
+                [c[0] - 0.1, c[1] - 0.1],
+                [c[0] + 0.1, c[1] - 0.1],
+                [c[0] + 0.1, c[1] + 0.1],
+                [c[0] - 0.1, c[1] + 0.1],
+            ],
+        };
+        let obs = [obstacle];
+        let s = select(&p, &o, &q, 0.0, &settings(), &obs, &bounds(), None, &|| {
+            false
+        })
+        .unwrap();
+        assert!(s.candidates[best].collision);
+        assert_ne!(s.chosen, best);
+        let chosen = s.connectors[s.chosen].as_ref().unwrap();
+        assert!(p.collision_free(chosen, &obs, &bounds()));
+        assert!(s.chosen_report().total_s >= free.chosen_report().total_s);
+    }
+
+    #[test]
+    fn all_candidates_colliding_is_a_typed_failure() {
+        let (o, q) = setup();
+        let p = LerpPlanner::default();
+        // A wall across everything ahead of the junctions.
+        let wall = Obstacle {
+            vertices: vec![[8.0, -20.0], [9.0, -20.0], [9.0, 20.0], [8.0, 20.0]],
+        };
+        let e = select(
+            &p,
+            &o,
+            &q,
+            0.0,
+            &settings(),
+            &[wall],
+            &bounds(),
+            None,
+            &|| false,
+        )
+        .unwrap_err();
+        match e {
+            SpliceError::AllCandidatesRejected {
+                total, colliding, ..
+            } => assert_eq!((total, colliding), (9, 9)),
+            other => panic!("unexpected {other}"),
+        }
+    }
+
+    #[test]
+    fn solver_failures_are_reported_and_skipped() {
+        let (o, q) = setup();
+        let p = LerpPlanner {
+            fail_connector_beyond_x_m: 5.0,
+            ..LerpPlanner::default()
+        };
+        let s = select(
+            &p,
+            &o,
+            &q,
+            0.0,
+            &exhaustive(),
+            &[],
+            &bounds(),
+            None,
+            &|| false,
+        )
+        .unwrap();
+        let failed = s.candidates.iter().filter(|c| c.error.is_some()).count();
+        assert!(failed > 0 && failed < 9, "failed {failed}");
+        assert!(s.chosen_report().error.is_none());
+        let p_all = LerpPlanner {
+            fail_connector_beyond_x_m: -1.0,
+            ..LerpPlanner::default()
+        };
+        let e = select(
+            &p_all,
+            &o,
+            &q,
+            0.0,
+            &settings(),
+            &[],
+            &bounds(),
+            None,
+            &|| false,
+        )
+        .unwrap_err();
+        assert!(
+            matches!(e, SpliceError::AllCandidatesRejected { failed: 9, .. }),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn bad_settings_and_cancellation_are_typed() {
+        let (o, q) = setup();
+        let p = LerpPlanner::default();
+        let bad = SamplingSettings {
+            n_original: 0,
+            ..settings()
+        };
+        let e = select(&p, &o, &q, 0.0, &bad, &[], &bounds(), None, &|| false).unwrap_err();
+        assert!(e.to_string().contains("n_original"), "{e}");
+        let e = select(&p, &o, &q, 0.0, &settings(), &[], &bounds(), None, &|| true).unwrap_err();
+        assert!(matches!(e, SpliceError::Cancelled { .. }), "{e}");
+    }
+
+    #[test]
+    fn sample_nodes_snaps_and_dedups() {
+        let (o, _) = setup();
+        let dt = o.samples[1].t_s;
+        let nodes = sample_nodes(&o, dt * 2.5, dt * 0.2, 3);
+        assert_eq!(nodes, vec![3]);
+        assert_eq!(sample_nodes(&o, 0.0, dt * 4.0, 5), vec![0, 1, 2, 3, 4]);
+        assert!(sample_nodes(&o, o.end_time_s() + 1.0, 1.0, 3).is_empty());
+    }
+}

@@ -1,0 +1,450 @@
+//! The seam between the splicer and the planner: the [`SplicePlanner`] trait (intended plan,
+//! obstacle-free connector of eq. 20, collision check), so selection and the think worker can be
+//! tested with a simple stand-in and run with the real planner in the product.
+
+use std::time::Instant;
+
+use shared::scenario::{Bounds, Obstacle, Pose};
+use shared::state::FullState;
+use shared::vehicle::VehicleParams;
+use vehicle_model::trajectory::Trajectory;
+
+use super::error::BoxError;
+
+/// What the intended trajectory must do.
+#[derive(Debug, Clone, Copy)]
+pub struct IntendedRequest<'a> {
+    /// Full state at the start (the original trajectory's node at t0).
+    pub start: FullState,
+    /// Poses to pass through in order (the temporary goal, or case 3's middle goals).
+    pub via: &'a [Pose],
+    /// Final goal (full state, normally at rest).
+    pub goal: FullState,
+    /// All obstacles known now (including a newly revealed one).
+    pub obstacles: &'a [Obstacle],
+    /// Map bounds.
+    pub bounds: &'a Bounds,
+    /// Give up after this instant.
+    pub deadline: Option<Instant>,
+}
+
+/// The planner operations a splice needs. Implementations must be pure (same inputs, same
+/// output) and shareable between the worker's threads.
+pub trait SplicePlanner: Sync {
+    /// The vehicle planned for.
+    fn vehicle(&self) -> &VehicleParams;
+
+    /// A min-time, collision-free trajectory for `req`, times from 0.
+    fn intended(&self, req: &IntendedRequest<'_>) -> Result<Trajectory, BoxError>;
+
+    /// The intended trajectory of a think (what [`super::intended::plan_intended`] calls): by
+    /// default [`Self::intended`]; an implementation may plan it with a cheaper node policy than
+    /// its initial plans, since the think's time budget is tight and the planner verifies every
+    /// result at fine resolution anyway.
+    fn splice_intended(&self, req: &IntendedRequest<'_>) -> Result<Trajectory, BoxError> {
+        self.intended(req)
+    }
+
+    /// The connector of eq. 20: full state fixed at both ends, no obstacle constraints, min time;
+    /// times from 0; first and last samples equal `start` and `goal`.
+    fn connector(
+        &self,
+        start: FullState,
+        goal: FullState,
+        deadline: Option<Instant>,
+    ) -> Result<Trajectory, BoxError>;
+
+    /// True when the vehicle footprint along `traj` touches no obstacle and stays in `bounds`.
+    fn collision_free(&self, traj: &Trajectory, obstacles: &[Obstacle], bounds: &Bounds) -> bool;
+}
+
+/// Intervals of a connector OCP under [`ConnectorNodes::Fixed`] (the previous default): the
+/// connectors of case 2 last 2-5 s, so 25 intervals give 0.1-0.2 s nodes.
+pub const DEFAULT_CONNECTOR_INTERVALS: usize = 25;
+
+/// SQP iteration cap of a connector OCP, all of `solve_connector`'s paced attempts together.
+/// 30 left every one of the nine candidates of the session's case-3 splice unsolved (they need
+/// a manoeuvre towards the first middle goal; the previous session's 3 attempts x 30 solved
+/// them); 60 solves them, and the cheapest-bound-first pruning keeps most candidates from being
+/// solved at all.
+pub const CONNECTOR_MAX_SQP_ITERATIONS: usize = 60;
+
+/// How many intervals a connector OCP gets.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub enum ConnectorNodes {
+    /// Always this many.
+    Fixed(usize),
+    /// `ceil(expected_s * intervals_per_s)` clamped to `[min, max]`, with the expected duration
+    /// the connector guess's (chord and speeds, see [`planner::ocp::connector_guess`]),
+    /// like the planner's nodes per second of warm-start duration.
+    PerSecond {
+        /// Intervals per second of expected duration.
+        intervals_per_s: f64,
+        /// At least this many.
+        min: usize,
+        /// At most this many.
+        max: usize,
+    },
+}
+
+impl ConnectorNodes {
+    /// The default policy: 6 intervals per second, 10 to 25 intervals (case 2's connectors of
+    /// 2-4 s get 13-25 nodes; the verifier checks the footprint every 5 cm in between).
+    pub const DEFAULT: ConnectorNodes = ConnectorNodes::PerSecond {
+        intervals_per_s: 6.0,
+        min: 10,
+        max: DEFAULT_CONNECTOR_INTERVALS,
+    };
+
+    /// Intervals for a connector expected to last `expected_s`.
+    pub fn intervals(&self, expected_s: f64) -> usize {
+        match *self {
+            ConnectorNodes::Fixed(n) => n.max(1),
+            ConnectorNodes::PerSecond {
+                intervals_per_s,
+                min,
+                max,
+            } => {
+                let n = (expected_s * intervals_per_s).ceil();
+                let n = if n.is_finite() && n > 0.0 {
+                    n as usize
+                } else {
+                    min
+                };
+                n.clamp(min.max(1), max.max(min.max(1)))
+            }
+        }
+    }
+}
+
+/// The product's [`SplicePlanner`]: [`planner::plan::plan`] for the intended trajectory,
+/// one [`planner::ocp::solve_ocp`] from the connector guess for each connector, and
+/// [`planner::verify::collision_free`] (true rectangular footprint, parry2d) for the
+/// collision filter.
+///
+/// Connectors fail fast: one SQP run of at most [`CONNECTOR_MAX_SQP_ITERATIONS`] from the
+/// full-pace guess (`solve_connector` retries twice more from slower guesses, which tripled the
+/// cost of exactly the candidates that are not worth it: case 2's (1, 0) failed after 90
+/// iterations and 500-1000 ms). A failed connector is a rejected candidate; the next think can
+/// try again.
+#[derive(Debug, Clone)]
+pub struct OcpSplicePlanner {
+    /// The vehicle.
+    pub vehicle: VehicleParams,
+    /// Options of [`SplicePlanner::intended`] (initial plans; deadline replaced by the request's).
+    pub plan_options: planner::plan::PlanOptions,
+    /// Intervals per second of [`SplicePlanner::splice_intended`] (the think's intended plan;
+    /// otherwise `plan_options`). Default [`SPLICE_INTENDED_INTERVALS_PER_S`].
+    pub splice_intervals_per_s: f64,
+    /// Smallest intervals per leg of the think's intended plan (`plan_options.min_intervals`
+    /// otherwise).
+    pub splice_min_intervals: usize,
+    /// RK4 sub-steps per interval of the think's intended plan (`plan_options.ocp` otherwise).
+    /// Default [`SPLICE_INTENDED_RK4_SUBSTEPS`].
+    pub splice_rk4_substeps: usize,
+    /// Corridor rebuilds of the think's intended plan (`plan_options.corridor_rebuilds`
+    /// otherwise).
+    pub splice_corridor_rebuilds: usize,
+    /// Options of the connector OCPs (deadline replaced by the job's).
+    pub connector_options: planner::ocp::OcpOptions,
+    /// Intervals of each connector OCP.
+    pub connector_nodes: ConnectorNodes,
+}
+
+impl OcpSplicePlanner {
+    /// Default options for `vehicle`.
+    pub fn new(vehicle: VehicleParams) -> Self {
+        Self {
+            vehicle,
+            plan_options: Default::default(),
+            // Eq. 20's two-point constraint is on the state; the first interval holds the
+            // original's control at the first junction (the vehicle's command there), with its
+            // own step length. The last interval's control is free: holding the intended
+            // trajectory's control there (session 2) made every junction where the intended
+            // trajectory brakes at full speed infeasible (v_max + |a| h one node earlier), and
+            // those failing candidates dominated case 3's think (150 ms of connectors -> 21 ms).
+            // Both junction samples still equal the full states they join (a, omega included);
+            // the control switches at the second junction as it does at every node.
+            // A deterministic iteration cap instead of a wall-clock budget: connectors that need
+            // more SQP iterations are the long detours no selection would keep, and they
+            // dominated the think time (1-3 s each against 15-120 ms for the rest).
+            connector_options: planner::ocp::OcpOptions {
+                fix_last_interval_control: false,
+                free_boundary_steps: true,
+                max_sqp_iterations: CONNECTOR_MAX_SQP_ITERATIONS,
+                ..Default::default()
+            },
+            connector_nodes: ConnectorNodes::DEFAULT,
+            splice_intervals_per_s: SPLICE_INTENDED_INTERVALS_PER_S,
+            splice_min_intervals: SPLICE_INTENDED_MIN_INTERVALS,
+            splice_rk4_substeps: SPLICE_INTENDED_RK4_SUBSTEPS,
+            splice_corridor_rebuilds: planner::plan::PlanOptions::default().corridor_rebuilds,
+        }
+    }
+
+    fn plan_with(
+        &self,
+        req: &IntendedRequest<'_>,
+        mut options: planner::plan::PlanOptions,
+    ) -> Result<Trajectory, BoxError> {
+        options.deadline = req.deadline;
+        let out = planner::plan::plan(&planner::plan::PlanRequest {
+            vehicle: &self.vehicle,
+            bounds: *req.bounds,
+            obstacles: req.obstacles,
+            start: req.start,
+            goal: req.goal,
+            via: req.via,
+            options,
+        })?;
+        tracing::debug!(report = ?out.report, "splice planner: plan");
+        Ok(out.trajectory)
+    }
+}
+
+/// Intervals per second (of warm-start duration) of the think's intended plan; the planner's
+/// default for initial plans is 3. With [`SPLICE_INTENDED_RK4_SUBSTEPS`] RK4 sub-steps per
+/// interval the coarse grid still meets the verifier's defect tolerance (1e-3 against a fine
+/// re-integration): with one sub-step, legs at about 1.4 per s failed it and were re-planned with
+/// 50 % more intervals. Measured with `slave splice --scenario scenarios/paper.toml --case C
+/// --intended-intervals-per-s X --intended-min-intervals M --intended-rk4-substeps R` (release,
+/// 2 threads, legs in parallel, free boundary steps; best of 5 on an otherwise idle 2-core
+/// machine), intended plan wall time and integrated total:
+///
+/// | setting                               | case 2           | case 3           |
+/// |---------------------------------------|------------------|------------------|
+/// | 3 per s, min 20, 1 RK4 step (plan's)  | 199 ms, 17.97 s  | 86 ms, 21.43 s   |
+/// | 2 per s, min 10, 1 step (session 2)   | 68 ms, 17.93 s   | 34 ms, 19.45 s   |
+/// | 1.5 per s, min 8, 2 steps             | 49 ms, 17.93 s   | 34 ms, 18.41 s   |
+/// | 1 per s, min 8, 1 step                | 66 ms, 18.14 s   | 45 ms, 18.41 s   |
+/// | 1 per s, min 8, 2 steps (used)        | 26 ms, 17.99 s   | 25 ms, 18.47 s   |
+///
+/// The totals differ by a few percent between settings in both directions (different local
+/// optima of the intended plan), not systematically. Every intended plan is verified by the
+/// planner (fine RK4 re-integration, footprint against every obstacle every 5 cm) before it is
+/// returned, so fewer nodes cost no safety; a leg that fails is retried with 50 % more nodes.
+/// The corridor rebuild is kept: without it the total was 1.4 s worse on case 2.
+pub const SPLICE_INTENDED_INTERVALS_PER_S: f64 = 1.0;
+
+/// Smallest intervals per leg of the think's intended plan (the planner's default is 20, which
+/// over-resolves the short leg to a temporary goal); see [`SPLICE_INTENDED_INTERVALS_PER_S`].
+pub const SPLICE_INTENDED_MIN_INTERVALS: usize = 8;
+
+/// RK4 sub-steps per interval of the think's intended plan (the planner's default is 1); see
+/// [`SPLICE_INTENDED_INTERVALS_PER_S`].
+pub const SPLICE_INTENDED_RK4_SUBSTEPS: usize = 2;
+
+impl SplicePlanner for OcpSplicePlanner {
+    fn vehicle(&self) -> &VehicleParams {
+        &self.vehicle
+    }
+
+    fn intended(&self, req: &IntendedRequest<'_>) -> Result<Trajectory, BoxError> {
+        self.plan_with(req, self.plan_options.clone())
+    }
+
+    fn splice_intended(&self, req: &IntendedRequest<'_>) -> Result<Trajectory, BoxError> {
+        let mut options = self.plan_options.clone();
+        options.intervals_per_s = self.splice_intervals_per_s;
+        options.min_intervals = self.splice_min_intervals.clamp(1, options.max_intervals);
+        options.corridor_rebuilds = self.splice_corridor_rebuilds;
+        options.ocp.rk4_substeps = self.splice_rk4_substeps.max(1);
+        // From the moving vehicle the first leg's first interval holds the original's control:
+        // its own step length keeps it feasible (see `OcpOptions::free_boundary_steps`).
+        options.ocp.free_boundary_steps = true;
+        self.plan_with(req, options)
+    }
+
+    fn connector(
+        &self,
+        start: FullState,
+        goal: FullState,
+        deadline: Option<Instant>,
+    ) -> Result<Trajectory, BoxError> {
+        use planner::ocp::connector_guess;
+        let mut opts = self.connector_options.clone();
+        opts.deadline = deadline;
+        // The expected duration is the guess's own (trapezoidal profile along a Hermite curve);
+        // the OCP resamples the guess to its n + 1 nodes.
+        let guess = connector_guess(&self.vehicle, &start, &goal, DEFAULT_CONNECTOR_INTERVALS);
+        let n = self.connector_nodes.intervals(guess.duration_s());
+        // `solve_connector` tries slower-paced guesses when the full-pace one does not converge,
+        // all attempts together within the one iteration cap.
+        Ok(planner::ocp::solve_connector(&self.vehicle, start, goal, n, &opts)?.trajectory)
+    }
+
+    fn collision_free(&self, traj: &Trajectory, obstacles: &[Obstacle], bounds: &Bounds) -> bool {
+        planner::verify::collision_free(traj, &self.vehicle, obstacles, bounds)
+    }
+}
+
+/// A stand-in planner for unit tests: straight-line interpolation of the full state, double
+/// circle collision check at every sample.
+#[cfg(test)]
+pub(crate) mod test_support {
+    use super::*;
+    use crate::geometry::pose_is_clear;
+    use shared::state::TrajectorySample;
+
+    /// Interpolates the full state linearly over `2 + distance / 2` seconds in `n` intervals.
+    pub fn lerp_trajectory(start: FullState, goal: FullState, n: usize) -> Trajectory {
+        let d = ((goal.x_m - start.x_m).powi(2) + (goal.y_m - start.y_m).powi(2)).sqrt();
+        lerp_trajectory_over(start, goal, n, 2.0 + d / 2.0)
+    }
+
+    /// Interpolates the full state linearly over `t_f` seconds in `n` intervals.
+    pub fn lerp_trajectory_over(
+        start: FullState,
+        goal: FullState,
+        n: usize,
+        t_f: f64,
+    ) -> Trajectory {
+        let a = start.to_array();
+        let b = goal.to_array();
+        let samples = (0..=n)
+            .map(|k| {
+                let w = k as f64 / n as f64;
+                let l = |i: usize| a[i] + w * (b[i] - a[i]);
+                TrajectorySample {
+                    t_s: w * t_f,
+                    state: FullState {
+                        x_m: l(0),
+                        y_m: l(1),
+                        theta_rad: l(2),
+                        v_mps: l(3),
+                        phi_rad: l(4),
+                        a_mps2: l(5),
+                        omega_radps: l(6),
+                    },
+                }
+            })
+            .collect();
+        Trajectory { samples }
+    }
+
+    /// The stand-in planner. `intended` goes straight through the via points.
+    pub struct LerpPlanner {
+        pub vehicle: VehicleParams,
+        /// Connector calls fail when the goal x exceeds this (to exercise solver failures).
+        pub fail_connector_beyond_x_m: f64,
+        /// Connectors take `chord / this` seconds instead of `2 + chord / 2` (for the pruning
+        /// tests: with junction speeds and this speed at `v_max` the lower bound is tight).
+        pub connector_speed_mps: Option<f64>,
+    }
+
+    impl Default for LerpPlanner {
+        fn default() -> Self {
+            Self {
+                vehicle: VehicleParams::default(),
+                fail_connector_beyond_x_m: f64::INFINITY,
+                connector_speed_mps: None,
+            }
+        }
+    }
+
+    #[derive(Debug, thiserror::Error)]
+    #[error("stand-in connector refuses goal x = {0}")]
+    pub struct Refused(pub f64);
+
+    impl SplicePlanner for LerpPlanner {
+        fn vehicle(&self) -> &VehicleParams {
+            &self.vehicle
+        }
+
+        fn intended(&self, req: &IntendedRequest<'_>) -> Result<Trajectory, BoxError> {
+            let mut points = vec![req.start];
+            points.extend(req.via.iter().map(|p| FullState {
+                v_mps: 1.0,
+                ..FullState::at_rest(p.x, p.y, p.theta)
+            }));
+            points.push(req.goal);
+            let mut out = Trajectory::default();
+            for w in points.windows(2) {
+                let leg = lerp_trajectory(w[0], w[1], 20);
+                let t_off = out.end_time_s();
+                let skip = usize::from(!out.samples.is_empty());
+                out.samples
+                    .extend(leg.shifted(t_off).samples.into_iter().skip(skip));
+            }
+            Ok(out)
+        }
+
+        fn connector(
+            &self,
+            start: FullState,
+            goal: FullState,
+            _deadline: Option<Instant>,
+        ) -> Result<Trajectory, BoxError> {
+            if goal.x_m > self.fail_connector_beyond_x_m {
+                return Err(Box::new(Refused(goal.x_m)));
+            }
+            match self.connector_speed_mps {
+                Some(v) => {
+                    let d = (goal.x_m - start.x_m).hypot(goal.y_m - start.y_m);
+                    Ok(lerp_trajectory_over(start, goal, 10, (d / v).max(0.1)))
+                }
+                None => Ok(lerp_trajectory(start, goal, 10)),
+            }
+        }
+
+        fn collision_free(
+            &self,
+            traj: &Trajectory,
+            obstacles: &[Obstacle],
+            bounds: &Bounds,
+        ) -> bool {
+            traj.samples.iter().all(|s| {
+                pose_is_clear(
+                    &self.vehicle,
+                    obstacles,
+                    bounds,
+                    [s.state.x_m, s.state.y_m, s.state.theta_rad],
+                    0.0,
+                )
+            })
+        }
+    }
+}
+
+#[cfg(test)]
+mod real_tests {
+    use super::*;
+
+    #[test]
+    fn real_connector_meets_both_full_states() {
+        let p = OcpSplicePlanner::new(VehicleParams::default());
+        let start = FullState {
+            v_mps: 2.0,
+            a_mps2: 0.5,
+            phi_rad: 0.1,
+            omega_radps: -0.2,
+            ..FullState::at_rest(0.0, 0.0, 0.0)
+        };
+        let goal = FullState {
+            v_mps: 2.5,
+            a_mps2: -0.3,
+            phi_rad: -0.05,
+            omega_radps: 0.1,
+            ..FullState::at_rest(6.0, 2.0, 0.4)
+        };
+        let t = std::time::Instant::now();
+        let c = p.connector(start, goal, None).unwrap();
+        eprintln!(
+            "connector {:.3} s in {:.1} ms",
+            c.duration_s(),
+            t.elapsed().as_secs_f64() * 1e3
+        );
+        let first = c.samples[0].state.to_array();
+        let last = c.samples.last().unwrap().state.to_array();
+        for k in 0..7 {
+            assert!(
+                (first[k] - start.to_array()[k]).abs() < 1e-6,
+                "first {k}: {first:?}"
+            );
+            assert!(
+                (last[k] - goal.to_array()[k]).abs() < 1e-6,
+                "last {k}: {last:?}"
+            );
+        }
+    }
+}
