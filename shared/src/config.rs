@@ -32,6 +32,10 @@
 //! [timeouts]
 //! command_timeout_ms = 250.0   # default: 250 + largest master->slave delay
 //! state_timeout_ms = 250.0     # default: 250 + largest slave->master delay
+//! [timeouts.link]              # two hosts: while the vehicle's bridge publishes link statistics
+//! base_ms = 250.0              # command timeout = min(base + gain x measured one-way delay, cap)
+//! gain = 1.0
+//! cap_ms = 450.0               # beyond: every command is stale, the vehicle brakes
 //! ```
 
 use std::path::{Path, PathBuf};
@@ -41,6 +45,7 @@ use serde::{Deserialize, Serialize};
 use crate::clock::ms_to_ns;
 use crate::delay_line::DelayProfile;
 use crate::link::LinkConfig;
+use crate::link_stats::StalenessPolicy;
 use crate::scenario::line_of_offset;
 use crate::vehicle::VehicleParams;
 
@@ -132,6 +137,9 @@ pub struct Timeouts {
     pub command_timeout_ms: Option<f64>,
     /// Vehicle states older than this make the master raise a fault and cue neutral, ms.
     pub state_timeout_ms: Option<f64>,
+    /// Two hosts: the command timeout from the measured delay while the vehicle's bridge
+    /// publishes link statistics (instead of `command_timeout_ms`).
+    pub link: StalenessPolicy,
 }
 
 /// Base of the default timeouts, ms (the configured delay is added).
@@ -361,6 +369,10 @@ impl Config {
                 }
             }
         }
+        self.timeouts
+            .link
+            .validate()
+            .map_err(|(f, m)| (format!("timeouts.link.{f}"), m))?;
         Ok(())
     }
 
@@ -572,5 +584,23 @@ state_timeout_ms = 500.0
         assert_eq!(find_key_line(text, "delay.master_to_slave.loss"), Some(3));
         assert_eq!(find_key_line(text, "delay.slave_to_master.loss"), Some(5));
         assert_eq!(find_key_line(text, "gains.k_f1_mps_per_n"), None);
+    }
+
+    #[test]
+    fn the_two_host_staleness_policy_is_read_and_checked() {
+        let c = parse("[timeouts.link]\nbase_ms = 200.0\ncap_ms = 500.0\n").unwrap();
+        assert_eq!(c.timeouts.link.base_ms, 200.0);
+        assert_eq!(c.timeouts.link.gain, 1.0);
+        assert_eq!(c.timeouts.link.timeout_ms(Some(150.0)), 350.0);
+        assert_eq!(
+            Config::default().timeouts.link.timeout_ms(Some(150.0)),
+            400.0
+        );
+        let e = parse("[timeouts.link]\ncap_ms = 100.0\n").unwrap_err();
+        assert!(
+            e.to_string()
+                .starts_with("run.toml:2: timeouts.link.cap_ms"),
+            "{e}"
+        );
     }
 }

@@ -7,6 +7,8 @@
 //! - [`state`]: the one vehicle-state type `FullState` and the time-stamped trajectory sample.
 //! - [`messages`]: the zero-copy link messages `OperatorCommand` and `VehicleState`.
 //! - [`link`]: service names, link capacity settings, sequence tracking.
+//! - [`link_stats`]: the link statistics a two-host bridge publishes, and the two-host staleness
+//!   policy built on them.
 //! - [`config`]: the run configuration (TOML): vehicle, gains, rates, delay profiles, timeouts.
 //! - [`clock`]: the `Clock` trait, the real monotonic clock and the simulated clock.
 //! - [`delay_line`]: the seeded delay / jitter / loss line that holds received samples.
@@ -21,6 +23,7 @@ pub mod clock;
 pub mod config;
 pub mod delay_line;
 pub mod link;
+pub mod link_stats;
 pub mod messages;
 pub mod record;
 pub mod scenario;

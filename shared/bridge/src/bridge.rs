@@ -16,10 +16,10 @@ use crate::message::LinkMessage;
 use crate::shell::local::{LocalSink, LocalSource};
 use crate::shell::zenoh::{RawFrame, ZenohError, ZenohLink};
 use crate::side::Side;
-use crate::stats::{link_flags, LinkStats};
 use crate::sync::echo::EchoCell;
 use crate::uplink::Uplink;
 use crate::wire::{encode, MalformedReason, MAX_FRAME_LEN};
+use shared::link_stats::{link_flags, LinkStats};
 
 /// Why the bridge could not run.
 #[derive(Debug, thiserror::Error)]

@@ -15,12 +15,12 @@
 //! - [`zconfig`]: the Zenoh session configuration (QoS, links, mutual TLS, default-deny ACL).
 //! - [`tls`]: checks of the key and certificate files; [`certs`]: making a CA and device
 //!   certificates.
-//! - [`stats`]: the link statistics message published on each host.
-//! - [`staleness`]: the two-host command timeout policy.
 //!
 //! Shells: [`shell::zenoh`] (session, publishers, subscribers, link identities),
 //! [`shell::local`] (iceoryx2 services), [`bridge`] (threads, summary), [`probe`] (bare Zenoh
-//! ping-pong for the benches). [`hsc`] is the one place that names the project API this crate
+//! ping-pong for the benches). The link statistics message and the staleness policy are pure
+//! and live in `shared::link_stats`, their iceoryx2 QoS and reader in `hsc_ipc::link_stats`.
+//! [`hsc`] is the one place that names the project API this crate
 //! uses.
 
 pub mod bridge;
@@ -34,8 +34,6 @@ pub mod probe;
 pub mod restamp;
 pub mod shell;
 pub mod side;
-pub mod staleness;
-pub mod stats;
 pub mod sync;
 pub mod tls;
 pub mod uplink;

@@ -44,7 +44,7 @@ impl Side {
         }
     }
 
-    /// Numeric code used in [`crate::stats::LinkStats::side`].
+    /// Numeric code used in [`shared::link_stats::LinkStats::side`].
     pub fn code(self) -> u32 {
         match self {
             Side::Station => 0,

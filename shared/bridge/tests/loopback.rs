@@ -7,9 +7,9 @@ mod common;
 use std::time::Duration;
 
 use common::*;
-use hsc_link::shell::local::LinkStatsReader;
+use hsc_ipc::link_stats::LinkStatsReader;
 use hsc_link::side::Side;
-use hsc_link::stats::link_flags;
+use shared::link_stats::link_flags;
 
 struct Pair {
     pki: Pki,
@@ -103,13 +103,12 @@ fn commands_and_states_cross_the_pair_with_their_true_age() {
     let mut vehicle = p.vehicle(&[]);
     let mut m = MasterProbe::new(&p.sp);
     let mut s = SlaveProbe::new(&p.vp);
-    let mut stats = LinkStatsReader::open(&p.sp, "test_stats").unwrap();
+    let stats_node = hsc_ipc::node::IpcNode::new(&p.sp, "test_stats").unwrap();
+    let mut stats = LinkStatsReader::open(&stats_node).unwrap();
     let (cmds, states) = exchange(&mut m, &mut s, Duration::from_secs(8), |_| {});
     // The station's link statistics on its own host.
-    let st = stats
-        .latest()
-        .unwrap()
-        .expect("the station publishes link statistics");
+    stats.poll(hsc_link::hsc::mono_now_ns()).unwrap();
+    let st = *stats.last().expect("the station publishes link statistics");
     assert!(
         st.has(link_flags::PEER_PRESENT) && st.has(link_flags::ESTIMATE_VALID),
         "{st:?}"
@@ -135,6 +134,7 @@ fn commands_and_states_cross_the_pair_with_their_true_age() {
     );
     assert!(st.peer_silence_ns < 200_000_000, "{st:?}");
     drop(stats);
+    drop(stats_node);
     let ss = station.stop();
     let vs = vehicle.stop();
     assert!(

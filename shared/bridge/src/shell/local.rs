@@ -1,29 +1,16 @@
 //! The host side of a bridge: the iceoryx2 services the master or slave use, opened with the
 //! same QoS they use (so the local processes do not change), plus the link statistics service.
 //! A [`LocalSource`] takes the messages this host produces; a [`LocalSink`] publishes the
-//! peer's messages and the statistics. iceoryx2 ports are not `Send`: each thread opens its own.
+//! peer's messages and the statistics (their QoS and reader: `hsc_ipc::link_stats`). iceoryx2
+//! ports are not `Send`: each thread opens its own.
+
+use hsc_ipc::link_stats::link_stats_qos;
+use shared::link_stats::{LinkStats, LINK_STATS_SERVICE};
 
 use crate::hsc::{
-    link_qos, DelayProfile, IpcError, IpcNode, LinkQos, LinkReceiver, LinkRxStats, LinkSender,
-    RunConfig,
+    link_qos, DelayProfile, IpcError, IpcNode, LinkReceiver, LinkRxStats, LinkSender, RunConfig,
 };
 use crate::message::LinkMessage;
-use crate::stats::{LinkStats, LINK_STATS_SERVICE};
-
-/// QoS of [`LINK_STATS_SERVICE`], independent of any configuration so that every reader opens
-/// it identically: the latest few samples, one in history for late joiners.
-pub fn link_stats_qos() -> LinkQos {
-    LinkQos {
-        subscriber_max_borrowed_samples: 4,
-        subscriber_max_buffer_size: 4,
-        history_size: 1,
-        max_publishers: 2,
-        max_subscribers: 8,
-        max_nodes: 16,
-        publisher_max_loaned_samples: 2,
-        enable_safe_overflow: true,
-    }
-}
 
 /// Messages of type `M` published on this host (by the master or slave).
 #[derive(Debug)]
@@ -91,50 +78,5 @@ impl<M: LinkMessage> LocalSink<M> {
     /// Publishes the statistics.
     pub fn publish_stats(&mut self, s: LinkStats) -> Result<usize, IpcError> {
         self.stats.send(s)
-    }
-}
-
-/// Reads the link statistics published under a prefix (tests, monitors; the master and slave
-/// will read them the same way).
-#[derive(Debug)]
-pub struct LinkStatsReader {
-    _node: IpcNode,
-    rx: LinkReceiver<LinkStats>,
-    last: Option<LinkStats>,
-}
-
-impl crate::hsc::Stamped for LinkStats {
-    fn seq(&self) -> u64 {
-        self.seq
-    }
-    fn stamp_ns(&self) -> u64 {
-        self.stamp_ns
-    }
-}
-
-impl LinkStatsReader {
-    /// Subscribes under `prefix`.
-    pub fn open(prefix: &str, node_name: &str) -> Result<Self, IpcError> {
-        let node = IpcNode::new(prefix, node_name)?;
-        let rx = node.receiver::<LinkStats>(
-            LINK_STATS_SERVICE,
-            &link_stats_qos(),
-            DelayProfile::default(),
-            0,
-        )?;
-        Ok(Self {
-            _node: node,
-            rx,
-            last: None,
-        })
-    }
-
-    /// The newest statistics received so far.
-    pub fn latest(&mut self) -> Result<Option<LinkStats>, IpcError> {
-        self.rx.pump()?;
-        while let Some(r) = self.rx.pop_due(u64::MAX) {
-            self.last = Some(*r.item.payload());
-        }
-        Ok(self.last)
     }
 }
