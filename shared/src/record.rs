@@ -15,6 +15,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::link_stats::{link_flags, LinkStats};
 use crate::scenario::{Bounds, Pose};
 use crate::state::{FullState, TrajectorySample};
 use crate::vehicle::VehicleParams;
@@ -205,6 +206,72 @@ pub struct RevealRec {
     pub obstacle_index: usize,
 }
 
+/// The link statistics of the host's two-host bridge, as the master or slave read them (only
+/// when a bridge runs on the host).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct LinkStatsRec {
+    /// Session time, s.
+    pub t_s: f64,
+    /// Smallest round trip in the bridge's window, ms.
+    pub rtt_min_ms: f64,
+    /// Median round trip, ms.
+    pub rtt_p50_ms: f64,
+    /// 90th-percentile round trip, ms.
+    pub rtt_p90_ms: f64,
+    /// Peer clock minus ours, ms.
+    pub offset_ms: f64,
+    /// The offset is within +- this of the truth, ms.
+    pub offset_bound_ms: f64,
+    /// Rate of the peer's clock relative to ours, ppm.
+    pub drift_ppm: f64,
+    /// Measured one-way delay of the data arriving on this host (median restamped age), ms.
+    pub one_way_ms: f64,
+    /// Largest restamped age in the window, ms.
+    pub rx_age_max_ms: f64,
+    /// Loss over the window, parts per million.
+    pub loss_ppm: u32,
+    /// Frames received from the peer.
+    pub frames_received: u64,
+    /// Frames missing from the peer's sequence.
+    pub frames_lost: u64,
+    /// Malformed frames from the peer.
+    pub malformed: u64,
+    /// Peer restarts seen.
+    pub peer_restarts: u32,
+    /// A frame from the peer arrived recently.
+    pub peer_present: bool,
+    /// The clock offset is estimated (arrivals are forwarded).
+    pub estimate_valid: bool,
+    /// The command timeout the slave applies from these statistics, ms (0 on the master).
+    pub command_timeout_ms: f64,
+}
+
+impl LinkStatsRec {
+    /// The record of `s` at session time `t_s`, with the reader's command timeout (0: none).
+    pub fn new(t_s: f64, s: &LinkStats, command_timeout_ms: f64) -> Self {
+        let ms = |ns: u64| ns as f64 * 1e-6;
+        Self {
+            t_s,
+            rtt_min_ms: ms(s.rtt_min_ns),
+            rtt_p50_ms: ms(s.rtt_p50_ns),
+            rtt_p90_ms: ms(s.rtt_p90_ns),
+            offset_ms: s.offset_ns as f64 * 1e-6,
+            offset_bound_ms: ms(s.offset_bound_ns),
+            drift_ppm: s.drift_ppb as f64 * 1e-3,
+            one_way_ms: ms(s.rx_age_p50_ns),
+            rx_age_max_ms: ms(s.rx_age_max_ns),
+            loss_ppm: s.loss_ppm,
+            frames_received: s.frames_received,
+            frames_lost: s.frames_lost,
+            malformed: s.malformed,
+            peer_restarts: s.peer_restarts,
+            peer_present: s.has(link_flags::PEER_PRESENT),
+            estimate_valid: s.has(link_flags::ESTIMATE_VALID),
+            command_timeout_ms,
+        }
+    }
+}
+
 /// The channel table: one row per record kind, and everything derived from it (the topic
 /// constants, the [`Record`] enum, its topic / JSON encoding / decoding, and [`channels`]).
 ///
@@ -300,6 +367,9 @@ channel_table! {
     /// Obstacle revealed.
     Reveal(RevealRec) => TOPIC_REVEAL = "/perception/reveal", "teleop.Reveal",
         RevealRec::default();
+    /// Link statistics of the host's bridge (two hosts).
+    LinkStats(LinkStatsRec) => TOPIC_LINK_STATS = "/link/stats", "teleop.LinkStats",
+        LinkStatsRec::default();
 }
 
 /// One channel of a recording: its topic and the JSON Schema of its messages.
@@ -414,7 +484,7 @@ mod tests {
     #[test]
     fn schemas_list_every_serialised_field_with_its_type() {
         let table = channels();
-        assert_eq!(table.len(), 11, "one channel per record kind");
+        assert_eq!(table.len(), 12, "one channel per record kind");
         let schema = |topic: &str| -> serde_json::Value {
             let c = table.iter().find(|c| c.topic == topic).expect(topic);
             serde_json::from_str(&c.schema).expect("valid JSON")

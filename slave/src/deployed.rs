@@ -15,8 +15,9 @@ use hsc_record::{spawn_recorder, RecordSender, RecorderThread};
 use session::setup::{setup_case, CaseSetup, SetupOptions};
 use session::{Session, SessionPlanner, WorkerThink};
 use shared::config::Config;
+use shared::link_stats::LinkStats;
 use shared::messages::{OperatorCommand, VehicleState};
-use shared::record::{NullSink, Record, RecordSink};
+use shared::record::{LinkStatsRec, NullSink, Record, RecordSink};
 
 /// Margin between a think's deadline and the vehicle reaching the splice's first junction, s.
 pub const THINK_DEADLINE_MARGIN_S: f64 = 0.1;
@@ -31,6 +32,7 @@ pub struct Wired {
     session: Option<Session>,
     think: WorkerThink,
     recorder: Option<(RecordSender, RecorderThread)>,
+    start_ns: u64,
 }
 
 impl Wired {
@@ -73,6 +75,7 @@ impl Wired {
             session: None,
             think,
             recorder,
+            start_ns: 0,
         })
     }
 
@@ -81,6 +84,7 @@ impl Wired {
         if self.session.is_none() {
             let c = cmd?;
             let start_ns = c.stamp_ns.min(now_ns);
+            self.start_ns = start_ns;
             match Session::new(self.setup.session.clone(), &self.model, start_ns) {
                 Ok(s) => self.session = Some(s),
                 Err(e) => {
@@ -99,6 +103,24 @@ impl Wired {
             None => &mut null,
         };
         Some(session.step(now_ns, cmd, &mut self.think, sink))
+    }
+
+    /// Commands older than `ns` are stale from the next step on (the two-host policy).
+    pub fn set_command_timeout_ns(&mut self, ns: u64) {
+        self.setup.session.command_timeout_ns = ns;
+        if let Some(s) = self.session.as_mut() {
+            s.set_command_timeout_ns(ns);
+        }
+    }
+
+    /// Records the bridge's link statistics that arrived at `now_ns` with the command timeout
+    /// they give (once the session started; nothing without `--record`).
+    pub fn record_link_stats(&mut self, now_ns: u64, stats: &LinkStats, timeout_ns: u64) {
+        if let (Some(_), Some((tx, _))) = (&self.session, &mut self.recorder) {
+            let t_s = now_ns.saturating_sub(self.start_ns) as f64 * 1e-9;
+            let rec = LinkStatsRec::new(t_s, stats, timeout_ns as f64 * 1e-6);
+            tx.push(now_ns, Record::LinkStats(rec));
+        }
     }
 
     /// Finishes the recording (call on exit, including after SIGINT/SIGTERM).

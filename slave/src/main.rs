@@ -5,9 +5,11 @@
 //!
 //! - [`cli`]: one module per subcommand (`run` is the default mode).
 //! - [`deployed`]: the wired session inside the `slave` process (think worker, recorder).
+//! - [`link`]: the two-host bridge's link statistics: command timeout, measured round trip.
 
 mod cli;
 mod deployed;
+mod link;
 
 use clap::{Parser, Subcommand};
 

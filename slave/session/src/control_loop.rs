@@ -78,6 +78,11 @@ impl SlaveCore {
         }
     }
 
+    /// Commands older than `ns` are stale from the next step on (the two-host policy).
+    pub fn set_command_timeout_ns(&mut self, ns: u64) {
+        self.command_timeout_ns = ns;
+    }
+
     /// One step at `now_ns`; `newest_command` is the command delivered since the last step.
     pub fn step(&mut self, now_ns: u64, newest_command: Option<&OperatorCommand>) -> VehicleState {
         let mut faults = 0;

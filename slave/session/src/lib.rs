@@ -783,6 +783,11 @@ impl Session {
         );
     }
 
+    /// Commands older than `ns` are stale from the next step on (the two-host policy).
+    pub fn set_command_timeout_ns(&mut self, ns: u64) {
+        self.p.command_timeout_ns = ns;
+    }
+
     /// One control step at `now_ns` with the command delivered since the last step.
     pub fn step(
         &mut self,

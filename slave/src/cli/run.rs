@@ -4,7 +4,8 @@
 //! release time of the next held command, so commands leave the delay line when they are due
 //! (the measured command age is the injected delay, not the delay rounded up to a tick). Each
 //! tick runs [`SlaveCore::step`] with the newest delivered command and publishes the
-//! [`VehicleState`].
+//! [`VehicleState`]. With a two-host bridge on this host, each tick also takes the command
+//! timeout from its link statistics ([`LinkInput`]) and records them.
 
 use std::path::PathBuf;
 use std::sync::atomic::Ordering;
@@ -22,6 +23,8 @@ use shared::link::{OPERATOR_COMMAND_SERVICE, VEHICLE_STATE_SERVICE};
 use shared::messages::{OperatorCommand, VehicleState};
 use shared::scenario::{Pose, Scenario};
 use shared::stats::{Event, EventLog, PercentilesMs, PercentilesUs, UsHistogram};
+
+use crate::link::LinkInput;
 
 /// Arguments of the default (`run`) mode.
 #[derive(Debug, clap::Args)]
@@ -101,6 +104,9 @@ pub struct SlaveSummary {
     pub events: Vec<Event>,
     /// Core counters.
     pub core: SlaveCoreStats,
+    /// The two-host link, from the vehicle bridge's statistics (absent without a bridge).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub link: Option<crate::link::LinkSummary>,
     /// The effective configuration.
     pub config: Config,
 }
@@ -143,6 +149,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         VEHICLE_STATE_SERVICE,
         &link_qos(&config.link, config.rates.slave_hz),
     )?;
+    let mut link = LinkInput::open(&node, &config)?;
     if args.realtime {
         for w in enable_realtime(80).warnings {
             eprintln!("slave: warning: {w}");
@@ -206,6 +213,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             break;
         }
         lateness.record_ns(wake.lateness_ns);
+        let arrived = link.poll(now_ns).unwrap_or_else(|_| {
+            link_errors += 1;
+            None
+        });
+        let timeout_ns = link.command_timeout_ns(now_ns);
+        core.set_command_timeout_ns(timeout_ns);
+        if let Some(w) = wired.as_mut() {
+            w.set_command_timeout_ns(timeout_ns);
+            if let Some(s) = &arrived {
+                w.record_link_stats(now_ns, s, timeout_ns);
+            }
+        }
         let cmd = pending.take();
         let state = match wired.as_mut().and_then(|w| w.step(now_ns, cmd.as_ref())) {
             Some(s) => s,
@@ -272,6 +291,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         obstacles,
         events: events.events().to_vec(),
         core: core.stats(),
+        link: link.summary(clock.now_ns()),
         config,
     };
     if let Some(path) = &args.common.summary_json {

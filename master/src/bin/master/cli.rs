@@ -2,13 +2,16 @@
 //!
 //! Each 50 Hz cycle, on absolute deadlines (`clock_nanosleep(TIMER_ABSTIME)`): read the newest
 //! force, take the vehicle states that are due from the delay line, run [`MasterCore::step`],
-//! publish the command, hand the cue to the force source, record lateness and work time.
+//! publish the command, hand the cue to the force source, record lateness and work time. With a
+//! two-host bridge on this host, take its link statistics too: into the summary and, with
+//! `--record`, onto the recording's `/link/stats` channel.
 
 use std::path::PathBuf;
 use std::sync::atomic::Ordering;
 
 use anyhow::Context;
 use hsc_cli::CommonArgs;
+use hsc_ipc::link_stats::LinkStatsReader;
 use hsc_ipc::node::{start_node, StartedNode};
 use hsc_ipc::qos::link_qos;
 use hsc_ipc::rt::{enable_realtime, Periodic};
@@ -18,7 +21,9 @@ use serde::Serialize;
 use shared::clock::{Clock, MonotonicClock, NS_PER_S};
 use shared::config::Config;
 use shared::link::{OPERATOR_COMMAND_SERVICE, VEHICLE_STATE_SERVICE};
+use shared::link_stats::LinkStats;
 use shared::messages::{OperatorCommand, VehicleState};
+use shared::record::{LinkStatsRec, Record};
 use shared::stats::{
     CycleLog, CycleRecord, Event, EventLog, PercentilesMs, PercentilesUs, UsHistogram,
 };
@@ -43,6 +48,21 @@ pub struct Args {
     /// Write per-cycle timing (cycle, lateness_ns, work_ns, missed_before) as CSV at exit.
     #[arg(long, value_name = "PATH")]
     pub cycle_log: Option<PathBuf>,
+    /// Record the station bridge's link statistics (`/link/stats`) to this MCAP file (two hosts;
+    /// finished on exit, including SIGINT/SIGTERM).
+    #[arg(long, value_name = "FILE")]
+    pub record: Option<PathBuf>,
+}
+
+/// What the master's summary says about the two-host link (only when a bridge published).
+#[derive(Debug, Clone, Serialize)]
+pub struct MasterLinkSummary {
+    /// Link statistics received from the station's bridge.
+    pub stats_received: u64,
+    /// The bridge's measured round trip (median of its window) in its newest statistics, ms.
+    pub rtt_p50_ms: f64,
+    /// The newest statistics.
+    pub last: LinkStats,
 }
 
 /// The master's summary JSON (fields of issue 2, plus extras).
@@ -84,6 +104,9 @@ pub struct MasterSummary {
     pub core: MasterCoreStats,
     /// The effective configuration.
     pub config: Config,
+    /// The two-host link, from the station bridge's statistics (absent without a bridge).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub link: Option<MasterLinkSummary>,
     /// Serial joystick link statistics (`--joystick serial:...` only).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub joystick_link: Option<master_core::force_source::LinkStats>,
@@ -109,6 +132,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         config.delay.slave_to_master,
         config.seed ^ 0x5eed_0002,
     )?;
+    let mut link_stats = LinkStatsReader::open(&node)?;
+    let mut link_stats_received = 0u64;
+    let recorder = match &args.record {
+        Some(p) => Some(hsc_record::spawn_recorder(p, 1_024)?),
+        None => None,
+    };
     let realtime_fifo = if args.realtime {
         let st = enable_realtime(args.rt_priority);
         for w in &st.warnings {
@@ -167,6 +196,17 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             age.record_ns(now_ns.saturating_sub(s.stamp_ns));
             newest = Some(s);
         }
+        match link_stats.poll(now_ns) {
+            Ok(Some(s)) => {
+                link_stats_received += 1;
+                if let Some((tx, _)) = &recorder {
+                    let t_s = now_ns.saturating_sub(start_ns) as f64 * 1e-9;
+                    tx.push(now_ns, Record::LinkStats(LinkStatsRec::new(t_s, &s, 0.0)));
+                }
+            }
+            Ok(None) => {}
+            Err(_) => link_errors += 1,
+        }
         let (cmd, cue) = core.step(now_ns, force, newest.as_ref());
         if sender.send(cmd).is_err() {
             link_errors += 1;
@@ -220,6 +260,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         cycles += 1;
     }
 
+    if let Some((tx, th)) = recorder {
+        drop(tx);
+        let st = th.finish()?;
+        eprintln!(
+            "master: recording finished: {} records written, {} dropped",
+            st.written, st.dropped
+        );
+    }
     let rx = receiver.stats();
     let summary = MasterSummary {
         cycles,
@@ -240,6 +288,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         events: events.events().to_vec(),
         core: core.stats(),
         config,
+        link: link_stats.last().map(|last| MasterLinkSummary {
+            stats_received: link_stats_received,
+            rtt_p50_ms: last.rtt_p50_ns as f64 * 1e-6,
+            last: *last,
+        }),
         joystick_link: source.link_stats(),
     };
     if let Some(path) = &args.common.summary_json {
