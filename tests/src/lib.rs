@@ -4,6 +4,9 @@
 //!
 //! The binaries must be built first (`cargo build --workspace --bins`); they are found next to
 //! the test executable (`target/<profile>/deps/<test>` -> `target/<profile>/<bin>`).
+//!
+//! [`netns`]: two hosts on one machine (network namespaces, the `delay-relay` binary of this
+//! crate, nftables), shared with the bridge benches.
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
@@ -11,6 +14,8 @@ use std::sync::atomic::{AtomicU32, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context};
+
+pub mod netns;
 
 /// Common start of every prefix the tests use (`.ci/run` removes `/dev/shm/hsct_*`).
 pub const TEST_PREFIX_ROOT: &str = "hsct_";
