@@ -33,7 +33,7 @@ fn main() -> anyhow::Result<()> {
     let scenario = Scenario::paper()?;
     let planner = OcpSplicePlanner::new(scenario.vehicle);
     let job = case2_think(&scenario, &planner, SamplingSettings::default())
-        .map_err(|e| anyhow::anyhow!(session::error_chain(&e)))?
+        .map_err(|e| anyhow::anyhow!(session::think_port::error_chain(&e)))?
         .job;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(THREADS)
@@ -43,7 +43,7 @@ fn main() -> anyhow::Result<()> {
     let (mut int_ms, mut conn_ms, mut solved) = (0.0, 0.0, 0);
     for _ in 0..RUNS {
         let t = Instant::now();
-        let out = pool.install(|| think(&planner, &job, &|| false))?;
+        let out = pool.install(|| think(&planner, &job, None, &|| false))?;
         hist.record(t.elapsed().as_micros().max(1) as u64)?;
         cost_s = out.selection.integrated.trajectory.duration_s();
         int_ms += out.intended_ms;

@@ -331,7 +331,7 @@ fn case2_think(settings: &Settings, scenario: &Scenario) -> Row {
     let run = || -> Result<(Summary, f64, ThinkSplit), String> {
         let planner = OcpSplicePlanner::new(scenario.vehicle);
         let job = splice::cases::case2_think(scenario, &planner, sampling)
-            .map_err(|e| session::error_chain(&e))?
+            .map_err(|e| session::think_port::error_chain(&e))?
             .job;
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(2)
@@ -342,7 +342,7 @@ fn case2_think(settings: &Settings, scenario: &Scenario) -> Row {
         let mut split = (0.0, 0.0, 0usize, 0usize);
         let s = time_reps(settings.kernel_reps_slow, 1, || {
             let out = pool
-                .install(|| think(&planner, &job, &|| false))
+                .install(|| think(&planner, &job, None, &|| false))
                 .map_err(|e| e.to_string())?;
             cost_s = out.selection.integrated.trajectory.duration_s();
             split.0 += out.intended_ms;

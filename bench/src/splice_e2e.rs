@@ -103,6 +103,8 @@ pub fn analyse(records: &[(u64, Record)]) -> SpliceLatencies {
     let mut last_change: Option<(u64, Option<u64>)> = None;
     // job id -> (change log time, master stamp)
     let mut open: BTreeMap<u32, (u64, Option<u64>)> = BTreeMap::new();
+    // (log time, id) of the newest operator job not yet matched to its change
+    let mut last_job: Option<(u64, u32)> = None;
     for (t_ns, r) in records {
         let t_ns = *t_ns;
         match r {
@@ -113,11 +115,22 @@ pub fn analyse(records: &[(u64, Record)]) -> SpliceLatencies {
                     .filter(|(t, age)| *t == t_ns && age.is_finite() && *age >= 0.0)
                     .map(|(_, age)| t_ns.saturating_sub((age * 1e6).round() as u64));
                 last_change = Some((t_ns, stamp));
+                // The session records the job a change submits before the change itself.
+                if let Some(id) = last_job
+                    .take()
+                    .filter(|(t, _)| *t == t_ns)
+                    .map(|(_, id)| id)
+                {
+                    out.jobs += 1;
+                    open.insert(id, (t_ns, stamp));
+                }
             }
             Record::ThinkJob(j) => {
                 if let Some((tc, stamp)) = last_change.filter(|(tc, _)| *tc == t_ns) {
                     out.jobs += 1;
                     open.insert(j.job_id, (tc, stamp));
+                } else if j.origin == shared::record::AdoptionReason::OperatorSplice {
+                    last_job = Some((t_ns, j.job_id));
                 }
             }
             Record::ThinkResult(res) => {
@@ -170,7 +183,7 @@ pub fn operator_forces_csv() -> Result<(String, f64), String> {
     let sim = lockstep::run(
         &setup,
         &model,
-        session::SessionPlanner::new(setup.config.vehicle),
+        session::think_port::SessionPlanner::new(setup.config.vehicle),
         &lockstep::SimOptions::default(),
     )
     .map_err(|e| format!("lockstep run of case {CASE}: {e}"))?;
@@ -372,6 +385,7 @@ mod tests {
                 theta: 0.0,
             },
             t0_traj_s: 0.0,
+            origin: shared::record::AdoptionReason::OperatorSplice,
         })
     }
     fn result(id: u32, adopted: bool, message: &str) -> Record {

@@ -99,8 +99,8 @@ pub struct TrajectoryRec {
     pub t_s: f64,
     /// Version (0 = initial plan).
     pub version: u32,
-    /// `initial`, `splice`, ...
-    pub reason: String,
+    /// What produced the trajectory.
+    pub reason: AdoptionReason,
     /// The tracker's reference time on the trajectory at adoption, s (splices keep the time
     /// axis of the trajectory they replace).
     pub tau_at_adoption_s: f64,
@@ -119,6 +119,15 @@ pub struct IntentionRec {
     pub sector_angle_rad: f64,
     /// Posterior probability of the decoded state.
     pub posterior: f64,
+    /// The intention the change detector has committed after this command
+    /// ([`crate::messages::INTENTION_NONE`] when none: never committed, or the stick was
+    /// released).
+    #[serde(default = "intention_none")]
+    pub committed: u32,
+}
+
+fn intention_none() -> u32 {
+    crate::messages::INTENTION_NONE
 }
 
 /// A detected intention change.
@@ -132,6 +141,34 @@ pub struct IntentionChangeRec {
     pub to_state: u32,
     /// Sector angle of the new state, rad.
     pub sector_angle_rad: f64,
+    /// What the session did with the change.
+    #[serde(default)]
+    pub action: IntentionAction,
+}
+
+/// What the session did with an intention change (`IntentionChangeRec::action`), recorded by
+/// its stable snake_case name: a change is never dropped without saying why.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum IntentionAction {
+    /// Straight ahead (below the smallest sector angle that replans): no replan.
+    #[default]
+    StraightAhead,
+    /// No trajectory is being tracked yet: no replan.
+    NoTrajectory,
+    /// No feasible temporary goal (a `temp_goal` fault says why).
+    NoTempGoal,
+    /// A splice job through its temporary goal was submitted (no job was outstanding).
+    Submitted,
+    /// Its temporary goal moved beyond the supersede distance: a new job superseded the
+    /// outstanding one.
+    Superseded,
+    /// Its temporary goal lies within the supersede distance of the outstanding job's: merged
+    /// into that job (a retry uses the newest temporary goal).
+    Merged,
+    /// Beyond the supersede distance, but the outstanding job was already superseded the
+    /// allowed number of times in a row: submitted as soon as the outstanding job finishes.
+    Deferred,
 }
 
 /// A job handed to the think worker.
@@ -145,6 +182,9 @@ pub struct ThinkJobRec {
     pub goal: Pose,
     /// Trajectory time at which the job branches off the current trajectory, s.
     pub t0_traj_s: f64,
+    /// What the job is for: the reason its trajectory is adopted under.
+    #[serde(default)]
+    pub origin: AdoptionReason,
 }
 
 /// The outcome of a think job.
@@ -166,6 +206,97 @@ pub struct ThinkResultRec {
     pub message: String,
 }
 
+/// What produced an adopted trajectory, recorded by its stable snake_case name
+/// (`TrajectoryRec::reason`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AdoptionReason {
+    /// The first plan from the start to the goal.
+    #[default]
+    Initial,
+    /// A splice through the temporary goal of an operator's intention change (eq. 18).
+    OperatorSplice,
+    /// A splice straight toward the goal (and the known middle goals), requested by the
+    /// session itself because the trajectory was blocked and no usable intention arrived
+    /// within the operator timeout.
+    FallbackSplice,
+    /// A fresh plan from the standing vehicle while blocked at its stop.
+    Restart,
+}
+
+impl AdoptionReason {
+    /// The recorded name.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Initial => "initial",
+            Self::OperatorSplice => "operator_splice",
+            Self::FallbackSplice => "fallback_splice",
+            Self::Restart => "restart",
+        }
+    }
+
+    /// Whether the trajectory is spliced into its predecessor (continuous at the junction).
+    pub fn is_splice(self) -> bool {
+        matches!(self, Self::OperatorSplice | Self::FallbackSplice)
+    }
+}
+
+impl std::fmt::Display for AdoptionReason {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// Machine-readable fault and event codes (`FaultRec::code`), recorded by their stable
+/// snake_case names.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FaultCode {
+    /// A command with a non-finite field was rejected.
+    #[default]
+    CommandRejected,
+    /// The vehicle was placed at the planner's collision-free start.
+    StartMoved,
+    /// A splice that failed, overran its deadline or whose junction was passed is re-requested.
+    ThinkRetry,
+    /// No temporary goal for an intention change.
+    TempGoal,
+    /// The current trajectory is blocked: the stop cap engaged.
+    StopBeforeObstacle,
+    /// The current trajectory is collision-free again: the stop cap released.
+    TrajectoryUnblocked,
+    /// The think port refused a job.
+    SubmitFailed,
+    /// No usable intention arrived within the operator timeout after the trajectory was
+    /// blocked: the session requests the fallback splice.
+    OperatorTimeout,
+    /// The command link went stale (no fresh command within the timeout).
+    CommandStale,
+}
+
+impl FaultCode {
+    /// The recorded name.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::CommandRejected => "command_rejected",
+            Self::StartMoved => "start_moved",
+            Self::ThinkRetry => "think_retry",
+            Self::TempGoal => "temp_goal",
+            Self::StopBeforeObstacle => "stop_before_obstacle",
+            Self::TrajectoryUnblocked => "trajectory_unblocked",
+            Self::SubmitFailed => "submit_failed",
+            Self::OperatorTimeout => "operator_timeout",
+            Self::CommandStale => "command_stale",
+        }
+    }
+}
+
+impl std::fmt::Display for FaultCode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
 /// A fault raised by either process.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct FaultRec {
@@ -174,7 +305,7 @@ pub struct FaultRec {
     /// Which part raised it.
     pub source: String,
     /// Short machine-readable code.
-    pub code: String,
+    pub code: FaultCode,
     /// Human-readable detail.
     pub message: String,
 }
@@ -384,6 +515,7 @@ impl ThinkJobRec {
                 theta: 0.0,
             },
             t0_traj_s: 0.0,
+            origin: AdoptionReason::Initial,
         }
     }
 }
@@ -410,6 +542,39 @@ impl RecordSink for NullSink {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn codes_and_reasons_are_recorded_by_their_stable_names() {
+        use FaultCode::*;
+        for c in [
+            CommandRejected,
+            StartMoved,
+            ThinkRetry,
+            TempGoal,
+            StopBeforeObstacle,
+            TrajectoryUnblocked,
+            SubmitFailed,
+            OperatorTimeout,
+            CommandStale,
+        ] {
+            let json = serde_json::to_string(&c).unwrap();
+            assert_eq!(json, format!("\"{}\"", c.as_str()));
+            assert_eq!(serde_json::from_str::<FaultCode>(&json).unwrap(), c);
+        }
+        for r in [
+            AdoptionReason::Initial,
+            AdoptionReason::OperatorSplice,
+            AdoptionReason::FallbackSplice,
+            AdoptionReason::Restart,
+        ] {
+            let json = serde_json::to_string(&r).unwrap();
+            assert_eq!(json, format!("\"{}\"", r.as_str()));
+            assert_eq!(serde_json::from_str::<AdoptionReason>(&json).unwrap(), r);
+        }
+        // The names the reports and older recordings use.
+        assert_eq!(StopBeforeObstacle.as_str(), "stop_before_obstacle");
+        assert_eq!(AdoptionReason::Restart.as_str(), "restart");
+    }
 
     #[test]
     fn schemas_list_every_serialised_field_with_its_type() {

@@ -6,6 +6,10 @@
 //! share CLOCK_MONOTONIC on one host), so the case's t0 (obstacle reveal, middle goals) is measured
 //! from the moment the operator's joystick came alive. Until then the caller's direct-drive core
 //! holds the vehicle still.
+//!
+//! The session's parameters and the HMM model are checked when the shell is built
+//! ([`Wired::new`]), before the loop starts: a session that cannot start is reported once and
+//! the process exits non-zero; it never falls back to direct drive.
 
 use std::path::Path;
 
@@ -13,7 +17,8 @@ use anyhow::Context;
 use hir::GaussianHmm;
 use hsc_record::{spawn_recorder, RecordSender, RecorderThread};
 use session::setup::{setup_case, CaseSetup, SetupOptions};
-use session::{Session, SessionPlanner, WorkerThink};
+use session::think_port::{SessionPlanner, WorkerThink};
+use session::{Session, SessionError};
 use shared::config::Config;
 use shared::messages::{OperatorCommand, VehicleState};
 use shared::record::{NullSink, Record, RecordSink};
@@ -60,9 +65,11 @@ impl Wired {
         setup.session.command_timeout_ns = config.command_timeout_ns();
         // The deadline follows the splice's geometry (see `session`): the time until the
         // earliest junction minus this margin.
-        setup.session.think_deadline_s = Some(THINK_DEADLINE_MARGIN_S);
+        setup.session.think.deadline_margin_s = Some(THINK_DEADLINE_MARGIN_S);
+        // Fails here, once, with the reason, rather than at the first command.
+        Session::new(setup.session.clone(), &model, 0).context("cannot start the session")?;
         let think = WorkerThink::spawn(SessionPlanner::new(config.vehicle), 2)
-            .map_err(|e| anyhow::anyhow!("cannot start the think worker: {e}"))?;
+            .context("cannot start the think worker")?;
         let recorder = match record {
             Some(p) => Some(spawn_recorder(p, RECORD_QUEUE)?),
             None => None,
@@ -76,29 +83,49 @@ impl Wired {
         })
     }
 
-    /// One control step; `None` until the first command started the session.
-    pub fn step(&mut self, now_ns: u64, cmd: Option<&OperatorCommand>) -> Option<VehicleState> {
+    /// One control step; `Ok(None)` until the first command started the session.
+    /// `measured_rtt_ns` is the link's measured round trip when the shell has one (the
+    /// session's operator timeout; `None`: twice the command age).
+    pub fn step(
+        &mut self,
+        now_ns: u64,
+        cmd: Option<&OperatorCommand>,
+        measured_rtt_ns: Option<u64>,
+    ) -> Result<Option<VehicleState>, SessionError> {
         if self.session.is_none() {
-            let c = cmd?;
+            let Some(c) = cmd else {
+                return Ok(None);
+            };
             let start_ns = c.stamp_ns.min(now_ns);
-            match Session::new(self.setup.session.clone(), &self.model, start_ns) {
-                Ok(s) => self.session = Some(s),
-                Err(e) => {
-                    eprintln!("slave: error: cannot start the session: {e}");
-                    return None;
-                }
-            }
+            self.session = Some(Session::new(
+                self.setup.session.clone(),
+                &self.model,
+                start_ns,
+            )?);
             if let Some((tx, _)) = &self.recorder {
                 tx.push(start_ns, Record::Meta(Box::new(self.setup.meta.clone())));
             }
         }
-        let session = self.session.as_mut()?;
+        let Some(session) = self.session.as_mut() else {
+            return Ok(None);
+        };
         let mut null = NullSink;
         let sink: &mut dyn RecordSink = match self.recorder.as_mut() {
             Some((tx, _)) => tx,
             None => &mut null,
         };
-        Some(session.step(now_ns, cmd, &mut self.think, sink))
+        Ok(Some(session.step(
+            now_ns,
+            cmd,
+            measured_rtt_ns,
+            &mut self.think,
+            sink,
+        )))
+    }
+
+    /// The running session (none before the first command).
+    pub fn session(&self) -> Option<&Session> {
+        self.session.as_ref()
     }
 
     /// Finishes the recording (call on exit, including after SIGINT/SIGTERM).

@@ -9,7 +9,7 @@ use hir::GaussianHmm;
 use lockstep::SimOptions;
 use report::{summarise, Summary};
 use session::setup::{setup_case, SetupOptions};
-use session::SessionPlanner;
+use session::think_port::SessionPlanner;
 
 fn workspace() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..")

@@ -108,7 +108,7 @@ fn the_injected_delay_delays_the_vehicle_and_the_cue() {
     assert!((last.state.v_mps - 1.0).abs() < 1e-9 && last.state.phi_rad > 0.0);
 }
 
-// ---- The wired session's stop before an obstacle that blocks its trajectory (issue 7). ----
+// ---- The wired session's stop before an obstacle that blocks its trajectory. ----
 
 mod blocked {
     use std::path::{Path, PathBuf};
@@ -117,9 +117,10 @@ mod blocked {
     use lockstep::{run_with_think, SimOptions, SimOutcome};
     use planner::geometry::ObstacleField;
     use session::setup::{setup_case, SetupOptions};
-    use session::{SessionPlanner, SimThink, ThinkDone, ThinkPort};
-    use shared::record::{Record, VehicleStateRec};
-    use splice::think::Job;
+    use session::think_port::{SessionPlanner, SimThink, ThinkDone, ThinkPort};
+    use shared::record::{FaultCode, Record, VehicleStateRec};
+    use splice::think::{Job, SubmitError, ThinkError};
+    use splice::SpliceError;
 
     /// A straight drive from x = -18 to x = 14; a wall across it (x in [0, 1], |y| <= 4) is
     /// revealed at t0 = 2 s, after the vehicle has started on the straight original.
@@ -167,7 +168,7 @@ obstacles = [
     }
 
     impl ThinkPort for Faulty {
-        fn submit(&mut self, now_ns: u64, job: Job) -> Result<(), String> {
+        fn submit(&mut self, now_ns: u64, job: Job) -> Result<(), SubmitError> {
             self.latest = job.version;
             let splice = job.current.samples.len() > 1;
             self.submitted.push((job.version, splice));
@@ -189,7 +190,15 @@ obstacles = [
                 return Some(ThinkDone {
                     version,
                     think_ms: 500.0,
-                    result: Err("injected think failure".into()),
+                    // An injected failure: every candidate rejected.
+                    result: Err(ThinkError::Splice {
+                        version,
+                        source: SpliceError::AllCandidatesRejected {
+                            total: 0,
+                            colliding: 0,
+                            failed: 0,
+                        },
+                    }),
                 });
             }
             self.inner.poll(now_ns)
@@ -242,11 +251,11 @@ obstacles = [
             .collect()
     }
 
-    fn fault_codes(out: &SimOutcome) -> Vec<String> {
+    fn fault_codes(out: &SimOutcome) -> Vec<FaultCode> {
         out.records
             .iter()
             .filter_map(|(_, r)| match r {
-                Record::Fault(f) => Some(f.code.clone()),
+                Record::Fault(f) => Some(f.code),
                 _ => None,
             })
             .collect()
@@ -274,7 +283,7 @@ obstacles = [
         let xs = states(&out);
         let codes = fault_codes(&out);
         assert!(
-            codes.iter().any(|c| c == "stop_before_obstacle"),
+            codes.contains(&FaultCode::StopBeforeObstacle),
             "no stop event: {codes:?}"
         );
         let clear = wall_clearance(&xs);
@@ -312,14 +321,8 @@ obstacles = [
         let (out, _) = run(false, true, 60.0);
         let xs = states(&out);
         let codes = fault_codes(&out);
-        assert!(
-            codes.iter().any(|c| c == "stop_before_obstacle"),
-            "{codes:?}"
-        );
-        assert!(
-            codes.iter().any(|c| c == "trajectory_unblocked"),
-            "{codes:?}"
-        );
+        assert!(codes.contains(&FaultCode::StopBeforeObstacle), "{codes:?}");
+        assert!(codes.contains(&FaultCode::TrajectoryUnblocked), "{codes:?}");
         assert!(out.stats.restarts >= 1, "{:?}", out.stats);
         let clear = wall_clearance(&xs);
         assert!(clear > 0.05, "clearance {clear} m");

@@ -498,7 +498,7 @@ mod tests {
                 Record::Trajectory(Box::new(TrajectoryRec {
                     t_s: 0.04,
                     version: 1,
-                    reason: "splice".into(),
+                    reason: shared::record::AdoptionReason::OperatorSplice,
                     tau_at_adoption_s: 1.0,
                     samples: vec![TrajectorySample::default(); 3],
                 })),
@@ -508,7 +508,7 @@ mod tests {
                 Record::Fault(Box::new(FaultRec {
                     t_s: 0.06,
                     source: "slave".into(),
-                    code: "stale".into(),
+                    code: shared::record::FaultCode::CommandStale,
                     message: "no command".into(),
                 })),
             ),

@@ -12,7 +12,7 @@ use hsc_record::Recording;
 use plotters::coord::Shift;
 use plotters::element::DashedPathElement;
 use plotters::prelude::*;
-use shared::record::{OperatorCommandRec, Record, TrajectoryRec, VehicleStateRec};
+use shared::record::{AdoptionReason, OperatorCommandRec, Record, TrajectoryRec, VehicleStateRec};
 use shared::scenario::Pose;
 
 /// What the figures are drawn from, extracted once from a recording.
@@ -172,13 +172,23 @@ fn draw_scene<DB: DrawingBackend>(
                 .iter()
                 .map(|s| (s.state.x_m, s.state.y_m))
                 .collect();
-            let (label, style) = if k == 0 {
-                ("original plan", RGBColor(40, 90, 220).stroke_width(2))
-            } else {
-                (
-                    "integrated (spliced)",
+            // The legend says what produced each adopted trajectory (the recorded reason).
+            let (label, style) = match (k, t.reason) {
+                (0, _) => ("original plan", RGBColor(40, 90, 220).stroke_width(2)),
+                (_, AdoptionReason::OperatorSplice) => (
+                    "operator splice (intention)",
                     RGBColor(20, 160, 60).stroke_width(3),
-                )
+                ),
+                (_, AdoptionReason::FallbackSplice) => (
+                    "fallback splice (no intention in time)",
+                    RGBColor(230, 140, 0).stroke_width(3),
+                ),
+                (_, AdoptionReason::Restart) => {
+                    ("restart from rest", RGBColor(150, 60, 170).stroke_width(3))
+                }
+                (_, AdoptionReason::Initial) => {
+                    ("initial plan", RGBColor(40, 90, 220).stroke_width(2))
+                }
             };
             if k == 0 {
                 chart

@@ -4,7 +4,7 @@
 
 use hsc_record::Recording;
 use planner::verify::{verify, VerifyTolerances, Violation};
-use shared::record::{TrajectoryRec, VehicleStateRec};
+use shared::record::{AdoptionReason, FaultCode, TrajectoryRec, VehicleStateRec};
 use shared::scenario::{Obstacle, Pose};
 use shared::state::TrajectorySample;
 use vehicle_model::trajectory::Trajectory;
@@ -97,12 +97,50 @@ pub struct Summary {
     pub safety_stops: usize,
     /// Fresh plans from the standing vehicle adopted while blocked.
     pub restarts: usize,
+    /// Adopted splices through an operator's temporary goal (`operator_splice`).
+    pub operator_splices: usize,
+    /// Adopted fallback splices toward the goal after the operator timeout (`fallback_splice`).
+    pub fallback_splices: usize,
     /// Splices re-requested after an overrun or a passed junction.
     pub think_retries: usize,
     /// Records the recorder dropped (from the last loop statistics record).
     pub dropped_records: u64,
     /// Vehicle state records.
     pub vehicle_samples: usize,
+}
+
+impl Summary {
+    /// The run's verdict: the goal reached (position, heading and speed) and the driven
+    /// footprint never touched an obstacle (no collision, positive clearance).
+    pub fn passed(&self) -> bool {
+        self.reached_goal && self.collisions == 0 && self.min_clearance_m > 0.0
+    }
+
+    /// One line: PASS/FAIL, goal distance, heading error, clearance, collisions and what
+    /// produced the adopted trajectories.
+    pub fn verdict_line(&self) -> String {
+        format!(
+            "{}: case {} seed {}: goal {} ({:.3} m, {:.3} rad), clearance {:.3} m, collisions {}, \
+             tracking max {:.2} m, splices {} operator / {} fallback, restarts {}, {:.1} s",
+            if self.passed() { "PASS" } else { "FAIL" },
+            self.case_id,
+            self.seed,
+            if self.reached_goal {
+                "reached"
+            } else {
+                "missed"
+            },
+            self.final_goal_distance_m,
+            self.final_goal_heading_error_rad,
+            self.min_clearance_m,
+            self.collisions,
+            self.tracking_error_max_m,
+            self.operator_splices,
+            self.fallback_splices,
+            self.restarts,
+            self.time_to_goal_s.unwrap_or(self.duration_s),
+        )
+    }
 }
 
 /// The driven motion as a trajectory (applied controls as the zero-order hold). The vehicle
@@ -222,7 +260,7 @@ pub fn summarise(rec: &Recording) -> Summary {
         let tau = w[1].tau_at_adoption_s;
         // A restart (fresh plan from the standing vehicle while blocked) begins where the
         // vehicle stands, not on its predecessor: no junction to compare.
-        let junction = (w[1].reason != "restart")
+        let junction = (w[1].reason != AdoptionReason::Restart)
             .then(|| old.sample_at(tau).zip(new.sample_at(tau)))
             .flatten();
         if let Some((a, b)) = junction {
@@ -370,13 +408,24 @@ pub fn summarise(rec: &Recording) -> Summary {
         safety_stops: rec
             .faults()
             .iter()
-            .filter(|f| f.code == "stop_before_obstacle")
+            .filter(|f| f.code == FaultCode::StopBeforeObstacle)
             .count(),
-        restarts: trajs.iter().filter(|t| t.reason == "restart").count(),
+        restarts: trajs
+            .iter()
+            .filter(|t| t.reason == AdoptionReason::Restart)
+            .count(),
+        operator_splices: trajs
+            .iter()
+            .filter(|t| t.reason == AdoptionReason::OperatorSplice)
+            .count(),
+        fallback_splices: trajs
+            .iter()
+            .filter(|t| t.reason == AdoptionReason::FallbackSplice)
+            .count(),
         think_retries: rec
             .faults()
             .iter()
-            .filter(|f| f.code == "think_retry")
+            .filter(|f| f.code == FaultCode::ThinkRetry)
             .count(),
         dropped_records,
         vehicle_samples: states.len(),

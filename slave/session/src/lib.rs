@@ -1,86 +1,107 @@
 //! The slave's session core (pure: no IPC, recording file, CLI or plotting; the think runs behind
-//! the [`ThinkPort`] seam): the fully wired slave step, operator command -> HIR decoding -> (on an
-//! intention change) the temporary goal of eq. 18 and a think job -> adoption of the spliced
-//! trajectory -> tracking of the current trajectory at the operator's speed -> limited RK4
-//! vehicle step -> recorded state.
+//! the [`think_port::ThinkPort`] seam): the fully wired slave step, operator command -> HIR
+//! decoding -> (on an intention change) the temporary goal of eq. 18 and a think job ->
+//! adoption of the spliced trajectory -> tracking of the current trajectory at the operator's
+//! speed -> limited RK4 vehicle step -> recorded state.
 //!
-//! - this module: [`Session`], its parameters and counters, the think port with its lockstep
-//!   ([`SimThink`]) and deployed ([`WorkerThink`]) implementations, the product planner.
+//! - this module: [`Session`], its error and counters, one method per phase of the step.
+//! - [`params`]: the session parameters; every number of the policies below is a documented
+//!   field there.
+//! - [`think_port`]: the think port with its lockstep ([`think_port::SimThink`]) and deployed
+//!   ([`think_port::WorkerThink`]) implementations, the product planner.
+//! - [`decoder_input`]: raw force -> the decoder's observation (deadband, normalisation,
+//!   release).
 //! - [`control_loop`]: the direct-drive per-cycle step `SlaveCore` (no planner in the loop).
 //! - [`setup`]: one of the paper's cases as session parameters, run configuration and recording
 //!   metadata (lockstep and deployed).
 //!
-//! [`Session::step`] is a step function over plain data with an injected time (`now_ns`); the
-//! think worker sits behind [`ThinkPort`], so the same step runs
-//! - in the `slave` process with [`WorkerThink`] (the splice module's asynchronous worker), and
-//! - in the lockstep simulation with [`SimThink`] (the think is computed synchronously and its
-//!   result released after a fixed simulated latency, so a seed gives bit-identical output).
+//! [`Session::step`] is a step function over plain data with an injected time (`now_ns`, the
+//! only clock the core reads: job deadlines are on it too); the think worker sits behind the
+//! port, so the same step runs in the `slave` process and in the lockstep simulation (where a
+//! seed gives bit-identical output).
+//!
+//! Phases of one step, in order: [`Session::receive_command`], [`Session::perceive`] (the
+//! reveal at t0), [`Session::plan_initial`], [`Session::collect_think_results`] (adoption,
+//! retries, deferred intentions), [`Session::decode_intention`] (HIR and the intention's job),
+//! [`Session::blocked_fallback`] (the operator timeout), [`Session::control`] (tracking and the
+//! vehicle step).
 //!
 //! Decisions (documented here because the paper leaves them open):
 //! - **Perception stand-in**: obstacles listed in `revealed_at_t0` are unknown to the slave until
 //!   `t0_s`; the initial plan ignores them; from `t0_s` on every plan and splice avoids them.
 //!   Middle goals (case 3) are likewise announced at `t0_s` and passed to every later think.
-//! - **HIR input**: the decoder sees the force direction at the model's training magnitude (the
-//!   mean |mu| of its states): the intention is the direction, the speed is the magnitude (eq. 1).
-//! - **Which changes replan**: only a committed intention whose sector angle is at least
-//!   `min_sector_angle_rad` off straight ahead, and only when a trajectory is being tracked and no
-//!   job is outstanding. Pushing straight ahead (between the two central sectors) never replans.
+//! - **HIR input** ([`decoder_input`]): the deadband applies to the raw force; a push above it
+//!   reaches the decoder at the model's training magnitude (the intention is the direction,
+//!   the speed the magnitude, eq. 1); a released stick clears the committed intention.
+//! - **Which changes replan**: a committed intention whose sector angle is at least
+//!   `min_sector_angle_rad` off straight ahead, while a trajectory is being tracked. Pushing
+//!   straight ahead never replans.
+//! - **Newest intention wins, without starving**: a change that arrives while a job is
+//!   outstanding supersedes it (a new job; the older one's result is discarded) when its
+//!   temporary goal lies more than `supersede_distance_m` from the outstanding job's; closer
+//!   changes are merged (the outstanding job stands, a retry uses the newest goal). After
+//!   `max_supersedes` supersedes in a row a further distant change is deferred and submitted
+//!   when the outstanding job finishes. So a burst of changes ends in an adopted splice at
+//!   most `(max_supersedes + 1)` think times after its first change (plus one deferred job for
+//!   its last goal). Every change records what was done with it (`IntentionAction`).
 //! - **Eq. 18**: `X_temp = X + dt k_f |F| (cos(theta + alpha), sin(theta + alpha))` with
 //!   `dt = intent_dt_s` (the round-trip delay, at least its floor) and the gain `k_f =
-//!   intent_gain_mps_per_n`, both in [`IntentParams`], see `splice::temp_goal` for the fallback.
+//!   intent_gain_mps_per_n`, see `splice::temp_goal` for the fallback.
 //! - **Stale commands**: the vehicle brakes to a stop at a_max and the trajectory clock stops.
 //! - **Blocked trajectory** (safety): whenever an obstacle is revealed or a trajectory adopted,
 //!   the rest of the current trajectory is checked against the known obstacles
 //!   ([`tracking::StopPlan`]). If it is blocked, the speed reference along it is capped by
-//!   a braking curve (0.6 a_max) that ends at rest 0.5 m of path before the first contact, the
-//!   reference never passes that stop, and a `stop_before_obstacle` fault records it. The cap
-//!   holds until a collision-free trajectory is adopted (`trajectory_unblocked`). While blocked
-//!   the session re-requests a think every [`BLOCKED_RETRY_S`]: a splice while moving; once at
-//!   rest on the stop, a fresh plan from the standing vehicle to the goal (adopted as a
-//!   `restart`). The operator's speed reference is still followed wherever it is below the cap.
+//!   a braking curve that ends at rest before the first contact, the reference never passes
+//!   that stop, and a `stop_before_obstacle` fault records it. The cap holds until a
+//!   collision-free trajectory is adopted (`trajectory_unblocked`).
+//! - **Case 2: the operator decides**: while blocked, an intention change gives the splice
+//!   through its temporary goal (`operator_splice`). Only a change decoded after the block
+//!   (the reveal) counts: one committed before it was decided without the obstacle. The
+//!   session plans around the obstacle itself (`fallback_splice`; once standing at the stop,
+//!   a fresh plan from rest, `restart`) only when no operator job is outstanding and no
+//!   operator splice was adopted within the operator timeout after the block: the measured
+//!   round trip plus `reaction_allowance_s` (default 1 s). The round trip is an input of the
+//!   step (`measured_rtt_ns`, e.g. from the link statistics across hosts); without it the
+//!   session uses twice the newest command's age (one host, one clock: the age is the one-way
+//!   delay). An `operator_timeout` fault records the fallback and the round trip used.
 //! - **Think deadline** (real mode): the first junction of a splice lies `t_think` of plan time
 //!   after t0; the vehicle covers at most one second of plan time per second, so the deadline is
-//!   `t_think - margin` after the submit (longer while the playback runs below full rate). A
+//!   `t_think - margin` after the submit on the session's clock (longer while the playback runs
+//!   below full rate, at most `max_deadline_s`); the worker converts it to its wall clock. A
 //!   splice that failed, overran its deadline, or whose junction the vehicle passed, is
-//!   re-requested from the vehicle's new state through the same temporary goal with `t_think`
-//!   grown by half (up to [`MAX_THINK_BUDGET_S`], at most [`MAX_RETRIES`] times per intention
-//!   change).
+//!   re-requested from the vehicle's new state through the newest temporary goal with
+//!   `t_think` grown (up to `max_budget_s`, at most `max_retries` times per intention change).
 
 pub mod control_loop;
+pub mod decoder_input;
+pub mod params;
 pub mod setup;
+pub mod think_port;
 
 use std::sync::Arc;
 
-use hir::{DecoderOptions, GaussianHmm, OnlineDecoder};
+use hir::{DecoderOptions, GaussianHmm, HirError, IntentionChange, OnlineDecoder};
 use shared::messages::{
     planner_status, vehicle_fault, OperatorCommand, VehicleState, INTENTION_NONE,
 };
 use shared::record::{
-    FaultRec, IntentionChangeRec, IntentionRec, OperatorCommandRec, Record, RecordSink, RevealRec,
-    ThinkJobRec, ThinkResultRec, TrajectoryRec, VehicleStateRec,
+    AdoptionReason, FaultCode, FaultRec, IntentionAction, IntentionChangeRec, IntentionRec,
+    OperatorCommandRec, Record, RecordSink, RevealRec, ThinkJobRec, ThinkResultRec, TrajectoryRec,
+    VehicleStateRec,
 };
-use shared::scenario::{Bounds, Obstacle, Pose};
+use shared::scenario::{Obstacle, Pose};
 use shared::state::FullState;
-use shared::vehicle::VehicleParams;
-use splice::error::BoxError;
 use splice::intended::plan_start_pose;
-use splice::planner_api::{IntendedRequest, OcpSplicePlanner, SplicePlanner};
 use splice::temp_goal::{temporary_goal, TempGoalInput};
-use splice::think::{decide_adoption, think, Adoption, Job, ThinkOutput, ThinkWorker};
-use splice::{SamplingSettings, SpliceError};
-use tracking::{track_step_capped, StopPlan, StopSettings, TrackerGains, TrackerState};
+use splice::think::{decide_adoption, Adoption, Job};
+use tracking::{track_step_capped, StopPlan, TrackerState};
 use vehicle_model::bicycle::BicycleState;
 use vehicle_model::trajectory::Trajectory;
 use vehicle_model::vehicle_sim::{brake, step as vehicle_step};
 
-/// Interval between think requests while the trajectory is blocked, s.
-pub const BLOCKED_RETRY_S: f64 = 0.5;
-
-/// Largest think budget (time from t0 to the first junction) a retry grows to, s.
-pub const MAX_THINK_BUDGET_S: f64 = 4.0;
-
-/// Re-requests after a failed or overrun splice or a passed junction, per intention change.
-pub const MAX_RETRIES: u32 = 3;
+use crate::decoder_input::Observation;
+use crate::params::SessionParams;
+use crate::think_port::{error_chain, ThinkPort, ThinkProduct};
 
 /// Wall time, s, the tracker needs to cover `plan_s` of plan time when its playback rate is
 /// `sigma` now and rises at most `rate_per_s` per second up to 1 (the soonest the vehicle can
@@ -104,283 +125,34 @@ pub fn time_to_cover_s(plan_s: f64, sigma: f64, rate_per_s: f64) -> f64 {
     }
 }
 
-/// What a think produced.
-#[derive(Debug, Clone)]
-pub enum ThinkProduct {
-    /// The initial plan start -> goal (times from 0).
-    Initial(Trajectory),
-    /// A splice (intended + selection with the integrated trajectory).
-    Splice(Box<ThinkOutput>),
-}
-
-/// A finished think.
-#[derive(Debug)]
-pub struct ThinkDone {
-    /// Job version.
-    pub version: u64,
-    /// Measured computing time, ms.
-    pub think_ms: f64,
-    /// The product, or why there is none.
-    pub result: Result<ThinkProduct, String>,
-}
-
-/// The think worker as seen by the control loop. `submit` and `poll` never block.
-pub trait ThinkPort {
-    /// Queues a job at `now_ns`.
-    fn submit(&mut self, now_ns: u64, job: Job) -> Result<(), String>;
-    /// A finished job, if one is due at `now_ns`.
-    fn poll(&mut self, now_ns: u64) -> Option<ThinkDone>;
-    /// The newest submitted version.
-    fn latest_version(&self) -> u64;
-}
-
-/// `e` and its `source()` chain joined by `": "`, so a think rejection names the underlying
-/// planner error (which leg, which solver failure), not only the splice stage.
-pub fn error_chain(e: &(dyn std::error::Error + 'static)) -> String {
-    let mut out = e.to_string();
-    let mut cur = e.source();
-    while let Some(s) = cur {
-        let text = s.to_string();
-        // Many errors already print their source; do not repeat it.
-        if !out.ends_with(&text) {
-            out.push_str(": ");
-            out.push_str(&text);
-        }
-        cur = s.source();
-    }
-    out
-}
-
-/// Runs one job synchronously: a one-sample `current` trajectory means "initial plan from this
-/// state"; otherwise the whole splice of Algorithm 2.
-pub fn run_job<P: SplicePlanner + ?Sized>(
-    planner: &P,
-    job: &Job,
-    cancelled: &(dyn Fn() -> bool + Sync),
-) -> Result<ThinkProduct, SpliceError> {
-    if job.current.samples.len() == 1 {
-        let s = &job.current.samples[0];
-        let req = IntendedRequest {
-            start: s.state,
-            via: &job.via,
-            goal: FullState::at_rest(job.goal.x, job.goal.y, job.goal.theta),
-            obstacles: &job.obstacles,
-            bounds: &job.bounds,
-            deadline: job.deadline,
-        };
-        let traj = planner
-            .intended(&req)
-            .map_err(|source| SpliceError::Intended { t0_s: 0.0, source })?;
-        Ok(ThinkProduct::Initial(traj))
-    } else {
-        think(planner, job, cancelled).map(|o| ThinkProduct::Splice(Box::new(o)))
-    }
-}
-
-/// The lockstep think: computes on submit, releases the result `latency_ns` later.
-pub struct SimThink<P: SplicePlanner> {
-    planner: P,
-    latency_ns: u64,
-    latest: u64,
-    pending: Option<(u64, ThinkDone)>,
-    /// Whether to measure wall-clock think time (false keeps records bit-identical).
-    pub measure_wall_clock: bool,
-}
-
-impl<P: SplicePlanner> SimThink<P> {
-    /// A simulated think with a fixed latency.
-    pub fn new(planner: P, latency_s: f64) -> Self {
-        Self {
-            planner,
-            latency_ns: (latency_s.max(0.0) * 1e9) as u64,
-            latest: 0,
-            pending: None,
-            measure_wall_clock: false,
-        }
-    }
-}
-
-impl<P: SplicePlanner> ThinkPort for SimThink<P> {
-    fn submit(&mut self, now_ns: u64, job: Job) -> Result<(), String> {
-        if job.version <= self.latest {
-            return Err(format!("stale job version {}", job.version));
-        }
-        self.latest = job.version;
-        let t = std::time::Instant::now();
-        let result = run_job(&self.planner, &job, &|| false).map_err(|e| error_chain(&e));
-        let think_ms = if self.measure_wall_clock {
-            t.elapsed().as_secs_f64() * 1e3
-        } else {
-            self.latency_ns as f64 * 1e-6
-        };
-        self.pending = Some((
-            now_ns + self.latency_ns,
-            ThinkDone {
-                version: job.version,
-                think_ms,
-                result,
-            },
-        ));
-        Ok(())
-    }
-
-    fn poll(&mut self, now_ns: u64) -> Option<ThinkDone> {
-        if self.pending.as_ref().is_some_and(|(due, _)| *due <= now_ns) {
-            return self.pending.take().map(|(_, d)| d);
-        }
-        None
-    }
-
-    fn latest_version(&self) -> u64 {
-        self.latest
-    }
-}
-
-/// The asynchronous think of the deployed slave: the splice module's [`ThinkWorker`].
-pub struct WorkerThink {
-    worker: ThinkWorker<ThinkProduct>,
-}
-
-impl WorkerThink {
-    /// Starts the worker on `planner` with a rayon pool of `threads`.
-    pub fn spawn<P: SplicePlanner + Send + 'static>(
-        planner: P,
-        threads: usize,
-    ) -> Result<Self, String> {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads.max(1))
-            .thread_name(|k| format!("think-{k}"))
-            .build()
-            .map_err(|e| e.to_string())?;
-        let worker = ThinkWorker::spawn(move |job: &Job, token: &splice::think::CancelToken| {
-            pool.install(|| run_job(&planner, job, &|| token.is_cancelled()))
-        })
-        .map_err(|e| e.to_string())?;
-        Ok(Self { worker })
-    }
-}
-
-impl ThinkPort for WorkerThink {
-    fn submit(&mut self, _now_ns: u64, job: Job) -> Result<(), String> {
-        self.worker.submit(job).map_err(|e| e.to_string())
-    }
-
-    fn poll(&mut self, _now_ns: u64) -> Option<ThinkDone> {
-        self.worker.try_recv().map(|r| ThinkDone {
-            version: r.version,
-            think_ms: r.think_ms,
-            result: r.outcome.map_err(|e| error_chain(&e)),
-        })
-    }
-
-    fn latest_version(&self) -> u64 {
-        self.worker.latest_version()
-    }
-}
-
-/// The product planner of a session: [`planner::plan::plan`] for initial and intended
-/// trajectories, the splice module's [`OcpSplicePlanner`] (connector OCPs of eq. 20, footprint
-/// collision filter) for the rest.
-#[derive(Debug, Clone)]
-pub struct SessionPlanner {
-    /// Intended plans, connectors and collision checks (its `plan_options` are those of every
-    /// intended `plan` call; the deadline is replaced by the job's).
-    pub splice: OcpSplicePlanner,
-}
-
-impl SessionPlanner {
-    /// Default options for `vehicle`.
-    pub fn new(vehicle: VehicleParams) -> Self {
-        Self {
-            splice: OcpSplicePlanner::new(vehicle),
-        }
-    }
-}
-
-impl SplicePlanner for SessionPlanner {
-    fn vehicle(&self) -> &VehicleParams {
-        &self.splice.vehicle
-    }
-
-    fn intended(&self, req: &IntendedRequest<'_>) -> Result<Trajectory, BoxError> {
-        self.splice.intended(req)
-    }
-
-    fn splice_intended(&self, req: &IntendedRequest<'_>) -> Result<Trajectory, BoxError> {
-        self.splice.splice_intended(req)
-    }
-
-    fn connector(
-        &self,
-        start: FullState,
-        goal: FullState,
-        deadline: Option<std::time::Instant>,
-    ) -> Result<Trajectory, BoxError> {
-        self.splice.connector(start, goal, deadline)
-    }
-
-    fn collision_free(&self, traj: &Trajectory, obstacles: &[Obstacle], bounds: &Bounds) -> bool {
-        self.splice.collision_free(traj, obstacles, bounds)
-    }
-}
-
-/// Intention handling parameters.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct IntentParams {
-    /// Smallest |sector angle| that replans, rad.
-    pub min_sector_angle_rad: f64,
-    /// dt of eq. 18, s.
-    pub intent_dt_s: f64,
-    /// k_f of eq. 18, (m/s)/N.
-    pub intent_gain_mps_per_n: f64,
-}
-
-impl IntentParams {
-    /// dt of eq. 18 for a one-way delay each way: the round trip, at least 0.2 s.
-    pub fn for_delays(fwd_ms: f64, back_ms: f64) -> Self {
-        Self {
-            min_sector_angle_rad: 12f64.to_radians(),
-            intent_dt_s: ((fwd_ms + back_ms) * 1e-3).max(0.2),
-            intent_gain_mps_per_n: 1.2,
-        }
-    }
-}
-
-/// Everything a session needs to know.
-#[derive(Debug, Clone)]
-pub struct SessionParams {
-    /// The vehicle.
-    pub vehicle: VehicleParams,
-    /// Map bounds.
-    pub bounds: Bounds,
-    /// Start pose (already moved out of collision if the planner needed that).
-    pub start: Pose,
-    /// Final goal.
-    pub goal: Pose,
-    /// Middle goals announced at `t0_s`.
-    pub middle_goals: Vec<Pose>,
-    /// All obstacles of the scene.
-    pub obstacles: Vec<Obstacle>,
-    /// Indices of obstacles unknown until `t0_s`.
-    pub revealed_at_t0: Vec<usize>,
-    /// Event time of the case, s.
-    pub t0_s: Option<f64>,
-    /// Control period, s.
-    pub dt_s: f64,
-    /// Commands older than this are stale, ns.
-    pub command_timeout_ns: u64,
-    /// Tracker gains.
-    pub tracker: TrackerGains,
-    /// Intention handling.
-    pub intent: IntentParams,
-    /// Junction sampling of the splice.
-    pub sampling: SamplingSettings,
-    /// Real mode: safety margin of the think deadline, s. The deadline is the time until the
-    /// earliest junction of the splice (`t_think` after t0) minus this margin. `None` in the
-    /// simulation (no wall-clock deadline).
-    pub think_deadline_s: Option<f64>,
-    /// Where and how the vehicle stops before an obstacle that blocks its trajectory.
-    pub stop: StopSettings,
+/// Why a session cannot start.
+#[derive(Debug, thiserror::Error)]
+pub enum SessionError {
+    /// The intention decoder refused the model or its options.
+    #[error("cannot start the intention decoder")]
+    Decoder(#[from] HirError),
+    /// A session parameter is out of range.
+    #[error("session parameter {field} = {value}: {reason}")]
+    InvalidParams {
+        /// Parameter name.
+        field: &'static str,
+        /// Offered value.
+        value: String,
+        /// What is wrong.
+        reason: &'static str,
+    },
+    /// The model's forces are too weak to be decoded: a push scaled to the model's mean
+    /// magnitude would fall below the decoder's deadband, so no intention could ever be seen.
+    #[error(
+        "the HMM model's mean force magnitude {model_magnitude_n:.3} N is below the decoder's \
+         deadband {deadband_n:.3} N: no push could ever be decoded"
+    )]
+    ModelBelowDeadband {
+        /// Mean |mu| of the model's states, N.
+        model_magnitude_n: f64,
+        /// The decoder's deadband, N.
+        deadband_n: f64,
+    },
 }
 
 /// Counters of a session.
@@ -394,8 +166,20 @@ pub struct SessionStats {
     pub rejected_commands: u64,
     /// Steps braking or holding for lack of a fresh command.
     pub stale_cycles: u64,
+    /// Times the link went stale after commands had arrived (each starts a brake to stop).
+    pub stops_for_stale_link: u64,
+    /// Path length driven, m.
+    pub distance_m: f64,
     /// Intention changes detected.
     pub intention_changes: u64,
+    /// Committed intentions cleared by a release of the stick.
+    pub intention_releases: u64,
+    /// Intention changes that superseded an outstanding job.
+    pub superseded_jobs: u64,
+    /// Intention changes merged into an outstanding job.
+    pub merged_changes: u64,
+    /// Intention changes deferred until the outstanding job finished.
+    pub deferred_changes: u64,
     /// Think jobs submitted.
     pub think_jobs: u64,
     /// Trajectories adopted (initial included).
@@ -406,10 +190,21 @@ pub struct SessionStats {
     pub blocked_events: u64,
     /// Control steps driven under the stop cap.
     pub blocked_cycles: u64,
+    /// Times no usable intention arrived within the operator timeout while blocked.
+    pub operator_timeouts: u64,
     /// Fresh plans from the standing vehicle adopted while blocked.
     pub restarts: u64,
     /// Splice re-requests after an overrun or a passed junction.
     pub think_retries: u64,
+}
+
+/// The job the session waits for.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Outstanding {
+    version: u64,
+    origin: AdoptionReason,
+    /// The temporary goal it passes through (operator splices).
+    temp: Option<Pose>,
 }
 
 /// The slave session (see the module doc).
@@ -422,31 +217,40 @@ pub struct Session {
     tracker: TrackerState,
     decoder: OnlineDecoder,
     decode_magnitude_n: f64,
+    released_samples: u32,
     last_command: Option<OperatorCommand>,
+    last_command_age_ns: Option<u64>,
+    stale: bool,
     known: Vec<bool>,
     middle_goals_known: bool,
     revealed: bool,
     next_version: u64,
-    outstanding: Option<u64>,
+    outstanding: Option<Outstanding>,
     intention: Option<usize>,
     seq: u64,
     stats: SessionStats,
     blocked: Option<StopPlan>,
-    restart: Option<(u64, [f64; 2])>,
+    blocked_since_ns: Option<u64>,
+    operator_timed_out: bool,
     last_blocked_request_ns: Option<u64>,
     think_budget_s: f64,
     last_temp: Option<Pose>,
     retries: u32,
+    supersedes_in_row: u32,
+    deferred: Option<Pose>,
 }
 
 impl Session {
-    /// A session at `start_ns` with the HMM `model` (decoder options default).
-    pub fn new(p: SessionParams, model: &GaussianHmm, start_ns: u64) -> Result<Self, String> {
-        let decoder =
-            OnlineDecoder::new(model, DecoderOptions::default()).map_err(|e| e.to_string())?;
+    /// A session at `start_ns` with the HMM `model` (decoder options default). Checks the
+    /// parameters and the model first.
+    pub fn new(p: SessionParams, model: &GaussianHmm, start_ns: u64) -> Result<Self, SessionError> {
+        p.validate()?;
+        let options = DecoderOptions::default();
+        let decoder_deadband_n = options.deadband_n;
+        let decoder = OnlineDecoder::new(model, options)?;
         let states = model.states();
         let decode_magnitude_n = if states.is_empty() {
-            1.0
+            0.0
         } else {
             states
                 .iter()
@@ -457,6 +261,12 @@ impl Session {
                 .sum::<f64>()
                 / states.len() as f64
         };
+        if !(decode_magnitude_n.is_finite() && decode_magnitude_n >= decoder_deadband_n) {
+            return Err(SessionError::ModelBelowDeadband {
+                model_magnitude_n: decode_magnitude_n,
+                deadband_n: decoder_deadband_n,
+            });
+        }
         let mut known = vec![true; p.obstacles.len()];
         for &i in &p.revealed_at_t0 {
             if let Some(k) = known.get_mut(i) {
@@ -480,7 +290,10 @@ impl Session {
             tracker: TrackerState::default(),
             decoder,
             decode_magnitude_n,
+            released_samples: 0,
             last_command: None,
+            last_command_age_ns: None,
+            stale: false,
             known,
             middle_goals_known: false,
             revealed: false,
@@ -490,11 +303,14 @@ impl Session {
             seq: 0,
             stats: SessionStats::default(),
             blocked: None,
-            restart: None,
+            blocked_since_ns: None,
+            operator_timed_out: false,
             last_blocked_request_ns: None,
             think_budget_s,
             last_temp: None,
             retries: 0,
+            supersedes_in_row: 0,
+            deferred: None,
         })
     }
 
@@ -513,9 +329,19 @@ impl Session {
         self.stats
     }
 
+    /// True while braking for a stale link (commands had arrived, none is fresh).
+    pub fn is_stale(&self) -> bool {
+        self.stale
+    }
+
     /// The trajectory being tracked.
     pub fn trajectory(&self) -> Option<&Trajectory> {
         self.traj.as_deref()
+    }
+
+    /// The committed intention (sector index), if any.
+    pub fn intention(&self) -> Option<usize> {
+        self.intention
     }
 
     /// The obstacles the slave knows now.
@@ -543,325 +369,150 @@ impl Session {
         self.think_budget_s
     }
 
-    /// Wall-clock deadline of a splice with budget `budget_s`: the earliest junction is
-    /// `budget_s` of plan time ahead; the deadline is the soonest the vehicle can get there
-    /// ([`time_to_cover_s`] from the current playback rate) minus the margin.
-    fn deadline(&self, budget_s: f64) -> Option<std::time::Instant> {
-        self.p.think_deadline_s.map(|margin| {
+    /// The round trip the operator timeout uses, ns: `measured_rtt_ns` when the caller has a
+    /// measurement, else twice the newest command's age (one host, one clock), else the
+    /// configured round trip of eq. 18.
+    pub fn round_trip_ns(&self, measured_rtt_ns: Option<u64>) -> u64 {
+        measured_rtt_ns
+            .or(self.last_command_age_ns.map(|a| a.saturating_mul(2)))
+            .unwrap_or((self.p.intent.intent_dt_s.max(0.0) * 1e9) as u64)
+    }
+
+    /// The operator timeout, ns: the round trip plus the reaction allowance.
+    pub fn operator_timeout_ns(&self, measured_rtt_ns: Option<u64>) -> u64 {
+        self.round_trip_ns(measured_rtt_ns)
+            .saturating_add((self.p.blocked.reaction_allowance_s * 1e9) as u64)
+    }
+
+    /// Deadline of a splice with budget `budget_s` submitted at `now_ns`, on the session's
+    /// clock: the earliest junction is `budget_s` of plan time ahead; the deadline is the
+    /// soonest the vehicle can get there ([`time_to_cover_s`] from the current playback rate)
+    /// minus the margin, at most `max_deadline_s` after the submit.
+    fn deadline_ns(&self, now_ns: u64, budget_s: f64) -> Option<u64> {
+        self.p.think.deadline_margin_s.map(|margin| {
             let t = time_to_cover_s(
                 budget_s,
                 self.tracker.sigma,
                 self.p.tracker.sigma_rate_per_s,
             );
-            std::time::Instant::now()
-                + std::time::Duration::from_secs_f64((t - margin.max(0.0)).clamp(0.0, 10.0))
+            let after_s = (t - margin.max(0.0)).clamp(0.0, self.p.think.max_deadline_s);
+            now_ns.saturating_add((after_s * 1e9) as u64)
         })
     }
 
-    /// The temporary goal of eq. 18 for an intention (`sector_angle_rad`, force `mag_n`) from
-    /// the current state; a `temp_goal` fault and `None` when there is none.
-    fn temp_goal_for(
-        &self,
-        now_ns: u64,
-        t_s: f64,
-        (sector_angle_rad, mag_n): (f64, f64),
-        sink: &mut dyn RecordSink,
-    ) -> Option<Pose> {
-        // Eq. 18's X_prev is the node the intended plan starts from (the current trajectory's
-        // first node at or after the vehicle's progress), not the vehicle itself.
-        let vehicle = Pose {
-            x: self.state.x_m,
-            y: self.state.y_m,
-            theta: self.state.theta_rad,
-        };
-        let x_prev = self
-            .traj
-            .as_deref()
-            .and_then(|traj| plan_start_pose(traj, self.tracker.tau_s))
-            .unwrap_or(vehicle);
-        let input = TempGoalInput {
-            vehicle: x_prev,
-            sector_angle_rad,
-            force_n: mag_n,
-            delay_s: self.p.intent.intent_dt_s,
-            k_f_mps_per_n: self.p.intent.intent_gain_mps_per_n,
-        };
-        let obstacles = self.known_obstacles();
-        match temporary_goal(&input, &self.p.vehicle, &obstacles, &self.p.bounds) {
-            Ok(tg) => Some(tg.pose),
-            Err(e) => {
-                Self::fault(sink, now_ns, t_s, "temp_goal", e.to_string());
-                None
-            }
-        }
-    }
-
-    /// Re-checks the rest of the current trajectory against the known obstacles and engages
-    /// or releases the stop cap (see the module doc).
-    fn check_blocked(&mut self, now_ns: u64, t_s: f64, sink: &mut dyn RecordSink) {
-        let Some(traj) = self.traj.clone() else {
-            return;
-        };
-        let obstacles = self.known_obstacles();
-        let plan = StopPlan::find(
-            &traj,
-            self.tracker.tau_s,
-            &self.p.vehicle,
-            &obstacles,
-            &self.p.bounds,
-            &self.p.stop,
-        );
-        match (&plan, self.blocked.is_some()) {
-            (Some(sp), _) => {
-                self.stats.blocked_events += 1;
-                let can = sp.stoppable(
-                    self.tracker.tau_s,
-                    self.state.v_mps,
-                    self.p.vehicle.a_max_mps2,
-                );
-                Self::fault(
-                    sink,
-                    now_ns,
-                    t_s,
-                    "stop_before_obstacle",
-                    format!(
-                        "trajectory v{} blocked: first contact at plan time {:.2} s ({:.2} m ahead, {}); stopping {:.2} m ahead at plan time {:.2} s{}",
-                        self.traj_version,
-                        sp.tau_contact_s,
-                        sp.s_contact_m,
-                        sp.obstacle.map_or("map bounds".to_string(), |i| format!("known obstacle {i}")),
-                        sp.s_stop_m,
-                        sp.tau_stop_s,
-                        if can { "" } else { "; cannot stop in time even at a_max, braking fully" }
-                    ),
-                );
-            }
-            (None, true) => Self::fault(
-                sink,
-                now_ns,
-                t_s,
-                "trajectory_unblocked",
-                format!(
-                    "trajectory v{} is collision-free: stop cap released",
-                    self.traj_version
-                ),
-            ),
-            (None, false) => {}
-        }
-        self.blocked = plan;
-    }
-
-    /// Submits a splice through the temporary goal `temp` (none: straight to the goal and the
-    /// middle goals) from the current state with the current think budget.
-    fn request_splice(
-        &mut self,
-        now_ns: u64,
-        temp: Option<Pose>,
-        think: &mut dyn ThinkPort,
-        sink: &mut dyn RecordSink,
-    ) {
-        let Some(traj) = self.traj.clone() else {
-            return;
-        };
-        let obstacles = self.known_obstacles();
-        let mut sampling = self.p.sampling;
-        sampling.t_think_s = self.think_budget_s;
-        let job = Job {
-            version: self.next_version,
-            t0_s: self.tracker.tau_s,
-            current: traj,
-            via: self.via(temp),
-            goal: self.p.goal,
-            obstacles: Arc::new(obstacles),
-            bounds: self.p.bounds,
-            sampling,
-            deadline: self.deadline(self.think_budget_s),
-        };
-        self.next_version += 1;
-        let goal = temp.unwrap_or(self.p.goal);
-        self.submit(now_ns, job, goal, think, sink);
-    }
-
-    /// Submits a fresh plan from the standing vehicle to the goal (blocked and at rest).
-    fn request_restart(
-        &mut self,
-        now_ns: u64,
-        think: &mut dyn ThinkPort,
-        sink: &mut dyn RecordSink,
-    ) {
-        let version = self.next_version;
-        let job = self.plan_from_rest_job(self.tracker.tau_s, self.state.phi_rad);
-        self.restart = Some((version, [self.state.x_m, self.state.y_m]));
-        let goal = self.p.goal;
-        self.submit(now_ns, job, goal, think, sink);
-    }
-
-    /// A think job that plans from the standing vehicle (steering angle `phi_rad`) to the goal
-    /// through the middle goals, stamped `t0_s`; takes the next version.
-    fn plan_from_rest_job(&mut self, t0_s: f64, phi_rad: f64) -> Job {
-        let start = shared::state::TrajectorySample {
-            state: FullState {
-                x_m: self.state.x_m,
-                y_m: self.state.y_m,
-                theta_rad: self.state.theta_rad,
-                phi_rad,
-                ..Default::default()
-            },
-            ..Default::default()
-        };
-        let job = Job {
-            version: self.next_version,
-            t0_s,
-            current: Arc::new(Trajectory {
-                samples: vec![start],
-            }),
-            via: self.via(None),
-            goal: self.p.goal,
-            obstacles: Arc::new(self.known_obstacles()),
-            bounds: self.p.bounds,
-            sampling: self.p.sampling,
-            deadline: None,
-        };
-        self.next_version += 1;
-        job
-    }
-
-    fn via(&self, temp: Option<Pose>) -> Vec<Pose> {
-        let mut v: Vec<Pose> = temp.into_iter().collect();
-        if self.middle_goals_known {
-            v.extend(self.p.middle_goals.iter().copied());
-        }
-        v
-    }
-
-    fn submit(
-        &mut self,
-        now_ns: u64,
-        job: Job,
-        goal: Pose,
-        think: &mut dyn ThinkPort,
-        sink: &mut dyn RecordSink,
-    ) {
-        let t_s = self.t_s(now_ns);
-        let version = job.version;
-        let t0 = job.t0_s;
-        match think.submit(now_ns, job) {
-            Ok(()) => {
-                self.outstanding = Some(version);
-                self.stats.think_jobs += 1;
-                sink.record(
-                    now_ns,
-                    Record::ThinkJob(ThinkJobRec {
-                        t_s,
-                        job_id: version as u32,
-                        goal,
-                        t0_traj_s: t0,
-                    }),
-                );
-            }
-            Err(e) => sink.record(
-                now_ns,
-                Record::Fault(Box::new(FaultRec {
-                    t_s,
-                    source: "slave.think".into(),
-                    code: "submit_failed".into(),
-                    message: e,
-                })),
-            ),
-        }
-    }
-
-    fn fault(sink: &mut dyn RecordSink, now_ns: u64, t_s: f64, code: &str, message: String) {
-        sink.record(
-            now_ns,
-            Record::Fault(Box::new(FaultRec {
-                t_s,
-                source: "slave".into(),
-                code: code.into(),
-                message,
-            })),
-        );
-    }
-
     /// One control step at `now_ns` with the command delivered since the last step.
+    /// `measured_rtt_ns` is the link's measured round trip when the caller has one (the link
+    /// statistics across hosts), `None` to use twice the command age (one host).
     pub fn step(
         &mut self,
         now_ns: u64,
         newest_command: Option<&OperatorCommand>,
+        measured_rtt_ns: Option<u64>,
         think: &mut dyn ThinkPort,
         sink: &mut dyn RecordSink,
     ) -> VehicleState {
         let t_s = self.t_s(now_ns);
-        let dt = self.p.dt_s;
         let mut faults = 0u32;
         self.stats.cycles += 1;
+        let fresh_arrival = self.receive_command(now_ns, t_s, newest_command, &mut faults, sink);
+        self.perceive(now_ns, t_s, sink);
+        self.plan_initial(now_ns, think, sink);
+        self.collect_think_results(now_ns, t_s, think, sink);
+        if let Some(c) = fresh_arrival {
+            self.decode_intention(now_ns, t_s, &c, think, sink);
+        }
+        self.blocked_fallback(now_ns, t_s, measured_rtt_ns, think, sink);
+        self.control(now_ns, t_s, faults, sink)
+    }
 
-        // 1. The command.
-        let mut fresh_arrival = None;
-        if let Some(c) = newest_command {
-            self.stats.commands += 1;
-            if !c.is_finite() {
-                self.stats.rejected_commands += 1;
-                faults |= vehicle_fault::COMMAND_REJECTED;
-                Self::fault(
-                    sink,
-                    now_ns,
-                    t_s,
-                    "command_rejected",
-                    format!("non-finite command seq {}", c.seq),
-                );
-            } else if self.last_command.is_none_or(|l| c.stamp_ns >= l.stamp_ns) {
-                self.last_command = Some(*c);
-                fresh_arrival = Some(*c);
+    /// Phase 1: takes the delivered command (rejecting non-finite ones); returns it when it is
+    /// a fresh arrival for the decoder.
+    fn receive_command(
+        &mut self,
+        now_ns: u64,
+        t_s: f64,
+        newest_command: Option<&OperatorCommand>,
+        faults: &mut u32,
+        sink: &mut dyn RecordSink,
+    ) -> Option<OperatorCommand> {
+        let c = newest_command?;
+        self.stats.commands += 1;
+        if !c.is_finite() {
+            self.stats.rejected_commands += 1;
+            *faults |= vehicle_fault::COMMAND_REJECTED;
+            Self::fault(
+                sink,
+                now_ns,
+                t_s,
+                FaultCode::CommandRejected,
+                format!("non-finite command seq {}", c.seq),
+            );
+            return None;
+        }
+        if !self.last_command.is_none_or(|l| c.stamp_ns >= l.stamp_ns) {
+            return None;
+        }
+        self.last_command = Some(*c);
+        let age_ns = now_ns.saturating_sub(c.stamp_ns);
+        self.last_command_age_ns = Some(age_ns);
+        sink.record(
+            now_ns,
+            Record::Operator(OperatorCommandRec {
+                t_s,
+                seq: c.seq,
+                f1_n: c.f1_n,
+                f2_n: c.f2_n,
+                v_ref_mps: c.speed_ref_mps,
+                age_ms: age_ns as f64 * 1e-6,
+            }),
+        );
+        Some(*c)
+    }
+
+    /// Phase 2: the perception stand-in and the announced middle goals at t0.
+    fn perceive(&mut self, now_ns: u64, t_s: f64, sink: &mut dyn RecordSink) {
+        if self.revealed || !self.p.t0_s.is_some_and(|t0| t_s >= t0) {
+            return;
+        }
+        self.revealed = true;
+        self.middle_goals_known = !self.p.middle_goals.is_empty();
+        for &i in &self.p.revealed_at_t0 {
+            if let Some(k) = self.known.get_mut(i) {
+                *k = true;
                 sink.record(
                     now_ns,
-                    Record::Operator(OperatorCommandRec {
+                    Record::Reveal(RevealRec {
                         t_s,
-                        seq: c.seq,
-                        f1_n: c.f1_n,
-                        f2_n: c.f2_n,
-                        v_ref_mps: c.speed_ref_mps,
-                        age_ms: now_ns.saturating_sub(c.stamp_ns) as f64 * 1e-6,
+                        obstacle_index: i,
                     }),
                 );
             }
         }
-        let fresh = self
-            .last_command
-            .filter(|c| now_ns.saturating_sub(c.stamp_ns) <= self.p.command_timeout_ns);
+        self.check_blocked(now_ns, t_s, sink);
+    }
 
-        // 2. Perception stand-in and announced middle goals.
-        if !self.revealed && self.p.t0_s.is_some_and(|t0| t_s >= t0) {
-            self.revealed = true;
-            self.middle_goals_known = !self.p.middle_goals.is_empty();
-            for &i in &self.p.revealed_at_t0 {
-                if let Some(k) = self.known.get_mut(i) {
-                    *k = true;
-                    sink.record(
-                        now_ns,
-                        Record::Reveal(RevealRec {
-                            t_s,
-                            obstacle_index: i,
-                        }),
-                    );
-                }
-            }
-            self.check_blocked(now_ns, t_s, sink);
-        }
-
-        // 3. The initial plan.
+    /// Phase 3: the initial plan, once.
+    fn plan_initial(&mut self, now_ns: u64, think: &mut dyn ThinkPort, sink: &mut dyn RecordSink) {
         if self.traj.is_none() && self.outstanding.is_none() && self.next_version == 1 {
-            let job = self.plan_from_rest_job(0.0, 0.0);
-            let goal = self.p.goal;
-            self.submit(now_ns, job, goal, think, sink);
+            let job = self.plan_from_rest_job(0.0, 0.0, None);
+            self.submit(now_ns, job, AdoptionReason::Initial, None, think, sink);
         }
+    }
 
-        // 4. Think results.
-        let mut retry_intent: Option<Option<Pose>> = None;
+    /// Phase 4: finished thinks: adoption, retries, the deferred intention.
+    fn collect_think_results(
+        &mut self,
+        now_ns: u64,
+        t_s: f64,
+        think: &mut dyn ThinkPort,
+        sink: &mut dyn RecordSink,
+    ) {
+        let mut retry: Option<(Outstanding, f64)> = None;
         let mut adopted_any = false;
         while let Some(done) = think.poll(now_ns) {
             let latest = think.latest_version();
-            if self.outstanding == Some(done.version) {
+            let info = self.outstanding.filter(|o| o.version == done.version);
+            if info.is_some() {
                 self.outstanding = None;
             }
             let mut rec = ThinkResultRec {
@@ -873,39 +524,20 @@ impl Session {
                 t_f_s: 0.0,
                 message: String::new(),
             };
-            let is_restart = self.restart.is_some_and(|(v, _)| v == done.version);
-            if is_restart {
-                self.restart = None;
-            }
-            let mut retry = false;
-            let adopted = match done.result {
-                Ok(ThinkProduct::Initial(traj)) if self.traj.is_none() => {
-                    rec.t_f_s = traj.duration_s();
-                    Some((traj, "initial"))
-                }
-                Ok(ThinkProduct::Initial(traj)) if is_restart => {
-                    rec.t_f_s = traj.duration_s();
-                    let from = traj
-                        .samples
-                        .first()
-                        .map_or([f64::NAN; 2], |f| [f.state.x_m, f.state.y_m]);
-                    let moved = (from[0] - self.state.x_m).hypot(from[1] - self.state.y_m);
-                    if self.blocked.is_some() && self.state.v_mps.abs() < 0.05 && moved < 0.1 {
-                        Some((traj, "restart"))
-                    } else {
-                        rec.message = format!(
-                            "restart plan dropped: blocked {}, speed {:.3} m/s, {moved:.3} m from its start",
-                            self.blocked.is_some(),
-                            self.state.v_mps
-                        );
-                        None
-                    }
-                }
-                Ok(ThinkProduct::Initial(_)) => {
-                    rec.message = "initial plan arrived after a trajectory was adopted".into();
+            let adopted = match (info, done.result) {
+                (None, Ok(_)) => {
+                    rec.message = format!("superseded by job {latest}");
                     None
                 }
-                Ok(ThinkProduct::Splice(out)) => {
+                (None, Err(e)) => {
+                    rec.message = error_chain(&e);
+                    None
+                }
+                (Some(job), Ok(ThinkProduct::Initial(traj))) => {
+                    rec.t_f_s = traj.duration_s();
+                    self.adopt_plan_from_rest(job, traj, &mut rec)
+                }
+                (Some(job), Ok(ThinkProduct::Splice(out))) => {
                     let integ = out.selection.integrated.trajectory.clone();
                     rec.t_f_s = integ.duration_s();
                     match decide_adoption(
@@ -914,75 +546,30 @@ impl Session {
                         out.first_junction_s(),
                         self.tracker.tau_s,
                     ) {
-                        Adoption::Adopt => Some((integ, "splice")),
+                        Adoption::Adopt => Some((integ, job.origin)),
                         other => {
-                            retry = matches!(other, Adoption::DiscardJunctionBehind { .. });
+                            if matches!(other, Adoption::DiscardJunctionBehind { .. }) {
+                                retry = Some((job, done.think_ms));
+                            }
                             rec.message = format!("{other:?}");
                             None
                         }
                     }
                 }
-                Err(e) => {
-                    // A failed or overrun splice (not the initial plan, not a restart) is
-                    // re-requested later, with the junctions further ahead.
-                    retry = done.version > 1 && !is_restart;
-                    rec.message = e;
+                (Some(job), Err(e)) => {
+                    // A failed or overrun splice (not a plan from rest) is re-requested later,
+                    // with the junctions further ahead.
+                    if job.origin.is_splice() {
+                        retry = Some((job, done.think_ms));
+                    }
+                    rec.message = error_chain(&e);
                     None
                 }
             };
-            // Too slow for the junction: grow the budget and re-request from the new state.
-            if retry && self.outstanding.is_none() {
-                let grown = (self.think_budget_s * 1.5).max(done.think_ms * 1e-3 * 1.25);
-                self.think_budget_s = grown.min(MAX_THINK_BUDGET_S);
-                if self.retries < MAX_RETRIES {
-                    self.retries += 1;
-                    self.stats.think_retries += 1;
-                    retry_intent = Some(self.last_temp);
-                }
-            }
             if let Some((traj, reason)) = adopted {
                 adopted_any = true;
-                if reason == "restart" {
-                    self.traj_version += 1;
-                    self.stats.restarts += 1;
-                    self.tracker = TrackerState::default();
-                } else if reason == "initial" {
-                    self.traj_version = 0;
-                    self.tracker = TrackerState::default();
-                    // The planner may have moved a colliding start pose to the nearest free one
-                    // (see scenarios/paper.toml): place the resting vehicle there.
-                    if let Some(first) = traj.samples.first() {
-                        let moved = (first.state.x_m - self.state.x_m)
-                            .hypot(first.state.y_m - self.state.y_m);
-                        if self.state.v_mps == 0.0 && moved > 1e-9 {
-                            Self::fault(
-                                sink,
-                                now_ns,
-                                t_s,
-                                "start_moved",
-                                format!("vehicle placed at the planner's collision-free start, {moved:.3} m from the requested one"),
-                            );
-                            self.state.x_m = first.state.x_m;
-                            self.state.y_m = first.state.y_m;
-                            self.state.theta_rad = first.state.theta_rad;
-                        }
-                    }
-                } else {
-                    self.traj_version += 1;
-                }
                 rec.adopted = true;
-                self.stats.adoptions += 1;
-                sink.record(
-                    now_ns,
-                    Record::Trajectory(Box::new(TrajectoryRec {
-                        t_s,
-                        version: self.traj_version,
-                        reason: reason.into(),
-                        tau_at_adoption_s: self.tracker.tau_s,
-                        samples: traj.samples.clone(),
-                    })),
-                );
-                self.traj = Some(Arc::new(traj));
+                self.adopt(now_ns, t_s, traj, reason, sink);
             } else {
                 self.stats.think_rejections += 1;
             }
@@ -991,82 +578,344 @@ impl Session {
         if adopted_any {
             self.check_blocked(now_ns, t_s, sink);
         }
-        if let Some(intent) = retry_intent {
+        if self.outstanding.is_some() {
+            return;
+        }
+        // The newest intention first: a deferred one replaces any retry.
+        if let Some(temp) = self.deferred.take() {
+            self.supersedes_in_row = 0;
+            self.retries = 0;
+            self.request_splice(
+                now_ns,
+                Some(temp),
+                AdoptionReason::OperatorSplice,
+                think,
+                sink,
+            );
+            return;
+        }
+        if let Some((job, think_ms)) = retry {
+            self.retry(now_ns, t_s, job, think_ms, think, sink);
+        }
+    }
+
+    /// A plan from rest that came back: the initial plan, or a restart while blocked (adopted
+    /// only while the vehicle still stands where the plan starts).
+    fn adopt_plan_from_rest(
+        &self,
+        job: Outstanding,
+        traj: Trajectory,
+        rec: &mut ThinkResultRec,
+    ) -> Option<(Trajectory, AdoptionReason)> {
+        match job.origin {
+            AdoptionReason::Initial if self.traj.is_none() => Some((traj, AdoptionReason::Initial)),
+            AdoptionReason::Restart => {
+                let from = traj
+                    .samples
+                    .first()
+                    .map_or([f64::NAN; 2], |f| [f.state.x_m, f.state.y_m]);
+                let moved = (from[0] - self.state.x_m).hypot(from[1] - self.state.y_m);
+                let b = &self.p.blocked;
+                if self.blocked.is_some()
+                    && self.state.v_mps.abs() < b.restart_max_speed_mps
+                    && moved < b.restart_max_offset_m
+                {
+                    Some((traj, AdoptionReason::Restart))
+                } else {
+                    rec.message = format!(
+                        "restart plan dropped: blocked {}, speed {:.3} m/s, {moved:.3} m from its start",
+                        self.blocked.is_some(),
+                        self.state.v_mps
+                    );
+                    None
+                }
+            }
+            other => {
+                rec.message = format!("plan from rest arrived for a {other} job");
+                None
+            }
+        }
+    }
+
+    /// Switches to an adopted trajectory.
+    fn adopt(
+        &mut self,
+        now_ns: u64,
+        t_s: f64,
+        traj: Trajectory,
+        reason: AdoptionReason,
+        sink: &mut dyn RecordSink,
+    ) {
+        match reason {
+            AdoptionReason::Restart => {
+                self.traj_version += 1;
+                self.stats.restarts += 1;
+                self.tracker = TrackerState::default();
+            }
+            AdoptionReason::Initial => {
+                self.traj_version = 0;
+                self.tracker = TrackerState::default();
+                // The planner may have moved a colliding start pose to the nearest free one
+                // (see scenarios/paper.toml): place the resting vehicle there.
+                if let Some(first) = traj.samples.first() {
+                    let moved =
+                        (first.state.x_m - self.state.x_m).hypot(first.state.y_m - self.state.y_m);
+                    if self.state.v_mps == 0.0 && moved > 1e-9 {
+                        Self::fault(
+                            sink,
+                            now_ns,
+                            t_s,
+                            FaultCode::StartMoved,
+                            format!("vehicle placed at the planner's collision-free start, {moved:.3} m from the requested one"),
+                        );
+                        self.state.x_m = first.state.x_m;
+                        self.state.y_m = first.state.y_m;
+                        self.state.theta_rad = first.state.theta_rad;
+                    }
+                }
+            }
+            AdoptionReason::OperatorSplice | AdoptionReason::FallbackSplice => {
+                self.traj_version += 1;
+            }
+        }
+        if reason == AdoptionReason::OperatorSplice {
+            self.supersedes_in_row = 0;
+        }
+        self.stats.adoptions += 1;
+        sink.record(
+            now_ns,
+            Record::Trajectory(Box::new(TrajectoryRec {
+                t_s,
+                version: self.traj_version,
+                reason,
+                tau_at_adoption_s: self.tracker.tau_s,
+                samples: traj.samples.clone(),
+            })),
+        );
+        self.traj = Some(Arc::new(traj));
+    }
+
+    /// Too slow for the junction, or failed after `think_ms`: grows the budget and re-requests
+    /// from the new state (through the newest temporary goal for an operator splice).
+    fn retry(
+        &mut self,
+        now_ns: u64,
+        t_s: f64,
+        job: Outstanding,
+        think_ms: f64,
+        think: &mut dyn ThinkPort,
+        sink: &mut dyn RecordSink,
+    ) {
+        let tp = self.p.think;
+        let grown = (self.think_budget_s * tp.budget_growth)
+            .max(think_ms * 1e-3 * tp.budget_per_think_time);
+        self.think_budget_s = grown.min(tp.max_budget_s);
+        if self.retries >= tp.max_retries {
+            return;
+        }
+        self.retries += 1;
+        self.stats.think_retries += 1;
+        let temp = match job.origin {
+            AdoptionReason::OperatorSplice => self.last_temp.or(job.temp),
+            _ => None,
+        };
+        Self::fault(
+            sink,
+            now_ns,
+            t_s,
+            FaultCode::ThinkRetry,
+            format!(
+                "{} failed or too late for its first junction: re-requested from plan time {:.2} s with t_think {:.2} s",
+                job.origin, self.tracker.tau_s, self.think_budget_s
+            ),
+        );
+        self.request_splice(now_ns, temp, job.origin, think, sink);
+    }
+
+    /// Phase 5: HIR on a fresh command; an intention change may submit, supersede, merge or
+    /// defer a splice.
+    fn decode_intention(
+        &mut self,
+        now_ns: u64,
+        t_s: f64,
+        c: &OperatorCommand,
+        think: &mut dyn ThinkPort,
+        sink: &mut dyn RecordSink,
+    ) {
+        let obs = self
+            .p
+            .decoder_input
+            .observe(c.f1_n, c.f2_n, self.decode_magnitude_n);
+        self.released_samples = match obs {
+            Observation::Released => self.released_samples.saturating_add(1),
+            Observation::Push(_) => 0,
+        };
+        let [f1, f2] = obs.force_n();
+        let d = self.decoder.step(f1, f2);
+        if self.released_samples >= self.p.decoder_input.release_samples
+            && self.decoder.intention().is_some()
+        {
+            // The operator let go: no intention is expressed any more.
+            self.decoder.reset();
+            self.stats.intention_releases += 1;
+        }
+        self.intention = self.decoder.intention();
+        sink.record(
+            now_ns,
+            Record::Intention(IntentionRec {
+                t_s,
+                state: d.state as u32,
+                sector_angle_rad: d.sector_angle_rad,
+                posterior: d.posterior,
+                committed: self.intention.map_or(INTENTION_NONE, |i| i as u32),
+            }),
+        );
+        if let Some(ch) = d.change {
+            self.stats.intention_changes += 1;
+            let action =
+                self.on_intention_change(now_ns, t_s, &ch, c.f1_n.hypot(c.f2_n), think, sink);
+            sink.record(
+                now_ns,
+                Record::IntentionChange(IntentionChangeRec {
+                    t_s,
+                    from_state: ch.from.map_or(u32::MAX, |f| f as u32),
+                    to_state: ch.to as u32,
+                    sector_angle_rad: ch.sector_angle_rad,
+                    action,
+                }),
+            );
+        }
+    }
+
+    /// What an intention change (raw force magnitude `mag_n`) does.
+    fn on_intention_change(
+        &mut self,
+        now_ns: u64,
+        t_s: f64,
+        ch: &IntentionChange,
+        mag_n: f64,
+        think: &mut dyn ThinkPort,
+        sink: &mut dyn RecordSink,
+    ) -> IntentionAction {
+        if ch.sector_angle_rad.abs() < self.p.intent.min_sector_angle_rad {
+            return IntentionAction::StraightAhead;
+        }
+        if self.traj.is_none() {
+            return IntentionAction::NoTrajectory;
+        }
+        // The operator's intention fixes the temporary goal; retries keep the newest.
+        let Some(temp) = self.temp_goal_for(now_ns, t_s, (ch.sector_angle_rad, mag_n), sink) else {
+            return IntentionAction::NoTempGoal;
+        };
+        self.last_temp = Some(temp);
+        let Some(out) = self.outstanding else {
+            self.retries = 0;
+            self.supersedes_in_row = 0;
+            self.request_splice(
+                now_ns,
+                Some(temp),
+                AdoptionReason::OperatorSplice,
+                think,
+                sink,
+            );
+            return IntentionAction::Submitted;
+        };
+        let moved_m = out
+            .temp
+            .map_or(f64::INFINITY, |g| (g.x - temp.x).hypot(g.y - temp.y));
+        if moved_m <= self.p.intent.supersede_distance_m {
+            self.stats.merged_changes += 1;
+            IntentionAction::Merged
+        } else if self.supersedes_in_row < self.p.intent.max_supersedes {
+            self.supersedes_in_row += 1;
+            self.retries = 0;
+            self.deferred = None;
+            self.stats.superseded_jobs += 1;
+            self.request_splice(
+                now_ns,
+                Some(temp),
+                AdoptionReason::OperatorSplice,
+                think,
+                sink,
+            );
+            IntentionAction::Superseded
+        } else {
+            self.deferred = Some(temp);
+            self.stats.deferred_changes += 1;
+            IntentionAction::Deferred
+        }
+    }
+
+    /// Phase 6: while blocked and the operator timeout has passed without an operator job,
+    /// plan around the obstacle (a splice while moving, a fresh plan once at rest on the stop).
+    fn blocked_fallback(
+        &mut self,
+        now_ns: u64,
+        t_s: f64,
+        measured_rtt_ns: Option<u64>,
+        think: &mut dyn ThinkPort,
+        sink: &mut dyn RecordSink,
+    ) {
+        let Some(sp) = &self.blocked else {
+            return;
+        };
+        if self.outstanding.is_some() || self.deferred.is_some() {
+            return;
+        }
+        let since = *self.blocked_since_ns.get_or_insert(now_ns);
+        let timeout_ns = self.operator_timeout_ns(measured_rtt_ns);
+        if now_ns.saturating_sub(since) < timeout_ns {
+            return;
+        }
+        let due = self.last_blocked_request_ns.is_none_or(|l| {
+            now_ns.saturating_sub(l) as f64 * 1e-9 >= self.p.blocked.retry_interval_s
+        });
+        if !due {
+            return;
+        }
+        let at_stop = self.tracker.tau_s >= sp.tau_stop_s - 1e-9;
+        if !self.operator_timed_out {
+            self.operator_timed_out = true;
+            self.stats.operator_timeouts += 1;
             Self::fault(
                 sink,
                 now_ns,
                 t_s,
-                "think_retry",
+                FaultCode::OperatorTimeout,
                 format!(
-                    "splice failed or too late for its first junction: re-requested from plan time {:.2} s with t_think {:.2} s",
-                    self.tracker.tau_s, self.think_budget_s
+                    "no usable intention within {:.2} s of the block (round trip {:.0} ms + reaction allowance {:.2} s): planning around it",
+                    timeout_ns as f64 * 1e-9,
+                    self.round_trip_ns(measured_rtt_ns) as f64 * 1e-6,
+                    self.p.blocked.reaction_allowance_s
                 ),
             );
-            self.request_splice(now_ns, intent, think, sink);
         }
-
-        // 5. HIR on every fresh command.
-        if let Some(c) = fresh_arrival {
-            let mag = c.f1_n.hypot(c.f2_n);
-            let scale = if mag > 1e-9 {
-                self.decode_magnitude_n / mag
-            } else {
-                0.0
-            };
-            let d = self.decoder.step(c.f1_n * scale, c.f2_n * scale);
-            self.intention = d.intention;
-            sink.record(
-                now_ns,
-                Record::Intention(IntentionRec {
-                    t_s,
-                    state: d.state as u32,
-                    sector_angle_rad: d.sector_angle_rad,
-                    posterior: d.posterior,
-                }),
-            );
-            if let Some(ch) = d.change {
-                self.stats.intention_changes += 1;
-                sink.record(
-                    now_ns,
-                    Record::IntentionChange(IntentionChangeRec {
-                        t_s,
-                        from_state: ch.from.map_or(u32::MAX, |f| f as u32),
-                        to_state: ch.to as u32,
-                        sector_angle_rad: ch.sector_angle_rad,
-                    }),
-                );
-                let replan = ch.sector_angle_rad.abs() >= self.p.intent.min_sector_angle_rad
-                    && self.outstanding.is_none();
-                if replan && self.traj.is_some() {
-                    // The operator's intention fixes the temporary goal; retries keep it.
-                    if let Some(temp) =
-                        self.temp_goal_for(now_ns, t_s, (ch.sector_angle_rad, mag), sink)
-                    {
-                        self.last_temp = Some(temp);
-                        self.retries = 0;
-                        self.request_splice(now_ns, Some(temp), think, sink);
-                    }
-                }
-            }
+        self.last_blocked_request_ns = Some(now_ns);
+        if at_stop && self.state.v_mps.abs() < self.p.blocked.at_rest_speed_mps {
+            self.request_restart(now_ns, think, sink);
+        } else {
+            self.request_splice(now_ns, None, AdoptionReason::FallbackSplice, think, sink);
         }
+    }
 
-        // 5b. Blocked: keep asking for a way out (a splice while moving, a fresh plan at rest).
-        if let (Some(sp), None) = (&self.blocked, self.outstanding) {
-            let due = self
-                .last_blocked_request_ns
-                .is_none_or(|l| now_ns.saturating_sub(l) as f64 * 1e-9 >= BLOCKED_RETRY_S);
-            if due {
-                let at_stop = self.tracker.tau_s >= sp.tau_stop_s - 1e-9;
-                self.last_blocked_request_ns = Some(now_ns);
-                if at_stop && self.state.v_mps.abs() < 0.02 {
-                    self.request_restart(now_ns, think, sink);
-                } else {
-                    self.request_splice(now_ns, None, think, sink);
-                }
-            }
+    /// Phase 7: tracking at the operator's speed under the stop cap (or braking for a stale
+    /// link), the vehicle step, the recorded state and the state sent back.
+    fn control(
+        &mut self,
+        now_ns: u64,
+        t_s: f64,
+        mut faults: u32,
+        sink: &mut dyn RecordSink,
+    ) -> VehicleState {
+        let dt = self.p.dt_s;
+        let fresh = self
+            .last_command
+            .filter(|c| now_ns.saturating_sub(c.stamp_ns) <= self.p.command_timeout_ns);
+        let stale_now = fresh.is_none() && self.last_command.is_some();
+        if stale_now && !self.stale {
+            self.stats.stops_for_stale_link += 1;
         }
-
-        // 6. Control.
+        self.stale = stale_now;
         let mut out = tracking::TrackingOutput::default();
         let demand = match (&fresh, &self.traj) {
             (Some(c), Some(traj)) => {
@@ -1101,6 +950,7 @@ impl Session {
         };
         let (next, u) = vehicle_step(&self.state, demand, &self.p.vehicle, dt);
         let now_state = self.state;
+        self.stats.distance_m += (next.x_m - now_state.x_m).hypot(next.y_m - now_state.y_m);
         self.state = next;
         let v_ref = fresh.map_or(0.0, |c| c.speed_ref_mps);
         // Recorded as a zero-order-hold sample: the state at `t_s` and the control applied from
@@ -1138,8 +988,243 @@ impl Session {
         self.seq += 1;
         msg
     }
-}
 
+    /// The temporary goal of eq. 18 for an intention (`sector_angle_rad`, force `mag_n`) from
+    /// the current state; a `temp_goal` fault and `None` when there is none.
+    fn temp_goal_for(
+        &self,
+        now_ns: u64,
+        t_s: f64,
+        (sector_angle_rad, mag_n): (f64, f64),
+        sink: &mut dyn RecordSink,
+    ) -> Option<Pose> {
+        // Eq. 18's X_prev is the node the intended plan starts from (the current trajectory's
+        // first node at or after the vehicle's progress), not the vehicle itself.
+        let vehicle = Pose {
+            x: self.state.x_m,
+            y: self.state.y_m,
+            theta: self.state.theta_rad,
+        };
+        let x_prev = self
+            .traj
+            .as_deref()
+            .and_then(|traj| plan_start_pose(traj, self.tracker.tau_s))
+            .unwrap_or(vehicle);
+        let input = TempGoalInput {
+            vehicle: x_prev,
+            sector_angle_rad,
+            force_n: mag_n,
+            delay_s: self.p.intent.intent_dt_s,
+            k_f_mps_per_n: self.p.intent.intent_gain_mps_per_n,
+        };
+        let obstacles = self.known_obstacles();
+        match temporary_goal(&input, &self.p.vehicle, &obstacles, &self.p.bounds) {
+            Ok(tg) => Some(tg.pose),
+            Err(e) => {
+                Self::fault(sink, now_ns, t_s, FaultCode::TempGoal, e.to_string());
+                None
+            }
+        }
+    }
+
+    /// Re-checks the rest of the current trajectory against the known obstacles and engages
+    /// or releases the stop cap (see the module doc).
+    fn check_blocked(&mut self, now_ns: u64, t_s: f64, sink: &mut dyn RecordSink) {
+        let Some(traj) = self.traj.clone() else {
+            return;
+        };
+        let obstacles = self.known_obstacles();
+        let plan = StopPlan::find(
+            &traj,
+            self.tracker.tau_s,
+            &self.p.vehicle,
+            &obstacles,
+            &self.p.bounds,
+            &self.p.stop,
+        );
+        match (&plan, self.blocked.is_some()) {
+            (Some(sp), was_blocked) => {
+                self.stats.blocked_events += 1;
+                if !was_blocked {
+                    self.blocked_since_ns = Some(now_ns);
+                    self.operator_timed_out = false;
+                    self.last_blocked_request_ns = None;
+                }
+                let can = sp.stoppable(
+                    self.tracker.tau_s,
+                    self.state.v_mps,
+                    self.p.vehicle.a_max_mps2,
+                );
+                Self::fault(
+                    sink,
+                    now_ns,
+                    t_s,
+                    FaultCode::StopBeforeObstacle,
+                    format!(
+                        "trajectory v{} blocked: first contact at plan time {:.2} s ({:.2} m ahead, {}); stopping {:.2} m ahead at plan time {:.2} s{}",
+                        self.traj_version,
+                        sp.tau_contact_s,
+                        sp.s_contact_m,
+                        sp.obstacle.map_or("map bounds".to_string(), |i| format!("known obstacle {i}")),
+                        sp.s_stop_m,
+                        sp.tau_stop_s,
+                        if can { "" } else { "; cannot stop in time even at a_max, braking fully" }
+                    ),
+                );
+            }
+            (None, true) => {
+                self.blocked_since_ns = None;
+                Self::fault(
+                    sink,
+                    now_ns,
+                    t_s,
+                    FaultCode::TrajectoryUnblocked,
+                    format!(
+                        "trajectory v{} is collision-free: stop cap released",
+                        self.traj_version
+                    ),
+                )
+            }
+            (None, false) => {}
+        }
+        self.blocked = plan;
+    }
+
+    /// Submits a splice through the temporary goal `temp` (none: straight to the goal and the
+    /// middle goals) from the current state with the current think budget.
+    fn request_splice(
+        &mut self,
+        now_ns: u64,
+        temp: Option<Pose>,
+        origin: AdoptionReason,
+        think: &mut dyn ThinkPort,
+        sink: &mut dyn RecordSink,
+    ) {
+        let Some(traj) = self.traj.clone() else {
+            return;
+        };
+        let obstacles = self.known_obstacles();
+        let mut sampling = self.p.sampling;
+        sampling.t_think_s = self.think_budget_s;
+        let job = Job {
+            version: self.next_version,
+            t0_s: self.tracker.tau_s,
+            current: traj,
+            via: self.via(temp),
+            goal: self.p.goal,
+            obstacles: Arc::new(obstacles),
+            bounds: self.p.bounds,
+            sampling,
+            deadline_ns: self.deadline_ns(now_ns, self.think_budget_s),
+        };
+        self.next_version += 1;
+        self.submit(now_ns, job, origin, temp, think, sink);
+    }
+
+    /// Submits a fresh plan from the standing vehicle to the goal (blocked and at rest).
+    fn request_restart(
+        &mut self,
+        now_ns: u64,
+        think: &mut dyn ThinkPort,
+        sink: &mut dyn RecordSink,
+    ) {
+        let job = self.plan_from_rest_job(self.tracker.tau_s, self.state.phi_rad, None);
+        self.submit(now_ns, job, AdoptionReason::Restart, None, think, sink);
+    }
+
+    /// A think job that plans from the standing vehicle (steering angle `phi_rad`) to the goal
+    /// through `temp` and the middle goals, stamped `t0_s`; takes the next version.
+    fn plan_from_rest_job(&mut self, t0_s: f64, phi_rad: f64, temp: Option<Pose>) -> Job {
+        let start = shared::state::TrajectorySample {
+            state: FullState {
+                x_m: self.state.x_m,
+                y_m: self.state.y_m,
+                theta_rad: self.state.theta_rad,
+                phi_rad,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        let job = Job {
+            version: self.next_version,
+            t0_s,
+            current: Arc::new(Trajectory {
+                samples: vec![start],
+            }),
+            via: self.via(temp),
+            goal: self.p.goal,
+            obstacles: Arc::new(self.known_obstacles()),
+            bounds: self.p.bounds,
+            sampling: self.p.sampling,
+            deadline_ns: None,
+        };
+        self.next_version += 1;
+        job
+    }
+
+    fn via(&self, temp: Option<Pose>) -> Vec<Pose> {
+        let mut v: Vec<Pose> = temp.into_iter().collect();
+        if self.middle_goals_known {
+            v.extend(self.p.middle_goals.iter().copied());
+        }
+        v
+    }
+
+    fn submit(
+        &mut self,
+        now_ns: u64,
+        job: Job,
+        origin: AdoptionReason,
+        temp: Option<Pose>,
+        think: &mut dyn ThinkPort,
+        sink: &mut dyn RecordSink,
+    ) {
+        let t_s = self.t_s(now_ns);
+        let version = job.version;
+        let t0 = job.t0_s;
+        match think.submit(now_ns, job) {
+            Ok(()) => {
+                self.outstanding = Some(Outstanding {
+                    version,
+                    origin,
+                    temp,
+                });
+                self.stats.think_jobs += 1;
+                sink.record(
+                    now_ns,
+                    Record::ThinkJob(ThinkJobRec {
+                        t_s,
+                        job_id: version as u32,
+                        goal: temp.unwrap_or(self.p.goal),
+                        t0_traj_s: t0,
+                        origin,
+                    }),
+                );
+            }
+            Err(e) => sink.record(
+                now_ns,
+                Record::Fault(Box::new(FaultRec {
+                    t_s,
+                    source: "slave.think".into(),
+                    code: FaultCode::SubmitFailed,
+                    message: error_chain(&e),
+                })),
+            ),
+        }
+    }
+
+    fn fault(sink: &mut dyn RecordSink, now_ns: u64, t_s: f64, code: FaultCode, message: String) {
+        sink.record(
+            now_ns,
+            Record::Fault(Box::new(FaultRec {
+                t_s,
+                source: "slave".into(),
+                code,
+                message,
+            })),
+        );
+    }
+}
 #[cfg(test)]
 mod tests {
     use super::*;

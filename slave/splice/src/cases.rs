@@ -197,7 +197,7 @@ pub fn case2_think<P: SplicePlanner + ?Sized>(
             obstacles: Arc::new(sc.all),
             bounds: scenario.bounds,
             sampling,
-            deadline: None,
+            deadline_ns: None,
         },
         temp_goal,
     })

@@ -5,6 +5,10 @@
 //! Protocol:
 //! - The control loop submits a [`Job`] with a strictly increasing `version`. Submitting never
 //!   blocks (unbounded channel); the newest version is published in an atomic.
+//! - A job's deadline is on the submitter's clock (`Job::deadline_ns`, the clock that stamps
+//!   `now_ns` of [`ThinkWorker::submit`]); the worker, the shell around the pure think, converts
+//!   it once at submission into an [`Instant`] (`deadline_ns - now_ns` from the moment of the
+//!   submit), so no pure code reads the wall clock to decide a deadline.
 //! - The worker thread takes the newest queued job (older queued jobs are answered
 //!   [`ThinkError::Superseded`] without running), runs the think closure with a [`CancelToken`]
 //!   that turns true when a newer job arrives or the job's deadline passes, and sends a
@@ -50,8 +54,9 @@ pub struct Job {
     pub bounds: Bounds,
     /// Junction sampling.
     pub sampling: SamplingSettings,
-    /// Cancel and keep the current trajectory after this instant.
-    pub deadline: Option<Instant>,
+    /// Cancel and keep the current trajectory after this time of the submitter's clock, ns
+    /// (the clock of `now_ns` in [`ThinkWorker::submit`]; `None`: no deadline).
+    pub deadline_ns: Option<u64>,
 }
 
 /// What a successful think returns.
@@ -79,10 +84,12 @@ impl ThinkOutput {
 }
 
 /// The whole think of Algorithm 2 for `job`: intended trajectory, candidates, selection,
-/// integration. `cancelled` is polled between stages.
+/// integration. `deadline` is the job's deadline as the worker converted it (handed to the
+/// planner's solvers); `cancelled` is polled between stages.
 pub fn think<P: SplicePlanner + ?Sized>(
     planner: &P,
     job: &Job,
+    deadline: Option<Instant>,
     cancelled: &(dyn Fn() -> bool + Sync),
 ) -> Result<ThinkOutput, SpliceError> {
     let t_intended = Instant::now();
@@ -94,7 +101,7 @@ pub fn think<P: SplicePlanner + ?Sized>(
         job.goal,
         &job.obstacles,
         &job.bounds,
-        job.deadline,
+        deadline,
     )?;
     let intended_ms = t_intended.elapsed().as_secs_f64() * 1e3;
     if cancelled() {
@@ -109,7 +116,7 @@ pub fn think<P: SplicePlanner + ?Sized>(
         &job.sampling,
         &job.obstacles,
         &job.bounds,
-        job.deadline,
+        deadline,
         cancelled,
     )?;
     Ok(ThinkOutput {
@@ -172,6 +179,11 @@ pub struct CancelToken {
 }
 
 impl CancelToken {
+    /// The job's deadline as a wall-clock instant (converted at submission).
+    pub fn deadline(&self) -> Option<Instant> {
+        self.deadline
+    }
+
     /// True when a newer job was submitted or the deadline passed.
     pub fn is_cancelled(&self) -> bool {
         self.latest.load(Ordering::Acquire) > self.version
@@ -197,7 +209,7 @@ pub enum SubmitError {
 
 /// The asynchronous think worker: one thread (plus whatever pool the think closure uses).
 pub struct ThinkWorker<T: Send + 'static> {
-    jobs: Option<Sender<Job>>,
+    jobs: Option<Sender<(Job, Option<Instant>)>>,
     results: Receiver<ThinkReport<T>>,
     latest: Arc<AtomicU64>,
     handle: Option<JoinHandle<()>>,
@@ -209,19 +221,20 @@ impl<T: Send + 'static> ThinkWorker<T> {
     where
         F: FnMut(&Job, &CancelToken) -> Result<T, SpliceError> + Send + 'static,
     {
-        let (job_tx, job_rx) = mpsc::channel::<Job>();
+        let (job_tx, job_rx) = mpsc::channel::<(Job, Option<Instant>)>();
         let (res_tx, res_rx) = mpsc::channel::<ThinkReport<T>>();
         let latest = Arc::new(AtomicU64::new(0));
         let latest_w = Arc::clone(&latest);
         let handle = std::thread::Builder::new()
             .name("think".into())
             .spawn(move || {
-                while let Ok(mut job) = job_rx.recv() {
+                while let Ok((mut job, mut deadline)) = job_rx.recv() {
                     // Take the newest queued job; answer the skipped ones.
                     loop {
                         match job_rx.try_recv() {
-                            Ok(newer) => {
+                            Ok((newer, newer_deadline)) => {
                                 let skipped = std::mem::replace(&mut job, newer);
+                                deadline = newer_deadline;
                                 let report = ThinkReport {
                                     version: skipped.version,
                                     think_ms: 0.0,
@@ -241,7 +254,7 @@ impl<T: Send + 'static> ThinkWorker<T> {
                     let token = CancelToken {
                         version: job.version,
                         latest: Arc::clone(&latest_w),
-                        deadline: job.deadline,
+                        deadline,
                     };
                     let started = Instant::now();
                     let result = think_fn(&job, &token);
@@ -253,7 +266,7 @@ impl<T: Send + 'static> ThinkWorker<T> {
                             version: job.version,
                             latest: newest,
                         })
-                    } else if let Some(d) = job.deadline.filter(|&d| finished > d) {
+                    } else if let Some(d) = deadline.filter(|&d| finished > d) {
                         Err(ThinkError::DeadlineExceeded {
                             version: job.version,
                             overrun_ms: (finished - d).as_secs_f64() * 1e3,
@@ -288,8 +301,10 @@ impl<T: Send + 'static> ThinkWorker<T> {
         })
     }
 
-    /// Queues a job; it supersedes every older one. Never blocks.
-    pub fn submit(&self, job: Job) -> Result<(), SubmitError> {
+    /// Queues a job submitted at `now_ns` of the submitter's clock (the clock of
+    /// `job.deadline_ns`); it supersedes every older one. The deadline becomes the instant
+    /// `deadline_ns - now_ns` from now. Never blocks.
+    pub fn submit(&self, now_ns: u64, job: Job) -> Result<(), SubmitError> {
         let latest = self.latest.load(Ordering::Acquire);
         if job.version <= latest {
             return Err(SubmitError::StaleVersion {
@@ -297,11 +312,14 @@ impl<T: Send + 'static> ThinkWorker<T> {
                 latest,
             });
         }
+        let deadline = job
+            .deadline_ns
+            .map(|d| Instant::now() + Duration::from_nanos(d.saturating_sub(now_ns)));
         self.latest.store(job.version, Ordering::Release);
         self.jobs
             .as_ref()
             .ok_or(SubmitError::WorkerStopped)?
-            .send(job)
+            .send((job, deadline))
             .map_err(|_| SubmitError::WorkerStopped)
     }
 
@@ -384,7 +402,7 @@ where
         .thread_name(|k| format!("think-{k}"))
         .build()?;
     Ok(move |job: &Job, token: &CancelToken| {
-        pool.install(|| think(&planner, job, &|| token.is_cancelled()))
+        pool.install(|| think(&planner, job, token.deadline(), &|| token.is_cancelled()))
     })
 }
 
@@ -394,7 +412,7 @@ mod tests {
     use crate::planner_api::test_support::{lerp_trajectory, LerpPlanner};
     use shared::state::FullState;
 
-    fn job(version: u64, deadline: Option<Instant>) -> Job {
+    fn job(version: u64, deadline_ns: Option<u64>) -> Job {
         let current = lerp_trajectory(
             FullState {
                 v_mps: 1.0,
@@ -431,7 +449,7 @@ mod tests {
                 t_think_s: 0.5,
                 ..SamplingSettings::default()
             },
-            deadline,
+            deadline_ns,
         }
     }
 
@@ -441,7 +459,7 @@ mod tests {
     fn a_real_think_runs_on_the_worker_and_is_adopted_while_the_junction_is_ahead() {
         let f = planner_think_fn(LerpPlanner::default(), 2).unwrap();
         let w = ThinkWorker::spawn(f).unwrap();
-        w.submit(job(1, None)).unwrap();
+        w.submit(0, job(1, None)).unwrap();
         let r = w.recv_timeout(WAIT).unwrap();
         assert_eq!(r.version, 1);
         let out = r.outcome.unwrap();
@@ -481,9 +499,9 @@ mod tests {
             Ok(job.version)
         })
         .unwrap();
-        w.submit(job(1, None)).unwrap();
+        w.submit(0, job(1, None)).unwrap();
         // Job 1 is running (or about to): either way version 2 supersedes it.
-        w.submit(job(2, None)).unwrap();
+        w.submit(0, job(2, None)).unwrap();
         gate_tx.send(()).unwrap();
         let r1 = w.recv_timeout(WAIT).unwrap();
         assert_eq!(r1.version, 1);
@@ -502,7 +520,7 @@ mod tests {
             Adoption::DiscardSuperseded { .. }
         ));
         assert!(matches!(
-            w.submit(job(2, None)),
+            w.submit(0, job(2, None)),
             Err(SubmitError::StaleVersion { .. })
         ));
     }
@@ -522,10 +540,10 @@ mod tests {
             Ok(())
         })
         .unwrap();
-        w.submit(job(1, None)).unwrap();
+        w.submit(0, job(1, None)).unwrap();
         started_rx.recv_timeout(WAIT).unwrap();
         for v in 2..=4 {
-            w.submit(job(v, None)).unwrap();
+            w.submit(0, job(v, None)).unwrap();
         }
         gate_tx.send(()).unwrap();
         let versions: Vec<(u64, bool)> = (0..4)
@@ -550,8 +568,8 @@ mod tests {
             Ok(job.version)
         })
         .unwrap();
-        let deadline = Instant::now() + Duration::from_millis(30);
-        w.submit(job(1, Some(deadline))).unwrap();
+        let submitted = Instant::now();
+        w.submit(1_000, job(1, Some(1_000 + 30_000_000))).unwrap();
         let r = w.recv_timeout(WAIT).unwrap();
         match r.outcome {
             Err(ThinkError::DeadlineExceeded {
@@ -563,7 +581,7 @@ mod tests {
             other => panic!("unexpected {other:?}"),
         }
         // The worker only gave up once the deadline had passed.
-        assert!(Instant::now() > deadline && r.think_ms > 0.0);
+        assert!(submitted.elapsed() >= Duration::from_millis(30) && r.think_ms > 0.0);
     }
 
     #[test]
@@ -575,7 +593,7 @@ mod tests {
         j.obstacles = Arc::new(vec![Obstacle {
             vertices: vec![[4.5, -20.0], [5.0, -20.0], [5.0, 20.0], [4.5, 20.0]],
         }]);
-        w.submit(j).unwrap();
+        w.submit(0, j).unwrap();
         let r = w.recv_timeout(WAIT).unwrap();
         assert!(
             matches!(

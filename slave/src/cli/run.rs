@@ -3,8 +3,12 @@
 //! Between control ticks the loop wakes at the receive-poll rate (default 1 kHz) and at the
 //! release time of the next held command, so commands leave the delay line when they are due
 //! (the measured command age is the injected delay, not the delay rounded up to a tick). Each
-//! tick runs [`SlaveCore::step`] with the newest delivered command and publishes the
-//! [`VehicleState`].
+//! tick runs the active core with the newest delivered command and publishes the
+//! [`VehicleState`]: [`SlaveCore::step`] (direct drive), or in `--session` mode the wired
+//! session ([`crate::deployed::Wired`]) once the first command started it (the direct-drive
+//! core only holds the vehicle still before that). The summary, the stale-link events and the
+//! dead-node cleanup follow the core that drove the vehicle. A session that cannot start is an
+//! error before the loop (exit code 1), never a fallback to direct drive.
 
 use std::path::PathBuf;
 use std::sync::atomic::Ordering;
@@ -16,6 +20,7 @@ use hsc_ipc::qos::link_qos;
 use hsc_ipc::rt::{enable_realtime, Periodic};
 use serde::Serialize;
 use session::control_loop::{SlaveCore, SlaveCoreStats};
+use session::SessionStats;
 use shared::clock::{Clock, MonotonicClock, NS_PER_S};
 use shared::config::Config;
 use shared::link::{OPERATOR_COMMAND_SERVICE, VEHICLE_STATE_SERVICE};
@@ -38,7 +43,7 @@ pub struct Args {
     /// Request SCHED_FIFO and mlockall (warns and continues if refused).
     #[arg(long)]
     pub realtime: bool,
-    /// Run the full session (plan, HIR, splice, tracking; issue 7) instead of direct drive.
+    /// Run the full session (plan, HIR, splice, tracking) instead of direct drive.
     #[arg(long, requires = "scenario")]
     pub session: bool,
     /// HMM model for the session (default: the built-in copy of models/hir_default.toml).
@@ -60,7 +65,7 @@ pub struct FinalPose {
     pub theta: f64,
 }
 
-/// The slave's summary JSON (fields of issue 2, plus extras).
+/// The slave's summary JSON.
 #[derive(Debug, Clone, Serialize)]
 pub struct SlaveSummary {
     /// Control cycles run.
@@ -99,8 +104,10 @@ pub struct SlaveSummary {
     pub obstacles: usize,
     /// Link transitions and cleanups, in order.
     pub events: Vec<Event>,
-    /// Core counters.
+    /// Direct-drive core counters (in `--session` mode: the steps before the first command).
     pub core: SlaveCoreStats,
+    /// Session counters (`--session` mode, once the first command started it).
+    pub session: Option<SessionStats>,
     /// The effective configuration.
     pub config: Config,
 }
@@ -171,6 +178,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut events = EventLog::with_capacity(1_024);
     let mut was_stale = false;
     let mut restarts_seen = 0u64;
+    let mut failure: Option<anyhow::Error> = None;
 
     let start_ns = clock.now_ns() + period_ns;
     let end_ns = args.common.duration_ns().map(|d| start_ns + d);
@@ -207,7 +215,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
         lateness.record_ns(wake.lateness_ns);
         let cmd = pending.take();
-        let state = match wired.as_mut().and_then(|w| w.step(now_ns, cmd.as_ref())) {
+        let stepped = match wired.as_mut() {
+            // The round trip comes from the command age inside the session on one host.
+            Some(w) => match w.step(now_ns, cmd.as_ref(), None) {
+                Ok(s) => s,
+                Err(e) => {
+                    failure = Some(anyhow::Error::new(e).context("cannot start the session"));
+                    break;
+                }
+            },
+            None => None,
+        };
+        let state = match stepped {
             Some(s) => s,
             None => core.step(now_ns, cmd.as_ref()),
         };
@@ -215,8 +234,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             link_errors += 1;
         }
         let t_s = now_ns.saturating_sub(start_ns) as f64 * 1e-9;
-        if core.is_stale() != was_stale {
-            was_stale = core.is_stale();
+        let stale = match wired.as_ref().and_then(|w| w.session()) {
+            Some(session) => session.is_stale(),
+            None => core.is_stale(),
+        };
+        if stale != was_stale {
+            was_stale = stale;
             events.push(
                 t_s,
                 if was_stale {
@@ -233,7 +256,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             events.push(t_s, "master_restarted", restarts);
         }
         // A stale master may have crashed: clean its iceoryx2 resources, at most once a second.
-        if core.is_stale() && now_ns.saturating_sub(last_cleanup_ns) >= NS_PER_S {
+        if stale && now_ns.saturating_sub(last_cleanup_ns) >= NS_PER_S {
             last_cleanup_ns = now_ns;
             let cleaned = node.cleanup_dead_nodes().cleaned;
             if cleaned > 0 {
@@ -243,13 +266,22 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
     }
 
+    let session = wired.as_ref().and_then(|w| w.session());
+    let session_stats = session.map(|s| s.stats());
+    let s = *session.map_or(core.state(), |s| s.state());
+    let cycles = core.stats().cycles + session_stats.map_or(0, |s| s.cycles);
+    let distance_m = core.stats().distance_m + session_stats.map_or(0.0, |s| s.distance_m);
+    let stale_stops =
+        core.stats().stops_for_stale_link + session_stats.map_or(0, |s| s.stops_for_stale_link);
     if let Some(w) = wired.take() {
         w.finish()?;
     }
+    if let Some(e) = failure {
+        return Err(e);
+    }
     let rx = receiver.stats();
-    let s = core.state();
     let summary = SlaveSummary {
-        cycles: core.stats().cycles,
+        cycles,
         commands_received: rx.delay_line.released,
         commands_lost: rx.lost(),
         command_age_ms: age.percentiles_ms(),
@@ -258,8 +290,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             y: s.y_m,
             theta: s.theta_rad,
         },
-        distance_m: core.stats().distance_m,
-        stops_for_stale_link: core.stats().stops_for_stale_link,
+        distance_m,
+        stops_for_stale_link: stale_stops,
         commands_arrived: rx.received,
         commands_overflow_dropped: rx.delay_line.overflow_dropped,
         master_restarts: rx.peer_restarts,
@@ -272,6 +304,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         obstacles,
         events: events.events().to_vec(),
         core: core.stats(),
+        session: session_stats,
         config,
     };
     if let Some(path) = &args.common.summary_json {

@@ -247,7 +247,7 @@ impl Setup {
             &sc.known_before,
             &scenario.bounds,
         )
-        .map_err(|e| anyhow::anyhow!(session::error_chain(&e)))?;
+        .map_err(|e| anyhow::anyhow!(session::think_port::error_chain(&e)))?;
         let original_plan_ms = t.elapsed().as_secs_f64() * 1e3;
         // Eq. 18's X_prev: the node the intended plan starts from (see `splice::intended`).
         let vehicle_pose =
@@ -319,8 +319,7 @@ impl Setup {
             obstacles: Arc::new(self.case.all.clone()),
             bounds: self.bounds,
             sampling,
-            deadline: deadline_ms
-                .map(|ms| Instant::now() + Duration::from_secs_f64(ms.max(0.0) / 1e3)),
+            deadline_ns: deadline_ms.map(|ms| (ms.max(0.0) * 1e6) as u64),
         }
     }
 }
@@ -344,7 +343,8 @@ fn think_once(
     version: u64,
     deadline_ms: Option<f64>,
 ) -> anyhow::Result<(ThinkReport<()>, ThinkOutput)> {
-    worker.submit(setup.job(version, sampling, deadline_ms))?;
+    // The job's deadline is relative to the submit (the offline tool's clock starts at 0).
+    worker.submit(0, setup.job(version, sampling, deadline_ms))?;
     let report = worker
         .recv_timeout(Duration::from_secs(600))
         .context("the think worker sent no result within 600 s")?;
@@ -585,7 +585,11 @@ fn find_reveal(args: &Args, scenario: &Scenario, planner: &OcpSplicePlanner) -> 
                     r.min_clearance_m
                 );
             }
-            Err(e) => println!("{:>11}  plan failed: {}", k + 1, session::error_chain(&e)),
+            Err(e) => println!(
+                "{:>11}  plan failed: {}",
+                k + 1,
+                session::think_port::error_chain(&e)
+            ),
         }
     }
     Ok(())

@@ -128,6 +128,22 @@ fn finite_or_zero(x: f64) -> f64 {
     }
 }
 
+/// +1 forward, -1 reverse: the sign of the reference speed, or, where the plan is at rest
+/// (its end, a cusp), the sign of the last moving sample at or before `tau_s` (the direction
+/// the plan arrived in); +1 when the plan never moves.
+fn travel_direction(traj: &Trajectory, tau_s: f64, r: &TrajectorySample) -> f64 {
+    const MOVING_MPS: f64 = 1e-3;
+    if r.state.v_mps.abs() > MOVING_MPS {
+        return r.state.v_mps.signum();
+    }
+    let k = traj.samples.partition_point(|p| p.t_s <= tau_s);
+    traj.samples[..k]
+        .iter()
+        .rev()
+        .find(|p| p.state.v_mps.abs() > MOVING_MPS)
+        .map_or(1.0, |p| p.state.v_mps.signum())
+}
+
 /// Largest acceleration keeping `|v + a dt| <= v_max`, clamped to `a_max`.
 fn clamp_accel(a: f64, v: f64, vehicle: &VehicleParams, dt_s: f64) -> f64 {
     clamp_rate(a, v, vehicle.v_max_mps, vehicle.a_max_mps2, dt_s)
@@ -232,9 +248,12 @@ pub fn track_step_capped(
     let (e_along, e_lat, e_head) = pose_errors(x, &r);
     let sigma = mem.sigma;
     let v_ff = sigma * r.state.v_mps;
+    // The direction of travel: the plan's, or where the plan rests (the goal, a cusp) the
+    // direction it arrived in, so the last reverse segment is finished in reverse.
+    let dir = travel_direction(traj, mem.tau_s, &r);
     // Never drive against the plan's direction to correct an along-track error.
     let v_des = v_ff - gains.k_along_per_s * e_along;
-    let v_des = if r.state.v_mps >= 0.0 {
+    let v_des = if dir > 0.0 {
         v_des.max(0.0)
     } else {
         v_des.min(0.0)
@@ -243,11 +262,7 @@ pub fn track_step_capped(
     // reference): distance left = the reference's distance left minus the vehicle's lead.
     let v_des = match cap {
         Some(c) => {
-            let lead = if r.state.v_mps < -1e-3 {
-                -e_along
-            } else {
-                e_along
-            };
+            let lead = if dir < 0.0 { -e_along } else { e_along };
             let left = (finite_or_zero(c.remaining_m) - lead).max(0.0);
             let v_lim = (2.0 * finite_or_zero(c.decel_mps2) * left).sqrt();
             v_des.clamp(-v_lim, v_lim)
@@ -263,7 +278,7 @@ pub fn track_step_capped(
         _ => a_ff,
     };
     let a = a_ff + gains.k_v_per_s * (v_des - x.v_mps);
-    let s = if r.state.v_mps < -1e-3 { -1.0 } else { 1.0 };
+    let s = dir;
     let phi_des = (r.state.phi_rad
         - s * gains.k_heading * e_head
         - (gains.k_lat_per_s * e_lat / (x.v_mps.abs() + gains.v_soft_mps)).atan())
@@ -574,6 +589,42 @@ mod tests {
             "end error {}",
             (x.x_m - end.state.x_m).hypot(x.y_m - end.state.y_m)
         );
+    }
+
+    #[test]
+    fn a_plan_ending_in_reverse_is_finished_in_reverse_from_short_of_its_end() {
+        let veh = VehicleParams::default();
+        // Reverse straight back 2.25 m and stop.
+        let mut u = vec![];
+        u.extend(std::iter::repeat_n((-1.0, 0.0), 30));
+        u.extend(std::iter::repeat_n((1.0, 0.0), 30));
+        let traj = rollout([0.0, 0.0, 0.0, 0.0, 0.0], &u, 0.05, veh.wheelbase_m);
+        let end = traj.samples.last().unwrap().state;
+        assert!(end.x_m < -2.0 && end.v_mps.abs() < 1e-9);
+        // The vehicle stands 0.4 m short of the end (in front of it), the reference at the end:
+        // it must reverse onto the goal, not stay put (the plan's speed there is zero).
+        let g = TrackerGains::default();
+        let mut mem = TrackerState {
+            tau_s: traj.duration_s(),
+            sigma: 1.0,
+        };
+        let mut x = BicycleState {
+            x_m: end.x_m + 0.4,
+            ..BicycleState::default()
+        };
+        let dt = 0.02;
+        for _ in 0..500 {
+            let out = track_step(&g, &veh, &traj, &mut mem, &x, 3.0, dt);
+            x = BicycleState::from_array(rk4_step(
+                &x.to_array(),
+                &[out.control.a_mps2, out.control.omega_radps],
+                veh.wheelbase_m,
+                dt,
+            ));
+        }
+        let miss = (x.x_m - end.x_m).hypot(x.y_m - end.y_m);
+        assert!(miss < 0.05, "stopped {miss:.3} m from the end: {x:?}");
+        assert!(x.v_mps.abs() < 0.05);
     }
 
     #[test]

@@ -7,6 +7,11 @@
 //! scripted operator closed-loop inside `joystick-emu` (it watches the delayed vehicle state
 //! over iceoryx2); `--replay` instead replays the forces of a lockstep run open loop. See
 //! `--help` and the README.
+//!
+//! Every run prints a one-line verdict (`PASS`/`FAIL`: goal reached in position, heading and
+//! speed, and no contact of the driven footprint). Lists run a batch, one run folder each, and
+//! end with the pass table per case and delay: `demo --case 1,2,3 --delay-ms 0,100,300
+//! --seeds 1-10`.
 
 use std::path::{Path, PathBuf};
 use std::time::{SystemTime, UNIX_EPOCH};
@@ -16,21 +21,25 @@ use clap::Parser;
 use hir::GaussianHmm;
 use lockstep::SimOptions;
 use session::setup::{setup_case, SetupOptions};
-use session::SessionPlanner;
+use session::think_port::SessionPlanner;
 
 /// Run one of the paper's navigation cases end to end and report it.
 #[derive(Debug, Parser)]
 #[command(name = "demo", version)]
 struct Args {
-    /// Case of scenarios/paper.toml: 1 (supervise), 2 (obstacle revealed at t0), 3 (middle goals).
-    #[arg(long, default_value_t = 2)]
-    case: u32,
-    /// One-way injected delay, each way, ms.
-    #[arg(long, default_value_t = 100.0)]
-    delay_ms: f64,
+    /// Case(s) of scenarios/paper.toml: 1 (supervise), 2 (obstacle revealed at t0), 3 (middle
+    /// goals); a comma-separated list runs each.
+    #[arg(long, value_delimiter = ',', default_value = "2")]
+    case: Vec<u32>,
+    /// One-way injected delay, each way, ms; a comma-separated list runs each.
+    #[arg(long, value_delimiter = ',', default_value = "100")]
+    delay_ms: Vec<f64>,
     /// Seed of every random source (operator noise, delay lines).
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, conflicts_with = "seeds")]
     seed: u64,
+    /// A range of seeds `A-B` (inclusive) instead of `--seed`.
+    #[arg(long, value_name = "A-B")]
+    seeds: Option<String>,
     /// Lockstep simulation in one process on a simulated clock (deterministic).
     #[arg(long)]
     sim: bool,
@@ -90,13 +99,30 @@ fn timestamp() -> String {
     )
 }
 
-fn run_folder(args: &Args) -> anyhow::Result<PathBuf> {
+/// One run of a batch.
+#[derive(Debug, Clone, Copy)]
+struct RunSpec {
+    case: u32,
+    delay_ms: f64,
+    seed: u64,
+}
+
+fn run_folder(args: &Args, spec: &RunSpec, batch: bool) -> anyhow::Result<PathBuf> {
     let dir = match &args.out {
-        Some(d) => d.clone(),
-        None => {
-            let base = args
-                .runs_dir
-                .join(format!("{}-case{}", timestamp(), args.case));
+        Some(d) if !batch => d.clone(),
+        _ => {
+            let name = if batch {
+                format!(
+                    "{}-case{}-d{}-s{}",
+                    timestamp(),
+                    spec.case,
+                    spec.delay_ms,
+                    spec.seed
+                )
+            } else {
+                format!("{}-case{}", timestamp(), spec.case)
+            };
+            let base = args.out.as_ref().unwrap_or(&args.runs_dir).join(name);
             let mut dir = base.clone();
             let mut k = 1;
             while dir.exists() {
@@ -121,13 +147,103 @@ fn main() -> std::process::ExitCode {
     }
 }
 
-fn run(args: Args) -> anyhow::Result<()> {
-    if !(1..=3).contains(&args.case) {
-        bail!(
-            "unknown case {} (the paper has cases 1, 2 and 3)",
-            args.case
-        );
+/// `A-B` or `A` -> the seeds.
+fn parse_seeds(text: &str) -> anyhow::Result<Vec<u64>> {
+    let (a, b) = text.split_once('-').unwrap_or((text, text));
+    let a: u64 = a
+        .trim()
+        .parse()
+        .with_context(|| format!("--seeds {text}: not A-B"))?;
+    let b: u64 = b
+        .trim()
+        .parse()
+        .with_context(|| format!("--seeds {text}: not A-B"))?;
+    if b < a || b - a > 10_000 {
+        bail!("--seeds {text}: need A <= B and at most 10000 seeds");
     }
+    Ok((a..=b).collect())
+}
+
+fn run(args: Args) -> anyhow::Result<()> {
+    for &c in &args.case {
+        if !(1..=3).contains(&c) {
+            bail!("unknown case {c} (the paper has cases 1, 2 and 3)");
+        }
+    }
+    let seeds = match &args.seeds {
+        Some(t) => parse_seeds(t)?,
+        None => vec![args.seed],
+    };
+    let mut specs = Vec::new();
+    for &case in &args.case {
+        for &delay_ms in &args.delay_ms {
+            for &seed in &seeds {
+                specs.push(RunSpec {
+                    case,
+                    delay_ms,
+                    seed,
+                });
+            }
+        }
+    }
+    let batch = specs.len() > 1;
+    let mut built = args.no_build;
+    let mut results: Vec<(RunSpec, Option<bool>)> = Vec::new();
+    for spec in &specs {
+        let outcome = run_one(&args, spec, batch, !built);
+        built = true;
+        match outcome {
+            Ok(summary) => {
+                println!(
+                    "verdict: {} (delay {} ms)",
+                    summary.verdict_line(),
+                    spec.delay_ms
+                );
+                results.push((*spec, Some(summary.passed())));
+            }
+            Err(e) if batch => {
+                println!(
+                    "verdict: ERROR: case {} seed {} (delay {} ms): {e:#}",
+                    spec.case, spec.seed, spec.delay_ms
+                );
+                results.push((*spec, None));
+            }
+            Err(e) => return Err(e),
+        }
+    }
+    if batch {
+        println!("| case | delay each way | passed | failed | errors |");
+        println!("|---|---|---|---|---|");
+        for &case in &args.case {
+            for &delay_ms in &args.delay_ms {
+                let r: Vec<Option<bool>> = results
+                    .iter()
+                    .filter(|(s, _)| s.case == case && s.delay_ms == delay_ms)
+                    .map(|(_, p)| *p)
+                    .collect();
+                println!(
+                    "| {case} | {delay_ms} ms | {}/{} | {} | {} |",
+                    r.iter().filter(|p| **p == Some(true)).count(),
+                    r.len(),
+                    r.iter().filter(|p| **p == Some(false)).count(),
+                    r.iter().filter(|p| p.is_none()).count()
+                );
+            }
+        }
+        if results.iter().any(|(_, p)| *p != Some(true)) {
+            bail!("not every run passed");
+        }
+    }
+    Ok(())
+}
+
+/// One run: set up, run (lockstep or processes), report; the summary.
+fn run_one(
+    args: &Args,
+    spec: &RunSpec,
+    batch: bool,
+    build: bool,
+) -> anyhow::Result<report::Summary> {
     if !(args.think_latency_s.is_finite() && args.think_latency_s >= 0.0) {
         bail!(
             "--think-latency-s {}: must be a finite time >= 0",
@@ -148,16 +264,16 @@ fn run(args: Args) -> anyhow::Result<()> {
         })?;
     let setup = setup_case(&SetupOptions {
         scenario: args.scenario.clone(),
-        case_id: args.case,
-        seed: args.seed,
-        delay_fwd_ms: args.delay_ms,
-        delay_back_ms: args.delay_ms,
+        case_id: spec.case,
+        seed: spec.seed,
+        delay_fwd_ms: spec.delay_ms,
+        delay_back_ms: spec.delay_ms,
         reveal: None,
         writer: if args.sim { "sim" } else { "slave" }.into(),
     })?;
-    let dir = run_folder(&args)?;
+    let dir = run_folder(args, spec, batch)?;
     if !args.sim {
-        return run_processes(&args, &setup, &model, &dir);
+        return run_processes(args, spec, build, batch, &setup, &model, &dir);
     }
     let recording = dir.join("recording.mcap");
     let planner = SessionPlanner::new(setup.config.vehicle);
@@ -175,14 +291,16 @@ fn run(args: Args) -> anyhow::Result<()> {
     )?;
     eprintln!(
         "demo: case {} simulated {:.1} s in {:.1} s wall time",
-        args.case,
+        spec.case,
         outcome.duration_s,
         t.elapsed().as_secs_f64()
     );
     let report = report::write_report(&recording, &dir)?;
-    println!("{}", serde_json::to_string_pretty(&report.summary)?);
+    if !batch {
+        println!("{}", serde_json::to_string_pretty(&report.summary)?);
+    }
     println!("run folder: {}", dir.display());
-    Ok(())
+    Ok(report.summary)
 }
 
 /// Process mode: `slave --session --record`, `joystick-emu` on a pty with the closed-loop
@@ -190,13 +308,16 @@ fn run(args: Args) -> anyhow::Result<()> {
 /// `master --joystick serial:PTY` run as separate processes with the injected delay.
 fn run_processes(
     args: &Args,
+    spec: &RunSpec,
+    build: bool,
+    batch: bool,
     setup: &session::setup::CaseSetup,
     model: &GaussianHmm,
     dir: &Path,
-) -> anyhow::Result<()> {
+) -> anyhow::Result<report::Summary> {
     use std::io::BufRead;
     use std::process::{Command, Stdio};
-    if !args.no_build {
+    if build {
         // In the current directory: `cargo run --release --bin demo` runs from the workspace.
         eprintln!("demo: cargo build --workspace --release --bins");
         let st = Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()))
@@ -226,8 +347,14 @@ fn run_processes(
             p
         }
     };
-    let prefix = format!("hscdemo_{}_", std::process::id());
-    let delay = format!("{}", args.delay_ms);
+    let prefix = format!(
+        "hscdemo_{}_c{}_d{}_s{}_",
+        std::process::id(),
+        spec.case,
+        spec.delay_ms as u64,
+        spec.seed
+    );
+    let delay = format!("{}", spec.delay_ms);
     // What drives the stick: the scripted operator closed-loop (default) or a replay.
     let (emu_args, duration): (Vec<std::ffi::OsString>, f64) = if args.replay {
         let sim = lockstep::run(
@@ -259,7 +386,7 @@ fn run_processes(
     } else {
         let mut a: Vec<std::ffi::OsString> = vec![
             "--operator-case".into(),
-            args.case.to_string().into(),
+            spec.case.to_string().into(),
             "--scenario".into(),
             scenario.clone().into_os_string(),
             "--iox-prefix".into(),
@@ -267,13 +394,13 @@ fn run_processes(
             "--delay-ms".into(),
             delay.clone().into(),
             "--seed".into(),
-            args.seed.to_string().into(),
+            spec.seed.to_string().into(),
         ];
         for k in &setup.meta.revealed_at_t0 {
             a.push("--reveal".into());
             a.push(k.to_string().into());
         }
-        let default_s = match args.case {
+        let default_s = match spec.case {
             1 => 20.0,
             2 => 35.0,
             _ => 45.0,
@@ -284,9 +411,9 @@ fn run_processes(
     let mut slave = Command::new(bins.join("slave"))
         .args(["--scenario"])
         .arg(&scenario)
-        .args(["--case", &args.case.to_string(), "--session", "--record"])
+        .args(["--case", &spec.case.to_string(), "--session", "--record"])
         .arg(&recording)
-        .args(["--delay-ms", &delay, "--seed", &args.seed.to_string()])
+        .args(["--delay-ms", &delay, "--seed", &spec.seed.to_string()])
         .args([
             "--iox-prefix",
             &prefix,
@@ -328,7 +455,7 @@ fn run_processes(
     eprintln!("demo: joystick-emu on {pty}; master and slave running for {duration:.0} s");
     let master = Command::new(bins.join("master"))
         .args(["--joystick", &format!("serial:{pty}")])
-        .args(["--delay-ms", &delay, "--seed", &args.seed.to_string()])
+        .args(["--delay-ms", &delay, "--seed", &spec.seed.to_string()])
         .args([
             "--iox-prefix",
             &prefix,
@@ -352,9 +479,11 @@ fn run_processes(
         );
     }
     let report = report::write_report(&recording, dir)?;
-    println!("{}", serde_json::to_string_pretty(&report.summary)?);
+    if !batch {
+        println!("{}", serde_json::to_string_pretty(&report.summary)?);
+    }
     println!("run folder: {}", dir.display());
-    Ok(())
+    Ok(report.summary)
 }
 
 /// Removes the shared-memory files of this run's iceoryx2 prefix (`/dev/shm/<prefix>*`) once

@@ -19,8 +19,10 @@ use master_core::force_source::ForceSource;
 use master_core::step::MasterCore;
 use operator_model::operator::{OperatorParams, OperatorScene, OperatorView, ScriptedOperator};
 use session::setup::{CaseSetup, SetupError};
-use session::{Session, SimThink, ThinkPort};
+use session::think_port::{SimThink, ThinkPort};
+use session::{Session, SessionError};
 use shared::delay_line::DelayLine;
+use shared::delay_line::DelayLineError;
 use shared::messages::{OperatorCommand, VehicleState};
 use shared::record::{LoopStatsRec, Record};
 use splice::SplicePlanner;
@@ -36,6 +38,9 @@ pub struct SimOptions {
     pub think_latency_s: f64,
     /// Where to write the MCAP recording (none: records are returned only).
     pub recording: Option<PathBuf>,
+    /// The scripted operator's parameters (tests give an operator that never reacts, a slower
+    /// one, ...).
+    pub operator: OperatorParams,
 }
 
 impl Default for SimOptions {
@@ -45,6 +50,7 @@ impl Default for SimOptions {
             settle_s: 1.0,
             think_latency_s: 0.5,
             recording: None,
+            operator: OperatorParams::default(),
         }
     }
 }
@@ -58,9 +64,22 @@ pub enum SimError {
     /// The recording failed.
     #[error(transparent)]
     Record(#[from] RecordError),
-    /// A delay line or the session refused its parameters.
-    #[error("simulation: {0}")]
-    Invalid(String),
+    /// A delay line refused its profile.
+    #[error("simulation: delay line")]
+    DelayLine(#[from] DelayLineError),
+    /// The session could not start.
+    #[error("simulation: the session could not start")]
+    Session(#[from] SessionError),
+    /// A simulation option is out of range.
+    #[error("simulation: {name} = {value}: {reason}")]
+    InvalidOption {
+        /// Option name.
+        name: &'static str,
+        /// Offered value.
+        value: f64,
+        /// What is wrong.
+        reason: &'static str,
+    },
 }
 
 /// The result of a lockstep run.
@@ -88,10 +107,11 @@ pub fn run<P: SplicePlanner>(
     opts: &SimOptions,
 ) -> Result<SimOutcome, SimError> {
     if !(opts.think_latency_s.is_finite() && opts.think_latency_s >= 0.0) {
-        return Err(SimError::Invalid(format!(
-            "think_latency_s = {}: must be a finite, non-negative time",
-            opts.think_latency_s
-        )));
+        return Err(SimError::InvalidOption {
+            name: "think_latency_s",
+            value: opts.think_latency_s,
+            reason: "must be a finite, non-negative time",
+        });
     }
     let mut think = SimThink::new(planner, opts.think_latency_s);
     run_with_think(setup, model, &mut think, opts)
@@ -107,18 +127,14 @@ pub fn run_with_think(
 ) -> Result<SimOutcome, SimError> {
     let cfg = &setup.config;
     let period_ns = cfg.rates.slave_period_ns();
-    let invalid = |e: String| SimError::Invalid(e);
     let cap = 1024;
     let mut fwd: DelayLine<OperatorCommand> =
-        DelayLine::new(cfg.delay.master_to_slave, cap, setup.seed.wrapping_add(1))
-            .map_err(|e| invalid(e.to_string()))?;
+        DelayLine::new(cfg.delay.master_to_slave, cap, setup.seed.wrapping_add(1))?;
     let mut back: DelayLine<VehicleState> =
-        DelayLine::new(cfg.delay.slave_to_master, cap, setup.seed.wrapping_add(2))
-            .map_err(|e| invalid(e.to_string()))?;
+        DelayLine::new(cfg.delay.slave_to_master, cap, setup.seed.wrapping_add(2))?;
     let mut master = MasterCore::new(cfg);
-    let mut operator =
-        ScriptedOperator::new(operator_scene(setup), OperatorParams::default(), setup.seed);
-    let mut session = Session::new(setup.session.clone(), model, SIM_START_NS).map_err(invalid)?;
+    let mut operator = ScriptedOperator::new(operator_scene(setup), opts.operator, setup.seed);
+    let mut session = Session::new(setup.session.clone(), model, SIM_START_NS)?;
     let recorder = match &opts.recording {
         Some(p) => Some(McapRecorder::create(p)?),
         None => None,
@@ -148,7 +164,8 @@ pub fn run_with_think(
         while let Some(r) = fwd.pop_due(now) {
             delivered_cmd = Some(r.item);
         }
-        let state = session.step(now, delivered_cmd.as_ref(), think, &mut records);
+        // One host, one clock: the session measures the round trip from the command age.
+        let state = session.step(now, delivered_cmd.as_ref(), None, think, &mut records);
         back.push(state, state.stamp_ns);
         if k.is_multiple_of(50) {
             records.push((

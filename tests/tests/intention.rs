@@ -1,0 +1,417 @@
+//! The operator's intention drives the splice: in the paper's case 2 the adopted splice comes
+//! from the operator's intention change after the reveal (its temporary goal on the side the
+//! operator pushed); without guidance the session's fallback is adopted only after the
+//! operator timeout. Newest intention wins without starving: a change during an outstanding
+//! job supersedes it, and a burst of changes ends in an adopted splice within the stated
+//! bound. A released stick clears the committed intention.
+
+use std::path::Path;
+
+use hir::GaussianHmm;
+use lockstep::{SimOptions, SimOutcome};
+use operator_model::operator::OperatorParams;
+use session::setup::{setup_case, SetupOptions};
+use session::think_port::{SessionPlanner, SimThink};
+use session::Session;
+use shared::messages::{OperatorCommand, INTENTION_NONE};
+use shared::record::{
+    AdoptionReason, FaultCode, IntentionAction, IntentionChangeRec, Record, ThinkJobRec,
+    TrajectoryRec, VehicleStateRec,
+};
+
+fn model() -> GaussianHmm {
+    let ws = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    GaussianHmm::load(ws.join("models/hir_default.toml")).expect("shipped HMM model")
+}
+
+fn case2(operator: OperatorParams, delay_ms: f64) -> (SimOutcome, f64) {
+    let setup = setup_case(&SetupOptions {
+        delay_fwd_ms: delay_ms,
+        delay_back_ms: delay_ms,
+        ..SetupOptions::paper(2)
+    })
+    .expect("case 2");
+    let t0 = setup.case.t0_s.expect("case 2 has t0");
+    let out = lockstep::run(
+        &setup,
+        &model(),
+        SessionPlanner::new(setup.config.vehicle),
+        &SimOptions {
+            operator,
+            ..SimOptions::default()
+        },
+    )
+    .expect("lockstep run");
+    (out, t0)
+}
+
+fn trajectories(out: &SimOutcome) -> Vec<TrajectoryRec> {
+    out.records
+        .iter()
+        .filter_map(|(_, r)| match r {
+            Record::Trajectory(t) => Some((**t).clone()),
+            _ => None,
+        })
+        .collect()
+}
+
+fn jobs(out: &SimOutcome) -> Vec<ThinkJobRec> {
+    out.records
+        .iter()
+        .filter_map(|(_, r)| match r {
+            Record::ThinkJob(j) => Some(*j),
+            _ => None,
+        })
+        .collect()
+}
+
+fn changes(out: &SimOutcome) -> Vec<IntentionChangeRec> {
+    out.records
+        .iter()
+        .filter_map(|(_, r)| match r {
+            Record::IntentionChange(c) => Some(*c),
+            _ => None,
+        })
+        .collect()
+}
+
+fn state_at(out: &SimOutcome, t_s: f64) -> VehicleStateRec {
+    out.records
+        .iter()
+        .filter_map(|(_, r)| match r {
+            Record::Vehicle(v) if v.t_s <= t_s + 1e-9 => Some(*v),
+            _ => None,
+        })
+        .last()
+        .expect("a state before t")
+}
+
+#[test]
+fn case_2_splices_through_the_operators_intention_on_the_side_pushed() {
+    for delay_ms in [0.0, 100.0, 300.0] {
+        let (out, t0) = case2(OperatorParams::default(), delay_ms);
+        let trajs = trajectories(&out);
+        let first_after_reveal = trajs
+            .iter()
+            .find(|t| t.t_s >= t0)
+            .unwrap_or_else(|| panic!("{delay_ms} ms: nothing adopted after the reveal"));
+        assert_eq!(
+            first_after_reveal.reason,
+            AdoptionReason::OperatorSplice,
+            "{delay_ms} ms: the first trajectory after the reveal comes from the operator"
+        );
+        assert!(
+            !trajs
+                .iter()
+                .any(|t| t.reason == AdoptionReason::FallbackSplice),
+            "{delay_ms} ms: the operator answered in time, no fallback"
+        );
+        // The adopted operator job: its temporary goal lies on the side the operator pushed.
+        let job = jobs(&out)
+            .into_iter()
+            .filter(|j| j.origin == AdoptionReason::OperatorSplice && j.t_s >= t0)
+            .last()
+            .filter(|j| j.t_s <= first_after_reveal.t_s)
+            .expect("the operator job of the adopted splice");
+        let change = changes(&out)
+            .into_iter()
+            .find(|c| (c.t_s - job.t_s).abs() < 1e-9)
+            .expect("the change that submitted it");
+        assert!(matches!(
+            change.action,
+            IntentionAction::Submitted | IntentionAction::Superseded
+        ));
+        let v = state_at(&out, job.t_s).state;
+        let (dx, dy) = (job.goal.x - v.x_m, job.goal.y - v.y_m);
+        let side = v.theta_rad.cos() * dy - v.theta_rad.sin() * dx;
+        assert!(
+            side * change.sector_angle_rad > 0.0,
+            "{delay_ms} ms: temporary goal on the other side ({side:.2} m) than the push ({:.2} rad)",
+            change.sector_angle_rad
+        );
+        // Only changes after the reveal count for the obstacle.
+        assert!(change.t_s >= t0);
+    }
+}
+
+#[test]
+fn without_guidance_the_fallback_is_adopted_only_after_the_operator_timeout() {
+    // An operator who never reacts to the obstacle (it is never "in range").
+    let params = OperatorParams {
+        react_range_m: -1e6,
+        ..OperatorParams::default()
+    };
+    let (out, t0) = case2(params, 100.0);
+    let trajs = trajectories(&out);
+    let fallback = trajs
+        .iter()
+        .find(|t| t.reason == AdoptionReason::FallbackSplice || t.reason == AdoptionReason::Restart)
+        .expect("the fallback is adopted");
+    assert!(
+        !trajs
+            .iter()
+            .any(|t| t.reason == AdoptionReason::OperatorSplice),
+        "no operator splice without guidance"
+    );
+    // The first fallback job went out no earlier than the timeout after the block: the round
+    // trip (2 x 100 ms) plus the default reaction allowance (1 s).
+    let first_fallback_job = jobs(&out)
+        .into_iter()
+        .find(|j| {
+            matches!(
+                j.origin,
+                AdoptionReason::FallbackSplice | AdoptionReason::Restart
+            )
+        })
+        .expect("a fallback job");
+    assert!(
+        first_fallback_job.t_s >= t0 + 0.2 + 1.0 - 0.021,
+        "fallback at {:.3} s, reveal at {t0} s",
+        first_fallback_job.t_s
+    );
+    assert!(fallback.t_s > first_fallback_job.t_s);
+    let timeout = out
+        .records
+        .iter()
+        .find_map(|(_, r)| match r {
+            Record::Fault(f) if f.code == FaultCode::OperatorTimeout => Some(f.t_s),
+            _ => None,
+        })
+        .expect("an operator_timeout fault");
+    assert!((timeout - first_fallback_job.t_s).abs() < 1e-9);
+    assert_eq!(out.stats.operator_timeouts, 1);
+}
+
+// ---- Supersede, merge, defer, and the release of the stick on the bare session. ----
+
+const MS: u64 = 1_000_000;
+const START_NS: u64 = 1_000_000_000;
+
+/// An open straight road: start (-18, 0) -> goal (14, 0), one far obstacle.
+const ROAD: &str = r#"
+[bounds]
+x_min = -25.0
+x_max = 25.0
+y_min = -25.0
+y_max = 25.0
+
+[[case]]
+id = 1
+start = { x = -18.0, y = 0.0, theta = 0.0 }
+goal = { x = 14.0, y = 0.0, theta = 0.0 }
+obstacles = [
+  { x = [-5.0, -4.0, -4.0, -5.0], y = [20.0, 20.0, 21.0, 21.0] },
+]
+"#;
+
+/// Drives a bare session on the road with `force(t_s)` (N) for `duration_s`, commands
+/// delivered 100 ms after their stamp; returns the records.
+fn drive(
+    name: &str,
+    latency_s: f64,
+    duration_s: f64,
+    force: impl Fn(f64) -> (f64, f64),
+) -> (Vec<(u64, Record)>, session::SessionStats) {
+    let dir = std::env::temp_dir().join(format!("hsc_intent_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let scene = dir.join(format!("{name}.toml"));
+    std::fs::write(&scene, ROAD).unwrap();
+    let setup = setup_case(&SetupOptions {
+        scenario: Some(scene),
+        ..SetupOptions::paper(1)
+    })
+    .expect("road");
+    let mut s = Session::new(setup.session.clone(), &model(), START_NS).expect("session");
+    let mut think = SimThink::new(SessionPlanner::new(setup.config.vehicle), latency_s);
+    let mut records = Vec::new();
+    let period = 20 * MS;
+    let steps = (duration_s / 0.02) as u64;
+    for k in 0..steps {
+        let now = START_NS + k * period;
+        let t = k as f64 * 0.02;
+        let (f1, f2) = force(t);
+        let cmd = OperatorCommand {
+            seq: k,
+            stamp_ns: now - 100 * MS,
+            f1_n: f1,
+            f2_n: f2,
+            speed_ref_mps: 0.1 * f1.hypot(f2).min(30.0),
+            ..OperatorCommand::default()
+        };
+        s.step(now, Some(&cmd), None, &mut think, &mut records);
+    }
+    (records, s.stats())
+}
+
+fn push(alpha_deg: f64) -> (f64, f64) {
+    let a = alpha_deg.to_radians();
+    (30.0 * a.cos(), 30.0 * a.sin())
+}
+
+#[test]
+fn an_intention_change_during_an_outstanding_job_supersedes_it() {
+    // Straight for 4 s (the initial plan is adopted), then left; 0.6 s later, while the left
+    // job (0.8 s simulated think) is outstanding, right: the goal moves across the road.
+    let (records, stats) = drive("supersede", 0.8, 9.0, |t| {
+        if t < 4.0 {
+            push(0.0)
+        } else if t < 4.6 {
+            push(35.0)
+        } else {
+            push(-35.0)
+        }
+    });
+    let changes: Vec<IntentionChangeRec> = records
+        .iter()
+        .filter_map(|(_, r)| match r {
+            Record::IntentionChange(c) => Some(*c),
+            _ => None,
+        })
+        .collect();
+    let actions: Vec<IntentionAction> = changes.iter().map(|c| c.action).collect();
+    assert!(actions.contains(&IntentionAction::Submitted), "{actions:?}");
+    assert!(
+        actions.contains(&IntentionAction::Superseded),
+        "{actions:?}"
+    );
+    assert!(stats.superseded_jobs >= 1);
+    // The superseded (left) job's result is never adopted; the adopted splice is the right one.
+    let superseding = changes
+        .iter()
+        .find(|c| c.action == IntentionAction::Superseded)
+        .unwrap();
+    assert!(superseding.sector_angle_rad < 0.0);
+    let results: Vec<_> = records
+        .iter()
+        .filter_map(|(_, r)| match r {
+            Record::ThinkResult(r) => Some((**r).clone()),
+            _ => None,
+        })
+        .collect();
+    let jobs: Vec<ThinkJobRec> = records
+        .iter()
+        .filter_map(|(_, r)| match r {
+            Record::ThinkJob(j) => Some(*j),
+            _ => None,
+        })
+        .collect();
+    let left = jobs
+        .iter()
+        .find(|j| j.origin == AdoptionReason::OperatorSplice)
+        .unwrap();
+    assert!(left.goal.y > 0.0, "the first job goes left: {left:?}");
+    assert!(results
+        .iter()
+        .filter(|r| r.job_id == left.job_id)
+        .all(|r| !r.adopted));
+    let adopted: Vec<_> = records
+        .iter()
+        .filter_map(|(_, r)| match r {
+            Record::Trajectory(t) if t.reason == AdoptionReason::OperatorSplice => Some(t.t_s),
+            _ => None,
+        })
+        .collect();
+    assert!(
+        !adopted.is_empty(),
+        "the newest intention's splice is adopted"
+    );
+    let right: Vec<u32> = jobs
+        .iter()
+        .filter(|j| j.origin == AdoptionReason::OperatorSplice && j.goal.y < 0.0)
+        .map(|j| j.job_id)
+        .collect();
+    assert!(results
+        .iter()
+        .any(|r| right.contains(&r.job_id) && r.adopted));
+}
+
+#[test]
+fn a_burst_of_changes_ends_in_an_adopted_splice_within_the_bound() {
+    // Left/right every 0.4 s for 2.4 s with a 0.5 s think: every change moves the temporary
+    // goal across the road. Bound: the first adopted operator splice comes at most
+    // (max_supersedes + 1) think latencies after the burst's first change (plus one step).
+    let latency = 0.5;
+    let (records, stats) = drive("burst", latency, 12.0, |t| {
+        if t < 4.0 {
+            push(0.0)
+        } else if t < 6.4 {
+            let k = ((t - 4.0) / 0.4) as u32;
+            push(if k % 2 == 0 { 35.0 } else { -35.0 })
+        } else {
+            push(0.0)
+        }
+    });
+    let changes: Vec<IntentionChangeRec> = records
+        .iter()
+        .filter_map(|(_, r)| match r {
+            Record::IntentionChange(c) => Some(*c),
+            _ => None,
+        })
+        .filter(|c| c.action != IntentionAction::StraightAhead)
+        .collect();
+    assert!(changes.len() >= 4, "a burst: {changes:?}");
+    // Never dropped silently: every change records what was done with it.
+    for c in &changes {
+        assert!(matches!(
+            c.action,
+            IntentionAction::Submitted
+                | IntentionAction::Superseded
+                | IntentionAction::Merged
+                | IntentionAction::Deferred
+        ));
+    }
+    let first = changes[0].t_s;
+    let adopted = records
+        .iter()
+        .find_map(|(_, r)| match r {
+            Record::Trajectory(t) if t.reason == AdoptionReason::OperatorSplice => Some(t.t_s),
+            _ => None,
+        })
+        .expect("an adopted operator splice");
+    let bound = (session::params::IntentParams::default().max_supersedes as f64 + 1.0) * latency;
+    assert!(
+        adopted - first <= bound + 0.02 + 1e-9,
+        "adopted {:.2} s after the first change (bound {bound:.2} s): {changes:?}",
+        adopted - first
+    );
+    assert!(
+        stats.deferred_changes + stats.superseded_jobs >= 1,
+        "{stats:?}"
+    );
+}
+
+#[test]
+fn releasing_the_stick_clears_the_committed_intention() {
+    // Left for 5 s, then released (0.5 N of hand noise), then left again.
+    let (records, stats) = drive("release", 0.5, 9.0, |t| {
+        if t < 5.0 {
+            push(35.0)
+        } else if t < 7.0 {
+            (0.5 * (t * 37.0).sin(), 0.5 * (t * 23.0).cos())
+        } else {
+            push(35.0)
+        }
+    });
+    let committed: Vec<(f64, u32)> = records
+        .iter()
+        .filter_map(|(_, r)| match r {
+            Record::Intention(i) => Some((i.t_s, i.committed)),
+            _ => None,
+        })
+        .collect();
+    let at = |t: f64| committed.iter().rev().find(|(ts, _)| *ts <= t).unwrap().1;
+    assert_ne!(at(4.9), INTENTION_NONE, "committed while pushing");
+    assert_eq!(at(5.2), INTENTION_NONE, "released: no intention");
+    assert_eq!(
+        at(6.9),
+        INTENTION_NONE,
+        "noise below the deadband never commits"
+    );
+    assert_ne!(at(8.9), INTENTION_NONE, "pushing again commits again");
+    assert!(stats.intention_releases >= 1);
+    // No change was decoded from the released stick's noise.
+    assert!(!records.iter().any(|(_, r)| matches!(
+        r,
+        Record::IntentionChange(c) if c.t_s > 5.0 && c.t_s < 7.0
+    )));
+}
