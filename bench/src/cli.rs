@@ -132,7 +132,8 @@ pub struct Settings {
     pub kernel_reps_fast: u64,
     /// Duration of each end-to-end row, s.
     pub e2e_duration_s: f64,
-    /// Wired case-2 sessions of the intention -> splice row (about 30 s each).
+    /// Wired case-2 sessions of the intention -> splice row (about 30 s each; 10 in a full run,
+    /// so the p99 rests on at least ten sessions).
     pub splice_runs: u64,
     /// Where the project's binaries are.
     pub bin_dir: PathBuf,
@@ -159,7 +160,7 @@ impl Settings {
             kernel_reps_slow: if quick { 20 } else { 100 },
             kernel_reps_fast: if quick { 200_000 } else { 2_000_000 },
             e2e_duration_s: if quick { 8.0 } else { 20.0 },
-            splice_runs: if quick { 1 } else { 3 },
+            splice_runs: if quick { 1 } else { 10 },
             bin_dir,
             ipopt: !cli.no_ipopt,
         }

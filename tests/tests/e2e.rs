@@ -1,4 +1,4 @@
-//! The whole system end to end (issue 7): the paper's cases in the lockstep simulation with the
+//! The whole system end to end: the paper's cases in the lockstep simulation with the
 //! real planner, splicer, HIR model and scripted operator; the recording read back and checked
 //! with the footprint verifier; determinism; bad inputs of the demo and the report.
 
@@ -52,9 +52,7 @@ fn assert_success(s: &Summary) {
     assert!(s.limits_respected, "limits: {s:#?}");
     assert!(s.splice_continuous, "splice: {s:#?}");
     // Cross-track error is what separates the footprint from the verified plan; the full
-    // error also counts the along-track lag. Seed 1 gives 0.04-0.19 m cross-track and
-    // 0.08-0.20 m in all (session 3; session 2's case-3 splice had a long reverse leg at 3 m/s
-    // with 0.64 m of lag, and these bounds were 0.5 / 0.75 m).
+    // error also counts the along-track lag.
     assert!(s.cross_track_max_m < 0.3, "cross-track: {s:#?}");
     assert!(s.tracking_error_max_m < 0.5, "tracking: {s:#?}");
 }

@@ -2,8 +2,7 @@
 //! with injected delay and loss, peer crashes (SIGKILL) and restarts, clean shutdown, bad input.
 //!
 //! Each test uses its own iceoryx2 prefix, so they run in parallel without seeing each other.
-//! Bounds are generous where timing depends on machine load; the asserted ranges are the ones
-//! issue 2 asks for.
+//! Bounds are generous where timing depends on machine load.
 
 use std::time::{Duration, Instant};
 

@@ -29,6 +29,12 @@ pub struct StopSettings {
     pub margin_m: f64,
     /// Fraction of `a_max` the speed cap brakes with, in (0, 1].
     pub decel_fraction: f64,
+    /// Clearance the trajectory's footprint must keep from every known obstacle, m: a point
+    /// closer than this counts as a contact, so a trajectory that cannot keep the planning
+    /// clearance margin (the tracking error it leaves room for) is blocked. Default 0 (only an
+    /// actual contact blocks).
+    #[serde(default)]
+    pub required_clearance_m: f64,
 }
 
 impl Default for StopSettings {
@@ -36,6 +42,7 @@ impl Default for StopSettings {
         Self {
             margin_m: 0.5,
             decel_fraction: 0.6,
+            required_clearance_m: 0.0,
         }
     }
 }
@@ -104,7 +111,7 @@ impl StopPlan {
                         p.state.theta_rad,
                     ) {
                         Some(None)
-                    } else if d <= 0.0 {
+                    } else if d <= settings.required_clearance_m.max(0.0) {
                         Some(idx)
                     } else {
                         None
@@ -271,6 +278,32 @@ mod tests {
         assert!((cap1 - expect).abs() < 1e-9, "{cap1} vs {expect}");
         assert!(p.stoppable(1.0, 2.0, veh.a_max_mps2));
         assert!(!p.stoppable(p.tau_contact_s - 0.05, 2.0, veh.a_max_mps2));
+    }
+
+    #[test]
+    fn a_trajectory_that_cannot_keep_the_required_clearance_is_blocked() {
+        let veh = VehicleParams::default();
+        let traj = straight();
+        // A block beside the road: the footprint passes it at a small clearance.
+        let half_width = veh.width_m / 2.0;
+        let y0 = half_width + 0.2;
+        let side = Obstacle {
+            vertices: vec![[0.0, y0], [1.0, y0], [1.0, y0 + 1.0], [0.0, y0 + 1.0]],
+        };
+        let free = StopSettings::default();
+        assert!(StopPlan::find(&traj, 0.0, &veh, &[side.clone()], &bounds(), &free).is_none());
+        let strict = StopSettings {
+            required_clearance_m: 0.3,
+            ..StopSettings::default()
+        };
+        let p = StopPlan::find(&traj, 0.0, &veh, &[side.clone()], &bounds(), &strict)
+            .expect("closer than the required clearance: blocked");
+        assert_eq!(p.obstacle, Some(0));
+        let loose = StopSettings {
+            required_clearance_m: 0.1,
+            ..StopSettings::default()
+        };
+        assert!(StopPlan::find(&traj, 0.0, &veh, &[side], &bounds(), &loose).is_none());
     }
 
     #[test]
