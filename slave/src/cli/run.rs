@@ -3,9 +3,15 @@
 //! Between control ticks the loop wakes at the receive-poll rate (default 1 kHz) and at the
 //! release time of the next held command, so commands leave the delay line when they are due
 //! (the measured command age is the injected delay, not the delay rounded up to a tick). Each
-//! tick runs [`SlaveCore::step`] with the newest delivered command and publishes the
-//! [`VehicleState`]. With a two-host bridge on this host, each tick also takes the command
-//! timeout from its link statistics ([`LinkInput`]) and records them.
+//! tick runs the active core with the newest delivered command and publishes the
+//! [`VehicleState`]: [`SlaveCore::step`] (direct drive), or in `--session` mode the wired
+//! session ([`crate::deployed::Wired`]) once the first command started it (the direct-drive
+//! core only holds the vehicle still before that). The summary, the stale-link events and the
+//! dead-node cleanup follow the core that drove the vehicle. A session that cannot start is an
+//! error before the loop (exit code 1), never a fallback to direct drive.
+//! With a two-host bridge on this host, each tick also takes the command timeout from the
+//! bridge's link statistics ([`LinkInput`]), records them, and hands the session the measured
+//! round trip.
 
 use std::path::PathBuf;
 use std::sync::atomic::Ordering;
@@ -17,6 +23,7 @@ use hsc_ipc::qos::link_qos;
 use hsc_ipc::rt::{enable_realtime, Periodic};
 use serde::Serialize;
 use session::control_loop::{SlaveCore, SlaveCoreStats};
+use session::SessionStats;
 use shared::clock::{Clock, MonotonicClock, NS_PER_S};
 use shared::config::Config;
 use shared::link::{OPERATOR_COMMAND_SERVICE, VEHICLE_STATE_SERVICE};
@@ -102,11 +109,13 @@ pub struct SlaveSummary {
     pub obstacles: usize,
     /// Link transitions and cleanups, in order.
     pub events: Vec<Event>,
-    /// Core counters.
+    /// Direct-drive core counters (in `--session` mode: the steps before the first command).
     pub core: SlaveCoreStats,
     /// The two-host link, from the vehicle bridge's statistics (absent without a bridge).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub link: Option<crate::link::LinkSummary>,
+    /// Session counters (`--session` mode, once the first command started it).
+    pub session: Option<SessionStats>,
     /// The effective configuration.
     pub config: Config,
 }
@@ -178,6 +187,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut events = EventLog::with_capacity(1_024);
     let mut was_stale = false;
     let mut restarts_seen = 0u64;
+    let mut failure: Option<anyhow::Error> = None;
 
     let start_ns = clock.now_ns() + period_ns;
     let end_ns = args.common.duration_ns().map(|d| start_ns + d);
@@ -226,7 +236,19 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             }
         }
         let cmd = pending.take();
-        let state = match wired.as_mut().and_then(|w| w.step(now_ns, cmd.as_ref())) {
+        let stepped = match wired.as_mut() {
+            // The round trip: the bridge's measurement across hosts; on one host (`None`) the
+            // session takes twice the command age.
+            Some(w) => match w.step(now_ns, cmd.as_ref(), link.measured_rtt_ns(now_ns)) {
+                Ok(s) => s,
+                Err(e) => {
+                    failure = Some(anyhow::Error::new(e).context("cannot start the session"));
+                    break;
+                }
+            },
+            None => None,
+        };
+        let state = match stepped {
             Some(s) => s,
             None => core.step(now_ns, cmd.as_ref()),
         };
@@ -234,8 +256,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             link_errors += 1;
         }
         let t_s = now_ns.saturating_sub(start_ns) as f64 * 1e-9;
-        if core.is_stale() != was_stale {
-            was_stale = core.is_stale();
+        let stale = match wired.as_ref().and_then(|w| w.session()) {
+            Some(session) => session.is_stale(),
+            None => core.is_stale(),
+        };
+        if stale != was_stale {
+            was_stale = stale;
             events.push(
                 t_s,
                 if was_stale {
@@ -252,7 +278,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             events.push(t_s, "master_restarted", restarts);
         }
         // A stale master may have crashed: clean its iceoryx2 resources, at most once a second.
-        if core.is_stale() && now_ns.saturating_sub(last_cleanup_ns) >= NS_PER_S {
+        if stale && now_ns.saturating_sub(last_cleanup_ns) >= NS_PER_S {
             last_cleanup_ns = now_ns;
             let cleaned = node.cleanup_dead_nodes().cleaned;
             if cleaned > 0 {
@@ -262,13 +288,22 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
     }
 
+    let session = wired.as_ref().and_then(|w| w.session());
+    let session_stats = session.map(|s| s.stats());
+    let s = *session.map_or(core.state(), |s| s.state());
+    let cycles = core.stats().cycles + session_stats.map_or(0, |s| s.cycles);
+    let distance_m = core.stats().distance_m + session_stats.map_or(0.0, |s| s.distance_m);
+    let stale_stops =
+        core.stats().stops_for_stale_link + session_stats.map_or(0, |s| s.stops_for_stale_link);
     if let Some(w) = wired.take() {
         w.finish()?;
     }
+    if let Some(e) = failure {
+        return Err(e);
+    }
     let rx = receiver.stats();
-    let s = core.state();
     let summary = SlaveSummary {
-        cycles: core.stats().cycles,
+        cycles,
         commands_received: rx.delay_line.released,
         commands_lost: rx.lost(),
         command_age_ms: age.percentiles_ms(),
@@ -277,8 +312,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             y: s.y_m,
             theta: s.theta_rad,
         },
-        distance_m: core.stats().distance_m,
-        stops_for_stale_link: core.stats().stops_for_stale_link,
+        distance_m,
+        stops_for_stale_link: stale_stops,
         commands_arrived: rx.received,
         commands_overflow_dropped: rx.delay_line.overflow_dropped,
         master_restarts: rx.peer_restarts,
@@ -292,6 +327,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         events: events.events().to_vec(),
         core: core.stats(),
         link: link.summary(clock.now_ns()),
+        session: session_stats,
         config,
     };
     if let Some(path) = &args.common.summary_json {
