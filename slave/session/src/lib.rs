@@ -20,8 +20,9 @@
 //! - **Perception stand-in**: obstacles listed in `revealed_at_t0` are unknown to the slave until
 //!   `t0_s`; the initial plan ignores them; from `t0_s` on every plan and splice avoids them.
 //!   Middle goals (case 3) are likewise announced at `t0_s` and passed to every later think.
-//! - **HIR input**: the decoder sees the force direction at the model's training magnitude (the
-//!   mean |mu| of its states): the intention is the direction, the speed is the magnitude (eq. 1).
+//! - **HIR input**: the raw force goes to the decoder, whose feature pipeline
+//!   (`hir::features`, the one `slave hir train|decode` use) applies the deadband to the raw force
+//!   and makes the observation; a released stick clears the committed intention.
 //! - **Which changes replan**: only a committed intention whose sector angle is at least
 //!   `min_sector_angle_rad` off straight ahead, and only when a trajectory is being tracked and no
 //!   job is outstanding. Pushing straight ahead (between the two central sectors) never replans.
@@ -421,7 +422,6 @@ pub struct Session {
     traj_version: u32,
     tracker: TrackerState,
     decoder: OnlineDecoder,
-    decode_magnitude_n: f64,
     last_command: Option<OperatorCommand>,
     known: Vec<bool>,
     middle_goals_known: bool,
@@ -444,19 +444,6 @@ impl Session {
     pub fn new(p: SessionParams, model: &GaussianHmm, start_ns: u64) -> Result<Self, String> {
         let decoder =
             OnlineDecoder::new(model, DecoderOptions::default()).map_err(|e| e.to_string())?;
-        let states = model.states();
-        let decode_magnitude_n = if states.is_empty() {
-            1.0
-        } else {
-            states
-                .iter()
-                .map(|s| {
-                    let m = s.emission.mean_n();
-                    m[0].hypot(m[1])
-                })
-                .sum::<f64>()
-                / states.len() as f64
-        };
         let mut known = vec![true; p.obstacles.len()];
         for &i in &p.revealed_at_t0 {
             if let Some(k) = known.get_mut(i) {
@@ -479,7 +466,6 @@ impl Session {
             traj_version: 0,
             tracker: TrackerState::default(),
             decoder,
-            decode_magnitude_n,
             last_command: None,
             known,
             middle_goals_known: false,
@@ -1005,15 +991,10 @@ impl Session {
             self.request_splice(now_ns, intent, think, sink);
         }
 
-        // 5. HIR on every fresh command.
+        // 5. HIR on every fresh command (raw force: the decoder's feature pipeline).
         if let Some(c) = fresh_arrival {
             let mag = c.f1_n.hypot(c.f2_n);
-            let scale = if mag > 1e-9 {
-                self.decode_magnitude_n / mag
-            } else {
-                0.0
-            };
-            let d = self.decoder.step(c.f1_n * scale, c.f2_n * scale);
+            let d = self.decoder.step(c.f1_n, c.f2_n);
             self.intention = d.intention;
             sink.record(
                 now_ns,
