@@ -30,13 +30,6 @@ pub const DEADBAND_N: f64 = 1.0;
 /// [`DEADBAND_N`]).
 pub const PRESS_THRESHOLD_N: f64 = 3.0;
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn thresholds_are_ordered_inside_the_full_scale() {
-        assert!(0.0 < DEADBAND_N && DEADBAND_N < PRESS_THRESHOLD_N);
-        assert!(PRESS_THRESHOLD_N < FULL_SCALE_FORCE_N);
-    }
-}
+// The thresholds are ordered inside the full scale.
+const _: () = assert!(0.0 < DEADBAND_N && DEADBAND_N < PRESS_THRESHOLD_N);
+const _: () = assert!(PRESS_THRESHOLD_N < FULL_SCALE_FORCE_N);

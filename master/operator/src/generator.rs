@@ -221,7 +221,7 @@ pub fn generate(options: &GeneratorOptions, seed: u64) -> Result<Vec<LabelledSeq
 #[derive(Debug, Clone, PartialEq)]
 pub enum GeneratorPreset {
     /// Human-like hand and intention process.
-    Human(HumanOptions),
+    Human(Box<HumanOptions>),
     /// Jumps between sectors at a constant push with white noise (a Gaussian HMM exactly).
     Jump(GeneratorOptions),
 }
@@ -230,7 +230,7 @@ impl GeneratorPreset {
     /// Generates the preset's sequences, deterministic for `seed`.
     pub fn generate(&self, seed: u64) -> Result<Vec<LabelledSequence>, HirError> {
         match self {
-            Self::Human(o) => generate_human(o, seed),
+            Self::Human(o) => generate_human(o.as_ref(), seed),
             Self::Jump(o) => generate(o, seed),
         }
     }
@@ -326,7 +326,10 @@ impl HumanOptions {
         }
         for (name, v) in [
             ("neighbour_probability", self.neighbour_probability),
-            ("second_neighbour_probability", self.second_neighbour_probability),
+            (
+                "second_neighbour_probability",
+                self.second_neighbour_probability,
+            ),
             ("pause_probability", self.pause_probability),
         ] {
             if !(0.0..=1.0).contains(&v) {
@@ -342,7 +345,11 @@ impl HumanOptions {
         }
         for (name, (lo, hi)) in [("push_n", self.push_n), ("pause_s", self.pause_s)] {
             if !(lo.is_finite() && hi.is_finite() && lo > 0.0 && hi >= lo) {
-                return bad(name, format!("({lo}, {hi})"), "must be 0 < lo <= hi, finite");
+                return bad(
+                    name,
+                    format!("({lo}, {hi})"),
+                    "must be 0 < lo <= hi, finite",
+                );
             }
         }
         Ok(())
@@ -383,7 +390,10 @@ impl HumanOptions {
 }
 
 /// Generates `options.n_sequences` human-like labelled sequences, deterministic for `seed`.
-pub fn generate_human(options: &HumanOptions, seed: u64) -> Result<Vec<LabelledSequence>, HirError> {
+pub fn generate_human(
+    options: &HumanOptions,
+    seed: u64,
+) -> Result<Vec<LabelledSequence>, HirError> {
     options.validate()?;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let n = options.n_sectors;
@@ -569,9 +579,15 @@ mod tests {
             .map(|w| (w[0], w[1]))
             .collect();
         let near = changes.iter().filter(|(a, b)| a.abs_diff(*b) == 1).count();
-        assert!(near * 2 > changes.len(), "{near} of {} to a neighbour", changes.len());
+        assert!(
+            near * 2 > changes.len(),
+            "{near} of {} to a neighbour",
+            changes.len()
+        );
         // Dwell of at least min_dwell_s (50 samples) between changes.
-        let starts: Vec<usize> = (1..s.labels.len()).filter(|&t| s.labels[t] != s.labels[t - 1]).collect();
+        let starts: Vec<usize> = (1..s.labels.len())
+            .filter(|&t| s.labels[t] != s.labels[t - 1])
+            .collect();
         assert!(starts.windows(2).all(|w| w[1] - w[0] >= 25), "{starts:?}");
         let mags: Vec<f64> = s
             .forces_n

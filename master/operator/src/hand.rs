@@ -335,9 +335,12 @@ impl Hand {
         let drift = self
             .drift
             .step(&mut self.rng, dt_noise, p.drift_fraction, p.drift_tau_s);
-        let wobble = self
-            .wobble
-            .step(&mut self.rng, dt_noise, p.angle_noise_rad, p.angle_noise_tau_s);
+        let wobble = self.wobble.step(
+            &mut self.rng,
+            dt_noise,
+            p.angle_noise_rad,
+            p.angle_noise_tau_s,
+        );
         let m_nom = self.magnitude.value(t).max(0.0) * self.angle.dip_factor(t);
         let m = m_nom * (1.0 + drift).max(0.0);
         let a = self.angle.value(t) + p.direction_bias_rad + wobble;
@@ -349,12 +352,17 @@ impl Hand {
             0.0
         };
         let mut f = [m * a.cos(), m * a.sin()];
+        #[allow(clippy::needless_range_loop)] // k indexes four per-axis arrays
         for k in 0..2 {
             let n = self.noise[k].step(&mut self.rng, dt_noise, sigma, p.noise_tau_s);
             let tremor = p.tremor_n
                 * (std::f64::consts::TAU * self.tremor_hz[k] * t + self.tremor_phase[k]).sin();
-            let rest =
-                self.rest[k].step(&mut self.rng, dt_noise, p.released.rest_sigma_n, p.released.rest_tau_s);
+            let rest = self.rest[k].step(
+                &mut self.rng,
+                dt_noise,
+                p.released.rest_sigma_n,
+                p.released.rest_tau_s,
+            );
             let z: f64 = StandardNormal.sample(&mut self.rng);
             f[k] += push_share * (n + tremor) + rest + p.released.sensor_sigma_n * z;
         }

@@ -24,8 +24,8 @@
 //! the newest (delayed) vehicle state, [`ScriptedOperator::force_at`] gives the force at a time.
 //! Nothing allocates after construction.
 
-use master_core::force_source::{status, ForceReading, ForceSource, HapticCue};
 use hir::sectors::sector_of_angle;
+use master_core::force_source::{status, ForceReading, ForceSource, HapticCue};
 use shared::force_scale::FULL_SCALE_FORCE_N;
 use shared::state::FullState;
 

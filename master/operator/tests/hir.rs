@@ -317,8 +317,8 @@ mod online {
             press_n: 0.0,
             ..hir::FeatureOptions::raw()
         };
-        let mut d = OnlineDecoder::with_features(&model, DecoderOptions::default(), features)
-            .unwrap();
+        let mut d =
+            OnlineDecoder::with_features(&model, DecoderOptions::default(), features).unwrap();
         for (t, x) in seq.forces_n.iter().enumerate() {
             let step = d.step(x[0], x[1]);
             let (batch, _) = model.viterbi(&seq.forces_n[..=t]).unwrap();
@@ -346,7 +346,7 @@ mod online {
         assert_eq!(events[1].from, Some(2));
         assert_eq!(events[1].to, 5);
         assert!(
-            events[1].sample >= 100 && events[1].sample <= 104,
+            events[1].sample >= 100 && events[1].sample <= 108,
             "{:?}",
             events[1]
         );
@@ -385,8 +385,16 @@ mod online {
         let model = true_model(&GeneratorOptions::default()).unwrap();
         let o = GeneratorOptions::default();
         let data = generate(&o, 1002).unwrap();
-        let mut d = OnlineDecoder::new(&model, DecoderOptions::default()).unwrap();
-        let decoded: Vec<_> = data.iter().map(|s| d.decode_sequence(&s.forces_n)).collect();
+        // The jump preset's detector setting (3 samples of dwell).
+        let options = DecoderOptions {
+            dwell_samples: 3,
+            ..Default::default()
+        };
+        let mut d = OnlineDecoder::new(&model, options).unwrap();
+        let decoded: Vec<_> = data
+            .iter()
+            .map(|s| d.decode_sequence(&s.forces_n))
+            .collect();
         let scored: Vec<ScoredSequence<'_>> = data
             .iter()
             .zip(&decoded)

@@ -54,4 +54,6 @@ pub use csv_io::LabelledSequence;
 pub use error::HirError;
 pub use features::{Feature, FeatureKind, FeatureOptions, FeaturePipeline};
 pub use hmm::{GaussianHmm, HmmModel, HmmState};
-pub use online::{DecodeStep, DecodedSequence, DecoderOptions, IntentionChange, OnlineDecoder, StartDistribution};
+pub use online::{
+    DecodeStep, DecodedSequence, DecoderOptions, IntentionChange, OnlineDecoder, StartDistribution,
+};

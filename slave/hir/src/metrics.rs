@@ -213,8 +213,7 @@ pub fn evaluate(sequences: &[ScoredSequence<'_>], o: &MetricOptions) -> DecodeMe
             })
             .collect();
         // Accuracy.
-        for t in 0..len {
-            let l = labels[t];
+        for (t, &l) in labels.iter().enumerate() {
             let truth = (l != NO_INTENTION).then_some(l);
             if truth.is_some() {
                 pushed += 1;
@@ -238,9 +237,8 @@ pub fn evaluate(sequences: &[ScoredSequence<'_>], o: &MetricOptions) -> DecodeMe
             m.events += 1;
             let seg = starts.partition_point(|&st| st <= at).saturating_sub(1);
             let entry = entries[seg];
-            let ok = !matched[seg]
-                && labels[starts[seg]] == to
-                && (at as f64) <= entry as f64 + window;
+            let ok =
+                !matched[seg] && labels[starts[seg]] == to && (at as f64) <= entry as f64 + window;
             if ok {
                 matched[seg] = true;
                 if seg > 0 {
@@ -296,7 +294,13 @@ mod tests {
         labels.extend(vec![4; 50]);
         let mut forces: Vec<[f64; 2]> = labels
             .iter()
-            .map(|&l| if l == NO_INTENTION { [0.1, 0.0] } else { force(l) })
+            .map(|&l| {
+                if l == NO_INTENTION {
+                    [0.1, 0.0]
+                } else {
+                    force(l)
+                }
+            })
             .collect();
         forces[100..105].iter_mut().for_each(|f| *f = force(2));
         let decoded: Vec<usize> = labels.iter().map(|&l| l.min(7)).collect();
@@ -320,7 +324,11 @@ mod tests {
         assert_eq!(m.true_changes, 2);
         assert_eq!((m.detected, m.missed), (2, 0));
         // 108 - 105 = 3 samples = 60 ms; 255 - 250 = 100 ms.
-        assert!((m.latencies_s[0] - 0.06).abs() < 1e-12, "{:?}", m.latencies_s);
+        assert!(
+            (m.latencies_s[0] - 0.06).abs() < 1e-12,
+            "{:?}",
+            m.latencies_s
+        );
         assert!((m.latencies_s[1] - 0.1).abs() < 1e-12);
         assert_eq!((m.events, m.false_changes), (4, 1));
         assert!((m.precision() - 0.75).abs() < 1e-12 && m.recall() == 1.0);

@@ -159,7 +159,8 @@ impl GaussianHmm {
         )?;
         let model = match file.features {
             Some(f) => {
-                f.validate().map_err(|e| invalid("features".into(), e.to_string()))?;
+                f.validate()
+                    .map_err(|e| invalid("features".into(), e.to_string()))?;
                 model.with_features(f)
             }
             None => model,

@@ -65,7 +65,7 @@ impl Default for DecoderOptions {
             start: StartDistribution::Uniform,
             enter_posterior: 0.9,
             exit_posterior: 0.5,
-            dwell_samples: 3,
+            dwell_samples: 6,
             max_turn_rate_rad_per_s: f64::INFINITY,
             sample_rate_hz: 50.0,
         }
@@ -95,7 +95,7 @@ impl DecoderOptions {
         if self.dwell_samples == 0 {
             return bad("dwell_samples", 0.0, "must be at least 1");
         }
-        if !(self.max_turn_rate_rad_per_s > 0.0) {
+        if self.max_turn_rate_rad_per_s.is_nan() || self.max_turn_rate_rad_per_s <= 0.0 {
             return bad(
                 "max_turn_rate_rad_per_s",
                 self.max_turn_rate_rad_per_s,
@@ -103,7 +103,11 @@ impl DecoderOptions {
             );
         }
         if !(self.sample_rate_hz.is_finite() && self.sample_rate_hz > 0.0) {
-            return bad("sample_rate_hz", self.sample_rate_hz, "must be finite and > 0");
+            return bad(
+                "sample_rate_hz",
+                self.sample_rate_hz,
+                "must be finite and > 0",
+            );
         }
         Ok(())
     }

@@ -145,7 +145,7 @@ impl GenerateArgs {
                 if let Some(a) = self.angle_noise_deg {
                     o.hand.angle_noise_rad = a.to_radians();
                 }
-                GeneratorPreset::Human(o)
+                GeneratorPreset::Human(Box::new(o))
             }
         }
     }

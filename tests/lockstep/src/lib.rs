@@ -36,6 +36,8 @@ pub struct SimOptions {
     pub think_latency_s: f64,
     /// Where to write the MCAP recording (none: records are returned only).
     pub recording: Option<PathBuf>,
+    /// The scripted operator's parameters.
+    pub operator: OperatorParams,
 }
 
 impl Default for SimOptions {
@@ -45,6 +47,7 @@ impl Default for SimOptions {
             settle_s: 1.0,
             think_latency_s: 0.5,
             recording: None,
+            operator: OperatorParams::default(),
         }
     }
 }
@@ -116,8 +119,7 @@ pub fn run_with_think(
         DelayLine::new(cfg.delay.slave_to_master, cap, setup.seed.wrapping_add(2))
             .map_err(|e| invalid(e.to_string()))?;
     let mut master = MasterCore::new(cfg);
-    let mut operator =
-        ScriptedOperator::new(operator_scene(setup), OperatorParams::default(), setup.seed);
+    let mut operator = ScriptedOperator::new(operator_scene(setup), opts.operator, setup.seed);
     let mut session = Session::new(setup.session.clone(), model, SIM_START_NS).map_err(invalid)?;
     let recorder = match &opts.recording {
         Some(p) => Some(McapRecorder::create(p)?),
