@@ -31,6 +31,10 @@ pub struct Cli {
     /// Skip the CasADi/IPOPT reference of the kernels rows (no venv, no pip; its rows say n/a).
     #[arg(long, global = true)]
     pub no_ipopt: bool,
+    /// Think-job corpus the `kernels` corpus rows replay (default:
+    /// bench/corpus/think-jobs-v1.jsonl.zst below the current directory).
+    #[arg(long, global = true)]
+    pub corpus: Option<PathBuf>,
 }
 
 /// The benches.
@@ -134,10 +138,16 @@ pub struct Settings {
     pub e2e_duration_s: f64,
     /// Wired case-2 sessions of the intention -> splice row (about 30 s each).
     pub splice_runs: u64,
+    /// Real-process sessions of cases 2 and 3 whose think jobs and loop lateness `e2e` reports.
+    pub think_sessions: u64,
     /// Where the project's binaries are.
     pub bin_dir: PathBuf,
     /// Run the CasADi/IPOPT reference (`bench/ipopt/ocp_ref.py`) of the kernels rows.
     pub ipopt: bool,
+    /// The think-job corpus of the `kernels` corpus rows.
+    pub corpus: PathBuf,
+    /// Replays of each corpus job.
+    pub corpus_reps: usize,
 }
 
 impl Settings {
@@ -160,8 +170,11 @@ impl Settings {
             kernel_reps_fast: if quick { 200_000 } else { 2_000_000 },
             e2e_duration_s: if quick { 8.0 } else { 20.0 },
             splice_runs: if quick { 1 } else { 3 },
+            think_sessions: if quick { 2 } else { 10 },
             bin_dir,
             ipopt: !cli.no_ipopt,
+            corpus: crate::think_corpus::corpus_path(cli.corpus.as_deref()),
+            corpus_reps: if quick { 1 } else { 3 },
         }
     }
 }

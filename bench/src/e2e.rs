@@ -10,7 +10,9 @@
 //!   (by more than [`CUE_EPSILON`]); latency = that time - the edge time, both on the emulator's
 //!   clock.
 //! - **Intention change -> adopted splice** ([`crate::splice_e2e`]): the wired session
-//!   (`slave --session`), timed from the slave's recording.
+//!   (`slave --session`), timed from the slave's recording; and over real-process sessions of
+//!   cases 2 and 3 the think time per job kind and the master's and slave's loop lateness
+//!   while the think runs ([`crate::splice_e2e::measure_sessions`]).
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -243,7 +245,14 @@ pub fn run(settings: &Settings, progress: &mut dyn FnMut(&str)) -> Vec<Row> {
         Ok((slave, emu, master)) => {
             let runs = settings.splice_runs;
             let m = crate::splice_e2e::measure((&slave, &emu, &master), runs, progress);
-            crate::splice_e2e::rows(&m, runs)
+            let mut rows = crate::splice_e2e::rows(&m, runs);
+            let sessions = crate::splice_e2e::measure_sessions(
+                (&slave, &emu, &master),
+                settings.think_sessions,
+                progress,
+            );
+            rows.extend(crate::splice_e2e::session_rows(&sessions));
+            rows
         }
     };
     let mut rows = vec![row];

@@ -1,6 +1,7 @@
 //! The `kernels` bench group: in-process timings of the algorithmic kernels (HMM Baum-Welch per
 //! iteration and the online step, case-1 plan, connector OCP at N = 50, the whole case-2 think,
-//! the collision verifier per trajectory), against the reference figures the issues quote; the
+//! the think jobs of the recorded corpus per kind ([`crate::think_corpus`]), the collision
+//! verifier per trajectory), against the reference figures the issues quote; the
 //! case-1 plan and the connector against CasADi/IPOPT solving the same OCP in the same run
 //! ([`crate::ipopt`]).
 //!
@@ -433,6 +434,11 @@ pub fn run(settings: &Settings, progress: &mut dyn FnMut(&str)) -> Vec<Row> {
             Outcome::Failed(e.to_string()),
         ),
     });
+    rows.extend(crate::think_corpus::kernel_rows(
+        &settings.corpus,
+        settings.corpus_reps,
+        &mut *progress,
+    ));
     progress("kernels.planner.verify");
     let (traj, what) = match (&case1_traj, &connector_traj) {
         (Some(t), _) => (Some(t), "the case-1 plan"),

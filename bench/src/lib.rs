@@ -13,6 +13,7 @@
 //! - [`ipc`], [`delay`], [`loops`], [`kernels`], [`e2e`]: the bench groups ([`splice_e2e`]:
 //!   the intention -> splice row of `e2e`).
 //! - [`ipopt`]: the CasADi/IPOPT reference of the `kernels` rows (Python venv, same run).
+//! - [`think_corpus`]: the think-job corpus (record, replay, the per-kind `kernels` rows).
 //! - [`suite`]: runs the groups a bench name selects.
 
 pub mod cli;
@@ -35,3 +36,4 @@ pub mod splice_e2e;
 pub mod stats;
 pub mod suite;
 pub mod table;
+pub mod think_corpus;

@@ -27,7 +27,7 @@ use std::time::Duration;
 use hsc_record::Recording;
 use shared::record::Record;
 
-use crate::procs::{scratch_dir, spawn_emulator_with, spawn_master, ChildGuard};
+use crate::procs::{scratch_dir, spawn_emulator_with, ChildGuard};
 use crate::project_link::unique_prefix;
 use crate::stats::Recorder;
 use crate::table::{Outcome, Row};
@@ -188,6 +188,34 @@ pub fn operator_forces_csv() -> Result<(String, f64), String> {
     Ok((csv, sim.duration_s))
 }
 
+/// One real-process session of a paper case (see [`run_session_spec`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SessionSpec {
+    /// Paper case (built-in scenarios).
+    pub case: u32,
+    /// Seed of the operator and the delay lines.
+    pub seed: u64,
+    /// Injected one-way delay, each way, ms.
+    pub delay_ms: f64,
+    /// How long master and emulator run, s (the slave two seconds longer).
+    pub duration_s: f64,
+    /// Ask the slave for its think corpus (`slave --think-corpus`).
+    pub think_corpus: bool,
+}
+
+/// What one real-process session left behind.
+#[derive(Debug, Clone, Default)]
+pub struct SessionRun {
+    /// The slave's recording.
+    pub records: Vec<(u64, Record)>,
+    /// The slave's think corpus (empty unless asked for).
+    pub corpus: Vec<splice::corpus::ThinkJobRecord>,
+    /// The master's summary JSON.
+    pub master_summary: Option<serde_json::Value>,
+    /// The slave's summary JSON.
+    pub slave_summary: Option<serde_json::Value>,
+}
+
 /// Runs one wired session as real processes (slave, emulator, master; 0 ms injected delay) for
 /// `duration_s`, the emulator driven by the closed-loop scripted operator, on the built-in paper
 /// scenarios, and returns the slave's recorded records.
@@ -195,45 +223,109 @@ pub fn run_session(
     bins: (&Path, &Path, &Path),
     duration_s: f64,
 ) -> Result<Vec<(u64, Record)>, String> {
+    run_session_spec(
+        bins,
+        &SessionSpec {
+            case: CASE,
+            seed: SEED,
+            delay_ms: 0.0,
+            duration_s,
+            think_corpus: false,
+        },
+    )
+    .map(|r| r.records)
+}
+
+/// Runs the session `spec` as real processes (`slave --session --record`, `joystick-emu
+/// --operator-case` on a pty, `master --joystick serial:LINK`, the injected delay on both
+/// receivers, as `demo` runs it) and returns its recording, think corpus and summaries.
+pub fn run_session_spec(
+    bins: (&Path, &Path, &Path),
+    spec: &SessionSpec,
+) -> Result<SessionRun, String> {
     let (slave, emu, master) = bins;
     let dir = scratch_dir("splice").map_err(|e| format!("scratch dir: {e}"))?;
     let result = (|| {
         let link = dir.join("joystick");
         let recording = dir.join("recording.mcap");
+        let corpus = dir.join("think-corpus.jsonl");
+        let slave_json = dir.join("slave.json");
+        let master_json = dir.join("master.json");
         let scenario = dir.join("paper.toml");
         std::fs::write(&scenario, shared::scenario::PAPER_SCENARIO_TOML)
             .map_err(|e| format!("{}: {e}", scenario.display()))?;
+        let setup = session::setup::setup_case(&session::setup::SetupOptions {
+            scenario: None,
+            case_id: spec.case,
+            seed: spec.seed,
+            delay_fwd_ms: spec.delay_ms,
+            delay_back_ms: spec.delay_ms,
+            reveal: None,
+            writer: "slave".into(),
+        })
+        .map_err(|e| format!("case {} set-up: {e}", spec.case))?;
         let prefix = unique_prefix("splice");
-        let seed = SEED.to_string();
+        let seed = spec.seed.to_string();
+        let delay = format!("{}", spec.delay_ms);
         let mut c = Command::new(slave);
         c.arg("--scenario")
             .arg(&scenario)
-            .args(["--case", &CASE.to_string(), "--session", "--record"])
+            .args(["--case", &spec.case.to_string(), "--session", "--record"])
             .arg(&recording)
-            .args(["--delay-ms", "0", "--seed", &seed, "--iox-prefix", &prefix])
-            .args(["--duration-s", &format!("{}", duration_s + 2.0)])
+            .args([
+                "--delay-ms",
+                &delay,
+                "--seed",
+                &seed,
+                "--iox-prefix",
+                &prefix,
+            ])
+            .args(["--duration-s", &format!("{}", spec.duration_s + 2.0)])
+            .arg("--summary-json")
+            .arg(&slave_json)
             .stdout(Stdio::null())
             .stderr(Stdio::null());
+        if spec.think_corpus {
+            c.arg("--think-corpus").arg(&corpus);
+        }
         let slave_child = ChildGuard::spawn(c).map_err(|e| e.to_string())?;
         // The closed-loop scripted operator (as `demo` runs it): it watches the vehicle state
-        // over iceoryx2 and steers around the obstacle revealed at t0.
-        let source: Vec<std::ffi::OsString> = vec![
+        // over iceoryx2 and reacts to what the case reveals at t0.
+        let mut source: Vec<std::ffi::OsString> = vec![
             "--operator-case".into(),
-            CASE.to_string().into(),
+            spec.case.to_string().into(),
             "--scenario".into(),
             scenario.as_os_str().to_owned(),
             "--iox-prefix".into(),
             prefix.clone().into(),
             "--delay-ms".into(),
-            "0".into(),
+            delay.clone().into(),
             "--seed".into(),
             seed.clone().into(),
-            "--reveal".into(),
-            splice::cases::CASE2_REVEAL_OBSTACLE.to_string().into(),
         ];
-        let emu_child = spawn_emulator_with(emu, &link, &source, None, duration_s + 1.0)?;
-        let master_child = spawn_master(master, &link, &prefix, duration_s)?;
-        let limit = Duration::from_secs_f64(duration_s + 20.0);
+        for k in &setup.meta.revealed_at_t0 {
+            source.push("--reveal".into());
+            source.push(k.to_string().into());
+        }
+        let emu_child = spawn_emulator_with(emu, &link, &source, None, spec.duration_s + 1.0)?;
+        let mut m = Command::new(master);
+        m.arg("--joystick")
+            .arg(format!("serial:{}", link.display()))
+            .args(["--duration-s", &format!("{}", spec.duration_s)])
+            .args([
+                "--delay-ms",
+                &delay,
+                "--seed",
+                &seed,
+                "--iox-prefix",
+                &prefix,
+            ])
+            .arg("--summary-json")
+            .arg(&master_json)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null());
+        let master_child = ChildGuard::spawn(m).map_err(|e| e.to_string())?;
+        let limit = Duration::from_secs_f64(spec.duration_s + 20.0);
         master_child
             .wait_timeout(limit)
             .map_err(|e| e.to_string())?;
@@ -243,7 +335,22 @@ pub fn run_session(
             .map_err(|e| e.to_string())?;
         drop(emu_child);
         let rec = Recording::read(&recording).map_err(|e| e.to_string())?;
-        Ok(rec.records)
+        let read_json = |p: &Path| {
+            std::fs::read_to_string(p)
+                .ok()
+                .and_then(|t| serde_json::from_str(&t).ok())
+        };
+        let corpus = if spec.think_corpus {
+            splice::corpus::read_corpus(&corpus).map_err(|e| e.to_string())?
+        } else {
+            Vec::new()
+        };
+        Ok(SessionRun {
+            records: rec.records,
+            corpus,
+            master_summary: read_json(&master_json),
+            slave_summary: read_json(&slave_json),
+        })
     })();
     let _ = std::fs::remove_dir_all(&dir);
     result
@@ -264,6 +371,191 @@ pub fn measure(
         all.merge(analyse(&records));
     }
     Ok(all)
+}
+
+/// Row id prefix of the think time per job kind over the sessions of cases 2 and 3.
+pub const ROW_ID_KIND_THINK: &str = "e2e.sessions_think";
+/// Row id prefix of the loop lateness while the think runs.
+pub const ROW_ID_LOOPS: &str = "e2e.loops_while_thinking";
+/// One-way delay of those sessions, ms (the paper's).
+pub const SESSIONS_DELAY_MS: f64 = 100.0;
+
+/// Think jobs and loop figures of real-process sessions of cases 2 and 3.
+#[derive(Debug, Clone, Default)]
+pub struct SessionsFigures {
+    /// Sessions run.
+    pub sessions: u64,
+    /// Per job kind: (think ms, budget ms if any, adopted) of every job the worker ran.
+    pub jobs: BTreeMap<&'static str, Vec<(f64, Option<f64>, bool)>>,
+    /// Splice results dropped because they overran their deadline.
+    pub overruns: u64,
+    /// Sum of think time, s, and of session time, s (how busy the worker was).
+    pub busy_s: (f64, f64),
+    /// Per session (master, slave): lateness p50, p99, p99.9, max (us), cycles, missed periods.
+    pub loops: Vec<[([f64; 4], u64, u64); 2]>,
+}
+
+fn loop_figures(summary: &Option<serde_json::Value>) -> ([f64; 4], u64, u64) {
+    let v = |path: &[&str]| {
+        let mut cur = summary.as_ref();
+        for k in path {
+            cur = cur.and_then(|c| c.get(*k));
+        }
+        cur.and_then(serde_json::Value::as_f64).unwrap_or(f64::NAN)
+    };
+    (
+        [
+            v(&["lateness_us", "p50"]),
+            v(&["lateness_us", "p99"]),
+            v(&["lateness_us", "p999"]),
+            v(&["lateness_us", "max"]),
+        ],
+        v(&["cycles"]) as u64,
+        v(&["missed_periods"]) as u64,
+    )
+}
+
+/// Runs `runs` real-process sessions alternating cases 2 and 3 (seeds 1, 2, ...; 100 ms each
+/// way) with the think corpus on, and collects the think time per job kind (the worker's wall
+/// clock), the budgets, the adoptions and the master's and slave's loop lateness.
+pub fn measure_sessions(
+    bins: (&Path, &Path, &Path),
+    runs: u64,
+    progress: &mut dyn FnMut(&str),
+) -> Result<SessionsFigures, String> {
+    let mut out = SessionsFigures::default();
+    for k in 0..runs {
+        let case = if k % 2 == 0 { 2 } else { 3 };
+        progress(&format!(
+            "{ROW_ID_KIND_THINK} (session {} of {runs}: case {case})",
+            k + 1
+        ));
+        let duration_s = crate::think_corpus::process_session_s(case);
+        let run = run_session_spec(
+            bins,
+            &SessionSpec {
+                case,
+                seed: 1 + k / 2,
+                delay_ms: SESSIONS_DELAY_MS,
+                duration_s,
+                think_corpus: true,
+            },
+        )?;
+        let mut adopted: BTreeMap<u32, (bool, String)> = BTreeMap::new();
+        for (_, r) in &run.records {
+            if let Record::ThinkResult(res) = r {
+                adopted.insert(res.job_id, (res.adopted, res.message.clone()));
+            }
+        }
+        for r in &run.corpus {
+            let o = &r.occurrences[0];
+            let Some(live) = &o.live else { continue };
+            let res = adopted.get(&(o.job_version as u32));
+            if res.is_some_and(|(_, m)| m.contains("overran")) {
+                out.overruns += 1;
+            }
+            out.busy_s.0 += live.think_ms * 1e-3;
+            out.jobs.entry(r.kind().name()).or_default().push((
+                live.think_ms,
+                o.budget_s.map(|b| b * 1e3),
+                res.is_some_and(|(a, _)| *a),
+            ));
+        }
+        out.busy_s.1 += duration_s;
+        out.loops.push([
+            loop_figures(&run.master_summary),
+            loop_figures(&run.slave_summary),
+        ]);
+        out.sessions += 1;
+    }
+    Ok(out)
+}
+
+/// The rows of [`measure_sessions`]: think time per kind, master and slave loop lateness.
+pub fn session_rows(m: &Result<SessionsFigures, String>) -> Vec<Row> {
+    let m = match m {
+        Ok(m) => m,
+        Err(e) => {
+            return vec![Row::with_outcome(
+                ROW_ID_KIND_THINK,
+                GROUP,
+                "think time per job kind, real-process sessions of cases 2 and 3",
+                Outcome::Failed(e.clone()),
+            )]
+        }
+    };
+    let context = format!(
+        "{} sessions alternating cases 2 and 3, {SESSIONS_DELAY_MS} ms each way",
+        m.sessions
+    );
+    let mut rows = Vec::new();
+    for (kind, jobs) in &m.jobs {
+        let mut r = Recorder::new();
+        for (ms, _, _) in jobs {
+            r.record_s(ms * 1e-3);
+        }
+        let mut budgets: Vec<f64> = jobs.iter().filter_map(|j| j.1).collect();
+        budgets.sort_by(f64::total_cmp);
+        let adopted = jobs.iter().filter(|j| j.2).count();
+        let id = format!("{ROW_ID_KIND_THINK}.{kind}");
+        let name =
+            format!("think time of the sessions' {kind} jobs (worker wall clock, 2 threads)");
+        if let Some(s) = r.summary() {
+            rows.push(Row::measured(&id, GROUP, name, s).note(format!(
+                "{context}; {} jobs, {adopted} adopted{}; budget (deadline - pick-up) {}",
+                jobs.len(),
+                if *kind == "splice" {
+                    format!(", {} dropped for overrunning", m.overruns)
+                } else {
+                    String::new()
+                },
+                if budgets.is_empty() {
+                    "none (no deadline)".to_string()
+                } else {
+                    format!(
+                        "min {:.0} ms, p50 {:.0} ms",
+                        budgets[0],
+                        budgets[budgets.len() / 2]
+                    )
+                }
+            )));
+        }
+    }
+    for (side, name) in [(0, "master"), (1, "slave")] {
+        let worst = |k: usize| {
+            m.loops
+                .iter()
+                .map(|l| l[side].0[k])
+                .filter(|v| v.is_finite())
+                .fold(f64::NAN, f64::max)
+        };
+        let cycles: u64 = m.loops.iter().map(|l| l[side].1).sum();
+        let missed: u64 = m.loops.iter().map(|l| l[side].2).sum();
+        let id = format!("{ROW_ID_LOOPS}.{name}");
+        let title = format!("{name} 50 Hz loop lateness during sessions with the think running");
+        if worst(3).is_nan() {
+            rows.push(Row::with_outcome(
+                &id,
+                GROUP,
+                title,
+                Outcome::Unavailable(format!("no {name} summary JSON")),
+            ));
+            continue;
+        }
+        rows.push(
+            Row::measured(
+                &id,
+                GROUP,
+                title,
+                crate::stats::Summary::from_us(cycles, worst(0), worst(1), worst(2), worst(3)),
+            )
+            .note(format!(
+                "{context}; worst session's percentiles; {cycles} cycles, {missed} missed periods;                  think worker busy {:.0} % of the session time",
+                100.0 * m.busy_s.0 / m.busy_s.1.max(1e-9)
+            )),
+        );
+    }
+    rows
 }
 
 fn summary_ns(values: &[u64]) -> Option<crate::stats::Summary> {

@@ -17,6 +17,7 @@ use session::{Session, SessionPlanner, WorkerThink};
 use shared::config::Config;
 use shared::messages::{OperatorCommand, VehicleState};
 use shared::record::{NullSink, Record, RecordSink};
+use splice::corpus::{CorpusWriter, JobRecorder, JobSource};
 
 /// Margin between a think's deadline and the vehicle reaching the splice's first junction, s.
 pub const THINK_DEADLINE_MARGIN_S: f64 = 0.1;
@@ -41,6 +42,7 @@ impl Wired {
         config: &Config,
         hir_model: Option<&Path>,
         record: Option<&Path>,
+        think_corpus: Option<&Path>,
     ) -> anyhow::Result<Self> {
         let model = GaussianHmm::load_or_shipped(hir_model).with_context(|| match hir_model {
             Some(p) => format!("cannot load the HMM model {}", p.display()),
@@ -61,7 +63,20 @@ impl Wired {
         // The deadline follows the splice's geometry (see `session`): the time until the
         // earliest junction minus this margin.
         setup.session.think_deadline_s = Some(THINK_DEADLINE_MARGIN_S);
-        let think = WorkerThink::spawn(SessionPlanner::new(config.vehicle), 2)
+        let recorder = match think_corpus {
+            Some(p) => Some(JobRecorder::new(
+                CorpusWriter::create(p)?,
+                JobSource {
+                    case: case_id,
+                    seed: config.seed,
+                    delay_ms: config.delay.master_to_slave.delay_ms,
+                    mode: "process".into(),
+                },
+                config.vehicle,
+            )),
+            None => None,
+        };
+        let think = WorkerThink::spawn_recording(SessionPlanner::new(config.vehicle), 2, recorder)
             .map_err(|e| anyhow::anyhow!("cannot start the think worker: {e}"))?;
         let recorder = match record {
             Some(p) => Some(spawn_recorder(p, RECORD_QUEUE)?),

@@ -62,6 +62,7 @@ use shared::record::{
 use shared::scenario::{Bounds, Obstacle, Pose};
 use shared::state::FullState;
 use shared::vehicle::VehicleParams;
+use splice::corpus::{JobRecorder, LiveOutcome};
 use splice::error::BoxError;
 use splice::intended::plan_start_pose;
 use splice::planner_api::{IntendedRequest, OcpSplicePlanner, SplicePlanner};
@@ -247,16 +248,49 @@ impl WorkerThink {
         planner: P,
         threads: usize,
     ) -> Result<Self, String> {
+        Self::spawn_recording(planner, threads, None)
+    }
+
+    /// As [`Self::spawn`]; with a `recorder`, the worker thread also writes every job it runs
+    /// and what it returned to the think corpus (`splice::corpus`), after the think, so the
+    /// control loop never serialises anything.
+    pub fn spawn_recording<P: SplicePlanner + Send + 'static>(
+        planner: P,
+        threads: usize,
+        mut recorder: Option<JobRecorder>,
+    ) -> Result<Self, String> {
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads.max(1))
             .thread_name(|k| format!("think-{k}"))
             .build()
             .map_err(|e| e.to_string())?;
         let worker = ThinkWorker::spawn(move |job: &Job, token: &splice::think::CancelToken| {
-            pool.install(|| run_job(&planner, job, &|| token.is_cancelled()))
+            let picked_up = std::time::Instant::now();
+            let result = pool.install(|| run_job(&planner, job, &|| token.is_cancelled()));
+            if let Some(r) = recorder.as_mut() {
+                r.record(
+                    job,
+                    picked_up,
+                    Some(live_outcome(&result, picked_up.elapsed())),
+                );
+            }
+            result
         })
         .map_err(|e| e.to_string())?;
         Ok(Self { worker })
+    }
+}
+
+/// The corpus entry of a think's `result` after `elapsed`.
+pub fn live_outcome(
+    result: &Result<ThinkProduct, SpliceError>,
+    elapsed: std::time::Duration,
+) -> LiveOutcome {
+    let ms = elapsed.as_secs_f64() * 1e3;
+    match result {
+        Ok(ThinkProduct::Initial(t)) => LiveOutcome::plan(t, ms),
+        Ok(ThinkProduct::Splice(o)) => LiveOutcome::splice(o, ms),
+        Err(e) => LiveOutcome::failed(e, ms),
     }
 }
 

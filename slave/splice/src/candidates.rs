@@ -172,6 +172,10 @@ pub struct CandidateReport {
     pub error: Option<String>,
     /// Solve wall time of this connector, ms.
     pub solve_ms: f64,
+    /// Wall time of this candidate's collision checks (connector and integrated future), ms.
+    pub check_ms: f64,
+    /// Wall time of this candidate's integration, ms.
+    pub integrate_ms: f64,
 }
 
 /// The outcome of candidate selection.
@@ -214,6 +218,8 @@ struct Evaluated {
     error: Option<SpliceError>,
     solver_error: Option<String>,
     solve_ms: f64,
+    check_ms: f64,
+    integrate_ms: f64,
 }
 
 /// True when candidate `k` with lower bound `lb_s` cannot beat `best = (total_s, index)` in the
@@ -314,6 +320,8 @@ pub fn select<P: SplicePlanner + ?Sized>(
                 total_s: None,
                 error: None,
                 solve_ms: 0.0,
+                check_ms: 0.0,
+                integrate_ms: 0.0,
             }
         })
         .collect();
@@ -348,6 +356,8 @@ pub fn select<P: SplicePlanner + ?Sized>(
             error: None,
             solver_error: None,
             solve_ms: 0.0,
+            check_ms: 0.0,
+            integrate_ms: 0.0,
         };
         if cancelled() {
             ev.solver_error = Some("cancelled".into());
@@ -368,11 +378,17 @@ pub fn select<P: SplicePlanner + ?Sized>(
         let t_c = c.duration_s();
         ev.connector_s = Some(t_c);
         ev.total_s = Some((o.t_s - t_start) + t_c + (t_end_int - q.t_s));
+        let t_check = Instant::now();
         ev.collision =
             !prefix_clear[ci] || !planner.collision_free(&c.shifted(o.t_s), obstacles, bounds);
+        ev.check_ms = t_check.elapsed().as_secs_f64() * 1e3;
         if !ev.collision {
-            match integrate(original, on, &c, intended, jn) {
+            let t_integrate = Instant::now();
+            let integrated = integrate(original, on, &c, intended, jn);
+            ev.integrate_ms = t_integrate.elapsed().as_secs_f64() * 1e3;
+            match integrated {
                 Ok(x) => {
+                    let t_check = Instant::now();
                     let future = Trajectory {
                         samples: x.trajectory.samples[from_node.min(on)..].to_vec(),
                     };
@@ -381,6 +397,7 @@ pub fn select<P: SplicePlanner + ?Sized>(
                     } else {
                         ev.collision = true;
                     }
+                    ev.check_ms += t_check.elapsed().as_secs_f64() * 1e3;
                 }
                 Err(e) => ev.error = Some(e),
             }
@@ -414,6 +431,8 @@ pub fn select<P: SplicePlanner + ?Sized>(
             rep.total_s = ev.total_s;
             rep.collision = ev.collision;
             rep.solve_ms = ev.solve_ms;
+            rep.check_ms = ev.check_ms;
+            rep.integrate_ms = ev.integrate_ms;
             rep.error = ev
                 .solver_error
                 .or_else(|| ev.error.as_ref().map(|e| e.to_string()));

@@ -14,6 +14,8 @@
 //!    junction, continuous in the full state `x, y, theta, v, phi, a, omega`.
 //! 5. [`think`]: jobs, versions, supersede, deadline, the adoption rule.
 //!
+//! [`corpus`] records the jobs a session submits and replays them (bench, regression tests).
+//!
 //! [`cases`] says what the paper's cases 2 and 3 change at t0 (including which obstacle case 2
 //! reveals); [`planner_api`] is the seam to the real planner (the [`SplicePlanner`] trait and its
 //! implementation on `planner::plan` / `planner::ocp::solve_connector` / `planner::verify`);
@@ -23,6 +25,7 @@
 pub mod bound;
 pub mod candidates;
 pub mod cases;
+pub mod corpus;
 pub mod error;
 pub mod geometry;
 pub mod integrate;

@@ -47,6 +47,10 @@ pub struct Args {
     /// Record every channel of the session to this MCAP file (finished on SIGINT/SIGTERM).
     #[arg(long, value_name = "FILE")]
     pub record: Option<PathBuf>,
+    /// Write every think job of the session (input, budget, live result) to this JSON-lines
+    /// file, on the think worker's thread (`splice::corpus`, format ThinkJobRecord v1).
+    #[arg(long, value_name = "FILE", requires = "session")]
+    pub think_corpus: Option<PathBuf>,
 }
 
 /// Final pose in the summary.
@@ -165,6 +169,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             &config,
             args.hir_model.as_deref(),
             args.record.as_deref(),
+            args.think_corpus.as_deref(),
         )?),
         _ => None,
     };
