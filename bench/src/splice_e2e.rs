@@ -380,22 +380,28 @@ pub const ROW_ID_LOOPS: &str = "e2e.loops_while_thinking";
 /// One-way delay of those sessions, ms (the paper's).
 pub const SESSIONS_DELAY_MS: f64 = 100.0;
 
+/// One job the worker ran: think ms, budget ms (none without a deadline), adopted.
+pub type JobFigure = (f64, Option<f64>, bool);
+
+/// One loop's figures of a session: lateness p50, p99, p99.9, max (us), cycles, missed periods.
+pub type LoopFigures = ([f64; 4], u64, u64);
+
 /// Think jobs and loop figures of real-process sessions of cases 2 and 3.
 #[derive(Debug, Clone, Default)]
 pub struct SessionsFigures {
     /// Sessions run.
     pub sessions: u64,
     /// Per job kind: (think ms, budget ms if any, adopted) of every job the worker ran.
-    pub jobs: BTreeMap<&'static str, Vec<(f64, Option<f64>, bool)>>,
+    pub jobs: BTreeMap<&'static str, Vec<JobFigure>>,
     /// Splice results dropped because they overran their deadline.
     pub overruns: u64,
     /// Sum of think time, s, and of session time, s (how busy the worker was).
     pub busy_s: (f64, f64),
     /// Per session (master, slave): lateness p50, p99, p99.9, max (us), cycles, missed periods.
-    pub loops: Vec<[([f64; 4], u64, u64); 2]>,
+    pub loops: Vec<[LoopFigures; 2]>,
 }
 
-fn loop_figures(summary: &Option<serde_json::Value>) -> ([f64; 4], u64, u64) {
+fn loop_figures(summary: &Option<serde_json::Value>) -> LoopFigures {
     let v = |path: &[&str]| {
         let mut cur = summary.as_ref();
         for k in path {
