@@ -23,6 +23,7 @@ use shared::config::Config;
 use shared::link_stats::LinkStats;
 use shared::messages::{OperatorCommand, VehicleState};
 use shared::record::{LinkStatsRec, NullSink, Record, RecordSink};
+use splice::corpus::{CorpusWriter, JobRecorder, JobSource};
 
 /// Margin between a think's deadline and the vehicle reaching the splice's first junction, s.
 pub const THINK_DEADLINE_MARGIN_S: f64 = 0.1;
@@ -48,6 +49,7 @@ impl Wired {
         config: &Config,
         hir_model: Option<&Path>,
         record: Option<&Path>,
+        think_corpus: Option<&Path>,
     ) -> anyhow::Result<Self> {
         let model = GaussianHmm::load_or_shipped(hir_model).with_context(|| match hir_model {
             Some(p) => format!("cannot load the HMM model {}", p.display()),
@@ -70,7 +72,20 @@ impl Wired {
         setup.session.think.deadline_margin_s = Some(THINK_DEADLINE_MARGIN_S);
         // Fails here, once, with the reason, rather than at the first command.
         Session::new(setup.session.clone(), &model, 0).context("cannot start the session")?;
-        let think = WorkerThink::spawn(SessionPlanner::new(config.vehicle), 2)
+        let recorder = match think_corpus {
+            Some(p) => Some(JobRecorder::new(
+                CorpusWriter::create(p)?,
+                JobSource {
+                    case: case_id,
+                    seed: config.seed,
+                    delay_ms: config.delay.master_to_slave.delay_ms,
+                    mode: "process".into(),
+                },
+                config.vehicle,
+            )),
+            None => None,
+        };
+        let think = WorkerThink::spawn_recording(SessionPlanner::new(config.vehicle), 2, recorder)
             .context("cannot start the think worker")?;
         let recorder = match record {
             Some(p) => Some(spawn_recorder(p, RECORD_QUEUE)?),
