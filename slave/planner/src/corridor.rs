@@ -24,8 +24,12 @@ pub struct CorridorConfig {
     pub step_m: f64,
     /// Largest extension of a box from its seed in each direction (the paper's L_limit), m.
     pub limit_m: f64,
-    /// Extra clearance beyond the disk radius, m.
+    /// Extra clearance beyond the disk radius for the interior nodes, m (grows on retries).
     pub margin_m: f64,
+    /// Planning clearance margin beyond the disk radius for every node, the end nodes
+    /// included, m (the plan's [`crate::plan::PlanOptions::clearance_margin_m`]; the end nodes'
+    /// disk centres must keep it).
+    pub clearance_margin_m: f64,
     /// Farthest a blocked seed may be moved, m.
     pub nudge_max_m: f64,
 }
@@ -36,6 +40,7 @@ impl Default for CorridorConfig {
             step_m: 0.1,
             limit_m: 4.0,
             margin_m: 0.0,
+            clearance_margin_m: 0.0,
             nudge_max_m: 2.0,
         }
     }
@@ -201,9 +206,10 @@ impl Grower<'_> {
 }
 
 /// Builds the corridor for the disk centres of every sample of `nodes` (one [`NodeBoxes`] per
-/// sample). Every returned box contains its (possibly nudged) seed and keeps `R + margin` from
-/// every obstacle and from the map edges; the first and last boxes keep `R`, are never nudged and
-/// so contain the boundary disk centres (else [`CorridorError::SeedBlocked`]).
+/// sample). Every returned box contains its (possibly nudged) seed and keeps
+/// `R + clearance_margin + margin` from every obstacle and from the map edges; the first and last
+/// boxes keep `R + clearance_margin`, are never nudged and so contain the boundary disk centres
+/// (else [`CorridorError::SeedBlocked`]).
 pub fn build_corridor(
     vehicle: &VehicleParams,
     field: &ObstacleField,
@@ -211,12 +217,18 @@ pub fn build_corridor(
     nodes: &Trajectory,
     cfg: &CorridorConfig,
 ) -> Result<(Vec<NodeBoxes>, CorridorStats), CorridorError> {
-    if !(cfg.step_m > 0.0 && cfg.limit_m >= 0.0 && cfg.margin_m >= 0.0 && cfg.nudge_max_m >= 0.0) {
+    if !(cfg.step_m > 0.0
+        && cfg.limit_m >= 0.0
+        && cfg.margin_m >= 0.0
+        && cfg.clearance_margin_m >= 0.0
+        && cfg.nudge_max_m >= 0.0)
+    {
         return Err(CorridorError::InvalidConfig {
-            what: "step_m must be > 0; limit_m, margin_m, nudge_max_m >= 0",
+            what: "step_m must be > 0; limit_m, margin_m, clearance_margin_m, nudge_max_m >= 0",
         });
     }
-    let r = vehicle.disk_radius_m() + cfg.margin_m;
+    let r_end = vehicle.disk_radius_m() + cfg.clearance_margin_m;
+    let r = r_end + cfg.margin_m;
     let mut g = Grower {
         field,
         inner: Aabb {
@@ -236,11 +248,11 @@ pub fn build_corridor(
     for (k, s) in nodes.samples.iter().enumerate() {
         let (f, rr) = vehicle.disk_centres(s.state.x_m, s.state.y_m, s.state.theta_rad);
         let mut boxes = [None, None];
-        // The two end nodes hold the fixed boundary states: their boxes are grown with the bare
-        // radius R and never nudged, so they always contain the boundary disk centres (the
-        // caller ensures those are free).
+        // The two end nodes hold the fixed boundary states: their boxes are grown with the
+        // radius R plus the clearance margin only and never nudged, so they always contain the
+        // boundary disk centres (the caller ensures those keep that clearance).
         let end = k == 0 || k == last;
-        g.set_clearance(if end { vehicle.disk_radius_m() } else { r });
+        g.set_clearance(if end { r_end } else { r });
         for (i, (c, name)) in [(f, "front"), (rr, "rear")].into_iter().enumerate() {
             let nudged = if end {
                 g.point_ok(c[0], c[1]).then_some(c)

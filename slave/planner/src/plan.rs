@@ -74,6 +74,15 @@ pub struct PlanOptions {
     pub margin_step_m: f64,
     /// Handling of colliding start / goal / middle-goal poses.
     pub pose_policy: PosePolicy,
+    /// Planning clearance margin, m (>= 0): the hybrid A* search and the corridor keep the
+    /// footprint disks at least `R + margin` from every obstacle (and from the map edges), and
+    /// the verifier refuses a footprint closer than the margin to an obstacle
+    /// ([`VerifyTolerances::clearance_margin_m`]). The start, goal and middle goals cap it: a
+    /// boundary pose whose disks keep only `R + s` (`s < 2 margin`) lowers the margin of the
+    /// whole plan to `s / 2` (the margin used is [`PlanReport::clearance_margin_m`]), so a
+    /// vehicle that already stands inside the margin can still be planned for. 0 (the default) plans at the
+    /// bare disk radius.
+    pub clearance_margin_m: f64,
     /// Absolute deadline for the whole plan.
     pub deadline: Option<Instant>,
 }
@@ -94,6 +103,7 @@ impl Default for PlanOptions {
             max_attempts: 3,
             margin_step_m: 0.05,
             pose_policy: PosePolicy::MoveToFree { max_move_m: 2.0 },
+            clearance_margin_m: 0.0,
             deadline: None,
         }
     }
@@ -138,6 +148,9 @@ pub struct PlanReport {
     pub max_defect: f64,
     /// Smallest footprint clearance found by the verifier, m.
     pub min_clearance_m: f64,
+    /// Clearance margin the plan kept, m: [`PlanOptions::clearance_margin_m`], capped by half
+    /// the clearance of the start, goal and middle goals beyond the disk radius.
+    pub clearance_margin_m: f64,
     /// Verification result (always true for a returned plan).
     pub verified: bool,
     /// How far the start was moved to be collision-free, m.
@@ -315,6 +328,32 @@ pub fn nearest_free(
     None
 }
 
+/// Rounding allowance subtracted from a boundary pose's slack before it caps the clearance
+/// margin, m: the corridor's end boxes must still contain the pose's disk centres.
+const MARGIN_ROUNDING_M: f64 = 1e-9;
+
+/// Room of a pose's double-circle disks beyond their radius, m: the smaller distance of the two
+/// disk centres to an obstacle or a map edge, minus the radius (negative on overlap).
+fn pose_slack_m(
+    vehicle: &VehicleParams,
+    field: &ObstacleField,
+    bounds: &Bounds,
+    p: [f64; 3],
+) -> f64 {
+    let (f, r) = vehicle.disk_centres(p[0], p[1], p[2]);
+    [f, r]
+        .iter()
+        .map(|c| {
+            let edge = (c[0] - bounds.x_min)
+                .min(bounds.x_max - c[0])
+                .min(c[1] - bounds.y_min)
+                .min(bounds.y_max - c[1]);
+            edge.min(field.point_clearance_m(c[0], c[1]).0)
+        })
+        .fold(f64::INFINITY, f64::min)
+        - vehicle.disk_radius_m()
+}
+
 struct Checked {
     pose: [f64; 3],
     moved_m: f64,
@@ -383,6 +422,14 @@ pub fn plan(req: &PlanRequest) -> Result<PlanOutput, PlanError> {
             what: format!("bounds must be finite with min < max, got {b:?}"),
         });
     }
+    if !(opts.clearance_margin_m.is_finite() && opts.clearance_margin_m >= 0.0) {
+        return Err(PlanError::InvalidRequest {
+            what: format!(
+                "options: clearance_margin_m must be finite and >= 0, got {}",
+                opts.clearance_margin_m
+            ),
+        });
+    }
     if opts.max_attempts == 0 || opts.min_intervals == 0 || opts.max_intervals < opts.min_intervals
     {
         return Err(PlanError::InvalidRequest {
@@ -422,6 +469,21 @@ pub fn plan(req: &PlanRequest) -> Result<PlanOutput, PlanError> {
         req,
         &field,
     )?;
+    // The margin the whole plan keeps: the requested one, capped by half the boundary poses'
+    // room (the end boxes need room to grow, and the vehicle to move away from the obstacle).
+    let margin_m = [start.pose, goal.pose]
+        .iter()
+        .chain(vias.iter().map(|c| &c.pose))
+        .map(|p| 0.5 * pose_slack_m(req.vehicle, &field, &req.bounds, *p) - MARGIN_ROUNDING_M)
+        .fold(opts.clearance_margin_m, f64::min)
+        .max(0.0);
+    let mut with_margin = req.clone();
+    with_margin.options.astar.margin_m += margin_m;
+    with_margin.options.corridor.clearance_margin_m += margin_m;
+    with_margin.options.verify.clearance_margin_m =
+        with_margin.options.verify.clearance_margin_m.max(margin_m);
+    let req = &with_margin;
+    let opts = &req.options;
     let mut report = PlanReport {
         t_f_s: 0.0,
         solve_ms: 0.0,
@@ -431,6 +493,7 @@ pub fn plan(req: &PlanRequest) -> Result<PlanOutput, PlanError> {
         ocp_solves: 0,
         max_defect: 0.0,
         min_clearance_m: f64::INFINITY,
+        clearance_margin_m: margin_m,
         verified: false,
         start_moved_m: start.moved_m,
         goal_moved_m: goal.moved_m,
@@ -627,8 +690,8 @@ fn pin_first_interval(t: &mut Trajectory, s0: &FullState, wheelbase_m: f64) {
 
 /// When the box of node 1 misses the disk centres of the guess's node 1 (set by
 /// [`pin_first_interval`]: where the start's state and control take the vehicle) but the box of
-/// node 0 holds them, node 1 gets node 0's box: it is free of obstacles for the disk radius (the
-/// end boxes are grown with the bare radius) and lets node 1 be where the dynamics put it. The
+/// node 0 holds them, node 1 gets node 0's box: it is free of obstacles for the disk radius plus
+/// the clearance margin (the end boxes are grown without the interior margin) and lets node 1 be where the dynamics put it. The
 /// corridor's interior boxes keep an extra margin and nudge blocked seeds, so near an obstacle
 /// node 1's box can exclude a start that is itself free.
 fn first_box_reaches_start(boxes: &mut [NodeBoxes], guess: &Trajectory, vehicle: &VehicleParams) {

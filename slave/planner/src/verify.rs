@@ -1,10 +1,11 @@
-//! Independent verification of a trajectory (issue 5, item 5): it does not look at any solver
+//! Independent verification of a trajectory: it does not look at any solver
 //! value. It re-integrates the zero-order-hold controls with fine RK4 from every sample and
 //! compares with the next sample (the defect), checks every bound of Table 1 at the samples and
 //! along the re-integrated motion, and checks the true rectangular footprint (length N + L + M,
 //! width W) against every obstacle polygon with parry2d at every sample and at the intermediate
-//! re-integrated states, reporting the minimum clearance. The planner hands out nothing that
-//! fails here.
+//! re-integrated states, reporting the minimum clearance; with a planning clearance margin
+//! ([`VerifyTolerances::clearance_margin_m`]) a footprint closer than the margin is a violation
+//! too. The planner hands out nothing that fails here.
 
 use shared::angle::wrap_to_pi;
 use shared::scenario::{Bounds, Obstacle};
@@ -24,6 +25,9 @@ pub struct VerifyTolerances {
     pub bound_rel_slack: f64,
     /// A footprint closer than this to an obstacle counts as a collision, m.
     pub min_clearance_m: f64,
+    /// Planning clearance margin, m: a footprint closer than this to an obstacle (but not in
+    /// collision) is a [`Violation::BelowMargin`]. 0 = no margin check (only collisions).
+    pub clearance_margin_m: f64,
     /// Largest travel between two collision checks along the re-integrated motion, m.
     pub check_spacing_m: f64,
     /// Fewest RK4 sub-steps per sample interval.
@@ -36,6 +40,7 @@ impl Default for VerifyTolerances {
             max_defect: 1e-3,
             bound_rel_slack: 1e-6,
             min_clearance_m: 1e-3,
+            clearance_margin_m: 0.0,
             check_spacing_m: 0.05,
             min_substeps: 8,
         }
@@ -71,6 +76,18 @@ pub enum Violation {
         t_s: f64,
         /// Clearance found, m.
         clearance_m: f64,
+    },
+    /// The footprint keeps less than the planning clearance margin from an obstacle (and is not
+    /// in collision).
+    BelowMargin {
+        /// Index of the obstacle.
+        obstacle: usize,
+        /// Time, s.
+        t_s: f64,
+        /// Clearance found, m.
+        clearance_m: f64,
+        /// The margin, m.
+        margin_m: f64,
     },
     /// A footprint corner leaves the map bounds.
     OutOfMap {
@@ -228,6 +245,13 @@ pub fn verify_with_field(
                 obstacle: idx.unwrap_or(0),
                 t_s,
                 clearance_m: d,
+            });
+        } else if d < tol.clearance_margin_m {
+            c.push(Violation::BelowMargin {
+                obstacle: idx.unwrap_or(0),
+                t_s,
+                clearance_m: d,
+                margin_m: tol.clearance_margin_m,
             });
         }
     };

@@ -381,3 +381,102 @@ fn paper_cases_plan_and_verify_at_two_three_and_four_intervals_per_second() {
     }
     assert!(failures.is_empty(), "failed: {failures:#?}");
 }
+
+/// A post just beside the straight line from start to goal: at margin 0 the plan passes within a
+/// few centimetres of it; with a clearance margin the footprint keeps the margin (checked by the
+/// planner's verifier and again here), and the report names the margin kept.
+#[test]
+fn the_clearance_margin_is_kept_and_verified() {
+    let v = VehicleParams::default();
+    let post = Obstacle {
+        vertices: vec![[9.0, 1.05], [11.0, 1.05], [11.0, 3.0], [9.0, 3.0]],
+    };
+    let obstacles = [post];
+    let bounds = Bounds::square(25.0);
+    let mut req = request(
+        &v,
+        bounds,
+        &obstacles,
+        FullState::at_rest(0.0, 0.0, 0.0),
+        FullState::at_rest(20.0, 0.0, 0.0),
+    );
+    let bare = plan(&req).expect("margin 0 plans");
+    assert_eq!(bare.report.clearance_margin_m, 0.0);
+    // A margin the margin-0 plan does not keep.
+    let margin_m = bare.report.min_clearance_m + 0.2;
+    req.options.clearance_margin_m = margin_m;
+    let out = plan(&req).expect("the margin plans");
+    let r = &out.report;
+    assert!(r.verified);
+    assert_eq!(r.clearance_margin_m, margin_m);
+    assert!(r.min_clearance_m >= margin_m, "{r:?}");
+    let check = verify(
+        &out.trajectory,
+        &v,
+        &obstacles,
+        &bounds,
+        &VerifyTolerances {
+            clearance_margin_m: margin_m,
+            ..Default::default()
+        },
+    );
+    assert!(check.passed, "{check:?}");
+    // The margin-0 plan fails the margin check: the verifier enforces it.
+    let strict = verify(
+        &bare.trajectory,
+        &v,
+        &obstacles,
+        &bounds,
+        &VerifyTolerances {
+            clearance_margin_m: margin_m,
+            ..Default::default()
+        },
+    );
+    assert!(!strict.passed);
+    assert!(strict.violations.iter().all(|x| matches!(
+        x,
+        planner::verify::Violation::BelowMargin { obstacle: 0, .. }
+    )));
+}
+
+/// A start with less than twice the margin of room caps the margin of the whole plan at half its
+/// room (the vehicle can still be planned for); a negative or non-finite margin is refused.
+#[test]
+fn the_clearance_margin_is_capped_by_the_start_and_validated() {
+    let v = VehicleParams::default();
+    let r = v.disk_radius_m();
+    // A wall 0.6 m beyond the disks' side.
+    let (f, b) = v.disk_centres(0.0, 0.0, 0.0);
+    let wall_y = f[1].max(b[1]) + r + 0.6;
+    let wall = Obstacle {
+        vertices: vec![
+            [-5.0, wall_y],
+            [5.0, wall_y],
+            [5.0, wall_y + 1.0],
+            [-5.0, wall_y + 1.0],
+        ],
+    };
+    let obstacles = [wall];
+    let bounds = Bounds::square(25.0);
+    let mut req = request(
+        &v,
+        bounds,
+        &obstacles,
+        FullState::at_rest(0.0, 0.0, 0.0),
+        FullState::at_rest(18.0, -1.0, 0.0),
+    );
+    req.options.clearance_margin_m = 1.0;
+    let out = plan(&req).expect("capped margin plans");
+    let m = out.report.clearance_margin_m;
+    assert!(m > 0.29 && m < 0.3 + 1e-9, "{:?}", out.report);
+    assert!(out.report.min_clearance_m >= m, "{:?}", out.report);
+    assert_eq!(out.report.start_moved_m, 0.0);
+    for bad in [-0.1, f64::NAN, f64::INFINITY] {
+        req.options.clearance_margin_m = bad;
+        let e = plan(&req).unwrap_err();
+        assert!(
+            matches!(&e, PlanError::InvalidRequest { what } if what.contains("clearance_margin_m")),
+            "{e}"
+        );
+    }
+}

@@ -72,6 +72,11 @@ pub struct Args {
     /// the think's plans use; off for initial plans by default).
     #[arg(long)]
     pub free_boundary_steps: bool,
+    /// Planning clearance margin, m: the footprint keeps at least this much from every
+    /// obstacle (`PlanOptions::clearance_margin_m`; capped by the room of the start, goal and
+    /// middle goals).
+    #[arg(long, default_value_t = 0.0)]
+    pub clearance_margin_m: f64,
 }
 
 /// Runs the `plan` subcommand.
@@ -111,6 +116,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             args.max_move_m
         );
     }
+    if !(args.clearance_margin_m.is_finite() && args.clearance_margin_m >= 0.0) {
+        bail!(
+            "--clearance-margin-m must be finite and >= 0, got {}",
+            args.clearance_margin_m
+        );
+    }
     let defaults = PlanOptions::default();
     if let Some(r) = args.intervals_per_s {
         if !(r.is_finite() && r > 0.0) {
@@ -123,6 +134,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         ocp,
         intervals_per_s: args.intervals_per_s.unwrap_or(defaults.intervals_per_s),
         corridor_rebuilds: args.corridor_rebuilds.unwrap_or(defaults.corridor_rebuilds),
+        clearance_margin_m: args.clearance_margin_m,
         pose_policy: match args.colliding_pose {
             PoseHandling::Move => PosePolicy::MoveToFree {
                 max_move_m: args.max_move_m,
@@ -214,7 +226,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     let r = &out.report;
     println!(
-        "case {}: verified t_f = {:.4} s, solve {:.1} ms wall, {:.1} ms CPU (warm start {:.1}, corridor {:.1}, OCP {:.1}, verify {:.1}), {} SQP iterations, {} QP solves, max defect {:.2e}, min clearance {:.3} m, start moved {:.3} m, goal moved {:.3} m, via moved {:?} m",
+        "case {}: verified t_f = {:.4} s, solve {:.1} ms wall, {:.1} ms CPU (warm start {:.1}, corridor {:.1}, OCP {:.1}, verify {:.1}), {} SQP iterations, {} QP solves, max defect {:.2e}, min clearance {:.3} m (margin {:.3} m), start moved {:.3} m, goal moved {:.3} m, via moved {:?} m",
         case.id,
         r.t_f_s,
         r.solve_ms,
@@ -227,6 +239,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         r.qp_solves,
         r.max_defect,
         r.min_clearance_m,
+        r.clearance_margin_m,
         r.start_moved_m,
         r.goal_moved_m,
         r.via_moved_m
