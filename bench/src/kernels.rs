@@ -14,7 +14,7 @@ use hir::baum_welch::{em_iteration, TrainOptions};
 use hir::online::{DecoderOptions, OnlineDecoder};
 use operator_model::generator::{generate, true_model, GeneratorOptions};
 use planner::ocp::{solve_connector, OcpOptions};
-use planner::plan::{plan, PlanOptions, PlanRequest};
+use planner::plan::{plan, ExploreOptions, PlanOptions, PlanRequest};
 use planner::verify::{verify, VerifyTolerances};
 use shared::clock::monotonic_ns;
 use shared::scenario::Scenario;
@@ -297,6 +297,165 @@ fn case1_plan(
     )
 }
 
+/// Reference results of the planning set (exhaustive mode), as the planner's tests use them.
+const PLANNING_SET_REFERENCE: &str =
+    include_str!("../../slave/planner/tests/data/random_set_exhaustive.csv");
+
+/// One paper plan (case and poses as named), timed over repetitions with the default planner;
+/// the note gives t_f, CPU p50 and the t_f ratio to the exhaustive mode (one exhaustive plan).
+#[allow(clippy::too_many_arguments)]
+fn paper_plan(
+    settings: &Settings,
+    scenario: &Scenario,
+    id: &str,
+    name: &str,
+    case_id: u32,
+    repaired: bool,
+    via_middle: bool,
+    options: PlanOptions,
+    ipopt_s: Option<f64>,
+) -> Row {
+    let target = Baseline::Constant {
+        ns: CASE1_TARGET_NS,
+        label: "100 ms target".into(),
+    };
+    let case = match scenario.case(case_id).map(|c| {
+        if repaired {
+            c.repaired_case().unwrap_or_else(|| c.clone())
+        } else {
+            c.clone()
+        }
+    }) {
+        Ok(c) => c,
+        Err(e) => {
+            return Row::with_outcome(id, GROUP, name, Outcome::Failed(e.to_string()))
+                .baseline(target)
+        }
+    };
+    let via = if via_middle {
+        case.middle_goals.clone()
+    } else {
+        Vec::new()
+    };
+    let req = PlanRequest {
+        vehicle: &scenario.vehicle,
+        bounds: scenario.bounds,
+        obstacles: &case.obstacles,
+        start: FullState::at_rest(case.start.x, case.start.y, case.start.theta),
+        goal: FullState::at_rest(case.goal.x, case.goal.y, case.goal.theta),
+        via: &via,
+        options,
+    };
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build();
+    let Ok(pool) = pool else {
+        return Row::with_outcome(id, GROUP, name, Outcome::Failed("rayon pool".into()));
+    };
+    let mut last = None;
+    let mut cpu = Vec::new();
+    let reps = settings.kernel_reps_slow.min(20);
+    let r = time_reps(reps, 1, || {
+        let c0 = process_cpu_ns();
+        let out = pool.install(|| plan(&req)).map_err(|e| e.to_string())?;
+        cpu.push(process_cpu_ns() - c0);
+        last = Some(out);
+        Ok(())
+    });
+    let exhaustive = pool
+        .install(|| {
+            plan(&PlanRequest {
+                options: PlanOptions {
+                    explore: ExploreOptions::exhaustive(),
+                    ..req.options.clone()
+                },
+                ..req.clone()
+            })
+        })
+        .ok()
+        .map(|o| o.report.t_f_s);
+    let note = last
+        .as_ref()
+        .map(|o| {
+            format!(
+                "planner::plan::plan, 2 threads; t_f {:.3} s (exhaustive {}{}), warm start {} of {}, \
+                 {} OCP solves, verified {}; CPU p50 {:.1} ms; target 100 ms p99",
+                o.report.t_f_s,
+                exhaustive.map_or("n/a".into(), |e| format!(
+                    "{e:.3} s, x{:.4}",
+                    o.report.t_f_s / e
+                )),
+                ipopt_s.map_or(String::new(), |i| format!(
+                    "; IPOPT {i:.4} s, x{:.4}",
+                    o.report.t_f_s / i
+                )),
+                o.report.chosen_warm_start,
+                o.report.explored_warm_starts,
+                o.report.ocp_solves,
+                o.report.verified,
+                median_ms(&mut cpu)
+            )
+        })
+        .unwrap_or_default();
+    row_from(id, name, r).note(note).baseline(target)
+}
+
+/// The planning set (first 50 scenes of `planner::scenes::planning_set`), one default plan per
+/// scene on 2 threads: plan time over the scenes, t_f against the stored exhaustive results.
+fn planning_set_row(settings: &Settings, vehicle: &VehicleParams) -> Row {
+    let id = "kernels.planner.random_set";
+    let n = if settings.quick { 20 } else { 50 };
+    let name = format!("planner: random planning set, {n} scenes, one plan each, 2 threads");
+    let target = Baseline::Constant {
+        ns: CASE1_TARGET_NS,
+        label: "100 ms target".into(),
+    };
+    let reference = planner::scenes::parse_reference(PLANNING_SET_REFERENCE).unwrap_or_default();
+    let Ok(pool) = rayon::ThreadPoolBuilder::new().num_threads(2).build() else {
+        return Row::with_outcome(id, GROUP, name, Outcome::Failed("rayon pool".into()));
+    };
+    let mut rec = Recorder::new();
+    let mut cpu = Vec::new();
+    let (mut ratios, mut failed) = (Vec::new(), 0);
+    for sc in planner::scenes::planning_set(n, vehicle) {
+        let req = PlanRequest {
+            vehicle,
+            bounds: sc.bounds,
+            obstacles: &sc.obstacles,
+            start: FullState::at_rest(sc.start.x, sc.start.y, sc.start.theta),
+            goal: FullState::at_rest(sc.goal.x, sc.goal.y, sc.goal.theta),
+            via: &[],
+            options: PlanOptions::default(),
+        };
+        let (t0, c0) = (monotonic_ns(), process_cpu_ns());
+        match pool.install(|| plan(&req)) {
+            Ok(out) => {
+                rec.record_ns(monotonic_ns() - t0);
+                cpu.push(process_cpu_ns() - c0);
+                if let Some(r) = reference.iter().find(|r| r.seed == sc.seed) {
+                    ratios.push(out.report.t_f_s / r.t_f_s);
+                }
+            }
+            Err(_) => failed += 1,
+        }
+    }
+    ratios.sort_by(f64::total_cmp);
+    let within = |f: f64| ratios.iter().filter(|&&x| x <= 1.0 + f).count();
+    let note = format!(
+        "planner::plan::plan on planner::scenes::planning_set({n}); {failed} failed; t_f / exhaustive: \
+         within 1 % on {} of {}, within 3 % on {}, max x{:.4}; CPU p50 {:.1} ms; target 100 ms p99",
+        within(0.01),
+        ratios.len(),
+        within(0.03),
+        ratios.last().copied().unwrap_or(f64::NAN),
+        median_ms(&mut cpu)
+    );
+    match rec.summary() {
+        Some(s) => Row::measured(id, GROUP, name, s)
+            .note(note)
+            .baseline(target),
+        None => Row::with_outcome(id, GROUP, name, Outcome::Failed(note)),
+    }
+}
+
 /// Median of CPU times (ns) in ms; NaN when empty.
 fn median_ms(ns: &mut [u64]) -> f64 {
     ns.sort_unstable();
@@ -412,6 +571,68 @@ pub fn run(settings: &Settings, progress: &mut dyn FnMut(&str)) -> Vec<Row> {
             None
         }
     };
+    if let Ok(sc) = &scenario {
+        let single = PlanOptions {
+            explore: ExploreOptions::off(),
+            ocp: OcpOptions::default(),
+            ..PlanOptions::default()
+        };
+        let paper: [(&str, &str, u32, bool, bool, PlanOptions, Option<f64>); 5] = [
+            (
+                "kernels.planner.case1_single",
+                "planner: case-1 plan, one warm start, held first control (the planner without exploration)",
+                1,
+                false,
+                false,
+                single,
+                None,
+            ),
+            (
+                "kernels.planner.case1_explore",
+                "planner: case-1 plan, explore-then-refine (default), 2 threads",
+                1,
+                false,
+                false,
+                PlanOptions::default(),
+                Some(10.0995),
+            ),
+            (
+                "kernels.planner.case2_repaired",
+                "planner: case-2 plan between the repaired poses, all obstacles, 2 threads",
+                2,
+                true,
+                false,
+                PlanOptions::default(),
+                Some(17.074),
+            ),
+            (
+                "kernels.planner.case3_repaired",
+                "planner: case-3 plan start -> repaired goal, 2 threads",
+                3,
+                true,
+                false,
+                PlanOptions::default(),
+                Some(9.627),
+            ),
+            (
+                "kernels.planner.case3_via_repaired",
+                "planner: case-3 plan via the repaired middle goals, 2 threads",
+                3,
+                true,
+                true,
+                PlanOptions::default(),
+                None,
+            ),
+        ];
+        for (id, name, case, repaired, via, options, ipopt_s) in paper {
+            progress(id);
+            rows.push(paper_plan(
+                settings, sc, id, name, case, repaired, via, options, ipopt_s,
+            ));
+        }
+    }
+    progress("kernels.planner.random_set");
+    rows.push(planning_set_row(settings, &vehicle));
     progress(IPOPT_CONNECTOR_ID);
     let ipopt_connector = ipopt::solve(&python, &["connector"], settings.kernel_reps_slow);
     rows.push(ipopt::row(

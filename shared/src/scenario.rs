@@ -125,6 +125,41 @@ pub struct Case {
     pub middle_goals: Vec<Pose>,
     /// Obstacles.
     pub obstacles: Vec<Obstacle>,
+    /// The published poses repaired out of the obstacles, when some overlap (`[case.repaired]`).
+    pub repaired: Option<RepairedPoses>,
+}
+
+/// A case's start, goal and middle goals with every pose that overlaps an obstacle replaced by
+/// a collision-free one (the smallest translation out of the obstacles for the double-circle
+/// footprint, as an independent reference solver repaired them); the other poses equal the
+/// published ones.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RepairedPoses {
+    /// Start pose.
+    pub start: Pose,
+    /// Final goal pose.
+    pub goal: Pose,
+    /// Middle goals, as many as the case has.
+    #[serde(default)]
+    pub middle_goals: Vec<Pose>,
+    /// How the poses were repaired (free text).
+    #[serde(default)]
+    pub note: String,
+}
+
+impl Case {
+    /// The case with its repaired poses (`None` when the file gives none).
+    pub fn repaired_case(&self) -> Option<Case> {
+        let r = self.repaired.as_ref()?;
+        Some(Case {
+            start: r.start,
+            goal: r.goal,
+            middle_goals: r.middle_goals.clone(),
+            repaired: None,
+            ..self.clone()
+        })
+    }
 }
 
 /// A whole scenario file.
@@ -210,6 +245,8 @@ struct RawCase {
     middle_goals: Vec<Pose>,
     #[serde(default)]
     obstacles: Vec<RawObstacle>,
+    #[serde(default)]
+    repaired: Option<RepairedPoses>,
 }
 
 #[derive(Deserialize)]
@@ -336,6 +373,31 @@ impl Scenario {
                     ));
                 }
             }
+            let repaired = match rc.repaired {
+                None => None,
+                Some(r) => {
+                    if r.middle_goals.len() != middle_goals.len() {
+                        return Err(invalid(
+                            format!("{cname}.repaired.middle_goals"),
+                            format!(
+                                "{} poses, but the case has {} middle goals",
+                                r.middle_goals.len(),
+                                middle_goals.len()
+                            ),
+                        ));
+                    }
+                    let mut mg = Vec::with_capacity(r.middle_goals.len());
+                    for (mi, m) in r.middle_goals.iter().enumerate() {
+                        mg.push(check_pose(*m, &format!("repaired.middle_goals[{mi}]"))?);
+                    }
+                    Some(RepairedPoses {
+                        start: check_pose(r.start, "repaired.start")?,
+                        goal: check_pose(r.goal, "repaired.goal")?,
+                        middle_goals: mg,
+                        note: r.note,
+                    })
+                }
+            };
             let mut obstacles = Vec::new();
             for (oi, ro) in rc.obstacles.iter().enumerate() {
                 let oname = format!("{cname}.obstacles[{oi}]");
@@ -349,6 +411,7 @@ impl Scenario {
                 t0_s: rc.t0_s,
                 middle_goals,
                 obstacles,
+                repaired,
             });
         }
         Ok(Self {
@@ -454,6 +517,47 @@ mod tests {
         assert_eq!(s.case(3).unwrap().middle_goals.len(), 2);
         assert_eq!(s.reported.table3.len(), 8);
         assert!(matches!(s.case(9), Err(ScenarioError::UnknownCase { .. })));
+        // Repaired variants beside the published poses: case 2's start, case 3's goal and
+        // middle goal 2 moved; the rest as published.
+        assert!(s.case(1).unwrap().repaired_case().is_none());
+        let c2 = s.case(2).unwrap();
+        let r2 = c2.repaired_case().unwrap();
+        assert!((r2.start.x - c2.start.x).hypot(r2.start.y - c2.start.y) > 0.4);
+        assert_eq!((r2.goal, r2.obstacles.len()), (c2.goal, 5));
+        let c3 = s.case(3).unwrap();
+        let r3 = c3.repaired_case().unwrap();
+        assert_eq!(r3.start, c3.start);
+        assert!((r3.goal.x - c3.goal.x).hypot(r3.goal.y - c3.goal.y) > 1.2);
+        assert_eq!(r3.middle_goals[0], c3.middle_goals[0]);
+        assert_ne!(r3.middle_goals[1], c3.middle_goals[1]);
+        assert!(r3.repaired.is_none() && r3.goal.theta <= std::f64::consts::PI);
+    }
+
+    #[test]
+    fn repaired_poses_are_validated() {
+        let case = |repaired: &str| {
+            format!(
+                "[bounds]\nx_min = -5.0\nx_max = 5.0\ny_min = -5.0\ny_max = 5.0\n\
+                 [[case]]\nid = 1\nstart = {{ x = 0.0, y = 0.0, theta = 0.0 }}\n\
+                 goal = {{ x = 1.0, y = 0.0, theta = 0.0 }}\n\
+                 middle_goals = [{{ x = 0.5, y = 0.0, theta = 0.0 }}]\n{repaired}"
+            )
+        };
+        let ok = "[case.repaired]\nstart = { x = 0.1, y = 0.0, theta = 7.0 }\n\
+                  goal = { x = 1.0, y = 0.0, theta = 0.0 }\n\
+                  middle_goals = [{ x = 0.5, y = 0.1, theta = 0.0 }]\n";
+        let s = Scenario::parse(&case(ok), "ok.toml".into()).unwrap();
+        let r = s.case(1).unwrap().repaired.clone().unwrap();
+        assert!((r.start.theta - (7.0 - 2.0 * std::f64::consts::PI)).abs() < 1e-12);
+        let missing = "[case.repaired]\nstart = { x = 0.1, y = 0.0, theta = 0.0 }\n\
+                       goal = { x = 1.0, y = 0.0, theta = 0.0 }\n";
+        let e = Scenario::parse(&case(missing), "m.toml".into()).unwrap_err();
+        assert!(e.to_string().contains("repaired.middle_goals"), "{e}");
+        let outside = "[case.repaired]\nstart = { x = 9.0, y = 0.0, theta = 0.0 }\n\
+                       goal = { x = 1.0, y = 0.0, theta = 0.0 }\n\
+                       middle_goals = [{ x = 0.5, y = 0.1, theta = 0.0 }]\n";
+        let e = Scenario::parse(&case(outside), "o.toml".into()).unwrap_err();
+        assert!(e.to_string().contains("repaired.start"), "{e}");
     }
 
     #[test]

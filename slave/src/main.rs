@@ -27,6 +27,8 @@ enum Command {
     Hir(cli::hir::Args),
     /// Plan a minimum-time trajectory for a scenario case.
     Plan(cli::plan::Args),
+    /// Plan the planner's fixed random scene set and compare with a stored reference.
+    PlanSet(cli::plan_set::Args),
     /// Splice an intended trajectory into the original (offline).
     Splice(cli::splice::Args),
     /// Turn a session recording into the paper's figures and a summary.
@@ -39,6 +41,7 @@ fn main() -> std::process::ExitCode {
         None => cli::run::run(cli.run),
         Some(Command::Hir(a)) => cli::hir::run(a),
         Some(Command::Plan(a)) => cli::plan::run(a),
+        Some(Command::PlanSet(a)) => cli::plan_set::run(a),
         Some(Command::Splice(a)) => cli::splice::run(a),
         Some(Command::Report(a)) => cli::report::run(a),
     };

@@ -2,16 +2,24 @@
 //!
 //! 1. check the start, goal and middle goals: outside the map or non-finite -> typed error; in
 //!    collision (double-circle model) -> moved to the nearest free pose with the same heading
-//!    (and the distance reported) or refused, per [`PosePolicy`];
-//! 2. hybrid A* with Reeds-Shepp expansion for each leg (start -> middle goals -> goal), the
-//!    whole path time-parametrised with trapezoidal profiles; a middle goal is passed at the
-//!    warm start's speed there (or at rest when that leg fails);
-//! 3. per leg, the LIOM-style loop: corridor around the warm start -> OCP -> corridor rebuilt
-//!    around the solution -> OCP ... while `t_f` improves;
-//! 4. the independent verifier on the result; when it fails, tighten (more nodes, larger box
-//!    margin) and retry; never hand out an unverified trajectory.
+//!    (and the distance reported) or refused, per [`PosePolicy`]; the clearance margin
+//!    ([`PlanOptions::clearance_margin_m`]) is capped by the room these poses have;
+//! 2. explore ([`ExploreOptions`], plans from rest by default): one candidate per warm-start
+//!    configuration, in parallel on the rayon pool: hybrid A* with Reeds-Shepp expansion for
+//!    each leg (start -> middle goals -> goal), the whole path time-parametrised with
+//!    trapezoidal profiles (a middle goal is passed at the warm start's speed there, or at rest
+//!    when that fails), then per leg the LIOM-style loop (corridor around the warm start -> OCP
+//!    -> corridor rebuilt around the solution -> OCP ... while `t_f` improves) at a coarse
+//!    screening resolution;
+//! 3. refine: the best screened candidate(s) solved again at the full resolution from their
+//!    screened solutions; the best verified plan wins (without exploration: the one candidate
+//!    at the full resolution);
+//! 4. the independent verifier on every leg and on the result; when a leg fails, tighten (more
+//!    nodes, larger box margin) and retry; never hand out an unverified trajectory.
 //!
-//! Deterministic: no randomness, no wall clock in the decisions except the optional deadline.
+//! Deterministic: no randomness, no wall clock in the decisions except the optional deadline;
+//! the candidates are compared by their results (t_f, then index), so the plan is the same for
+//! any rayon pool width.
 
 use std::time::Instant;
 
@@ -43,6 +51,200 @@ pub enum PosePolicy {
     },
 }
 
+/// One hybrid A* configuration of the exploration: the fields of [`HybridAstarConfig`] that
+/// change which paths the search prefers (turn tightness, reversing, direction changes,
+/// steering) and its grid. The other fields come from [`PlanOptions::astar`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WarmStartVariant {
+    /// Steering angle of the turning primitives as a fraction of `phi_max`.
+    pub steer_fraction: f64,
+    /// Cost multiplier of reversing.
+    pub reverse_factor: f64,
+    /// Extra cost of a change of direction, m.
+    pub switch_cost_m: f64,
+    /// Extra cost per metre driven with the wheels turned.
+    pub steer_cost_per_m: f64,
+    /// Cell size in x and y, m.
+    pub xy_resolution_m: f64,
+}
+
+impl WarmStartVariant {
+    const fn new(steer_fraction: f64, reverse_factor: f64, switch_cost_m: f64) -> Self {
+        Self {
+            steer_fraction,
+            reverse_factor,
+            switch_cost_m,
+            steer_cost_per_m: 0.1,
+            xy_resolution_m: 0.5,
+        }
+    }
+
+    /// `base` with this variant's fields.
+    pub fn apply(&self, base: &HybridAstarConfig) -> HybridAstarConfig {
+        HybridAstarConfig {
+            steer_fraction: self.steer_fraction,
+            reverse_factor: self.reverse_factor,
+            switch_cost_m: self.switch_cost_m,
+            steer_cost_per_m: self.steer_cost_per_m,
+            xy_resolution_m: self.xy_resolution_m,
+            ..*base
+        }
+    }
+}
+
+/// The default exploration's warm starts: the planner's own hybrid A* configuration first,
+/// then preferences for forward arrival (costly reversing and direction changes), tight turns,
+/// gentle turns and both. Chosen from the random-scene and paper-case measurements in
+/// `docs/planner/README.md`.
+pub const DEFAULT_WARM_STARTS: [WarmStartVariant; 5] = [
+    WarmStartVariant::new(0.8, 2.0, 4.0),
+    WarmStartVariant::new(0.8, 6.0, 30.0),
+    WarmStartVariant::new(1.0, 2.0, 4.0),
+    WarmStartVariant::new(0.5, 2.0, 4.0),
+    WarmStartVariant::new(1.0, 6.0, 30.0),
+];
+
+/// Explore-then-refine: several structurally different warm starts (hybrid A* under different
+/// preferences), each solved at a coarse screening resolution in parallel on the rayon pool,
+/// the best screened plans re-solved at the full resolution from their screened solutions; the
+/// best verified plan wins (ties: the earlier warm start). Every screened and refined plan is
+/// verified, so the refinement can only improve on the best screened plan.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ExploreOptions {
+    /// Off: one warm start ([`PlanOptions::astar`]) solved at the full resolution.
+    pub enabled: bool,
+    /// Explore only plans that start at rest (`v = a = omega = 0`: initial plans and restarts);
+    /// a plan from the moving vehicle (the think's intended plan, inside the live think's
+    /// budget) uses one warm start.
+    pub only_from_rest: bool,
+    /// The warm starts, in order (the index breaks ties between equal t_f).
+    pub warm_starts: Vec<WarmStartVariant>,
+    /// Screening: OCP intervals per second of warm-start duration ...
+    pub screen_intervals_per_s: f64,
+    /// ... at least this many per leg ...
+    pub screen_min_intervals: usize,
+    /// ... with this many RK4 sub-steps per interval ...
+    pub screen_rk4_substeps: usize,
+    /// ... and this many corridor rebuilds.
+    pub screen_corridor_rebuilds: usize,
+    /// Screened plans refined at the full resolution, best first (0: keep the best screened
+    /// plan).
+    pub refine_top: usize,
+    /// Only screened plans within this fraction of the best screened t_f are refined (the best
+    /// always is).
+    pub refine_within: f64,
+}
+
+impl Default for ExploreOptions {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            only_from_rest: true,
+            warm_starts: DEFAULT_WARM_STARTS.to_vec(),
+            screen_intervals_per_s: 1.0,
+            screen_min_intervals: 8,
+            screen_rk4_substeps: 2,
+            screen_corridor_rebuilds: 1,
+            refine_top: 1,
+            refine_within: 0.03,
+        }
+    }
+}
+
+impl ExploreOptions {
+    /// No exploration: the planner's own warm start at the full resolution.
+    pub fn off() -> Self {
+        Self {
+            enabled: false,
+            ..Self::default()
+        }
+    }
+
+    /// The slow reference mode (`slave plan --exhaustive`): a strict superset of the default's
+    /// warm starts (the default's five first, then a grid over turn tightness and the costs of
+    /// reversing and of direction changes, on the default and on a finer search grid), every one screened as by
+    /// the default and every screened plan refined, from rest or not. Its t_f is never worse
+    /// than the default's (it computes everything the default does).
+    pub fn exhaustive() -> Self {
+        let mut warm_starts = DEFAULT_WARM_STARTS.to_vec();
+        for xy_resolution_m in [0.5, 0.25] {
+            for steer_fraction in [0.5, 0.8, 1.0] {
+                for (reverse_factor, switch_cost_m) in [(1.2, 2.0), (2.0, 4.0), (6.0, 30.0)] {
+                    let v = WarmStartVariant {
+                        xy_resolution_m,
+                        ..WarmStartVariant::new(steer_fraction, reverse_factor, switch_cost_m)
+                    };
+                    if !warm_starts.contains(&v) {
+                        warm_starts.push(v);
+                    }
+                }
+            }
+        }
+        Self {
+            enabled: true,
+            only_from_rest: false,
+            warm_starts,
+            refine_top: usize::MAX,
+            refine_within: f64::INFINITY,
+            ..Self::default()
+        }
+    }
+
+    /// The exploration that applies to a plan from `start` (`None`: one warm start).
+    fn applies_to(&self, start: &FullState) -> Option<&Self> {
+        let at_rest = start.v_mps == 0.0 && start.a_mps2 == 0.0 && start.omega_radps == 0.0;
+        (self.enabled && !self.warm_starts.is_empty() && (at_rest || !self.only_from_rest))
+            .then_some(self)
+    }
+
+    /// The hybrid A* configuration of every warm start.
+    fn warm_start_configs(&self, base: &HybridAstarConfig) -> Vec<HybridAstarConfig> {
+        self.warm_starts.iter().map(|v| v.apply(base)).collect()
+    }
+
+    /// The plan options of the screening solves.
+    fn screening_options(&self, full: &PlanOptions) -> PlanOptions {
+        let mut o = full.clone();
+        o.intervals_per_s = self.screen_intervals_per_s;
+        o.min_intervals = self.screen_min_intervals.clamp(1, o.max_intervals);
+        o.corridor_rebuilds = self.screen_corridor_rebuilds;
+        o.ocp.rk4_substeps = self.screen_rk4_substeps.max(1);
+        o
+    }
+
+    /// Checks the settings; names the field on error.
+    fn validate(&self) -> Result<(), String> {
+        if !(self.screen_intervals_per_s.is_finite() && self.screen_intervals_per_s > 0.0) {
+            return Err(format!(
+                "explore.screen_intervals_per_s must be finite and > 0, got {}",
+                self.screen_intervals_per_s
+            ));
+        }
+        if self.screen_min_intervals == 0 || self.screen_rk4_substeps == 0 {
+            return Err(
+                "explore.screen_min_intervals and explore.screen_rk4_substeps must be >= 1".into(),
+            );
+        }
+        if self.refine_within.is_nan() || self.refine_within < 0.0 {
+            return Err(format!(
+                "explore.refine_within must be >= 0, got {}",
+                self.refine_within
+            ));
+        }
+        for (i, v) in self.warm_starts.iter().enumerate() {
+            if !(v.steer_fraction > 0.0 && v.steer_fraction <= 1.0)
+                || !(v.reverse_factor.is_finite() && v.reverse_factor > 0.0)
+                || !(v.switch_cost_m.is_finite() && v.switch_cost_m >= 0.0)
+                || !(v.steer_cost_per_m.is_finite() && v.steer_cost_per_m >= 0.0)
+                || !(v.xy_resolution_m.is_finite() && v.xy_resolution_m > 0.0)
+            {
+                return Err(format!("explore.warm_starts[{i}] is unusable: {v:?}"));
+            }
+        }
+        Ok(())
+    }
+}
+
 /// Options of [`plan`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct PlanOptions {
@@ -52,7 +254,8 @@ pub struct PlanOptions {
     pub profile: ProfileConfig,
     /// Corridor tuning (its `margin_m` grows on retries).
     pub corridor: CorridorConfig,
-    /// OCP options (the deadline is taken from [`PlanOptions::deadline`]).
+    /// OCP options (the deadline is taken from [`PlanOptions::deadline`]); by default with
+    /// [`OcpOptions::free_boundary_steps`] on.
     pub ocp: OcpOptions,
     /// Verifier tolerances.
     pub verify: VerifyTolerances,
@@ -83,6 +286,8 @@ pub struct PlanOptions {
     /// vehicle that already stands inside the margin can still be planned for. 0 (the default) plans at the
     /// bare disk radius.
     pub clearance_margin_m: f64,
+    /// Explore-then-refine over several warm starts ([`ExploreOptions`]).
+    pub explore: ExploreOptions,
     /// Absolute deadline for the whole plan.
     pub deadline: Option<Instant>,
 }
@@ -93,7 +298,13 @@ impl Default for PlanOptions {
             astar: HybridAstarConfig::default(),
             profile: ProfileConfig::default(),
             corridor: CorridorConfig::default(),
-            ocp: OcpOptions::default(),
+            // Plans give the first interval its own step length: from rest, holding the start's
+            // (a, omega) = (0, 0) over a uniform step idles for t_f / N (measurements in
+            // `docs/planner/README.md`, "Free boundary steps").
+            ocp: OcpOptions {
+                free_boundary_steps: true,
+                ..OcpOptions::default()
+            },
             verify: VerifyTolerances::default(),
             intervals_per_s: 3.0,
             min_intervals: 20,
@@ -104,6 +315,7 @@ impl Default for PlanOptions {
             margin_step_m: 0.05,
             pose_policy: PosePolicy::MoveToFree { max_move_m: 2.0 },
             clearance_margin_m: 0.0,
+            explore: ExploreOptions::default(),
             deadline: None,
         }
     }
@@ -135,8 +347,8 @@ pub struct PlanReport {
     pub t_f_s: f64,
     /// Wall time of the whole plan, ms.
     pub solve_ms: f64,
-    /// CPU time of the whole plan, ms: the planning thread's plus that of the threads that
-    /// solved legs in parallel (robust against other load on a shared machine).
+    /// CPU time of the process during the plan, ms: every thread that worked on it (robust
+    /// against other load on a shared machine; includes any other work of the process meanwhile).
     pub solve_cpu_ms: f64,
     /// SQP iterations over all OCP solves.
     pub sqp_iterations: usize,
@@ -175,6 +387,60 @@ pub struct PlanReport {
     pub ocp_ms: f64,
     /// Time verifying, ms.
     pub verify_ms: f64,
+    /// Warm starts explored (1 without exploration).
+    pub explored_warm_starts: usize,
+    /// Index of the warm start the plan comes from.
+    pub chosen_warm_start: usize,
+    /// Screened t_f of every warm start, s (`None`: that one failed).
+    pub screened_t_f_s: Vec<Option<f64>>,
+    /// Whether the plan is a refinement at the full resolution (false: a screened plan, or
+    /// no exploration).
+    pub refined: bool,
+}
+
+impl PlanReport {
+    /// A report with every count at zero.
+    fn empty() -> Self {
+        Self {
+            t_f_s: 0.0,
+            solve_ms: 0.0,
+            solve_cpu_ms: 0.0,
+            sqp_iterations: 0,
+            qp_solves: 0,
+            ocp_solves: 0,
+            max_defect: 0.0,
+            min_clearance_m: f64::INFINITY,
+            clearance_margin_m: 0.0,
+            verified: false,
+            start_moved_m: 0.0,
+            goal_moved_m: 0.0,
+            via_moved_m: Vec::new(),
+            n_intervals: Vec::new(),
+            attempts: Vec::new(),
+            astar_expansions: 0,
+            warm_start_t_f_s: 0.0,
+            warm_start_ms: 0.0,
+            corridor_ms: 0.0,
+            ocp_ms: 0.0,
+            verify_ms: 0.0,
+            explored_warm_starts: 0,
+            chosen_warm_start: 0,
+            screened_t_f_s: Vec::new(),
+            refined: false,
+        }
+    }
+
+    /// Adds this report's work counts (stage times, expansions, solves, iterations) to `r`.
+    fn add_counts_to(&self, r: &mut PlanReport) {
+        r.warm_start_ms += self.warm_start_ms;
+        r.corridor_ms += self.corridor_ms;
+        r.ocp_ms += self.ocp_ms;
+        r.verify_ms += self.verify_ms;
+        r.astar_expansions += self.astar_expansions;
+        r.ocp_solves += self.ocp_solves;
+        r.sqp_iterations += self.sqp_iterations;
+        r.qp_solves += self.qp_solves;
+    }
 }
 
 /// A verified plan.
@@ -278,14 +544,14 @@ pub enum PlanError {
     },
 }
 
-/// CPU time consumed by the calling thread, ms.
-fn thread_cpu_ms() -> f64 {
+/// CPU time consumed by this process (all its threads), ms.
+fn process_cpu_ms() -> f64 {
     let mut ts = libc::timespec {
         tv_sec: 0,
         tv_nsec: 0,
     };
     // SAFETY: clock_gettime only writes one timespec into the valid pointer passed.
-    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_PROCESS_CPUTIME_ID, &mut ts) };
     if rc != 0 {
         return f64::NAN;
     }
@@ -406,7 +672,7 @@ fn deadline_passed(d: Option<Instant>) -> bool {
 /// Plans a verified minimum-time trajectory (see the module doc).
 pub fn plan(req: &PlanRequest) -> Result<PlanOutput, PlanError> {
     let t_start = Instant::now();
-    let cpu_start = thread_cpu_ms();
+    let cpu_start = process_cpu_ms();
     let opts = &req.options;
     req.vehicle
         .validate()
@@ -430,6 +696,9 @@ pub fn plan(req: &PlanRequest) -> Result<PlanOutput, PlanError> {
             ),
         });
     }
+    opts.explore
+        .validate()
+        .map_err(|what| PlanError::InvalidRequest { what })?;
     if opts.max_attempts == 0 || opts.min_intervals == 0 || opts.max_intervals < opts.min_intervals
     {
         return Err(PlanError::InvalidRequest {
@@ -485,112 +754,112 @@ pub fn plan(req: &PlanRequest) -> Result<PlanOutput, PlanError> {
     let req = &with_margin;
     let opts = &req.options;
     let mut report = PlanReport {
-        t_f_s: 0.0,
-        solve_ms: 0.0,
-        solve_cpu_ms: 0.0,
-        sqp_iterations: 0,
-        qp_solves: 0,
-        ocp_solves: 0,
-        max_defect: 0.0,
-        min_clearance_m: f64::INFINITY,
-        clearance_margin_m: margin_m,
-        verified: false,
         start_moved_m: start.moved_m,
         goal_moved_m: goal.moved_m,
         via_moved_m: vias.iter().map(|c| c.moved_m).collect(),
-        n_intervals: Vec::new(),
-        attempts: Vec::new(),
-        astar_expansions: 0,
-        warm_start_t_f_s: 0.0,
-        warm_start_ms: 0.0,
-        corridor_ms: 0.0,
-        ocp_ms: 0.0,
-        verify_ms: 0.0,
+        clearance_margin_m: margin_m,
+        ..PlanReport::empty()
     };
-    // 2. Warm start per leg.
-    let t_ws = Instant::now();
+    // 2.-4. One candidate per warm-start configuration (hybrid A* per leg -> OCP per leg); when
+    // exploring, every candidate is screened at a coarse resolution in parallel and the best
+    // screened plan(s) refined at the full resolution. The choice depends only on the results
+    // (t_f, then the candidate's index), never on the schedule: identical for any pool width.
     let mut waypoints = vec![start.pose];
     waypoints.extend(vias.iter().map(|c| c.pose));
     waypoints.push(goal.pose);
-    let mut paths: Vec<Vec<PathPose>> = Vec::with_capacity(waypoints.len() - 1);
-    for (leg, w) in waypoints.windows(2).enumerate() {
-        let p = search(
-            req.vehicle,
-            &field,
-            &req.bounds,
-            w[0],
-            w[1],
-            &opts.astar,
-            opts.deadline,
-        )
-        .map_err(|source| match source {
-            HybridAstarError::DeadlineExceeded { .. } => {
-                PlanError::DeadlineExceeded { stage: "hybrid A*" }
-            }
-            source => PlanError::NoPath { leg, source },
-        })?;
-        report.astar_expansions += p.expansions;
-        paths.push(p.poses);
-    }
-    // Whole-path timing gives the speed at each middle goal.
-    let mut whole: Vec<PathPose> = Vec::new();
-    for (i, p) in paths.iter().enumerate() {
-        let skip = usize::from(i > 0);
-        whole.extend_from_slice(&p[skip..]);
-    }
-    let whole_traj = time_parametrise(
-        &whole,
-        req.vehicle,
-        &opts.profile,
-        req.start.v_mps,
-        req.goal.v_mps,
-    );
-    report.warm_start_t_f_s = whole_traj.duration_s();
-    let mut leg_states = vec![FullState {
-        x_m: start.pose[0],
-        y_m: start.pose[1],
-        theta_rad: start.pose[2],
-        ..req.start
-    }];
-    for c in &vias {
-        // The warm start's speed where it passes the middle goal (0 at a change of direction).
-        let v = whole_traj
-            .samples
-            .iter()
-            .find(|s| (s.state.x_m - c.pose[0]).hypot(s.state.y_m - c.pose[1]) < 1e-6)
-            .map_or(0.0, |s| s.state.v_mps);
-        leg_states.push(FullState {
-            v_mps: v,
-            ..FullState::at_rest(c.pose[0], c.pose[1], c.pose[2])
-        });
-    }
-    leg_states.push(FullState {
-        x_m: goal.pose[0],
-        y_m: goal.pose[1],
-        theta_rad: goal.pose[2],
-        ..req.goal
-    });
-    report.warm_start_ms = ms_since(t_ws);
-    // 3.-4. OCP per leg; when passing a middle goal at speed fails, all legs again with every
-    // middle goal at rest.
-    let legs = match solve_legs(req, &field, &paths, &leg_states, &mut report) {
-        Ok(l) => l,
-        Err(e)
-            if !matches!(e, PlanError::DeadlineExceeded { .. })
-                && leg_states[1..leg_states.len() - 1]
-                    .iter()
-                    .any(|s| s.v_mps != 0.0) =>
-        {
-            let n = leg_states.len();
-            for s in &mut leg_states[1..n - 1] {
-                s.v_mps = 0.0;
-            }
-            report.n_intervals.clear();
-            report.attempts.clear();
-            solve_legs(req, &field, &paths, &leg_states, &mut report)?
-        }
-        Err(e) => return Err(e),
+    let explore = opts.explore.applies_to(&req.start);
+    let configs: Vec<HybridAstarConfig> = match explore {
+        Some(e) => e.warm_start_configs(&opts.astar),
+        None => vec![opts.astar],
     };
+    let screen_options = explore.map(|e| e.screening_options(opts));
+    let solved: Vec<Result<Candidate, PlanError>> = {
+        use rayon::prelude::*;
+        configs
+            .par_iter()
+            .map(|cfg| {
+                let o = screen_options.as_ref().unwrap_or(opts);
+                candidate(req, o, &field, &waypoints, &start, &vias, &goal, cfg)
+            })
+            .collect()
+    };
+    report.explored_warm_starts = configs.len();
+    let mut first_err = None;
+    let mut cands: Vec<(usize, Candidate)> = Vec::with_capacity(solved.len());
+    for (i, r) in solved.into_iter().enumerate() {
+        match r {
+            Ok(c) => {
+                c.report.add_counts_to(&mut report);
+                report.screened_t_f_s.push(Some(c.t_f_s));
+                cands.push((i, c));
+            }
+            Err(e) => {
+                report.screened_t_f_s.push(None);
+                if matches!(e, PlanError::DeadlineExceeded { .. }) {
+                    return Err(e);
+                }
+                first_err.get_or_insert(e);
+            }
+        }
+    }
+    if cands.is_empty() {
+        return Err(first_err.unwrap_or(PlanError::InvalidRequest {
+            what: "no warm-start configuration".into(),
+        }));
+    }
+    // Best first; ties by candidate index (deterministic).
+    cands.sort_by(|a, b| a.1.t_f_s.total_cmp(&b.1.t_f_s).then(a.0.cmp(&b.0)));
+    // Distinct candidates (the same warm start from two configurations solves alike).
+    cands.dedup_by(|b, a| (a.1.t_f_s - b.1.t_f_s).abs() <= 1e-9 * a.1.t_f_s.max(1.0));
+    let (mut best_i, mut best) = cands.swap_remove(0);
+    if let Some(e) = explore.filter(|e| e.refine_top > 0) {
+        // Refine the best screened candidates (and those within `refine_within` of the best)
+        // at the full resolution, each from its screened solution.
+        let mut chosen = vec![(best_i, &best)];
+        cands.sort_by(|a, b| a.1.t_f_s.total_cmp(&b.1.t_f_s).then(a.0.cmp(&b.0)));
+        for (i, c) in &cands {
+            if chosen.len() >= e.refine_top {
+                break;
+            }
+            if c.t_f_s <= best.t_f_s * (1.0 + e.refine_within) {
+                chosen.push((*i, c));
+            }
+        }
+        let refined: Vec<(usize, Result<Candidate, PlanError>)> = {
+            use rayon::prelude::*;
+            chosen
+                .par_iter()
+                .map(|(i, c)| (*i, refine(req, &field, c)))
+                .collect()
+        };
+        let mut best_refined: Option<(usize, Candidate)> = None;
+        for (i, r) in refined {
+            match r {
+                Ok(c) => {
+                    c.report.add_counts_to(&mut report);
+                    let better = best_refined
+                        .as_ref()
+                        .is_none_or(|(bi, b)| c.t_f_s < b.t_f_s || (c.t_f_s == b.t_f_s && i < *bi));
+                    if better {
+                        best_refined = Some((i, c));
+                    }
+                }
+                Err(PlanError::DeadlineExceeded { .. }) => break,
+                Err(err) => tracing::debug!(candidate = i, error = %err, "refinement failed"),
+            }
+        }
+        // The screened plans are verified too: a refinement that fails or is slower keeps the
+        // best screened plan.
+        if let Some((i, c)) = best_refined.filter(|(_, c)| c.t_f_s <= best.t_f_s) {
+            (best_i, best) = (i, c);
+            report.refined = true;
+        }
+    }
+    report.chosen_warm_start = best_i;
+    report.n_intervals = best.report.n_intervals.clone();
+    report.attempts = best.report.attempts.clone();
+    report.warm_start_t_f_s = best.whole_warm.duration_s();
+    let (legs, whole_traj) = (best.legs, best.whole_warm);
     // Concatenate: the junction sample of leg i is replaced by leg i+1's first sample (same
     // state, the control that follows).
     let mut samples = Vec::new();
@@ -626,11 +895,174 @@ pub fn plan(req: &PlanRequest) -> Result<PlanOutput, PlanError> {
     report.min_clearance_m = vr.min_clearance_m;
     report.t_f_s = trajectory.duration_s();
     report.solve_ms = ms_since(t_start);
-    // The legs solved on other threads were added by `solve_legs`.
-    report.solve_cpu_ms += thread_cpu_ms() - cpu_start;
+    report.solve_cpu_ms = process_cpu_ms() - cpu_start;
     Ok(PlanOutput {
         trajectory,
         warm_start: whole_traj,
+        report,
+    })
+}
+
+/// One solved candidate: the verified legs of one warm start.
+#[derive(Debug, Clone)]
+struct Candidate {
+    /// The solved legs, each verified.
+    legs: Vec<Trajectory>,
+    /// The time-parametrised warm start of the whole route.
+    whole_warm: Trajectory,
+    /// The boundary state of every leg (start, middle goals, goal).
+    leg_states: Vec<FullState>,
+    /// Sum of the legs' durations, s.
+    t_f_s: f64,
+    /// The candidate's counts (stage times, iterations, intervals and attempts of its legs).
+    report: PlanReport,
+}
+
+/// Hybrid A* per leg with `astar`, the whole-route time parametrisation, then the OCP per leg
+/// with `opts` (the screening or the full resolution).
+#[allow(clippy::too_many_arguments)]
+fn candidate(
+    req: &PlanRequest,
+    opts: &PlanOptions,
+    field: &ObstacleField,
+    waypoints: &[[f64; 3]],
+    start: &Checked,
+    vias: &[Checked],
+    goal: &Checked,
+    astar: &HybridAstarConfig,
+) -> Result<Candidate, PlanError> {
+    let mut report = PlanReport::empty();
+    let t_ws = Instant::now();
+    let mut paths: Vec<Vec<PathPose>> = Vec::with_capacity(waypoints.len() - 1);
+    for (leg, w) in waypoints.windows(2).enumerate() {
+        let p = search(
+            req.vehicle,
+            field,
+            &req.bounds,
+            w[0],
+            w[1],
+            astar,
+            opts.deadline,
+        )
+        .map_err(|source| match source {
+            HybridAstarError::DeadlineExceeded { .. } => {
+                PlanError::DeadlineExceeded { stage: "hybrid A*" }
+            }
+            source => PlanError::NoPath { leg, source },
+        })?;
+        report.astar_expansions += p.expansions;
+        paths.push(p.poses);
+    }
+    // Whole-path timing gives the speed at each middle goal.
+    let mut whole: Vec<PathPose> = Vec::new();
+    for (i, p) in paths.iter().enumerate() {
+        let skip = usize::from(i > 0);
+        whole.extend_from_slice(&p[skip..]);
+    }
+    let whole_traj = time_parametrise(
+        &whole,
+        req.vehicle,
+        &opts.profile,
+        req.start.v_mps,
+        req.goal.v_mps,
+    );
+    let mut leg_states = vec![FullState {
+        x_m: start.pose[0],
+        y_m: start.pose[1],
+        theta_rad: start.pose[2],
+        ..req.start
+    }];
+    for c in vias {
+        // The warm start's speed where it passes the middle goal (0 at a change of direction).
+        let v = whole_traj
+            .samples
+            .iter()
+            .find(|s| (s.state.x_m - c.pose[0]).hypot(s.state.y_m - c.pose[1]) < 1e-6)
+            .map_or(0.0, |s| s.state.v_mps);
+        leg_states.push(FullState {
+            v_mps: v,
+            ..FullState::at_rest(c.pose[0], c.pose[1], c.pose[2])
+        });
+    }
+    leg_states.push(FullState {
+        x_m: goal.pose[0],
+        y_m: goal.pose[1],
+        theta_rad: goal.pose[2],
+        ..req.goal
+    });
+    let warms = |states: &[FullState]| -> Vec<Trajectory> {
+        paths
+            .iter()
+            .enumerate()
+            .map(|(leg, path)| {
+                let (s0, s1) = (states[leg], states[leg + 1]);
+                time_parametrise(path, req.vehicle, &opts.profile, s0.v_mps, s1.v_mps)
+            })
+            .collect()
+    };
+    report.warm_start_ms = ms_since(t_ws);
+    // OCP per leg; when passing a middle goal at speed fails, all legs again with every middle
+    // goal at rest.
+    let legs = match solve_legs(
+        req,
+        opts,
+        field,
+        &warms(&leg_states),
+        &leg_states,
+        &mut report,
+    ) {
+        Ok(l) => l,
+        Err(e)
+            if !matches!(e, PlanError::DeadlineExceeded { .. })
+                && leg_states[1..leg_states.len() - 1]
+                    .iter()
+                    .any(|s| s.v_mps != 0.0) =>
+        {
+            let n = leg_states.len();
+            for s in &mut leg_states[1..n - 1] {
+                s.v_mps = 0.0;
+            }
+            report.n_intervals.clear();
+            report.attempts.clear();
+            solve_legs(
+                req,
+                opts,
+                field,
+                &warms(&leg_states),
+                &leg_states,
+                &mut report,
+            )?
+        }
+        Err(e) => return Err(e),
+    };
+    let t_f_s = legs.iter().map(|l| l.duration_s()).sum();
+    Ok(Candidate {
+        legs,
+        whole_warm: whole_traj,
+        leg_states,
+        t_f_s,
+        report,
+    })
+}
+
+/// Re-solves a screened candidate's legs at the full resolution of `req.options`, each from its
+/// screened solution as the guess.
+fn refine(req: &PlanRequest, field: &ObstacleField, c: &Candidate) -> Result<Candidate, PlanError> {
+    let mut report = PlanReport::empty();
+    let legs = solve_legs(
+        req,
+        &req.options,
+        field,
+        &c.legs,
+        &c.leg_states,
+        &mut report,
+    )?;
+    let t_f_s = legs.iter().map(|l| l.duration_s()).sum();
+    Ok(Candidate {
+        legs,
+        whole_warm: c.whole_warm.clone(),
+        leg_states: c.leg_states.clone(),
+        t_f_s,
         report,
     })
 }
@@ -713,29 +1145,24 @@ fn first_box_reaches_start(boxes: &mut [NodeBoxes], guess: &Trajectory, vehicle:
 /// is returned. The report's stage times are summed over the legs (thread time, not wall time).
 fn solve_legs(
     req: &PlanRequest,
+    opts: &PlanOptions,
     field: &ObstacleField,
-    paths: &[Vec<PathPose>],
+    warms: &[Trajectory],
     states: &[FullState],
     report: &mut PlanReport,
 ) -> Result<Vec<Trajectory>, PlanError> {
     use rayon::prelude::*;
-    let caller = std::thread::current().id();
-    let solved: Vec<(Result<Trajectory, PlanError>, LegReport)> = paths
+    let solved: Vec<(Result<Trajectory, PlanError>, LegReport)> = warms
         .par_iter()
         .enumerate()
-        .map(|(leg, path)| {
-            let cpu0 = thread_cpu_ms();
+        .map(|(leg, warm)| {
             let (s0, s1) = (states[leg], states[leg + 1]);
-            let warm =
-                time_parametrise(path, req.vehicle, &req.options.profile, s0.v_mps, s1.v_mps);
             let mut lr = LegReport::default();
-            let r = solve_leg(req, field, leg, s0, s1, &warm, &mut lr);
-            lr.cpu_ms = thread_cpu_ms() - cpu0;
-            lr.on_caller = std::thread::current().id() == caller;
+            let r = solve_leg(req, opts, field, leg, s0, s1, warm, &mut lr);
             (r, lr)
         })
         .collect();
-    let mut legs = Vec::with_capacity(paths.len());
+    let mut legs = Vec::with_capacity(warms.len());
     let mut first_err = None;
     for (r, lr) in solved {
         lr.merge_into(report);
@@ -755,10 +1182,6 @@ fn solve_legs(
 /// What one leg adds to the [`PlanReport`] (kept per leg so the legs can run in parallel).
 #[derive(Debug, Default)]
 struct LegReport {
-    /// CPU time of the thread that solved the leg, ms.
-    cpu_ms: f64,
-    /// Whether that was the planning (calling) thread, whose own CPU time already counts it.
-    on_caller: bool,
     corridor_ms: f64,
     ocp_ms: f64,
     verify_ms: f64,
@@ -771,9 +1194,6 @@ struct LegReport {
 
 impl LegReport {
     fn merge_into(&self, r: &mut PlanReport) {
-        if !self.on_caller {
-            r.solve_cpu_ms += self.cpu_ms;
-        }
         r.corridor_ms += self.corridor_ms;
         r.ocp_ms += self.ocp_ms;
         r.verify_ms += self.verify_ms;
@@ -788,8 +1208,10 @@ impl LegReport {
 }
 
 /// Warm start -> corridor -> OCP -> rebuilt corridor -> OCP ... -> verify, with retries.
+#[allow(clippy::too_many_arguments)]
 fn solve_leg(
     req: &PlanRequest,
+    opts: &PlanOptions,
     field: &ObstacleField,
     leg: usize,
     s0: FullState,
@@ -798,7 +1220,6 @@ fn solve_leg(
     report: &mut LegReport,
 ) -> Result<Trajectory, PlanError> {
     let t_leg = Instant::now();
-    let opts = &req.options;
     let base_n = ((warm.duration_s() * opts.intervals_per_s).ceil() as usize)
         .clamp(opts.min_intervals, opts.max_intervals);
     let mut ocp_opts = opts.ocp.clone();

@@ -3,6 +3,10 @@
 //! paper's 15-50 m^2, not overlapping), and a start and goal pose in free space (double-circle
 //! model, with a margin) at least `min_start_goal_m` apart. Same seed, same scene
 //! (`rand_chacha::ChaCha8Rng`).
+//!
+//! The planning set ([`planning_set`], [`PLANNING_SET_SPEC`]) is the fixed seeded set the
+//! planner's quality is measured on (`slave plan-set`), with its stored exhaustive-mode results
+//! ([`ReferenceRow`], `slave/planner/tests/data/random_set_exhaustive.csv`).
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -42,6 +46,105 @@ impl Default for SceneSpec {
             pose_margin_m: 0.3,
         }
     }
+}
+
+/// The planning set's generator: the paper's 50 m x 50 m map, five convex obstacles of about
+/// 10-50 m^2 (hulls of points in disks of radius 2.5-4.5 m, 1 m apart), start and goal at
+/// least 15 m apart with 0.3 m of clearance beyond the disk radius.
+pub const PLANNING_SET_SPEC: SceneSpec = SceneSpec {
+    size_m: 50.0,
+    n_obstacles: 5,
+    min_radius_m: 2.5,
+    max_radius_m: 4.5,
+    min_gap_m: 1.0,
+    min_start_goal_m: 15.0,
+    pose_margin_m: 0.3,
+};
+
+/// The first `n` scenes of the planning set: [`PLANNING_SET_SPEC`] from seed 0 on, skipping the
+/// seeds whose placement fails (deterministic).
+pub fn planning_set(n: usize, vehicle: &VehicleParams) -> Vec<RandomScene> {
+    let mut out = Vec::with_capacity(n);
+    let mut seed = 0u64;
+    // Placement fails for few seeds; the bound only keeps a bad spec from looping.
+    while out.len() < n && seed < 100 * n as u64 + 100 {
+        if let Ok(s) = random_scene(seed, &PLANNING_SET_SPEC, vehicle) {
+            out.push(s);
+        }
+        seed += 1;
+    }
+    out
+}
+
+/// One stored result of the planning set (a line `seed,t_f_s,reversals` of the reference
+/// file).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ReferenceRow {
+    /// The scene's seed.
+    pub seed: u64,
+    /// Verified t_f of the reference plan, s.
+    pub t_f_s: f64,
+    /// Changes of driving direction in the reference plan.
+    pub reversals: usize,
+}
+
+/// Why a reference file could not be read.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("reference line {line}: {what}")]
+pub struct ReferenceError {
+    /// 1-based line.
+    pub line: usize,
+    /// What is wrong.
+    pub what: String,
+}
+
+/// Header line of a reference file.
+pub const REFERENCE_HEADER: &str = "seed,t_f_s,reversals";
+
+/// Parses a reference file (header [`REFERENCE_HEADER`], `#` comments, one row per scene).
+pub fn parse_reference(text: &str) -> Result<Vec<ReferenceRow>, ReferenceError> {
+    let mut rows = Vec::new();
+    for (i, l) in text.lines().enumerate() {
+        let l = l.trim();
+        if l.is_empty() || l.starts_with('#') || l == REFERENCE_HEADER {
+            continue;
+        }
+        let err = |what: String| ReferenceError { line: i + 1, what };
+        let f: Vec<&str> = l.split(',').collect();
+        if f.len() != 3 {
+            return Err(err(format!("expected 3 fields, got {}", f.len())));
+        }
+        let seed = f[0].parse().map_err(|e| err(format!("seed: {e}")))?;
+        let t_f_s: f64 = f[1].parse().map_err(|e| err(format!("t_f_s: {e}")))?;
+        if !(t_f_s.is_finite() && t_f_s > 0.0) {
+            return Err(err(format!("t_f_s must be finite and > 0, got {t_f_s}")));
+        }
+        let reversals = f[2].parse().map_err(|e| err(format!("reversals: {e}")))?;
+        rows.push(ReferenceRow {
+            seed,
+            t_f_s,
+            reversals,
+        });
+    }
+    Ok(rows)
+}
+
+/// Changes of driving direction along a trajectory (sign changes of the speed, ignoring
+/// |v| < 1e-3 m/s).
+pub fn reversals(traj: &vehicle_model::trajectory::Trajectory) -> usize {
+    let mut last = 0.0f64;
+    let mut n = 0;
+    for s in &traj.samples {
+        let v = s.state.v_mps;
+        if v.abs() < 1e-3 {
+            continue;
+        }
+        if last != 0.0 && v.signum() != last {
+            n += 1;
+        }
+        last = v.signum();
+    }
+    n
 }
 
 /// One generated scene.
@@ -257,6 +360,39 @@ mod tests {
             random_scene(1, &spec, &v).unwrap(),
             random_scene(2, &spec, &v).unwrap()
         );
+    }
+
+    #[test]
+    fn the_planning_set_is_fixed_and_the_reference_format_round_trips() {
+        let v = VehicleParams::default();
+        let a = planning_set(6, &v);
+        assert_eq!(a.len(), 6);
+        assert_eq!(a, planning_set(6, &v));
+        assert!(a.windows(2).all(|w| w[0].seed < w[1].seed));
+        for s in &a {
+            assert!((s.start.x - s.goal.x).hypot(s.start.y - s.goal.y) >= 15.0);
+        }
+        let text = format!("# comment\n{REFERENCE_HEADER}\n3,12.5,1\n\n7,9.25,0\n");
+        let rows = parse_reference(&text).unwrap();
+        assert_eq!(
+            rows,
+            vec![
+                ReferenceRow {
+                    seed: 3,
+                    t_f_s: 12.5,
+                    reversals: 1
+                },
+                ReferenceRow {
+                    seed: 7,
+                    t_f_s: 9.25,
+                    reversals: 0
+                }
+            ]
+        );
+        let e = parse_reference("1,x,0\n").unwrap_err();
+        assert_eq!(e.line, 1);
+        assert!(parse_reference("1,-2.0,0\n").is_err());
+        assert!(parse_reference("1,2.0\n").is_err());
     }
 
     #[test]

@@ -2,6 +2,7 @@
 
 pub mod hir;
 pub mod plan;
+pub mod plan_set;
 pub mod report;
 pub mod run;
 pub mod splice;

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context};
-use planner::plan::{plan, PlanOptions, PlanRequest, PosePolicy};
+use planner::plan::{plan, ExploreOptions, PlanOptions, PlanRequest, PosePolicy};
 use report::plan_svg::{draw, Scene};
 use shared::scenario::{Pose, Scenario};
 use shared::state::FullState;
@@ -41,6 +41,10 @@ pub struct Args {
     /// Leave out obstacle K (1-based, as numbered in the file and the drawing).
     #[arg(long, value_name = "K")]
     pub without_obstacle: Option<usize>,
+    /// Plan between the case's repaired poses (`[case.repaired]`: the published poses that
+    /// overlap obstacles moved out by the smallest translation) instead of the published ones.
+    #[arg(long)]
+    pub repaired: bool,
     /// Pass through the case's middle goals.
     #[arg(long, value_enum, default_value_t = Via::None)]
     pub via: Via,
@@ -68,10 +72,22 @@ pub struct Args {
     /// Corridor rebuilds around the OCP solution (LIOM outer loop; default: the planner's).
     #[arg(long)]
     pub corridor_rebuilds: Option<usize>,
-    /// Give the first interval its own step length (`OcpOptions::free_boundary_steps`, which
-    /// the think's plans use; off for initial plans by default).
+    /// Hold the start's control over a whole uniform first interval instead of giving the
+    /// first interval its own step length (`OcpOptions::free_boundary_steps`, on by default
+    /// for plans).
     #[arg(long)]
-    pub free_boundary_steps: bool,
+    pub held_first_control: bool,
+    /// The slow reference mode: many more warm starts, every screened plan refined
+    /// (`ExploreOptions::exhaustive`); for tests and docs.
+    #[arg(long, conflicts_with = "no_explore")]
+    pub exhaustive: bool,
+    /// One warm start at the full resolution (`ExploreOptions::off`).
+    #[arg(long)]
+    pub no_explore: bool,
+    /// Size of the rayon pool that solves the candidates and legs (default: one thread per
+    /// core).
+    #[arg(long)]
+    pub threads: Option<usize>,
     /// Planning clearance margin, m: the footprint keeps at least this much from every
     /// obstacle (`PlanOptions::clearance_margin_m`; capped by the room of the start, goal and
     /// middle goals).
@@ -87,7 +103,19 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .with_writer(std::io::stderr)
         .try_init();
     let scenario = Scenario::load(&args.scenario)?;
-    let case = scenario.case(args.case)?;
+    let published = scenario.case(args.case)?;
+    let repaired_case;
+    let case = if args.repaired {
+        repaired_case = published.repaired_case().with_context(|| {
+            format!(
+                "--repaired: case {} has no [case.repaired] poses",
+                published.id
+            )
+        })?;
+        &repaired_case
+    } else {
+        published
+    };
     let mut obstacles = case.obstacles.clone();
     let mut labels: Vec<usize> = (1..=obstacles.len()).collect();
     if let Some(k) = args.without_obstacle {
@@ -129,12 +157,22 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
     }
     let mut ocp = defaults.ocp.clone();
-    ocp.free_boundary_steps = args.free_boundary_steps;
+    if args.held_first_control {
+        ocp.free_boundary_steps = false;
+    }
+    let explore = if args.exhaustive {
+        ExploreOptions::exhaustive()
+    } else if args.no_explore {
+        ExploreOptions::off()
+    } else {
+        defaults.explore.clone()
+    };
     let options = PlanOptions {
         ocp,
         intervals_per_s: args.intervals_per_s.unwrap_or(defaults.intervals_per_s),
         corridor_rebuilds: args.corridor_rebuilds.unwrap_or(defaults.corridor_rebuilds),
         clearance_margin_m: args.clearance_margin_m,
+        explore,
         pose_policy: match args.colliding_pose {
             PoseHandling::Move => PosePolicy::MoveToFree {
                 max_move_m: args.max_move_m,
@@ -160,8 +198,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "case": case.id,
         "without_obstacle": args.without_obstacle,
         "via": matches!(args.via, Via::Middle),
+        "repaired": args.repaired,
     });
-    let result = plan(&req);
+    let result = match args.threads {
+        Some(n) => rayon::ThreadPoolBuilder::new()
+            .num_threads(n.max(1))
+            .build()
+            .context("building the rayon pool")?
+            .install(|| plan(&req)),
+        None => plan(&req),
+    };
     let out = match result {
         Ok(o) => o,
         Err(e) => {
@@ -226,9 +272,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     let r = &out.report;
     println!(
-        "case {}: verified t_f = {:.4} s, solve {:.1} ms wall, {:.1} ms CPU (warm start {:.1}, corridor {:.1}, OCP {:.1}, verify {:.1}), {} SQP iterations, {} QP solves, max defect {:.2e}, min clearance {:.3} m (margin {:.3} m), start moved {:.3} m, goal moved {:.3} m, via moved {:?} m",
+        "case {}: verified t_f = {:.4} s, warm start {} of {} (refined {}), solve {:.1} ms wall, {:.1} ms CPU (warm start {:.1}, corridor {:.1}, OCP {:.1}, verify {:.1}), {} SQP iterations, {} QP solves, max defect {:.2e}, min clearance {:.3} m (margin {:.3} m), start moved {:.3} m, goal moved {:.3} m, via moved {:?} m",
         case.id,
         r.t_f_s,
+        r.chosen_warm_start,
+        r.explored_warm_starts,
+        r.refined,
         r.solve_ms,
         r.solve_cpu_ms,
         r.warm_start_ms,

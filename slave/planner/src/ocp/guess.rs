@@ -305,48 +305,9 @@ pub fn validate(spec: &OcpSpec, opts: &OcpOptions) -> Result<(), OcpError> {
             }
         }
     }
-    let positive = [
-        ("options.tol_feasibility", opts.tol_feasibility),
-        ("options.tol_optimality", opts.tol_optimality),
-        ("options.t_f_min_s", opts.t_f_min_s),
-        ("options.trust_region_initial", opts.trust_region_initial),
-        ("options.trust_region_max", opts.trust_region_max),
-        ("options.trust_region_min", opts.trust_region_min),
-        ("options.penalty_initial", opts.penalty_initial),
-        ("options.penalty_max", opts.penalty_max),
-        ("options.qp_tol_gap", opts.qp_tol_gap),
-    ];
-    for (f, v) in positive {
-        if !v.is_finite() || v <= 0.0 {
-            return bad(format!("{f} must be finite and > 0, got {v}"));
-        }
-    }
-    let non_negative = [
-        ("options.weight_a", opts.weight_a),
-        ("options.weight_omega", opts.weight_omega),
-        ("options.hessian_proximal", opts.hessian_proximal),
-        (
-            "options.hard_qp_below_violation",
-            opts.hard_qp_below_violation,
-        ),
-    ];
-    for (f, v) in non_negative {
-        if !v.is_finite() || v < 0.0 {
-            return bad(format!("{f} must be finite and >= 0, got {v}"));
-        }
-    }
-    if !opts.t_f_max_s.is_finite() || opts.t_f_max_s <= opts.t_f_min_s {
-        return bad(format!(
-            "options.t_f_max_s must be finite and > t_f_min_s, got {}",
-            opts.t_f_max_s
-        ));
-    }
-    if opts.rk4_substeps == 0 || opts.rk4_substeps > 64 {
-        return bad(format!(
-            "options.rk4_substeps must be in 1..=64, got {}",
-            opts.rk4_substeps
-        ));
-    }
+    opts.validate().map_err(|e| OcpError::InvalidInput {
+        what: e.to_string(),
+    })?;
     if let Some(b) = spec.boxes {
         if b.len() != spec.n_intervals + 1 {
             return bad(format!(

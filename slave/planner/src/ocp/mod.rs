@@ -58,6 +58,7 @@
 pub mod ad;
 mod guess;
 pub mod layout;
+pub mod options;
 mod qp;
 pub mod sqp;
 
@@ -70,6 +71,7 @@ use vehicle_model::trajectory::Trajectory;
 use crate::types::NodeBoxes;
 
 pub use guess::{chained_guess, connector_guess, paced_connector_guess};
+pub use options::{OcpOptionsBuilder, OcpOptionsError};
 
 /// One minimum-time OCP instance (eq. 19).
 #[derive(Debug, Clone, Copy)]
@@ -90,7 +92,8 @@ pub struct OcpSpec<'a> {
     pub n_intervals: usize,
 }
 
-/// Solver options. [`Default`] gives the tuned values.
+/// Solver options. [`Default`] gives the tuned values; [`OcpOptions::builder`] builds validated
+/// ones, and the solvers refuse unusable settings ([`OcpOptions::validate`]).
 #[derive(Debug, Clone, PartialEq)]
 pub struct OcpOptions {
     /// Maximum number of SQP iterations (accepted or rejected trust-region steps).
@@ -154,14 +157,10 @@ pub struct OcpOptions {
     /// The first interval (and, with `fix_last_interval_control`, the last) gets its own step
     /// length instead of the uniform one: their controls are fixed by the boundary states, and
     /// held for a whole uniform step they can make the problem infeasible (see `step_ties` in
-    /// [`sqp`]) or, from rest, idle for `t_f / N`. On for the think's plans (connectors and the
-    /// intended plan, which start from the moving vehicle: the intended plan's first leg at 10
-    /// intervals was infeasible without it). Off by default for initial plans, although every
-    /// paper plan is shorter with it (`slave plan --case C --free-boundary-steps`, see
-    /// `docs/planner/README.md`, "Session 3"): with it the case-2 think bench measured 56-71 ms
-    /// p50 instead of 42 ms (a harder intended plan from the changed original), and the N = 50
-    /// connector bench 18 ms instead of 12 ms. The real-process sessions' splice jobs were
-    /// faster with it (94 ms p50 against 182 ms). Which way to go is open.
+    /// [`sqp`]) or, from rest, idle for `t_f / N`. Off in [`OcpOptions::default`] (the bare
+    /// connector); on in the planner's defaults (`crate::plan::PlanOptions`) and for the
+    /// think's connectors and intended plan. Measurements: `docs/planner/README.md`, "Free
+    /// boundary steps".
     pub free_boundary_steps: bool,
     /// Consecutive infeasible iterates at which the elastic QP cannot reduce the linearised
     /// violation (each one raises the penalty tenfold) after which the SQP stops with

@@ -1,0 +1,166 @@
+//! Explore-then-refine quality (`planner::plan` with its default [`ExploreOptions`]): paper
+//! case 3 between its repaired poses against the independent CasADi/IPOPT optimum, a fixed
+//! subset of the random planning set against the stored exhaustive-mode results, and the same
+//! plan for any rayon pool width.
+
+use planner::plan::{plan, ExploreOptions, PlanOptions, PlanOutput, PlanRequest};
+use planner::scenes::{parse_reference, planning_set, ReferenceRow};
+use planner::verify::{verify, VerifyTolerances};
+use shared::scenario::{Bounds, Obstacle, Scenario};
+use shared::state::FullState;
+use shared::vehicle::VehicleParams;
+
+/// The stored exhaustive-mode results of the planning set; regenerate with
+/// `cargo build --workspace --release --bins && ./target/release/slave plan-set --scenes 50
+/// --exhaustive --write-reference slave/planner/tests/data/random_set_exhaustive.csv`.
+const REFERENCE: &str = include_str!("data/random_set_exhaustive.csv");
+
+/// Case 3's start -> goal optimum of the independent CasADi/IPOPT solve (bench/ipopt/ocp_ref.py
+/// `--free-start-control`: RK4 multiple shooting, N = 100, exact disk-polygon distances, first
+/// interval's control free), between the repaired poses, s.
+const IPOPT_CASE3_REPAIRED_S: f64 = 9.627;
+
+/// How far above the IPOPT optimum the default planner's case-3 t_f may be. The target is 1 %;
+/// the explore-then-refine planner reaches 10.248 s (x1.064), the planner without exploration
+/// 16.23 s (x1.686), so this bound guards the gain while the last 5 % are open.
+const CASE3_BOUND: f64 = 1.07;
+
+fn plan_case(
+    s: &Scenario,
+    obstacles: &[Obstacle],
+    start: shared::scenario::Pose,
+    goal: shared::scenario::Pose,
+    options: PlanOptions,
+) -> PlanOutput {
+    let req = PlanRequest {
+        vehicle: &s.vehicle,
+        bounds: s.bounds,
+        obstacles,
+        start: FullState::at_rest(start.x, start.y, start.theta),
+        goal: FullState::at_rest(goal.x, goal.y, goal.theta),
+        via: &[],
+        options,
+    };
+    plan(&req).expect("plans")
+}
+
+#[test]
+fn paper_case_3_repaired_is_near_the_ipopt_optimum_and_verified() {
+    let s = Scenario::paper().unwrap();
+    let c = s
+        .case(3)
+        .unwrap()
+        .repaired_case()
+        .expect("case 3 has repaired poses");
+    let out = plan_case(&s, &c.obstacles, c.start, c.goal, PlanOptions::default());
+    let r = &out.report;
+    assert!(r.verified);
+    let again = verify(
+        &out.trajectory,
+        &s.vehicle,
+        &c.obstacles,
+        &s.bounds,
+        &VerifyTolerances::default(),
+    );
+    assert!(again.passed, "{again:?}");
+    assert!(
+        r.t_f_s <= IPOPT_CASE3_REPAIRED_S * CASE3_BOUND,
+        "t_f {} s against IPOPT {} s: {r:?}",
+        r.t_f_s,
+        IPOPT_CASE3_REPAIRED_S
+    );
+    assert!(r.explored_warm_starts > 1, "{r:?}");
+}
+
+#[test]
+fn the_default_planner_is_within_three_percent_of_the_stored_exhaustive_results() {
+    let v = VehicleParams::default();
+    let reference: Vec<ReferenceRow> = parse_reference(REFERENCE).unwrap();
+    assert!(!reference.is_empty());
+    // A fixed subset (the first three scenes) keeps the test short.
+    let scenes = planning_set(3, &v);
+    for sc in &scenes {
+        let row = reference
+            .iter()
+            .find(|r| r.seed == sc.seed)
+            .expect("every scene has a reference row");
+        let req = PlanRequest {
+            vehicle: &v,
+            bounds: sc.bounds,
+            obstacles: &sc.obstacles,
+            start: FullState::at_rest(sc.start.x, sc.start.y, sc.start.theta),
+            goal: FullState::at_rest(sc.goal.x, sc.goal.y, sc.goal.theta),
+            via: &[],
+            options: PlanOptions::default(),
+        };
+        let out = plan(&req).unwrap_or_else(|e| panic!("seed {}: {e}", sc.seed));
+        assert!(out.report.verified);
+        let ratio = out.report.t_f_s / row.t_f_s;
+        assert!(
+            ratio <= 1.03,
+            "seed {}: t_f {} s against exhaustive {} s (x{ratio:.4})",
+            sc.seed,
+            out.report.t_f_s,
+            row.t_f_s
+        );
+    }
+}
+
+#[test]
+fn the_plan_is_identical_for_any_pool_width() {
+    let s = Scenario::paper().unwrap();
+    let c = s.case(1).unwrap();
+    let run = |threads: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| plan_case(&s, &c.obstacles, c.start, c.goal, PlanOptions::default()))
+    };
+    let one = run(1);
+    assert!(one.report.explored_warm_starts > 1);
+    for threads in [2, 3] {
+        let other = run(threads);
+        assert_eq!(other.trajectory, one.trajectory, "{threads} threads");
+        assert_eq!(other.report.screened_t_f_s, one.report.screened_t_f_s);
+        assert_eq!(other.report.chosen_warm_start, one.report.chosen_warm_start);
+    }
+}
+
+/// Exploration applies to plans from rest by default; a plan from a moving start (the think's
+/// intended plan) uses one warm start, and `ExploreOptions::off` turns it off.
+#[test]
+fn exploration_applies_to_plans_from_rest_only_by_default() {
+    let v = VehicleParams::default();
+    let bounds = Bounds::square(25.0);
+    let post = Obstacle {
+        vertices: vec![[4.0, -1.0], [6.0, -1.0], [6.0, 1.0], [4.0, 1.0]],
+    };
+    let obstacles = [post];
+    let mut req = PlanRequest {
+        vehicle: &v,
+        bounds,
+        obstacles: &obstacles,
+        start: FullState::at_rest(-8.0, 0.0, 0.0),
+        goal: FullState::at_rest(16.0, 2.0, 0.0),
+        via: &[],
+        options: PlanOptions::default(),
+    };
+    let from_rest = plan(&req).unwrap();
+    assert_eq!(
+        from_rest.report.explored_warm_starts,
+        ExploreOptions::default().warm_starts.len()
+    );
+    req.start.v_mps = 1.5;
+    let moving = plan(&req).unwrap();
+    assert_eq!(moving.report.explored_warm_starts, 1);
+    assert!(!moving.report.refined);
+    req.start.v_mps = 0.0;
+    req.options.explore = ExploreOptions::off();
+    let off = plan(&req).unwrap();
+    assert_eq!(off.report.explored_warm_starts, 1);
+    let mut bad = PlanOptions::default();
+    bad.explore.screen_intervals_per_s = 0.0;
+    req.options = bad;
+    assert!(plan(&req).is_err());
+}
