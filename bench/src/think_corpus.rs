@@ -8,11 +8,11 @@
 use std::path::{Path, PathBuf};
 
 use session::setup::{setup_case, SetupOptions};
-use session::{SessionPlanner, SimThink, ThinkDone, ThinkPort, ThinkProduct};
+use session::think_port::{SessionPlanner, SimThink, ThinkDone, ThinkPort, ThinkProduct};
 use splice::corpus::{
     replay, JobInput, JobKind, JobSource, LiveOutcome, Occurrence, Replayed, ThinkJobRecord,
 };
-use splice::think::Job;
+use splice::think::{Job, SubmitError};
 
 use crate::clock::process_cpu_ns;
 use crate::stats::{Recorder, Summary};
@@ -60,17 +60,12 @@ fn outcome_of(done: &ThinkDone) -> LiveOutcome {
     match &done.result {
         Ok(ThinkProduct::Initial(t)) => LiveOutcome::plan(t, done.think_ms),
         Ok(ThinkProduct::Splice(o)) => LiveOutcome::splice(o, done.think_ms),
-        Err(e) => LiveOutcome {
-            think_ms: done.think_ms,
-            ok: false,
-            error: Some(e.clone()),
-            ..LiveOutcome::default()
-        },
+        Err(e) => LiveOutcome::failed(e, done.think_ms),
     }
 }
 
 impl<P: splice::SplicePlanner> ThinkPort for RecordingThink<P> {
-    fn submit(&mut self, now_ns: u64, job: Job) -> Result<(), String> {
+    fn submit(&mut self, now_ns: u64, job: Job) -> Result<(), SubmitError> {
         let rec = ThinkJobRecord::new(
             JobInput::of(&job, &self.vehicle),
             Occurrence {
