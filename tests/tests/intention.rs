@@ -78,11 +78,11 @@ fn changes(out: &SimOutcome) -> Vec<IntentionChangeRec> {
 fn state_at(out: &SimOutcome, t_s: f64) -> VehicleStateRec {
     out.records
         .iter()
-        .filter_map(|(_, r)| match r {
+        .rev()
+        .find_map(|(_, r)| match r {
             Record::Vehicle(v) if v.t_s <= t_s + 1e-9 => Some(*v),
             _ => None,
         })
-        .last()
         .expect("a state before t")
 }
 
@@ -109,8 +109,8 @@ fn case_2_splices_through_the_operators_intention_on_the_side_pushed() {
         // The adopted operator job: its temporary goal lies on the side the operator pushed.
         let job = jobs(&out)
             .into_iter()
-            .filter(|j| j.origin == AdoptionReason::OperatorSplice && j.t_s >= t0)
-            .last()
+            .rev()
+            .find(|j| j.origin == AdoptionReason::OperatorSplice && j.t_s >= t0)
             .filter(|j| j.t_s <= first_after_reveal.t_s)
             .expect("the operator job of the adopted splice");
         let change = changes(&out)
@@ -336,7 +336,7 @@ fn a_burst_of_changes_ends_in_an_adopted_splice_within_the_bound() {
             push(0.0)
         } else if t < 6.4 {
             let k = ((t - 4.0) / 0.4) as u32;
-            push(if k % 2 == 0 { 35.0 } else { -35.0 })
+            push(if k.is_multiple_of(2) { 35.0 } else { -35.0 })
         } else {
             push(0.0)
         }

@@ -449,7 +449,7 @@ impl Session {
             );
             return None;
         }
-        if !self.last_command.is_none_or(|l| c.stamp_ns >= l.stamp_ns) {
+        if self.last_command.is_some_and(|l| c.stamp_ns < l.stamp_ns) {
             return None;
         }
         self.last_command = Some(*c);

@@ -291,13 +291,28 @@ mod tests {
             vertices: vec![[0.0, y0], [1.0, y0], [1.0, y0 + 1.0], [0.0, y0 + 1.0]],
         };
         let free = StopSettings::default();
-        assert!(StopPlan::find(&traj, 0.0, &veh, &[side.clone()], &bounds(), &free).is_none());
+        assert!(StopPlan::find(
+            &traj,
+            0.0,
+            &veh,
+            std::slice::from_ref(&side),
+            &bounds(),
+            &free
+        )
+        .is_none());
         let strict = StopSettings {
             required_clearance_m: 0.3,
             ..StopSettings::default()
         };
-        let p = StopPlan::find(&traj, 0.0, &veh, &[side.clone()], &bounds(), &strict)
-            .expect("closer than the required clearance: blocked");
+        let p = StopPlan::find(
+            &traj,
+            0.0,
+            &veh,
+            std::slice::from_ref(&side),
+            &bounds(),
+            &strict,
+        )
+        .expect("closer than the required clearance: blocked");
         assert_eq!(p.obstacle, Some(0));
         let loose = StopSettings {
             required_clearance_m: 0.1,
