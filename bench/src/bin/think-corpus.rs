@@ -324,7 +324,7 @@ fn replay_cmd(
         if case.is_some_and(|c| !r.occurrences.iter().any(|o| o.source.case == c)) {
             continue;
         }
-        let planner = session::SessionPlanner::new(r.input.vehicle);
+        let planner = session::think_port::SessionPlanner::new(r.input.vehicle);
         let out = replay_timed(&planner, &pool, &r.input, reps);
         let e = by_kind.entry(r.kind()).or_default();
         e.0.extend(out.wall_ns.iter().map(|&n| n as f64 / 1e6));

@@ -56,7 +56,7 @@ impl JobKind {
     pub const ALL: [JobKind; 3] = [JobKind::Initial, JobKind::Splice, JobKind::Restart];
 
     /// The kind of a session's job: a one-sample current trajectory is a plan from rest (the
-    /// session's convention, see `session::run_job`); the first version of a session is its
+    /// session's convention, see `session::think_port::run_job`); the first version of a session is its
     /// initial plan, later plans from rest are restarts; everything else is a splice.
     pub fn of(job: &Job) -> JobKind {
         match (job.current.samples.len(), job.version) {
@@ -682,7 +682,7 @@ mod tests {
     fn a_replayed_record_gives_the_live_jobs_result() {
         let p = LerpPlanner::default();
         let job = splice_job(1);
-        let live = think(&p, &job, &|| false).unwrap();
+        let live = think(&p, &job, None, &|| false).unwrap();
         let rec = read_corpus_bytes(to_line(&record(&job)).as_bytes(), Path::new("m")).unwrap();
         let again = replay(&p, &rec[0].input, None, &|| false).unwrap();
         assert_eq!(again.trajectory(), &live.selection.integrated.trajectory);
