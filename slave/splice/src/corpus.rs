@@ -529,7 +529,9 @@ pub fn replay<P: SplicePlanner + ?Sized>(
                 .map(Replayed::Plan)
                 .map_err(|source| SpliceError::Intended { t0_s: 0.0, source })
         }
-        JobKind::Splice => think(planner, &job, deadline, cancelled).map(|o| Replayed::Splice(Box::new(o))),
+        JobKind::Splice => {
+            think(planner, &job, deadline, cancelled).map(|o| Replayed::Splice(Box::new(o)))
+        }
     }
 }
 
