@@ -261,6 +261,12 @@ impl ThinkPort for WorkerThink {
     }
 }
 
+/// Planning clearance margin of the live session's plans (initial plan, restarts and the think's
+/// intended plans), m: the planned footprint keeps this much room from every known obstacle so
+/// that the tracker's deviation (cross-track up to 0.23 m measured in the lockstep cases 1-3)
+/// does not bring the driven footprint into contact. Connectors are checked at zero margin.
+pub const LIVE_CLEARANCE_MARGIN_M: f64 = 0.25;
+
 /// The product planner of a session: [`planner::plan::plan`] for initial and intended
 /// trajectories, the splice module's [`OcpSplicePlanner`] (connector OCPs of eq. 20, footprint
 /// collision filter) for the rest.
@@ -274,9 +280,9 @@ pub struct SessionPlanner {
 impl SessionPlanner {
     /// Default options for `vehicle`.
     pub fn new(vehicle: VehicleParams) -> Self {
-        Self {
-            splice: OcpSplicePlanner::new(vehicle),
-        }
+        let mut splice = OcpSplicePlanner::new(vehicle);
+        splice.plan_options.clearance_margin_m = LIVE_CLEARANCE_MARGIN_M;
+        Self { splice }
     }
 }
 
