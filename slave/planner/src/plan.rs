@@ -575,6 +575,19 @@ pub fn nearest_free(
     p: [f64; 3],
     max_m: f64,
 ) -> Option<([f64; 3], f64)> {
+    nearest_free_with_margin(vehicle, field, bounds, p, max_m, MOVED_POSE_MARGIN_M)
+}
+
+/// [`nearest_free`] with `margin_m` of clearance beyond the disk radius for a moved pose (a pose
+/// that is free as given is returned unmoved).
+pub fn nearest_free_with_margin(
+    vehicle: &VehicleParams,
+    field: &ObstacleField,
+    bounds: &Bounds,
+    p: [f64; 3],
+    max_m: f64,
+    margin_m: f64,
+) -> Option<([f64; 3], f64)> {
     if disks_free(vehicle, field, bounds, p, 0.0) {
         return Some((p, 0.0));
     }
@@ -586,7 +599,7 @@ pub fn nearest_free(
         for j in 0..n {
             let a = 2.0 * std::f64::consts::PI * j as f64 / n as f64;
             let q = [p[0] + r * a.cos(), p[1] + r * a.sin(), p[2]];
-            if disks_free(vehicle, field, bounds, q, MOVED_POSE_MARGIN_M) {
+            if disks_free(vehicle, field, bounds, q, margin_m) {
                 return Some((q, r));
             }
         }
@@ -649,7 +662,13 @@ fn check_pose(
         PosePolicy::Refuse => 0.0,
         PosePolicy::MoveToFree { max_move_m } => max_move_m.max(0.0),
     };
-    match nearest_free(req.vehicle, field, &req.bounds, p, max_m) {
+    // A pose that must move anyway moves far enough to keep the planning clearance margin
+    // (else the tracker's deviation at the goal would touch the obstacle it was moved off);
+    // when the search radius has no such pose, the smallest move wins.
+    let margin_m = req.options.clearance_margin_m.max(MOVED_POSE_MARGIN_M);
+    let found = nearest_free_with_margin(req.vehicle, field, &req.bounds, p, max_m, margin_m)
+        .or_else(|| nearest_free(req.vehicle, field, &req.bounds, p, max_m));
+    match found {
         Some((pose, moved_m)) => Ok(Checked { pose, moved_m }),
         None if is_start => Err(PlanError::StartInCollision {
             x_m: p[0],
