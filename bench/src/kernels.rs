@@ -536,6 +536,18 @@ fn case2_think(settings: &Settings, scenario: &Scenario) -> Row {
     .baseline(base)
 }
 
+/// A paper-case plan row: id, label, case, repaired poses, via the middle goals, the options,
+/// and the IPOPT reference t_f (s) when there is one.
+type PaperPlanRow = (
+    &'static str,
+    &'static str,
+    u32,
+    bool,
+    bool,
+    PlanOptions,
+    Option<f64>,
+);
+
 /// Runs the group and returns its rows.
 pub fn run(settings: &Settings, progress: &mut dyn FnMut(&str)) -> Vec<Row> {
     let mut rows = Vec::new();
@@ -579,7 +591,7 @@ pub fn run(settings: &Settings, progress: &mut dyn FnMut(&str)) -> Vec<Row> {
             ocp: OcpOptions::default(),
             ..PlanOptions::default()
         };
-        let paper: [(&str, &str, u32, bool, bool, PlanOptions, Option<f64>); 5] = [
+        let paper: [PaperPlanRow; 5] = [
             (
                 "kernels.planner.case1_single",
                 "planner: case-1 plan, one warm start, held first control (the planner without exploration)",

@@ -232,12 +232,17 @@ impl ExploreOptions {
             ));
         }
         for (i, v) in self.warm_starts.iter().enumerate() {
-            if !(v.steer_fraction > 0.0 && v.steer_fraction <= 1.0)
-                || !(v.reverse_factor.is_finite() && v.reverse_factor > 0.0)
-                || !(v.switch_cost_m.is_finite() && v.switch_cost_m >= 0.0)
-                || !(v.steer_cost_per_m.is_finite() && v.steer_cost_per_m >= 0.0)
-                || !(v.xy_resolution_m.is_finite() && v.xy_resolution_m > 0.0)
-            {
+            let usable = v.steer_fraction > 0.0
+                && v.steer_fraction <= 1.0
+                && v.reverse_factor.is_finite()
+                && v.reverse_factor > 0.0
+                && v.switch_cost_m.is_finite()
+                && v.switch_cost_m >= 0.0
+                && v.steer_cost_per_m.is_finite()
+                && v.steer_cost_per_m >= 0.0
+                && v.xy_resolution_m.is_finite()
+                && v.xy_resolution_m > 0.0;
+            if !usable {
                 return Err(format!("explore.warm_starts[{i}] is unusable: {v:?}"));
             }
         }
