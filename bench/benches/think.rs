@@ -29,7 +29,7 @@ fn main() -> anyhow::Result<()> {
     let scenario = Scenario::paper()?;
     let planner = OcpSplicePlanner::new(scenario.vehicle);
     let job = case2_think(&scenario, &planner, SamplingSettings::default())
-        .map_err(|e| anyhow::anyhow!(session::think_port::error_chain(&e)))?
+        .map_err(|e| anyhow::anyhow!(splice::error::error_chain(&e)))?
         .job;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(THREADS)

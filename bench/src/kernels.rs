@@ -492,7 +492,7 @@ fn case2_think(settings: &Settings, scenario: &Scenario) -> Row {
     let run = || -> Result<(Summary, f64, ThinkSplit), String> {
         let planner = OcpSplicePlanner::new(scenario.vehicle);
         let job = splice::cases::case2_think(scenario, &planner, sampling)
-            .map_err(|e| session::think_port::error_chain(&e))?
+            .map_err(|e| splice::error::error_chain(&e))?
             .job;
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(2)

@@ -170,7 +170,7 @@ pub fn replay_timed(
         let r = pool.install(|| replay(planner, input, None, &|| false));
         wall_ns.push(shared::clock::monotonic_ns() - t0);
         cpu_ns.push(process_cpu_ns() - c0);
-        result = r.map_err(|e| session::think_port::error_chain(&e));
+        result = r.map_err(|e| splice::error::error_chain(&e));
     }
     ReplayedJob {
         kind: input.kind,

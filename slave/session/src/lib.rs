@@ -101,7 +101,8 @@ use vehicle_model::vehicle_sim::{brake, step as vehicle_step};
 
 use crate::decoder_input::Observation;
 use crate::params::SessionParams;
-use crate::think_port::{error_chain, ThinkPort, ThinkProduct};
+use crate::think_port::{ThinkPort, ThinkProduct};
+use splice::error::error_chain;
 
 /// Wall time, s, the tracker needs to cover `plan_s` of plan time when its playback rate is
 /// `sigma` now and rises at most `rate_per_s` per second up to 1 (the soonest the vehicle can

@@ -48,23 +48,6 @@ pub trait ThinkPort {
     fn latest_version(&self) -> u64;
 }
 
-/// `e` and its `source()` chain joined by `": "`, so a think rejection names the underlying
-/// planner error (which leg, which solver failure), not only the splice stage.
-pub fn error_chain(e: &(dyn std::error::Error + 'static)) -> String {
-    let mut out = e.to_string();
-    let mut cur = e.source();
-    while let Some(s) = cur {
-        let text = s.to_string();
-        // Many errors already print their source; do not repeat it.
-        if !out.ends_with(&text) {
-            out.push_str(": ");
-            out.push_str(&text);
-        }
-        cur = s.source();
-    }
-    out
-}
-
 /// Runs one job synchronously: a one-sample `current` trajectory means "plan from this
 /// state"; otherwise the whole splice of Algorithm 2. `deadline` is the job's deadline as the
 /// caller converted it to the wall clock (none in the lockstep simulation).

@@ -569,20 +569,10 @@ impl LiveOutcome {
 
     /// A think that failed with `e` (its source chain joined by `": "`) after `think_ms`.
     pub fn failed(e: &(dyn std::error::Error + 'static), think_ms: f64) -> Self {
-        let mut text = e.to_string();
-        let mut cur = e.source();
-        while let Some(s) = cur {
-            let part = s.to_string();
-            if !text.ends_with(&part) {
-                text.push_str(": ");
-                text.push_str(&part);
-            }
-            cur = s.source();
-        }
         Self {
             think_ms,
             ok: false,
-            error: Some(text),
+            error: Some(crate::error::error_chain(e)),
             ..Self::default()
         }
     }

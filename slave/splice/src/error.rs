@@ -4,6 +4,23 @@
 /// A boxed planner error carried as the source of a stage failure.
 pub type BoxError = Box<dyn std::error::Error + Send + Sync + 'static>;
 
+/// `e` and its `source()` chain joined by `": "`, so a think rejection names the underlying
+/// planner error (which leg, which solver failure), not only the splice stage.
+pub fn error_chain(e: &(dyn std::error::Error + 'static)) -> String {
+    let mut out = e.to_string();
+    let mut cur = e.source();
+    while let Some(s) = cur {
+        let text = s.to_string();
+        // Many errors already print their source; do not repeat it.
+        if !out.ends_with(&text) {
+            out.push_str(": ");
+            out.push_str(&text);
+        }
+        cur = s.source();
+    }
+    out
+}
+
 /// Why a splice produced no integrated trajectory.
 #[derive(Debug, thiserror::Error)]
 pub enum SpliceError {

@@ -247,7 +247,7 @@ impl Setup {
             &sc.known_before,
             &scenario.bounds,
         )
-        .map_err(|e| anyhow::anyhow!(session::think_port::error_chain(&e)))?;
+        .map_err(|e| anyhow::anyhow!(splice::error::error_chain(&e)))?;
         let original_plan_ms = t.elapsed().as_secs_f64() * 1e3;
         // Eq. 18's X_prev: the node the intended plan starts from (see `splice::intended`).
         let vehicle_pose =
@@ -588,7 +588,7 @@ fn find_reveal(args: &Args, scenario: &Scenario, planner: &OcpSplicePlanner) -> 
             Err(e) => println!(
                 "{:>11}  plan failed: {}",
                 k + 1,
-                session::think_port::error_chain(&e)
+                splice::error::error_chain(&e)
             ),
         }
     }
