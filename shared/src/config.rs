@@ -36,6 +36,10 @@
 //! base_ms = 250.0              # command timeout = min(base + gain x measured one-way delay, cap)
 //! gain = 1.0
 //! cap_ms = 450.0               # beyond: every command is stale, the vehicle brakes
+//! [planning]                   # the live session's plans (not `slave plan`)
+//! clearance_margin_m = 0.25            # initial plan, restarts, the think's intended plans
+//! connector_clearance_margin_m = 0.10  # the splice's connectors and candidates
+//! steering_reserve = 0.10              # fraction of phi_max the plans leave to the tracker
 //! ```
 
 use std::path::{Path, PathBuf};
@@ -142,6 +146,86 @@ pub struct Timeouts {
     pub link: StalenessPolicy,
 }
 
+/// Margins and reserves of the live session's plans: the room the planned trajectory leaves for
+/// the tracker's deviation, so that the *driven* footprint keeps clear of every obstacle.
+///
+/// A minimum-time plan sits on the vehicle's limits (bang-bang steering rate, steering angle at
+/// `phi_max` in the tight turns), and a trajectory planned at the steering limit leaves the
+/// tracker's feedback no authority to correct a lateral error in that turn. In the lockstep
+/// cases 1-3 at 0, 100 and 300 ms (seeds 1-10, `demo --sim`), planning at the full `phi_max` with
+/// no connector margin gave tracking errors up to 2.2 m and footprint contacts in case 3;
+/// reserving 10 % of `phi_max` and keeping 0.10 m around connectors gave 90 of 90 runs at the
+/// goal with zero contacts. The offline `slave plan` keeps the paper's limits (Table 1) and no
+/// margin unless asked.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LivePlanning {
+    /// Clearance every plan of the session keeps from every known obstacle (initial plan,
+    /// restarts, the think's intended plans), m: covers the tracker's cross-track error.
+    pub clearance_margin_m: f64,
+    /// Clearance a splice candidate (its connector and the rest of the spliced trajectory) must
+    /// keep, m. Lower than `clearance_margin_m`: a connector joins two states of trajectories that
+    /// keep the larger margin, and carries no obstacle constraints of its own.
+    pub connector_clearance_margin_m: f64,
+    /// Fraction of the steering-angle limit `phi_max` the session's plans leave unused, in
+    /// [0, 0.5): plans use `(1 - steering_reserve) phi_max`, the tracker the full `phi_max`.
+    pub steering_reserve: f64,
+}
+
+impl Default for LivePlanning {
+    fn default() -> Self {
+        Self {
+            clearance_margin_m: 0.25,
+            connector_clearance_margin_m: 0.10,
+            steering_reserve: 0.10,
+        }
+    }
+}
+
+impl LivePlanning {
+    /// The vehicle the session's planner plans for: `vehicle` with `phi_max` reduced by the
+    /// steering reserve (the tracker and the vehicle model keep `vehicle`).
+    ///
+    /// ```
+    /// use shared::config::LivePlanning;
+    /// use shared::vehicle::VehicleParams;
+    /// let v = VehicleParams::default();
+    /// let planned = LivePlanning::default().planned_vehicle(&v);
+    /// assert!((planned.phi_max_rad - 0.9 * v.phi_max_rad).abs() < 1e-12);
+    /// assert_eq!(planned.omega_max_radps, v.omega_max_radps);
+    /// ```
+    pub fn planned_vehicle(&self, vehicle: &VehicleParams) -> VehicleParams {
+        VehicleParams {
+            phi_max_rad: vehicle.phi_max_rad * (1.0 - self.steering_reserve),
+            ..*vehicle
+        }
+    }
+
+    /// Checks the ranges; the error is `(field, message)` with the field relative to
+    /// `[planning]`.
+    pub fn validate(&self) -> Result<(), (String, String)> {
+        for (name, v) in [
+            ("clearance_margin_m", self.clearance_margin_m),
+            (
+                "connector_clearance_margin_m",
+                self.connector_clearance_margin_m,
+            ),
+        ] {
+            if !v.is_finite() || !(0.0..=2.0).contains(&v) {
+                return Err((name.into(), format!("must be in [0, 2] m, got {v}")));
+            }
+        }
+        let r = self.steering_reserve;
+        if !r.is_finite() || !(0.0..0.5).contains(&r) {
+            return Err((
+                "steering_reserve".into(),
+                format!("must be in [0, 0.5), got {r}"),
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// Base of the default timeouts, ms (the configured delay is added).
 pub const DEFAULT_TIMEOUT_BASE_MS: f64 = 250.0;
 
@@ -163,6 +247,8 @@ pub struct Config {
     pub link: LinkConfig,
     /// Timeouts.
     pub timeouts: Timeouts,
+    /// Margins and reserves of the live session's plans.
+    pub planning: LivePlanning,
 }
 
 impl Default for Config {
@@ -175,6 +261,7 @@ impl Default for Config {
             delay: DelayConfig::default(),
             link: LinkConfig::default(),
             timeouts: Timeouts::default(),
+            planning: LivePlanning::default(),
         }
     }
 }
@@ -373,6 +460,9 @@ impl Config {
             .link
             .validate()
             .map_err(|(f, m)| (format!("timeouts.link.{f}"), m))?;
+        self.planning
+            .validate()
+            .map_err(|(f, m)| (format!("planning.{f}"), m))?;
         Ok(())
     }
 

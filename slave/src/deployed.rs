@@ -85,8 +85,12 @@ impl Wired {
             )),
             None => None,
         };
-        let think = WorkerThink::spawn_recording(SessionPlanner::new(config.vehicle), 2, recorder)
-            .context("cannot start the think worker")?;
+        let think = WorkerThink::spawn_recording(
+            SessionPlanner::with_planning(config.vehicle, &config.planning),
+            2,
+            recorder,
+        )
+        .context("cannot start the think worker")?;
         let recorder = match record {
             Some(p) => Some(spawn_recorder(p, RECORD_QUEUE)?),
             None => None,

@@ -22,16 +22,23 @@ fn model() -> GaussianHmm {
 /// Runs case `case` in `--sim` with `seed`, writes the recording into `dir`, returns its bytes
 /// and summary.
 fn sim(case: u32, seed: u64, dir: &Path) -> (Vec<u8>, Summary) {
+    sim_delayed(case, seed, 0.0, dir)
+}
+
+/// [`sim`] with `delay_ms` each way.
+fn sim_delayed(case: u32, seed: u64, delay_ms: f64, dir: &Path) -> (Vec<u8>, Summary) {
     let setup = setup_case(&SetupOptions {
         seed,
+        delay_fwd_ms: delay_ms,
+        delay_back_ms: delay_ms,
         ..SetupOptions::paper(case)
     })
     .expect("case setup");
-    let path = dir.join(format!("case{case}-seed{seed}.mcap"));
+    let path = dir.join(format!("case{case}-seed{seed}-d{delay_ms}.mcap"));
     lockstep::run(
         &setup,
         &model(),
-        SessionPlanner::new(setup.config.vehicle),
+        SessionPlanner::with_planning(setup.config.vehicle, &setup.config.planning),
         &SimOptions {
             recording: Some(path.clone()),
             ..SimOptions::default()
@@ -100,6 +107,25 @@ fn case_3_passes_the_middle_goals() {
         s.middle_goals_passed.iter().all(|p| *p),
         "middle goals: {s:#?}"
     );
+}
+
+/// The driven footprint (the recorded vehicle states, re-integrated finely by the summary's
+/// verifier) never touches an obstacle and every run reaches the goal, in the three cases at
+/// 0, 100 and 300 ms each way. The planned trajectories' margin is the planner's own verified
+/// condition (`planner::verify`, `BelowMargin`); this checks what the margin is for.
+#[test]
+fn driven_footprint_keeps_clear_in_every_case_at_every_delay() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut failures = Vec::new();
+    for case in 1..=3 {
+        for delay_ms in [0.0, 100.0, 300.0] {
+            let (_, s) = sim_delayed(case, 1, delay_ms, dir.path());
+            if !(s.passed() && s.driven_verified && s.min_clearance_m > 0.0) {
+                failures.push(s.verdict_line());
+            }
+        }
+    }
+    assert!(failures.is_empty(), "runs that fail: {failures:#?}");
 }
 
 #[test]

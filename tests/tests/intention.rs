@@ -35,7 +35,7 @@ fn case2(operator: OperatorParams, delay_ms: f64) -> (SimOutcome, f64) {
     let out = lockstep::run(
         &setup,
         &model(),
-        SessionPlanner::new(setup.config.vehicle),
+        SessionPlanner::with_planning(setup.config.vehicle, &setup.config.planning),
         &SimOptions {
             operator,
             ..SimOptions::default()
@@ -222,7 +222,10 @@ fn drive(
     })
     .expect("road");
     let mut s = Session::new(setup.session.clone(), &model(), START_NS).expect("session");
-    let mut think = SimThink::new(SessionPlanner::new(setup.config.vehicle), latency_s);
+    let mut think = SimThink::new(
+        SessionPlanner::with_planning(setup.config.vehicle, &setup.config.planning),
+        latency_s,
+    );
     let mut records = Vec::new();
     let period = 20 * MS;
     let steps = (duration_s / 0.02) as u64;

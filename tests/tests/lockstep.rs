@@ -221,7 +221,10 @@ obstacles = [
         })
         .expect("wall scene");
         let mut think = Faulty {
-            inner: SimThink::new(SessionPlanner::new(setup.config.vehicle), 0.5),
+            inner: SimThink::new(
+                SessionPlanner::with_planning(setup.config.vehicle, &setup.config.planning),
+                0.5,
+            ),
             allow_splices,
             allow_restarts,
             latest: 0,

@@ -320,10 +320,23 @@ pub fn collision_free(
     obstacles: &[Obstacle],
     bounds: &Bounds,
 ) -> bool {
+    clear_by(traj, vehicle, obstacles, bounds, 0.0)
+}
+
+/// [`collision_free`] with room to spare: true when the footprint stays more than `margin_m`
+/// from every obstacle along `traj` (same sampling), inside the map, on a well-formed
+/// trajectory. `margin_m = 0` is [`collision_free`].
+pub fn clear_by(
+    traj: &Trajectory,
+    vehicle: &VehicleParams,
+    obstacles: &[Obstacle],
+    bounds: &Bounds,
+    margin_m: f64,
+) -> bool {
     let Ok(field) = ObstacleField::new(obstacles) else {
         return false;
     };
-    min_clearance_with_field(traj, vehicle, &field, bounds).is_some_and(|d| d > 0.0)
+    min_clearance_with_field(traj, vehicle, &field, bounds).is_some_and(|d| d > margin_m)
 }
 
 /// Smallest footprint-to-obstacle distance along `traj` (samples and linearly interpolated

@@ -6,6 +6,7 @@
 
 use std::time::Instant;
 
+use shared::config::LivePlanning;
 use shared::scenario::{Bounds, Obstacle};
 use shared::state::FullState;
 use shared::vehicle::VehicleParams;
@@ -244,28 +245,41 @@ impl ThinkPort for WorkerThink {
     }
 }
 
-/// Planning clearance margin of the live session's plans (initial plan, restarts and the think's
-/// intended plans), m: the planned footprint keeps this much room from every known obstacle so
-/// that the tracker's deviation (cross-track up to 0.23 m measured in the lockstep cases 1-3)
-/// does not bring the driven footprint into contact. Connectors are checked at zero margin.
-pub const LIVE_CLEARANCE_MARGIN_M: f64 = 0.25;
-
 /// The product planner of a session: [`planner::plan::plan`] for initial and intended
 /// trajectories, the splice module's [`OcpSplicePlanner`] (connector OCPs of eq. 20, footprint
-/// collision filter) for the rest.
+/// collision filter) for the rest, with the live margins and steering reserve of
+/// [`LivePlanning`] (`[planning]` in the run configuration).
 #[derive(Debug, Clone)]
 pub struct SessionPlanner {
     /// Intended plans, connectors and collision checks (its `plan_options` are those of every
-    /// intended `plan` call; the deadline is replaced by the job's).
+    /// intended `plan` call; the deadline is replaced by the job's). Its vehicle is the planned
+    /// one ([`LivePlanning::planned_vehicle`]).
     pub splice: OcpSplicePlanner,
 }
 
 impl SessionPlanner {
-    /// Default options for `vehicle`.
+    /// The default [`LivePlanning`] for `vehicle`.
     pub fn new(vehicle: VehicleParams) -> Self {
-        let mut splice = OcpSplicePlanner::new(vehicle);
-        splice.plan_options.clearance_margin_m = LIVE_CLEARANCE_MARGIN_M;
+        Self::with_planning(vehicle, &LivePlanning::default())
+    }
+
+    /// `planning`'s margins and steering reserve for `vehicle` (the vehicle the tracker drives;
+    /// the plans use [`LivePlanning::planned_vehicle`]).
+    pub fn with_planning(vehicle: VehicleParams, planning: &LivePlanning) -> Self {
+        let mut splice = OcpSplicePlanner::new(planning.planned_vehicle(&vehicle));
+        splice.plan_options.clearance_margin_m = planning.clearance_margin_m;
+        splice.connector_clearance_margin_m = planning.connector_clearance_margin_m;
         Self { splice }
+    }
+
+    /// `req` with its start's steering angle inside the planned bound: a restart from a vehicle
+    /// whose wheels stand beyond `(1 - steering_reserve) phi_max` starts its plan at the bound
+    /// (the tracker closes the difference at `omega_max`, 0.12 s for the default reserve).
+    fn within_bounds<'a>(&self, req: &IntendedRequest<'a>) -> IntendedRequest<'a> {
+        let phi_max = self.splice.vehicle.phi_max_rad;
+        let mut start = req.start;
+        start.phi_rad = start.phi_rad.clamp(-phi_max, phi_max);
+        IntendedRequest { start, ..*req }
     }
 }
 
@@ -275,11 +289,11 @@ impl SplicePlanner for SessionPlanner {
     }
 
     fn intended(&self, req: &IntendedRequest<'_>) -> Result<Trajectory, BoxError> {
-        self.splice.intended(req)
+        self.splice.intended(&self.within_bounds(req))
     }
 
     fn splice_intended(&self, req: &IntendedRequest<'_>) -> Result<Trajectory, BoxError> {
-        self.splice.splice_intended(req)
+        self.splice.splice_intended(&self.within_bounds(req))
     }
 
     fn connector(

@@ -149,6 +149,10 @@ pub struct OcpSplicePlanner {
     pub connector_options: planner::ocp::OcpOptions,
     /// Intervals of each connector OCP.
     pub connector_nodes: ConnectorNodes,
+    /// Clearance a connector must keep from every obstacle to pass the collision filter, m
+    /// (0: any clearance above contact). Connectors carry no obstacle constraints of their own,
+    /// so this is the only room they leave for tracking error.
+    pub connector_clearance_margin_m: f64,
 }
 
 impl OcpSplicePlanner {
@@ -175,6 +179,7 @@ impl OcpSplicePlanner {
                 ..Default::default()
             },
             connector_nodes: ConnectorNodes::DEFAULT,
+            connector_clearance_margin_m: 0.0,
             splice_intervals_per_s: SPLICE_INTENDED_INTERVALS_PER_S,
             splice_min_intervals: SPLICE_INTENDED_MIN_INTERVALS,
             splice_rk4_substeps: SPLICE_INTENDED_RK4_SUBSTEPS,
@@ -264,7 +269,13 @@ impl SplicePlanner for OcpSplicePlanner {
     }
 
     fn collision_free(&self, traj: &Trajectory, obstacles: &[Obstacle], bounds: &Bounds) -> bool {
-        planner::verify::collision_free(traj, &self.vehicle, obstacles, bounds)
+        planner::verify::clear_by(
+            traj,
+            &self.vehicle,
+            obstacles,
+            bounds,
+            self.connector_clearance_margin_m,
+        )
     }
 }
 

@@ -276,7 +276,7 @@ fn run_one(
         return run_processes(args, spec, build, batch, &setup, &model, &dir);
     }
     let recording = dir.join("recording.mcap");
-    let planner = SessionPlanner::new(setup.config.vehicle);
+    let planner = SessionPlanner::with_planning(setup.config.vehicle, &setup.config.planning);
     let t = std::time::Instant::now();
     let outcome = lockstep::run(
         &setup,
@@ -360,7 +360,7 @@ fn run_processes(
         let sim = lockstep::run(
             setup,
             model,
-            SessionPlanner::new(setup.config.vehicle),
+            SessionPlanner::with_planning(setup.config.vehicle, &setup.config.planning),
             &SimOptions {
                 max_duration_s: args.max_duration_s,
                 ..SimOptions::default()
