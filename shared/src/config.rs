@@ -15,6 +15,7 @@
 //! k_p1_per_mps = 0.3333     # axis 1 cue position per m/s of vehicle speed
 //! k_p2_per_rad = 1.1765     # axis 2 cue position per rad of steering angle
 //! force_limit_n = 100.0     # |F| above this (or NaN) is rejected
+//! k_f_temp_goal_mps_per_n = 1.32 # k_f of eq. 18; default: a formula of the slave
 //! [rates]
 //! master_hz = 50.0
 //! slave_hz = 50.0
@@ -66,6 +67,10 @@ pub struct Gains {
     pub k_p2_per_rad: f64,
     /// Largest accepted |force| per axis, N; larger or non-finite readings are rejected.
     pub force_limit_n: f64,
+    /// k_f of eq. 18 (the temporary goal `X_prev + dt k_f F`), (m/s)/N; absent: the slave's
+    /// formula from the vehicle and the force scale (`session::params::IntentParams::default_k_f`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub k_f_temp_goal_mps_per_n: Option<f64>,
 }
 
 impl Default for Gains {
@@ -78,6 +83,7 @@ impl Default for Gains {
             k_p1_per_mps: 1.0 / v.v_max_mps,
             k_p2_per_rad: 1.0 / v.phi_max_rad,
             force_limit_n: 100.0,
+            k_f_temp_goal_mps_per_n: None,
         }
     }
 }
@@ -310,6 +316,11 @@ impl Config {
             ("gains.k_p1_per_mps", g.k_p1_per_mps, 0.0),
             ("gains.k_p2_per_rad", g.k_p2_per_rad, 0.0),
             ("gains.force_limit_n", g.force_limit_n, f64::MIN_POSITIVE),
+            (
+                "gains.k_f_temp_goal_mps_per_n",
+                g.k_f_temp_goal_mps_per_n.unwrap_or(1.0),
+                f64::MIN_POSITIVE,
+            ),
         ] {
             if !v.is_finite() || v < min {
                 return Err((name.into(), format!("must be finite and >= {min}, got {v}")));

@@ -145,6 +145,17 @@ pub struct IntentionChangeRec {
     /// What the session did with the change.
     #[serde(default)]
     pub action: IntentionAction,
+    /// Eq. 18's reach `dt k_f |F|` of the change's temporary goal, m (0 when none was computed).
+    #[serde(default)]
+    pub eq18_reach_m: f64,
+    /// The smallest reach of a temporary goal at the plan's start node (braking distance plus
+    /// the push margin, the push rule of `splice::intended::reachable_via`), m.
+    #[serde(default)]
+    pub push_reach_m: f64,
+    /// True when the temporary goal lies closer than `push_reach_m`, so the push rule overrides
+    /// eq. 18.
+    #[serde(default)]
+    pub eq18_pushed: bool,
 }
 
 /// What the session did with an intention change (`IntentionChangeRec::action`), recorded by

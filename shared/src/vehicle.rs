@@ -135,6 +135,29 @@ mod tests {
     }
 
     #[test]
+    fn eq16_radius_and_centres_are_the_papers_formula() {
+        // Eq. 16 with L, N (front overhang), M (rear overhang), 2B (width) of an odd vehicle.
+        let (l, n, m, w) = (2.3, 0.7, 1.1, 1.6);
+        let v = VehicleParams {
+            wheelbase_m: l,
+            front_overhang_m: n,
+            rear_overhang_m: m,
+            width_m: w,
+            ..VehicleParams::default()
+        };
+        let r = 0.5 * (((n + l + m) / 2.0).powi(2) + w.powi(2)).sqrt();
+        assert!((v.disk_radius_m() - r).abs() < 1e-12);
+        let theta: f64 = 0.7;
+        let (front, rear) = v.disk_centres(1.0, -2.0, theta);
+        let f = (3.0 * l + 3.0 * n - m) / 4.0;
+        let b = (l + n - 3.0 * m) / 4.0;
+        assert!((front[0] - (1.0 + f * theta.cos())).abs() < 1e-12);
+        assert!((front[1] - (-2.0 + f * theta.sin())).abs() < 1e-12);
+        assert!((rear[0] - (1.0 + b * theta.cos())).abs() < 1e-12);
+        assert!((rear[1] - (-2.0 + b * theta.sin())).abs() < 1e-12);
+    }
+
+    #[test]
     fn disks_cover_the_rectangle_corners() {
         let v = VehicleParams::default();
         let (f, r) = v.disk_centres(1.0, 2.0, 0.7);

@@ -103,6 +103,10 @@ pub struct Summary {
     pub fallback_splices: usize,
     /// Splices re-requested after an overrun or a passed junction.
     pub think_retries: usize,
+    /// Intention changes whose temporary goal of eq. 18 lay closer than the braking distance
+    /// plus the push margin, so the push rule overrode eq. 18 (`/hir/change` `eq18_pushed`).
+    #[serde(default)]
+    pub temp_goal_pushes: usize,
     /// Records the recorder dropped (from the last loop statistics record).
     pub dropped_records: u64,
     /// Vehicle state records.
@@ -306,6 +310,12 @@ pub fn summarise(rec: &Recording) -> Summary {
     let intention_changes = rec
         .iter(|r| matches!(r, shared::record::Record::IntentionChange(_)).then_some(()))
         .count();
+    let temp_goal_pushes = rec
+        .iter(|r| match r {
+            shared::record::Record::IntentionChange(c) if c.eq18_pushed => Some(()),
+            _ => None,
+        })
+        .count();
     let middle_goal_distance_m: Vec<f64> = meta
         .middle_goals
         .iter()
@@ -427,6 +437,7 @@ pub fn summarise(rec: &Recording) -> Summary {
             .iter()
             .filter(|f| f.code == FaultCode::ThinkRetry)
             .count(),
+        temp_goal_pushes,
         dropped_records,
         vehicle_samples: states.len(),
     }

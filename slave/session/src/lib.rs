@@ -44,9 +44,18 @@
 //!   when the outstanding job finishes. So a burst of changes ends in an adopted splice at
 //!   most `(max_supersedes + 1)` think times after its first change (plus one deferred job for
 //!   its last goal). Every change records what was done with it (`IntentionAction`).
-//! - **Eq. 18**: `X_temp = X + dt k_f |F| (cos(theta + alpha), sin(theta + alpha))` with
-//!   `dt = intent_dt_s` (the round-trip delay, at least its floor) and the gain `k_f =
-//!   intent_gain_mps_per_n`, see `splice::temp_goal` for the fallback.
+//! - **Eq. 18**: `X_temp = X_prev + dt k_f R(theta) F` (`splice::temp_goal`, with its fallback
+//!   inside free space): `F` the raw force `(f1, f2)` of the command whose decoding committed
+//!   the change, rotated into the world frame by the heading of `X_prev`
+//!   (`IntentParams::direction`; the sector centre is the option); `X_prev` the node the
+//!   intended plan starts from (`IntentParams::x_prev`; the pose predicted `dt` ahead is the
+//!   option); `dt` the measured round trip (the step's `measured_rtt_ns`, else twice the
+//!   newest command's age, else the configured `intent_dt_s`; at least `min_intent_dt_s`; one
+//!   way is the option `IntentParams::dt_rule`); `k_f = intent_gain_mps_per_n` (from
+//!   `gains.k_f_temp_goal_mps_per_n`, default `params::IntentParams::default_k_f`). A goal closer to the plan's start node than its braking distance
+//!   plus 1 m is pushed by the intended plan (our safety rule, `splice::intended::reachable_via`);
+//!   `/hir/change` records eq. 18's reach, the push reach and `eq18_pushed`, and
+//!   `SessionStats::temp_goal_pushes` counts the overrides.
 //! - **Stale commands**: the vehicle brakes to a stop at a_max and the trajectory clock stops.
 //! - **Blocked trajectory** (safety): whenever an obstacle is revealed or a trajectory adopted,
 //!   the rest of the current trajectory is checked against the known obstacles
@@ -91,7 +100,7 @@ use shared::record::{
 };
 use shared::scenario::{Obstacle, Pose};
 use shared::state::FullState;
-use splice::intended::plan_start_pose;
+use splice::intended::{node_at_or_after, push_reach_m};
 use splice::temp_goal::{temporary_goal, TempGoalInput};
 use splice::think::{decide_adoption, Adoption, Job};
 use tracking::{track_step_capped, StopPlan, TrackerState};
@@ -100,7 +109,7 @@ use vehicle_model::trajectory::Trajectory;
 use vehicle_model::vehicle_sim::{brake, step as vehicle_step};
 
 use crate::decoder_input::Observation;
-use crate::params::SessionParams;
+use crate::params::{SessionParams, XPrevRule};
 use crate::think_port::{ThinkPort, ThinkProduct};
 use splice::error::error_chain;
 
@@ -197,6 +206,19 @@ pub struct SessionStats {
     pub restarts: u64,
     /// Splice re-requests after an overrun or a passed junction.
     pub think_retries: u64,
+    /// Temporary goals of eq. 18 closer than the push reach (the push rule overrides eq. 18).
+    pub temp_goal_pushes: u64,
+}
+
+/// Eq. 18's numbers for one intention change (recorded in `/hir/change`).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+struct Eq18Numbers {
+    /// `dt k_f |F|`, m.
+    reach_m: f64,
+    /// Braking distance at the plan's start node plus the push margin, m.
+    push_reach_m: f64,
+    /// The goal lies closer than `push_reach_m` to the plan's start node.
+    pushed: bool,
 }
 
 /// The job the session waits for.
@@ -221,6 +243,10 @@ pub struct Session {
     released_samples: u32,
     last_command: Option<OperatorCommand>,
     last_command_age_ns: Option<u64>,
+    /// The round trip the caller measured at the latest step (`Session::step`).
+    measured_rtt_ns: Option<u64>,
+    /// Eq. 18's numbers for the intention change being handled (for `/hir/change`).
+    last_eq18: Option<Eq18Numbers>,
     stale: bool,
     known: Vec<bool>,
     middle_goals_known: bool,
@@ -294,6 +320,8 @@ impl Session {
             released_samples: 0,
             last_command: None,
             last_command_age_ns: None,
+            measured_rtt_ns: None,
+            last_eq18: None,
             stale: false,
             known,
             middle_goals_known: false,
@@ -421,6 +449,7 @@ impl Session {
         let t_s = self.t_s(now_ns);
         let mut faults = 0u32;
         self.stats.cycles += 1;
+        self.measured_rtt_ns = measured_rtt_ns;
         let fresh_arrival = self.receive_command(now_ns, t_s, newest_command, &mut faults, sink);
         self.perceive(now_ns, t_s, sink);
         self.plan_initial(now_ns, think, sink);
@@ -779,8 +808,9 @@ impl Session {
         );
         if let Some(ch) = d.change {
             self.stats.intention_changes += 1;
-            let action =
-                self.on_intention_change(now_ns, t_s, &ch, c.f1_n.hypot(c.f2_n), think, sink);
+            self.last_eq18 = None;
+            let action = self.on_intention_change(now_ns, t_s, &ch, [c.f1_n, c.f2_n], think, sink);
+            let eq18 = self.last_eq18.take().unwrap_or_default();
             sink.record(
                 now_ns,
                 Record::IntentionChange(IntentionChangeRec {
@@ -789,18 +819,21 @@ impl Session {
                     to_state: ch.to as u32,
                     sector_angle_rad: ch.sector_angle_rad,
                     action,
+                    eq18_reach_m: eq18.reach_m,
+                    push_reach_m: eq18.push_reach_m,
+                    eq18_pushed: eq18.pushed,
                 }),
             );
         }
     }
 
-    /// What an intention change (raw force magnitude `mag_n`) does.
+    /// What an intention change (raw force `force_n = (f1, f2)`) does.
     fn on_intention_change(
         &mut self,
         now_ns: u64,
         t_s: f64,
         ch: &IntentionChange,
-        mag_n: f64,
+        force_n: [f64; 2],
         think: &mut dyn ThinkPort,
         sink: &mut dyn RecordSink,
     ) -> IntentionAction {
@@ -811,7 +844,8 @@ impl Session {
             return IntentionAction::NoTrajectory;
         }
         // The operator's intention fixes the temporary goal; retries keep the newest.
-        let Some(temp) = self.temp_goal_for(now_ns, t_s, (ch.sector_angle_rad, mag_n), sink) else {
+        let Some(temp) = self.temp_goal_for(now_ns, t_s, (ch.sector_angle_rad, force_n), sink)
+        else {
             return IntentionAction::NoTempGoal;
         };
         self.last_temp = Some(temp);
@@ -996,37 +1030,69 @@ impl Session {
         msg
     }
 
-    /// The temporary goal of eq. 18 for an intention (`sector_angle_rad`, force `mag_n`) from
-    /// the current state; a `temp_goal` fault and `None` when there is none.
+    /// The temporary goal of eq. 18 for an intention (`sector_angle_rad`, raw force `force_n`)
+    /// (see the module doc); a `temp_goal` fault and `None` when there is none. Leaves eq. 18's
+    /// numbers in `last_eq18` and counts a push.
     fn temp_goal_for(
-        &self,
+        &mut self,
         now_ns: u64,
         t_s: f64,
-        (sector_angle_rad, mag_n): (f64, f64),
+        (sector_angle_rad, force_n): (f64, [f64; 2]),
         sink: &mut dyn RecordSink,
     ) -> Option<Pose> {
-        // Eq. 18's X_prev is the node the intended plan starts from (the current trajectory's
-        // first node at or after the vehicle's progress), not the vehicle itself.
-        let vehicle = Pose {
-            x: self.state.x_m,
-            y: self.state.y_m,
-            theta: self.state.theta_rad,
+        let ip = self.p.intent;
+        let dt_s = ip.dt_s(self.round_trip_ns(self.measured_rtt_ns) as f64 * 1e-9);
+        let vehicle = FullState {
+            x_m: self.state.x_m,
+            y_m: self.state.y_m,
+            theta_rad: self.state.theta_rad,
+            v_mps: self.state.v_mps,
+            ..Default::default()
         };
-        let x_prev = self
+        // The node the intended plan starts from (the current trajectory's first node at or
+        // after the vehicle's progress); the vehicle itself without a trajectory.
+        let tau = self.tracker.tau_s;
+        let start = self
             .traj
             .as_deref()
-            .and_then(|traj| plan_start_pose(traj, self.tracker.tau_s))
-            .unwrap_or(vehicle);
+            .and_then(|traj| traj.samples.get(node_at_or_after(traj, tau)?))
+            .map_or(vehicle, |s| s.state);
+        let x_prev = match ip.x_prev {
+            XPrevRule::PlanStartNode => Some(start),
+            XPrevRule::PredictedOverDt => self
+                .traj
+                .as_deref()
+                .and_then(|traj| traj.sample_at(tau + dt_s))
+                .map(|s| s.state),
+        }
+        .unwrap_or(start);
         let input = TempGoalInput {
-            vehicle: x_prev,
+            x_prev: Pose {
+                x: x_prev.x_m,
+                y: x_prev.y_m,
+                theta: x_prev.theta_rad,
+            },
             sector_angle_rad,
-            force_n: mag_n,
-            delay_s: self.p.intent.intent_dt_s,
-            k_f_mps_per_n: self.p.intent.intent_gain_mps_per_n,
+            force_n,
+            delay_s: dt_s,
+            k_f_mps_per_n: ip.intent_gain_mps_per_n,
+            direction: ip.direction,
         };
         let obstacles = self.known_obstacles();
         match temporary_goal(&input, &self.p.vehicle, &obstacles, &self.p.bounds) {
-            Ok(tg) => Some(tg.pose),
+            Ok(tg) => {
+                // The push rule measures from the plan's start node.
+                let push_reach_m = push_reach_m(&self.p.vehicle, start.v_mps);
+                let from_start_m = (tg.pose.x - start.x_m).hypot(tg.pose.y - start.y_m);
+                let pushed = from_start_m < push_reach_m;
+                self.stats.temp_goal_pushes += u64::from(pushed);
+                self.last_eq18 = Some(Eq18Numbers {
+                    reach_m: input.reach_m(),
+                    push_reach_m,
+                    pushed,
+                });
+                Some(tg.pose)
+            }
             Err(e) => {
                 Self::fault(sink, now_ns, t_s, FaultCode::TempGoal, e.to_string());
                 None

@@ -11,6 +11,33 @@ use tracking::{StopSettings, TrackerGains};
 use crate::decoder_input::DecoderInput;
 use crate::SessionError;
 
+/// Which delay is eq. 18's `dt` (see [`IntentParams::dt_rule`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum IntentDelay {
+    /// The measured round trip (default): the operator pushes against what the screen showed one
+    /// slave-to-master delay ago, and the push reaches the vehicle one master-to-slave delay
+    /// later, so the force commands the motion over the whole round trip the operator cannot
+    /// yet see.
+    #[default]
+    RoundTrip,
+    /// Half the measured round trip: the command's own travel time (the vehicle moves that long
+    /// between the push and its arrival).
+    OneWay,
+}
+
+/// Which pose is eq. 18's `X_prev` (see [`IntentParams::x_prev`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum XPrevRule {
+    /// The node the intended plan starts from (the current trajectory's first node at or after
+    /// the vehicle's progress; `splice::intended::plan_start_pose`), so the goal is measured from
+    /// where the plan starts (default).
+    #[default]
+    PlanStartNode,
+    /// The current trajectory's pose `dt` of plan time after the vehicle's progress: where the
+    /// vehicle will be when the operator sees the change take effect.
+    PredictedOverDt,
+}
+
 /// Intention handling: which changes replan, eq. 18, and how a change that arrives while a job
 /// is outstanding is handled (supersede or merge).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -19,13 +46,22 @@ pub struct IntentParams {
     /// the two central sectors, +-5 degrees, and of their neighbours, +-15 degrees, for the
     /// paper's 8 sectors of 10 degrees, so pushing straight ahead never replans).
     pub min_sector_angle_rad: f64,
-    /// dt of eq. 18, s (the round-trip delay, at least `min_intent_dt_s`).
+    /// dt of eq. 18 before any delay is measured, s (the configured round trip, at least
+    /// `min_intent_dt_s`). Once a command arrives (one host: twice its age) or the link
+    /// publishes its round trip (two hosts), `dt` is that measurement, see `dt_rule`.
     pub intent_dt_s: f64,
-    /// Floor of `intent_dt_s`, s (default 0.2 s: at no delay the temporary goal still lies
+    /// Floor of eq. 18's dt, s (default 0.2 s: at no delay the temporary goal still lies
     /// ahead of the braking distance of a slow vehicle).
     pub min_intent_dt_s: f64,
-    /// k_f of eq. 18, (m/s)/N (default 1.2).
+    /// Which measured delay is dt (default the round trip).
+    pub dt_rule: IntentDelay,
+    /// k_f of eq. 18, (m/s)/N (`gains.k_f_temp_goal_mps_per_n` of the run configuration; default
+    /// [`IntentParams::default_k_f`], 1.32 (m/s)/N for Table 1 and the 30 N full scale).
     pub intent_gain_mps_per_n: f64,
+    /// Where eq. 18's direction comes from (default the force vector, as written).
+    pub direction: splice::temp_goal::Eq18Direction,
+    /// Which pose is `X_prev` (default the plan's start node).
+    pub x_prev: XPrevRule,
     /// A change that arrives while a job is outstanding supersedes it when its temporary goal
     /// lies more than this from the outstanding job's, m (default 1.0 m, twice the goal
     /// tolerance); closer changes are merged into the outstanding job.
@@ -36,13 +72,23 @@ pub struct IntentParams {
     pub max_supersedes: u32,
 }
 
+/// Default floor of eq. 18's dt, s ([`IntentParams::min_intent_dt_s`]).
+const DEFAULT_MIN_INTENT_DT_S: f64 = 0.2;
+
 impl Default for IntentParams {
     fn default() -> Self {
         Self {
             min_sector_angle_rad: 12f64.to_radians(),
             intent_dt_s: 0.2,
-            min_intent_dt_s: 0.2,
-            intent_gain_mps_per_n: 1.2,
+            min_intent_dt_s: DEFAULT_MIN_INTENT_DT_S,
+            dt_rule: IntentDelay::default(),
+            intent_gain_mps_per_n: Self::default_k_f(
+                shared::config::Gains::default().k_f1_mps_per_n,
+                &VehicleParams::default(),
+                DEFAULT_MIN_INTENT_DT_S,
+            ),
+            direction: splice::temp_goal::Eq18Direction::default(),
+            x_prev: XPrevRule::default(),
             supersede_distance_m: 1.0,
             max_supersedes: 2,
         }
@@ -58,6 +104,37 @@ impl IntentParams {
             intent_dt_s: ((fwd_ms + back_ms) * 1e-3).max(d.min_intent_dt_s),
             ..d
         }
+    }
+
+    /// The default k_f of eq. 18, (m/s)/N, for the axis-1 admittance gain `k_f1_mps_per_n` (so
+    /// the full-scale force is `v_max / k_f1`), `vehicle` and the smallest dt `min_dt_s`: a
+    /// full-scale push at the smallest dt reaches `d = b(v_max) + PUSH_MARGIN_M + length`, the
+    /// push reach at `v_max` plus one vehicle length:
+    /// `k_f = d / (min_dt F_full) = k_f1 d / (v_max min_dt)`.
+    ///
+    /// Why: eq. 18 then decides the temporary goal of a full push at every speed (the push
+    /// rule of `splice::intended::reachable_via` only lifts weak pushes), and the goal of a full
+    /// push lies a vehicle length beyond where the vehicle could stop, so the plan through it
+    /// is a manoeuvre rather than a stop. The paper gives no value; the axis-1 admittance gain
+    /// itself (0.1 (m/s)/N) gives 0.6 m for a full push at 0.2 s, below the 2.25 m braking
+    /// distance, so the push rule would override eq. 18 for almost every change, and those
+    /// goals beside the moving vehicle make the intended plan several times slower (measured
+    /// in `docs/splice/README.md`). The reach does not depend on the force scale: a different
+    /// full scale changes `k_f1` and `F_full` in inverse proportion.
+    pub fn default_k_f(k_f1_mps_per_n: f64, vehicle: &VehicleParams, min_dt_s: f64) -> f64 {
+        let reach_m =
+            splice::intended::push_reach_m(vehicle, vehicle.v_max_mps) + vehicle.length_m();
+        k_f1_mps_per_n * reach_m / (vehicle.v_max_mps * min_dt_s)
+    }
+
+    /// Eq. 18's dt for a round trip of `round_trip_s`, s (see `dt_rule`), at least
+    /// `min_intent_dt_s`.
+    pub fn dt_s(&self, round_trip_s: f64) -> f64 {
+        let d = match self.dt_rule {
+            IntentDelay::RoundTrip => round_trip_s,
+            IntentDelay::OneWay => 0.5 * round_trip_s,
+        };
+        d.max(self.min_intent_dt_s)
     }
 }
 
@@ -233,5 +310,35 @@ impl SessionParams {
             }
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_k_f_reaches_past_the_push_reach_at_full_scale_for_any_force_scale() {
+        let v = VehicleParams::default();
+        let reach = splice::intended::push_reach_m(&v, v.v_max_mps) + v.length_m();
+        for full_scale_n in [20.0, 30.0] {
+            let k_f1 = v.v_max_mps / full_scale_n;
+            let k_f = IntentParams::default_k_f(k_f1, &v, 0.2);
+            // Eq. 18's reach of a full-scale push at the smallest dt.
+            assert!((0.2 * k_f * full_scale_n - reach).abs() < 1e-12);
+        }
+        let d = IntentParams::default();
+        assert!(
+            (d.intent_gain_mps_per_n - 1.3232).abs() < 1e-3,
+            "{}",
+            d.intent_gain_mps_per_n
+        );
+        assert_eq!(d.dt_s(0.1), 0.2);
+        assert_eq!(d.dt_s(0.5), 0.5);
+        let one_way = IntentParams {
+            dt_rule: IntentDelay::OneWay,
+            ..d
+        };
+        assert_eq!(one_way.dt_s(0.6), 0.3);
     }
 }

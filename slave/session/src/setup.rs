@@ -167,7 +167,19 @@ pub fn setup_case(o: &SetupOptions) -> Result<CaseSetup, SetupError> {
         dt_s: 1.0 / config.rates.slave_hz,
         command_timeout_ns: config.command_timeout_ns(),
         tracker: TrackerGains::default(),
-        intent: IntentParams::for_delays(o.delay_fwd_ms, o.delay_back_ms),
+        intent: {
+            let d = IntentParams::for_delays(o.delay_fwd_ms, o.delay_back_ms);
+            IntentParams {
+                intent_gain_mps_per_n: config.gains.k_f_temp_goal_mps_per_n.unwrap_or_else(|| {
+                    IntentParams::default_k_f(
+                        config.gains.k_f1_mps_per_n,
+                        &scenario.vehicle,
+                        d.min_intent_dt_s,
+                    )
+                }),
+                ..d
+            }
+        },
         decoder_input: DecoderInput::default(),
         sampling: SamplingSettings {
             t_think_s: 1.0,

@@ -1,27 +1,34 @@
 //! Candidate connectors and their selection (eq. 20 and the two loops of Algorithm 2).
 //!
-//! Sampling (the paper only says it "reverts backwards" on both trajectories and picks points):
-//! - `N_orig` junction times on the **original** (current) trajectory, evenly spaced over
-//!   `[t0 + t_think, t0 + t_think + original_window_s]` (just the first for `N_orig = 1`): the
-//!   vehicle keeps driving the original while the worker thinks, so no junction may lie before
-//!   `t0 + t_think`.
-//! - `N_int` junction times on the **intended** trajectory, evenly spaced over
-//!   `[t0 + intention_start_s, t0 + intention_start_s + intention_window_s]` (clamped to the
-//!   intended trajectory).
-//! - Every time is snapped to the first trajectory node at or after it, duplicates removed, so
-//!   junctions are node states (see [`super::integrate`]).
+//! The paper says only that, once the intended trajectory is solved at `t0 + t_think`, it
+//! "reverts backwards on the original trajectory and the intended trajectory, selects three
+//! sampling points" on each. Two rules place the junctions ([`SamplingRule`]):
 //!
-//! Table 3 (`slave splice --case 2 --sweep`) with these default windows gives the same total for
-//! every setting: the winner is always the first original sample (`t0 + t_think`) and the last
-//! intended sample (`t0 + 4.5 s`), both window ends are sampled for every `N >= 2`, and the
-//! intended plan's nodes are 0.5-0.7 s apart (1 interval per second of its warm start, see
-//! [`super::planner_api::SPLICE_INTENDED_INTERVALS_PER_S`]), so the 2 s window holds at most 4
-//! distinct intended junctions: more samples only add interior candidates that never win, or
-//! duplicates. The settings matter when the intended samples spread over more of the intended
-//! trajectory (`--intention-window-s`). The defaults fit the think's time budget (2-3
-//! connectors solved instead of 4-35); the sweep is reported as it is, not tuned towards the
-//! paper's 12.46-16.35 s (the paper's original is a different trajectory). The sweep's numbers
-//! are in `docs/splice/README.md`.
+//! - [`SamplingRule::RevertBackwards`] (the default; **our reading** of "reverts backwards"):
+//!   both windows start at `a = t0 + t_think` (the vehicle keeps driving the original while the
+//!   worker thinks, so no junction may lie before it). The original's window ends at its first
+//!   contact with a known obstacle after `a` (the original was planned without the newly known
+//!   obstacle, so that is the contact with it; double-circle footprint of eq. 16, checked every
+//!   [`CONTACT_STEP_S`]), or at its end (also when the contact is already at `a`: no splice can
+//!   avoid it, and every candidate's prefix collides). The intended's window ends at its arrival at the first
+//!   pose it passes (the temporary goal `X_HIG`, or case 3's first middle goal; see
+//!   [`arrival_time_s`]), or at its end when it passes none (the autonomous fallback). Each
+//!   window `[a, b]` holds `N` interior samples `t = a + k (b - a) / (N + 1)`, `k = 1..N`
+//!   ([`interior_times`]): distinct for any `N`, never a window end. A junction between two
+//!   nodes gets its state by exact integration of the preceding interval with that interval's
+//!   held control ([`junction_at`]; RK4 in steps of at most [`JUNCTION_RK4_STEP_S`]), so no
+//!   sample is snapped to a node.
+//! - [`SamplingRule::FixedWindows`]: `N_orig` times evenly spaced over
+//!   `[t0 + t_think, t0 + t_think + original_window_s]` (just the first for `N_orig = 1`) and
+//!   `N_int` over `[t0 + intention_start_s, t0 + intention_start_s + intention_window_s]`, both
+//!   window ends included, each time snapped to the first node at or after it, duplicates
+//!   removed ([`sample_nodes`]). With the default windows Table 3 gives the same total for every
+//!   setting: the cost is monotone inside the short windows, so the first original and the last
+//!   intended sample always win, and the intended plan's nodes are 0.5-0.7 s apart, so larger
+//!   `N` only add duplicates.
+//!
+//! Table 3 for both rules (`slave splice --case 2 --sweep`) is in `docs/splice/README.md`; the
+//! windows are not tuned towards the paper's numbers.
 //!
 //! The cost of a candidate is the total time of its integrated trajectory,
 //! `(t_i - t_start) + T_connector + (t_end_intended - t_j)` (Table 3's cost); only `T_connector`
@@ -45,13 +52,242 @@ use std::time::Instant;
 
 use rayon::prelude::*;
 use shared::scenario::{Bounds, Obstacle};
+use shared::state::{FullState, TrajectorySample};
+use vehicle_model::bicycle::rk4_step;
 use vehicle_model::trajectory::Trajectory;
 
 use super::bound::min_connector_time_s;
 use super::error::SpliceError;
-use super::integrate::{integrate, Integrated};
+use super::geometry::pose_is_clear;
+use super::integrate::{integrate_junctions, Integrated};
 use super::intended::node_at_or_after;
 use super::planner_api::SplicePlanner;
+
+/// Which rule places the junction samples (see the module doc).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+pub enum SamplingRule {
+    /// Windows from `t0 + t_think` to the original's first contact with the newly known
+    /// obstacle (or its end) and to the intended's arrival at its first via pose (or its end);
+    /// interior samples; junction states by exact integration (our reading of the paper).
+    #[default]
+    RevertBackwards,
+    /// Fixed windows (`original_window_s`, `intention_start_s`, `intention_window_s`), both
+    /// ends sampled, times snapped to nodes.
+    FixedWindows,
+}
+
+/// The rule of a serialised [`SamplingSettings`] that names none: fixed windows (the rule of
+/// every think-job record without the field).
+fn rule_when_absent() -> SamplingRule {
+    SamplingRule::FixedWindows
+}
+
+/// Time step of the contact search along the original ([`SamplingRule::RevertBackwards`]), s
+/// (3 cm of path at the Table 1 `v_max` of 3 m/s).
+pub const CONTACT_STEP_S: f64 = 0.01;
+
+/// Largest RK4 step of the integration from a node to a junction between nodes, s (the RK4
+/// error of the bicycle model over such a step is far below the 1e-9 continuity kept at the
+/// junctions).
+pub const JUNCTION_RK4_STEP_S: f64 = 0.005;
+
+/// A junction: a time on a trajectory, the node at or before it and the full state there.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Junction {
+    /// Index of the last node at or before the junction.
+    pub node: usize,
+    /// True when the junction is that node itself (its own state, no integration).
+    pub at_node: bool,
+    /// The junction's time and full state; the control is the one held from the node.
+    pub sample: TrajectorySample,
+}
+
+/// The junction at `t_s` on `traj` (see the module doc): the node itself when `t_s` is within
+/// 1e-9 s of one, else the preceding node's state integrated over `t_s - t_node` with its held
+/// control. `None` for an empty trajectory or a time outside it.
+pub fn junction_at(traj: &Trajectory, t_s: f64, wheelbase_m: f64) -> Option<Junction> {
+    let first = traj.samples.first()?;
+    let last = traj.samples.last()?;
+    if !t_s.is_finite() || t_s < first.t_s - 1e-9 || t_s > last.t_s + 1e-9 {
+        return None;
+    }
+    let k = traj
+        .samples
+        .partition_point(|s| s.t_s <= t_s + 1e-9)
+        .saturating_sub(1);
+    let node = &traj.samples[k];
+    let h = t_s - node.t_s;
+    if h <= 1e-9 {
+        return Some(Junction {
+            node: k,
+            at_node: true,
+            sample: *node,
+        });
+    }
+    let n = (h / JUNCTION_RK4_STEP_S).ceil().max(1.0) as usize;
+    let u = [node.state.a_mps2, node.state.omega_radps];
+    let mut x = [
+        node.state.x_m,
+        node.state.y_m,
+        node.state.theta_rad,
+        node.state.v_mps,
+        node.state.phi_rad,
+    ];
+    for _ in 0..n {
+        x = rk4_step(&x, &u, wheelbase_m, h / n as f64);
+    }
+    Some(Junction {
+        node: k,
+        at_node: false,
+        sample: TrajectorySample {
+            t_s,
+            state: FullState {
+                x_m: x[0],
+                y_m: x[1],
+                theta_rad: x[2],
+                v_mps: x[3],
+                phi_rad: x[4],
+                a_mps2: u[0],
+                omega_radps: u[1],
+            },
+        },
+    })
+}
+
+/// `n` interior times of `[a_s, b_s]`: `a + k (b - a) / (n + 1)`, `k = 1..n`. Empty when the
+/// window is empty or not finite.
+pub fn interior_times(a_s: f64, b_s: f64, n: usize) -> Vec<f64> {
+    if !(a_s.is_finite() && b_s.is_finite()) || b_s <= a_s {
+        return Vec::new();
+    }
+    (1..=n)
+        .map(|k| a_s + k as f64 * (b_s - a_s) / (n + 1) as f64)
+        .collect()
+}
+
+/// Time of the node of `traj` closest to `xy`: the intended trajectory's arrival at a via pose
+/// it was planned through. `None` for an empty trajectory.
+pub fn arrival_time_s(traj: &Trajectory, xy: [f64; 2]) -> Option<f64> {
+    traj.samples
+        .iter()
+        .map(|s| ((s.state.x_m - xy[0]).hypot(s.state.y_m - xy[1]), s.t_s))
+        .min_by(|a, b| a.0.total_cmp(&b.0))
+        .map(|(_, t)| t)
+}
+
+/// First time at or after `from_s` (in steps of [`CONTACT_STEP_S`], and at the end) at which the
+/// double-circle footprint on `traj` (linear interpolation between nodes) touches an obstacle.
+pub fn first_contact_s(
+    traj: &Trajectory,
+    from_s: f64,
+    vehicle: &shared::vehicle::VehicleParams,
+    obstacles: &[Obstacle],
+) -> Option<f64> {
+    if obstacles.is_empty() || !from_s.is_finite() {
+        return None;
+    }
+    let unbounded = Bounds {
+        x_min: f64::MIN,
+        x_max: f64::MAX,
+        y_min: f64::MIN,
+        y_max: f64::MAX,
+    };
+    let end = traj.end_time_s();
+    let mut t = from_s.max(traj.start_time_s());
+    while t <= end {
+        let s = traj.sample_at(t)?;
+        let pose = [s.state.x_m, s.state.y_m, s.state.theta_rad];
+        if !pose_is_clear(vehicle, obstacles, &unbounded, pose, 0.0) {
+            return Some(t);
+        }
+        if t == end {
+            break;
+        }
+        t = (t + CONTACT_STEP_S).min(end);
+    }
+    None
+}
+
+/// The two sampling windows of one selection, s (the original's and the intended's, each
+/// `[a, b]`; for [`SamplingRule::FixedWindows`] the configured spans).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct JunctionWindows {
+    /// Window on the original trajectory, s.
+    pub original_s: [f64; 2],
+    /// Window on the intended trajectory, s.
+    pub intended_s: [f64; 2],
+}
+
+/// The junctions of both trajectories for `settings` (see the module doc).
+/// `intended_arrival_s`: the intended's arrival at its first via pose, when it has one.
+#[allow(clippy::too_many_arguments)]
+pub fn sample_junctions(
+    settings: &SamplingSettings,
+    original: &Trajectory,
+    intended: &Trajectory,
+    t0_s: f64,
+    intended_arrival_s: Option<f64>,
+    vehicle: &shared::vehicle::VehicleParams,
+    obstacles: &[Obstacle],
+) -> (Vec<Junction>, Vec<Junction>, JunctionWindows) {
+    let a = t0_s + settings.t_think_s;
+    let l = vehicle.wheelbase_m;
+    match settings.rule {
+        SamplingRule::FixedWindows => {
+            let at_nodes = |traj: &Trajectory, nodes: Vec<usize>| -> Vec<Junction> {
+                nodes
+                    .into_iter()
+                    .map(|k| Junction {
+                        node: k,
+                        at_node: true,
+                        sample: traj.samples[k],
+                    })
+                    .collect()
+            };
+            let o = sample_nodes(original, a, settings.original_window_s, settings.n_original);
+            let from_int = t0_s + settings.intention_start_s;
+            let q = sample_nodes(
+                intended,
+                from_int,
+                settings.intention_window_s,
+                settings.n_intention,
+            );
+            (
+                at_nodes(original, o),
+                at_nodes(intended, q),
+                JunctionWindows {
+                    original_s: [a, a + settings.original_window_s],
+                    intended_s: [from_int, from_int + settings.intention_window_s],
+                },
+            )
+        }
+        SamplingRule::RevertBackwards => {
+            // A contact already at `a` cannot be avoided by a splice: the window then runs to
+            // the original's end, and every candidate's prefix collides (rejected, typed).
+            let b_o = first_contact_s(original, a, vehicle, obstacles)
+                .filter(|&t| t > a)
+                .unwrap_or(original.end_time_s());
+            let b_i = intended_arrival_s
+                .filter(|&t| t > a)
+                .unwrap_or(intended.end_time_s());
+            let a_i = a.max(intended.start_time_s());
+            let pick = |traj: &Trajectory, a: f64, b: f64, n: usize| -> Vec<Junction> {
+                interior_times(a, b, n)
+                    .into_iter()
+                    .filter_map(|t| junction_at(traj, t, l))
+                    .collect()
+            };
+            (
+                pick(original, a, b_o, settings.n_original),
+                pick(intended, a_i, b_i, settings.n_intention),
+                JunctionWindows {
+                    original_s: [a, b_o],
+                    intended_s: [a_i, b_i],
+                },
+            )
+        }
+    }
+}
 
 /// How junctions are sampled (see the module doc).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -72,6 +308,10 @@ pub struct SamplingSettings {
     /// one (exact: the same candidate is chosen as without pruning).
     #[serde(default = "prune_default")]
     pub prune: bool,
+    /// Which rule places the junctions (the span fields apply to
+    /// [`SamplingRule::FixedWindows`] only).
+    #[serde(default = "rule_when_absent")]
+    pub rule: SamplingRule,
 }
 
 fn prune_default() -> bool {
@@ -89,6 +329,7 @@ impl Default for SamplingSettings {
             intention_start_s: 2.5,
             intention_window_s: 2.0,
             prune: true,
+            rule: SamplingRule::default(),
         }
     }
 }
@@ -145,9 +386,9 @@ pub struct CandidateReport {
     pub i: usize,
     /// Index among the intended samples.
     pub j: usize,
-    /// Node of the original at the first junction.
+    /// Node of the original at or before the first junction.
     pub original_node: usize,
-    /// Node of the intended at the second junction.
+    /// Node of the intended at or before the second junction.
     pub intended_node: usize,
     /// First junction time (original time base), s.
     pub t_original_s: f64,
@@ -186,6 +427,8 @@ pub struct Selection {
     pub connectors: Vec<Option<Trajectory>>,
     /// The integrated trajectory of the chosen candidate.
     pub integrated: Integrated,
+    /// The sampling windows used.
+    pub windows: JunctionWindows,
 }
 
 impl Selection {
@@ -225,14 +468,16 @@ fn cannot_beat(lb_s: f64, k: usize, best: Option<(f64, usize)>) -> bool {
     best.is_some_and(|(t, b)| lb_s > t || (lb_s == t && k > b))
 }
 
-/// Samples, solves, checks and selects (see the module doc). `cancelled` is polled between
-/// batches and before each connector.
+/// Samples, solves, checks and selects (see the module doc). `intended_arrival_s` is the
+/// intended trajectory's arrival at its first via pose ([`arrival_time_s`]; `None` when it passes
+/// none). `cancelled` is polled between batches and before each connector.
 #[allow(clippy::too_many_arguments)]
 pub fn select<P: SplicePlanner + ?Sized>(
     planner: &P,
     original: &Trajectory,
     intended: &Trajectory,
     t0_s: f64,
+    intended_arrival_s: Option<f64>,
     settings: &SamplingSettings,
     obstacles: &[Obstacle],
     bounds: &Bounds,
@@ -250,19 +495,16 @@ pub fn select<P: SplicePlanner + ?Sized>(
         });
     }
     let t_from = t0_s + settings.t_think_s;
-    let orig_nodes = sample_nodes(
+    let (orig_junctions, int_junctions, windows) = sample_junctions(
+        settings,
         original,
-        t_from,
-        settings.original_window_s,
-        settings.n_original,
-    );
-    let int_nodes = sample_nodes(
         intended,
-        t0_s + settings.intention_start_s,
-        settings.intention_window_s,
-        settings.n_intention,
+        t0_s,
+        intended_arrival_s,
+        planner.vehicle(),
+        obstacles,
     );
-    if orig_nodes.is_empty() || int_nodes.is_empty() {
+    if orig_junctions.is_empty() || int_junctions.is_empty() {
         return Err(SpliceError::InvalidInput {
             what: format!(
                 "select: no junction samples (original ends at {:.3} s, first junction {t_from:.3} s; \
@@ -274,25 +516,28 @@ pub fn select<P: SplicePlanner + ?Sized>(
     }
     let from_node = node_at_or_after(original, t_from).unwrap_or(0);
     // The vehicle still drives the original from t_from to each first junction.
-    let prefix_clear: Vec<bool> = orig_nodes
+    let prefix_clear: Vec<bool> = orig_junctions
         .iter()
-        .map(|&i| {
-            let seg = Trajectory {
-                samples: original.samples[from_node.min(i)..=i].to_vec(),
-            };
-            planner.collision_free(&seg, obstacles, bounds)
+        .map(|jn| {
+            let i = jn.node;
+            let mut samples = original.samples[from_node.min(i)..=i].to_vec();
+            if !jn.at_node {
+                samples.push(jn.sample);
+            }
+            planner.collision_free(&Trajectory { samples }, obstacles, bounds)
         })
         .collect();
     let t_start = original.start_time_s();
     let t_end_int = intended.end_time_s();
     let vehicle = planner.vehicle();
-    let mut candidates: Vec<CandidateReport> = (0..orig_nodes.len())
-        .flat_map(|i| (0..int_nodes.len()).map(move |j| (i, j)))
+    let n_int = int_junctions.len();
+    let mut candidates: Vec<CandidateReport> = (0..orig_junctions.len())
+        .flat_map(|i| (0..n_int).map(move |j| (i, j)))
         .map(|(i, j)| {
-            let on = orig_nodes[i];
-            let jn = int_nodes[j];
-            let o = &original.samples[on];
-            let q = &intended.samples[jn];
+            let on = orig_junctions[i].node;
+            let jn = int_junctions[j].node;
+            let o = &orig_junctions[i].sample;
+            let q = &int_junctions[j].sample;
             let chord_m = (q.state.x_m - o.state.x_m).hypot(q.state.y_m - o.state.y_m);
             let lb_conn = min_connector_time_s(
                 chord_m,
@@ -337,13 +582,12 @@ pub fn select<P: SplicePlanner + ?Sized>(
     } else {
         order.len()
     };
-    // (i, original node, intended node) of every candidate, for the solving closure.
-    let keys: Vec<(usize, usize, usize)> = candidates
-        .iter()
-        .map(|c| (c.i, c.original_node, c.intended_node))
-        .collect();
+    // (i, j) of every candidate, for the solving closure.
+    let keys: Vec<(usize, usize)> = candidates.iter().map(|c| (c.i, c.j)).collect();
     let evaluate = |k: usize| -> Evaluated {
-        let (ci, on, jn) = keys[k];
+        let (ci, cj) = keys[k];
+        let (oj, ij) = (&orig_junctions[ci], &int_junctions[cj]);
+        let on = oj.node;
         let mut ev = Evaluated {
             connector: None,
             integrated: None,
@@ -360,8 +604,8 @@ pub fn select<P: SplicePlanner + ?Sized>(
             ev.solver_error = Some("cancelled".into());
             return ev;
         }
-        let o = &original.samples[on];
-        let q = &intended.samples[jn];
+        let o = &oj.sample;
+        let q = &ij.sample;
         let t = Instant::now();
         let res = planner.connector(o.state, q.state, deadline);
         ev.solve_ms = t.elapsed().as_secs_f64() * 1e3;
@@ -381,7 +625,7 @@ pub fn select<P: SplicePlanner + ?Sized>(
         ev.check_ms = t_check.elapsed().as_secs_f64() * 1e3;
         if !ev.collision {
             let t_integrate = Instant::now();
-            let integrated = integrate(original, on, &c, intended, jn);
+            let integrated = integrate_junctions(original, oj, &c, intended, ij);
             ev.integrate_ms = t_integrate.elapsed().as_secs_f64() * 1e3;
             match integrated {
                 Ok(x) => {
@@ -458,6 +702,7 @@ pub fn select<P: SplicePlanner + ?Sized>(
             chosen,
             connectors,
             integrated,
+            windows,
         });
     }
     if let Some(e) = first_error {
@@ -509,6 +754,7 @@ mod tests {
             intention_start_s: 2.0,
             intention_window_s: 4.0,
             prune: true,
+            rule: SamplingRule::FixedWindows,
         }
     }
 
@@ -541,7 +787,7 @@ mod tests {
         let q = lerp_trajectory(fast(0.0, 0.0), fast(20.0, 6.0), 60);
         let p = fast_planner();
         let run = |s: &SamplingSettings| {
-            select(&p, &o, &q, 0.0, s, &[], &bounds(), None, &|| false).unwrap()
+            select(&p, &o, &q, 0.0, None, s, &[], &bounds(), None, &|| false).unwrap()
         };
         let pruned = run(&settings());
         let full = run(&exhaustive());
@@ -587,8 +833,9 @@ mod tests {
                 n_intention: rng.random_range(1..5),
                 ..settings()
             };
-            let run =
-                |s: &SamplingSettings| select(&p, &o, &q, 0.0, s, &obs, &bounds(), None, &|| false);
+            let run = |s: &SamplingSettings| {
+                select(&p, &o, &q, 0.0, None, s, &obs, &bounds(), None, &|| false)
+            };
             let a = run(&s);
             let b = run(&SamplingSettings { prune: false, ..s });
             match (a, b) {
@@ -607,9 +854,18 @@ mod tests {
     fn picks_the_shortest_collision_free_candidate() {
         let (o, q) = setup();
         let p = LerpPlanner::default();
-        let s = select(&p, &o, &q, 0.0, &settings(), &[], &bounds(), None, &|| {
-            false
-        })
+        let s = select(
+            &p,
+            &o,
+            &q,
+            0.0,
+            None,
+            &settings(),
+            &[],
+            &bounds(),
+            None,
+            &|| false,
+        )
         .unwrap();
         assert_eq!(s.candidates.len(), 9);
         let best = s
@@ -636,9 +892,18 @@ mod tests {
             },
             ..LerpPlanner::default()
         };
-        let free = select(&p, &o, &q, 0.0, &settings(), &[], &bounds(), None, &|| {
-            false
-        })
+        let free = select(
+            &p,
+            &o,
+            &q,
+            0.0,
+            None,
+            &settings(),
+            &[],
+            &bounds(),
+            None,
+            &|| false,
+        )
         .unwrap();
         let best = free.chosen;
         // A small obstacle on the best connector's midpoint, away from both trajectories.
@@ -656,9 +921,18 @@ mod tests {
             ],
         };
         let obs = [obstacle];
-        let s = select(&p, &o, &q, 0.0, &settings(), &obs, &bounds(), None, &|| {
-            false
-        })
+        let s = select(
+            &p,
+            &o,
+            &q,
+            0.0,
+            None,
+            &settings(),
+            &obs,
+            &bounds(),
+            None,
+            &|| false,
+        )
         .unwrap();
         assert!(s.candidates[best].collision);
         assert_ne!(s.chosen, best);
@@ -680,6 +954,7 @@ mod tests {
             &o,
             &q,
             0.0,
+            None,
             &settings(),
             &[wall],
             &bounds(),
@@ -707,6 +982,7 @@ mod tests {
             &o,
             &q,
             0.0,
+            None,
             &exhaustive(),
             &[],
             &bounds(),
@@ -726,6 +1002,7 @@ mod tests {
             &o,
             &q,
             0.0,
+            None,
             &settings(),
             &[],
             &bounds(),
@@ -747,10 +1024,157 @@ mod tests {
             n_original: 0,
             ..settings()
         };
-        let e = select(&p, &o, &q, 0.0, &bad, &[], &bounds(), None, &|| false).unwrap_err();
+        let e = select(&p, &o, &q, 0.0, None, &bad, &[], &bounds(), None, &|| false).unwrap_err();
         assert!(e.to_string().contains("n_original"), "{e}");
-        let e = select(&p, &o, &q, 0.0, &settings(), &[], &bounds(), None, &|| true).unwrap_err();
+        let e = select(
+            &p,
+            &o,
+            &q,
+            0.0,
+            None,
+            &settings(),
+            &[],
+            &bounds(),
+            None,
+            &|| true,
+        )
+        .unwrap_err();
         assert!(matches!(e, SpliceError::Cancelled { .. }), "{e}");
+    }
+
+    /// The Table 3 settings of `scenarios/paper.toml`.
+    const TABLE3: [(usize, usize); 8] = [
+        (1, 3),
+        (1, 6),
+        (3, 6),
+        (3, 9),
+        (5, 3),
+        (5, 6),
+        (5, 9),
+        (5, 20),
+    ];
+
+    #[test]
+    fn revert_backwards_places_distinct_interior_junctions_continuous_for_every_table3_n() {
+        let (o, q) = setup();
+        let p = LerpPlanner::default();
+        // A block ahead on the original (y = 0), clear of the intended (which climbs to y = 6).
+        let block = Obstacle {
+            vertices: vec![[15.0, -0.3], [16.0, -0.3], [16.0, 0.3], [15.0, 0.3]],
+        };
+        let obs = [block];
+        let contact = first_contact_s(&o, 0.5, &p.vehicle, &obs).unwrap();
+        assert!(
+            contact > 0.5 && contact < o.end_time_s(),
+            "contact {contact}"
+        );
+        let arrival = arrival_time_s(&q, [10.0, 3.0]).unwrap();
+        for (n_o, n_i) in TABLE3 {
+            let s = SamplingSettings {
+                n_original: n_o,
+                n_intention: n_i,
+                rule: SamplingRule::RevertBackwards,
+                prune: false,
+                ..settings()
+            };
+            let (oj, ij, w) = sample_junctions(&s, &o, &q, 0.0, Some(arrival), &p.vehicle, &obs);
+            assert_eq!(w.original_s, [0.5, contact]);
+            assert_eq!(w.intended_s, [0.5, arrival]);
+            for (js, n, [a, b]) in [(&oj, n_o, w.original_s), (&ij, n_i, w.intended_s)] {
+                assert_eq!(js.len(), n, "{n_o} x {n_i}");
+                for (k, j) in js.iter().enumerate() {
+                    let t = a + (k + 1) as f64 * (b - a) / (n + 1) as f64;
+                    assert!(
+                        (j.sample.t_s - t).abs() < 1e-12,
+                        "{k}: {} vs {t}",
+                        j.sample.t_s
+                    );
+                    assert!(j.sample.t_s > a && j.sample.t_s < b);
+                }
+                // No duplicates: strictly increasing times.
+                assert!(js.windows(2).all(|p| p[1].sample.t_s > p[0].sample.t_s));
+            }
+            let sel = select(
+                &p,
+                &o,
+                &q,
+                0.0,
+                Some(arrival),
+                &s,
+                &obs,
+                &bounds(),
+                None,
+                &|| false,
+            )
+            .unwrap();
+            assert_eq!(sel.candidates.len(), n_o * n_i);
+            for (c, conn) in sel.candidates.iter().zip(&sel.connectors) {
+                let conn = conn.as_ref().unwrap();
+                let x = integrate_junctions(&o, &oj[c.i], conn, &q, &ij[c.j]).unwrap();
+                assert!(x.jumps.iter().all(|&j| j <= 1e-9), "{:?}", x.jumps);
+                let ts = &x.trajectory.samples;
+                assert!(ts.windows(2).all(|p| p[1].t_s > p[0].t_s));
+                let at1 = x.trajectory.sample_at(x.first_junction_s).unwrap();
+                assert!(crate::integrate::full_state_jump(&at1, &oj[c.i].sample) <= 1e-9);
+                let at2 = x.trajectory.sample_at(x.second_junction_s).unwrap();
+                let mut q2 = ij[c.j].sample;
+                q2.t_s = x.second_junction_s;
+                assert!(crate::integrate::full_state_jump(&at2, &q2) <= 1e-9);
+            }
+        }
+    }
+
+    #[test]
+    fn a_junction_between_nodes_is_the_exact_integration_of_its_interval() {
+        use vehicle_model::bicycle::rk4_step;
+        // One interval of 0.8 s with a held control, integrated finely as the reference.
+        let l = VehicleParamsForTest::wheelbase();
+        let s0 = [1.0, 2.0, 0.3, 2.0, 0.2];
+        let u = [0.5, -0.1];
+        let fine = |h: f64| {
+            let mut x = s0;
+            for _ in 0..4000 {
+                x = rk4_step(&x, &u, l, h / 4000.0);
+            }
+            x
+        };
+        let node = |t: f64, x: [f64; 5]| TrajectorySample {
+            t_s: t,
+            state: FullState {
+                x_m: x[0],
+                y_m: x[1],
+                theta_rad: x[2],
+                v_mps: x[3],
+                phi_rad: x[4],
+                a_mps2: u[0],
+                omega_radps: u[1],
+            },
+        };
+        let traj = Trajectory {
+            samples: vec![node(1.0, s0), node(1.8, fine(0.8))],
+        };
+        let j = junction_at(&traj, 1.3, l).unwrap();
+        assert!(!j.at_node && j.node == 0);
+        let r = fine(0.3);
+        let got = j.sample.state.to_array();
+        for k in 0..5 {
+            assert!((got[k] - r[k]).abs() < 1e-9, "{k}: {got:?} vs {r:?}");
+        }
+        assert_eq!([got[5], got[6]], u);
+        // At a node: that node, no integration.
+        let at = junction_at(&traj, 1.8, l).unwrap();
+        assert!(at.at_node && at.node == 1 && at.sample == traj.samples[1]);
+        assert!(junction_at(&traj, 2.5, l).is_none());
+        assert!(interior_times(1.0, 1.0, 3).is_empty());
+        assert_eq!(interior_times(0.0, 4.0, 3), vec![1.0, 2.0, 3.0]);
+    }
+
+    /// The default vehicle's wheelbase.
+    struct VehicleParamsForTest;
+    impl VehicleParamsForTest {
+        fn wheelbase() -> f64 {
+            shared::vehicle::VehicleParams::default().wheelbase_m
+        }
     }
 
     #[test]

@@ -140,7 +140,26 @@ pub fn plan_original<P: SplicePlanner + ?Sized>(
         })
 }
 
-/// Case 2's think as `slave splice --case 2` runs it by default and the think benches time it:
+/// The scripted operator's force at case 2's t0, N, in the joystick frame (axis 1 forward,
+/// axis 2 left): `full_scale_n` at the centre of the intention sector (of `n_sectors` across
+/// the `+-half_angle_rad` fan) nearest the bearing from `x_prev` to [`CASE2_TEMP_GOAL`], as the
+/// scripted operator steers toward a bypass point (`operator::ScriptedOperator`). `slave splice
+/// --case 2` turns it into the temporary goal with eq. 18. `None` without sectors.
+pub fn case2_scripted_force_n(
+    x_prev: Pose,
+    full_scale_n: f64,
+    half_angle_rad: f64,
+    n_sectors: usize,
+) -> Option<[f64; 2]> {
+    let bearing = (CASE2_TEMP_GOAL[1] - x_prev.y).atan2(CASE2_TEMP_GOAL[0] - x_prev.x);
+    let rel = shared::angle::wrap_to_pi(bearing - x_prev.theta);
+    let alpha = (0..n_sectors)
+        .filter_map(|k| super::temp_goal::sector_angle_rad(k, n_sectors, half_angle_rad))
+        .min_by(|a, b| (a - rel).abs().total_cmp(&(b - rel).abs()))?;
+    Some([full_scale_n * alpha.cos(), full_scale_n * alpha.sin()])
+}
+
+/// Case 2's think as the think benches time it (`slave splice --case 2 --temp-goal 15,-4`):
 /// the original planned without [`CASE2_REVEAL_OBSTACLE`], the obstacle revealed at the paper's
 /// t0, and the temporary goal [`CASE2_TEMP_GOAL`] measured from eq. 18's `X_prev` (the intended
 /// plan's start node, [`super::intended::plan_start_pose`]) through the segment fallback.

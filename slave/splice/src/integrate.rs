@@ -1,18 +1,20 @@
 //! The integrated trajectory: original up to the first junction, the connector, the intended
 //! trajectory after the second junction (Algorithm 2, the green dotted line of Fig. 6).
 //!
-//! Junctions sit on existing samples of the original and of the intended trajectory, so both
-//! junction states are the planners' own node states (no interpolation). The connector starts and
-//! ends exactly at those full states (eq. 20 fixes `x, y, theta, v, phi, a, omega` at both ends);
-//! this module measures the jump at both junctions and refuses to build a trajectory whose jump
-//! exceeds [`JUNCTION_TOLERANCE`]. With the zero-order hold convention of
-//! [`vehicle_model::trajectory`], the control of the first junction sample is the connector's first
-//! control (equal to the original's by the boundary condition) and the control of the second
-//! junction sample is the intended's.
+//! A junction ([`super::candidates::Junction`]) is either a node of its trajectory or a time
+//! between two nodes whose state is the preceding node's state integrated with that interval's
+//! held control, so the part of the trajectory before it is followed exactly. The connector
+//! starts and ends exactly at the two junction full states (eq. 20 fixes
+//! `x, y, theta, v, phi, a, omega` at both ends); this module measures the jump at both junctions
+//! and refuses to build a trajectory whose jump exceeds [`JUNCTION_TOLERANCE`]. With the
+//! zero-order hold convention of [`vehicle_model::trajectory`], the control of the first junction
+//! sample is the connector's first control (equal to the original's by the boundary condition)
+//! and the control of the second junction sample is the intended's.
 
 use shared::state::{FullState, TrajectorySample};
 use vehicle_model::trajectory::Trajectory;
 
+use super::candidates::Junction;
 use super::error::SpliceError;
 
 /// Largest allowed jump in the full state at a junction (heading wrapped).
@@ -47,8 +49,9 @@ pub fn full_state_jump(a: &TrajectorySample, b: &TrajectorySample) -> f64 {
         .fold(0.0, f64::max)
 }
 
-/// Builds `original[..=i] + connector + intended[j..]`. `connector` has times from 0; the
-/// intended part is shifted so that its sample `j` lands at the connector's end.
+/// Builds `original[..=i] + connector + intended[j..]` for junctions at nodes `i` and `j`.
+/// `connector` has times from 0; the intended part is shifted so that its sample `j` lands at the
+/// connector's end.
 pub fn integrate(
     original: &Trajectory,
     i: usize,
@@ -69,6 +72,35 @@ pub fn integrate(
             intended.samples.len()
         ))
     })?;
+    let at = |node: usize, sample: &TrajectorySample| Junction {
+        node,
+        at_node: true,
+        sample: *sample,
+    };
+    integrate_junctions(original, &at(i, o), connector, intended, &at(j, q))
+}
+
+/// Builds original up to junction `first` + connector + intended from junction `second` on
+/// (see the module doc). `connector` has times from 0; the intended part is shifted so that the
+/// second junction lands at the connector's end.
+pub fn integrate_junctions(
+    original: &Trajectory,
+    first: &Junction,
+    connector: &Trajectory,
+    intended: &Trajectory,
+    second: &Junction,
+) -> Result<Integrated, SpliceError> {
+    let invalid = |what: String| SpliceError::InvalidInput { what };
+    if first.node >= original.samples.len() || second.node >= intended.samples.len() {
+        return Err(invalid(format!(
+            "junction nodes {} / {} beyond the original ({} samples) / intended ({} samples)",
+            first.node,
+            second.node,
+            original.samples.len(),
+            intended.samples.len()
+        )));
+    }
+    let (o, q) = (&first.sample, &second.sample);
     let (c0, c1) = match connector.samples.as_slice() {
         [first, .., last] => (first, last),
         _ => {
@@ -101,11 +133,17 @@ pub fn integrate(
             });
         }
     }
-    let n_tail = intended.samples.len() - j;
+    // Original nodes strictly before the junction (the node itself when the junction lies after it).
+    let n_head = if first.at_node {
+        first.node
+    } else {
+        first.node + 1
+    };
+    let tail = &intended.samples[second.node + 1..];
     let mut samples =
-        Vec::with_capacity(i + 1 + connector.samples.len().saturating_sub(2) + n_tail);
-    samples.extend_from_slice(&original.samples[..i]);
-    // Junction 1: the original's node state with the connector's first control.
+        Vec::with_capacity(n_head + connector.samples.len().saturating_sub(2) + 1 + tail.len());
+    samples.extend_from_slice(&original.samples[..n_head]);
+    // Junction 1: the original's state with the connector's first control.
     samples.push(TrajectorySample {
         state: FullState {
             a_mps2: c0.state.a_mps2,
@@ -123,8 +161,13 @@ pub fn integrate(
                 ..*s
             }),
     );
+    // Junction 2: the intended's state and control, then the intended's later nodes.
     let shift = second_junction_s - q.t_s;
-    samples.extend(intended.samples[j..].iter().map(|s| TrajectorySample {
+    samples.push(TrajectorySample {
+        t_s: second_junction_s,
+        ..*q
+    });
+    samples.extend(tail.iter().map(|s| TrajectorySample {
         t_s: s.t_s + shift,
         ..*s
     }));

@@ -9,8 +9,12 @@
 //! The operator's direction is honoured even for a small force: a temporary goal closer to that
 //! start node than its braking distance plus [`PUSH_MARGIN_M`] is pushed along the operator's
 //! direction to that reach instead of being dropped ([`reachable_via`] states the rule; the
-//! outcome is [`ViaAdjustment`], written to `splice.json`). Eq. 18's `X_prev` should be the same
-//! node ([`plan_start_pose`]), so the temporary goal is measured from where the plan starts.
+//! outcome is [`ViaAdjustment`], written to `splice.json`). This push is a safety rule of ours, not
+//! the paper's: with the paper's gains eq. 18's reach (`0.2 s x 0.1 (m/s)/N x 30 N = 0.6 m`) is
+//! below the 2.25 m braking distance at `v_max`, so it overrides eq. 18 whenever the vehicle
+//! moves fast (the session counts it, `IntentionChangeRec::eq18_pushed`). Eq. 18's `X_prev` is
+//! the same node ([`plan_start_pose`]), so the temporary goal is measured from where the plan
+//! starts.
 //!
 //! The intended trajectory's own start never becomes part of the integrated trajectory (the
 //! connectors join the original to a *later* node of the intended trajectory), so when the
@@ -223,6 +227,22 @@ pub enum ViaAdjustment {
     },
 }
 
+/// Braking distance `v^2 / (2 a_max)` at speed `v_mps`, m (0 without a positive `a_max`).
+pub fn braking_distance_m(vehicle: &VehicleParams, v_mps: f64) -> f64 {
+    if vehicle.a_max_mps2 > 0.0 {
+        v_mps * v_mps / (2.0 * vehicle.a_max_mps2)
+    } else {
+        0.0
+    }
+}
+
+/// The smallest distance from the plan's start node (speed `v_mps`) at which a temporary goal
+/// is kept as given: the braking distance plus [`PUSH_MARGIN_M`]; a closer one is pushed
+/// ([`reachable_via`]), m.
+pub fn push_reach_m(vehicle: &VehicleParams, v_mps: f64) -> f64 {
+    braking_distance_m(vehicle, v_mps) + PUSH_MARGIN_M
+}
+
 /// The via poses the intended plan passes, with the first one (the temporary goal of eq. 18)
 /// made reachable from the moving start node.
 ///
@@ -249,12 +269,8 @@ pub fn reachable_via(
     let Some(first) = via.first() else {
         return (Vec::new(), ViaAdjustment::Kept);
     };
-    let braking_m = if vehicle.a_max_mps2 > 0.0 {
-        start.v_mps * start.v_mps / (2.0 * vehicle.a_max_mps2)
-    } else {
-        0.0
-    };
-    let reach_m = braking_m + PUSH_MARGIN_M;
+    let braking_m = braking_distance_m(vehicle, start.v_mps);
+    let reach_m = push_reach_m(vehicle, start.v_mps);
     let distance_before_m = (first.x - start.x_m).hypot(first.y - start.y_m);
     if distance_before_m >= reach_m || !first.theta.is_finite() {
         return (via.to_vec(), ViaAdjustment::Kept);

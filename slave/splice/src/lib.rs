@@ -3,12 +3,12 @@
 //!
 //! Data flow of one think (all pure functions except [`think`]'s worker thread):
 //!
-//! 1. [`temp_goal`]: the temporary goal of eq. 18 from the recognised sector and the force,
-//!    pulled back along the segment from the vehicle when it is not feasible.
+//! 1. [`temp_goal`]: the temporary goal of eq. 18 from the operator's force (or the recognised
+//!    sector), pulled back along the segment from `X_prev` when it is not feasible.
 //! 2. [`intended`]: the intended trajectory, a min-time plan from the state at `t0` through the
 //!    temporary goal (or case 3's middle goals) on to the final goal.
-//! 3. [`candidates`]: `N_orig` junction samples on the original after `t0 + t_think`, `N_int` on
-//!    the intended; the `N_orig x N_int` connectors of eq. 20 solved in parallel without obstacle
+//! 3. [`candidates`]: `N_orig` junction samples on the original and `N_int` on the intended,
+//!    both after `t0 + t_think`; the `N_orig x N_int` connectors of eq. 20 solved in parallel without obstacle
 //!    constraints, collision-checked, the shortest total time kept.
 //! 4. [`integrate`]: original up to the first junction + connector + intended after the second
 //!    junction, continuous in the full state `x, y, theta, v, phi, a, omega`.

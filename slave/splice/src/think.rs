@@ -30,7 +30,7 @@ use std::time::{Duration, Instant};
 use shared::scenario::{Bounds, Obstacle, Pose};
 use vehicle_model::trajectory::Trajectory;
 
-use super::candidates::{select, SamplingSettings, Selection};
+use super::candidates::{arrival_time_s, select, SamplingSettings, Selection};
 use super::error::SpliceError;
 use super::intended::{plan_intended, StartRelaxation, ViaAdjustment};
 use super::planner_api::SplicePlanner;
@@ -108,11 +108,14 @@ pub fn think<P: SplicePlanner + ?Sized>(
         return Err(SpliceError::Cancelled { stage: "intended" });
     }
     let t_connectors = Instant::now();
+    let arrival_s = first_via_planned(&job.via, &intended.via_adjustment)
+        .and_then(|p| arrival_time_s(&intended.trajectory, [p.x, p.y]));
     let selection = select(
         planner,
         &job.current,
         &intended.trajectory,
         job.t0_s,
+        arrival_s,
         &job.sampling,
         &job.obstacles,
         &job.bounds,
@@ -127,6 +130,16 @@ pub fn think<P: SplicePlanner + ?Sized>(
         intended: intended.trajectory,
         selection,
     })
+}
+
+/// The first pose the intended plan was planned through: the job's first via pose, as the push
+/// rule moved it, or the next one when the push dropped it.
+fn first_via_planned(via: &[Pose], adjustment: &ViaAdjustment) -> Option<Pose> {
+    match adjustment {
+        ViaAdjustment::Kept => via.first().copied(),
+        ViaAdjustment::Pushed { to, .. } => Some(*to),
+        ViaAdjustment::Dropped { .. } => via.get(1).copied(),
+    }
 }
 
 /// Why a job produced nothing to adopt.

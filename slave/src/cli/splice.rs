@@ -2,11 +2,13 @@
 //! section 5.3.2 / 5.3.3, Fig. 8b, Table 3).
 //!
 //! `slave splice --scenario FILE --case N --n-original A --n-intention B
-//! [--temp-goal x,y | --sector K --force-n F] --out-dir DIR` plans the original (case 2: without
-//! the obstacle revealed at t0), builds the temporary goal (eq. 18), runs one think on the real
+//! [--temp-goal x,y | --sector K --force-n F | --force f1,f2] [--sampling RULE] --out-dir DIR`
+//! plans the original (case 2: without the obstacle revealed at t0), builds the temporary goal
+//! (eq. 18 from the given force; case 2 default: the scripted operator's push,
+//! `splice::cases::case2_scripted_force_n`; `--temp-goal` bypasses eq. 18), runs one think on the real
 //! [`ThinkWorker`] and writes `original.csv`, `intended.csv`, `connector_<i>_<j>.csv`,
-//! `integrated.csv`, `splice.json` and `splice.svg`. `--sweep` runs the Table 3 settings and prints
-//! our cost beside the paper's; `--find-reveal` plans case 2 without each obstacle in turn and
+//! `integrated.csv`, `splice.json` and `splice.svg`. `--sweep` runs the Table 3 settings with both
+//! sampling rules and prints our cost beside the paper's; `--find-reveal` plans case 2 without each obstacle in turn and
 //! reports which original crosses the obstacle it was planned without.
 
 use std::path::{Path, PathBuf};
@@ -18,13 +20,15 @@ use planner::verify::{verify, VerifyTolerances};
 use report::splice_figure::{draw_png, draw_svg, SpliceFigure};
 use serde_json::json;
 use shared::scenario::{Bounds, Obstacle, Pose, Scenario};
+use splice::candidates::SamplingRule;
 use splice::cases::{
-    default_reveal, plan_original, splice_case, splice_case_at, SpliceCase, CASE2_TEMP_GOAL,
+    case2_scripted_force_n, default_reveal, plan_original, splice_case, splice_case_at, SpliceCase,
 };
 use splice::intended::plan_start_pose;
 use splice::planner_api::{ConnectorNodes, OcpSplicePlanner, SplicePlanner};
 use splice::temp_goal::{
-    farthest_feasible_on_segment, sector_angle_rad, temporary_goal, TempGoal, TempGoalInput,
+    farthest_feasible_on_segment, sector_angle_rad, temporary_goal, Eq18Direction, TempGoal,
+    TempGoalInput,
 };
 use splice::think::{planner_think_fn, Job, ThinkOutput, ThinkReport, ThinkWorker};
 use splice::SamplingSettings;
@@ -45,23 +49,32 @@ pub struct Args {
     /// Junction samples on the intended trajectory, N_int.
     #[arg(long, default_value_t = 3)]
     pub n_intention: u32,
-    /// Temporary goal x,y in m (instead of eq. 18 from --sector/--force-n).
-    #[arg(long, value_parser = parse_xy, conflicts_with_all = ["sector", "force_n"])]
+    /// Temporary goal x,y in m (instead of eq. 18), for experiments.
+    #[arg(long, value_parser = parse_xy, conflicts_with_all = ["sector", "force_n", "force"])]
     pub temp_goal: Option<[f64; 2]>,
-    /// Recognised intention sector (HMM state index, 0 = rightmost).
-    #[arg(long, requires = "force_n")]
+    /// Recognised intention sector (HMM state index, 0 = rightmost); with --force-n, a push of
+    /// that magnitude at the sector's centre.
+    #[arg(long, requires = "force_n", conflicts_with = "force")]
     pub sector: Option<u32>,
-    /// Operator force magnitude |F|, N.
+    /// Operator force magnitude |F|, N (with --sector).
     #[arg(long, requires = "sector")]
     pub force_n: Option<f64>,
+    /// Operator force f1,f2 in the joystick frame (axis 1 forward, axis 2 left), N, for eq. 18
+    /// (default for case 2: the scripted operator's full-scale push toward the bypass,
+    /// `splice::cases::case2_scripted_force_n`).
+    #[arg(long, value_parser = parse_xy)]
+    pub force: Option<[f64; 2]>,
+    /// Where eq. 18's direction comes from.
+    #[arg(long, value_enum, default_value_t = DirectionArg::ForceVector)]
+    pub eq18_direction: DirectionArg,
     /// Number of intention sectors (HMM states) across the steering fan.
     #[arg(long, default_value_t = 8)]
     pub n_sectors: u32,
-    /// Communication delay dt of eq. 18, s.
-    #[arg(long, default_value_t = 0.5)]
+    /// dt of eq. 18, s (default: the round trip of the demo's 100 ms each way).
+    #[arg(long, default_value_t = 0.2)]
     pub delay_s: f64,
-    /// Admittance gain k_f of eq. 18, (m/s)/N.
-    #[arg(long, default_value_t = 0.5)]
+    /// k_f of eq. 18, (m/s)/N (default: the session's, `session::params::IntentParams`).
+    #[arg(long, default_value_t = session::params::IntentParams::default().intent_gain_mps_per_n)]
     pub k_f: f64,
     /// Obstacle revealed at t0, 1-based as in `slave plan --without-obstacle` (case 2 default:
     /// the documented choice, `splice::cases::CASE2_REVEAL_OBSTACLE`).
@@ -82,6 +95,9 @@ pub struct Args {
     /// Span of the intended junction samples, s.
     #[arg(long, default_value_t = SamplingSettings::default().intention_window_s)]
     pub intention_window_s: f64,
+    /// Which rule places the junctions (`--sweep` runs both).
+    #[arg(long, value_enum, default_value_t = SamplingArg::RevertBackwards)]
+    pub sampling: SamplingArg,
     /// Solve every candidate (no lower-bound pruning), to compare with the pruned search.
     #[arg(long)]
     pub no_prune: bool,
@@ -252,8 +268,35 @@ impl Setup {
         // Eq. 18's X_prev: the node the intended plan starts from (see `splice::intended`).
         let vehicle_pose =
             plan_start_pose(&original, sc.t0_s).context("the original trajectory is empty")?;
-        let temp_goal = match (args.temp_goal, args.sector, args.force_n) {
-            (Some(xy), _, _) => Some(farthest_feasible_on_segment(
+        let half = scenario
+            .hir
+            .map_or(40.0, |h| h.steering_fan_half_angle_deg)
+            .to_radians();
+        let eq18 = |sector_angle_rad: f64, force_n: [f64; 2]| {
+            temporary_goal(
+                &TempGoalInput {
+                    x_prev: vehicle_pose,
+                    sector_angle_rad,
+                    force_n,
+                    delay_s: args.delay_s,
+                    k_f_mps_per_n: args.k_f,
+                    direction: args.eq18_direction.into(),
+                },
+                &scenario.vehicle,
+                &sc.all,
+                &scenario.bounds,
+            )
+        };
+        // The sector the force points into (for the sector-centre option).
+        let sector_of = |f: [f64; 2]| {
+            let alpha = f[1].atan2(f[0]);
+            (0..args.n_sectors as usize)
+                .filter_map(|k| sector_angle_rad(k, args.n_sectors as usize, half))
+                .min_by(|a, b| (a - alpha).abs().total_cmp(&(b - alpha).abs()))
+                .unwrap_or(alpha)
+        };
+        let temp_goal = match (args.temp_goal, args.sector, args.force_n, args.force) {
+            (Some(xy), ..) => Some(farthest_feasible_on_segment(
                 [vehicle_pose.x, vehicle_pose.y],
                 vehicle_pose.theta,
                 xy,
@@ -261,36 +304,26 @@ impl Setup {
                 &sc.all,
                 &scenario.bounds,
             )?),
-            (None, Some(k), Some(f)) => {
-                let half = scenario
-                    .hir
-                    .map_or(40.0, |h| h.steering_fan_half_angle_deg)
-                    .to_radians();
+            (None, Some(k), Some(f), _) => {
                 let angle = sector_angle_rad(k as usize, args.n_sectors as usize, half)
                     .with_context(|| {
                         format!("--sector {k} is not below --n-sectors {}", args.n_sectors)
                     })?;
-                Some(temporary_goal(
-                    &TempGoalInput {
-                        vehicle: vehicle_pose,
-                        sector_angle_rad: angle,
-                        force_n: f,
-                        delay_s: args.delay_s,
-                        k_f_mps_per_n: args.k_f,
-                    },
-                    &scenario.vehicle,
-                    &sc.all,
-                    &scenario.bounds,
-                )?)
+                Some(eq18(angle, [f * angle.cos(), f * angle.sin()])?)
             }
-            _ if sc.middle_goals.is_empty() => Some(farthest_feasible_on_segment(
-                [vehicle_pose.x, vehicle_pose.y],
-                vehicle_pose.theta,
-                CASE2_TEMP_GOAL,
-                &scenario.vehicle,
-                &sc.all,
-                &scenario.bounds,
-            )?),
+            (None, _, _, Some(f)) => Some(eq18(sector_of(f), f)?),
+            _ if sc.middle_goals.is_empty() => {
+                let full_scale_n =
+                    scenario.vehicle.v_max_mps / shared::config::Gains::default().k_f1_mps_per_n;
+                let f = case2_scripted_force_n(
+                    vehicle_pose,
+                    full_scale_n,
+                    half,
+                    args.n_sectors as usize,
+                )
+                .context("--n-sectors must be >= 1")?;
+                Some(eq18(sector_of(f), f)?)
+            }
             _ => None,
         };
         let mut via = sc.middle_goals.clone();
@@ -333,6 +366,7 @@ fn sampling(args: &Args, n_original: usize, n_intention: usize) -> SamplingSetti
         intention_start_s: args.intention_start_s,
         intention_window_s: args.intention_window_s,
         prune: !args.no_prune,
+        rule: args.sampling.into(),
     }
 }
 
@@ -498,51 +532,125 @@ fn sweep(
     if rows.is_empty() {
         bail!("{}: [reported].table3 is empty", scenario.path.display());
     }
-    println!("N_orig  N_int  ours_s    paper_s   think_ms  solved  chosen");
+    let t0 = setup.case.t0_s;
+    let rules = [SamplingRule::FixedWindows, SamplingRule::RevertBackwards];
+    println!(
+        "Table 3, case 2 (t0 = {t0:.4} s). Per rule: total t_f s, t_f - t0 s, chosen (i, j), \
+         connectors solved/pruned, think ms."
+    );
+    println!(
+        "N_orig  N_int  paper_s  | fixed-windows: total   t_f-t0  chosen    solv/prun  think_ms \
+         | revert-backwards: total   t_f-t0  chosen    solv/prun  think_ms"
+    );
     let mut out_rows = Vec::new();
-    for (k, row) in rows.iter().enumerate() {
-        let s = sampling(args, row.n_original, row.n_intention);
-        let res = think_once(worker, setup, s, k as u64 + 1, args.deadline_ms);
-        match res {
-            Ok((rep, out)) => {
-                let cost = out.selection.integrated.trajectory.duration_s();
-                let c = out.selection.chosen_report();
-                println!(
-                    "{:>6}  {:>5}  {:>8.4}  {:>8.4}  {:>8.1}  {:>6}  ({}, {})",
-                    row.n_original,
-                    row.n_intention,
-                    cost,
-                    row.cost_s,
-                    rep.think_ms,
-                    out.selection.solved_count(),
-                    c.i,
-                    c.j
-                );
-                out_rows.push(json!({
-                    "n_original": row.n_original, "n_intention": row.n_intention,
-                    "ours_s": cost, "paper_s": row.cost_s, "think_ms": rep.think_ms,
-                    "intended_ms": out.intended_ms, "connectors_ms": out.connectors_ms,
-                    "connectors_solved": out.selection.solved_count(),
-                    "candidates": out.selection.candidates,
-                    "chosen": {"i": c.i, "j": c.j},
-                }));
-            }
-            Err(e) => {
-                println!(
-                    "{:>6}  {:>5}  {:>8}  {:>8.4}  failed: {e:#}",
-                    row.n_original, row.n_intention, "-", row.cost_s
-                );
-                out_rows.push(json!({
-                    "n_original": row.n_original, "n_intention": row.n_intention,
-                    "ours_s": null, "paper_s": row.cost_s, "error": format!("{e:#}"),
-                }));
+    let mut version = 0;
+    for row in rows {
+        let mut line = format!(
+            "{:>6}  {:>5}  {:>7.4}",
+            row.n_original, row.n_intention, row.cost_s
+        );
+        let mut per_rule = serde_json::Map::new();
+        for rule in rules {
+            version += 1;
+            let s = SamplingSettings {
+                rule,
+                ..sampling(args, row.n_original, row.n_intention)
+            };
+            match think_once(worker, setup, s, version, args.deadline_ms) {
+                Ok((rep, out)) => {
+                    let sel = &out.selection;
+                    let cost = sel.integrated.trajectory.duration_s();
+                    let end = sel.integrated.trajectory.end_time_s();
+                    let c = sel.chosen_report();
+                    let pruned = sel.candidates.len() - sel.solved_count();
+                    line += &format!(
+                        "  | {:>21.4}  {:>7.4}  {:<8}  {:>4}/{:<4}  {:>8.1}",
+                        cost,
+                        end - t0,
+                        format!("({}, {})", c.i, c.j),
+                        sel.solved_count(),
+                        pruned,
+                        rep.think_ms
+                    );
+                    per_rule.insert(
+                        rule_name(rule).into(),
+                        json!({
+                            "total_s": cost, "t_f_minus_t0_s": end - t0,
+                            "think_ms": rep.think_ms,
+                            "intended_ms": out.intended_ms, "connectors_ms": out.connectors_ms,
+                            "connectors_solved": sel.solved_count(), "connectors_pruned": pruned,
+                            "windows": sel.windows,
+                            "candidates": sel.candidates,
+                            "chosen": {"i": c.i, "j": c.j,
+                                       "t_original_s": c.t_original_s,
+                                       "t_intended_s": c.t_intended_s},
+                        }),
+                    );
+                }
+                Err(e) => {
+                    line += &format!("  | failed: {e:#}");
+                    per_rule.insert(rule_name(rule).into(), json!({"error": format!("{e:#}")}));
+                }
             }
         }
+        println!("{line}");
+        out_rows.push(json!({
+            "n_original": row.n_original, "n_intention": row.n_intention,
+            "paper_s": row.cost_s, "rules": per_rule,
+        }));
     }
     let p = dir.join("sweep.json");
     std::fs::write(&p, serde_json::to_string_pretty(&out_rows)?)
         .with_context(|| format!("cannot write {}", p.display()))?;
     Ok(())
+}
+
+/// The command-line name of a sampling rule.
+fn rule_name(rule: SamplingRule) -> &'static str {
+    match rule {
+        SamplingRule::RevertBackwards => "revert-backwards",
+        SamplingRule::FixedWindows => "fixed-windows",
+    }
+}
+
+/// `--eq18-direction`: where eq. 18's direction comes from
+/// (`splice::temp_goal::Eq18Direction`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum DirectionArg {
+    /// The force vector rotated into the world frame by the heading (eq. 18 as written).
+    ForceVector,
+    /// The centre of the sector the force points into.
+    SectorCentre,
+}
+
+impl From<DirectionArg> for Eq18Direction {
+    fn from(a: DirectionArg) -> Self {
+        match a {
+            DirectionArg::ForceVector => Eq18Direction::ForceVector,
+            DirectionArg::SectorCentre => Eq18Direction::SectorCentre,
+        }
+    }
+}
+
+/// `--sampling`: which rule places the junctions (`splice::candidates::SamplingRule`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum SamplingArg {
+    /// Windows from t0 + t_think to the original's first contact with the revealed obstacle and
+    /// to the intended's arrival at the temporary goal; interior samples (our reading of the
+    /// paper).
+    RevertBackwards,
+    /// The fixed windows of `--original-window-s`, `--intention-start-s`,
+    /// `--intention-window-s`, snapped to nodes.
+    FixedWindows,
+}
+
+impl From<SamplingArg> for SamplingRule {
+    fn from(a: SamplingArg) -> Self {
+        match a {
+            SamplingArg::RevertBackwards => SamplingRule::RevertBackwards,
+            SamplingArg::FixedWindows => SamplingRule::FixedWindows,
+        }
+    }
 }
 
 fn find_reveal(args: &Args, scenario: &Scenario, planner: &OcpSplicePlanner) -> anyhow::Result<()> {
