@@ -828,9 +828,15 @@ mod tests {
                     [c[0] - 0.3, c[1] + 0.3],
                 ],
             }];
+            // Both rules (the revert-backwards windows end at the obstacle's first contact).
             let s = SamplingSettings {
                 n_original: rng.random_range(1..5),
                 n_intention: rng.random_range(1..5),
+                rule: if rng.random_bool(0.5) {
+                    SamplingRule::RevertBackwards
+                } else {
+                    SamplingRule::FixedWindows
+                },
                 ..settings()
             };
             let run = |s: &SamplingSettings| {
