@@ -11,6 +11,7 @@ use shared::config::Config;
 use shared::delay_line::DelayProfile;
 use shared::record::SessionMeta;
 use shared::scenario::{Case, Scenario, ScenarioError};
+use splice::candidates::SamplingRule;
 use splice::SamplingSettings;
 use tracking::TrackerGains;
 
@@ -183,6 +184,11 @@ pub fn setup_case(o: &SetupOptions) -> Result<CaseSetup, SetupError> {
         decoder_input: DecoderInput::default(),
         sampling: SamplingSettings {
             t_think_s: 1.0,
+            // The live session samples fixed windows: in the lockstep cases 1-3 (seeds 1-5, 0/100/
+            // 300 ms) both rules reach the goal in every run, and fixed windows arrive earlier
+            // (case 2: 22.0 s vs 22.8 s mean, case 3: 24.3 s vs 31.0 s) with a cheaper think
+            // (docs/splice/README.md); the paper's reading is the offline sweep's default.
+            rule: SamplingRule::FixedWindows,
             ..SamplingSettings::default()
         },
         think: ThinkPolicy::default(),
