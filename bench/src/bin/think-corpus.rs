@@ -70,6 +70,38 @@ enum Cmd {
         /// Print one line per job.
         #[arg(long)]
         verbose: bool,
+        /// Connectors from the planner's own guess only (not from the junctions' guess).
+        #[arg(long)]
+        no_junction_guess: bool,
+        /// No duration cap on the connectors from the best candidate so far.
+        #[arg(long)]
+        no_connector_cap: bool,
+        /// Connector intervals per second of expected duration (default: the planner's).
+        #[arg(long)]
+        connector_intervals_per_s: Option<f64>,
+        /// Fewest and most connector intervals (with `--connector-intervals-per-s`).
+        #[arg(long, value_delimiter = ',', num_args = 2)]
+        connector_interval_range: Option<Vec<usize>>,
+        /// Extra corridor box margin of the think's intended plan, m (default: the planner's).
+        #[arg(long)]
+        intended_box_margin_m: Option<f64>,
+        /// SQP iteration cap of each OCP of the think's intended plan (default: the planner's).
+        #[arg(long)]
+        intended_max_sqp_iterations: Option<usize>,
+        /// Corridor rebuilds of the exploration's screening solves (plans from rest; default:
+        /// the planner's).
+        #[arg(long)]
+        screen_corridor_rebuilds: Option<usize>,
+        /// Only the first K of the exploration's warm starts (plans from rest).
+        #[arg(long)]
+        warm_starts: Option<usize>,
+        /// SQP iteration cap of a connector (default: the planner's).
+        #[arg(long)]
+        connector_max_sqp_iterations: Option<usize>,
+        /// Also plan each plan from rest once more through `planner::plan` and print its report
+        /// (warm starts, corridor, OCP and verification times, SQP iterations, intervals).
+        #[arg(long)]
+        plan_phases: bool,
     },
 }
 
@@ -84,6 +116,12 @@ fn main() -> std::process::ExitCode {
 }
 
 fn run(cli: Cli) -> anyhow::Result<()> {
+    // `RUST_LOG=planner=debug,splice=debug` prints the planner's per-plan reports (stage times,
+    // iterations, attempts) of a replay; silent by default.
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(tracing_subscriber::EnvFilter::from_default_env())
+        .with_writer(std::io::stderr)
+        .try_init();
     iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
     match cli.cmd {
         Cmd::Record {
@@ -101,7 +139,53 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             case,
             reps,
             verbose,
-        } => replay_cmd(&corpus, kind.as_deref(), case, reps, verbose),
+            no_junction_guess,
+            no_connector_cap,
+            connector_intervals_per_s,
+            connector_interval_range,
+            connector_max_sqp_iterations,
+            intended_box_margin_m,
+            intended_max_sqp_iterations,
+            screen_corridor_rebuilds,
+            warm_starts,
+            plan_phases,
+        } => replay_cmd(
+            &corpus,
+            &ReplayFilter {
+                kind: kind.as_deref(),
+                case,
+            },
+            reps,
+            verbose,
+            &|p: &mut session::think_port::SessionPlanner| {
+                p.splice.connector_guess_from_junctions = !no_junction_guess;
+                p.splice.cap_connectors = !no_connector_cap;
+                if let Some(per_s) = connector_intervals_per_s {
+                    let r = connector_interval_range.clone().unwrap_or(vec![10, 25]);
+                    p.splice.connector_nodes = splice::planner_api::ConnectorNodes::PerSecond {
+                        intervals_per_s: per_s,
+                        min: r[0],
+                        max: r[1],
+                    };
+                }
+                if let Some(m) = intended_box_margin_m {
+                    p.splice.splice_box_margin_m = m;
+                }
+                if let Some(n) = intended_max_sqp_iterations {
+                    p.splice.splice_max_sqp_iterations = n;
+                }
+                if let Some(n) = screen_corridor_rebuilds {
+                    p.splice.plan_options.explore.screen_corridor_rebuilds = n;
+                }
+                if let Some(k) = warm_starts {
+                    p.splice.plan_options.explore.warm_starts.truncate(k.max(1));
+                }
+                if let Some(n) = connector_max_sqp_iterations {
+                    p.splice.connector_options.max_sqp_iterations = n;
+                }
+            },
+            plan_phases,
+        ),
     }
 }
 
@@ -296,13 +380,70 @@ fn record(
     Ok(())
 }
 
+/// Which jobs of a corpus to replay.
+struct ReplayFilter<'a> {
+    kind: Option<&'a str>,
+    case: Option<u32>,
+}
+
+/// The report of planning a plan-from-rest job once more through `planner::plan`.
+fn plan_phases_line(
+    planner: &session::think_port::SessionPlanner,
+    input: &corpus::JobInput,
+) -> String {
+    let job = input.to_job(1);
+    let Some(s) = job.current.samples.first() else {
+        return "no start".into();
+    };
+    let mut options = planner.splice.plan_options.clone();
+    options.deadline = None;
+    let req = planner::plan::PlanRequest {
+        vehicle: &planner.splice.vehicle,
+        bounds: job.bounds,
+        obstacles: &job.obstacles,
+        start: s.state,
+        goal: shared::state::FullState::at_rest(job.goal.x, job.goal.y, job.goal.theta),
+        via: &job.via,
+        options,
+    };
+    match planner::plan::plan(&req) {
+        Ok(o) => {
+            let r = &o.report;
+            format!(
+                "plan: t_f {:.3} s, cpu {:.0} ms; warm starts {:.0} ms, corridors {:.0} ms, OCP {:.0} ms, \
+                 verify {:.0} ms (summed over threads); {} OCP solves, {} SQP it., {} QPs; intervals {:?}; \
+                 screened {:?}, chosen {} refined {}",
+                r.t_f_s,
+                r.solve_cpu_ms,
+                r.warm_start_ms,
+                r.corridor_ms,
+                r.ocp_ms,
+                r.verify_ms,
+                r.ocp_solves,
+                r.sqp_iterations,
+                r.qp_solves,
+                r.n_intervals,
+                r.screened_t_f_s
+                    .iter()
+                    .map(|t| t.map_or("-".into(), |t| format!("{t:.2}")))
+                    .collect::<Vec<_>>(),
+                r.chosen_warm_start,
+                r.refined
+            )
+        }
+        Err(e) => format!("plan failed: {e}"),
+    }
+}
+
 fn replay_cmd(
     path: &std::path::Path,
-    kind: Option<&str>,
-    case: Option<u32>,
+    filter: &ReplayFilter<'_>,
     reps: usize,
     verbose: bool,
+    configure: &dyn Fn(&mut session::think_port::SessionPlanner),
+    plan_phases: bool,
 ) -> anyhow::Result<()> {
+    let (kind, case) = (filter.kind, filter.case);
     let records = corpus::read_corpus(path)?;
     let kind = match kind {
         None => None,
@@ -324,7 +465,8 @@ fn replay_cmd(
         if case.is_some_and(|c| !r.occurrences.iter().any(|o| o.source.case == c)) {
             continue;
         }
-        let planner = session::think_port::SessionPlanner::new(r.input.vehicle);
+        let mut planner = session::think_port::SessionPlanner::new(r.input.vehicle);
+        configure(&mut planner);
         let out = replay_timed(&planner, &pool, &r.input, reps);
         let e = by_kind.entry(r.kind()).or_default();
         e.0.extend(out.wall_ns.iter().map(|&n| n as f64 / 1e6));
@@ -371,6 +513,28 @@ fn replay_cmd(
                 live.as_ref().map_or("-".into(), |l| format!("{:.0}", l.think_ms)),
                 o.budget_s.map_or("-".into(), |b| format!("{:.0} ms", b * 1e3)),
             );
+            if let Ok(Replayed::Splice(o)) = &out.result {
+                for c in &o.selection.candidates {
+                    println!(
+                        "       ({}, {}) lb {:.3} s{} solve {:.1} ms check {:.1} ms -> {}",
+                        c.i,
+                        c.j,
+                        c.lower_bound_s,
+                        if c.pruned { " pruned" } else { "" },
+                        c.solve_ms,
+                        c.check_ms,
+                        match (&c.total_s, &c.error, c.collision) {
+                            (_, Some(e), _) => format!("failed: {e}"),
+                            (Some(t), None, true) => format!("total {t:.3} s, collides"),
+                            (Some(t), None, false) => format!("total {t:.3} s"),
+                            _ => "-".into(),
+                        }
+                    );
+                }
+            }
+        }
+        if plan_phases && r.kind() != JobKind::Splice {
+            println!("       {}", plan_phases_line(&planner, &r.input));
         }
     }
     for (k, (mut wall, mut cpu, phases, failed)) in by_kind {

@@ -291,6 +291,13 @@ impl SplicePlanner for SessionPlanner {
         self.splice.connector(start, goal, deadline)
     }
 
+    fn candidate_connector(
+        &self,
+        req: &splice::planner_api::ConnectorRequest<'_>,
+    ) -> Result<Trajectory, BoxError> {
+        self.splice.candidate_connector(req)
+    }
+
     fn collision_free(&self, traj: &Trajectory, obstacles: &[Obstacle], bounds: &Bounds) -> bool {
         self.splice.collision_free(traj, obstacles, bounds)
     }

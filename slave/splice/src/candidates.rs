@@ -51,7 +51,7 @@ use super::bound::min_connector_time_s;
 use super::error::SpliceError;
 use super::integrate::{integrate, Integrated};
 use super::intended::node_at_or_after;
-use super::planner_api::SplicePlanner;
+use super::planner_api::{junction_guess, ConnectorRequest, SplicePlanner};
 
 /// How junctions are sampled (see the module doc).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -205,6 +205,11 @@ impl Selection {
 /// can never exceed a returned connector's duration.
 pub const LOWER_BOUND_SLACK_S: f64 = 1e-4;
 
+/// The error text of candidates left unsolved because the think ran out of time with a verified
+/// candidate in hand.
+pub const NOT_SOLVED_OUT_OF_TIME: &str =
+    "not solved: out of time (the best candidate found so far is chosen)";
+
 /// What solving one candidate produced.
 struct Evaluated {
     connector: Option<Trajectory>,
@@ -342,7 +347,13 @@ pub fn select<P: SplicePlanner + ?Sized>(
         .iter()
         .map(|c| (c.i, c.original_node, c.intended_node))
         .collect();
-    let evaluate = |k: usize| -> Evaluated {
+    // A candidate's connector can only win while it is shorter than the best total minus the
+    // candidate's known original and intended parts.
+    let known_s = |k: usize| {
+        let (_, on, jn) = keys[k];
+        (original.samples[on].t_s - t_start) + (t_end_int - intended.samples[jn].t_s)
+    };
+    let evaluate = |k: usize, best_total_s: Option<f64>| -> Evaluated {
         let (ci, on, jn) = keys[k];
         let mut ev = Evaluated {
             connector: None,
@@ -363,7 +374,14 @@ pub fn select<P: SplicePlanner + ?Sized>(
         let o = &original.samples[on];
         let q = &intended.samples[jn];
         let t = Instant::now();
-        let res = planner.connector(o.state, q.state, deadline);
+        let guess = junction_guess(original, on, intended, jn);
+        let res = planner.candidate_connector(&ConnectorRequest {
+            start: o.state,
+            goal: q.state,
+            guess: guess.as_ref(),
+            max_duration_s: best_total_s.map(|b| b - known_s(k) + LOWER_BOUND_SLACK_S),
+            deadline,
+        });
         ev.solve_ms = t.elapsed().as_secs_f64() * 1e3;
         let c = match res {
             Ok(c) => c,
@@ -405,7 +423,15 @@ pub fn select<P: SplicePlanner + ?Sized>(
     let mut connectors: Vec<Option<Trajectory>> = vec![None; candidates.len()];
     let mut best: Option<(f64, usize, Integrated)> = None;
     let mut first_error = None;
-    for chunk in order.chunks(batch) {
+    let out_of_time = || deadline.is_some_and(|d| Instant::now() >= d);
+    for (n_chunk, chunk) in order.chunks(batch).enumerate() {
+        // Out of time with a verified candidate: it is the answer (the best found so far).
+        if best.is_some() && out_of_time() {
+            for &k in &order[n_chunk * batch..] {
+                candidates[k].error = Some(NOT_SOLVED_OUT_OF_TIME.into());
+            }
+            break;
+        }
         if cancelled() {
             return Err(SpliceError::Cancelled {
                 stage: "connectors",
@@ -421,7 +447,11 @@ pub fn select<P: SplicePlanner + ?Sized>(
                 !skip
             })
             .collect();
-        let results: Vec<(usize, Evaluated)> = todo.par_iter().map(|&k| (k, evaluate(k))).collect();
+        let best_total_s = key.map(|(t, _)| t);
+        let results: Vec<(usize, Evaluated)> = todo
+            .par_iter()
+            .map(|&k| (k, evaluate(k, best_total_s)))
+            .collect();
         for (k, ev) in results {
             let rep = &mut candidates[k];
             rep.connector_s = ev.connector_s;
@@ -447,7 +477,7 @@ pub fn select<P: SplicePlanner + ?Sized>(
             }
         }
     }
-    if cancelled() {
+    if cancelled() && !(best.is_some() && out_of_time()) {
         return Err(SpliceError::Cancelled {
             stage: "connectors",
         });
@@ -737,6 +767,102 @@ mod tests {
             matches!(e, SpliceError::AllCandidatesRejected { failed: 9, .. }),
             "{e}"
         );
+    }
+
+    /// A stand-in whose connectors take `delay` each (to run out of time mid-selection).
+    struct SlowPlanner {
+        inner: LerpPlanner,
+        delay: std::time::Duration,
+    }
+
+    impl SplicePlanner for SlowPlanner {
+        fn vehicle(&self) -> &shared::vehicle::VehicleParams {
+            self.inner.vehicle()
+        }
+        fn intended(
+            &self,
+            req: &crate::planner_api::IntendedRequest<'_>,
+        ) -> Result<Trajectory, crate::error::BoxError> {
+            self.inner.intended(req)
+        }
+        fn connector(
+            &self,
+            start: FullState,
+            goal: FullState,
+            deadline: Option<Instant>,
+        ) -> Result<Trajectory, crate::error::BoxError> {
+            std::thread::sleep(self.delay);
+            self.inner.connector(start, goal, deadline)
+        }
+        fn collision_free(
+            &self,
+            traj: &Trajectory,
+            obstacles: &[Obstacle],
+            bounds: &Bounds,
+        ) -> bool {
+            self.inner.collision_free(traj, obstacles, bounds)
+        }
+    }
+
+    #[test]
+    fn out_of_time_returns_the_best_verified_candidate_found_so_far() {
+        let (o, q) = setup();
+        let p = SlowPlanner {
+            inner: LerpPlanner::default(),
+            delay: std::time::Duration::from_millis(40),
+        };
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap();
+        // The first batch (2 connectors) ends after the deadline: its best is the answer.
+        let deadline = Instant::now() + std::time::Duration::from_millis(10);
+        let s = pool
+            .install(|| {
+                select(
+                    &p,
+                    &o,
+                    &q,
+                    0.0,
+                    &exhaustive_pruned(),
+                    &[],
+                    &bounds(),
+                    Some(deadline),
+                    &|| false,
+                )
+            })
+            .unwrap();
+        let solved = s.candidates.iter().filter(|c| c.total_s.is_some()).count();
+        assert_eq!(solved, 2, "{:?}", s.candidates);
+        assert!(s
+            .candidates
+            .iter()
+            .filter(|c| c.total_s.is_none())
+            .all(|c| c.error.as_deref() == Some(NOT_SOLVED_OUT_OF_TIME)));
+        assert!(s.chosen_report().total_s.is_some());
+        // Out of time before any candidate is verified: a typed failure.
+        let past = Instant::now();
+        let e = pool
+            .install(|| {
+                select(
+                    &p,
+                    &o,
+                    &q,
+                    0.0,
+                    &exhaustive_pruned(),
+                    &[],
+                    &bounds(),
+                    Some(past),
+                    &|| Instant::now() >= past,
+                )
+            })
+            .unwrap_err();
+        assert!(matches!(e, SpliceError::Cancelled { .. }), "{e}");
+    }
+
+    /// Pruning on, with windows wide enough that every candidate is distinct.
+    fn exhaustive_pruned() -> SamplingSettings {
+        settings()
     }
 
     #[test]

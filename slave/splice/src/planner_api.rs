@@ -54,9 +54,102 @@ pub trait SplicePlanner: Sync {
         deadline: Option<Instant>,
     ) -> Result<Trajectory, BoxError>;
 
+    /// The connector of a candidate (what selection calls): by default [`Self::connector`],
+    /// ignoring the request's guess and duration cap. An implementation may start from
+    /// `req.guess` and give up on a connector that cannot be shorter than
+    /// `req.max_duration_s` (such a connector cannot beat the best candidate, so selection
+    /// would discard it anyway).
+    fn candidate_connector(&self, req: &ConnectorRequest<'_>) -> Result<Trajectory, BoxError> {
+        self.connector(req.start, req.goal, req.deadline)
+    }
+
     /// True when the vehicle footprint along `traj` touches no obstacle and stays in `bounds`.
     fn collision_free(&self, traj: &Trajectory, obstacles: &[Obstacle], bounds: &Bounds) -> bool;
 }
+
+/// One candidate's connector (eq. 20) as selection asks for it.
+#[derive(Debug, Clone, Copy)]
+pub struct ConnectorRequest<'a> {
+    /// Full state at the first junction (on the original trajectory).
+    pub start: FullState,
+    /// Full state at the second junction (on the intended trajectory).
+    pub goal: FullState,
+    /// A guess between the two junctions, times from 0 ([`junction_guess`]); `None`: the
+    /// planner's own.
+    pub guess: Option<&'a Trajectory>,
+    /// A connector longer than this cannot beat the best candidate found so far, s (`None`:
+    /// no candidate yet).
+    pub max_duration_s: Option<f64>,
+    /// Give up after this instant.
+    pub deadline: Option<Instant>,
+}
+
+/// A guess for the connector from `original`'s node `on` to `intended`'s node `jn` (both in the
+/// current trajectory's time base): the intended trajectory between the two junction times, with
+/// the difference between the original's and the intended's state at the first junction blended
+/// out linearly in time, so that it starts at the first junction's state and ends at the
+/// second's. The intended trajectory is planned around the known obstacles from the same start
+/// node, so a connector near it is a short, nearly feasible piece (the planner's own guess is a
+/// Hermite curve between the two poses). `None` when the intended junction is not at least
+/// [`MIN_GUESS_DURATION_S`] after the original one.
+pub fn junction_guess(
+    original: &Trajectory,
+    on: usize,
+    intended: &Trajectory,
+    jn: usize,
+) -> Option<Trajectory> {
+    let o = original.samples.get(on)?;
+    let q = intended.samples.get(jn)?;
+    let (t_a, t_b) = (o.t_s, q.t_s);
+    if (t_b - t_a).is_nan() || t_b - t_a < MIN_GUESS_DURATION_S {
+        return None;
+    }
+    let at_a = intended.sample_at(t_a)?;
+    let d = [
+        o.state.x_m - at_a.state.x_m,
+        o.state.y_m - at_a.state.y_m,
+        shared::angle::wrap_to_pi(o.state.theta_rad - at_a.state.theta_rad),
+        o.state.v_mps - at_a.state.v_mps,
+        o.state.phi_rad - at_a.state.phi_rad,
+    ];
+    let span = t_b - t_a;
+    let mut times: Vec<f64> = vec![t_a];
+    times.extend(
+        intended
+            .samples
+            .iter()
+            .map(|s| s.t_s)
+            .filter(|&t| t > t_a + 1e-9 && t < t_b - 1e-9),
+    );
+    times.push(t_b);
+    let samples = times
+        .iter()
+        .map(|&t| {
+            let mut s = intended.sample_at(t).unwrap_or(*q);
+            let w = 1.0 - (t - t_a) / span;
+            s.state.x_m += w * d[0];
+            s.state.y_m += w * d[1];
+            s.state.theta_rad += w * d[2];
+            s.state.v_mps += w * d[3];
+            s.state.phi_rad += w * d[4];
+            s.t_s = t - t_a;
+            s
+        })
+        .collect::<Vec<_>>();
+    let mut guess = Trajectory { samples };
+    if let Some(first) = guess.samples.first_mut() {
+        first.state = o.state;
+    }
+    if let Some(last) = guess.samples.last_mut() {
+        let theta = last.state.theta_rad;
+        last.state = q.state;
+        last.state.theta_rad = theta + shared::angle::wrap_to_pi(q.state.theta_rad - theta);
+    }
+    Some(guess)
+}
+
+/// Shortest span between the junctions for which [`junction_guess`] gives a guess, s.
+pub const MIN_GUESS_DURATION_S: f64 = 0.2;
 
 /// Intervals of a connector OCP under [`ConnectorNodes::Fixed`], and the most under
 /// [`ConnectorNodes::DEFAULT`]: the connectors of case 2 last 2-5 s, so 25 intervals give
@@ -145,10 +238,23 @@ pub struct OcpSplicePlanner {
     /// Corridor rebuilds of the think's intended plan (`plan_options.corridor_rebuilds`
     /// otherwise).
     pub splice_corridor_rebuilds: usize,
+    /// Extra corridor box margin of the think's intended plan's first attempt, m
+    /// (`plan_options.corridor.margin_m` otherwise; retries add `margin_step_m` to it). Default
+    /// [`SPLICE_INTENDED_BOX_MARGIN_M`].
+    pub splice_box_margin_m: f64,
+    /// SQP iteration cap of each OCP of the think's intended plan (`plan_options.ocp`
+    /// otherwise). Default [`SPLICE_INTENDED_MAX_SQP_ITERATIONS`].
+    pub splice_max_sqp_iterations: usize,
     /// Options of the connector OCPs (deadline replaced by the job's).
     pub connector_options: planner::ocp::OcpOptions,
     /// Intervals of each connector OCP.
     pub connector_nodes: ConnectorNodes,
+    /// Start each candidate's connector OCP from the junctions' guess ([`junction_guess`]),
+    /// falling back to the planner's own guesses within the same iteration cap.
+    pub connector_guess_from_junctions: bool,
+    /// Bound each candidate's connector duration by what could still beat the best candidate
+    /// ([`ConnectorRequest::max_duration_s`]).
+    pub cap_connectors: bool,
 }
 
 impl OcpSplicePlanner {
@@ -175,10 +281,14 @@ impl OcpSplicePlanner {
                 ..Default::default()
             },
             connector_nodes: ConnectorNodes::DEFAULT,
+            connector_guess_from_junctions: true,
+            cap_connectors: false,
             splice_intervals_per_s: SPLICE_INTENDED_INTERVALS_PER_S,
             splice_min_intervals: SPLICE_INTENDED_MIN_INTERVALS,
             splice_rk4_substeps: SPLICE_INTENDED_RK4_SUBSTEPS,
             splice_corridor_rebuilds: planner::plan::PlanOptions::default().corridor_rebuilds,
+            splice_box_margin_m: SPLICE_INTENDED_BOX_MARGIN_M,
+            splice_max_sqp_iterations: SPLICE_INTENDED_MAX_SQP_ITERATIONS,
         }
     }
 
@@ -216,6 +326,18 @@ impl OcpSplicePlanner {
 /// 1.4 s worse on case 2.
 pub const SPLICE_INTENDED_INTERVALS_PER_S: f64 = 1.0;
 
+/// Extra corridor box margin of the think's intended plan, m. The corridor keeps the disk
+/// centres at the nodes, 0.5-0.7 s apart at [`SPLICE_INTENDED_INTERVALS_PER_S`]; between them
+/// the footprint can cut under the planning clearance margin, which makes the verifier refuse
+/// first attempts. 0.05 and 0.1 m were measured on the think corpus and neither made the plan
+/// cheaper (longer t_f instead; `docs/splice/README.md`), so none is added.
+pub const SPLICE_INTENDED_BOX_MARGIN_M: f64 = 0.0;
+
+/// SQP iteration cap of each OCP of the think's intended plan: the planner's 100. 40 was
+/// measured on the think corpus (a little cheaper, longer t_f in two splices;
+/// `docs/splice/README.md`).
+pub const SPLICE_INTENDED_MAX_SQP_ITERATIONS: usize = 100;
+
 /// Smallest intervals per leg of the think's intended plan (the planner's default is 20, which
 /// over-resolves the short leg to a temporary goal); see [`SPLICE_INTENDED_INTERVALS_PER_S`].
 pub const SPLICE_INTENDED_MIN_INTERVALS: usize = 8;
@@ -239,6 +361,8 @@ impl SplicePlanner for OcpSplicePlanner {
         options.min_intervals = self.splice_min_intervals.clamp(1, options.max_intervals);
         options.corridor_rebuilds = self.splice_corridor_rebuilds;
         options.ocp.rk4_substeps = self.splice_rk4_substeps.max(1);
+        options.corridor.margin_m += self.splice_box_margin_m.max(0.0);
+        options.ocp.max_sqp_iterations = self.splice_max_sqp_iterations.max(1);
         // From the moving vehicle the first leg's first interval holds the original's control:
         // its own step length keeps it feasible (see `OcpOptions::free_boundary_steps`).
         options.ocp.free_boundary_steps = true;
@@ -263,9 +387,75 @@ impl SplicePlanner for OcpSplicePlanner {
         Ok(planner::ocp::solve_connector(&self.vehicle, start, goal, n, &opts)?.trajectory)
     }
 
+    fn candidate_connector(&self, req: &ConnectorRequest<'_>) -> Result<Trajectory, BoxError> {
+        let mut opts = self.connector_options.clone();
+        opts.deadline = req.deadline;
+        if let Some(cap_s) = req.max_duration_s {
+            if self.cap_connectors {
+                if cap_s.is_nan() || cap_s <= 2.0 * opts.t_f_min_s {
+                    return Err(Box::new(ConnectorCannotBeat {
+                        max_duration_s: cap_s,
+                    }));
+                }
+                opts.t_f_max_s = opts.t_f_max_s.min(cap_s);
+            }
+        }
+        let guess = req.guess.filter(|_| self.connector_guess_from_junctions);
+        let Some(guess) = guess else {
+            let guess = planner::ocp::connector_guess(
+                &self.vehicle,
+                &req.start,
+                &req.goal,
+                DEFAULT_CONNECTOR_INTERVALS,
+            );
+            let n = self.connector_nodes.intervals(guess.duration_s());
+            return Ok(planner::ocp::solve_connector(
+                &self.vehicle,
+                req.start,
+                req.goal,
+                n,
+                &opts,
+            )?
+            .trajectory);
+        };
+        // From the junctions' guess first; when it does not converge, the iterations left go to
+        // the planner's own paced guesses.
+        let n = self.connector_nodes.intervals(guess.duration_s());
+        let spec = planner::ocp::OcpSpec {
+            vehicle: &self.vehicle,
+            start: req.start,
+            goal: req.goal,
+            boxes: None,
+            guess,
+            n_intervals: n,
+        };
+        match planner::ocp::sqp::solve_counted(&spec, &opts) {
+            Ok(sol) => Ok(sol.trajectory),
+            Err((planner::ocp::OcpError::NotConverged { .. }, its, _))
+                if its + 5 <= opts.max_sqp_iterations =>
+            {
+                opts.max_sqp_iterations -= its;
+                Ok(
+                    planner::ocp::solve_connector(&self.vehicle, req.start, req.goal, n, &opts)?
+                        .trajectory,
+                )
+            }
+            Err((e, _, _)) => Err(Box::new(e)),
+        }
+    }
+
     fn collision_free(&self, traj: &Trajectory, obstacles: &[Obstacle], bounds: &Bounds) -> bool {
         planner::verify::collision_free(traj, &self.vehicle, obstacles, bounds)
     }
+}
+
+/// A connector refused before solving: the most it may last to beat the best candidate is too
+/// short for any OCP.
+#[derive(Debug, thiserror::Error)]
+#[error("connector cannot beat the best candidate (it would have to last at most {max_duration_s:.3} s)")]
+pub struct ConnectorCannotBeat {
+    /// The duration cap, s.
+    pub max_duration_s: f64,
 }
 
 /// A stand-in planner for unit tests: straight-line interpolation of the full state, double
@@ -399,6 +589,104 @@ pub(crate) mod test_support {
 #[cfg(test)]
 mod real_tests {
     use super::*;
+
+    fn moving(x: f64, y: f64, theta: f64) -> FullState {
+        FullState {
+            v_mps: 2.0,
+            ..FullState::at_rest(x, y, theta)
+        }
+    }
+
+    /// An original along y = 0 and an intended that veers left, both at 2 m/s, from x = 0 at
+    /// t = 0 (samples every 0.5 s).
+    fn original_and_intended() -> (Trajectory, Trajectory) {
+        let sample = |t: f64, s: FullState| shared::state::TrajectorySample { t_s: t, state: s };
+        let original = Trajectory {
+            samples: (0..=20)
+                .map(|k| {
+                    let t = 0.5 * k as f64;
+                    sample(t, moving(2.0 * t, 0.0, 0.0))
+                })
+                .collect(),
+        };
+        let intended = Trajectory {
+            samples: (0..=20)
+                .map(|k| {
+                    let t = 0.5 * k as f64;
+                    let th = (0.05 * t).min(0.4);
+                    sample(t, moving(2.0 * t, 0.1 * t * t, th))
+                })
+                .collect(),
+        };
+        (original, intended)
+    }
+
+    #[test]
+    fn the_junction_guess_runs_between_both_junction_states() {
+        let (o, q) = original_and_intended();
+        let g = junction_guess(&o, 2, &q, 10).unwrap();
+        assert_eq!(g.samples[0].state, o.samples[2].state);
+        assert_eq!(g.samples[0].t_s, 0.0);
+        let last = g.samples.last().unwrap();
+        assert_eq!(last.state, q.samples[10].state);
+        assert!((last.t_s - (q.samples[10].t_s - o.samples[2].t_s)).abs() < 1e-12);
+        assert!(g.samples.windows(2).all(|w| w[1].t_s > w[0].t_s));
+        // An intended junction before the original one gives no guess.
+        assert!(junction_guess(&o, 10, &q, 2).is_none());
+        assert!(junction_guess(&o, 99, &q, 2).is_none());
+    }
+
+    #[test]
+    fn a_candidate_connector_from_the_junction_guess_meets_both_states_and_its_cap() {
+        let (o, q) = original_and_intended();
+        let mut p = OcpSplicePlanner::new(VehicleParams::default());
+        p.cap_connectors = true;
+        let (start, goal) = (o.samples[2].state, q.samples[10].state);
+        let g = junction_guess(&o, 2, &q, 10).unwrap();
+        let req = ConnectorRequest {
+            start,
+            goal,
+            guess: Some(&g),
+            max_duration_s: None,
+            deadline: None,
+        };
+        let c = p.candidate_connector(&req).unwrap();
+        for (a, b) in [
+            (c.samples[0].state, start),
+            (c.samples.last().unwrap().state, goal),
+        ] {
+            for (x, y) in a.to_array().iter().zip(b.to_array()) {
+                assert!((x - y).abs() < 1e-6, "{a:?} vs {b:?}");
+            }
+        }
+        // A cap above the connector's duration keeps it; one below gives no longer connector.
+        let t = c.duration_s();
+        let capped = p
+            .candidate_connector(&ConnectorRequest {
+                max_duration_s: Some(t + 0.5),
+                ..req
+            })
+            .unwrap();
+        assert!(capped.duration_s() <= t + 0.5 + 1e-9);
+        match p.candidate_connector(&ConnectorRequest {
+            max_duration_s: Some(0.5 * t),
+            ..req
+        }) {
+            Ok(x) => panic!(
+                "a connector of {} s beat its {} s cap",
+                x.duration_s(),
+                0.5 * t
+            ),
+            Err(e) => eprintln!("capped: {e}"),
+        }
+        let e = p
+            .candidate_connector(&ConnectorRequest {
+                max_duration_s: Some(0.01),
+                ..req
+            })
+            .unwrap_err();
+        assert!(e.downcast_ref::<ConnectorCannotBeat>().is_some(), "{e}");
+    }
 
     #[test]
     fn real_connector_meets_both_full_states() {

@@ -92,6 +92,9 @@ pub fn think<P: SplicePlanner + ?Sized>(
     deadline: Option<Instant>,
     cancelled: &(dyn Fn() -> bool + Sync),
 ) -> Result<ThinkOutput, SpliceError> {
+    // The stages aim at a deadline `FINISH_RESERVE` early, so that a think out of time still
+    // hands its best verified candidate back before the job's deadline.
+    let deadline = deadline.map(|d| d.checked_sub(FINISH_RESERVE).unwrap_or(d));
     let t_intended = Instant::now();
     let intended = plan_intended(
         planner,
@@ -128,6 +131,11 @@ pub fn think<P: SplicePlanner + ?Sized>(
         selection,
     })
 }
+
+/// How much earlier than the job's deadline the think's stages stop (the intended plan and the
+/// connector OCPs get the earlier instant; selection returns the best verified candidate found
+/// by then): room for the last candidates' collision checks and integration.
+pub const FINISH_RESERVE: Duration = Duration::from_millis(20);
 
 /// Why a job produced nothing to adopt.
 #[derive(Debug, thiserror::Error)]
