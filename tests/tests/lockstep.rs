@@ -347,3 +347,63 @@ obstacles = [
         );
     }
 }
+
+mod released_stick {
+    //! A released stick means no intention: the scripted operator's released-stick noise (sensor
+    //! noise, a resting hand, brushes that cross the deadband) for 60 s gives at most one false
+    //! intention change per minute and no splice.
+
+    use std::path::Path;
+
+    use hir::GaussianHmm;
+    use lockstep::SimOptions;
+    use operator_model::operator::OperatorParams;
+    use session::setup::{setup_case, SetupOptions};
+    use session::SessionPlanner;
+    use shared::force_scale::DEADBAND_N;
+    use shared::record::Record;
+
+    #[test]
+    fn sixty_seconds_released_give_no_splice_and_at_most_one_false_change() {
+        let ws = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+        let model = GaussianHmm::load(ws.join("models/hir_default.toml")).expect("shipped model");
+        let setup = setup_case(&SetupOptions::paper(2)).expect("case 2");
+        let out = lockstep::run(
+            &setup,
+            &model,
+            SessionPlanner::new(setup.config.vehicle),
+            &SimOptions {
+                max_duration_s: 60.0,
+                operator: OperatorParams {
+                    start_delay_s: 1e9,
+                    ..OperatorParams::default()
+                },
+                ..SimOptions::default()
+            },
+        )
+        .expect("lockstep run");
+        let forces: Vec<f64> = out
+            .records
+            .iter()
+            .filter_map(|(_, r)| match r {
+                Record::Operator(c) => Some(c.f1_n.hypot(c.f2_n)),
+                _ => None,
+            })
+            .collect();
+        let above = forces.iter().filter(|&&f| f >= DEADBAND_N).count();
+        assert!(forces.len() > 2500, "{} commands", forces.len());
+        assert!(above > 0, "the noise crosses the deadband sometimes");
+        let changes = out
+            .records
+            .iter()
+            .filter(|(_, r)| matches!(r, Record::IntentionChange(_)))
+            .count();
+        assert!(changes <= 1, "{changes} intention changes in 60 s");
+        let splices = out
+            .records
+            .iter()
+            .filter(|(_, r)| matches!(r, Record::Trajectory(t) if t.reason == "splice"))
+            .count();
+        assert_eq!(splices, 0);
+    }
+}

@@ -8,7 +8,6 @@ use shared::vehicle::VehicleParams;
 use splice::SamplingSettings;
 use tracking::{StopSettings, TrackerGains};
 
-use crate::decoder_input::DecoderInput;
 use crate::SessionError;
 
 /// Intention handling: which changes replan, eq. 18, and how a change that arrives while a job
@@ -159,8 +158,6 @@ pub struct SessionParams {
     pub tracker: TrackerGains,
     /// Intention handling.
     pub intent: IntentParams,
-    /// What the decoder sees of the raw force (deadband, release).
-    pub decoder_input: DecoderInput,
     /// Junction sampling of the splice.
     pub sampling: SamplingSettings,
     /// Think deadline and retries.
@@ -210,7 +207,6 @@ impl SessionParams {
                 "blocked.reaction_allowance_s",
                 self.blocked.reaction_allowance_s,
             ),
-            ("decoder_input.deadband_n", self.decoder_input.deadband_n),
         ];
         for (field, v) in non_negative {
             if !(v.is_finite() && v >= 0.0) {

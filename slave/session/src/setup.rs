@@ -14,7 +14,6 @@ use shared::scenario::{Case, Scenario, ScenarioError};
 use splice::SamplingSettings;
 use tracking::TrackerGains;
 
-use crate::decoder_input::DecoderInput;
 use crate::params::{BlockedPolicy, IntentParams, SessionParams, ThinkPolicy};
 
 /// What to set up.
@@ -168,7 +167,6 @@ pub fn setup_case(o: &SetupOptions) -> Result<CaseSetup, SetupError> {
         command_timeout_ns: config.command_timeout_ns(),
         tracker: TrackerGains::default(),
         intent: IntentParams::for_delays(o.delay_fwd_ms, o.delay_back_ms),
-        decoder_input: DecoderInput::default(),
         sampling: SamplingSettings {
             t_think_s: 1.0,
             ..SamplingSettings::default()
