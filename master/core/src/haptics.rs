@@ -61,7 +61,7 @@ mod tests {
             "-full scale -> -phi_max (right)"
         );
         assert_eq!(admittance(0.0, 0.0, &g), Reference::default());
-        let half = admittance(15.0, 7.5, &g);
+        let half = admittance(10.0, 5.0, &g);
         assert!((half.speed_ref_mps - 1.5).abs() < 1e-12);
         assert!((half.steer_ref_rad - 0.2125).abs() < 1e-12);
     }
