@@ -385,15 +385,26 @@ mod tests {
         let mut op = ScriptedOperator::new(scene(2), OperatorParams::default(), 1);
         let f = run(&mut op, 6.0);
         // Before t0: straight. During the hold: a full sector to the right (the obstacle's
-        // centre is left of the heading, so the right bypass is shorter to the goal on the x axis).
+        // centre is left of the heading, so the right bypass is shorter to the goal on the x axis),
+        // the sector centred at -15 degrees, reached within reaction (0.3 s) + the longest rise
+        // (0.3 s) + half a rise of overshoot correction after t0 = 2 s.
         let during: Vec<f64> = f
             .iter()
-            .filter(|(t, ..)| *t > 2.7 && *t < 3.4)
+            .filter(|(t, ..)| *t > 2.75 && *t < 3.4)
             .map(|(_, f1, f2)| f2.atan2(*f1))
             .collect();
         assert!(!during.is_empty());
+        // The hand's direction noise: wobble 1.5 degrees and force noise across the push
+        // (0.15 N + 3 % of 20 N = 0.75 N, i.e. 0.75 / 20 rad = 2.1 degrees), about 2.6 degrees
+        // (0.045 rad) together: the mean sits inside the sector (-20..-10 degrees), and every
+        // sample stays right of the cruise sector's centre (-5 degrees is more than 3 sigma away).
+        let mean = during.iter().sum::<f64>() / during.len() as f64;
+        assert!(
+            (-20f64.to_radians()..-10f64.to_radians()).contains(&mean),
+            "mean angle {mean}"
+        );
         for a in &during {
-            assert!(*a < -0.2, "angle {a}");
+            assert!(*a < -5f64.to_radians(), "angle {a}");
         }
         let after = f
             .iter()

@@ -357,7 +357,7 @@ mod online {
     fn deadband_spike_and_nan_do_not_trigger_changes() {
         let mut d = decoder();
         let m3 = d.model().states()[3].emission.mean_n();
-        let mut changes = 0;
+        let mut changes = Vec::new();
         for t in 0..300 {
             let x = match t {
                 100 => [40.0, 30.0],      // 40 N-class spike, one sample
@@ -371,9 +371,19 @@ mod online {
             if (200..=240).contains(&t) || t == 150 {
                 assert!(!s.observed);
             }
-            changes += usize::from(s.change.is_some());
+            if (200..=240).contains(&t) {
+                // A released stick is no intention: the release clears the committed one.
+                assert_eq!(s.intention, None, "t = {t}");
+            }
+            if let Some(c) = s.change {
+                changes.push((t, c.from, c.to));
+            }
         }
-        assert_eq!(changes, 1, "only the initial commitment");
+        // The spike and the glitch change nothing: the initial commitment, and the commitment
+        // of the push after the release (from no intention), both to sector 3.
+        assert_eq!(changes.len(), 2, "{changes:?}");
+        assert!(changes[0].0 < 100 && changes[0].1.is_none() && changes[0].2 == 3);
+        assert!(changes[1].0 > 240 && changes[1].1.is_none() && changes[1].2 == 3);
         assert_eq!(d.intention(), Some(3));
         d.reset();
         assert_eq!(d.intention(), None);

@@ -138,6 +138,18 @@ pub enum SessionError {
         /// What is wrong.
         reason: &'static str,
     },
+    /// The model's states lie inside its own feature pipeline's deadband: they describe a
+    /// released stick, and no push the pipeline observes could ever be decoded by them.
+    #[error(
+        "the HMM model's mean force magnitude {model_magnitude_n:.3} N is below the decoder's \
+         deadband {deadband_n:.3} N: no push could ever be decoded"
+    )]
+    ModelBelowDeadband {
+        /// Mean |mu| of the model's states, N.
+        model_magnitude_n: f64,
+        /// The deadband of the model's feature pipeline, N.
+        deadband_n: f64,
+    },
 }
 
 /// Counters of a session.
@@ -229,6 +241,26 @@ impl Session {
     pub fn new(p: SessionParams, model: &GaussianHmm, start_ns: u64) -> Result<Self, SessionError> {
         p.validate()?;
         let decoder = OnlineDecoder::new(model, DecoderOptions::default())?;
+        let states = model.states();
+        let model_magnitude_n = if states.is_empty() {
+            0.0
+        } else {
+            states
+                .iter()
+                .map(|s| {
+                    let m = s.emission.mean_n();
+                    m[0].hypot(m[1])
+                })
+                .sum::<f64>()
+                / states.len() as f64
+        };
+        let deadband_n = model.features().deadband_n;
+        if !(model_magnitude_n.is_finite() && model_magnitude_n >= deadband_n) {
+            return Err(SessionError::ModelBelowDeadband {
+                model_magnitude_n,
+                deadband_n,
+            });
+        }
         let mut known = vec![true; p.obstacles.len()];
         for &i in &p.revealed_at_t0 {
             if let Some(k) = known.get_mut(i) {

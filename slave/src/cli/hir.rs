@@ -617,7 +617,7 @@ mod tests {
         })
     }
 
-    /// What `hir-generate --out PATH --sequences 4 --samples 600 --seed 3` writes.
+    /// Jump-preset data (4 sequences of 600 samples, seed 3) written to `path`.
     fn generate_data(path: &str) {
         let options = GeneratorOptions {
             n_sequences: 4,
