@@ -11,6 +11,7 @@ use shared::config::Config;
 use shared::delay_line::DelayProfile;
 use shared::record::SessionMeta;
 use shared::scenario::{Case, Scenario, ScenarioError};
+use splice::candidates::SamplingRule;
 use splice::SamplingSettings;
 use tracking::TrackerGains;
 
@@ -166,9 +167,26 @@ pub fn setup_case(o: &SetupOptions) -> Result<CaseSetup, SetupError> {
         dt_s: 1.0 / config.rates.slave_hz,
         command_timeout_ns: config.command_timeout_ns(),
         tracker: TrackerGains::default(),
-        intent: IntentParams::for_delays(o.delay_fwd_ms, o.delay_back_ms),
+        intent: {
+            let d = IntentParams::for_delays(o.delay_fwd_ms, o.delay_back_ms);
+            IntentParams {
+                intent_gain_mps_per_n: config.gains.k_f_temp_goal_mps_per_n.unwrap_or_else(|| {
+                    IntentParams::default_k_f(
+                        config.gains.k_f1_mps_per_n,
+                        &scenario.vehicle,
+                        d.min_intent_dt_s,
+                    )
+                }),
+                ..d
+            }
+        },
         sampling: SamplingSettings {
             t_think_s: 1.0,
+            // The live session samples fixed windows: in the lockstep cases 1-3 (seeds 1-5, 0/100/
+            // 300 ms) both rules reach the goal in every run, and fixed windows arrive earlier
+            // (case 2: 22.0 s vs 22.8 s mean, case 3: 24.3 s vs 31.0 s) with a cheaper think
+            // (docs/splice/README.md); the paper's reading is the offline sweep's default.
+            rule: SamplingRule::FixedWindows,
             ..SamplingSettings::default()
         },
         think: ThinkPolicy::default(),
