@@ -15,7 +15,7 @@
 //! k_p1_per_mps = 0.3333     # axis 1 cue position per m/s of vehicle speed
 //! k_p2_per_rad = 1.1765     # axis 2 cue position per rad of steering angle
 //! force_limit_n = 100.0     # |F| above this (or NaN) is rejected
-//! k_f_temp_goal_mps_per_n = 1.32 # k_f of eq. 18; default: a formula of the slave
+//! k_f_temp_goal_mps_per_n = 1.98 # k_f of eq. 18; default: a formula of the slave
 //! [rates]
 //! master_hz = 50.0
 //! slave_hz = 50.0
