@@ -266,7 +266,10 @@ pub struct OcpSplicePlanner {
     /// so this is the only room they leave for tracking error.
     pub connector_clearance_margin_m: f64,
     /// Start each candidate's connector OCP from the junctions' guess ([`junction_guess`]),
-    /// falling back to the planner's own guesses within the same iteration cap.
+    /// falling back to the planner's own guesses within the same iteration cap. Off by
+    /// default: it makes the case-3 splices cheaper (corpus CPU p50 745 -> 614 ms) and shorter,
+    /// but in the lockstep wall scene its connector drives the footprint within 0.05 m of the
+    /// wall (`lockstep::blocked` test), which the planner's own guesses do not.
     pub connector_guess_from_junctions: bool,
     /// Bound each candidate's connector duration by what could still beat the best candidate
     /// ([`ConnectorRequest::max_duration_s`]).
@@ -298,7 +301,7 @@ impl OcpSplicePlanner {
             },
             connector_nodes: ConnectorNodes::DEFAULT,
             connector_clearance_margin_m: 0.0,
-            connector_guess_from_junctions: true,
+            connector_guess_from_junctions: false,
             cap_connectors: false,
             splice_intervals_per_s: SPLICE_INTENDED_INTERVALS_PER_S,
             splice_min_intervals: SPLICE_INTENDED_MIN_INTERVALS,
