@@ -10,12 +10,12 @@
 //! ```toml
 //! seed = 1
 //! [gains]
-//! k_f1_mps_per_n = 0.1      # axis 1: speed reference per newton
-//! k_f2_rad_per_n = 0.0283   # axis 2: steering-angle reference per newton
+//! k_f1_mps_per_n = 0.15     # axis 1: speed reference per newton (3 m/s at the 20 N full scale)
+//! k_f2_rad_per_n = 0.0425   # axis 2: steering-angle reference per newton
 //! k_p1_per_mps = 0.3333     # axis 1 cue position per m/s of vehicle speed
 //! k_p2_per_rad = 1.1765     # axis 2 cue position per rad of steering angle
 //! force_limit_n = 100.0     # |F| above this (or NaN) is rejected
-//! k_f_temp_goal_mps_per_n = 1.32 # k_f of eq. 18; default: a formula of the slave
+//! k_f_temp_goal_mps_per_n = 1.98 # k_f of eq. 18; default: a formula of the slave
 //! [rates]
 //! master_hz = 50.0
 //! slave_hz = 50.0
@@ -78,12 +78,14 @@ pub struct Gains {
 }
 
 impl Default for Gains {
-    /// 30 N gives the Table 1 limits (3 m/s, 0.85 rad); the cue spans [-1, 1] over them.
+    /// The full-scale force ([`crate::force_scale::FULL_SCALE_FORCE_N`], 20 N) gives the Table 1
+    /// limits (3 m/s, 0.85 rad); the cue spans [-1, 1] over them.
     fn default() -> Self {
         let v = VehicleParams::default();
+        let full = crate::force_scale::FULL_SCALE_FORCE_N;
         Self {
-            k_f1_mps_per_n: v.v_max_mps / 30.0,
-            k_f2_rad_per_n: v.phi_max_rad / 30.0,
+            k_f1_mps_per_n: v.v_max_mps / full,
+            k_f2_rad_per_n: v.phi_max_rad / full,
             k_p1_per_mps: 1.0 / v.v_max_mps,
             k_p2_per_rad: 1.0 / v.phi_max_rad,
             force_limit_n: 100.0,

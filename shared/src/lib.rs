@@ -12,6 +12,7 @@
 //! - [`config`]: the run configuration (TOML): vehicle, gains, rates, delay profiles, timeouts.
 //! - [`clock`]: the `Clock` trait, the real monotonic clock and the simulated clock.
 //! - [`delay_line`]: the seeded delay / jitter / loss line that holds received samples.
+//! - [`force_scale`]: the joystick's one force scale (full scale, deadband, press threshold).
 //! - [`stats`]: allocation-free histograms and per-cycle logs for the summaries.
 //! - [`record`]: what a session records (payload types, `Record`, the channel table, sinks).
 //!
@@ -22,6 +23,7 @@ pub mod angle;
 pub mod clock;
 pub mod config;
 pub mod delay_line;
+pub mod force_scale;
 pub mod link;
 pub mod link_stats;
 pub mod messages;

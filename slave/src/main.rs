@@ -25,7 +25,7 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
-    /// Human intention recognition: train, decode.
+    /// Human intention recognition: generate, train, decode.
     Hir(cli::hir::Args),
     /// Plan a minimum-time trajectory for a scenario case.
     Plan(cli::plan::Args),

@@ -13,6 +13,7 @@ use operator_model::operator::OperatorParams;
 use session::setup::{setup_case, SetupOptions};
 use session::think_port::{SessionPlanner, SimThink};
 use session::Session;
+use shared::force_scale::FULL_SCALE_FORCE_N;
 use shared::messages::{OperatorCommand, INTENTION_NONE};
 use shared::record::{
     AdoptionReason, FaultCode, IntentionAction, IntentionChangeRec, Record, ThinkJobRec,
@@ -238,7 +239,8 @@ fn drive(
             stamp_ns: now - 100 * MS,
             f1_n: f1,
             f2_n: f2,
-            speed_ref_mps: 0.1 * f1.hypot(f2).min(30.0),
+            // The admittance of the default gains: 3 m/s at the 20 N full scale.
+            speed_ref_mps: 0.15 * f1.hypot(f2).min(FULL_SCALE_FORCE_N),
             ..OperatorCommand::default()
         };
         s.step(now, Some(&cmd), None, &mut think, &mut records);
@@ -246,9 +248,10 @@ fn drive(
     (records, s.stats())
 }
 
+/// A full-scale push toward `alpha_deg` (left positive).
 fn push(alpha_deg: f64) -> (f64, f64) {
     let a = alpha_deg.to_radians();
-    (30.0 * a.cos(), 30.0 * a.sin())
+    (FULL_SCALE_FORCE_N * a.cos(), FULL_SCALE_FORCE_N * a.sin())
 }
 
 #[test]

@@ -5,8 +5,10 @@
 //! `p1 = k_P v`, i.e. the vehicle speed as the slave reported it back through the master), the
 //! three summary JSON files, and the serial link statistics of the master.
 //!
-//! With the default gains, 15 N on axis 1 is a 1.5 m/s speed reference (cue 0.5) and 24 N is
-//! 2.4 m/s (cue 0.8).
+//! With the default gains (`k_F1 = v_max / full scale = 3 m/s / 20 N = 0.15 (m/s)/N`,
+//! `k_P1 = 1 / v_max = 1/3 per m/s`, `shared::force_scale`), 10 N on axis 1 is a
+//! `0.15 * 10 = 1.5 m/s` speed reference (cue `1.5 / 3 = 0.5`) and 16 N is `0.15 * 16 = 2.4 m/s`
+//! (cue `2.4 / 3 = 0.8`).
 //!
 //! Needs the binaries: `cargo build --workspace --bins` first.
 
@@ -229,7 +231,7 @@ fn median_p1(rows: &[(f64, f64, u64)], from_s: f64, to_s: f64) -> f64 {
 fn csv_forces_reach_the_slave_and_the_cue_returns_to_the_emulator() {
     let run = Run::new();
     let csv = run.path("forces.csv");
-    std::fs::write(&csv, "t,f1,f2\n0,15,0\n4.0,15,0\n4.02,24,0\n").expect("csv");
+    std::fs::write(&csv, "t,f1,f2\n0,10,0\n4.0,10,0\n4.02,16,0\n").expect("csv");
     let pre = Prefix::new("hil_csv");
     let emu = run.emulator(9.0, &["--csv", csv.to_str().expect("utf-8 path")]);
     let slave = run.slave(&pre, 8.5);
@@ -246,12 +248,12 @@ fn csv_forces_reach_the_slave_and_the_cue_returns_to_the_emulator() {
     assert_eq!(u(link, &["disconnects"]), 0, "{link}");
     assert!(f(link, &["sample_age_ms", "p99"]) < 60.0, "{link}");
     let rows = run.commands();
-    // 15 N -> 1.5 m/s -> cue 0.5; then 24 N -> 2.4 m/s -> cue 0.8 (the vehicle speed itself,
-    // reported by the slave and mapped back by the master)
+    // 10 N -> 0.15 * 10 = 1.5 m/s -> cue 0.5; then 16 N -> 2.4 m/s -> cue 0.8 (the vehicle speed
+    // itself, reported by the slave and mapped back by the master)
     let before = median_p1(&rows, 3.0, 4.0);
     let after = median_p1(&rows, 6.0, 7.5);
-    assert!((before - 0.5).abs() < 0.06, "cue at 15 N: {before}");
-    assert!((after - 0.8).abs() < 0.06, "cue at 24 N: {after}");
+    assert!((before - 0.5).abs() < 0.06, "cue at 10 N: {before}");
+    assert!((after - 0.8).abs() < 0.06, "cue at 16 N: {after}");
     let e = run.json("emu.json");
     assert!(u(&e, &["commands_received"]) >= 300, "{e}");
     assert!(u(&e, &["cue_round_trip_us", "count"]) >= 250, "{e}");
@@ -267,7 +269,7 @@ fn garbage_and_crc_errors_are_counted_while_the_master_keeps_50_hz() {
         8.0,
         &[
             "--profile",
-            "constant:15,0",
+            "constant:10,0",
             "--garbage-bytes-per-s",
             "3000",
             "--corrupt-crc-prob",
@@ -306,7 +308,7 @@ fn garbage_and_crc_errors_are_counted_while_the_master_keeps_50_hz() {
     assert!(u(link, &["frames_lost"]) >= 5, "{link}");
     let e = run.json("emu.json");
     assert!(u(&e, &["injected", "garbage_bytes"]) >= 10_000, "{e}");
-    // the forces still get through and the vehicle answers: cue ~0.5 at the end
+    // the forces still get through and the vehicle answers: 10 N -> 1.5 m/s, cue ~0.5 at the end
     let rows = run.commands();
     let last = rows.last().expect("commands").0;
     let p1 = median_p1(&rows, last - 1.5, last + 0.1);
@@ -317,12 +319,13 @@ fn garbage_and_crc_errors_are_counted_while_the_master_keeps_50_hz() {
 fn unplugging_the_joystick_stops_the_vehicle_and_replugging_recovers() {
     let run = Run::new();
     let pre = Prefix::new("hil_unplug");
-    // up 0..3.5 s, unplugged 3.5..6.0 s (new pty, symlink re-pointed), up again until 11 s
+    // 10 N -> 1.5 m/s (cue 0.5); up 0..3.5 s, unplugged 3.5..6.0 s (new pty, symlink re-pointed),
+    // up again until 11 s
     let emu = run.emulator(
         11.0,
         &[
             "--profile",
-            "constant:15,0",
+            "constant:10,0",
             "--disconnect-at-s",
             "3.5",
             "--reconnect-after-s",

@@ -101,11 +101,13 @@ fn the_injected_delay_delays_the_vehicle_and_the_cue() {
         (180.0..=240.0).contains(&lag_ms),
         "vehicle starts {lag_ms} ms later"
     );
-    // The cue follows the vehicle speed: 1 m/s at k_P = 1/3 -> 1/3 at steady state.
+    // 10 N forward at k_F1 = v_max / full scale = 3 m/s / 20 N = 0.15 (m/s)/N is a 1.5 m/s
+    // reference, which the vehicle reaches; the cue follows the vehicle speed at
+    // k_P1 = 1 / v_max = 1/3 per m/s: 1.5 / 3 = 0.5 at steady state.
     let (p1, _) = *slow.cues.last().unwrap();
-    assert!((p1 - 1.0 / 3.0).abs() < 1e-6, "cue {p1}");
+    assert!((p1 - 0.5).abs() < 1e-6, "cue {p1}");
     let last = slow.states.last().unwrap();
-    assert!((last.state.v_mps - 1.0).abs() < 1e-9 && last.state.phi_rad > 0.0);
+    assert!((last.state.v_mps - 1.5).abs() < 1e-9 && last.state.phi_rad > 0.0);
 }
 
 // ---- The wired session's stop before an obstacle that blocks its trajectory. ----
@@ -348,5 +350,70 @@ obstacles = [
             (last.state.x_m - 14.0).hypot(last.state.y_m) < 0.5,
             "goal not reached: {last:?}"
         );
+    }
+}
+
+mod released_stick {
+    //! A released stick means no intention: the scripted operator's released-stick noise (sensor
+    //! noise, a resting hand, brushes that cross the deadband) for 60 s gives at most one false
+    //! intention change per minute and no splice.
+
+    use std::path::Path;
+
+    use hir::GaussianHmm;
+    use lockstep::SimOptions;
+    use operator_model::operator::OperatorParams;
+    use session::setup::{setup_case, SetupOptions};
+    use session::think_port::SessionPlanner;
+    use shared::force_scale::DEADBAND_N;
+    use shared::record::{AdoptionReason, Record};
+
+    #[test]
+    fn sixty_seconds_released_give_no_splice_and_at_most_one_false_change() {
+        let ws = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+        let model = GaussianHmm::load(ws.join("models/hir_default.toml")).expect("shipped model");
+        // Case 1: nothing is revealed, so any replacement trajectory would come from a
+        // (false) intention, not from the blocked-trajectory fallback.
+        let setup = setup_case(&SetupOptions::paper(1)).expect("case 1");
+        let out = lockstep::run(
+            &setup,
+            &model,
+            SessionPlanner::new(setup.config.vehicle),
+            &SimOptions {
+                max_duration_s: 60.0,
+                operator: OperatorParams {
+                    start_delay_s: 1e9,
+                    ..OperatorParams::default()
+                },
+                ..SimOptions::default()
+            },
+        )
+        .expect("lockstep run");
+        let forces: Vec<f64> = out
+            .records
+            .iter()
+            .filter_map(|(_, r)| match r {
+                Record::Operator(c) => Some(c.f1_n.hypot(c.f2_n)),
+                _ => None,
+            })
+            .collect();
+        let above = forces.iter().filter(|&&f| f >= DEADBAND_N).count();
+        assert!(forces.len() > 2500, "{} commands", forces.len());
+        assert!(above > 0, "the noise crosses the deadband sometimes");
+        let changes = out
+            .records
+            .iter()
+            .filter(|(_, r)| matches!(r, Record::IntentionChange(_)))
+            .count();
+        assert!(out.duration_s >= 59.0, "ran {} s", out.duration_s);
+        assert!(changes <= 1, "{changes} intention changes in 60 s");
+        let splices = out
+            .records
+            .iter()
+            .filter(
+                |(_, r)| matches!(r, Record::Trajectory(t) if t.reason != AdoptionReason::Initial),
+            )
+            .count();
+        assert_eq!(splices, 0);
     }
 }

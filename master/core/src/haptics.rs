@@ -53,14 +53,15 @@ mod tests {
     #[test]
     fn admittance_is_linear_per_axis() {
         let g = Gains::default();
-        let r = admittance(30.0, -30.0, &g);
-        assert!((r.speed_ref_mps - 3.0).abs() < 1e-12, "30 N -> v_max");
+        let full = shared::force_scale::FULL_SCALE_FORCE_N;
+        let r = admittance(full, -full, &g);
+        assert!((r.speed_ref_mps - 3.0).abs() < 1e-12, "full scale -> v_max");
         assert!(
             (r.steer_ref_rad + 0.85).abs() < 1e-12,
-            "-30 N -> -phi_max (right)"
+            "-full scale -> -phi_max (right)"
         );
         assert_eq!(admittance(0.0, 0.0, &g), Reference::default());
-        let half = admittance(15.0, 7.5, &g);
+        let half = admittance(10.0, 5.0, &g);
         assert!((half.speed_ref_mps - 1.5).abs() < 1e-12);
         assert!((half.steer_ref_rad - 0.2125).abs() < 1e-12);
     }

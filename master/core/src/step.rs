@@ -195,13 +195,13 @@ mod tests {
     #[test]
     fn command_carries_force_admittance_and_sequence() {
         let mut c = core();
-        let (a, _) = c.step(1_000, force(15.0, -3.0), None);
-        let (b, _) = c.step(2_000, force(15.0, -3.0), None);
+        let (a, _) = c.step(1_000, force(10.0, -2.0), None);
+        let (b, _) = c.step(2_000, force(10.0, -2.0), None);
         assert_eq!((a.seq, b.seq), (0, 1));
         assert_eq!(a.stamp_ns, 1_000);
         assert!((a.speed_ref_mps - 1.5).abs() < 1e-12);
         assert!((a.steer_ref_rad + 0.085).abs() < 1e-12);
-        assert_eq!((a.f1_n, a.f2_n), (15.0, -3.0));
+        assert_eq!((a.f1_n, a.f2_n), (10.0, -2.0));
     }
 
     #[test]

@@ -5,7 +5,10 @@
 //! - [`generator`]: the synthetic 8-sector operator that generates labelled force sequences
 //!   (the HMM's training and held-out data) and the Gaussian HMM it samples from.
 //!
+//! - [`hand`]: the human-like hand force model both of them use.
+//!
 //! Both follow the sector model of the intention recognition (`hir`).
 
 pub mod generator;
+pub mod hand;
 pub mod operator;

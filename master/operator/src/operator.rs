@@ -2,14 +2,18 @@
 //! paper's three cases would, from what an operator sees (the delayed vehicle state, the scene,
 //! obstacles revealed at t0), with seeded noise.
 //!
-//! Force model (consistent with the sector model of the HMM, `hir`): the hand force is
-//! `F = |F| (cos alpha, sin alpha)` in the joystick plane, `alpha` measured from axis 1 (push
-//! forward) toward axis 2 (left), inside the +-`fan_half_angle_rad` fan split into `n_sectors`
-//! equal sectors. An intention is a sector: the operator holds the sector's centre angle, plus
-//! low-pass filtered Gaussian noise on both axes (a hand is not a step function).
+//! Force model: the human-like hand of [`crate::hand`] (the one the HMM training data come from)
+//! pushes `F = |F| (cos alpha, sin alpha)` in the joystick plane, `alpha` measured from axis 1
+//! (push forward) toward axis 2 (left), inside the +-`fan_half_angle_rad` fan split into
+//! `n_sectors` equal sectors. An intention is a sector: the operator aims at the sector's centre
+//! angle, and the hand adds its smooth transitions, dips, drift, coloured noise and tremor; before
+//! the first push the stick is released (the hand's released-stick noise).
 //!
 //! Behaviour per case:
-//! - case 1 (supervise): push straight ahead (`alpha = 0`) for the whole run;
+//! - cruise ("straight ahead"): with an even sector count straight ahead is a sector boundary, so
+//!   the operator holds the nearest sector centre on the left (+5 degrees with 8 sectors), as a
+//!   hand with a few degrees of bias does; it is well below the session's replanning angle;
+//! - case 1 (supervise): cruise for the whole run;
 //! - case 2 (obstacle discovered at t0): after `reaction_s`, if the revealed obstacle lies ahead,
 //!   steer toward the side of it that is shorter to the goal (the sector nearest the bearing of a
 //!   bypass point beside the obstacle) for `hold_s`, then push straight again;
@@ -20,11 +24,12 @@
 //! the newest (delayed) vehicle state, [`ScriptedOperator::force_at`] gives the force at a time.
 //! Nothing allocates after construction.
 
+use hir::sectors::sector_of_angle;
 use master_core::force_source::{status, ForceReading, ForceSource, HapticCue};
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
-use rand_distr::{Distribution, StandardNormal};
+use shared::force_scale::FULL_SCALE_FORCE_N;
 use shared::state::FullState;
+
+use crate::hand::{Hand, HandParams, HandTarget};
 
 /// What the operator knows about the scene.
 #[derive(Debug, Clone, PartialEq)]
@@ -44,12 +49,11 @@ pub struct OperatorScene {
 /// Parameters of the scripted operator.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct OperatorParams {
-    /// Magnitude of the hand force, N (30 N = full speed with the default gains).
+    /// Wanted magnitude of the push, N (default: the full scale, 20 N = full speed with the
+    /// default gains: the operator of the paper's cases asks for the vehicle's top speed).
     pub force_n: f64,
-    /// Standard deviation of the hand noise per axis, N.
-    pub noise_std_n: f64,
-    /// Time constant of the noise low-pass, s.
-    pub noise_tau_s: f64,
+    /// The hand (transitions, noise, released stick).
+    pub hand: HandParams,
     /// Time from the event (t0) to the operator's reaction, s.
     pub reaction_s: f64,
     /// How long the operator holds the steering intention, s.
@@ -69,9 +73,8 @@ pub struct OperatorParams {
 impl Default for OperatorParams {
     fn default() -> Self {
         Self {
-            force_n: 30.0,
-            noise_std_n: 0.8,
-            noise_tau_s: 0.15,
+            force_n: FULL_SCALE_FORCE_N,
+            hand: HandParams::default(),
             reaction_s: 0.3,
             hold_s: 1.2,
             fan_half_angle_rad: 40f64.to_radians(),
@@ -129,9 +132,7 @@ pub enum OperatorPhase {
 pub struct ScriptedOperator {
     scene: OperatorScene,
     params: OperatorParams,
-    rng: ChaCha8Rng,
-    noise_std_n: f64,
-    filtered: [f64; 2],
+    hand: Hand,
     last_t_s: Option<f64>,
     view: Option<OperatorView>,
     phase: OperatorPhase,
@@ -160,19 +161,12 @@ fn wrap(a: f64) -> f64 {
 }
 
 impl ScriptedOperator {
-    /// A new operator; `seed` drives the noise.
+    /// A new operator; `seed` drives the hand's noise.
     pub fn new(scene: OperatorScene, params: OperatorParams, seed: u64) -> Self {
-        let noise_std_n = if params.noise_std_n.is_finite() {
-            params.noise_std_n.max(0.0)
-        } else {
-            0.0
-        };
         Self {
             scene,
+            hand: Hand::new(params.hand, seed),
             params,
-            rng: ChaCha8Rng::seed_from_u64(seed),
-            noise_std_n,
-            filtered: [0.0; 2],
             last_t_s: None,
             view: None,
             phase: OperatorPhase::Waiting,
@@ -185,6 +179,23 @@ impl ScriptedOperator {
     /// The current phase.
     pub fn phase(&self) -> OperatorPhase {
         self.phase
+    }
+
+    /// The direction the operator cruises in (see the module doc), rad.
+    pub fn cruise_angle_rad(&self) -> f64 {
+        nearest_sector_centre(0.0, self.params.n_sectors, self.params.fan_half_angle_rad)
+    }
+
+    /// The operator's true intention now: the sector it aims at, `None` while the stick is
+    /// released (the ground truth the decoded intention is scored against).
+    pub fn true_intention(&self) -> Option<usize> {
+        let p = &self.params;
+        let sector = |a: f64| sector_of_angle(a, p.n_sectors.max(1), p.fan_half_angle_rad);
+        match self.phase {
+            OperatorPhase::Waiting => None,
+            OperatorPhase::Cruise => Some(sector(self.cruise_angle_rad())),
+            OperatorPhase::Steer { alpha_rad, .. } => Some(sector(alpha_rad)),
+        }
     }
 
     /// The last haptic cue received.
@@ -264,16 +275,6 @@ impl ScriptedOperator {
         };
         let dt = self.last_t_s.map_or(0.0, |l| (t_s - l).clamp(0.0, 1.0));
         self.last_t_s = Some(t_s);
-        // Low-pass filtered noise (exact discretisation of a first-order lag).
-        if dt > 0.0 {
-            let a = (-dt / p.noise_tau_s.max(1e-3)).exp();
-            let gain = (1.0 - a * a).sqrt();
-            for k in 0..2 {
-                let z: f64 = StandardNormal.sample(&mut self.rng);
-                let w = self.noise_std_n * z;
-                self.filtered[k] = a * self.filtered[k] + gain * w;
-            }
-        }
         // Phase machine.
         if let OperatorPhase::Waiting = self.phase {
             if t_s >= p.start_delay_s {
@@ -307,16 +308,19 @@ impl ScriptedOperator {
                 }
             }
         }
-        let (mag, alpha) = match self.phase {
-            OperatorPhase::Waiting => (0.0, 0.0),
-            OperatorPhase::Cruise => (p.force_n, 0.0),
-            OperatorPhase::Steer { alpha_rad, .. } => (p.force_n, alpha_rad),
+        let target = match self.phase {
+            OperatorPhase::Waiting => None,
+            OperatorPhase::Cruise => Some(HandTarget {
+                magnitude_n: p.force_n,
+                angle_rad: self.cruise_angle_rad(),
+            }),
+            OperatorPhase::Steer { alpha_rad, .. } => Some(HandTarget {
+                magnitude_n: p.force_n,
+                angle_rad: alpha_rad,
+            }),
         };
-        let noise_on = if mag > 0.0 { 1.0 } else { 0.2 };
-        (
-            mag * alpha.cos() + noise_on * self.filtered[0],
-            mag * alpha.sin() + noise_on * self.filtered[1],
-        )
+        let f = self.hand.step(dt, target);
+        (f[0], f[1])
     }
 }
 
@@ -370,8 +374,8 @@ mod tests {
         let mut op = ScriptedOperator::new(scene(1), OperatorParams::default(), 1);
         let f = run(&mut op, 6.0);
         for &(t, f1, f2) in &f {
-            if t > 0.5 {
-                assert!(f1 > 25.0 && f2.abs() < 4.0, "t {t}: {f1} {f2}");
+            if t > 0.7 {
+                assert!(f1 > 15.0 && f2.abs() < 4.0, "t {t}: {f1} {f2}");
             }
         }
     }
@@ -381,15 +385,26 @@ mod tests {
         let mut op = ScriptedOperator::new(scene(2), OperatorParams::default(), 1);
         let f = run(&mut op, 6.0);
         // Before t0: straight. During the hold: a full sector to the right (the obstacle's
-        // centre is left of the heading, so the right bypass is shorter to the goal on the x axis).
+        // centre is left of the heading, so the right bypass is shorter to the goal on the x axis),
+        // the sector centred at -15 degrees, reached within reaction (0.3 s) + the longest rise
+        // (0.3 s) + half a rise of overshoot correction after t0 = 2 s.
         let during: Vec<f64> = f
             .iter()
-            .filter(|(t, ..)| *t > 2.4 && *t < 3.4)
+            .filter(|(t, ..)| *t > 2.75 && *t < 3.4)
             .map(|(_, f1, f2)| f2.atan2(*f1))
             .collect();
         assert!(!during.is_empty());
+        // The hand's direction noise: wobble 1.5 degrees and force noise across the push
+        // (0.15 N + 3 % of 20 N = 0.75 N, i.e. 0.75 / 20 rad = 2.1 degrees), about 2.6 degrees
+        // (0.045 rad) together: the mean sits inside the sector (-20..-10 degrees), and every
+        // sample stays right of the cruise sector's centre (-5 degrees is more than 3 sigma away).
+        let mean = during.iter().sum::<f64>() / during.len() as f64;
+        assert!(
+            (-20f64.to_radians()..-10f64.to_radians()).contains(&mean),
+            "mean angle {mean}"
+        );
         for a in &during {
-            assert!(*a < -0.2, "angle {a}");
+            assert!(*a < -5f64.to_radians(), "angle {a}");
         }
         let after = f
             .iter()
@@ -404,7 +419,7 @@ mod tests {
         let f = run(&mut op, 4.0);
         let a = f
             .iter()
-            .find(|(t, ..)| *t > 2.6)
+            .find(|(t, ..)| *t > 3.0)
             .map(|(_, f1, f2)| f2.atan2(*f1))
             .unwrap_or(0.0);
         // The goal at 45 degrees left is outside the fan: the leftmost sector (35 degrees).

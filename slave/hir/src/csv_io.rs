@@ -1,12 +1,16 @@
 //! Force data files: `seq_id,t_s,f1_n,f2_n[,label]` (CSV with a header; columns found by name, in
 //! any order, extra columns ignored) and the decoder's output `seq_id,t_s,state,sector_deg,posterior,change`.
 //!
+//! A `label` of `-1` marks a sample without intention (the stick released), read as
+//! [`NO_INTENTION`].
+//!
 //! Rows of one sequence must be contiguous and strictly increasing in `t_s`. Every bad row (missing
 //! column, non-numeric, NaN or infinite value, negative label) is an error with its line number.
 
 use std::io::{Read, Write};
 use std::path::Path;
 
+use super::sectors::NO_INTENTION;
 use super::HirError;
 
 /// A force sequence with its ground-truth sector per sample, as [`write_force_csv`] writes it
@@ -19,7 +23,7 @@ pub struct LabelledSequence {
     pub t_s: Vec<f64>,
     /// Forces `[f1, f2]` (N).
     pub forces_n: Vec<[f64; 2]>,
-    /// True sector per sample (0 = rightmost).
+    /// True sector per sample (0 = rightmost; [`NO_INTENTION`] while the stick is released).
     pub labels: Vec<usize>,
 }
 
@@ -141,12 +145,16 @@ pub fn read_force_csv_from(
         let label = match label_col {
             Some(i) => {
                 let s = field(i, "label")?;
-                Some(s.parse::<usize>().map_err(|_| {
-                    err(
-                        line,
-                        format!("`label` = {s:?} is not a non-negative integer"),
-                    )
-                })?)
+                if s == "-1" {
+                    Some(NO_INTENTION)
+                } else {
+                    Some(s.parse::<usize>().map_err(|_| {
+                        err(
+                            line,
+                            format!("`label` = {s:?} is not a non-negative integer or -1"),
+                        )
+                    })?)
+                }
             }
             None => None,
         };
@@ -200,7 +208,11 @@ pub fn write_force_csv(
     writeln!(w, "seq_id,t_s,f1_n,f2_n,label").map_err(io)?;
     for s in sequences {
         for ((t, f), l) in s.t_s.iter().zip(&s.forces_n).zip(&s.labels) {
-            writeln!(w, "{},{:.6},{:.6},{:.6},{}", s.seq_id, t, f[0], f[1], l).map_err(io)?;
+            if *l == NO_INTENTION {
+                writeln!(w, "{},{:.6},{:.6},{:.6},-1", s.seq_id, t, f[0], f[1]).map_err(io)?;
+            } else {
+                writeln!(w, "{},{:.6},{:.6},{:.6},{}", s.seq_id, t, f[0], f[1], l).map_err(io)?;
+            }
         }
     }
     w.flush().map_err(io)

@@ -10,6 +10,7 @@
 use nalgebra::Matrix2;
 use serde::{Deserialize, Serialize};
 
+use super::features::FeatureOptions;
 use super::gaussian::Gaussian2;
 use super::sectors::{clamp_to_fan, force_angle_rad, sector_order, DEFAULT_FAN_HALF_ANGLE_RAD};
 use super::HirError;
@@ -63,6 +64,7 @@ pub struct GaussianHmm {
     states: Vec<HmmState>,
     fan_half_angle_rad: f64,
     training: Option<TrainingInfo>,
+    features: FeatureOptions,
 }
 
 fn check_stochastic(field: &str, v: &[f64]) -> Result<(), HirError> {
@@ -148,6 +150,7 @@ impl GaussianHmm {
             states,
             fan_half_angle_rad,
             training: None,
+            features: FeatureOptions::raw(),
         };
         Ok(model.ordered_by_sector())
     }
@@ -222,6 +225,17 @@ impl GaussianHmm {
     /// Training summary, when the model came from [`super::train`] or a model file that has one.
     pub fn training(&self) -> Option<&TrainingInfo> {
         self.training.as_ref()
+    }
+
+    /// The feature pipeline the model's observations come from (raw forces unless set).
+    pub fn features(&self) -> &FeatureOptions {
+        &self.features
+    }
+
+    /// Sets the feature pipeline the model's observations come from.
+    pub fn with_features(mut self, features: FeatureOptions) -> Self {
+        self.features = features;
+        self
     }
 
     /// Attaches a training summary.
@@ -398,6 +412,7 @@ impl Default for GaussianHmm {
             }],
             fan_half_angle_rad: DEFAULT_FAN_HALF_ANGLE_RAD,
             training: None,
+            features: FeatureOptions::raw(),
         }
     }
 }

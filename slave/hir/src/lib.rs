@@ -49,13 +49,16 @@
 //!
 //! # Modules
 //! - [`error`]: the [`HirError`] enum of this module.
+//! - [`features`]: the one feature pipeline (raw force -> observation, push/no-push decision on
+//!   the raw force) that training, offline decoding and the live session share.
 //! - [`gaussian`]: the 2-D Gaussian emission density (eq. 2).
 //! - [`hmm`]: the [`GaussianHmm`] parameters, validation and the scaled forward-backward pass.
 //! - [`baum_welch`]: training (EM, eq. 8) with initialisation, restarts and convergence control.
 //! - [`bic`]: the BIC sweep over the number of states (eqs. 10-12).
 //! - [`sectors`]: fan geometry and the state-to-sector ordering.
 //! - [`online`]: the allocation-free per-sample decoder and change detector.
-//! - [`metrics`]: accuracy, change-detection latency and false triggers of a decoded stream.
+//! - [`metrics`]: the one set of metrics: state and committed-intention accuracy, latency from
+//!   sector entry, false and missed changes, precision and recall.
 //! - [`model_io`]: the model file (TOML or JSON).
 //! - [`csv_io`]: force CSV files (`seq_id,t_s,f1_n,f2_n[,label]`) with line-numbered errors.
 //!
@@ -66,6 +69,7 @@ pub mod baum_welch;
 pub mod bic;
 pub mod csv_io;
 pub mod error;
+pub mod features;
 pub mod gaussian;
 pub mod hmm;
 pub mod metrics;
@@ -77,5 +81,8 @@ pub use baum_welch::{train, TrainOptions, TrainResult};
 pub use bic::{select_by_bic, BicRow, BicSelection};
 pub use csv_io::LabelledSequence;
 pub use error::HirError;
+pub use features::{Feature, FeatureKind, FeatureOptions, FeaturePipeline};
 pub use hmm::{GaussianHmm, HmmModel, HmmState};
-pub use online::{DecodeStep, DecoderOptions, IntentionChange, OnlineDecoder, StartDistribution};
+pub use online::{
+    DecodeStep, DecodedSequence, DecoderOptions, IntentionChange, OnlineDecoder, StartDistribution,
+};

@@ -2,7 +2,8 @@
 //!
 //! Layout (format `hir-gaussian-hmm/1`): `n_states`, `fan_half_angle_rad`, `pi`, `transitions`
 //! (rows sum to 1, `transitions[i][j] = P(j | i)`), an optional `[training]` table
-//! ([`TrainingInfo`]), an optional `comment`, and one `[[states]]` table per state in sector order
+//! ([`TrainingInfo`]), an optional `[features]` table ([`FeatureOptions`]: the pipeline the
+//! observations come from; absent: raw forces with the default deadband), an optional `comment`, and one `[[states]]` table per state in sector order
 //! with `sector`, `sector_angle_rad`, `sector_angle_deg` (informative), `mean_n = [f1, f2]` and
 //! `covariance_n2 = [[xx, xy], [xy, yy]]`. TOML files may start with `#` comment lines (the training
 //! command is written there). Loading validates everything and names the offending field.
@@ -12,6 +13,7 @@ use std::path::Path;
 use nalgebra::Matrix2;
 use serde::{Deserialize, Serialize};
 
+use super::features::FeatureOptions;
 use super::hmm::{GaussianHmm, TrainingInfo};
 use super::sectors::force_angle_rad;
 use super::HirError;
@@ -36,6 +38,8 @@ struct ModelFile {
     transitions: Vec<Vec<f64>>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     training: Option<TrainingInfo>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    features: Option<FeatureOptions>,
     states: Vec<StateFile>,
 }
 
@@ -153,6 +157,14 @@ impl GaussianHmm {
             covs,
             file.fan_half_angle_rad,
         )?;
+        let model = match file.features {
+            Some(f) => {
+                f.validate()
+                    .map_err(|e| invalid("features".into(), e.to_string()))?;
+                model.with_features(f)
+            }
+            None => model,
+        };
         Ok(match file.training {
             Some(t) => model.with_training(t),
             None => model,
@@ -173,6 +185,7 @@ impl GaussianHmm {
             pi: self.pi().to_vec(),
             transitions: self.transitions(),
             training: self.training().cloned(),
+            features: Some(*self.features()),
             states: self
                 .states()
                 .iter()

@@ -7,19 +7,26 @@
 //! 2. **Online Viterbi**: `delta_t(j) = max_i [delta_{t-1}(i) + ln a_ij] + ln b_j(o_t)` (eq. 13, in
 //!    log space, re-shifted to max 0 every sample) and the back-pointers `psi_t(j)` (eq. 14). The
 //!    decoded state is `argmax_j delta_t(j)`, the end of the most likely path so far.
-//! 3. **Change detector**: a *candidate* is the decoded state when the force magnitude is at least
-//!    [`DecoderOptions::deadband_n`] and it differs from the committed intention. It becomes the
+//! 0. **Features**: the raw force goes through the model's [`FeaturePipeline`] (push/no-push on
+//!    the raw force, then the observation). A released stick clears the committed intention and
+//!    the next push starts from the start distribution again.
+//! 3. **Change detector**: a *candidate* is the decoded state of an observed sample when it differs
+//!    from the committed intention and the force direction is not turning faster than
+//!    [`DecoderOptions::max_turn_rate_rad_per_s`] (a hand in mid-turn passes through the sectors
+//!    between its old and new direction: those are not intentions). It becomes the
 //!    committed intention (an [`IntentionChange`] is emitted) once its filtered posterior has been
 //!    at least [`DecoderOptions::enter_posterior`] for [`DecoderOptions::dwell_samples`] consecutive
 //!    samples while the posterior of the committed intention is at most
 //!    [`DecoderOptions::exit_posterior`] (hysteresis). The very first commitment is emitted with
 //!    `from: None`.
 //!
-//! Forces below the deadband (the operator let go), non-finite forces and forces beyond
-//! [`MAX_ABS_FORCE_N`] carry no information about the sector: for them only the time update runs, the candidate is cleared and no change fires.
+//! Samples the pipeline does not observe (released, inside the deadband, non-finite, beyond
+//! `MAX_ABS_FORCE_N`) carry no information about the sector: for them only the time update runs,
+//! the candidate is cleared and no change fires.
 
-use super::hmm::{argmax, predict, GaussianHmm, MAX_ABS_FORCE_N};
-use super::sectors::force_magnitude_n;
+use super::features::{Feature, FeatureOptions, FeaturePipeline};
+use super::hmm::{argmax, predict, GaussianHmm};
+use super::sectors::force_angle_rad;
 use super::HirError;
 
 /// Distribution of the intention at the first sample of a stream.
@@ -45,8 +52,11 @@ pub struct DecoderOptions {
     pub exit_posterior: f64,
     /// Consecutive samples the candidate must hold before the change fires (>= 1).
     pub dwell_samples: u32,
-    /// Forces weaker than this (N) are treated as "no intention expressed".
-    pub deadband_n: f64,
+    /// Largest turn rate of the observed force direction at which a candidate counts, rad/s
+    /// (infinite: no transition gate).
+    pub max_turn_rate_rad_per_s: f64,
+    /// Sample rate of the stream, Hz (turn rates).
+    pub sample_rate_hz: f64,
 }
 
 impl Default for DecoderOptions {
@@ -55,8 +65,9 @@ impl Default for DecoderOptions {
             start: StartDistribution::Uniform,
             enter_posterior: 0.9,
             exit_posterior: 0.5,
-            dwell_samples: 3,
-            deadband_n: 2.0,
+            dwell_samples: 6,
+            max_turn_rate_rad_per_s: f64::INFINITY,
+            sample_rate_hz: 50.0,
         }
     }
 }
@@ -84,8 +95,19 @@ impl DecoderOptions {
         if self.dwell_samples == 0 {
             return bad("dwell_samples", 0.0, "must be at least 1");
         }
-        if !(self.deadband_n.is_finite() && self.deadband_n >= 0.0) {
-            return bad("deadband_n", self.deadband_n, "must be finite and >= 0");
+        if self.max_turn_rate_rad_per_s.is_nan() || self.max_turn_rate_rad_per_s <= 0.0 {
+            return bad(
+                "max_turn_rate_rad_per_s",
+                self.max_turn_rate_rad_per_s,
+                "must be > 0 (infinite: off)",
+            );
+        }
+        if !(self.sample_rate_hz.is_finite() && self.sample_rate_hz > 0.0) {
+            return bad(
+                "sample_rate_hz",
+                self.sample_rate_hz,
+                "must be finite and > 0",
+            );
         }
         Ok(())
     }
@@ -115,10 +137,25 @@ pub struct DecodeStep {
     pub posterior: f64,
     /// The intention currently committed by the change detector.
     pub intention: Option<usize>,
-    /// Whether this sample was used as an observation (above the deadband and finite).
+    /// Whether this sample was used as an observation (a push, finite).
     pub observed: bool,
+    /// Whether the stick counts as pushed (the pipeline's push/no-push decision).
+    pub pressed: bool,
     /// A change event, when one fired at this sample.
     pub change: Option<IntentionChange>,
+}
+
+/// A whole sequence decoded by [`OnlineDecoder::decode_sequence`].
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct DecodedSequence {
+    /// Viterbi state per sample.
+    pub states: Vec<usize>,
+    /// Committed intention per sample.
+    pub committed: Vec<Option<usize>>,
+    /// Posterior of the Viterbi state per sample.
+    pub posteriors: Vec<f64>,
+    /// Change events as `(sample index, new sector)`.
+    pub events: Vec<(usize, usize)>,
 }
 
 /// Per-sample decoder over a fixed model. All buffers are allocated in [`OnlineDecoder::new`].
@@ -138,15 +175,29 @@ pub struct OnlineDecoder {
     delta_next: Vec<f64>,
     psi: Vec<usize>,
     samples: u64,
+    fresh: bool,
+    pipeline: FeaturePipeline,
+    last_angle_rad: Option<f64>,
     committed: Option<usize>,
     candidate: Option<usize>,
     candidate_count: u32,
 }
 
 impl OnlineDecoder {
-    /// Creates a decoder for `model` (cloned) with the given detector options.
+    /// Creates a decoder for `model` (cloned) with the given detector options and the model's
+    /// feature pipeline.
     pub fn new(model: &GaussianHmm, options: DecoderOptions) -> Result<Self, HirError> {
+        Self::with_features(model, options, *model.features())
+    }
+
+    /// Like [`OnlineDecoder::new`] with another feature pipeline (e.g. a different deadband).
+    pub fn with_features(
+        model: &GaussianHmm,
+        options: DecoderOptions,
+        features: FeatureOptions,
+    ) -> Result<Self, HirError> {
         options.validate()?;
+        let pipeline = FeaturePipeline::new(features)?;
         let n = model.n_states();
         let start = match options.start {
             StartDistribution::Uniform => vec![1.0 / n as f64; n],
@@ -166,6 +217,9 @@ impl OnlineDecoder {
             delta_next: vec![0.0; n],
             psi: vec![0; n],
             samples: 0,
+            fresh: true,
+            pipeline,
+            last_angle_rad: None,
             committed: None,
             candidate: None,
             candidate_count: 0,
@@ -177,6 +231,9 @@ impl OnlineDecoder {
     /// Forgets the stream (start of a new sequence); keeps the model and options.
     pub fn reset(&mut self) {
         self.samples = 0;
+        self.fresh = true;
+        self.pipeline.reset();
+        self.last_angle_rad = None;
         self.committed = None;
         self.candidate = None;
         self.candidate_count = 0;
@@ -202,13 +259,57 @@ impl OnlineDecoder {
         self.committed
     }
 
-    /// Consumes one force sample (N). Never allocates.
+    /// Resets and decodes a whole recorded sequence of raw forces (offline tools and tests).
+    pub fn decode_sequence(&mut self, forces_n: &[[f64; 2]]) -> DecodedSequence {
+        self.reset();
+        let mut out = DecodedSequence {
+            states: Vec::with_capacity(forces_n.len()),
+            committed: Vec::with_capacity(forces_n.len()),
+            posteriors: Vec::with_capacity(forces_n.len()),
+            events: Vec::new(),
+        };
+        for (t, f) in forces_n.iter().enumerate() {
+            let s = self.step(f[0], f[1]);
+            out.states.push(s.state);
+            out.committed.push(s.intention);
+            out.posteriors.push(s.posterior);
+            if let Some(c) = s.change {
+                out.events.push((t, c.to));
+            }
+        }
+        out
+    }
+
+    /// The feature pipeline.
+    pub fn features(&self) -> &FeatureOptions {
+        self.pipeline.options()
+    }
+
+    /// Consumes one raw force sample (N). Never allocates.
     pub fn step(&mut self, f1_n: f64, f2_n: f64) -> DecodeStep {
-        let x = [f1_n, f2_n];
         let n = self.alpha.len();
-        let observed = f1_n.abs() <= MAX_ABS_FORCE_N
-            && f2_n.abs() <= MAX_ABS_FORCE_N
-            && force_magnitude_n(x) >= self.options.deadband_n;
+        let (observed, x) = match self.pipeline.step(f1_n, f2_n) {
+            Feature::Observed(x) => (true, x),
+            Feature::Hold => (false, [0.0; 2]),
+            Feature::Released => {
+                self.committed = None;
+                self.candidate = None;
+                self.candidate_count = 0;
+                self.last_angle_rad = None;
+                self.fresh = true;
+                (false, [0.0; 2])
+            }
+        };
+        let turn_rate = if observed {
+            let a = force_angle_rad(x);
+            let rate = self
+                .last_angle_rad
+                .map_or(0.0, |l| wrap_pi(a - l).abs() * self.options.sample_rate_hz);
+            self.last_angle_rad = Some(a);
+            rate
+        } else {
+            0.0
+        };
         if observed {
             self.model
                 .relative_log_emissions(x, &mut self.log_emissions, &mut self.emissions);
@@ -216,7 +317,8 @@ impl OnlineDecoder {
             self.emissions.iter_mut().for_each(|e| *e = 1.0);
             self.log_emissions.iter_mut().for_each(|e| *e = 0.0);
         }
-        let first = self.samples == 0;
+        let first = self.fresh;
+        self.fresh = false;
         // Forward filter.
         if first {
             self.scratch.copy_from_slice(&self.start_p);
@@ -261,7 +363,8 @@ impl OnlineDecoder {
             *d = if top.is_finite() { dn - top } else { 0.0 };
         }
         let posterior = self.alpha[state];
-        let change = self.detect(observed, state, posterior);
+        let turning = turn_rate > self.options.max_turn_rate_rad_per_s;
+        let change = self.detect(observed && !turning, state, posterior);
         self.samples += 1;
         DecodeStep {
             state,
@@ -269,6 +372,7 @@ impl OnlineDecoder {
             posterior,
             intention: self.committed,
             observed,
+            pressed: self.pipeline.pressed(),
             change,
         }
     }
@@ -307,6 +411,11 @@ impl OnlineDecoder {
         self.candidate_count = 0;
         Some(change)
     }
+}
+
+/// `a` wrapped into `[-pi, pi)`.
+fn wrap_pi(a: f64) -> f64 {
+    (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
 }
 
 #[cfg(test)]

@@ -7,6 +7,9 @@
 /// The paper's steering limit for the intention fan: 40 degrees each side.
 pub const DEFAULT_FAN_HALF_ANGLE_RAD: f64 = 40.0 * std::f64::consts::PI / 180.0;
 
+/// The label of a sample in which the operator expresses no intention (the stick is released).
+pub const NO_INTENTION: usize = usize::MAX;
+
 /// Intention angle of a force: `atan2(f2, f1)` (rad, left positive). Zero force gives 0.
 pub fn force_angle_rad(force_n: [f64; 2]) -> f64 {
     force_n[1].atan2(force_n[0])

@@ -9,8 +9,6 @@
 //!   field there.
 //! - [`think_port`]: the think port with its lockstep ([`think_port::SimThink`]) and deployed
 //!   ([`think_port::WorkerThink`]) implementations, the product planner.
-//! - [`decoder_input`]: raw force -> the decoder's observation (deadband, normalisation,
-//!   release).
 //! - [`control_loop`]: the direct-drive per-cycle step `SlaveCore` (no planner in the loop).
 //! - [`setup`]: one of the paper's cases as session parameters, run configuration and recording
 //!   metadata (lockstep and deployed).
@@ -30,9 +28,9 @@
 //! - **Perception stand-in**: obstacles listed in `revealed_at_t0` are unknown to the slave until
 //!   `t0_s`; the initial plan ignores them; from `t0_s` on every plan and splice avoids them.
 //!   Middle goals (case 3) are likewise announced at `t0_s` and passed to every later think.
-//! - **HIR input** ([`decoder_input`]): the deadband applies to the raw force; a push above it
-//!   reaches the decoder at the model's training magnitude (the intention is the direction,
-//!   the speed the magnitude, eq. 1); a released stick clears the committed intention.
+//! - **HIR input**: the raw force goes to the decoder, whose feature pipeline
+//!   (`hir::features`, the one `slave hir train|decode` use) applies the deadband to the raw
+//!   force and makes the observation; a released stick clears the committed intention.
 //! - **Which changes replan**: a committed intention whose sector angle is at least
 //!   `min_sector_angle_rad` off straight ahead, while a trajectory is being tracked. Pushing
 //!   straight ahead never replans.
@@ -82,7 +80,6 @@
 //!   `t_think` grown (up to `max_budget_s`, at most `max_retries` times per intention change).
 
 pub mod control_loop;
-pub mod decoder_input;
 pub mod params;
 pub mod setup;
 pub mod think_port;
@@ -108,7 +105,6 @@ use vehicle_model::bicycle::BicycleState;
 use vehicle_model::trajectory::Trajectory;
 use vehicle_model::vehicle_sim::{brake, step as vehicle_step};
 
-use crate::decoder_input::Observation;
 use crate::params::{SessionParams, XPrevRule};
 use crate::think_port::{ThinkPort, ThinkProduct};
 use splice::error::error_chain;
@@ -151,8 +147,8 @@ pub enum SessionError {
         /// What is wrong.
         reason: &'static str,
     },
-    /// The model's forces are too weak to be decoded: a push scaled to the model's mean
-    /// magnitude would fall below the decoder's deadband, so no intention could ever be seen.
+    /// The model's states lie inside its own feature pipeline's deadband: they describe a
+    /// released stick, and no push the pipeline observes could ever be decoded by them.
     #[error(
         "the HMM model's mean force magnitude {model_magnitude_n:.3} N is below the decoder's \
          deadband {deadband_n:.3} N: no push could ever be decoded"
@@ -160,7 +156,7 @@ pub enum SessionError {
     ModelBelowDeadband {
         /// Mean |mu| of the model's states, N.
         model_magnitude_n: f64,
-        /// The decoder's deadband, N.
+        /// The deadband of the model's feature pipeline, N.
         deadband_n: f64,
     },
 }
@@ -239,8 +235,6 @@ pub struct Session {
     traj_version: u32,
     tracker: TrackerState,
     decoder: OnlineDecoder,
-    decode_magnitude_n: f64,
-    released_samples: u32,
     last_command: Option<OperatorCommand>,
     last_command_age_ns: Option<u64>,
     /// The round trip the caller measured at the latest step (`Session::step`).
@@ -272,11 +266,9 @@ impl Session {
     /// parameters and the model first.
     pub fn new(p: SessionParams, model: &GaussianHmm, start_ns: u64) -> Result<Self, SessionError> {
         p.validate()?;
-        let options = DecoderOptions::default();
-        let decoder_deadband_n = options.deadband_n;
-        let decoder = OnlineDecoder::new(model, options)?;
+        let decoder = OnlineDecoder::new(model, DecoderOptions::default())?;
         let states = model.states();
-        let decode_magnitude_n = if states.is_empty() {
+        let model_magnitude_n = if states.is_empty() {
             0.0
         } else {
             states
@@ -288,10 +280,11 @@ impl Session {
                 .sum::<f64>()
                 / states.len() as f64
         };
-        if !(decode_magnitude_n.is_finite() && decode_magnitude_n >= decoder_deadband_n) {
+        let deadband_n = model.features().deadband_n;
+        if !(model_magnitude_n.is_finite() && model_magnitude_n >= deadband_n) {
             return Err(SessionError::ModelBelowDeadband {
-                model_magnitude_n: decode_magnitude_n,
-                deadband_n: decoder_deadband_n,
+                model_magnitude_n,
+                deadband_n,
             });
         }
         let mut known = vec![true; p.obstacles.len()];
@@ -316,8 +309,6 @@ impl Session {
             traj_version: 0,
             tracker: TrackerState::default(),
             decoder,
-            decode_magnitude_n,
-            released_samples: 0,
             last_command: None,
             last_command_age_ns: None,
             measured_rtt_ns: None,
@@ -778,24 +769,13 @@ impl Session {
         think: &mut dyn ThinkPort,
         sink: &mut dyn RecordSink,
     ) {
-        let obs = self
-            .p
-            .decoder_input
-            .observe(c.f1_n, c.f2_n, self.decode_magnitude_n);
-        self.released_samples = match obs {
-            Observation::Released => self.released_samples.saturating_add(1),
-            Observation::Push(_) => 0,
-        };
-        let [f1, f2] = obs.force_n();
-        let d = self.decoder.step(f1, f2);
-        if self.released_samples >= self.p.decoder_input.release_samples
-            && self.decoder.intention().is_some()
-        {
-            // The operator let go: no intention is expressed any more.
-            self.decoder.reset();
+        let committed_before = self.decoder.intention();
+        let d = self.decoder.step(c.f1_n, c.f2_n);
+        if committed_before.is_some() && !d.pressed && d.intention.is_none() {
+            // The operator let go: the pipeline released the push and cleared the intention.
             self.stats.intention_releases += 1;
         }
-        self.intention = self.decoder.intention();
+        self.intention = d.intention;
         sink.record(
             now_ns,
             Record::Intention(IntentionRec {

@@ -8,7 +8,6 @@ use shared::vehicle::VehicleParams;
 use splice::SamplingSettings;
 use tracking::{StopSettings, TrackerGains};
 
-use crate::decoder_input::DecoderInput;
 use crate::SessionError;
 
 /// Which delay is eq. 18's `dt` (see [`IntentParams::dt_rule`]).
@@ -56,7 +55,7 @@ pub struct IntentParams {
     /// Which measured delay is dt (default the round trip).
     pub dt_rule: IntentDelay,
     /// k_f of eq. 18, (m/s)/N (`gains.k_f_temp_goal_mps_per_n` of the run configuration; default
-    /// [`IntentParams::default_k_f`], 1.32 (m/s)/N for Table 1 and the 30 N full scale).
+    /// [`IntentParams::default_k_f`], 1.98 (m/s)/N for Table 1 and the 20 N full scale).
     pub intent_gain_mps_per_n: f64,
     /// Where eq. 18's direction comes from (default the force vector, as written).
     pub direction: splice::temp_goal::Eq18Direction,
@@ -116,7 +115,7 @@ impl IntentParams {
     /// rule of `splice::intended::reachable_via` only lifts weak pushes), and the goal of a full
     /// push lies a vehicle length beyond where the vehicle could stop, so the plan through it
     /// is a manoeuvre rather than a stop. The paper gives no value; the axis-1 admittance gain
-    /// itself (0.1 (m/s)/N) gives 0.6 m for a full push at 0.2 s, below the 2.25 m braking
+    /// itself (0.15 (m/s)/N) gives 0.6 m for a full 20 N push at 0.2 s, below the 2.25 m braking
     /// distance, so the push rule would override eq. 18 for almost every change, and those
     /// goals beside the moving vehicle make the intended plan several times slower (measured
     /// in `docs/splice/README.md`). The reach does not depend on the force scale: a different
@@ -236,8 +235,6 @@ pub struct SessionParams {
     pub tracker: TrackerGains,
     /// Intention handling.
     pub intent: IntentParams,
-    /// What the decoder sees of the raw force (deadband, release).
-    pub decoder_input: DecoderInput,
     /// Junction sampling of the splice.
     pub sampling: SamplingSettings,
     /// Think deadline and retries.
@@ -287,7 +284,6 @@ impl SessionParams {
                 "blocked.reaction_allowance_s",
                 self.blocked.reaction_allowance_s,
             ),
-            ("decoder_input.deadband_n", self.decoder_input.deadband_n),
         ];
         for (field, v) in non_negative {
             if !(v.is_finite() && v >= 0.0) {
@@ -328,8 +324,10 @@ mod tests {
             assert!((0.2 * k_f * full_scale_n - reach).abs() < 1e-12);
         }
         let d = IntentParams::default();
+        // The 20 N full scale: k_f1 = 3 m/s / 20 N = 0.15 (m/s)/N, the reach b(v_max) + margin +
+        // length = 7.94 m, k_f = 0.15 * 7.94 / (3 * 0.2) = 1.985 (m/s)/N.
         assert!(
-            (d.intent_gain_mps_per_n - 1.3232).abs() < 1e-3,
+            (d.intent_gain_mps_per_n - 1.9848).abs() < 1e-3,
             "{}",
             d.intent_gain_mps_per_n
         );

@@ -15,7 +15,6 @@ use splice::candidates::SamplingRule;
 use splice::SamplingSettings;
 use tracking::TrackerGains;
 
-use crate::decoder_input::DecoderInput;
 use crate::params::{BlockedPolicy, IntentParams, SessionParams, ThinkPolicy};
 
 /// What to set up.
@@ -181,7 +180,6 @@ pub fn setup_case(o: &SetupOptions) -> Result<CaseSetup, SetupError> {
                 ..d
             }
         },
-        decoder_input: DecoderInput::default(),
         sampling: SamplingSettings {
             t_think_s: 1.0,
             // The live session samples fixed windows: in the lockstep cases 1-3 (seeds 1-5, 0/100/

@@ -10,7 +10,7 @@
 //! start node than its braking distance plus [`PUSH_MARGIN_M`] is pushed along the operator's
 //! direction to that reach instead of being dropped ([`reachable_via`] states the rule; the
 //! outcome is [`ViaAdjustment`], written to `splice.json`). This push is a safety rule of ours, not
-//! the paper's: with the paper's gains eq. 18's reach (`0.2 s x 0.1 (m/s)/N x 30 N = 0.6 m`) is
+//! the paper's: with the paper's gains eq. 18's reach (`0.2 s x 0.15 (m/s)/N x 20 N = 0.6 m`, the axis-1 admittance gain at the full scale) is
 //! below the 2.25 m braking distance at `v_max`, so it overrides eq. 18 whenever the vehicle
 //! moves fast (the session counts it, `IntentionChangeRec::eq18_pushed`). Eq. 18's `X_prev` is
 //! the same node ([`plan_start_pose`]), so the temporary goal is measured from where the plan

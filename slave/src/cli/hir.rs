@@ -1,16 +1,24 @@
-//! The `hir` subcommand of the `slave` binary: human intention recognition tools. (Synthetic
-//! training data come from the operator side's `hir-generate` binary: the vehicle binary does not
-//! carry the operator model.)
+//! The `hir` subcommand of the `slave` binary: human intention recognition tools.
 //!
+//! - `slave hir generate --preset human|jump --out data.csv --sequences 8 --samples 1500 --seed S`
+//!   writes synthetic operator force sequences with ground truth (`seq_id,t_s,f1_n,f2_n,label`,
+//!   label `-1` = stick released) from the operator model (`operator_model::generator`, the hand
+//!   the scripted operator uses).
 //! - `slave hir train --data data.csv --states 2..12 --restarts 5 --seed S --out model.toml
 //!   --bic-csv bic.csv` sweeps the number of states (inclusive range; `8` or `2..=12` work too),
 //!   prints the BIC table, writes it as CSV (`n_states,log_likelihood,kappa,bic,iterations,fit_s`)
 //!   and saves the BIC-optimal model (TOML, or JSON for a `.json` name) with the command in its header;
 //!   `--plot-svg fig.svg` also draws the BIC curve and the chosen Gaussians over the data.
 //! - `slave hir decode --model model.toml --data data.csv --out decoded.csv` decodes every sequence
-//!   online and writes `seq_id,t_s,state,sector_deg,posterior,change`; when the data has a `label`
-//!   column it prints per-sample accuracy, change-detection latency (median, p90) and false triggers
-//!   per minute.
+//!   online (through the model's feature pipeline, as the live session does) and writes
+//!   `seq_id,t_s,state,sector_deg,posterior,change`; when the data has a `label` column it prints
+//!   the metrics of `hir::metrics`: Viterbi state accuracy, committed-intention accuracy (settled
+//!   and strict), latency from sector entry (median, p90), missed changes, false changes per
+//!   minute with the matching window, precision and recall.
+//!
+//! `train` fits the model to the observations of the feature pipeline (`--features direction`
+//! by default: the force direction at a fixed magnitude; pushes only, split at releases) and
+//! stores the pipeline in the model file.
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -19,10 +27,15 @@ use anyhow::{bail, Context};
 use clap::{Parser, Subcommand};
 use hir::baum_welch::TrainOptions;
 use hir::bic::{select_by_bic, BicSelection};
-use hir::csv_io::{read_force_csv, write_decoded_csv, DecodedRow, RecordedSequence};
-use hir::metrics::{evaluate, DecodeMetrics, ScoredSequence};
-use hir::online::{DecoderOptions, OnlineDecoder, StartDistribution};
+use hir::csv_io::{
+    read_force_csv, write_decoded_csv, write_force_csv, DecodedRow, RecordedSequence,
+};
+use hir::features::{FeatureKind, FeatureOptions, FeaturePipeline};
+use hir::metrics::{evaluate, DecodeMetrics, MetricOptions, ScoredSequence};
+use hir::online::{DecodedSequence, DecoderOptions, OnlineDecoder, StartDistribution};
+use hir::sectors::NO_INTENTION;
 use hir::GaussianHmm;
+use operator_model::generator::{GeneratorOptions, GeneratorPreset, HumanOptions};
 use report::hir_figure::write_hir_figure;
 
 /// Arguments of the `hir` subcommand.
@@ -36,10 +49,127 @@ pub struct Args {
 /// The `hir` tools.
 #[derive(Debug, Subcommand)]
 pub enum HirCommand {
+    /// Generate synthetic operator force sequences with ground-truth intentions.
+    Generate(GenerateArgs),
     /// Train Gaussian HMMs over a range of state counts and keep the BIC-optimal one.
     Train(TrainArgs),
     /// Decode force sequences online with a trained model.
     Decode(DecodeArgs),
+}
+
+/// The generator presets.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Preset {
+    /// Human-like hand: smooth turns, dips, overshoot, drift, coloured noise, tremor, pauses.
+    Human,
+    /// Jumps between sectors at a constant push with white noise (exactly a Gaussian HMM).
+    Jump,
+}
+
+/// Options of `hir generate`.
+#[derive(Debug, Parser)]
+pub struct GenerateArgs {
+    /// Which operator model.
+    #[arg(long, value_enum, default_value = "human")]
+    pub preset: Preset,
+    /// Output CSV file.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Number of sequences.
+    #[arg(long, default_value_t = 8)]
+    pub sequences: usize,
+    /// Samples per sequence.
+    #[arg(long, default_value_t = 1500)]
+    pub samples: usize,
+    /// Random seed.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Number of intention sectors.
+    #[arg(long, default_value_t = 8)]
+    pub sectors: usize,
+    /// Sample rate (Hz).
+    #[arg(long, default_value_t = 50.0)]
+    pub rate_hz: f64,
+    /// Half angle of the intention fan (deg).
+    #[arg(long, default_value_t = 40.0)]
+    pub fan_half_angle_deg: f64,
+    /// Jump preset: push magnitude (N).
+    #[arg(long, default_value_t = 10.0)]
+    pub force_n: f64,
+    /// Jump preset: noise along the push direction (N, standard deviation).
+    #[arg(long, default_value_t = 1.0)]
+    pub radial_sigma_n: f64,
+    /// Jump preset: noise across the push direction (N, standard deviation).
+    #[arg(long, default_value_t = 0.5)]
+    pub tangential_sigma_n: f64,
+    /// Jump preset: mean time an intention is held (s).
+    #[arg(long, default_value_t = 2.0)]
+    pub mean_dwell_s: f64,
+    /// Jump preset: duration of the direction sweep after a switch (s); 0 = jump.
+    #[arg(long, default_value_t = 0.0)]
+    pub transition_s: f64,
+    /// Human preset: constant bias of every push direction (deg, left positive).
+    #[arg(long, default_value_t = 0.0)]
+    pub direction_bias_deg: f64,
+    /// Human preset: direction wobble of a held push (deg, standard deviation).
+    #[arg(long)]
+    pub angle_noise_deg: Option<f64>,
+}
+
+impl GenerateArgs {
+    /// The preset these options describe.
+    pub fn preset(&self) -> GeneratorPreset {
+        match self.preset {
+            Preset::Jump => GeneratorPreset::Jump(GeneratorOptions {
+                n_sequences: self.sequences,
+                samples_per_sequence: self.samples,
+                sample_rate_hz: self.rate_hz,
+                n_sectors: self.sectors,
+                fan_half_angle_rad: self.fan_half_angle_deg.to_radians(),
+                force_magnitude_n: self.force_n,
+                radial_sigma_n: self.radial_sigma_n,
+                tangential_sigma_n: self.tangential_sigma_n,
+                mean_dwell_s: self.mean_dwell_s,
+                transition_s: self.transition_s,
+            }),
+            Preset::Human => {
+                let mut o = HumanOptions {
+                    n_sequences: self.sequences,
+                    samples_per_sequence: self.samples,
+                    sample_rate_hz: self.rate_hz,
+                    n_sectors: self.sectors,
+                    fan_half_angle_rad: self.fan_half_angle_deg.to_radians(),
+                    ..HumanOptions::default()
+                };
+                o.hand.direction_bias_rad = self.direction_bias_deg.to_radians();
+                if let Some(a) = self.angle_noise_deg {
+                    o.hand.angle_noise_rad = a.to_radians();
+                }
+                GeneratorPreset::Human(Box::new(o))
+            }
+        }
+    }
+}
+
+fn run_generate(a: GenerateArgs) -> anyhow::Result<()> {
+    let seqs = a
+        .preset()
+        .generate(a.seed)
+        .context("generating operator data")?;
+    write_force_csv(&a.out, &seqs)?;
+    let total: usize = seqs.iter().map(|s| s.labels.len()).sum();
+    let changes: usize = seqs
+        .iter()
+        .map(|s| s.labels.windows(2).filter(|w| w[0] != w[1]).count())
+        .sum();
+    println!(
+        "wrote {}: {:?} preset, {} sequences, {total} samples, {changes} label changes (seed {})",
+        a.out.display(),
+        a.preset,
+        seqs.len(),
+        a.seed
+    );
+    Ok(())
 }
 
 /// Options of `hir train`.
@@ -78,6 +208,31 @@ pub struct TrainArgs {
     /// Extra text for the model file header (e.g. how the training data was made).
     #[arg(long)]
     pub comment: Option<String>,
+    /// Observation of a push: `direction` (magnitude-invariant) or `raw` forces.
+    #[arg(long, value_enum, default_value = "direction")]
+    pub features: FeatureArg,
+}
+
+/// The observation the feature pipeline makes of a push.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum FeatureArg {
+    /// The force direction at a fixed magnitude.
+    Direction,
+    /// The raw force.
+    Raw,
+}
+
+impl FeatureArg {
+    /// The pipeline options.
+    pub fn options(self) -> FeatureOptions {
+        match self {
+            Self::Direction => FeatureOptions::default(),
+            Self::Raw => FeatureOptions {
+                kind: FeatureKind::Raw,
+                ..FeatureOptions::default()
+            },
+        }
+    }
 }
 
 /// Options of `hir decode`.
@@ -101,15 +256,21 @@ pub struct DecodeArgs {
     /// Consecutive samples before a change fires.
     #[arg(long, default_value_t = DecoderOptions::default().dwell_samples)]
     pub dwell_samples: u32,
-    /// Force magnitude below which no intention is read (N).
-    #[arg(long, default_value_t = DecoderOptions::default().deadband_n)]
-    pub deadband_n: f64,
+    /// Raw force below which the stick counts as released (N; default: the model's pipeline).
+    #[arg(long)]
+    pub deadband_n: Option<f64>,
+    /// Largest turn rate of the force direction at which a change may commit (deg/s).
+    #[arg(long)]
+    pub max_turn_rate_deg_s: Option<f64>,
     /// Start each sequence from the model's `pi` instead of a uniform distribution.
     #[arg(long)]
     pub start_from_model_pi: bool,
-    /// A change detected later than this after the true change counts as a false trigger (s).
-    #[arg(long, default_value_t = 1.0)]
+    /// Matching window: a change detected later than this after sector entry is a false change (s).
+    #[arg(long, default_value_t = MetricOptions::default().max_latency_s)]
     pub max_latency_s: f64,
+    /// Transition allowance of the settled committed accuracy after sector entry (s).
+    #[arg(long, default_value_t = MetricOptions::default().settle_s)]
+    pub settle_s: f64,
 }
 
 /// An inclusive range of state counts.
@@ -145,13 +306,22 @@ pub fn parse_state_range(s: &str) -> Result<StateRange, String> {
 /// Runs the `hir` subcommand.
 pub fn run(args: Args) -> anyhow::Result<()> {
     match args.command {
+        HirCommand::Generate(a) => run_generate(a),
         HirCommand::Train(a) => run_train(a),
         HirCommand::Decode(a) => run_decode(a),
     }
 }
 
-fn forces(seqs: &[RecordedSequence]) -> Vec<Vec<[f64; 2]>> {
-    seqs.iter().map(|s| s.forces_n.clone()).collect()
+/// The training observations of recorded sequences: the pipeline's runs of pushes.
+fn observations(
+    seqs: &[RecordedSequence],
+    features: FeatureOptions,
+) -> anyhow::Result<Vec<Vec<[f64; 2]>>> {
+    let pipeline = FeaturePipeline::new(features)?;
+    Ok(seqs
+        .iter()
+        .flat_map(|s| pipeline.observation_runs(&s.forces_n, 10))
+        .collect())
 }
 
 fn run_train(a: TrainArgs) -> anyhow::Result<()> {
@@ -159,7 +329,11 @@ fn run_train(a: TrainArgs) -> anyhow::Result<()> {
     if data.is_empty() {
         bail!("{}: no data rows", a.data.display());
     }
-    let seqs = forces(&data);
+    let features = a.features.options();
+    let seqs = observations(&data, features)?;
+    if seqs.is_empty() {
+        bail!("{}: no pushes in the data", a.data.display());
+    }
     let options = TrainOptions {
         max_iterations: a.max_iterations,
         tolerance: a.tolerance,
@@ -191,9 +365,10 @@ fn run_train(a: TrainArgs) -> anyhow::Result<()> {
     if let Some(path) = &a.bic_csv {
         write_bic_csv(path, &sel)?;
     }
+    let model = sel.best.model.clone().with_features(features);
     if let Some(path) = &a.plot_svg {
         let all: Vec<[f64; 2]> = seqs.iter().flatten().copied().collect();
-        write_hir_figure(path, &sel.rows, &sel.best.model, &all)?;
+        write_hir_figure(path, &sel.rows, &model, &all)?;
         println!("figure written to {}", path.display());
     }
     let command = recorded_command(std::env::args().skip(1));
@@ -201,18 +376,20 @@ fn run_train(a: TrainArgs) -> anyhow::Result<()> {
     let comment = format!(
         "Gaussian HMM for human intention recognition (slave::hir), chosen by BIC: N = {}.\n\
          Produced by: {}\n\
-         Training data: {} ({} sequences, {n_samples} samples); log-likelihood {:.3}.",
+         Training data: {} ({} sequences, {} push runs, {n_samples} observed samples, {:?} features); log-likelihood {:.3}.",
         sel.best_n_states,
         command,
         a.data.display(),
+        data.len(),
         seqs.len(),
+        features.kind,
         sel.best.log_likelihood
     );
     let comment = match &a.comment {
         Some(extra) => format!("{comment}\n{extra}"),
         None => comment,
     };
-    sel.best.model.save_with_comment(&a.out, Some(&comment))?;
+    model.save_with_comment(&a.out, Some(&comment))?;
     println!(
         "chosen N = {} (minimum BIC); {} iterations, converged: {}; model written to {}",
         sel.best_n_states,
@@ -292,12 +469,11 @@ fn sample_rate_hz(data: &[RecordedSequence]) -> f64 {
         .unwrap_or(50.0)
 }
 
-/// A change event as `(sample index, new sector)`.
-type ChangeAt = (usize, usize);
-
 fn run_decode(a: DecodeArgs) -> anyhow::Result<()> {
     let model = GaussianHmm::load(&a.model)?;
     let data = read_force_csv(&a.data)?;
+    let rate_hz = sample_rate_hz(&data);
+    let defaults = DecoderOptions::default();
     let options = DecoderOptions {
         start: if a.start_from_model_pi {
             StartDistribution::ModelPi
@@ -307,39 +483,44 @@ fn run_decode(a: DecodeArgs) -> anyhow::Result<()> {
         enter_posterior: a.enter_posterior,
         exit_posterior: a.exit_posterior,
         dwell_samples: a.dwell_samples,
-        deadband_n: a.deadband_n,
+        max_turn_rate_rad_per_s: a
+            .max_turn_rate_deg_s
+            .map_or(defaults.max_turn_rate_rad_per_s, f64::to_radians),
+        sample_rate_hz: rate_hz,
     };
-    let mut decoder = OnlineDecoder::new(&model, options)?;
+    let mut features = *model.features();
+    if let Some(d) = a.deadband_n {
+        features.deadband_n = d;
+        features.press_n = features.press_n.max(d);
+    }
+    let mut decoder = OnlineDecoder::with_features(&model, options, features)?;
     let mut rows = Vec::with_capacity(data.iter().map(|s| s.t_s.len()).sum());
-    let mut decoded: Vec<(Vec<usize>, Vec<ChangeAt>)> = Vec::with_capacity(data.len());
+    let mut decoded: Vec<DecodedSequence> = Vec::with_capacity(data.len());
     for seq in &data {
-        decoder.reset();
-        let mut states = Vec::with_capacity(seq.t_s.len());
-        let mut events = Vec::new();
-        for (t, (&t_s, f)) in seq.t_s.iter().zip(&seq.forces_n).enumerate() {
-            let step = decoder.step(f[0], f[1]);
-            states.push(step.state);
-            if let Some(c) = step.change {
-                events.push((t, c.to));
-            }
+        let d = decoder.decode_sequence(&seq.forces_n);
+        for (t, &t_s) in seq.t_s.iter().enumerate() {
+            let state = d.states[t];
             rows.push(DecodedRow {
                 seq_id: seq.seq_id,
                 t_s,
-                state: step.state,
-                sector_deg: step.sector_angle_rad.to_degrees(),
-                posterior: step.posterior,
-                change: step.change.is_some(),
+                state,
+                sector_deg: model.sector_angle_rad(state).unwrap_or(0.0).to_degrees(),
+                posterior: d.posteriors[t],
+                change: d.events.iter().any(|e| e.0 == t),
             });
         }
-        decoded.push((states, events));
+        decoded.push(d);
     }
     write_decoded_csv(&a.out, &rows)?;
-    let n_events: usize = decoded.iter().map(|d| d.1.len()).sum();
+    let n_events: usize = decoded.iter().map(|d| d.events.len()).sum();
     println!(
-        "decoded {} sequences, {} samples with a {}-state model; {n_events} change events; written to {}",
+        "decoded {} sequences, {} samples with a {}-state model ({:?} features, deadband {} N, press {} N); {n_events} change events; written to {}",
         data.len(),
         rows.len(),
         model.n_states(),
+        features.kind,
+        features.deadband_n,
+        features.press_n,
         a.out.display()
     );
     if data.iter().all(|s| s.labels.is_some()) && !data.is_empty() {
@@ -348,14 +529,17 @@ fn run_decode(a: DecodeArgs) -> anyhow::Result<()> {
             .zip(&decoded)
             .map(|(s, d)| ScoredSequence {
                 labels: s.labels.as_deref().unwrap_or(&[]),
-                decoded: &d.0,
-                events: &d.1,
+                forces_n: &s.forces_n,
+                decoded: &d.states,
+                committed: &d.committed,
+                events: &d.events,
             })
             .collect();
         let max_label = data
             .iter()
             .flat_map(|s| s.labels.iter().flatten())
             .copied()
+            .filter(|&l| l != NO_INTENTION)
             .max()
             .unwrap_or(0);
         if max_label + 1 != model.n_states() {
@@ -365,33 +549,52 @@ fn run_decode(a: DecodeArgs) -> anyhow::Result<()> {
                 model.n_states()
             );
         }
-        print_metrics(&evaluate(&scored, sample_rate_hz(&data), a.max_latency_s));
+        let metric_options = MetricOptions {
+            sample_rate_hz: rate_hz,
+            max_latency_s: a.max_latency_s,
+            settle_s: a.settle_s,
+            n_sectors: max_label + 1,
+            fan_half_angle_rad: model.fan_half_angle_rad(),
+            deadband_n: features.deadband_n,
+        };
+        print_metrics(&evaluate(&scored, &metric_options), &metric_options);
     }
     Ok(())
 }
 
-fn print_metrics(m: &DecodeMetrics) {
+/// Prints the metrics (definitions: `hir::metrics`).
+pub fn print_metrics(m: &DecodeMetrics, o: &MetricOptions) {
     let ms = |v: Option<f64>| v.map_or("n/a".to_string(), |s| format!("{:.0} ms", s * 1e3));
     println!(
-        "per-sample sector accuracy: {:.2} % ({} samples)",
-        m.accuracy * 100.0,
-        m.samples
+        "Viterbi state accuracy (pushed samples): {:.2} % ({} samples, {:.2} min)",
+        m.state_accuracy * 100.0,
+        m.samples,
+        m.duration_min
     );
     println!(
-        "intention changes: {} true, {} detected ({:.1} %), latency median {}, p90 {}",
+        "committed-intention accuracy: settled {:.2} % (transitions left out: decision .. sector entry + {:.0} ms), strict {:.2} %",
+        m.committed_accuracy_settled * 100.0,
+        o.settle_s * 1e3,
+        m.committed_accuracy_strict * 100.0
+    );
+    println!(
+        "intention changes: {} true, {} detected, {} missed ({:.2} %); latency from sector entry median {}, p90 {}",
         m.true_changes,
         m.detected,
-        if m.true_changes > 0 {
-            100.0 * m.detected as f64 / m.true_changes as f64
-        } else {
-            0.0
-        },
+        m.missed,
+        m.missed_fraction() * 100.0,
         ms(m.median_latency_s),
         ms(m.p90_latency_s)
     );
     println!(
-        "false triggers: {} in {:.2} min = {:.2} /min",
-        m.false_triggers, m.duration_min, m.false_triggers_per_min
+        "false changes: {} of {} events in {:.2} min = {:.2} /min (matching window: decision .. sector entry + {:.0} ms); precision {:.3}, recall {:.3}",
+        m.false_changes,
+        m.events,
+        m.duration_min,
+        m.false_changes_per_min,
+        o.max_latency_s * 1e3,
+        m.precision(),
+        m.recall()
     );
 }
 
@@ -414,7 +617,7 @@ mod tests {
         })
     }
 
-    /// What `hir-generate --out PATH --sequences 4 --samples 600 --seed 3` writes.
+    /// Jump-preset data (4 sequences of 600 samples, seed 3) written to `path`.
     fn generate_data(path: &str) {
         let options = GeneratorOptions {
             n_sequences: 4,

@@ -1,0 +1,45 @@
+//! The frozen held-out human-like fixture (`models/fixtures/hir_human_heldout.csv`, made by
+//! `slave hir generate --preset human --sequences 20 --samples 1500 --seed 9001` and committed
+//! before any decoder setting was chosen; never tuned on) decoded by the shipped model with the
+//! default decoder, exactly as `slave hir decode` does.
+//!
+//! The bounds are the measured levels (regression guards), not the targets of the intention
+//! recognition (committed accuracy >= 97 %, p90 latency <= 150 ms, <= 0.5 false changes per
+//! minute, < 2 % missed), which this decoder does not reach on the fixture yet (see
+//! `slave/hir/README.md`).
+
+use std::path::Path;
+
+use hir::csv_io::read_force_csv;
+use hir::metrics::{evaluate, MetricOptions, ScoredSequence};
+use hir::{DecoderOptions, GaussianHmm, OnlineDecoder};
+
+#[test]
+fn shipped_model_on_the_frozen_human_like_fixture() {
+    let ws = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let model = GaussianHmm::load(ws.join("models/hir_default.toml")).unwrap();
+    let data = read_force_csv(ws.join("models/fixtures/hir_human_heldout.csv")).unwrap();
+    assert_eq!(data.len(), 20);
+    let mut d = OnlineDecoder::new(&model, DecoderOptions::default()).unwrap();
+    let decoded: Vec<_> = data
+        .iter()
+        .map(|s| d.decode_sequence(&s.forces_n))
+        .collect();
+    let scored: Vec<ScoredSequence<'_>> = data
+        .iter()
+        .zip(&decoded)
+        .map(|(s, x)| ScoredSequence {
+            labels: s.labels.as_deref().unwrap_or(&[]),
+            forces_n: &s.forces_n,
+            decoded: &x.states,
+            committed: &x.committed,
+            events: &x.events,
+        })
+        .collect();
+    let m = evaluate(&scored, &MetricOptions::default());
+    assert_eq!(m.samples, 30_000);
+    assert!(m.committed_accuracy_settled >= 0.92, "{m:?}");
+    assert!(m.missed_fraction() <= 0.03, "{m:?}");
+    assert!(m.p90_latency_s.unwrap() <= 0.3, "{m:?}");
+    assert!(m.false_changes_per_min <= 25.0, "{m:?}");
+}
