@@ -39,7 +39,7 @@
 //! cap_ms = 450.0               # beyond: every command is stale, the vehicle brakes
 //! [planning]                   # the live session's plans (not `slave plan`)
 //! clearance_margin_m = 0.25            # initial plan, restarts, the think's intended plans
-//! connector_clearance_margin_m = 0.10  # the splice's connectors and candidates
+//! connector_clearance_margin_m = 0.20  # the splice's connectors and candidates
 //! steering_reserve = 0.10              # fraction of phi_max the plans leave to the tracker
 //! ```
 
@@ -162,8 +162,9 @@ pub struct Timeouts {
 /// tracker's feedback no authority to correct a lateral error in that turn. In the lockstep
 /// cases 1-3 at 0, 100 and 300 ms (seeds 1-10, `demo --sim`), planning at the full `phi_max` with
 /// no connector margin gave tracking errors up to 2.2 m and footprint contacts in case 3;
-/// reserving 10 % of `phi_max` and keeping 0.10 m around connectors gave 90 of 90 runs at the
-/// goal with zero contacts. The offline `slave plan` keeps the paper's limits (Table 1) and no
+/// reserving 10 % of `phi_max` and keeping 0.20 m around connectors gave 90 of 90 runs at the
+/// goal with zero contacts. With the operator's intention driving the splices, 0.10 m around
+/// connectors let the footprint touch the revealed obstacle in 5 of 10 case-2 seeds. The offline `slave plan` keeps the paper's limits (Table 1) and no
 /// margin unless asked.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -184,7 +185,7 @@ impl Default for LivePlanning {
     fn default() -> Self {
         Self {
             clearance_margin_m: 0.25,
-            connector_clearance_margin_m: 0.10,
+            connector_clearance_margin_m: 0.20,
             steering_reserve: 0.10,
         }
     }
