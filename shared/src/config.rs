@@ -10,12 +10,12 @@
 //! ```toml
 //! seed = 1
 //! [gains]
-//! k_f1_mps_per_n = 0.1      # axis 1: speed reference per newton
-//! k_f2_rad_per_n = 0.0283   # axis 2: steering-angle reference per newton
+//! k_f1_mps_per_n = 0.15     # axis 1: speed reference per newton (3 m/s at the 20 N full scale)
+//! k_f2_rad_per_n = 0.0425   # axis 2: steering-angle reference per newton
 //! k_p1_per_mps = 0.3333     # axis 1 cue position per m/s of vehicle speed
 //! k_p2_per_rad = 1.1765     # axis 2 cue position per rad of steering angle
 //! force_limit_n = 100.0     # |F| above this (or NaN) is rejected
-//! k_f_temp_goal_mps_per_n = 1.32 # k_f of eq. 18; default: a formula of the slave
+//! k_f_temp_goal_mps_per_n = 1.98 # k_f of eq. 18; default: a formula of the slave
 //! [rates]
 //! master_hz = 50.0
 //! slave_hz = 50.0
@@ -39,7 +39,7 @@
 //! cap_ms = 450.0               # beyond: every command is stale, the vehicle brakes
 //! [planning]                   # the live session's plans (not `slave plan`)
 //! clearance_margin_m = 0.25            # initial plan, restarts, the think's intended plans
-//! connector_clearance_margin_m = 0.10  # the splice's connectors and candidates
+//! connector_clearance_margin_m = 0.20  # the splice's connectors and candidates
 //! steering_reserve = 0.10              # fraction of phi_max the plans leave to the tracker
 //! ```
 
@@ -78,12 +78,14 @@ pub struct Gains {
 }
 
 impl Default for Gains {
-    /// 30 N gives the Table 1 limits (3 m/s, 0.85 rad); the cue spans [-1, 1] over them.
+    /// The full-scale force ([`crate::force_scale::FULL_SCALE_FORCE_N`], 20 N) gives the Table 1
+    /// limits (3 m/s, 0.85 rad); the cue spans [-1, 1] over them.
     fn default() -> Self {
         let v = VehicleParams::default();
+        let full = crate::force_scale::FULL_SCALE_FORCE_N;
         Self {
-            k_f1_mps_per_n: v.v_max_mps / 30.0,
-            k_f2_rad_per_n: v.phi_max_rad / 30.0,
+            k_f1_mps_per_n: v.v_max_mps / full,
+            k_f2_rad_per_n: v.phi_max_rad / full,
             k_p1_per_mps: 1.0 / v.v_max_mps,
             k_p2_per_rad: 1.0 / v.phi_max_rad,
             force_limit_n: 100.0,
@@ -160,8 +162,9 @@ pub struct Timeouts {
 /// tracker's feedback no authority to correct a lateral error in that turn. In the lockstep
 /// cases 1-3 at 0, 100 and 300 ms (seeds 1-10, `demo --sim`), planning at the full `phi_max` with
 /// no connector margin gave tracking errors up to 2.2 m and footprint contacts in case 3;
-/// reserving 10 % of `phi_max` and keeping 0.10 m around connectors gave 90 of 90 runs at the
-/// goal with zero contacts. The offline `slave plan` keeps the paper's limits (Table 1) and no
+/// reserving 10 % of `phi_max` and keeping 0.20 m around connectors gave 90 of 90 runs at the
+/// goal with zero contacts. With the operator's intention driving the splices, 0.10 m around
+/// connectors let the footprint touch the revealed obstacle in 5 of 10 case-2 seeds. The offline `slave plan` keeps the paper's limits (Table 1) and no
 /// margin unless asked.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -182,7 +185,7 @@ impl Default for LivePlanning {
     fn default() -> Self {
         Self {
             clearance_margin_m: 0.25,
-            connector_clearance_margin_m: 0.10,
+            connector_clearance_margin_m: 0.20,
             steering_reserve: 0.10,
         }
     }
