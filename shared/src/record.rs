@@ -131,6 +131,40 @@ fn intention_none() -> u32 {
     crate::messages::INTENTION_NONE
 }
 
+/// The scripted operator's true intention at one master cycle: the ground truth the decoded
+/// intention (`/hir/intention`, `/hir/change`) is scored against (`report::live_intention`).
+/// Written by the lockstep simulation on the master side, once per master cycle, beside the
+/// command that cycle sends; never on the wire.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct IntentionTruthRec {
+    /// Master-side session time, s.
+    pub t_s: f64,
+    /// Monotonic time of the master cycle, ns: the stamp of the command it sent
+    /// (`OperatorCommand::stamp_ns`).
+    pub stamp_ns: u64,
+    /// Sequence number of that command.
+    pub seq: u64,
+    /// The sector the operator aims at ([`crate::messages::INTENTION_NONE`] while the stick is
+    /// released).
+    pub sector: u32,
+}
+
+/// One line of the joystick emulator's truth side log (`joystick-emu --truth-log FILE`, JSON
+/// lines, one per sample tick): the closed-loop scripted operator's true intention when it
+/// produced a force sample. It stays in a file of the run folder, never on the wire.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct IntentionTruthLine {
+    /// Local monotonic time of the sample, ns (`CLOCK_MONOTONIC`: on one host the master's
+    /// command stamps are on the same clock).
+    pub t_ns: u64,
+    /// Stamp of the operator command that carried this sample, ns, when the writer knows it
+    /// (the emulator does not: the master stamps its commands after reading the serial line).
+    #[serde(default)]
+    pub command_stamp_ns: Option<u64>,
+    /// The sector the operator aims at; `null` while the stick is released.
+    pub sector: Option<u32>,
+}
+
 /// A detected intention change.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct IntentionChangeRec {
@@ -512,6 +546,9 @@ channel_table! {
     /// Link statistics of the host's bridge (two hosts).
     LinkStats(LinkStatsRec) => TOPIC_LINK_STATS = "/link/stats", "teleop.LinkStats",
         LinkStatsRec::default();
+    /// The scripted operator's true intention (lockstep), the ground truth of `/hir/intention`.
+    IntentionTruth(IntentionTruthRec) => TOPIC_INTENTION_TRUTH = "/hir/intention_truth",
+        "teleop.IntentionTruth", IntentionTruthRec::default();
 }
 
 /// One channel of a recording: its topic and the JSON Schema of its messages.
@@ -660,7 +697,7 @@ mod tests {
     #[test]
     fn schemas_list_every_serialised_field_with_its_type() {
         let table = channels();
-        assert_eq!(table.len(), 12, "one channel per record kind");
+        assert_eq!(table.len(), 13, "one channel per record kind");
         let schema = |topic: &str| -> serde_json::Value {
             let c = table.iter().find(|c| c.topic == topic).expect(topic);
             serde_json::from_str(&c.schema).expect("valid JSON")
@@ -683,6 +720,9 @@ mod tests {
             schema(TOPIC_THINK_RESULT)["properties"]["adopted"]["type"],
             "boolean"
         );
+        let truth = schema(TOPIC_INTENTION_TRUTH);
+        assert_eq!(truth["properties"]["sector"]["type"], "integer");
+        assert_eq!(truth["properties"]["stamp_ns"]["type"], "integer");
     }
 
     #[test]

@@ -95,6 +95,13 @@ fn case_2_avoids_the_revealed_obstacle_through_a_splice() {
     // adopted splice (continuity checked by `assert_success` through `splice_continuous`).
     assert!(s.think_jobs >= 2, "case 2 must start a think job: {s:#?}");
     assert!(s.replans >= 1, "case 2 must splice: {s:#?}");
+    // The decoded intention against the scripted operator's truth (the lockstep truth channel):
+    // every true change detected, none invented.
+    let live = s.live_intention.as_ref().expect("live intention scored");
+    assert_eq!(live.truth_source, shared::record::TOPIC_INTENTION_TRUTH);
+    assert!(live.true_changes >= 2, "{live:#?}");
+    assert_eq!(live.detected, live.true_changes, "{live:#?}");
+    assert_eq!(live.false_changes, 0, "{live:#?}");
 }
 
 #[test]
@@ -294,5 +301,24 @@ fn case_1_as_real_processes_over_an_emulated_joystick() {
     assert!(
         !run.join("operator_forces.csv").exists(),
         "no replay by default"
+    );
+    // The emulator's truth side log (never on the wire) scores the slave's decoded intention.
+    let truth_lines = tests::num(&emu, "/operator/truth_log_lines").unwrap();
+    assert!(truth_lines > 100.0, "{emu:#}");
+    let live = &s["live_intention"];
+    assert!(
+        live["truth_source"]
+            .as_str()
+            .is_some_and(|p| p.ends_with("intention_truth.jsonl")),
+        "{s:#}"
+    );
+    assert!(tests::num(live, "/samples").unwrap() > 100.0, "{live:#}");
+    assert!(
+        tests::num(live, "/true_changes").unwrap() >= 1.0,
+        "{live:#}"
+    );
+    assert!(
+        tests::num(live, "/recall").unwrap() >= 0.5,
+        "the slave decodes what the operator means: {live:#}"
     );
 }

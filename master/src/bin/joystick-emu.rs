@@ -13,6 +13,10 @@
 //! vehicle state (iceoryx2 `VehicleState`, `--iox-prefix` of master and slave, delayed by
 //! `--delay-ms`) and pushes the way an operator of case N would
 //! (`master::emulator::operator_link`). `--csv` replays recorded forces instead (open loop).
+//! With `--truth-log FILE` the operator's true intention per force sample goes into FILE (JSON
+//! lines `{"t_ns":..,"command_stamp_ns":null,"sector":3}`, `sector` `null` while released; see
+//! `master::emulator::operator_link`), the ground truth `demo` scores the decoded intention
+//! against; it never goes on the wire.
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -22,7 +26,7 @@ use std::sync::Arc;
 use anyhow::{bail, Context, Result};
 use clap::Parser;
 use firmware_proto::Config;
-use master::emulator::operator_link::{OperatorLink, OperatorLinkSpec};
+use master::emulator::operator_link::{OperatorLink, OperatorLinkSpec, TruthLog};
 use master::emulator::{self, DeviceSpec, EmulatorConfig, EndpointSpec, FaultPlan, ForceProfile};
 use operator_model::operator::OperatorParams;
 
@@ -46,6 +50,10 @@ struct Args {
     /// Scenario file of `--operator-case` (default: the built-in copy of `scenarios/paper.toml`).
     #[arg(long, value_name = "FILE")]
     scenario: Option<PathBuf>,
+    /// `--operator-case`: write the operator's true intention per force sample here (JSON
+    /// lines: local monotonic time, command stamp if known, sector or null).
+    #[arg(long, value_name = "FILE", requires = "operator_case")]
+    truth_log: Option<PathBuf>,
     /// Obstacle index (0-based) the operator sees revealed at t0 (repeatable).
     #[arg(long, value_name = "K")]
     reveal: Vec<usize>,
@@ -225,14 +233,26 @@ fn main() -> Result<()> {
                 seed: args.seed,
                 params: OperatorParams::default(),
             })?;
+            let mut truth = args
+                .truth_log
+                .as_deref()
+                .map(TruthLog::create)
+                .transpose()?;
             let summary = emulator::run_with_forces(&emu, &stop, on_path, &mut |_t_s| {
-                link.force(shared::clock::monotonic_ns())
+                let now_ns = shared::clock::monotonic_ns();
+                let f = link.force(now_ns);
+                if let Some(t) = truth.as_mut() {
+                    t.write(now_ns, link.true_intention());
+                }
+                f
             })?;
+            let truth_lines = truth.map(TruthLog::finish).transpose()?;
             let op = serde_json::json!({
                 "case": case_id,
                 "states_seen": link.states_seen(),
                 "session_seen": link.started(),
                 "receive_errors": link.receive_errors(),
+                "truth_log_lines": truth_lines,
             });
             (summary, Some(op))
         }

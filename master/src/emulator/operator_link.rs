@@ -8,7 +8,17 @@
 //! the first operator command, so the first state that applied a command, stamped `s`, gives
 //! the origin `s - forward delay` (master and slave share `CLOCK_MONOTONIC` on one host). Until
 //! then the hand rests (zero force), which is what the operator does before the plan exists.
+//!
+//! The operator knows what it means: [`OperatorLink::true_intention`] gives the sector it aims
+//! at, and [`TruthLog`] writes it per force sample into the truth side log of the run folder
+//! (`joystick-emu --truth-log FILE`): JSON lines of [`IntentionTruthLine`] (`t_ns` the local
+//! monotonic time of the sample, `command_stamp_ns` always `null` here because the master
+//! stamps its command only after reading the sample, `sector` the sector index, 0 = rightmost,
+//! or `null` while the stick is released or the session has not started). The report joins it
+//! by time with the slave's decoded intention (`report::live_intention`); it never goes on the
+//! wire.
 
+use std::io::Write;
 use std::path::PathBuf;
 
 use hsc_ipc::node::{IpcError, IpcNode, LinkReceiver};
@@ -18,6 +28,7 @@ use shared::config::Config;
 use shared::delay_line::DelayProfile;
 use shared::link::VEHICLE_STATE_SERVICE;
 use shared::messages::VehicleState;
+use shared::record::IntentionTruthLine;
 use shared::scenario::{Case, Scenario, ScenarioError};
 
 /// What the closed-loop operator needs.
@@ -55,6 +66,14 @@ pub enum OperatorLinkError {
         prefix: String,
         /// Underlying error.
         source: IpcError,
+    },
+    /// The truth side log could not be created or written.
+    #[error("intention truth log {path}: {source}")]
+    TruthLog {
+        /// File.
+        path: PathBuf,
+        /// Cause.
+        source: std::io::Error,
     },
     /// An option is out of range.
     #[error("operator: {field} = {value}: {message}")]
@@ -179,6 +198,71 @@ impl OperatorLink {
     pub fn started(&self) -> bool {
         self.origin_ns.is_some()
     }
+
+    /// The operator's true intention behind the last force: the sector it aims at, `None`
+    /// while the stick is released or before the session started.
+    pub fn true_intention(&self) -> Option<usize> {
+        self.origin_ns.and(self.operator.true_intention())
+    }
+}
+
+/// The truth side log (see the module doc): one [`IntentionTruthLine`] per force sample,
+/// buffered. A write error is kept (the stick keeps running) and returned by
+/// [`TruthLog::finish`].
+pub struct TruthLog {
+    path: PathBuf,
+    out: std::io::BufWriter<std::fs::File>,
+    lines: u64,
+    error: Option<std::io::Error>,
+}
+
+impl TruthLog {
+    /// Creates (truncates) the log at `path`.
+    pub fn create(path: &std::path::Path) -> Result<Self, OperatorLinkError> {
+        let file = std::fs::File::create(path).map_err(|source| OperatorLinkError::TruthLog {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Ok(Self {
+            path: path.to_path_buf(),
+            out: std::io::BufWriter::new(file),
+            lines: 0,
+            error: None,
+        })
+    }
+
+    /// Appends the truth of the sample taken at monotonic time `t_ns`.
+    pub fn write(&mut self, t_ns: u64, sector: Option<usize>) {
+        if self.error.is_some() {
+            return;
+        }
+        let line = IntentionTruthLine {
+            t_ns,
+            command_stamp_ns: None,
+            sector: sector.map(|s| s as u32),
+        };
+        let result = serde_json::to_writer(&mut self.out, &line)
+            .map_err(std::io::Error::other)
+            .and_then(|()| self.out.write_all(b"\n"));
+        match result {
+            Ok(()) => self.lines += 1,
+            Err(e) => self.error = Some(e),
+        }
+    }
+
+    /// Flushes the log; the number of lines written, or the first write error.
+    pub fn finish(mut self) -> Result<u64, OperatorLinkError> {
+        let result = match self.error.take() {
+            Some(e) => Err(e),
+            None => self.out.flush(),
+        };
+        result
+            .map(|()| self.lines)
+            .map_err(|source| OperatorLinkError::TruthLog {
+                path: self.path.clone(),
+                source,
+            })
+    }
 }
 
 #[cfg(test)]
@@ -196,6 +280,30 @@ mod tests {
         assert_eq!(scene.t0_s, case.t0_s);
         let e = scene_of(case, &[9]).unwrap_err().to_string();
         assert!(e.contains("reveal") && e.contains('9'), "{e}");
+    }
+
+    #[test]
+    fn the_truth_log_writes_one_json_line_per_sample_and_names_a_bad_path() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("intention_truth.jsonl");
+        let mut log = TruthLog::create(&p).unwrap();
+        log.write(10, None);
+        log.write(30, Some(4));
+        assert_eq!(log.finish().unwrap(), 2);
+        let text = std::fs::read_to_string(&p).unwrap();
+        let lines: Vec<IntentionTruthLine> = text
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect();
+        assert_eq!(lines.len(), 2);
+        assert_eq!((lines[0].t_ns, lines[0].sector), (10, None));
+        assert_eq!((lines[1].t_ns, lines[1].sector), (30, Some(4)));
+        assert!(text.starts_with("{\"t_ns\":10,\"command_stamp_ns\":null,\"sector\":null}\n"));
+        let e = TruthLog::create(&dir.path().join("missing/dir/truth.jsonl"))
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(e.contains("missing/dir/truth.jsonl"), "{e}");
     }
 
     #[test]

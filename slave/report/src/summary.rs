@@ -1,6 +1,9 @@
 //! The run summary computed from a recording: goal reached, time, clearance and collisions of
 //! the driven footprint (checked with the planner's independent verifier), limits, replans,
-//! think timings, tracking error, splice continuity.
+//! think timings, tracking error, splice continuity, and the live intention scores against the
+//! operator's true intention (`crate::live_intention`).
+
+use std::path::Path;
 
 use hsc_record::Recording;
 use planner::verify::{verify, VerifyTolerances, Violation};
@@ -8,6 +11,8 @@ use shared::record::{AdoptionReason, FaultCode, TrajectoryRec, VehicleStateRec};
 use shared::scenario::{Obstacle, Pose};
 use shared::state::TrajectorySample;
 use vehicle_model::trajectory::Trajectory;
+
+use crate::live_intention::{score_recording, LiveIntention};
 
 /// A goal counts as reached within this distance of the rear-axle centre, m.
 pub const GOAL_TOLERANCE_M: f64 = 0.5;
@@ -111,6 +116,13 @@ pub struct Summary {
     pub dropped_records: u64,
     /// Vehicle state records.
     pub vehicle_samples: usize,
+    /// The decoded and committed intention scored against the operator's true intention
+    /// (`crate::live_intention`); `None` when it could not be scored (`live_intention_error`).
+    #[serde(default)]
+    pub live_intention: Option<LiveIntention>,
+    /// Why the live intention was not scored (no ground truth, an unreadable truth log, ...).
+    #[serde(default)]
+    pub live_intention_error: Option<String>,
 }
 
 impl Summary {
@@ -144,6 +156,16 @@ impl Summary {
             self.restarts,
             self.time_to_goal_s.unwrap_or(self.duration_s),
         )
+    }
+
+    /// One line of the live intention scores (precision, recall, false changes per minute, ...),
+    /// or why they are missing.
+    pub fn intention_line(&self) -> String {
+        match (&self.live_intention, &self.live_intention_error) {
+            (Some(l), _) => l.line(),
+            (None, Some(e)) => format!("intention: not scored: {e}"),
+            (None, None) => "intention: not scored".into(),
+        }
     }
 }
 
@@ -204,8 +226,16 @@ fn percentile(sorted: &[f64], q: f64) -> Option<f64> {
     sorted.get(i).copied()
 }
 
-/// Computes the summary of a recording.
+/// Computes the summary of a recording, scoring the live intention against the recording's own
+/// `/hir/intention_truth` records (lockstep).
 pub fn summarise(rec: &Recording) -> Summary {
+    summarise_with_truth(rec, None)
+}
+
+/// [`summarise`] with the live intention scored against the truth side log `truth_log` (process
+/// mode: `joystick-emu --truth-log`) when one is given. A missing or malformed log leaves the
+/// rest of the summary intact and says why in `live_intention_error`.
+pub fn summarise_with_truth(rec: &Recording, truth_log: Option<&Path>) -> Summary {
     let meta = &rec.meta;
     let veh = meta.vehicle;
     let states = rec.vehicle_states();
@@ -351,6 +381,7 @@ pub fn summarise(rec: &Recording) -> Summary {
         })
         .last()
         .unwrap_or(0);
+    let live = score_recording(rec, truth_log);
     Summary {
         case_id: meta.case_id,
         seed: meta.seed,
@@ -440,5 +471,7 @@ pub fn summarise(rec: &Recording) -> Summary {
         temp_goal_pushes,
         dropped_records,
         vehicle_samples: states.len(),
+        live_intention: live.as_ref().ok().cloned(),
+        live_intention_error: live.err().map(|e| e.to_string()),
     }
 }

@@ -12,6 +12,10 @@ pub struct Args {
     /// Output directory (default: next to the recording).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Score the live intention against this truth side log (`joystick-emu --truth-log`, JSON
+    /// lines) instead of the recording's `/hir/intention_truth` records.
+    #[arg(long, value_name = "FILE")]
+    pub truth_log: Option<PathBuf>,
 }
 
 /// Runs the `report` subcommand and prints the summary as JSON.
@@ -22,9 +26,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             .map(|p| p.to_path_buf())
             .unwrap_or_else(|| PathBuf::from("."))
     });
-    let report = report::write_report(&args.recording, &out)
+    let options = report::ReportOptions {
+        truth_log: args.truth_log.clone(),
+    };
+    let report = report::write_report_with(&args.recording, &out, &options)
         .with_context(|| format!("cannot report on {}", args.recording.display()))?;
     println!("{}", serde_json::to_string_pretty(&report.summary)?);
+    eprintln!("{}", report.summary.intention_line());
     for f in &report.files {
         eprintln!("wrote {}", f.display());
     }

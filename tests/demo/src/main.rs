@@ -9,9 +9,12 @@
 //! `--help` and the README.
 //!
 //! Every run prints a one-line verdict (`PASS`/`FAIL`: goal reached in position, heading and
-//! speed, and no contact of the driven footprint). Lists run a batch, one run folder each, and
-//! end with the pass table per case and delay: `demo --case 1,2,3 --delay-ms 0,100,300
-//! --seeds 1-10`.
+//! speed, and no contact of the driven footprint) and under it the live intention scores
+//! (`intention: precision .., recall .., false changes per minute, ...`, the decoded intention
+//! against the scripted operator's true intention: the lockstep truth channel, or in process
+//! mode the emulator's truth side log `intention_truth.jsonl` in the run folder). Lists run a
+//! batch, one run folder each, and end with the pass table per case and delay and the pooled
+//! intention table: `demo --case 1,2,3 --delay-ms 0,100,300 --seeds 1-10`.
 
 use std::path::{Path, PathBuf};
 use std::time::{SystemTime, UNIX_EPOCH};
@@ -189,6 +192,7 @@ fn run(args: Args) -> anyhow::Result<()> {
     let batch = specs.len() > 1;
     let mut built = args.no_build;
     let mut results: Vec<(RunSpec, Option<bool>)> = Vec::new();
+    let mut intentions: Vec<(RunSpec, report::live_intention::LiveIntention)> = Vec::new();
     for spec in &specs {
         let outcome = run_one(&args, spec, batch, !built);
         built = true;
@@ -199,7 +203,11 @@ fn run(args: Args) -> anyhow::Result<()> {
                     summary.verdict_line(),
                     spec.delay_ms
                 );
+                println!("  {}", summary.intention_line());
                 results.push((*spec, Some(summary.passed())));
+                if let Some(l) = summary.live_intention {
+                    intentions.push((*spec, l));
+                }
             }
             Err(e) if batch => {
                 println!(
@@ -227,6 +235,41 @@ fn run(args: Args) -> anyhow::Result<()> {
                     r.len(),
                     r.iter().filter(|p| **p == Some(false)).count(),
                     r.iter().filter(|p| p.is_none()).count()
+                );
+            }
+        }
+        println!();
+        println!(
+            "| case | delay each way | runs scored | precision | recall (detected/true) | false \
+             changes/min | missed | latency p50/p90 from sector entry |"
+        );
+        println!("|---|---|---|---|---|---|---|---|");
+        for &case in &args.case {
+            for &delay_ms in &args.delay_ms {
+                let runs: Vec<&report::live_intention::LiveIntention> = intentions
+                    .iter()
+                    .filter(|(s, _)| s.case == case && s.delay_ms == delay_ms)
+                    .map(|(_, l)| l)
+                    .collect();
+                let n = runs.len();
+                let Some(p) = report::live_intention::LiveIntention::pooled(runs) else {
+                    println!("| {case} | {delay_ms} ms | 0 | - | - | - | - | - |");
+                    continue;
+                };
+                let ms = |v: Option<f64>| v.map_or("n/a".into(), |v| format!("{v:.0}"));
+                println!(
+                    "| {case} | {delay_ms} ms | {n} | {:.2} | {:.2} ({}/{}) | {:.2} ({} in {:.1} \
+                     min) | {} | {}/{} ms |",
+                    p.precision,
+                    p.recall,
+                    p.detected,
+                    p.true_changes,
+                    p.false_changes_per_min,
+                    p.false_changes,
+                    p.duration_min,
+                    p.missed,
+                    ms(p.latency_p50_ms),
+                    ms(p.latency_p90_ms),
                 );
             }
         }
@@ -302,6 +345,9 @@ fn run_one(
     println!("run folder: {}", dir.display());
     Ok(report.summary)
 }
+
+/// The emulator's truth side log in a process-mode run folder (`joystick-emu --truth-log`).
+const TRUTH_LOG: &str = "intention_truth.jsonl";
 
 /// Process mode: `slave --session --record`, `joystick-emu` on a pty with the closed-loop
 /// scripted operator (or, with `--replay`, the forces of a lockstep run) and
@@ -400,6 +446,8 @@ fn run_processes(
             a.push("--reveal".into());
             a.push(k.to_string().into());
         }
+        a.push("--truth-log".into());
+        a.push(dir.join(TRUTH_LOG).into_os_string());
         let default_s = match spec.case {
             1 => 20.0,
             2 => 35.0,
@@ -478,7 +526,11 @@ fn run_processes(
             dir.display()
         );
     }
-    let report = report::write_report(&recording, dir)?;
+    // The closed-loop operator's truth side log; a replay has no operator, so no truth.
+    let options = report::ReportOptions {
+        truth_log: (!args.replay).then(|| dir.join(TRUTH_LOG)),
+    };
+    let report = report::write_report_with(&recording, dir, &options)?;
     if !batch {
         println!("{}", serde_json::to_string_pretty(&report.summary)?);
     }

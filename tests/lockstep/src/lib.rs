@@ -4,6 +4,10 @@
 //! threads: the think is computed synchronously by [`SimThink`] and released after a fixed
 //! simulated latency). The same seed gives a bit-identical recording.
 //!
+//! Each master cycle also records the scripted operator's true intention
+//! (`/hir/intention_truth`, stamped like the command the cycle sends), the ground truth the
+//! report scores the decoded intention against.
+//!
 //! The case itself (configuration, session parameters, recording metadata) comes from
 //! `session::setup`; [`operator_scene`] adds what the scripted operator sees of it.
 //!
@@ -23,8 +27,8 @@ use session::think_port::{SimThink, ThinkPort};
 use session::{Session, SessionError};
 use shared::delay_line::DelayLine;
 use shared::delay_line::DelayLineError;
-use shared::messages::{OperatorCommand, VehicleState};
-use shared::record::{LoopStatsRec, Record};
+use shared::messages::{OperatorCommand, VehicleState, INTENTION_NONE};
+use shared::record::{IntentionTruthRec, LoopStatsRec, Record};
 use splice::SplicePlanner;
 
 /// Options of a lockstep run.
@@ -158,6 +162,18 @@ pub fn run_with_think(
         let force = operator.read(now);
         let (cmd, cue) = master.step(now, force, delivered_state.as_ref());
         operator.send_cue(cue, now);
+        // The ground truth beside the command: what the operator meant with this force.
+        records.push((
+            now,
+            Record::IntentionTruth(IntentionTruthRec {
+                t_s: (now - SIM_START_NS) as f64 * 1e-9,
+                stamp_ns: cmd.stamp_ns,
+                seq: cmd.seq,
+                sector: operator
+                    .true_intention()
+                    .map_or(INTENTION_NONE, |k| k as u32),
+            }),
+        ));
         fwd.push(cmd, cmd.stamp_ns);
         // Slave side.
         let mut delivered_cmd = None;
