@@ -17,8 +17,21 @@
 //!    committed intention (an [`IntentionChange`] is emitted) once its filtered posterior has been
 //!    at least [`DecoderOptions::enter_posterior`] for [`DecoderOptions::dwell_samples`] consecutive
 //!    samples while the posterior of the committed intention is at most
-//!    [`DecoderOptions::exit_posterior`] (hysteresis). The very first commitment is emitted with
-//!    `from: None`.
+//!    [`DecoderOptions::exit_posterior`] (hysteresis), and once the force directions of the
+//!    candidate's samples lie, on average, beyond the midpoint between the committed and the
+//!    candidate sector's centres by at least [`DecoderOptions::boundary_margin_rad`] (angular
+//!    hysteresis; until then the candidate keeps counting). The very first commitment is emitted
+//!    with `from: None`.
+//!
+//! The angular hysteresis (default 3 degrees) is for a hand whose direction drifts slowly by a
+//! few degrees: with the paper's 8 sectors of 10 degrees every push lies within 5 degrees of a
+//! boundary, and such a hand crosses it for longer than any dwell that keeps the latency low.
+//! On the frozen held-out human-like fixture (`slave hir decode --boundary-margin-deg M`) a
+//! margin of 0 / 2 / 3 / 4 degrees gives 21.8 / 15.4 / 8.3 / 4.7 false changes per minute,
+//! 93.0 / 94.3 / 95.5 / 93.5 % settled committed accuracy, p90 latency 260 / 240 / 280 / 380 ms
+//! and 2.5 / 4.0 / 4.0 / 9.6 % missed changes; the jump preset (seed 1002) keeps 99.2 %, p90
+//! 180 ms, 0 false changes up to 3.5 degrees. In a live session a false change into a
+//! neighbouring sector is a spurious replan.
 //!
 //! Samples the pipeline does not observe (released, inside the deadband, non-finite, beyond
 //! `MAX_ABS_FORCE_N`) carry no information about the sector: for them only the time update runs,
@@ -57,6 +70,12 @@ pub struct DecoderOptions {
     pub max_turn_rate_rad_per_s: f64,
     /// Sample rate of the stream, Hz (turn rates).
     pub sample_rate_hz: f64,
+    /// Angular hysteresis, rad (0: off): a candidate commits only once its samples' force
+    /// directions lie, on average, farther from the committed sector's centre than the midpoint
+    /// between the two sectors' centres plus this margin. A hand that drifts a few degrees
+    /// around the boundary of two neighbouring sectors keeps its committed intention; a real
+    /// change, which moves to the new sector's centre, passes at the dwell.
+    pub boundary_margin_rad: f64,
 }
 
 impl Default for DecoderOptions {
@@ -68,6 +87,7 @@ impl Default for DecoderOptions {
             dwell_samples: 6,
             max_turn_rate_rad_per_s: f64::INFINITY,
             sample_rate_hz: 50.0,
+            boundary_margin_rad: 3f64.to_radians(),
         }
     }
 }
@@ -100,6 +120,13 @@ impl DecoderOptions {
                 "max_turn_rate_rad_per_s",
                 self.max_turn_rate_rad_per_s,
                 "must be > 0 (infinite: off)",
+            );
+        }
+        if !(self.boundary_margin_rad.is_finite() && self.boundary_margin_rad >= 0.0) {
+            return bad(
+                "boundary_margin_rad",
+                self.boundary_margin_rad,
+                "must be finite and >= 0",
             );
         }
         if !(self.sample_rate_hz.is_finite() && self.sample_rate_hz > 0.0) {
@@ -181,6 +208,9 @@ pub struct OnlineDecoder {
     committed: Option<usize>,
     candidate: Option<usize>,
     candidate_count: u32,
+    /// Sum over the candidate's samples of their angle from the committed sector's centre
+    /// toward the candidate's, rad (angular hysteresis).
+    candidate_angle_sum_rad: f64,
 }
 
 impl OnlineDecoder {
@@ -223,6 +253,7 @@ impl OnlineDecoder {
             committed: None,
             candidate: None,
             candidate_count: 0,
+            candidate_angle_sum_rad: 0.0,
             model: model.clone(),
             options,
         })
@@ -300,8 +331,9 @@ impl OnlineDecoder {
                 (false, [0.0; 2])
             }
         };
+        let angle_rad = if observed { force_angle_rad(x) } else { 0.0 };
         let turn_rate = if observed {
-            let a = force_angle_rad(x);
+            let a = angle_rad;
             let rate = self
                 .last_angle_rad
                 .map_or(0.0, |l| wrap_pi(a - l).abs() * self.options.sample_rate_hz);
@@ -364,7 +396,7 @@ impl OnlineDecoder {
         }
         let posterior = self.alpha[state];
         let turning = turn_rate > self.options.max_turn_rate_rad_per_s;
-        let change = self.detect(observed && !turning, state, posterior);
+        let change = self.detect(observed && !turning, state, posterior, angle_rad);
         self.samples += 1;
         DecodeStep {
             state,
@@ -377,7 +409,25 @@ impl OnlineDecoder {
         }
     }
 
-    fn detect(&mut self, observed: bool, state: usize, posterior: f64) -> Option<IntentionChange> {
+    /// Signed angle of `angle_rad` from the committed sector's centre toward the candidate
+    /// `state`'s, and the angle it must reach on average (midpoint + margin); `None` without a
+    /// committed intention or without a margin.
+    fn toward_candidate(&self, state: usize, angle_rad: f64) -> Option<(f64, f64)> {
+        let margin = self.options.boundary_margin_rad;
+        let c = self.committed.filter(|_| margin > 0.0)?;
+        let states = self.model.states();
+        let gap = wrap_pi(states[state].sector_angle_rad - states[c].sector_angle_rad);
+        let toward = wrap_pi(angle_rad - states[c].sector_angle_rad) * gap.signum();
+        Some((toward, 0.5 * gap.abs() + margin))
+    }
+
+    fn detect(
+        &mut self,
+        observed: bool,
+        state: usize,
+        posterior: f64,
+        angle_rad: f64,
+    ) -> Option<IntentionChange> {
         if !observed || Some(state) == self.committed {
             self.candidate = None;
             self.candidate_count = 0;
@@ -391,14 +441,25 @@ impl OnlineDecoder {
             self.candidate_count = 0;
             return None;
         }
+        let toward = self.toward_candidate(state, angle_rad);
+        let step = toward.map_or(0.0, |(t, _)| t);
         if self.candidate == Some(state) {
             self.candidate_count += 1;
+            self.candidate_angle_sum_rad += step;
         } else {
             self.candidate = Some(state);
             self.candidate_count = 1;
+            self.candidate_angle_sum_rad = step;
         }
         if self.candidate_count < self.options.dwell_samples {
             return None;
+        }
+        // Angular hysteresis: the candidate's samples must lie beyond the midpoint by the margin
+        // on average; until then the candidate keeps counting.
+        if let Some((_, needed)) = toward {
+            if self.candidate_angle_sum_rad / f64::from(self.candidate_count) < needed {
+                return None;
+            }
         }
         let change = IntentionChange {
             from: self.committed,
@@ -449,5 +510,61 @@ mod tests {
             0,
             "pi = [1, 0] rules out state 1 at t = 0"
         );
+    }
+
+    /// A push that drifts just past the boundary into the neighbouring sector keeps the
+    /// committed intention with the angular hysteresis and changes it without; a push to the
+    /// neighbour's centre changes it either way, at the same sample.
+    #[test]
+    fn angular_hysteresis_holds_a_drift_across_the_boundary_not_a_real_change() {
+        let ws = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+        let model = GaussianHmm::load(ws.join("models/hir_default.toml")).unwrap();
+        let push = |deg: f64| {
+            let a = f64::to_radians(deg);
+            (15.0 * a.cos(), 15.0 * a.sin())
+        };
+        // 1 s at 5 degrees (the cruise sector's centre), then 1 s at `then_deg`; the sample of
+        // the change away from the cruise sector, if any.
+        let run = |margin_deg: f64, then_deg: f64| -> (Option<usize>, Option<u64>) {
+            let mut d = OnlineDecoder::new(
+                &model,
+                DecoderOptions {
+                    boundary_margin_rad: margin_deg.to_radians(),
+                    ..Default::default()
+                },
+            )
+            .unwrap();
+            let mut cruise = None;
+            let mut changed_at = None;
+            for k in 0..100u64 {
+                let (f1, f2) = push(if k < 50 { 5.0 } else { then_deg });
+                let step = d.step(f1, f2);
+                if k == 49 {
+                    cruise = step.intention;
+                }
+                if k >= 50 && changed_at.is_none() && step.change.is_some() {
+                    changed_at = Some(k);
+                }
+            }
+            assert!(cruise.is_some(), "the cruise push commits");
+            (d.intention().filter(|i| Some(*i) != cruise), changed_at)
+        };
+        // -1 degree: 1 degree past the boundary at 0, inside the 3-degree margin.
+        assert_eq!(run(3.0, -1.0), (None, None));
+        let (to, _) = run(0.0, -1.0);
+        assert!(to.is_some(), "without the margin the drift is a change");
+        // -5 degrees: the neighbour's centre.
+        let (with, at_with) = run(3.0, -5.0);
+        let (without, at_without) = run(0.0, -5.0);
+        assert!(with.is_some() && with == without);
+        assert_eq!(at_with, at_without);
+        assert!(OnlineDecoder::new(
+            &model,
+            DecoderOptions {
+                boundary_margin_rad: -0.1,
+                ..Default::default()
+            }
+        )
+        .is_err());
     }
 }

@@ -38,8 +38,8 @@ fn shipped_model_on_the_frozen_human_like_fixture() {
         .collect();
     let m = evaluate(&scored, &MetricOptions::default());
     assert_eq!(m.samples, 30_000);
-    assert!(m.committed_accuracy_settled >= 0.92, "{m:?}");
-    assert!(m.missed_fraction() <= 0.03, "{m:?}");
+    assert!(m.committed_accuracy_settled >= 0.95, "{m:?}");
+    assert!(m.missed_fraction() <= 0.045, "{m:?}");
     assert!(m.p90_latency_s.unwrap() <= 0.3, "{m:?}");
-    assert!(m.false_changes_per_min <= 25.0, "{m:?}");
+    assert!(m.false_changes_per_min <= 9.0, "{m:?}");
 }

@@ -265,6 +265,9 @@ pub struct DecodeArgs {
     /// Start each sequence from the model's `pi` instead of a uniform distribution.
     #[arg(long)]
     pub start_from_model_pi: bool,
+    /// Angular hysteresis between neighbouring sectors (deg; 0: off).
+    #[arg(long, default_value_t = DecoderOptions::default().boundary_margin_rad.to_degrees())]
+    pub boundary_margin_deg: f64,
     /// Matching window: a change detected later than this after sector entry is a false change (s).
     #[arg(long, default_value_t = MetricOptions::default().max_latency_s)]
     pub max_latency_s: f64,
@@ -487,6 +490,7 @@ fn run_decode(a: DecodeArgs) -> anyhow::Result<()> {
             .max_turn_rate_deg_s
             .map_or(defaults.max_turn_rate_rad_per_s, f64::to_radians),
         sample_rate_hz: rate_hz,
+        boundary_margin_rad: a.boundary_margin_deg.to_radians(),
     };
     let mut features = *model.features();
     if let Some(d) = a.deadband_n {
