@@ -204,6 +204,10 @@ pub enum IntentionAction {
     NoTrajectory,
     /// No feasible temporary goal (a `temp_goal` fault says why).
     NoTempGoal,
+    /// The temporary goal lies farther from the plan's start node than the final goal (no
+    /// middle goals ahead): a splice through it would drive past the goal and back, so the
+    /// current approach to the goal stands.
+    BeyondGoal,
     /// A splice job through its temporary goal was submitted (no job was outstanding).
     Submitted,
     /// Its temporary goal moved beyond the supersede distance: a new job superseded the

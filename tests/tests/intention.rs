@@ -421,3 +421,46 @@ fn releasing_the_stick_clears_the_committed_intention() {
         Record::IntentionChange(c) if c.t_s > 5.0 && c.t_s < 7.0
     )));
 }
+
+#[test]
+fn a_change_whose_temporary_goal_lies_beyond_the_goal_does_not_replan() {
+    // Straight until the vehicle is a few metres from the goal, then a full push left: the
+    // temporary goal (about 8 m ahead at 3 m/s) lies beyond the goal, so the approach stands.
+    let (records, stats) = drive("beyond", 0.5, 16.0, |t| {
+        if (10.0..11.5).contains(&t) {
+            push(35.0)
+        } else {
+            push(0.0)
+        }
+    });
+    let late: Vec<IntentionChangeRec> = records
+        .iter()
+        .filter_map(|(_, r)| match r {
+            Record::IntentionChange(c) if c.t_s >= 10.0 => Some(*c),
+            _ => None,
+        })
+        .filter(|c| c.action != IntentionAction::StraightAhead)
+        .collect();
+    assert!(!late.is_empty(), "the push left is decoded");
+    for c in &late {
+        assert_eq!(c.action, IntentionAction::BeyondGoal, "{late:?}");
+    }
+    assert_eq!(stats.beyond_goal_changes, late.len() as u64);
+    assert!(
+        !records.iter().any(|(_, r)| matches!(
+            r,
+            Record::ThinkJob(j) if j.origin == AdoptionReason::OperatorSplice
+        )),
+        "no operator splice is submitted"
+    );
+    // The vehicle was within the temporary goal's reach of the goal when it pushed.
+    let goal_x = 14.0;
+    let v = records
+        .iter()
+        .find_map(|(_, r)| match r {
+            Record::Vehicle(v) if v.t_s >= late[0].t_s => Some(*v),
+            _ => None,
+        })
+        .unwrap();
+    assert!(goal_x - v.state.x_m < 8.0, "x {}", v.state.x_m);
+}

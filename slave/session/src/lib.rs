@@ -184,6 +184,8 @@ pub struct SessionStats {
     pub superseded_jobs: u64,
     /// Intention changes merged into an outstanding job.
     pub merged_changes: u64,
+    /// Intention changes whose temporary goal lay beyond the final goal (no replan).
+    pub beyond_goal_changes: u64,
     /// Intention changes deferred until the outstanding job finished.
     pub deferred_changes: u64,
     /// Think jobs submitted.
@@ -828,6 +830,12 @@ impl Session {
         else {
             return IntentionAction::NoTempGoal;
         };
+        // Near the goal a temporary goal beyond it is a detour, not guidance (the paper's
+        // temporary goals steer around what lies between the vehicle and the goal).
+        if !self.middle_goals_known && self.beyond_goal(&temp) {
+            self.stats.beyond_goal_changes += 1;
+            return IntentionAction::BeyondGoal;
+        }
         self.last_temp = Some(temp);
         let Some(out) = self.outstanding else {
             self.retries = 0;
@@ -865,6 +873,23 @@ impl Session {
             self.stats.deferred_changes += 1;
             IntentionAction::Deferred
         }
+    }
+
+    /// Whether `temp` lies farther from the plan's start node (the current trajectory's node at
+    /// or after the tracker's progress, else the vehicle) than the final goal.
+    fn beyond_goal(&self, temp: &Pose) -> bool {
+        let (x, y) = self
+            .traj
+            .as_deref()
+            .and_then(|traj| {
+                traj.samples
+                    .get(node_at_or_after(traj, self.tracker.tau_s)?)
+            })
+            .map_or((self.state.x_m, self.state.y_m), |s| {
+                (s.state.x_m, s.state.y_m)
+            });
+        let goal = self.p.goal;
+        (goal.x - x).hypot(goal.y - y) < (temp.x - x).hypot(temp.y - y)
     }
 
     /// Phase 6: while blocked and the operator timeout has passed without an operator job,

@@ -269,11 +269,19 @@ pub fn track_step_capped(
         }
         None => v_des,
     };
-    // Under a binding cap the reference brakes on the cap's curve while it still moves, and
-    // holds (no feedforward) once it has stopped.
+    // Under a binding cap the reference brakes on the cap's curve while it still moves (towards
+    // zero speed: a deceleration forward, an acceleration in reverse), and holds (no
+    // feedforward) once it has stopped.
     let a_ff = sigma * sigma * r.state.a_mps2;
     let a_ff = match cap {
-        Some(c) if capped && sigma > 0.0 => a_ff.min(-finite_or_zero(c.decel_mps2)),
+        Some(c) if capped && sigma > 0.0 => {
+            let brake_mps2 = finite_or_zero(c.decel_mps2);
+            if dir < 0.0 {
+                a_ff.max(brake_mps2)
+            } else {
+                a_ff.min(-brake_mps2)
+            }
+        }
         Some(_) if capped => 0.0,
         _ => a_ff,
     };
@@ -461,13 +469,28 @@ mod tests {
         (xs, caps)
     }
 
-    #[test]
-    fn the_stop_cap_brings_the_vehicle_to_rest_before_the_contact_and_holds_it() {
+    /// The s-curve driven in reverse (the same controls, negated accelerations).
+    fn s_curve_reverse(veh: &VehicleParams) -> Trajectory {
+        let dt = 0.05;
+        let mut u = vec![];
+        u.extend(std::iter::repeat_n((-1.5, 0.0), 30));
+        u.extend(std::iter::repeat_n((0.0, 0.5), 20));
+        u.extend(std::iter::repeat_n((0.0, -0.5), 20));
+        u.extend(std::iter::repeat_n((1.5, 0.0), 30));
+        rollout([0.0, 0.0, 0.2, 0.0, 0.0], &u, dt, veh.wheelbase_m)
+    }
+
+    /// A wall across `traj`'s path 1 m before its end (in the direction of travel `dir`,
+    /// +1 forward, -1 reverse), 0.5 m thick towards the end: the plan drives through it. The
+    /// capped tracker must bring the vehicle to rest on the stop point, clear of the wall, and
+    /// hold it there; uncapped, the same run hits the wall.
+    fn assert_stop_cap_stops_before_the_wall(traj: &Trajectory, dir: f64) {
         let veh = VehicleParams::default();
-        let traj = s_curve(&veh);
-        // A wall across the path after the curve (the plan drives through it).
         let end = traj.samples.last().unwrap();
-        let (c, s) = (end.state.theta_rad.cos(), end.state.theta_rad.sin());
+        let (c, s) = (
+            dir * end.state.theta_rad.cos(),
+            dir * end.state.theta_rad.sin(),
+        );
         let (cx, cy) = (end.state.x_m - 1.0 * c, end.state.y_m - 1.0 * s);
         let wall = shared::scenario::Obstacle {
             vertices: vec![
@@ -484,7 +507,7 @@ mod tests {
             y_max: 50.0,
         };
         let plan = StopPlan::find(
-            &traj,
+            traj,
             0.0,
             &veh,
             std::slice::from_ref(&wall),
@@ -492,15 +515,15 @@ mod tests {
             &StopSettings::default(),
         )
         .expect("the wall blocks the plan");
-        let (xs, caps) = run_capped(&traj, &veh, &plan, 3.0, traj.duration_s() + 4.0);
+        let (xs, caps) = run_capped(traj, &veh, &plan, 3.0, traj.duration_s() + 4.0);
         let field = planner::geometry::ObstacleField::new(&[wall]).unwrap();
         for (k, x) in xs.iter().enumerate() {
             let (d, _) = field.footprint_clearance_m(&veh, x.x_m, x.y_m, x.theta_rad);
-            assert!(d > 0.1, "step {k}: clearance {d} m");
+            assert!(d > 0.1, "dir {dir}, step {k}: clearance {d} m");
             // The vehicle never runs much faster than the cap it was given.
             assert!(
-                x.v_mps <= caps[k] + 0.35,
-                "step {k}: v {} cap {}",
+                x.v_mps.abs() <= caps[k] + 0.35,
+                "dir {dir}, step {k}: v {} cap {}",
                 x.v_mps,
                 caps[k]
             );
@@ -513,11 +536,11 @@ mod tests {
         let (along, lat, _) = pose_errors(last, &stop);
         assert!(
             along.abs() < 0.1 && lat.abs() < 0.4,
-            "along {along} m, lateral {lat} m"
+            "dir {dir}: along {along} m, lateral {lat} m"
         );
         // Uncapped, the same run drives into the wall.
         let (_, _, _, free) = run(
-            &traj,
+            traj,
             &veh,
             BicycleState::from(traj.samples[0].state),
             |_| 3.0,
@@ -527,6 +550,18 @@ mod tests {
             .footprint_clearance_m(&veh, x.x_m, x.y_m, x.theta_rad)
             .0
             <= 0.0));
+    }
+
+    #[test]
+    fn the_stop_cap_brings_the_vehicle_to_rest_before_the_contact_and_holds_it() {
+        let veh = VehicleParams::default();
+        assert_stop_cap_stops_before_the_wall(&s_curve(&veh), 1.0);
+    }
+
+    #[test]
+    fn the_stop_cap_brakes_a_reversing_vehicle_before_the_contact() {
+        let veh = VehicleParams::default();
+        assert_stop_cap_stops_before_the_wall(&s_curve_reverse(&veh), -1.0);
     }
 
     #[test]
