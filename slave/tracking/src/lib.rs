@@ -16,6 +16,10 @@
 //!   with `s = sign(v_ref)` (Stanley's law, sign-corrected so reverse segments converge too),
 //!   steering rate `omega = sigma omega_ref + k_phi (phi_des - phi)`.
 //!
+//! Off the path the playback slows down: above `slow_from_cross_track_m` of cross-track error
+//! the rate falls linearly to `slow_min_fraction` of the operator's at `slow_full_cross_track_m`
+//! (a fast reverse arc at full steering lock otherwise leaves the vehicle up to 0.9 m off).
+//!
 //! `a`, `omega` are clamped to `a_max`, `omega_max`; `a` is further limited so `|v| <= v_max`
 //! after the step and `omega` so `|phi| <= phi_max`. The limits therefore hold by construction;
 //! what the feedback cannot achieve shows up as tracking error, which is reported.
@@ -35,6 +39,7 @@ pub use stop::{SpeedCap, StopPlan, StopSettings};
 
 /// Gains of the tracker.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
 pub struct TrackerGains {
     /// Along-track position gain, 1/s.
     pub k_along_per_s: f64,
@@ -50,6 +55,14 @@ pub struct TrackerGains {
     pub k_phi_per_s: f64,
     /// Largest change of the playback rate sigma, 1/s.
     pub sigma_rate_per_s: f64,
+    /// Cross-track error above which the playback slows down, m.
+    pub slow_from_cross_track_m: f64,
+    /// Cross-track error at and above which the playback runs at `slow_min_fraction` of the
+    /// operator's rate, m (linear in between).
+    pub slow_full_cross_track_m: f64,
+    /// Smallest fraction of the operator's rate the cross-track slowdown leaves, in (0, 1]
+    /// (1: no slowdown).
+    pub slow_min_fraction: f64,
 }
 
 impl Default for TrackerGains {
@@ -62,8 +75,28 @@ impl Default for TrackerGains {
             v_soft_mps: 0.5,
             k_phi_per_s: 6.0,
             sigma_rate_per_s: 1.0,
+            slow_from_cross_track_m: 0.15,
+            slow_full_cross_track_m: 0.45,
+            slow_min_fraction: 0.3,
         }
     }
+}
+
+/// The fraction of the operator's playback rate left at cross-track error `e_lat_m`: 1 up to
+/// `slow_from_cross_track_m`, falling linearly to `slow_min_fraction` at
+/// `slow_full_cross_track_m`. A vehicle off its path slows down, so the steering (whose rate,
+/// not angle, limits how fast a curvature change is followed) catches up.
+fn cross_track_slowdown(gains: &TrackerGains, e_lat_m: f64) -> f64 {
+    let lo = gains.slow_min_fraction.clamp(0.0, 1.0);
+    let (from, full) = (gains.slow_from_cross_track_m, gains.slow_full_cross_track_m);
+    let e = e_lat_m.abs();
+    if !(e.is_finite() && from.is_finite() && full.is_finite()) || e <= from {
+        return 1.0;
+    }
+    if full <= from {
+        return lo;
+    }
+    (1.0 - (1.0 - lo) * (e - from) / (full - from)).clamp(lo, 1.0)
 }
 
 /// The tracker's memory between steps.
@@ -214,6 +247,7 @@ pub fn track_step_capped(
     } else {
         (v_op / v_plan).clamp(0.0, 1.0)
     };
+    let sigma_des = sigma_des * cross_track_slowdown(gains, pose_errors(x, &here).1);
     let ds = gains.sigma_rate_per_s * dt_s;
     mem.sigma = (mem.sigma + (sigma_des - mem.sigma).clamp(-ds, ds)).clamp(0.0, 1.0);
     let mut tau_max = t_end;
@@ -438,6 +472,42 @@ mod tests {
         let end = traj.samples.last().unwrap();
         assert!(x.v_mps.abs() < 0.05);
         assert!((x.x_m - end.state.x_m).hypot(x.y_m - end.state.y_m) > 3.0);
+    }
+
+    #[test]
+    fn a_large_cross_track_error_slows_the_playback() {
+        let veh = VehicleParams::default();
+        let traj = s_curve(&veh);
+        let on = BicycleState::from(traj.samples[0].state);
+        let mut off = on;
+        off.y_m += 0.6;
+        let progress = |g: &TrackerGains, x0: BicycleState| {
+            let mut mem = TrackerState::default();
+            let mut x = x0;
+            for _ in 0..50 {
+                let out = track_step(g, &veh, &traj, &mut mem, &x, 3.0, 0.02);
+                x = BicycleState::from_array(rk4_step(
+                    &x.to_array(),
+                    &[out.control.a_mps2, out.control.omega_radps],
+                    veh.wheelbase_m,
+                    0.02,
+                ));
+            }
+            mem.tau_s
+        };
+        let g = TrackerGains::default();
+        let (tau_on, tau_off) = (progress(&g, on), progress(&g, off));
+        assert!(tau_off < 0.8 * tau_on, "on {tau_on} s, 0.6 m off {tau_off} s");
+        // Without the slowdown the offset does not change the playback.
+        let plain = TrackerGains {
+            slow_min_fraction: 1.0,
+            ..g
+        };
+        assert!((progress(&plain, off) - progress(&plain, on)).abs() < 1e-9);
+        assert_eq!(cross_track_slowdown(&g, 0.1), 1.0);
+        assert!((cross_track_slowdown(&g, 0.3) - 0.65).abs() < 1e-12);
+        assert_eq!(cross_track_slowdown(&g, 2.0), 0.3);
+        assert_eq!(cross_track_slowdown(&g, f64::NAN), 1.0);
     }
 
     /// Runs the capped tracker with a fixed [`StopPlan`] recomputed never (as the session does).

@@ -68,7 +68,7 @@ struct Args {
     /// deterministic).
     #[arg(long, default_value_t = 0.5)]
     think_latency_s: f64,
-    /// Process mode: how long master and slave run, s (default per case: 20, 35, 45).
+    /// Process mode: how long master and slave run, s (default per case: 20, 45, 45).
     #[arg(long)]
     session_s: Option<f64>,
     /// Process mode: replay the scripted operator's forces from a lockstep run of the same case
@@ -450,7 +450,7 @@ fn run_processes(
         a.push(dir.join(TRUTH_LOG).into_os_string());
         let default_s = match spec.case {
             1 => 20.0,
-            2 => 35.0,
+            2 => 45.0,
             _ => 45.0,
         };
         (a, args.session_s.unwrap_or(default_s))
