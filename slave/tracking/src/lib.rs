@@ -75,8 +75,8 @@ impl Default for TrackerGains {
             v_soft_mps: 0.5,
             k_phi_per_s: 6.0,
             sigma_rate_per_s: 1.0,
-            slow_from_cross_track_m: 0.15,
-            slow_full_cross_track_m: 0.45,
+            slow_from_cross_track_m: 0.25,
+            slow_full_cross_track_m: 0.60,
             slow_min_fraction: 0.3,
         }
     }
@@ -505,7 +505,7 @@ mod tests {
         };
         assert!((progress(&plain, off) - progress(&plain, on)).abs() < 1e-9);
         assert_eq!(cross_track_slowdown(&g, 0.1), 1.0);
-        assert!((cross_track_slowdown(&g, 0.3) - 0.65).abs() < 1e-12);
+        assert!((cross_track_slowdown(&g, 0.425) - 0.65).abs() < 1e-12);
         assert_eq!(cross_track_slowdown(&g, 2.0), 0.3);
         assert_eq!(cross_track_slowdown(&g, f64::NAN), 1.0);
     }
