@@ -213,10 +213,21 @@ fn drive(
     duration_s: f64,
     force: impl Fn(f64) -> (f64, f64),
 ) -> (Vec<(u64, Record)>, session::SessionStats) {
+    drive_scene(name, ROAD, latency_s, duration_s, force)
+}
+
+/// [`drive`] on the scenario text `scene` (case 1).
+fn drive_scene(
+    name: &str,
+    scene_toml: &str,
+    latency_s: f64,
+    duration_s: f64,
+    force: impl Fn(f64) -> (f64, f64),
+) -> (Vec<(u64, Record)>, session::SessionStats) {
     let dir = std::env::temp_dir().join(format!("hsc_intent_{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let scene = dir.join(format!("{name}.toml"));
-    std::fs::write(&scene, ROAD).unwrap();
+    std::fs::write(&scene, scene_toml).unwrap();
     let setup = setup_case(&SetupOptions {
         scenario: Some(scene),
         ..SetupOptions::paper(1)
@@ -463,4 +474,71 @@ fn a_change_whose_temporary_goal_lies_beyond_the_goal_does_not_replan() {
         })
         .unwrap();
     assert!(goal_x - v.state.x_m < 8.0, "x {}", v.state.x_m);
+}
+
+/// The road with a middle goal on it at (-4, 0), announced at 0.5 s.
+const ROAD_WITH_MIDDLE_GOAL: &str = r#"
+[bounds]
+x_min = -25.0
+x_max = 25.0
+y_min = -25.0
+y_max = 25.0
+
+[[case]]
+id = 1
+start = { x = -18.0, y = 0.0, theta = 0.0 }
+goal = { x = 14.0, y = 0.0, theta = 0.0 }
+t0_s = 0.5
+middle_goals = [
+  { x = -4.0, y = 0.0, theta = 0.0 },
+]
+obstacles = [
+  { x = [-5.0, -4.0, -4.0, -5.0], y = [20.0, 20.0, 21.0, 21.0] },
+]
+"#;
+
+#[test]
+fn a_splice_after_a_middle_goal_leads_only_through_the_ones_ahead() {
+    // Straight past the middle goal at x = -4 (announced at 0.5 s), then a push left at 7 s
+    // (the vehicle near x = -0.5 when the splice is adopted):
+    // the operator's splice leads through its temporary goal to the goal, not back to the
+    // middle goal already passed.
+    let (records, stats) = drive_scene("middle", ROAD_WITH_MIDDLE_GOAL, 0.5, 14.0, |t| {
+        if (7.0..8.0).contains(&t) {
+            push(35.0)
+        } else {
+            push(0.0)
+        }
+    });
+    assert_eq!(stats.middle_goals_passed, 1, "{stats:?}");
+    let splice = records
+        .iter()
+        .find_map(|(_, r)| match r {
+            Record::Trajectory(t) if t.reason == AdoptionReason::OperatorSplice => Some(t),
+            _ => None,
+        })
+        .expect("the push left is adopted as an operator splice");
+    let x_at_adoption = records
+        .iter()
+        .find_map(|(_, r)| match r {
+            Record::Vehicle(v) if v.t_s >= splice.t_s => Some(v.state.x_m),
+            _ => None,
+        })
+        .unwrap();
+    assert!(
+        x_at_adoption > -3.0,
+        "1 m past the middle goal at x = -4: x {x_at_adoption}"
+    );
+    // From the junction on, the splice never returns towards the middle goal at x = -4.
+    let after: Vec<f64> = splice
+        .samples
+        .iter()
+        .filter(|s| s.t_s >= splice.tau_at_adoption_s)
+        .map(|s| s.state.x_m)
+        .collect();
+    let x_min = after.iter().copied().fold(f64::INFINITY, f64::min);
+    assert!(
+        x_min > x_at_adoption - 3.0,
+        "the splice drives back to x {x_min:.2} (adopted at x {x_at_adoption:.2})"
+    );
 }

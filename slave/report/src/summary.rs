@@ -126,18 +126,23 @@ pub struct Summary {
 }
 
 impl Summary {
-    /// The run's verdict: the goal reached (position, heading and speed) and the driven
-    /// footprint never touched an obstacle (no collision, positive clearance).
+    /// The run's verdict: the goal reached (position, heading and speed), every middle goal
+    /// passed (within [`MIDDLE_GOAL_TOLERANCE_M`], in order) and the driven footprint never
+    /// touched an obstacle (no collision, positive clearance).
     pub fn passed(&self) -> bool {
-        self.reached_goal && self.collisions == 0 && self.min_clearance_m > 0.0
+        self.reached_goal
+            && self.middle_goals_passed.iter().all(|p| *p)
+            && self.collisions == 0
+            && self.min_clearance_m > 0.0
     }
 
     /// One line: PASS/FAIL, goal distance, heading error, clearance, collisions and what
     /// produced the adopted trajectories.
     pub fn verdict_line(&self) -> String {
         format!(
-            "{}: case {} seed {}: goal {} ({:.3} m, {:.3} rad), clearance {:.3} m, collisions {}, \
-             tracking max {:.2} m, splices {} operator / {} fallback, restarts {}, {:.1} s",
+            "{}: case {} seed {}: goal {} ({:.3} m, {:.3} rad), middle goals {}/{}, clearance \
+             {:.3} m, collisions {}, tracking max {:.2} m, splices {} operator / {} fallback, \
+             restarts {}, {:.1} s",
             if self.passed() { "PASS" } else { "FAIL" },
             self.case_id,
             self.seed,
@@ -148,6 +153,8 @@ impl Summary {
             },
             self.final_goal_distance_m,
             self.final_goal_heading_error_rad,
+            self.middle_goals_passed.iter().filter(|p| **p).count(),
+            self.middle_goals_passed.len(),
             self.min_clearance_m,
             self.collisions,
             self.tracking_error_max_m,

@@ -27,7 +27,9 @@
 //! Decisions (documented here because the paper leaves them open):
 //! - **Perception stand-in**: obstacles listed in `revealed_at_t0` are unknown to the slave until
 //!   `t0_s`; the initial plan ignores them; from `t0_s` on every plan and splice avoids them.
-//!   Middle goals (case 3) are likewise announced at `t0_s` and passed to every later think.
+//!   Middle goals (case 3) are likewise announced at `t0_s`; every later think leads through
+//!   the ones not passed yet (passed in order, within `middle_goal_pass_radius_m`), so a splice
+//!   after a middle goal never drives back to it.
 //! - **HIR input**: the raw force goes to the decoder, whose feature pipeline
 //!   (`hir::features`, the one `slave hir train|decode` use) applies the deadband to the raw
 //!   force and makes the observation; a released stick clears the committed intention.
@@ -186,6 +188,8 @@ pub struct SessionStats {
     pub merged_changes: u64,
     /// Intention changes whose temporary goal lay beyond the final goal (no replan).
     pub beyond_goal_changes: u64,
+    /// Middle goals passed so far, in order (`IntentParams::middle_goal_pass_radius_m`).
+    pub middle_goals_passed: u64,
     /// Intention changes deferred until the outstanding job finished.
     pub deferred_changes: u64,
     /// Think jobs submitted.
@@ -246,6 +250,8 @@ pub struct Session {
     stale: bool,
     known: Vec<bool>,
     middle_goals_known: bool,
+    /// Middle goals passed, in order: splices lead through `middle_goals[passed..]` only.
+    middle_goals_passed: usize,
     revealed: bool,
     next_version: u64,
     outstanding: Option<Outstanding>,
@@ -318,6 +324,7 @@ impl Session {
             stale: false,
             known,
             middle_goals_known: false,
+            middle_goals_passed: 0,
             revealed: false,
             next_version: 1,
             outstanding: None,
@@ -445,6 +452,7 @@ impl Session {
         self.measured_rtt_ns = measured_rtt_ns;
         let fresh_arrival = self.receive_command(now_ns, t_s, newest_command, &mut faults, sink);
         self.perceive(now_ns, t_s, sink);
+        self.pass_middle_goals();
         self.plan_initial(now_ns, think, sink);
         self.collect_think_results(now_ns, t_s, think, sink);
         if let Some(c) = fresh_arrival {
@@ -496,6 +504,33 @@ impl Session {
             }),
         );
         Some(*c)
+    }
+
+    /// Phase 2b: counts the next middle goal passed once the vehicle comes within the pass
+    /// radius of it (in order, one per step at most).
+    fn pass_middle_goals(&mut self) {
+        if !self.middle_goals_known {
+            return;
+        }
+        if let Some(g) = self.p.middle_goals.get(self.middle_goals_passed) {
+            let d = (g.x - self.state.x_m).hypot(g.y - self.state.y_m);
+            if d <= self.p.intent.middle_goal_pass_radius_m {
+                self.middle_goals_passed += 1;
+                self.stats.middle_goals_passed += 1;
+            }
+        }
+    }
+
+    /// The announced middle goals not passed yet, in order (empty before they are announced).
+    fn middle_goals_ahead(&self) -> &[Pose] {
+        if self.middle_goals_known {
+            self.p
+                .middle_goals
+                .get(self.middle_goals_passed..)
+                .unwrap_or_default()
+        } else {
+            &[]
+        }
     }
 
     /// Phase 2: the perception stand-in and the announced middle goals at t0.
@@ -832,7 +867,7 @@ impl Session {
         };
         // Near the goal a temporary goal beyond it is a detour, not guidance (the paper's
         // temporary goals steer around what lies between the vehicle and the goal).
-        if !self.middle_goals_known && self.beyond_goal(&temp) {
+        if self.middle_goals_ahead().is_empty() && self.beyond_goal(&temp) {
             self.stats.beyond_goal_changes += 1;
             return IntentionAction::BeyondGoal;
         }
@@ -1242,9 +1277,7 @@ impl Session {
 
     fn via(&self, temp: Option<Pose>) -> Vec<Pose> {
         let mut v: Vec<Pose> = temp.into_iter().collect();
-        if self.middle_goals_known {
-            v.extend(self.p.middle_goals.iter().copied());
-        }
+        v.extend(self.middle_goals_ahead().iter().copied());
         v
     }
 

@@ -69,6 +69,10 @@ pub struct IntentParams {
     /// change beyond `supersede_distance_m` waits for the outstanding job and is submitted as
     /// soon as it finishes (deferred), so a burst of changes cannot starve the think.
     pub max_supersedes: u32,
+    /// A middle goal counts as passed once the rear-axle centre comes this close to it, m
+    /// (default 1.0 m, the report's middle-goal tolerance); middle goals are passed in order,
+    /// and splices and fallback plans lead only through the ones not passed yet.
+    pub middle_goal_pass_radius_m: f64,
 }
 
 /// Default floor of eq. 18's dt, s ([`IntentParams::min_intent_dt_s`]).
@@ -90,6 +94,7 @@ impl Default for IntentParams {
             x_prev: XPrevRule::default(),
             supersede_distance_m: 1.0,
             max_supersedes: 2,
+            middle_goal_pass_radius_m: 1.0,
         }
     }
 }
@@ -264,6 +269,10 @@ impl SessionParams {
             ("think.max_budget_s", self.think.max_budget_s),
             ("think.max_deadline_s", self.think.max_deadline_s),
             ("blocked.retry_interval_s", self.blocked.retry_interval_s),
+            (
+                "intent.middle_goal_pass_radius_m",
+                self.intent.middle_goal_pass_radius_m,
+            ),
         ];
         for (field, v) in positive {
             if !(v.is_finite() && v > 0.0) {

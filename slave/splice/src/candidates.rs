@@ -448,6 +448,11 @@ impl Selection {
 /// can never exceed a returned connector's duration.
 pub const LOWER_BOUND_SLACK_S: f64 = 1e-4;
 
+/// A candidate's collision check covers the integrated trajectory up to this long past the
+/// second junction (the seam where the connector joins the intended trajectory), s; the
+/// intended trajectory beyond was verified when it was planned.
+pub const INTENDED_SEAM_S: f64 = 1.0;
+
 /// The error text of candidates left unsolved because the think ran out of time with a verified
 /// candidate in hand.
 pub const NOT_SOLVED_OUT_OF_TIME: &str =
@@ -648,8 +653,18 @@ pub fn select<P: SplicePlanner + ?Sized>(
             match integrated {
                 Ok(x) => {
                     let t_check = Instant::now();
+                    // From where the vehicle will be to one seam past the second junction:
+                    // the intended trajectory beyond it stands on the planner's own
+                    // verification (at the margin its goal and middle goals leave, which may
+                    // be below the connector margin).
+                    let seam_end_s = x.second_junction_s + INTENDED_SEAM_S;
+                    let samples = &x.trajectory.samples[from_node.min(on)..];
+                    let end = samples
+                        .iter()
+                        .position(|s| s.t_s > seam_end_s)
+                        .map_or(samples.len(), |k| k + 1);
                     let future = Trajectory {
-                        samples: x.trajectory.samples[from_node.min(on)..].to_vec(),
+                        samples: samples[..end].to_vec(),
                     };
                     if planner.collision_free(&future, obstacles, bounds) {
                         ev.integrated = Some(x);

@@ -497,7 +497,10 @@ mod tests {
         };
         let g = TrackerGains::default();
         let (tau_on, tau_off) = (progress(&g, on), progress(&g, off));
-        assert!(tau_off < 0.8 * tau_on, "on {tau_on} s, 0.6 m off {tau_off} s");
+        assert!(
+            tau_off < 0.8 * tau_on,
+            "on {tau_on} s, 0.6 m off {tau_off} s"
+        );
         // Without the slowdown the offset does not change the playback.
         let plain = TrackerGains {
             slow_min_fraction: 1.0,
