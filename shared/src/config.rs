@@ -39,7 +39,7 @@
 //! cap_ms = 450.0               # beyond: every command is stale, the vehicle brakes
 //! [planning]                   # the live session's plans (not `slave plan`)
 //! clearance_margin_m = 0.25            # initial plan, restarts, the think's intended plans
-//! connector_clearance_margin_m = 0.20  # the splice's connectors and candidates
+//! connector_clearance_margin_m = 0.20  # the splice's connectors, to 1 s past the seam
 //! steering_reserve = 0.10              # fraction of phi_max the plans leave to the tracker
 //! ```
 
@@ -172,9 +172,11 @@ pub struct LivePlanning {
     /// Clearance every plan of the session keeps from every known obstacle (initial plan,
     /// restarts, the think's intended plans), m: covers the tracker's cross-track error.
     pub clearance_margin_m: f64,
-    /// Clearance a splice candidate (its connector and the rest of the spliced trajectory) must
-    /// keep, m. Lower than `clearance_margin_m`: a connector joins two states of trajectories that
-    /// keep the larger margin, and carries no obstacle constraints of its own.
+    /// Clearance a splice candidate must keep from where the vehicle will be through its
+    /// connector to 1 s past the seam with the intended trajectory, m (the intended trajectory
+    /// beyond keeps its own verified margin). Lower than `clearance_margin_m`: a connector joins
+    /// two states of trajectories that keep the larger margin, and carries no obstacle
+    /// constraints of its own.
     pub connector_clearance_margin_m: f64,
     /// Fraction of the steering-angle limit `phi_max` the session's plans leave unused, in
     /// [0, 0.5): plans use `(1 - steering_reserve) phi_max`, the tracker the full `phi_max`.
