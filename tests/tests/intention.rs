@@ -476,26 +476,15 @@ fn a_change_whose_temporary_goal_lies_beyond_the_goal_does_not_replan() {
     assert!(goal_x - v.state.x_m < 8.0, "x {}", v.state.x_m);
 }
 
-/// The road with a middle goal on it at (-4, 0), announced at 0.5 s.
-const ROAD_WITH_MIDDLE_GOAL: &str = r#"
-[bounds]
-x_min = -25.0
-x_max = 25.0
-y_min = -25.0
-y_max = 25.0
-
-[[case]]
-id = 1
-start = { x = -18.0, y = 0.0, theta = 0.0 }
-goal = { x = 14.0, y = 0.0, theta = 0.0 }
-t0_s = 0.5
-middle_goals = [
-  { x = -4.0, y = 0.0, theta = 0.0 },
-]
-obstacles = [
-  { x = [-5.0, -4.0, -4.0, -5.0], y = [20.0, 20.0, 21.0, 21.0] },
-]
-"#;
+/// [`ROAD`] with a middle goal on it at (-4, 0), announced at 0.5 s.
+fn road_with_middle_goal() -> String {
+    let goal = "goal = { x = 14.0, y = 0.0, theta = 0.0 }";
+    assert!(ROAD.contains(goal));
+    ROAD.replace(
+        goal,
+        &format!("{goal}\nt0_s = 0.5\nmiddle_goals = [{{ x = -4.0, y = 0.0, theta = 0.0 }}]"),
+    )
+}
 
 #[test]
 fn a_splice_after_a_middle_goal_leads_only_through_the_ones_ahead() {
@@ -503,7 +492,7 @@ fn a_splice_after_a_middle_goal_leads_only_through_the_ones_ahead() {
     // (the vehicle near x = -0.5 when the splice is adopted):
     // the operator's splice leads through its temporary goal to the goal, not back to the
     // middle goal already passed.
-    let (records, stats) = drive_scene("middle", ROAD_WITH_MIDDLE_GOAL, 0.5, 14.0, |t| {
+    let (records, stats) = drive_scene("middle", &road_with_middle_goal(), 0.5, 14.0, |t| {
         if (7.0..8.0).contains(&t) {
             push(35.0)
         } else {
