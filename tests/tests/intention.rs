@@ -531,3 +531,56 @@ fn a_splice_after_a_middle_goal_leads_only_through_the_ones_ahead() {
         "the splice drives back to x {x_min:.2} (adopted at x {x_at_adoption:.2})"
     );
 }
+
+/// The cruise push (5 degrees, the centre of the sector left of straight ahead), a push into
+/// the next sector (16 degrees) from 4.0 s for `hold_s`, the cruise push again; think latency
+/// 1.0 s.
+fn flick(name: &str, hold_s: f64) -> (Vec<(u64, Record)>, session::SessionStats) {
+    drive(name, 1.0, 8.0, move |t| {
+        if (4.0..4.0 + hold_s).contains(&t) {
+            push(16.0)
+        } else {
+            push(5.0)
+        }
+    })
+}
+
+#[test]
+fn a_change_taken_back_within_the_withdraw_time_withdraws_its_splice() {
+    let (records, stats) = flick("flick", 0.2);
+    let late: Vec<IntentionChangeRec> = records
+        .iter()
+        .filter_map(|(_, r)| match r {
+            Record::IntentionChange(c) if c.t_s > 3.9 => Some(*c),
+            _ => None,
+        })
+        .collect();
+    let acts: Vec<IntentionAction> = late.iter().map(|c| c.action).collect();
+    assert_eq!(
+        acts,
+        [IntentionAction::Submitted, IntentionAction::Withdrawn],
+        "{late:?}"
+    );
+    assert_eq!(stats.withdrawn_jobs, 1, "{stats:?}");
+    assert!(
+        !records.iter().any(|(_, r)| matches!(
+            r,
+            Record::Trajectory(t) if t.reason == AdoptionReason::OperatorSplice
+        )),
+        "the withdrawn splice is not adopted"
+    );
+    assert!(
+        records.iter().any(|(_, r)| matches!(
+            r,
+            Record::ThinkResult(t) if !t.adopted && t.message.starts_with("withdrawn")
+        )),
+        "its result is discarded as withdrawn"
+    );
+    // Held longer than the withdraw time, the same push is an intention: its splice is adopted.
+    let (records, stats) = flick("hold", 1.2);
+    assert_eq!(stats.withdrawn_jobs, 0, "{stats:?}");
+    assert!(records.iter().any(|(_, r)| matches!(
+        r,
+        Record::Trajectory(t) if t.reason == AdoptionReason::OperatorSplice
+    )));
+}

@@ -139,10 +139,19 @@ impl Summary {
     /// One line: PASS/FAIL, goal distance, heading error, clearance, collisions and what
     /// produced the adopted trajectories.
     pub fn verdict_line(&self) -> String {
+        let middle = if self.middle_goals_passed.is_empty() {
+            String::new()
+        } else {
+            format!(
+                ", middle goals {}/{}",
+                self.middle_goals_passed.iter().filter(|p| **p).count(),
+                self.middle_goals_passed.len()
+            )
+        };
         format!(
-            "{}: case {} seed {}: goal {} ({:.3} m, {:.3} rad), middle goals {}/{}, clearance \
-             {:.3} m, collisions {}, tracking max {:.2} m, splices {} operator / {} fallback, \
-             restarts {}, {:.1} s",
+            "{}: case {} seed {}: goal {} ({:.3} m, {:.3} rad){middle}, clearance {:.3} m, \
+             collisions {}, tracking max {:.2} m, splices {} operator / {} fallback, restarts {}, \
+             {:.1} s",
             if self.passed() { "PASS" } else { "FAIL" },
             self.case_id,
             self.seed,
@@ -153,8 +162,6 @@ impl Summary {
             },
             self.final_goal_distance_m,
             self.final_goal_heading_error_rad,
-            self.middle_goals_passed.iter().filter(|p| **p).count(),
-            self.middle_goals_passed.len(),
             self.min_clearance_m,
             self.collisions,
             self.tracking_error_max_m,

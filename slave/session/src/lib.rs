@@ -44,6 +44,11 @@
 //!   when the outstanding job finishes. So a burst of changes ends in an adopted splice at
 //!   most `(max_supersedes + 1)` think times after its first change (plus one deferred job for
 //!   its last goal). Every change records what was done with it (`IntentionAction`).
+//! - **A change taken back is withdrawn**: when the committed intention returns to the one
+//!   before, straight ahead, within `withdraw_within_s` (0.5 s) while the change's splice job
+//!   is outstanding,
+//!   the job is withdrawn (`IntentionAction::Withdrawn`; its result is discarded): a flick of
+//!   the hand is not an intention (the paper leaves an intention's persistence open).
 //! - **Eq. 18**: `X_temp = X_prev + dt k_f R(theta) F` (`splice::temp_goal`, with its fallback
 //!   inside free space): `F` the raw force `(f1, f2)` of the command whose decoding committed
 //!   the change, rotated into the world frame by the heading of `X_prev`
@@ -192,6 +197,9 @@ pub struct SessionStats {
     pub middle_goals_passed: u64,
     /// Intention changes deferred until the outstanding job finished.
     pub deferred_changes: u64,
+    /// Operator splice jobs withdrawn because their change was taken back
+    /// (`IntentParams::withdraw_within_s`).
+    pub withdrawn_jobs: u64,
     /// Think jobs submitted.
     pub think_jobs: u64,
     /// Trajectories adopted (initial included).
@@ -267,6 +275,19 @@ pub struct Session {
     retries: u32,
     supersedes_in_row: u32,
     deferred: Option<Pose>,
+    /// The change that submitted the outstanding operator splice (or superseded the one
+    /// before): a quick return to its `from` withdraws the job.
+    submitted_change: Option<SubmittedChange>,
+    /// The job withdrawn last (its result is discarded when it arrives).
+    withdrawn_version: Option<u64>,
+}
+
+/// The intention change behind the outstanding operator splice job.
+#[derive(Debug, Clone, Copy)]
+struct SubmittedChange {
+    t_s: f64,
+    from: Option<usize>,
+    to: usize,
 }
 
 impl Session {
@@ -340,6 +361,8 @@ impl Session {
             retries: 0,
             supersedes_in_row: 0,
             deferred: None,
+            submitted_change: None,
+            withdrawn_version: None,
         })
     }
 
@@ -589,6 +612,10 @@ impl Session {
                 message: String::new(),
             };
             let adopted = match (info, done.result) {
+                (None, Ok(_)) if self.withdrawn_version == Some(done.version) => {
+                    rec.message = "withdrawn: its intention change was taken back".into();
+                    None
+                }
                 (None, Ok(_)) => {
                     rec.message = format!("superseded by job {latest}");
                     None
@@ -744,6 +771,7 @@ impl Session {
         }
         if reason == AdoptionReason::OperatorSplice {
             self.supersedes_in_row = 0;
+            self.submitted_change = None;
         }
         self.stats.adoptions += 1;
         sink.record(
@@ -854,6 +882,9 @@ impl Session {
         think: &mut dyn ThinkPort,
         sink: &mut dyn RecordSink,
     ) -> IntentionAction {
+        if self.take_back(t_s, ch) {
+            return IntentionAction::Withdrawn;
+        }
         if ch.sector_angle_rad.abs() < self.p.intent.min_sector_angle_rad {
             return IntentionAction::StraightAhead;
         }
@@ -882,6 +913,11 @@ impl Session {
                 think,
                 sink,
             );
+            self.submitted_change = Some(SubmittedChange {
+                t_s,
+                from: ch.from,
+                to: ch.to,
+            });
             return IntentionAction::Submitted;
         };
         let moved_m = out
@@ -902,12 +938,46 @@ impl Session {
                 think,
                 sink,
             );
+            self.submitted_change = Some(SubmittedChange {
+                t_s,
+                from: ch.from,
+                to: ch.to,
+            });
             IntentionAction::Superseded
         } else {
             self.deferred = Some(temp);
             self.stats.deferred_changes += 1;
             IntentionAction::Deferred
         }
+    }
+
+    /// Withdraws the outstanding operator splice when `ch` takes back the change that submitted
+    /// it within `withdraw_within_s` (back to the intention committed before); true when it did.
+    fn take_back(&mut self, t_s: f64, ch: &IntentionChange) -> bool {
+        let (Some(out), Some(sc)) = (self.outstanding, self.submitted_change) else {
+            return false;
+        };
+        // Back to the intention before, and that one is straight ahead: a flick out of the
+        // cruise push. (A swing back to another turning intention is a new intention: the
+        // supersede rules handle it.)
+        let reverted = ch.from == Some(sc.to)
+            && sc.from == Some(ch.to)
+            && ch.sector_angle_rad.abs() < self.p.intent.min_sector_angle_rad;
+        if out.origin != AdoptionReason::OperatorSplice
+            || !reverted
+            || t_s - sc.t_s > self.p.intent.withdraw_within_s
+        {
+            return false;
+        }
+        self.outstanding = None;
+        self.withdrawn_version = Some(out.version);
+        self.submitted_change = None;
+        self.last_temp = None;
+        self.deferred = None;
+        self.retries = 0;
+        self.supersedes_in_row = 0;
+        self.stats.withdrawn_jobs += 1;
+        true
     }
 
     /// Whether `temp` lies farther from the plan's start node (the current trajectory's node at

@@ -73,6 +73,12 @@ pub struct IntentParams {
     /// (default 1.0 m, the report's middle-goal tolerance); middle goals are passed in order,
     /// and splices and fallback plans lead only through the ones not passed yet.
     pub middle_goal_pass_radius_m: f64,
+    /// A change the operator takes back within this time (the committed intention returns to
+    /// the straight-ahead one before it) withdraws the splice job it submitted, if that job is still
+    /// outstanding, s (default 0.5 s; 0: never). A flick of the hand is not an intention: in
+    /// the scripted operator's sessions the decoded changes that reverted within 0.24-0.40 s
+    /// were all false (hand drift across a sector boundary), the true ones held 0.64 s and more.
+    pub withdraw_within_s: f64,
 }
 
 /// Default floor of eq. 18's dt, s ([`IntentParams::min_intent_dt_s`]).
@@ -95,6 +101,7 @@ impl Default for IntentParams {
             supersede_distance_m: 1.0,
             max_supersedes: 2,
             middle_goal_pass_radius_m: 1.0,
+            withdraw_within_s: 0.5,
         }
     }
 }
@@ -289,6 +296,7 @@ impl SessionParams {
                 "intent.supersede_distance_m",
                 self.intent.supersede_distance_m,
             ),
+            ("intent.withdraw_within_s", self.intent.withdraw_within_s),
             (
                 "blocked.reaction_allowance_s",
                 self.blocked.reaction_allowance_s,
