@@ -216,8 +216,8 @@ pub enum IntentionAction {
     /// Its temporary goal lies within the supersede distance of the outstanding job's: merged
     /// into that job (a retry uses the newest temporary goal).
     Merged,
-    /// The committed intention returned to the straight-ahead one before the previous change within
-    /// `withdraw_within_s`, while that change's splice job was outstanding: the job is
+    /// The committed intention returned to the straight-ahead one before the previous change
+    /// within `withdraw_within_s`, while that change's splice job was outstanding: the job is
     /// withdrawn (its result is discarded).
     Withdrawn,
     /// Beyond the supersede distance, but the outstanding job was already superseded the

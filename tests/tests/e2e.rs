@@ -119,8 +119,9 @@ fn case_3_passes_the_middle_goals() {
 /// The driven footprint (the recorded vehicle states, re-integrated finely by the summary's
 /// verifier) never touches an obstacle and every run reaches the goal (through case 3's middle
 /// goals: a splice at 300 ms must not be refused for the intended trajectory's own margin), in
-/// the three cases at 0, 100 and 300 ms each way. The planned trajectories' margin is the planner's own verified
-/// condition (`planner::verify`, `BelowMargin`); this checks what the margin is for.
+/// the three cases at 0, 100 and 300 ms each way. The planned trajectories' margin is the
+/// planner's own verified condition (`planner::verify`, `BelowMargin`); this checks what the
+/// margin is for.
 #[test]
 fn driven_footprint_keeps_clear_in_every_case_at_every_delay() {
     let dir = tempfile::tempdir().unwrap();

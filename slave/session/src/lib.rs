@@ -46,9 +46,9 @@
 //!   its last goal). Every change records what was done with it (`IntentionAction`).
 //! - **A change taken back is withdrawn**: when the committed intention returns to the one
 //!   before, straight ahead, within `withdraw_within_s` (0.5 s) while the change's splice job
-//!   is outstanding,
-//!   the job is withdrawn (`IntentionAction::Withdrawn`; its result is discarded): a flick of
-//!   the hand is not an intention (the paper leaves an intention's persistence open).
+//!   is outstanding, the job is withdrawn (`IntentionAction::Withdrawn`; its result is
+//!   discarded): a flick of the hand is not an intention (the paper leaves an intention's
+//!   persistence open).
 //! - **Eq. 18**: `X_temp = X_prev + dt k_f R(theta) F` (`splice::temp_goal`, with its fallback
 //!   inside free space): `F` the raw force `(f1, f2)` of the command whose decoding committed
 //!   the change, rotated into the world frame by the heading of `X_prev`
@@ -290,6 +290,16 @@ struct SubmittedChange {
     to: usize,
 }
 
+impl SubmittedChange {
+    fn of(t_s: f64, ch: &IntentionChange) -> Self {
+        Self {
+            t_s,
+            from: ch.from,
+            to: ch.to,
+        }
+    }
+}
+
 impl Session {
     /// A session at `start_ns` with the HMM `model` (decoder options default). Checks the
     /// parameters and the model first.
@@ -378,7 +388,10 @@ impl Session {
 
     /// Counters.
     pub fn stats(&self) -> SessionStats {
-        self.stats
+        SessionStats {
+            middle_goals_passed: self.middle_goals_passed as u64,
+            ..self.stats
+        }
     }
 
     /// True while braking for a stale link (commands had arrived, none is fresh).
@@ -539,7 +552,6 @@ impl Session {
             let d = (g.x - self.state.x_m).hypot(g.y - self.state.y_m);
             if d <= self.p.intent.middle_goal_pass_radius_m {
                 self.middle_goals_passed += 1;
-                self.stats.middle_goals_passed += 1;
             }
         }
     }
@@ -913,11 +925,7 @@ impl Session {
                 think,
                 sink,
             );
-            self.submitted_change = Some(SubmittedChange {
-                t_s,
-                from: ch.from,
-                to: ch.to,
-            });
+            self.submitted_change = Some(SubmittedChange::of(t_s, ch));
             return IntentionAction::Submitted;
         };
         let moved_m = out
@@ -938,11 +946,7 @@ impl Session {
                 think,
                 sink,
             );
-            self.submitted_change = Some(SubmittedChange {
-                t_s,
-                from: ch.from,
-                to: ch.to,
-            });
+            self.submitted_change = Some(SubmittedChange::of(t_s, ch));
             IntentionAction::Superseded
         } else {
             self.deferred = Some(temp);

@@ -74,8 +74,8 @@ pub struct IntentParams {
     /// and splices and fallback plans lead only through the ones not passed yet.
     pub middle_goal_pass_radius_m: f64,
     /// A change the operator takes back within this time (the committed intention returns to
-    /// the straight-ahead one before it) withdraws the splice job it submitted, if that job is still
-    /// outstanding, s (default 0.5 s; 0: never). A flick of the hand is not an intention: in
+    /// the straight-ahead one before it) withdraws the splice job it submitted, if that job is
+    /// still outstanding, s (default 0.5 s; 0: never). A flick of the hand is not an intention: in
     /// the scripted operator's sessions the decoded changes that reverted within 0.24-0.40 s
     /// were all false (hand drift across a sector boundary), the true ones held 0.64 s and more.
     pub withdraw_within_s: f64,
