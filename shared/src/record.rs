@@ -190,6 +190,10 @@ pub struct IntentionChangeRec {
     /// eq. 18.
     #[serde(default)]
     pub eq18_pushed: bool,
+    /// The distance from `X_prev` to the next middle goal when eq. 18's reach exceeded it and
+    /// was capped there (`IntentParams::reach_to_next_middle_goal`), m; 0 when not capped.
+    #[serde(default)]
+    pub eq18_capped_to_m: f64,
 }
 
 /// What the session did with an intention change (`IntentionChangeRec::action`), recorded by
@@ -220,6 +224,10 @@ pub enum IntentionAction {
     /// within `withdraw_within_s`, while that change's splice job was outstanding: the job is
     /// withdrawn (its result is discarded).
     Withdrawn,
+    /// As `Withdrawn`, but the change's splice was already adopted and the vehicle had not
+    /// reached its first junction: the trajectory it replaced is restored
+    /// (`AdoptionReason::TakenBack`).
+    Undone,
     /// Beyond the supersede distance, but the outstanding job was already superseded the
     /// allowed number of times in a row: submitted as soon as the outstanding job finishes.
     Deferred,
@@ -276,6 +284,10 @@ pub enum AdoptionReason {
     FallbackSplice,
     /// A fresh plan from the standing vehicle while blocked at its stop.
     Restart,
+    /// The trajectory an operator splice replaced, restored because the operator took the
+    /// change back (`IntentParams::withdraw_within_s`) before the vehicle reached the splice's
+    /// first junction (up to there both are the same trajectory).
+    TakenBack,
 }
 
 impl AdoptionReason {
@@ -286,6 +298,7 @@ impl AdoptionReason {
             Self::OperatorSplice => "operator_splice",
             Self::FallbackSplice => "fallback_splice",
             Self::Restart => "restart",
+            Self::TakenBack => "taken_back",
         }
     }
 
@@ -692,6 +705,7 @@ mod tests {
             AdoptionReason::OperatorSplice,
             AdoptionReason::FallbackSplice,
             AdoptionReason::Restart,
+            AdoptionReason::TakenBack,
         ] {
             let json = serde_json::to_string(&r).unwrap();
             assert_eq!(json, format!("\"{}\"", r.as_str()));

@@ -536,7 +536,16 @@ fn a_splice_after_a_middle_goal_leads_only_through_the_ones_ahead() {
 /// the next sector (16 degrees) from 4.0 s for `hold_s`, the cruise push again; think latency
 /// 1.0 s.
 fn flick(name: &str, hold_s: f64) -> (Vec<(u64, Record)>, session::SessionStats) {
-    drive(name, 1.0, 8.0, move |t| {
+    flick_thought_in(name, hold_s, 1.0)
+}
+
+/// [`flick`] with a think latency of `latency_s`.
+fn flick_thought_in(
+    name: &str,
+    hold_s: f64,
+    latency_s: f64,
+) -> (Vec<(u64, Record)>, session::SessionStats) {
+    drive(name, latency_s, 8.0, move |t| {
         if (4.0..4.0 + hold_s).contains(&t) {
             push(16.0)
         } else {
@@ -583,4 +592,125 @@ fn a_change_taken_back_within_the_withdraw_time_withdraws_its_splice() {
         r,
         Record::Trajectory(t) if t.reason == AdoptionReason::OperatorSplice
     )));
+}
+
+#[test]
+fn an_adopted_splice_taken_back_before_its_junction_is_undone() {
+    // Thought in 50 ms, the flick's splice is adopted before the hand returns: the take-back
+    // restores the trajectory it replaced (identical up to the splice's first junction).
+    let (records, stats) = flick_thought_in("undo", 0.2, 0.05);
+    let late: Vec<IntentionChangeRec> = records
+        .iter()
+        .filter_map(|(_, r)| match r {
+            Record::IntentionChange(c) if c.t_s > 3.9 => Some(*c),
+            _ => None,
+        })
+        .collect();
+    let acts: Vec<IntentionAction> = late.iter().map(|c| c.action).collect();
+    assert_eq!(
+        acts,
+        [IntentionAction::Submitted, IntentionAction::Undone],
+        "{late:?}"
+    );
+    assert_eq!(
+        (stats.undone_splices, stats.withdrawn_jobs),
+        (1, 0),
+        "{stats:?}"
+    );
+    let trajs: Vec<&TrajectoryRec> = records
+        .iter()
+        .filter_map(|(_, r)| match r {
+            Record::Trajectory(t) => Some(t.as_ref()),
+            _ => None,
+        })
+        .collect();
+    let reasons: Vec<AdoptionReason> = trajs.iter().map(|t| t.reason).collect();
+    assert_eq!(
+        reasons,
+        [
+            AdoptionReason::Initial,
+            AdoptionReason::OperatorSplice,
+            AdoptionReason::TakenBack
+        ]
+    );
+    assert_eq!(
+        trajs[2].samples, trajs[0].samples,
+        "the restored trajectory is the one the splice replaced"
+    );
+    let junction_s = trajs[1]
+        .samples
+        .iter()
+        .zip(&trajs[0].samples)
+        .find(|(a, b)| a != b)
+        .map(|(a, _)| a.t_s)
+        .expect("the splice leaves the original trajectory");
+    assert!(
+        trajs[2].tau_at_adoption_s < junction_s,
+        "restored at plan time {} before the junction at {junction_s}",
+        trajs[2].tau_at_adoption_s
+    );
+    // Held longer than the withdraw time, the adopted splice stands.
+    let (records, stats) = flick_thought_in("undo_hold", 1.2, 0.05);
+    assert_eq!(stats.undone_splices, 0, "{stats:?}");
+    let last = records
+        .iter()
+        .filter_map(|(_, r)| match r {
+            Record::Trajectory(t) => Some(t.reason),
+            _ => None,
+        })
+        .next_back();
+    assert_eq!(last, Some(AdoptionReason::OperatorSplice));
+}
+
+/// [`ROAD`] with a middle goal at (`x_m`, 0), announced at 0.5 s.
+fn road_with_middle_goal_at(x_m: f64) -> String {
+    road_with_middle_goal().replace("{ x = -4.0, y = 0.0", &format!("{{ x = {x_m:.1}, y = 0.0"))
+}
+
+#[test]
+fn eq18_reach_ends_at_the_next_middle_goal() {
+    // A full push 35 degrees left at 3 s, the middle goal 5 m ahead of the vehicle: eq. 18's
+    // reach (dt k_f |F|, 8 m and more at the 0.2 s floor) is capped at the middle goal's
+    // distance, so the temporary goal does not lie beyond it.
+    let scene = road_with_middle_goal_at(-10.0);
+    let left = |t: f64| {
+        if (3.0..4.5).contains(&t) {
+            push(35.0)
+        } else {
+            push(0.0)
+        }
+    };
+    let (records, stats) = drive_scene("reach_cap", &scene, 0.5, 5.0, left);
+    let change = records
+        .iter()
+        .find_map(|(_, r)| match r {
+            Record::IntentionChange(c) if c.t_s > 2.9 && c.action == IntentionAction::Submitted => {
+                Some(*c)
+            }
+            _ => None,
+        })
+        .expect("the push left is submitted");
+    assert!(stats.reach_capped_changes >= 1, "{stats:?}");
+    assert!(
+        change.eq18_capped_to_m > 1.0 && change.eq18_capped_to_m < change.eq18_reach_m,
+        "capped to {} m of a {} m reach",
+        change.eq18_capped_to_m,
+        change.eq18_reach_m
+    );
+    let goal = records
+        .iter()
+        .find_map(|(_, r)| match r {
+            Record::ThinkJob(j) if j.origin == AdoptionReason::OperatorSplice => Some(j.goal),
+            _ => None,
+        })
+        .expect("a splice job for the push");
+    assert!(
+        goal.x < -10.0 + 0.5,
+        "the temporary goal ({:.2}, {:.2}) lies short of the middle goal at x = -10",
+        goal.x,
+        goal.y
+    );
+    // Without a middle goal ahead the same push keeps its reach.
+    let (_, stats) = drive_scene("reach_free", ROAD, 0.5, 5.0, left);
+    assert_eq!(stats.reach_capped_changes, 0, "{stats:?}");
 }

@@ -186,6 +186,10 @@ fn draw_scene<DB: DrawingBackend>(
                 (_, AdoptionReason::Restart) => {
                     ("restart from rest", RGBColor(150, 60, 170).stroke_width(3))
                 }
+                (_, AdoptionReason::TakenBack) => (
+                    "restored (splice taken back)",
+                    RGBColor(120, 120, 120).stroke_width(2),
+                ),
                 (_, AdoptionReason::Initial) => {
                     ("initial plan", RGBColor(40, 90, 220).stroke_width(2))
                 }

@@ -106,6 +106,10 @@ pub struct Summary {
     pub operator_splices: usize,
     /// Adopted fallback splices toward the goal after the operator timeout (`fallback_splice`).
     pub fallback_splices: usize,
+    /// Operator splices undone because the operator took the change back before their first
+    /// junction (`taken_back`: the trajectory before was restored).
+    #[serde(default)]
+    pub taken_back_splices: usize,
     /// Splices re-requested after an overrun or a passed junction.
     pub think_retries: usize,
     /// Intention changes whose temporary goal of eq. 18 lay closer than the braking distance
@@ -476,6 +480,10 @@ pub fn summarise_with_truth(rec: &Recording, truth_log: Option<&Path>) -> Summar
         fallback_splices: trajs
             .iter()
             .filter(|t| t.reason == AdoptionReason::FallbackSplice)
+            .count(),
+        taken_back_splices: trajs
+            .iter()
+            .filter(|t| t.reason == AdoptionReason::TakenBack)
             .count(),
         think_retries: rec
             .faults()

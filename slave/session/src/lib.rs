@@ -48,7 +48,10 @@
 //!   before, straight ahead, within `withdraw_within_s` (0.5 s) while the change's splice job
 //!   is outstanding, the job is withdrawn (`IntentionAction::Withdrawn`; its result is
 //!   discarded): a flick of the hand is not an intention (the paper leaves an intention's
-//!   persistence open).
+//!   persistence open). When the splice was already adopted and the vehicle has not reached
+//!   its first junction, the trajectory it replaced is restored (`IntentionAction::Undone`,
+//!   adopted as `AdoptionReason::TakenBack`): up to that junction the two are one trajectory,
+//!   so the tracker's progress stays valid.
 //! - **Eq. 18**: `X_temp = X_prev + dt k_f R(theta) F` (`splice::temp_goal`, with its fallback
 //!   inside free space): `F` the raw force `(f1, f2)` of the command whose decoding committed
 //!   the change, rotated into the world frame by the heading of `X_prev`
@@ -200,6 +203,12 @@ pub struct SessionStats {
     /// Operator splice jobs withdrawn because their change was taken back
     /// (`IntentParams::withdraw_within_s`).
     pub withdrawn_jobs: u64,
+    /// Adopted operator splices undone because their change was taken back before their first
+    /// junction (`AdoptionReason::TakenBack`).
+    pub undone_splices: u64,
+    /// Intention changes whose eq. 18 reach was capped at the next middle goal
+    /// (`IntentParams::reach_to_next_middle_goal`).
+    pub reach_capped_changes: u64,
     /// Think jobs submitted.
     pub think_jobs: u64,
     /// Trajectories adopted (initial included).
@@ -229,6 +238,8 @@ struct Eq18Numbers {
     push_reach_m: f64,
     /// The goal lies closer than `push_reach_m` to the plan's start node.
     pushed: bool,
+    /// The distance to the next middle goal the reach was capped to, m (0: not capped).
+    capped_to_m: f64,
 }
 
 /// The job the session waits for.
@@ -280,6 +291,20 @@ pub struct Session {
     submitted_change: Option<SubmittedChange>,
     /// The job withdrawn last (its result is discarded when it arrives).
     withdrawn_version: Option<u64>,
+    /// The latest adopted operator splice while it can still be undone: a quick return to its
+    /// change's `from` before its first junction restores the trajectory it replaced.
+    undoable: Option<UndoableSplice>,
+}
+
+/// An adopted operator splice and what it replaced.
+#[derive(Debug, Clone)]
+struct UndoableSplice {
+    /// The trajectory before the splice (identical to it up to `first_junction_s`).
+    replaced: Arc<Trajectory>,
+    /// The splice's first junction, plan time, s.
+    first_junction_s: f64,
+    /// The intention change behind the splice.
+    change: SubmittedChange,
 }
 
 /// The intention change behind the outstanding operator splice job.
@@ -373,6 +398,7 @@ impl Session {
             deferred: None,
             submitted_change: None,
             withdrawn_version: None,
+            undoable: None,
         })
     }
 
@@ -623,6 +649,8 @@ impl Session {
                 t_f_s: 0.0,
                 message: String::new(),
             };
+            // The adopted splice's first junction (for the undo of a taken-back change).
+            let mut junction_s = f64::NAN;
             let adopted = match (info, done.result) {
                 (None, Ok(_)) if self.withdrawn_version == Some(done.version) => {
                     rec.message = "withdrawn: its intention change was taken back".into();
@@ -649,7 +677,10 @@ impl Session {
                         out.first_junction_s(),
                         self.tracker.tau_s,
                     ) {
-                        Adoption::Adopt => Some((integ, job.origin)),
+                        Adoption::Adopt => {
+                            junction_s = out.first_junction_s();
+                            Some((integ, job.origin))
+                        }
                         other => {
                             if matches!(other, Adoption::DiscardJunctionBehind { .. }) {
                                 retry = Some((job, done.think_ms));
@@ -672,6 +703,7 @@ impl Session {
             if let Some((traj, reason)) = adopted {
                 adopted_any = true;
                 rec.adopted = true;
+                self.remember_undoable(reason, junction_s);
                 self.adopt(now_ns, t_s, traj, reason, sink);
             } else {
                 self.stats.think_rejections += 1;
@@ -777,7 +809,9 @@ impl Session {
                     }
                 }
             }
-            AdoptionReason::OperatorSplice | AdoptionReason::FallbackSplice => {
+            AdoptionReason::OperatorSplice
+            | AdoptionReason::FallbackSplice
+            | AdoptionReason::TakenBack => {
                 self.traj_version += 1;
             }
         }
@@ -879,6 +913,7 @@ impl Session {
                     eq18_reach_m: eq18.reach_m,
                     push_reach_m: eq18.push_reach_m,
                     eq18_pushed: eq18.pushed,
+                    eq18_capped_to_m: eq18.capped_to_m,
                 }),
             );
         }
@@ -896,6 +931,9 @@ impl Session {
     ) -> IntentionAction {
         if self.take_back(t_s, ch) {
             return IntentionAction::Withdrawn;
+        }
+        if self.undo_taken_back(now_ns, t_s, ch, sink) {
+            return IntentionAction::Undone;
         }
         if ch.sector_angle_rad.abs() < self.p.intent.min_sector_angle_rad {
             return IntentionAction::StraightAhead;
@@ -961,12 +999,7 @@ impl Session {
         let (Some(out), Some(sc)) = (self.outstanding, self.submitted_change) else {
             return false;
         };
-        // Back to the intention before, and that one is straight ahead: a flick out of the
-        // cruise push. (A swing back to another turning intention is a new intention: the
-        // supersede rules handle it.)
-        let reverted = ch.from == Some(sc.to)
-            && sc.from == Some(ch.to)
-            && ch.sector_angle_rad.abs() < self.p.intent.min_sector_angle_rad;
+        let reverted = self.reverts(&sc, ch);
         if out.origin != AdoptionReason::OperatorSplice
             || !reverted
             || t_s - sc.t_s > self.p.intent.withdraw_within_s
@@ -982,6 +1015,67 @@ impl Session {
         self.supersedes_in_row = 0;
         self.stats.withdrawn_jobs += 1;
         true
+    }
+
+    /// Keeps what an operator splice about to be adopted replaces (with the splice's first
+    /// junction `first_junction_s`, plan time) so a quick take-back can undo it; any other
+    /// adoption ends the chance.
+    fn remember_undoable(&mut self, reason: AdoptionReason, first_junction_s: f64) {
+        self.undoable = match (reason, self.submitted_change, self.traj.clone()) {
+            (AdoptionReason::OperatorSplice, Some(change), Some(replaced))
+                if first_junction_s.is_finite() =>
+            {
+                Some(UndoableSplice {
+                    replaced,
+                    first_junction_s,
+                    change,
+                })
+            }
+            _ => None,
+        };
+    }
+
+    /// Restores the trajectory an adopted operator splice replaced when `ch` takes its change
+    /// back within `withdraw_within_s` and the vehicle has not reached the splice's first
+    /// junction yet (up to there the two trajectories are one); true when it did.
+    fn undo_taken_back(
+        &mut self,
+        now_ns: u64,
+        t_s: f64,
+        ch: &IntentionChange,
+        sink: &mut dyn RecordSink,
+    ) -> bool {
+        let Some(u) = self.undoable.as_ref() else {
+            return false;
+        };
+        if self.outstanding.is_some()
+            || !self.reverts(&u.change, ch)
+            || t_s - u.change.t_s > self.p.intent.withdraw_within_s
+            || self.tracker.tau_s >= u.first_junction_s
+        {
+            return false;
+        }
+        let Some(u) = self.undoable.take() else {
+            return false;
+        };
+        self.last_temp = None;
+        self.deferred = None;
+        self.retries = 0;
+        self.supersedes_in_row = 0;
+        self.stats.undone_splices += 1;
+        let replaced = Arc::unwrap_or_clone(u.replaced);
+        self.adopt(now_ns, t_s, replaced, AdoptionReason::TakenBack, sink);
+        self.check_blocked(now_ns, t_s, sink);
+        true
+    }
+
+    /// Whether `ch` returns from the intention `sc` changed to back to the straight-ahead one
+    /// it came from: a flick out of the cruise push. (A swing back to another turning intention
+    /// is a new intention: the supersede rules handle it.)
+    fn reverts(&self, sc: &SubmittedChange, ch: &IntentionChange) -> bool {
+        ch.from == Some(sc.to)
+            && sc.from == Some(ch.to)
+            && ch.sector_angle_rad.abs() < self.p.intent.min_sector_angle_rad
     }
 
     /// Whether `temp` lies farther from the plan's start node (the current trajectory's node at
@@ -1180,7 +1274,7 @@ impl Session {
                 .map(|s| s.state),
         }
         .unwrap_or(start);
-        let input = TempGoalInput {
+        let mut input = TempGoalInput {
             x_prev: Pose {
                 x: x_prev.x_m,
                 y: x_prev.y_m,
@@ -1192,6 +1286,25 @@ impl Session {
             k_f_mps_per_n: ip.intent_gain_mps_per_n,
             direction: ip.direction,
         };
+        let reach_m = input.reach_m();
+        // The reach ends at the next middle goal (a shorter dt: same direction); one within
+        // its pass radius of `X_prev` counts as reached, the one after it caps.
+        let pass_radius_m = ip.middle_goal_pass_radius_m;
+        let next_middle_m = self
+            .middle_goals_ahead()
+            .iter()
+            .map(|g| (g.x - x_prev.x_m).hypot(g.y - x_prev.y_m))
+            .find(|d_m| *d_m > pass_radius_m);
+        let capped_to_m = match next_middle_m {
+            Some(to_next_m)
+                if ip.reach_to_next_middle_goal && reach_m > to_next_m && reach_m > 0.0 =>
+            {
+                input.delay_s = dt_s * to_next_m / reach_m;
+                self.stats.reach_capped_changes += 1;
+                to_next_m
+            }
+            _ => 0.0,
+        };
         let obstacles = self.known_obstacles();
         match temporary_goal(&input, &self.p.vehicle, &obstacles, &self.p.bounds) {
             Ok(tg) => {
@@ -1201,9 +1314,10 @@ impl Session {
                 let pushed = from_start_m < push_reach_m;
                 self.stats.temp_goal_pushes += u64::from(pushed);
                 self.last_eq18 = Some(Eq18Numbers {
-                    reach_m: input.reach_m(),
+                    reach_m,
                     push_reach_m,
                     pushed,
+                    capped_to_m,
                 });
                 Some(tg.pose)
             }

@@ -79,6 +79,12 @@ pub struct IntentParams {
     /// the scripted operator's sessions the decoded changes that reverted within 0.24-0.40 s
     /// were all false (hand drift across a sector boundary), the true ones held 0.64 s and more.
     pub withdraw_within_s: f64,
+    /// Caps eq. 18's reach at the distance from `X_prev` to the next middle goal not passed yet
+    /// (default true). The reach `dt k_f |F|` grows with the round trip (26.8 m for a full
+    /// push at 0.64 s); a temporary goal beyond the next middle goal makes the splice drive
+    /// past it and turn back (case 3 at 300 ms each way: a 46.9 s splice). Without middle goals
+    /// ahead the beyond-goal rule applies instead (`IntentionAction::BeyondGoal`).
+    pub reach_to_next_middle_goal: bool,
 }
 
 /// Default floor of eq. 18's dt, s ([`IntentParams::min_intent_dt_s`]).
@@ -102,6 +108,7 @@ impl Default for IntentParams {
             max_supersedes: 2,
             middle_goal_pass_radius_m: 1.0,
             withdraw_within_s: 0.5,
+            reach_to_next_middle_goal: true,
         }
     }
 }
