@@ -554,17 +554,26 @@ fn flick_thought_in(
     })
 }
 
-#[test]
-fn a_change_taken_back_within_the_withdraw_time_withdraws_its_splice() {
-    let (records, stats) = flick("flick", 0.2);
+/// The intention changes recorded after `t_s` and what was done with each.
+fn actions_after(
+    records: &[(u64, Record)],
+    t_s: f64,
+) -> (Vec<IntentionChangeRec>, Vec<IntentionAction>) {
     let late: Vec<IntentionChangeRec> = records
         .iter()
         .filter_map(|(_, r)| match r {
-            Record::IntentionChange(c) if c.t_s > 3.9 => Some(*c),
+            Record::IntentionChange(c) if c.t_s > t_s => Some(*c),
             _ => None,
         })
         .collect();
-    let acts: Vec<IntentionAction> = late.iter().map(|c| c.action).collect();
+    let acts = late.iter().map(|c| c.action).collect();
+    (late, acts)
+}
+
+#[test]
+fn a_change_taken_back_within_the_withdraw_time_withdraws_its_splice() {
+    let (records, stats) = flick("flick", 0.2);
+    let (late, acts) = actions_after(&records, 3.9);
     assert_eq!(
         acts,
         [IntentionAction::Submitted, IntentionAction::Withdrawn],
@@ -599,14 +608,7 @@ fn an_adopted_splice_taken_back_before_its_junction_is_undone() {
     // Thought in 50 ms, the flick's splice is adopted before the hand returns: the take-back
     // restores the trajectory it replaced (identical up to the splice's first junction).
     let (records, stats) = flick_thought_in("undo", 0.2, 0.05);
-    let late: Vec<IntentionChangeRec> = records
-        .iter()
-        .filter_map(|(_, r)| match r {
-            Record::IntentionChange(c) if c.t_s > 3.9 => Some(*c),
-            _ => None,
-        })
-        .collect();
-    let acts: Vec<IntentionAction> = late.iter().map(|c| c.action).collect();
+    let (late, acts) = actions_after(&records, 3.9);
     assert_eq!(
         acts,
         [IntentionAction::Submitted, IntentionAction::Undone],
