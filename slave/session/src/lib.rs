@@ -649,8 +649,8 @@ impl Session {
                 t_f_s: 0.0,
                 message: String::new(),
             };
-            // The adopted splice's first junction (for the undo of a taken-back change).
-            let mut junction_s = f64::NAN;
+            // The adopted trajectory, why, and a splice's first junction (for the undo of a
+            // taken-back change).
             let adopted = match (info, done.result) {
                 (None, Ok(_)) if self.withdrawn_version == Some(done.version) => {
                     rec.message = "withdrawn: its intention change was taken back".into();
@@ -667,6 +667,7 @@ impl Session {
                 (Some(job), Ok(ThinkProduct::Initial(traj))) => {
                     rec.t_f_s = traj.duration_s();
                     self.adopt_plan_from_rest(job, traj, &mut rec)
+                        .map(|(traj, reason)| (traj, reason, None))
                 }
                 (Some(job), Ok(ThinkProduct::Splice(out))) => {
                     let integ = out.selection.integrated.trajectory.clone();
@@ -677,10 +678,7 @@ impl Session {
                         out.first_junction_s(),
                         self.tracker.tau_s,
                     ) {
-                        Adoption::Adopt => {
-                            junction_s = out.first_junction_s();
-                            Some((integ, job.origin))
-                        }
+                        Adoption::Adopt => Some((integ, job.origin, Some(out.first_junction_s()))),
                         other => {
                             if matches!(other, Adoption::DiscardJunctionBehind { .. }) {
                                 retry = Some((job, done.think_ms));
@@ -700,7 +698,7 @@ impl Session {
                     None
                 }
             };
-            if let Some((traj, reason)) = adopted {
+            if let Some((traj, reason, junction_s)) = adopted {
                 adopted_any = true;
                 rec.adopted = true;
                 self.remember_undoable(reason, junction_s);
@@ -999,38 +997,46 @@ impl Session {
         let (Some(out), Some(sc)) = (self.outstanding, self.submitted_change) else {
             return false;
         };
-        let reverted = self.reverts(&sc, ch);
-        if out.origin != AdoptionReason::OperatorSplice
-            || !reverted
-            || t_s - sc.t_s > self.p.intent.withdraw_within_s
-        {
+        if out.origin != AdoptionReason::OperatorSplice || !self.takes_back(&sc, t_s, ch) {
             return false;
         }
         self.outstanding = None;
         self.withdrawn_version = Some(out.version);
         self.submitted_change = None;
+        self.forget_pending_replans();
+        self.stats.withdrawn_jobs += 1;
+        true
+    }
+
+    /// Drops what a taken-back change left pending: its temporary goal, a deferred change, the
+    /// retry and supersede counts.
+    fn forget_pending_replans(&mut self) {
         self.last_temp = None;
         self.deferred = None;
         self.retries = 0;
         self.supersedes_in_row = 0;
-        self.stats.withdrawn_jobs += 1;
-        true
     }
 
     /// Keeps what an operator splice about to be adopted replaces (with the splice's first
     /// junction `first_junction_s`, plan time) so a quick take-back can undo it; any other
     /// adoption ends the chance.
-    fn remember_undoable(&mut self, reason: AdoptionReason, first_junction_s: f64) {
-        self.undoable = match (reason, self.submitted_change, self.traj.clone()) {
-            (AdoptionReason::OperatorSplice, Some(change), Some(replaced))
-                if first_junction_s.is_finite() =>
-            {
-                Some(UndoableSplice {
-                    replaced,
-                    first_junction_s,
-                    change,
-                })
-            }
+    fn remember_undoable(&mut self, reason: AdoptionReason, first_junction_s: Option<f64>) {
+        self.undoable = match (
+            reason,
+            self.submitted_change,
+            self.traj.clone(),
+            first_junction_s,
+        ) {
+            (
+                AdoptionReason::OperatorSplice,
+                Some(change),
+                Some(replaced),
+                Some(first_junction_s),
+            ) => Some(UndoableSplice {
+                replaced,
+                first_junction_s,
+                change,
+            }),
             _ => None,
         };
     }
@@ -1045,23 +1051,16 @@ impl Session {
         ch: &IntentionChange,
         sink: &mut dyn RecordSink,
     ) -> bool {
-        let Some(u) = self.undoable.as_ref() else {
-            return false;
-        };
-        if self.outstanding.is_some()
-            || !self.reverts(&u.change, ch)
-            || t_s - u.change.t_s > self.p.intent.withdraw_within_s
-            || self.tracker.tau_s >= u.first_junction_s
-        {
+        let undoable = self.undoable.as_ref().is_some_and(|u| {
+            self.takes_back(&u.change, t_s, ch) && self.tracker.tau_s < u.first_junction_s
+        });
+        if self.outstanding.is_some() || !undoable {
             return false;
         }
         let Some(u) = self.undoable.take() else {
             return false;
         };
-        self.last_temp = None;
-        self.deferred = None;
-        self.retries = 0;
-        self.supersedes_in_row = 0;
+        self.forget_pending_replans();
         self.stats.undone_splices += 1;
         let replaced = Arc::unwrap_or_clone(u.replaced);
         self.adopt(now_ns, t_s, replaced, AdoptionReason::TakenBack, sink);
@@ -1069,13 +1068,15 @@ impl Session {
         true
     }
 
-    /// Whether `ch` returns from the intention `sc` changed to back to the straight-ahead one
-    /// it came from: a flick out of the cruise push. (A swing back to another turning intention
-    /// is a new intention: the supersede rules handle it.)
-    fn reverts(&self, sc: &SubmittedChange, ch: &IntentionChange) -> bool {
+    /// Whether `ch` (at `t_s`) takes the change `sc` back: within `withdraw_within_s` it returns
+    /// from the intention `sc` changed to back to the straight-ahead one it came from, a flick
+    /// out of the cruise push. (A swing back to another turning intention is a new intention:
+    /// the supersede rules handle it.)
+    fn takes_back(&self, sc: &SubmittedChange, t_s: f64, ch: &IntentionChange) -> bool {
         ch.from == Some(sc.to)
             && sc.from == Some(ch.to)
             && ch.sector_angle_rad.abs() < self.p.intent.min_sector_angle_rad
+            && t_s - sc.t_s <= self.p.intent.withdraw_within_s
     }
 
     /// Whether `temp` lies farther from the plan's start node (the current trajectory's node at
