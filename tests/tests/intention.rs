@@ -671,10 +671,12 @@ fn road_with_middle_goal_at(x_m: f64) -> String {
 
 #[test]
 fn eq18_reach_ends_at_the_next_middle_goal() {
-    // A full push 35 degrees left at 3 s, the middle goal 5 m ahead of the vehicle: eq. 18's
+    // A full push 35 degrees left at 3 s, the middle goal 8 m ahead of the vehicle and a few
+    // metres ahead of the plan's start (the stitch, `t_think` of plan time further on): eq. 18's
     // reach (dt k_f |F|, 8 m and more at the 0.2 s floor) is capped at the middle goal's
     // distance, so the temporary goal does not lie beyond it.
-    let scene = road_with_middle_goal_at(-10.0);
+    let middle_x_m = -7.0;
+    let scene = road_with_middle_goal_at(middle_x_m);
     let left = |t: f64| {
         if (3.0..4.5).contains(&t) {
             push(35.0)
@@ -707,8 +709,8 @@ fn eq18_reach_ends_at_the_next_middle_goal() {
         })
         .expect("a splice job for the push");
     assert!(
-        goal.x < -10.0 + 0.5,
-        "the temporary goal ({:.2}, {:.2}) lies short of the middle goal at x = -10",
+        goal.x < middle_x_m + 0.5,
+        "the temporary goal ({:.2}, {:.2}) lies short of the middle goal at x = {middle_x_m}",
         goal.x,
         goal.y
     );

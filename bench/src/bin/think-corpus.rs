@@ -70,12 +70,14 @@ enum Cmd {
         /// Print one line per job.
         #[arg(long)]
         verbose: bool,
-        /// Connectors from the planner's own guess only (not from the junctions' guess).
+        /// Connectors from the junctions' guess first (the live session uses the planner's own
+        /// guesses only).
         #[arg(long)]
-        no_junction_guess: bool,
-        /// No duration cap on the connectors from the best candidate so far.
+        junction_guess: bool,
+        /// Cap each connector's duration by what could still beat the best candidate so far
+        /// (the live session does not).
         #[arg(long)]
-        no_connector_cap: bool,
+        connector_cap: bool,
         /// Connector intervals per second of expected duration (default: the planner's).
         #[arg(long)]
         connector_intervals_per_s: Option<f64>,
@@ -139,8 +141,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             case,
             reps,
             verbose,
-            no_junction_guess,
-            no_connector_cap,
+            junction_guess,
+            connector_cap,
             connector_intervals_per_s,
             connector_interval_range,
             connector_max_sqp_iterations,
@@ -158,8 +160,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             reps,
             verbose,
             &|p: &mut session::think_port::SessionPlanner| {
-                p.splice.connector_guess_from_junctions = !no_junction_guess;
-                p.splice.cap_connectors = !no_connector_cap;
+                p.splice.connector_guess_from_junctions = junction_guess;
+                p.splice.cap_connectors = connector_cap;
                 if let Some(per_s) = connector_intervals_per_s {
                     let r = connector_interval_range.clone().unwrap_or(vec![10, 25]);
                     p.splice.connector_nodes = splice::planner_api::ConnectorNodes::PerSecond {

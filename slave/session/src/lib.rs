@@ -107,7 +107,7 @@ use shared::record::{
 };
 use shared::scenario::{Obstacle, Pose};
 use shared::state::FullState;
-use splice::intended::{node_at_or_after, push_reach_m};
+use splice::intended::{node_at_or_after, push_reach_m, IntendedStart};
 use splice::temp_goal::{temporary_goal, TempGoalInput};
 use splice::think::{decide_adoption, Adoption, Job};
 use tracking::{track_step_capped, StopPlan, TrackerState};
@@ -1079,19 +1079,27 @@ impl Session {
             && t_s - sc.t_s <= self.p.intent.withdraw_within_s
     }
 
-    /// Whether `temp` lies farther from the plan's start node (the current trajectory's node at
-    /// or after the tracker's progress, else the vehicle) than the final goal.
+    /// The state a splice submitted now plans from: the current trajectory's first node at or
+    /// after the tracker's progress ([`IntendedStart::AtEvent`]) or its state `t_think` (the
+    /// current think budget) later ([`IntendedStart::Stitched`]); `None` without a trajectory.
+    fn plan_start_state(&self) -> Option<FullState> {
+        let traj = self.traj.as_deref()?;
+        let tau = self.tracker.tau_s;
+        match self.p.sampling.intended_start {
+            IntendedStart::AtEvent => traj.samples.get(node_at_or_after(traj, tau)?),
+            IntendedStart::Stitched => {
+                return traj.sample_at(tau + self.think_budget_s).map(|s| s.state)
+            }
+        }
+        .map(|s| s.state)
+    }
+
+    /// Whether `temp` lies farther from the plan's start ([`Self::plan_start_state`], else the
+    /// vehicle) than the final goal.
     fn beyond_goal(&self, temp: &Pose) -> bool {
         let (x, y) = self
-            .traj
-            .as_deref()
-            .and_then(|traj| {
-                traj.samples
-                    .get(node_at_or_after(traj, self.tracker.tau_s)?)
-            })
-            .map_or((self.state.x_m, self.state.y_m), |s| {
-                (s.state.x_m, s.state.y_m)
-            });
+            .plan_start_state()
+            .map_or((self.state.x_m, self.state.y_m), |s| (s.x_m, s.y_m));
         let goal = self.p.goal;
         (goal.x - x).hypot(goal.y - y) < (temp.x - x).hypot(temp.y - y)
     }
@@ -1258,14 +1266,9 @@ impl Session {
             v_mps: self.state.v_mps,
             ..Default::default()
         };
-        // The node the intended plan starts from (the current trajectory's first node at or
-        // after the vehicle's progress); the vehicle itself without a trajectory.
+        // The state the intended plan starts from; the vehicle itself without a trajectory.
         let tau = self.tracker.tau_s;
-        let start = self
-            .traj
-            .as_deref()
-            .and_then(|traj| traj.samples.get(node_at_or_after(traj, tau)?))
-            .map_or(vehicle, |s| s.state);
+        let start = self.plan_start_state().unwrap_or(vehicle);
         let x_prev = match ip.x_prev {
             XPrevRule::PlanStartNode => Some(start),
             XPrevRule::PredictedOverDt => self

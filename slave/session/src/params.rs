@@ -27,9 +27,10 @@ pub enum IntentDelay {
 /// Which pose is eq. 18's `X_prev` (see [`IntentParams::x_prev`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum XPrevRule {
-    /// The node the intended plan starts from (the current trajectory's first node at or after
-    /// the vehicle's progress; `splice::intended::plan_start_pose`), so the goal is measured from
-    /// where the plan starts (default).
+    /// The state the intended plan starts from (the current trajectory's first node at or after
+    /// the vehicle's progress, or its state `t_think` later when the session stitches,
+    /// `splice::intended::IntendedStart`), so the goal is measured from where the plan starts
+    /// (default).
     #[default]
     PlanStartNode,
     /// The current trajectory's pose `dt` of plan time after the vehicle's progress: where the

@@ -12,6 +12,7 @@ use shared::delay_line::DelayProfile;
 use shared::record::SessionMeta;
 use shared::scenario::{Case, Scenario, ScenarioError};
 use splice::candidates::SamplingRule;
+use splice::intended::IntendedStart;
 use splice::SamplingSettings;
 use tracking::TrackerGains;
 
@@ -187,6 +188,10 @@ pub fn setup_case(o: &SetupOptions) -> Result<CaseSetup, SetupError> {
             // (case 2: 22.0 s vs 22.8 s mean, case 3: 24.3 s vs 31.0 s) with a cheaper think
             // (docs/splice/README.md); the paper's reading is the offline sweep's default.
             rule: SamplingRule::FixedWindows,
+            // The intended plan starts where the vehicle is when the think's budget ends, and is
+            // the splice (no connector): in the think-job corpus it cuts the think 4-8x and
+            // solves the splices whose connectors all failed (docs/splice/README.md).
+            intended_start: IntendedStart::Stitched,
             ..SamplingSettings::default()
         },
         think: ThinkPolicy::default(),

@@ -60,7 +60,7 @@ use super::bound::min_connector_time_s;
 use super::error::SpliceError;
 use super::geometry::pose_is_clear;
 use super::integrate::{integrate_junctions, Integrated};
-use super::intended::node_at_or_after;
+use super::intended::{node_at_or_after, IntendedStart};
 use super::planner_api::{junction_guess_between, ConnectorRequest, SplicePlanner};
 
 /// Which rule places the junction samples (see the module doc).
@@ -312,6 +312,11 @@ pub struct SamplingSettings {
     /// [`SamplingRule::FixedWindows`] only).
     #[serde(default = "rule_when_absent")]
     pub rule: SamplingRule,
+    /// Where the think's intended plan starts; stitched at `t0 + t_think`, an intended plan from
+    /// the exact state is the splice and no connector is sampled (default and absent in a
+    /// record: [`IntendedStart::AtEvent`]).
+    #[serde(default)]
+    pub intended_start: IntendedStart,
 }
 
 fn prune_default() -> bool {
@@ -330,6 +335,7 @@ impl Default for SamplingSettings {
             intention_window_s: 2.0,
             prune: true,
             rule: SamplingRule::default(),
+            intended_start: IntendedStart::default(),
         }
     }
 }
@@ -414,6 +420,9 @@ pub struct CandidateReport {
     pub check_ms: f64,
     /// Wall time of this candidate's integration, ms.
     pub integrate_ms: f64,
+    /// The intended trajectory itself, stitched at the first junction
+    /// ([`IntendedStart::Stitched`]): no connector (its duration 0), both junctions one.
+    pub stitched: bool,
 }
 
 /// The outcome of candidate selection.
@@ -470,6 +479,76 @@ struct Evaluated {
     solve_ms: f64,
     check_ms: f64,
     integrate_ms: f64,
+}
+
+/// The splice of an intended trajectory stitched at `t_stitch_s` ([`IntendedStart::Stitched`],
+/// planned from the original's exact state there): the original up to the stitch, the intended
+/// trajectory from it, one candidate with no connector. `None` when the two do not meet within
+/// [`super::integrate::JUNCTION_TOLERANCE`] at the stitch or the intended trajectory fails the
+/// planner's collision filter; the think then samples connectors as at the event.
+pub fn stitched_selection<P: SplicePlanner + ?Sized>(
+    planner: &P,
+    original: &Trajectory,
+    intended: &Trajectory,
+    t_stitch_s: f64,
+    obstacles: &[Obstacle],
+    bounds: &Bounds,
+) -> Option<Selection> {
+    let junction = junction_at(original, t_stitch_s, planner.vehicle().wheelbase_m)?;
+    let first = intended.samples.first()?;
+    let jump = super::integrate::full_state_jump(&junction.sample, first);
+    if !(jump <= super::integrate::JUNCTION_TOLERANCE && (first.t_s - t_stitch_s).abs() <= 1e-9) {
+        return None;
+    }
+    let t = Instant::now();
+    let clear = planner.collision_free(intended, obstacles, bounds);
+    let check_ms = t.elapsed().as_secs_f64() * 1e3;
+    if !clear {
+        return None;
+    }
+    let t = Instant::now();
+    let mut samples: Vec<TrajectorySample> = original
+        .samples
+        .iter()
+        .take_while(|s| s.t_s < t_stitch_s - 1e-9)
+        .copied()
+        .collect();
+    samples.extend_from_slice(&intended.samples);
+    let trajectory = Trajectory { samples };
+    let integrate_ms = t.elapsed().as_secs_f64() * 1e3;
+    let total_s = trajectory.duration_s();
+    Some(Selection {
+        candidates: vec![CandidateReport {
+            i: 0,
+            j: 0,
+            original_node: junction.node,
+            intended_node: 0,
+            t_original_s: t_stitch_s,
+            t_intended_s: t_stitch_s,
+            lower_bound_s: total_s,
+            pruned: false,
+            connector_s: Some(0.0),
+            collision: false,
+            total_s: Some(total_s),
+            error: None,
+            solve_ms: 0.0,
+            check_ms,
+            integrate_ms,
+            stitched: true,
+        }],
+        chosen: 0,
+        connectors: vec![None],
+        integrated: Integrated {
+            trajectory,
+            first_junction_s: t_stitch_s,
+            second_junction_s: t_stitch_s,
+            jumps: [jump, 0.0],
+        },
+        windows: JunctionWindows {
+            original_s: [t_stitch_s, t_stitch_s],
+            intended_s: [t_stitch_s, t_stitch_s],
+        },
+    })
 }
 
 /// True when candidate `k` with lower bound `lb_s` cannot beat `best = (total_s, index)` in the
@@ -574,6 +653,7 @@ pub fn select<P: SplicePlanner + ?Sized>(
                 solve_ms: 0.0,
                 check_ms: 0.0,
                 integrate_ms: 0.0,
+                stitched: false,
             }
         })
         .collect();
@@ -800,6 +880,7 @@ mod tests {
             intention_window_s: 4.0,
             prune: true,
             rule: SamplingRule::FixedWindows,
+            intended_start: IntendedStart::AtEvent,
         }
     }
 

@@ -1,10 +1,13 @@
 //! The intended trajectory (eq. 19 with the human's goal): a min-time, collision-free plan from
-//! the current trajectory's state at `t0` through the temporary goal (or case 3's middle goals)
-//! and on to the final goal, so the vehicle always holds a complete route.
+//! a state of the current trajectory through the temporary goal (or case 3's middle goals) and
+//! on to the final goal, so the vehicle always holds a complete route.
 //!
-//! The start is the current trajectory's first node at or after `t0` (a planner node, so its
-//! full state is dynamically consistent); the result is returned in the current trajectory's
-//! time base, starting at that node's time.
+//! Where it starts is an [`IntendedStart`]: at the event (the current trajectory's first node at
+//! or after `t0`, a planner node, so its full state is dynamically consistent; the paper's
+//! reading, [`plan_intended`]), or stitched at `t0 + t_think` (the current trajectory's exact
+//! state there, integrated from the preceding node with its held control;
+//! [`plan_intended_stitched`]). The result is returned in the current trajectory's time base,
+//! starting at the start state's time.
 //!
 //! The operator's direction is honoured even for a small force: a temporary goal closer to that
 //! start node than its braking distance plus [`PUSH_MARGIN_M`] is pushed along the operator's
@@ -16,11 +19,14 @@
 //! the same node ([`plan_start_pose`]), so the temporary goal is measured from where the plan
 //! starts.
 //!
-//! The intended trajectory's own start never becomes part of the integrated trajectory (the
-//! connectors join the original to a *later* node of the intended trajectory), so when the
-//! planner cannot start from the exact moving state, relaxed starts at the same pose are tried in
-//! order ([`StartRelaxation`]): the exact full state, then `a = omega = 0`, then also `phi = 0`,
-//! then at rest. The one used is reported.
+//! At the event, the intended trajectory's own start never becomes part of the integrated
+//! trajectory (the connectors join the original to a *later* node of the intended trajectory).
+//! Stitched, an intended trajectory from the exact state *is* a splice: the vehicle drives the
+//! original up to `t0 + t_think` and the intended trajectory from there, with no jump and no
+//! connector ([`super::think`]). Either way, when the planner cannot start from the exact moving
+//! state, relaxed starts at the same pose are tried in order ([`StartRelaxation`]): the exact full
+//! state, then `a = omega = 0`, then also `phi = 0`, then at rest. The one used is reported (a
+//! relaxed stitched start needs connectors like an event start).
 
 use std::time::Instant;
 
@@ -54,6 +60,22 @@ pub fn plan_start_pose(current: &Trajectory, t0_s: f64) -> Option<Pose> {
         y: s.state.y_m,
         theta: s.state.theta_rad,
     })
+}
+
+/// Where the think's intended plan starts on the current trajectory (see the module doc).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+pub enum IntendedStart {
+    /// At the event: the current trajectory's first node at or after `t0` (the paper's
+    /// Algorithm 2 as we read it). The splice is one of the N_orig x N_int connectors from the
+    /// original to the intended trajectory.
+    #[default]
+    AtEvent,
+    /// Stitched at `t0 + t_think`, the earliest junction: the current trajectory's exact state
+    /// there (trajectory stitching, as receding-horizon planners for road vehicles start each
+    /// plan from the state the previous one reaches when the computation ends). Planned from the
+    /// exact state, the intended trajectory is the splice itself and no connector is solved;
+    /// from a relaxed start, the connectors join as at the event.
+    Stitched,
 }
 
 /// Which start state the intended plan used.
@@ -111,7 +133,7 @@ pub struct Intended {
     pub via_adjustment: ViaAdjustment,
 }
 
-/// Plans the intended trajectory (see the module doc).
+/// Plans the intended trajectory from the event, [`IntendedStart::AtEvent`] (see the module doc).
 #[allow(clippy::too_many_arguments)]
 pub fn plan_intended<P: SplicePlanner + ?Sized>(
     planner: &P,
@@ -129,7 +151,69 @@ pub fn plan_intended<P: SplicePlanner + ?Sized>(
             current.samples.len()
         ),
     })?;
-    let node = &current.samples[start_index];
+    let node = current.samples[start_index];
+    let req = IntendedFrom {
+        node,
+        start_index,
+        t0_s,
+    };
+    plan_intended_from(planner, req, via, goal, obstacles, bounds, deadline)
+}
+
+/// Plans the intended trajectory stitched at `t_stitch_s` (`t0 + t_think`),
+/// [`IntendedStart::Stitched`]: from the current trajectory's exact state there
+/// ([`super::candidates::junction_at`]). `start_index` of the result is the node at or before
+/// the stitch.
+#[allow(clippy::too_many_arguments)]
+pub fn plan_intended_stitched<P: SplicePlanner + ?Sized>(
+    planner: &P,
+    current: &Trajectory,
+    t_stitch_s: f64,
+    via: &[Pose],
+    goal: Pose,
+    obstacles: &[Obstacle],
+    bounds: &Bounds,
+    deadline: Option<Instant>,
+) -> Result<Intended, SpliceError> {
+    let junction =
+        super::candidates::junction_at(current, t_stitch_s, planner.vehicle().wheelbase_m)
+            .ok_or_else(|| SpliceError::InvalidInput {
+                what: format!(
+                    "intended: the current trajectory ({:.3}-{:.3} s) has no state at the stitch \
+                     t0 + t_think = {t_stitch_s} s",
+                    current.start_time_s(),
+                    current.end_time_s()
+                ),
+            })?;
+    let req = IntendedFrom {
+        node: junction.sample,
+        start_index: junction.node,
+        t0_s: t_stitch_s,
+    };
+    plan_intended_from(planner, req, via, goal, obstacles, bounds, deadline)
+}
+
+/// The start of [`plan_intended_from`]: the state (with its time) and its node index.
+struct IntendedFrom {
+    node: shared::state::TrajectorySample,
+    start_index: usize,
+    t0_s: f64,
+}
+
+fn plan_intended_from<P: SplicePlanner + ?Sized>(
+    planner: &P,
+    from: IntendedFrom,
+    via: &[Pose],
+    goal: Pose,
+    obstacles: &[Obstacle],
+    bounds: &Bounds,
+    deadline: Option<Instant>,
+) -> Result<Intended, SpliceError> {
+    let IntendedFrom {
+        node,
+        start_index,
+        t0_s,
+    } = from;
     let exact = node.state;
     let (via, via_adjustment) = reachable_via(planner.vehicle(), obstacles, bounds, &exact, via);
     let via = via.as_slice();

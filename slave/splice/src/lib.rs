@@ -5,11 +5,14 @@
 //!
 //! 1. [`temp_goal`]: the temporary goal of eq. 18 from the operator's force (or the recognised
 //!    sector), pulled back along the segment from `X_prev` when it is not feasible.
-//! 2. [`intended`]: the intended trajectory, a min-time plan from the state at `t0` through the
-//!    temporary goal (or case 3's middle goals) on to the final goal.
+//! 2. [`intended`]: the intended trajectory, a min-time plan from the state at `t0` (or, stitched,
+//!    at `t0 + t_think`) through the temporary goal (or case 3's middle goals) on to the final
+//!    goal.
 //! 3. [`candidates`]: `N_orig` junction samples on the original and `N_int` on the intended,
-//!    both after `t0 + t_think`; the `N_orig x N_int` connectors of eq. 20 solved in parallel without obstacle
-//!    constraints, collision-checked, the shortest total time kept.
+//!    both after `t0 + t_think`; the `N_orig x N_int` connectors of eq. 20 solved in parallel
+//!    without obstacle constraints, collision-checked, the shortest total time kept. A stitched
+//!    intended trajectory planned from the exact state is the splice itself
+//!    ([`candidates::stitched_selection`]): no connector.
 //! 4. [`integrate`]: original up to the first junction + connector + intended after the second
 //!    junction, continuous in the full state `x, y, theta, v, phi, a, omega`.
 //! 5. [`think`]: jobs, versions, supersede, deadline, the adoption rule.

@@ -30,9 +30,11 @@ use std::time::{Duration, Instant};
 use shared::scenario::{Bounds, Obstacle, Pose};
 use vehicle_model::trajectory::Trajectory;
 
-use super::candidates::{arrival_time_s, select, SamplingSettings, Selection};
+use super::candidates::{arrival_time_s, select, stitched_selection, SamplingSettings, Selection};
 use super::error::SpliceError;
-use super::intended::{plan_intended, StartRelaxation, ViaAdjustment};
+use super::intended::{
+    plan_intended, plan_intended_stitched, IntendedStart, StartRelaxation, ViaAdjustment,
+};
 use super::planner_api::SplicePlanner;
 
 /// One think request.
@@ -84,8 +86,11 @@ impl ThinkOutput {
 }
 
 /// The whole think of Algorithm 2 for `job`: intended trajectory, candidates, selection,
-/// integration. `deadline` is the job's deadline as the worker converted it (handed to the
-/// planner's solvers); `cancelled` is polled between stages.
+/// integration. With [`IntendedStart::Stitched`] the intended plan starts at `t0 + t_think`, and
+/// when it starts from the exact state it is the splice ([`stitched_selection`]); otherwise (a
+/// relaxed start, a colliding trajectory, or [`IntendedStart::AtEvent`]) the connectors are
+/// sampled and selected. `deadline` is the job's deadline as the worker converted it (handed to
+/// the planner's solvers); `cancelled` is polled between stages.
 pub fn think<P: SplicePlanner + ?Sized>(
     planner: &P,
     job: &Job,
@@ -96,10 +101,19 @@ pub fn think<P: SplicePlanner + ?Sized>(
     // hands its best verified candidate back before the job's deadline.
     let deadline = deadline.map(|d| d.checked_sub(FINISH_RESERVE).unwrap_or(d));
     let t_intended = Instant::now();
-    let intended = plan_intended(
+    let t_stitch_s = job.t0_s + job.sampling.t_think_s;
+    let plan = match job.sampling.intended_start {
+        IntendedStart::AtEvent => plan_intended,
+        IntendedStart::Stitched => plan_intended_stitched,
+    };
+    let start_s = match job.sampling.intended_start {
+        IntendedStart::AtEvent => job.t0_s,
+        IntendedStart::Stitched => t_stitch_s,
+    };
+    let intended = plan(
         planner,
         &job.current,
-        job.t0_s,
+        start_s,
         &job.via,
         job.goal,
         &job.obstacles,
@@ -111,6 +125,30 @@ pub fn think<P: SplicePlanner + ?Sized>(
         return Err(SpliceError::Cancelled { stage: "intended" });
     }
     let t_connectors = Instant::now();
+    // Stitched from the exact state, the intended trajectory is the splice.
+    let stitched = (job.sampling.intended_start == IntendedStart::Stitched
+        && intended.start == StartRelaxation::Exact)
+        .then(|| {
+            stitched_selection(
+                planner,
+                &job.current,
+                &intended.trajectory,
+                t_stitch_s,
+                &job.obstacles,
+                &job.bounds,
+            )
+        })
+        .flatten();
+    if let Some(selection) = stitched {
+        return Ok(ThinkOutput {
+            intended_ms,
+            connectors_ms: t_connectors.elapsed().as_secs_f64() * 1e3,
+            intended_start: intended.start,
+            via_adjustment: intended.via_adjustment,
+            intended: intended.trajectory,
+            selection,
+        });
+    }
     let arrival_s = first_via_planned(&job.via, &intended.via_adjustment)
         .and_then(|p| arrival_time_s(&intended.trajectory, [p.x, p.y]));
     let selection = select(
@@ -602,6 +640,62 @@ mod tests {
         }
         // The worker only gave up once the deadline had passed.
         assert!(submitted.elapsed() >= Duration::from_millis(30) && r.think_ms > 0.0);
+    }
+
+    #[test]
+    fn a_stitched_job_splices_the_intended_trajectory_at_t0_plus_t_think_without_a_connector() {
+        let mut j = job(1, None);
+        j.sampling.intended_start = IntendedStart::Stitched;
+        let planner = LerpPlanner::default();
+        let out = think(&planner, &j, None, &|| false).unwrap();
+        let t_stitch = j.t0_s + j.sampling.t_think_s;
+        assert!((out.first_junction_s() - t_stitch).abs() < 1e-12);
+        assert_eq!(out.intended_start, StartRelaxation::Exact);
+        let sel = &out.selection;
+        assert_eq!(sel.candidates.len(), 1);
+        assert!(sel.candidates[0].stitched && sel.connectors[0].is_none());
+        assert_eq!(
+            sel.integrated.second_junction_s,
+            sel.integrated.first_junction_s
+        );
+        // The original's own samples before the stitch, the intended's from it on.
+        let traj = &sel.integrated.trajectory;
+        let k = traj
+            .samples
+            .iter()
+            .position(|s| s.t_s >= t_stitch - 1e-9)
+            .unwrap();
+        assert!(k > 0 && traj.samples[k - 1].t_s < t_stitch);
+        assert_eq!(&traj.samples[..k], &j.current.samples[..k]);
+        assert_eq!(&traj.samples[k..], &out.intended.samples[..]);
+        // The stitch is the original's exact state there (between two of its nodes).
+        let jn = crate::candidates::junction_at(&j.current, t_stitch, planner.vehicle.wheelbase_m)
+            .unwrap();
+        assert!(!jn.at_node);
+        assert!(crate::integrate::full_state_jump(&jn.sample, &traj.samples[k]) <= 1e-12);
+        // At the event the same job is a connector from the original to a later intended node.
+        let at_event = think(&planner, &job(1, None), None, &|| false).unwrap();
+        assert!(at_event.selection.candidates.len() > 1);
+        assert!(!at_event.selection.chosen_report().stitched);
+        assert!(at_event.selection.connectors[at_event.selection.chosen].is_some());
+    }
+
+    #[test]
+    fn a_stitched_intended_trajectory_that_collides_falls_back_to_the_connectors() {
+        let mut j = job(1, None);
+        j.sampling.intended_start = IntendedStart::Stitched;
+        // The stand-in's intended trajectory ignores obstacles and crosses this wall: the
+        // stitched candidate is refused and the N_orig x N_int connectors are sampled (and
+        // rejected too).
+        j.obstacles = Arc::new(vec![Obstacle {
+            vertices: vec![[6.5, -20.0], [7.0, -20.0], [7.0, 20.0], [6.5, 20.0]],
+        }]);
+        match think(&LerpPlanner::default(), &j, None, &|| false) {
+            Err(SpliceError::AllCandidatesRejected { total, .. }) => {
+                assert_eq!(total, j.sampling.n_original * j.sampling.n_intention)
+            }
+            other => panic!("unexpected {:?}", other.map(|_| ())),
+        }
     }
 
     #[test]

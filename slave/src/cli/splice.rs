@@ -24,7 +24,7 @@ use splice::candidates::SamplingRule;
 use splice::cases::{
     case2_scripted_force_n, default_reveal, plan_original, splice_case, splice_case_at, SpliceCase,
 };
-use splice::intended::plan_start_pose;
+use splice::intended::{plan_start_pose, IntendedStart};
 use splice::planner_api::{ConnectorNodes, OcpSplicePlanner, SplicePlanner};
 use splice::temp_goal::{
     farthest_feasible_on_segment, sector_angle_rad, temporary_goal, Eq18Direction, TempGoal,
@@ -98,6 +98,10 @@ pub struct Args {
     /// Which rule places the junctions (`--sweep` runs both).
     #[arg(long, value_enum, default_value_t = SamplingArg::RevertBackwards)]
     pub sampling: SamplingArg,
+    /// Where the intended plan starts: at the event (the paper's reading, with connectors) or
+    /// stitched at t0 + t_think (the live session's; no connector when it starts exactly).
+    #[arg(long, value_enum, default_value_t = IntendedStartArg::AtEvent)]
+    pub intended_start: IntendedStartArg,
     /// Solve every candidate (no lower-bound pruning), to compare with the pruned search.
     #[arg(long)]
     pub no_prune: bool,
@@ -367,6 +371,7 @@ fn sampling(args: &Args, n_original: usize, n_intention: usize) -> SamplingSetti
         intention_window_s: args.intention_window_s,
         prune: !args.no_prune,
         rule: args.sampling.into(),
+        intended_start: args.intended_start.into(),
     }
 }
 
@@ -628,6 +633,24 @@ impl From<DirectionArg> for Eq18Direction {
         match a {
             DirectionArg::ForceVector => Eq18Direction::ForceVector,
             DirectionArg::SectorCentre => Eq18Direction::SectorCentre,
+        }
+    }
+}
+
+/// `--intended-start`: where the intended plan starts (`splice::intended::IntendedStart`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum IntendedStartArg {
+    /// At the event: the first node at or after t0; the splice is a connector.
+    AtEvent,
+    /// At t0 + t_think, the current trajectory's exact state; the intended plan is the splice.
+    Stitched,
+}
+
+impl From<IntendedStartArg> for IntendedStart {
+    fn from(a: IntendedStartArg) -> Self {
+        match a {
+            IntendedStartArg::AtEvent => IntendedStart::AtEvent,
+            IntendedStartArg::Stitched => IntendedStart::Stitched,
         }
     }
 }
