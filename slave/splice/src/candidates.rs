@@ -484,8 +484,9 @@ struct Evaluated {
 /// The splice of an intended trajectory stitched at `t_stitch_s` ([`IntendedStart::Stitched`],
 /// planned from the original's exact state there): the original up to the stitch, the intended
 /// trajectory from it, one candidate with no connector. `None` when the two do not meet within
-/// [`super::integrate::JUNCTION_TOLERANCE`] at the stitch or the intended trajectory fails the
-/// planner's collision filter; the think then samples connectors as at the event.
+/// [`super::integrate::JUNCTION_TOLERANCE`] at the stitch or the intended trajectory's first
+/// [`INTENDED_SEAM_S`] fail the planner's collision filter (the connectors' rule: beyond, it
+/// stands on the planner's own verification); the think then samples connectors as at the event.
 pub fn stitched_selection<P: SplicePlanner + ?Sized>(
     planner: &P,
     original: &Trajectory,
@@ -501,7 +502,16 @@ pub fn stitched_selection<P: SplicePlanner + ?Sized>(
         return None;
     }
     let t = Instant::now();
-    let clear = planner.collision_free(intended, obstacles, bounds);
+    let seam_end_s = t_stitch_s + INTENDED_SEAM_S;
+    let end = intended
+        .samples
+        .iter()
+        .position(|s| s.t_s > seam_end_s)
+        .map_or(intended.samples.len(), |k| k + 1);
+    let seam = Trajectory {
+        samples: intended.samples[..end].to_vec(),
+    };
+    let clear = planner.collision_free(&seam, obstacles, bounds);
     let check_ms = t.elapsed().as_secs_f64() * 1e3;
     if !clear {
         return None;

@@ -101,7 +101,8 @@ pub fn think<P: SplicePlanner + ?Sized>(
     // hands its best verified candidate back before the job's deadline.
     let deadline = deadline.map(|d| d.checked_sub(FINISH_RESERVE).unwrap_or(d));
     let t_intended = Instant::now();
-    let t_stitch_s = job.t0_s + job.sampling.t_think_s;
+    // A stitch past the current trajectory's end (an event near the goal) is its end.
+    let t_stitch_s = (job.t0_s + job.sampling.t_think_s).min(job.current.end_time_s());
     let plan = match job.sampling.intended_start {
         IntendedStart::AtEvent => plan_intended,
         IntendedStart::Stitched => plan_intended_stitched,
@@ -684,11 +685,11 @@ mod tests {
     fn a_stitched_intended_trajectory_that_collides_falls_back_to_the_connectors() {
         let mut j = job(1, None);
         j.sampling.intended_start = IntendedStart::Stitched;
-        // The stand-in's intended trajectory ignores obstacles and crosses this wall: the
-        // stitched candidate is refused and the N_orig x N_int connectors are sampled (and
-        // rejected too).
+        // The stand-in's intended trajectory ignores obstacles and crosses this wall within
+        // `INTENDED_SEAM_S` of the stitch (near x = 1.5): the stitched candidate is refused and
+        // the N_orig x N_int connectors are sampled (and rejected too).
         j.obstacles = Arc::new(vec![Obstacle {
-            vertices: vec![[6.5, -20.0], [7.0, -20.0], [7.0, 20.0], [6.5, 20.0]],
+            vertices: vec![[2.0, -20.0], [2.3, -20.0], [2.3, 20.0], [2.0, 20.0]],
         }]);
         match think(&LerpPlanner::default(), &j, None, &|| false) {
             Err(SpliceError::AllCandidatesRejected { total, .. }) => {
@@ -696,6 +697,17 @@ mod tests {
             }
             other => panic!("unexpected {:?}", other.map(|_| ())),
         }
+    }
+
+    #[test]
+    fn a_stitch_past_the_current_trajectorys_end_is_its_end() {
+        let mut j = job(1, None);
+        j.sampling.intended_start = IntendedStart::Stitched;
+        let end_s = j.current.end_time_s();
+        j.t0_s = end_s - 0.1;
+        let out = think(&LerpPlanner::default(), &j, None, &|| false).unwrap();
+        assert!((out.first_junction_s() - end_s).abs() < 1e-12);
+        assert!(out.selection.chosen_report().stitched);
     }
 
     #[test]
