@@ -2,6 +2,10 @@
 //! [`LinkSender`] and a [`LinkReceiver`] that moves every received iceoryx2 sample (not a copy)
 //! into a [`DelayLine`] and hands it out when due, tracking sequence gaps and peer restarts.
 //!
+//! Every sender also notifies the service's wake-up event after each send
+//! ([`crate::wake`]); a reader that runs on data opens a [`WakeListener`] with
+//! [`IpcNode::wake_listener`], readers that poll open none.
+//!
 //! Both sides open the services with [`crate::qos::link_qos`]. Crashed peers leave stale
 //! resources; [`IpcNode::cleanup_dead_nodes`] removes them (iceoryx2 dead-node cleanup), and a
 //! new node also cleans up dead ones when it is created.
@@ -14,6 +18,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, OnceLock};
 
 use iceoryx2::node::NodeState;
+use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
@@ -25,6 +30,7 @@ use shared::link::SeqTracker;
 use shared::messages::Stamped;
 
 use crate::qos::LinkQos;
+use crate::wake::{wake_notifier, WakeListener};
 
 /// The iceoryx2 service type used between the processes (inter-process, single-threaded ports).
 pub type Ipc = iceoryx2::service::ipc::Service;
@@ -72,7 +78,7 @@ pub enum IpcError {
     Port {
         /// Service name.
         service: String,
-        /// `publisher` or `subscriber`.
+        /// `publisher`, `subscriber`, `notifier` or `listener`.
         port: &'static str,
         /// iceoryx2's error.
         reason: String,
@@ -89,6 +95,14 @@ pub enum IpcError {
     #[error("cannot receive on service {service:?}: {reason}")]
     Receive {
         /// Service name.
+        service: String,
+        /// iceoryx2's error.
+        reason: String,
+    },
+    /// Waiting on a wake-up event failed.
+    #[error("cannot wait on event service {service:?}: {reason}")]
+    Wait {
+        /// Event service name.
         service: String,
         /// iceoryx2's error.
         reason: String,
@@ -274,7 +288,8 @@ impl IpcNode {
             })
     }
 
-    /// A zero-copy sender on `service`.
+    /// A zero-copy sender on `service`; it notifies the service's wake-up event after each
+    /// send.
     pub fn sender<T: Debug + ZeroCopySend + Copy + 'static>(
         &self,
         service: &str,
@@ -290,11 +305,20 @@ impl IpcNode {
                 port: "publisher",
                 reason: format!("{e:?}"),
             })?;
+        let notifier = wake_notifier(&self.node, service, qos)?;
         Ok(LinkSender {
             publisher,
+            notifier,
             service: service.to_string(),
             sent: 0,
+            woken: 0,
+            wake_failed: 0,
         })
+    }
+
+    /// A listener woken by every send on `service` (opened with the service's `qos`).
+    pub fn wake_listener(&self, service: &str, qos: &LinkQos) -> Result<WakeListener, IpcError> {
+        WakeListener::open(&self.node, service, qos)
     }
 
     /// A receiver on `service` whose samples pass through a delay line with `profile`.
@@ -332,16 +356,22 @@ impl IpcNode {
 }
 
 /// Publishes `T` in place (`loan_uninit` + `write_payload`): no copy through the socket layer.
+/// After each send it notifies the service's wake-up event (non-blocking; see [`crate::wake`]).
 #[derive(Debug)]
 pub struct LinkSender<T: Debug + ZeroCopySend + 'static> {
     publisher: Publisher<Ipc, T, ()>,
+    notifier: Notifier<Ipc>,
     service: String,
     sent: u64,
+    woken: u64,
+    wake_failed: u64,
 }
 
 impl<T: Debug + ZeroCopySend + Copy + 'static> LinkSender<T> {
-    /// Writes `value` into a loaned shared-memory sample and sends it; returns the number of
-    /// subscribers it reached.
+    /// Writes `value` into a loaned shared-memory sample, sends it and notifies the wake-up
+    /// event; returns the number of subscribers it reached. The sample is delivered whether or
+    /// not the notify succeeds: a failed notify is counted ([`LinkSender::wake_failed`]), not
+    /// returned, and a notify that reaches no listener is not a failure.
     pub fn send(&mut self, value: T) -> Result<usize, IpcError> {
         let err = |e: &dyn Debug| IpcError::Send {
             service: self.service.clone(),
@@ -351,12 +381,26 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> LinkSender<T> {
         let sample = sample.write_payload(value);
         let reached = sample.send().map_err(|e| err(&e))?;
         self.sent += 1;
+        match self.notifier.notify() {
+            Ok(n) => self.woken += n as u64,
+            Err(_) => self.wake_failed += 1,
+        }
         Ok(reached)
     }
 
     /// Samples sent.
     pub fn sent(&self) -> u64 {
         self.sent
+    }
+
+    /// Wake-ups delivered: the sum over sends of the listeners each notify reached.
+    pub fn woken(&self) -> u64 {
+        self.woken
+    }
+
+    /// Sends whose wake-up notify failed (the sample itself was delivered).
+    pub fn wake_failed(&self) -> u64 {
+        self.wake_failed
     }
 }
 
