@@ -1,5 +1,6 @@
-//! A running bridge: the Zenoh side, an uplink thread (local messages -> frames -> Zenoh) and a
-//! downlink thread (Zenoh frames -> restamped local messages, link statistics), and the summary
+//! A running bridge: the Zenoh side, an uplink thread (local messages -> frames -> Zenoh; it
+//! sleeps on the local service's wake-up event, bounded by the next heartbeat and
+//! `timing.local_poll_us`) and a downlink thread (Zenoh frames -> restamped local messages, link statistics), and the summary
 //! at exit. The threads own their iceoryx2 ports; they share only the echo cell, atomics and the
 //! Zenoh publishers.
 
@@ -11,7 +12,9 @@ use std::time::Duration;
 use crate::clock::WireClock;
 use crate::config::BridgeConfig;
 use crate::downlink::{Downlink, DownlinkConfig, DownlinkCounters, Outcome};
-use crate::hsc::{mono_now_ns, sleep_until_mono_ns, OperatorCommand, RunConfig, VehicleState};
+use crate::hsc::{
+    mono_now_ns, sleep_until_mono_ns, OperatorCommand, RunConfig, VehicleState, WaitOutcome,
+};
 use crate::message::LinkMessage;
 use crate::shell::local::{LocalSink, LocalSource};
 use crate::shell::zenoh::{RawFrame, ZenohError, ZenohLink};
@@ -70,6 +73,11 @@ pub struct UplinkCounters {
     pub local_gaps: AtomicU64,
     /// Restarts of the local producer.
     pub local_restarts: AtomicU64,
+    /// Waits on the local wake-up event that a local send ended.
+    pub local_wakes: AtomicU64,
+    /// Waits on the local wake-up event that ended at their timeout (heartbeat or
+    /// `timing.local_poll_us`).
+    pub local_wait_timeouts: AtomicU64,
 }
 
 /// Percentiles over the whole run, ns.
@@ -104,6 +112,10 @@ pub struct BridgeSummary {
     pub put_failed: u64,
     /// Sequence gaps of the local producer.
     pub local_gaps: u64,
+    /// Waits of the uplink that a local send ended.
+    pub local_wakes: u64,
+    /// Waits of the uplink that ended at their timeout.
+    pub local_wait_timeouts: u64,
     /// Downlink counters (frames, loss, forwarded, held, malformed per reason, restarts).
     pub downlink: DownlinkCounters,
     /// Malformed frames per reason.
@@ -116,7 +128,7 @@ pub struct BridgeSummary {
     pub rtt: RunPercentiles,
     /// Restamped ages of forwarded messages over the whole run.
     pub rx_age: RunPercentiles,
-    /// Time from a local message's stamp to its put on Zenoh (local polling + encoding).
+    /// Time from a local message's stamp to its put on Zenoh (wake-up + encoding).
     pub uplink_latency: RunPercentiles,
     /// Time from a frame's arrival (Zenoh callback) to its local publication (queue hand-off,
     /// decode, restamp, iceoryx2 send).
@@ -276,6 +288,8 @@ fn run_typed<Out: LinkMessage, In: LinkMessage>(
         heartbeats_sent: c.heartbeats_sent.load(Ordering::Relaxed),
         put_failed: c.put_failed.load(Ordering::Relaxed),
         local_gaps: c.local_gaps.load(Ordering::Relaxed),
+        local_wakes: c.local_wakes.load(Ordering::Relaxed),
+        local_wait_timeouts: c.local_wait_timeouts.load(Ordering::Relaxed),
         malformed: MalformedReason::ALL
             .iter()
             .map(|r| (*r, down_res.counters.malformed[r.index()]))
@@ -324,7 +338,8 @@ fn uplink_thread<M: LinkMessage>(
     };
     let mut latency = histogram();
     let clock = opts.clock;
-    let poll_ns = cfg.timing.local_poll_us * 1_000;
+    let max_wait_ns = cfg.timing.local_poll_us * 1_000;
+    let mut wait_failures_logged = 0u32;
     let mut up = Uplink::new(
         epoch,
         cfg.timing.heartbeat_ms * 1_000_000,
@@ -368,7 +383,25 @@ fn uplink_thread<M: LinkMessage>(
         counters
             .local_restarts
             .store(st.peer_restarts, Ordering::Relaxed);
-        sleep_until_mono_ns(mono_now_ns() + poll_ns);
+        // Sleep until a local send wakes us, the next heartbeat is due, or `local_poll_us`
+        // passes (the backstop for a sender that does not notify).
+        let to_heartbeat_ns = up.next_heartbeat_ns().saturating_sub(clock.now_ns());
+        match source.wait_ns(to_heartbeat_ns.clamp(1, max_wait_ns)) {
+            Ok(WaitOutcome::Sent) => {
+                counters.local_wakes.fetch_add(1, Ordering::Relaxed);
+            }
+            Ok(WaitOutcome::TimedOut) => {
+                counters.local_wait_timeouts.fetch_add(1, Ordering::Relaxed);
+            }
+            Ok(WaitOutcome::Interrupted) => {}
+            Err(e) => {
+                if wait_failures_logged < 5 {
+                    wait_failures_logged += 1;
+                    tracing::warn!("local wake-up: {e}; polling every {max_wait_ns} ns");
+                }
+                sleep_until_mono_ns(mono_now_ns() + max_wait_ns);
+            }
+        }
     }
     percentiles(&latency)
 }

@@ -90,7 +90,9 @@ pub struct PeerSection {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct TimingSection {
-    /// How often the local service is polled for messages to send, us.
+    /// The uplink sleeps on the local service's wake-up event (every local send notifies it)
+    /// for at most this long before it checks the service anyway, us: the backstop for a
+    /// sender that does not notify, and the bound on how late a stop is seen.
     pub local_poll_us: u64,
     /// A heartbeat is sent when nothing was sent for this long, ms.
     pub heartbeat_ms: u64,
@@ -100,16 +102,20 @@ pub struct TimingSection {
     pub peer_timeout_ms: u64,
     /// Frames queued between Zenoh's callback and the publishing thread.
     pub rx_queue: usize,
+    /// SCHED_FIFO priority of every thread of the bridge (and of `hsc-link probe`), with
+    /// `mlockall`; 0 keeps the default scheduler. Refusals are logged, not fatal.
+    pub sched_fifo_priority: u32,
 }
 
 impl Default for TimingSection {
     fn default() -> Self {
         Self {
-            local_poll_us: 200,
+            local_poll_us: 2_000,
             heartbeat_ms: 50,
             stats_hz: 10.0,
             peer_timeout_ms: 500,
             rx_queue: 64,
+            sched_fifo_priority: 0,
         }
     }
 }
@@ -353,6 +359,15 @@ impl BridgeConfig {
                 format!("must be in [10, 100000], got {}", t.local_poll_us),
             ));
         }
+        if t.sched_fifo_priority > 99 {
+            return Err(bad(
+                "timing.sched_fifo_priority",
+                format!(
+                    "must be 0 (default scheduler) or in [1, 99], got {}",
+                    t.sched_fifo_priority
+                ),
+            ));
+        }
         if !(5..=10_000).contains(&t.heartbeat_ms) {
             return Err(bad(
                 "timing.heartbeat_ms",
@@ -468,6 +483,10 @@ common_names = ["vehicle.car-07"]
             (
                 format!("{STATION}\n[timing]\nlocal_poll_us = 1\n"),
                 "timing.local_poll_us",
+            ),
+            (
+                format!("{STATION}\n[timing]\nsched_fifo_priority = 100\n"),
+                "timing.sched_fifo_priority",
             ),
             (
                 format!("{STATION}\n[clock]\nwindow_buckets = 40\n"),

@@ -7,6 +7,8 @@ pub use hsc_ipc::node::{
     stop_flag, validate_prefix, IpcError, IpcNode, LinkReceiver, LinkRxStats, LinkSender,
 };
 pub use hsc_ipc::qos::{link_qos, LinkQos};
+pub use hsc_ipc::rt::enable_realtime;
+pub use hsc_ipc::wake::{WaitOutcome, WakeListener};
 pub use shared::clock::{MonotonicClock, NS_PER_MS, NS_PER_S};
 pub use shared::config::{Config as RunConfig, ConfigError as RunConfigError};
 pub use shared::delay_line::DelayProfile;

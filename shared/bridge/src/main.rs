@@ -12,7 +12,9 @@ use clap::{Parser, Subcommand};
 use hsc_link::bridge::{run, BridgeOptions};
 use hsc_link::clock::{ClockSkew, WireClock};
 use hsc_link::config::BridgeConfig;
-use hsc_link::hsc::{load_run_config, mono_now_ns, stop_flag, validate_prefix, DEFAULT_IOX_PREFIX};
+use hsc_link::hsc::{
+    enable_realtime, load_run_config, mono_now_ns, stop_flag, validate_prefix, DEFAULT_IOX_PREFIX,
+};
 use hsc_link::side::Side;
 use hsc_link::tls::{check_files, unix_now_s};
 use hsc_link::{certs, probe};
@@ -189,6 +191,22 @@ fn load(config: &std::path::Path) -> anyhow::Result<BridgeConfig> {
     Ok(BridgeConfig::load(config)?)
 }
 
+/// Puts the calling thread, and so every thread it starts later (Zenoh's runtime, the bridge's
+/// threads), under SCHED_FIFO at `timing.sched_fifo_priority` and locks memory; no-op at 0.
+fn apply_scheduling(cfg: &BridgeConfig) {
+    let priority = cfg.timing.sched_fifo_priority;
+    if priority == 0 {
+        return;
+    }
+    let st = enable_realtime(priority as i32);
+    for w in &st.warnings {
+        tracing::warn!("{w}");
+    }
+    if st.fifo {
+        tracing::info!("SCHED_FIFO priority {priority}");
+    }
+}
+
 /// Checks the TLS files, logs warnings; fails on what would make the link insecure or dead.
 fn check_tls(cfg: &BridgeConfig) -> anyhow::Result<String> {
     let warn_days = cfg.tls.expiry_warning_days.unwrap_or(30);
@@ -232,6 +250,7 @@ fn run_bridge(a: BridgeArgs) -> anyhow::Result<()> {
         "identity {cn}, peer must be one of {:?}",
         cfg.peer.common_names
     );
+    apply_scheduling(&cfg);
     let clock = match (a.test_clock_offset_ns, a.test_clock_drift_ppm) {
         (None, None) => WireClock::real(),
         (offset, drift) => {
@@ -349,6 +368,7 @@ fn run_probe(p: ProbeCmd) -> anyhow::Result<()> {
         ProbeCmd::Echo { config, duration_s } => {
             let cfg = load(&config)?;
             check_tls(&cfg)?;
+            apply_scheduling(&cfg);
             let n = probe::echo(&cfg, stop_flag()?, duration_ns(duration_s)?)?;
             eprintln!("hsc-link probe echo: {n} echoed");
         }
@@ -364,6 +384,7 @@ fn run_probe(p: ProbeCmd) -> anyhow::Result<()> {
             if !rate_hz.is_finite() || rate_hz <= 0.0 || rate_hz > 10_000.0 {
                 bail!("--rate-hz: must be in (0, 10000], got {rate_hz}");
             }
+            apply_scheduling(&cfg);
             let s = probe::ping(
                 &cfg,
                 rate_hz,

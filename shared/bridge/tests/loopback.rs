@@ -278,3 +278,48 @@ fn kill_9_of_either_bridge_and_a_restart_resume_forwarding() {
     assert!(vs["peer_returned"].as_u64().unwrap() >= 1, "{vs}");
     assert!(ss["downlink"]["forwarded"].as_u64().unwrap() > 200, "{ss}");
 }
+
+#[test]
+fn the_uplinks_forward_on_each_local_send_not_on_their_backstop_poll() {
+    let p = Pair::new("wake");
+    // A 100 ms backstop: polling alone would forward a 50 Hz stream in bursts of five.
+    for cfg in [&p.station_cfg, &p.vehicle_cfg] {
+        let mut text = std::fs::read_to_string(cfg).unwrap();
+        text.push_str("[timing]\nlocal_poll_us = 100000\n");
+        std::fs::write(cfg, text).unwrap();
+    }
+    let mut station = p.station(&[]);
+    let mut vehicle = p.vehicle(&[]);
+    let mut m = MasterProbe::new(&p.sp);
+    let mut s = SlaveProbe::new(&p.vp);
+    let (cmds, states) = exchange(&mut m, &mut s, Duration::from_secs(5), |_| {});
+    let ss = station.stop();
+    let vs = vehicle.stop();
+    assert!(
+        cmds.len() > 100 && states.len() > 100,
+        "{} commands, {} states; {} {}",
+        cmds.len(),
+        states.len(),
+        station.log(),
+        vehicle.log()
+    );
+    for summary in [&ss, &vs] {
+        let n = |k: &str| summary[k].as_u64().unwrap();
+        assert!(n("data_sent") > 100, "{summary}");
+        assert_eq!(n("data_sent"), n("local_received"), "{summary}");
+        // Nearly every message ended a wait of its own (a wake-up), not a 100 ms timeout.
+        assert!(
+            n("local_wakes") >= n("data_sent") / 2,
+            "{} wakes for {} messages: {summary}",
+            n("local_wakes"),
+            n("data_sent")
+        );
+        // Every timed-out wait lasted at least min(heartbeat 50 ms, backstop 100 ms).
+        let run_s = summary["run_s"].as_f64().unwrap();
+        assert!(
+            n("local_wait_timeouts") as f64 <= run_s * 20.0 + 2.0,
+            "{} timeouts in {run_s} s: {summary}",
+            n("local_wait_timeouts")
+        );
+    }
+}

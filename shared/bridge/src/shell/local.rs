@@ -1,14 +1,16 @@
 //! The host side of a bridge: the iceoryx2 services the master or slave use, opened with the
 //! same QoS they use (so the local processes do not change), plus the link statistics service.
-//! A [`LocalSource`] takes the messages this host produces; a [`LocalSink`] publishes the
-//! peer's messages and the statistics (their QoS and reader: `hsc_ipc::link_stats`). iceoryx2
-//! ports are not `Send`: each thread opens its own.
+//! A [`LocalSource`] takes the messages this host produces and sleeps on the service's wake-up
+//! event between them (every local sender notifies it after a send); a [`LocalSink`] publishes
+//! the peer's messages and the statistics (their QoS and reader: `hsc_ipc::link_stats`).
+//! iceoryx2 ports are not `Send`: each thread opens its own.
 
 use hsc_ipc::link_stats::link_stats_qos;
 use shared::link_stats::{LinkStats, LINK_STATS_SERVICE};
 
 use crate::hsc::{
     link_qos, DelayProfile, IpcError, IpcNode, LinkReceiver, LinkRxStats, LinkSender, RunConfig,
+    WaitOutcome, WakeListener,
 };
 use crate::message::LinkMessage;
 
@@ -17,19 +19,28 @@ use crate::message::LinkMessage;
 pub struct LocalSource<M: LinkMessage> {
     _node: IpcNode,
     rx: LinkReceiver<M>,
+    wake: WakeListener,
 }
 
 impl<M: LinkMessage> LocalSource<M> {
-    /// Subscribes to `M`'s service under `prefix` (node `node_name`).
+    /// Subscribes to `M`'s service and listens to its wake-up event under `prefix` (node
+    /// `node_name`).
     pub fn open(prefix: &str, node_name: &str, run: &RunConfig) -> Result<Self, IpcError> {
         let node = IpcNode::new(prefix, node_name)?;
-        let rx = node.receiver::<M>(
-            M::SERVICE,
-            &link_qos(&run.link, M::rate_hz(run)),
-            DelayProfile::default(),
-            0,
-        )?;
-        Ok(Self { _node: node, rx })
+        let qos = link_qos(&run.link, M::rate_hz(run));
+        let rx = node.receiver::<M>(M::SERVICE, &qos, DelayProfile::default(), 0)?;
+        let wake = node.wake_listener(M::SERVICE, &qos)?;
+        Ok(Self {
+            _node: node,
+            rx,
+            wake,
+        })
+    }
+
+    /// Sleeps until a local sender has sent on the service or `timeout_ns` passes (a send
+    /// since the last wait returns at once).
+    pub fn wait_ns(&self, timeout_ns: u64) -> Result<WaitOutcome, IpcError> {
+        self.wake.wait_ns(timeout_ns)
     }
 
     /// Calls `f` with every message received since the last call, in order.
