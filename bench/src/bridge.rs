@@ -23,7 +23,6 @@ use shared::messages::{OperatorCommand, VehicleState};
 use tests::netns::{self, Need, NsChild, TwoHosts};
 
 use crate::cli::Settings;
-use crate::clock::sleep_until_ns;
 use crate::procs::{find_bin, scratch_dir, ChildGuard};
 use crate::project_link::unique_prefix;
 use crate::stats::{Recorder, Summary};
@@ -34,6 +33,12 @@ const STREAM_PORT: u16 = 7447;
 const DATAGRAM_PORT: u16 = 7448;
 const RATE_HZ: f64 = 50.0;
 const INJECTED_MS: f64 = 50.0;
+/// SCHED_FIFO priority of the bridges and probes (`timing.sched_fifo_priority`): below the
+/// stand-ins' [`crate::rt::FIFO_PRIORITY`], as the real bridge runs below the master's and
+/// slave's 50 Hz loops.
+const BRIDGE_FIFO_PRIORITY: u32 = 70;
+/// The longest the slave stand-in sleeps on its wake-up before it checks the stop flag, ns.
+const STOP_CHECK_NS: u64 = 50_000_000;
 
 /// Where the rows run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -113,14 +118,14 @@ fn pki(link: &Path, station_addr: &str, listen_ip: &str) -> anyhow::Result<Pki> 
     std::fs::write(
         &station,
         format!(
-            "side = \"station\"\nlink = \"bench\"\n[zenoh]\nlisten = [\"quic/{listen_ip}:{STREAM_PORT}\", \"quic/{listen_ip}:{DATAGRAM_PORT}?rel=0\"]\n[tls]\nca = \"certs/ca.pem\"\ncert = \"certs/station.desk.pem\"\nkey = \"certs/station.desk.key\"\n[peer]\ncommon_names = [\"vehicle.car\"]\n"
+            "side = \"station\"\nlink = \"bench\"\n[zenoh]\nlisten = [\"quic/{listen_ip}:{STREAM_PORT}\", \"quic/{listen_ip}:{DATAGRAM_PORT}?rel=0\"]\n[tls]\nca = \"certs/ca.pem\"\ncert = \"certs/station.desk.pem\"\nkey = \"certs/station.desk.key\"\n[peer]\ncommon_names = [\"vehicle.car\"]\n[timing]\nsched_fifo_priority = {BRIDGE_FIFO_PRIORITY}\n"
         ),
     )?;
     let vehicle = dir.join("vehicle.toml");
     std::fs::write(
         &vehicle,
         format!(
-            "side = \"vehicle\"\nlink = \"bench\"\n[zenoh]\nconnect = [\"quic/{station_addr}:{STREAM_PORT}\", \"quic/{station_addr}:{DATAGRAM_PORT}?rel=0\"]\n[tls]\nca = \"certs/ca.pem\"\ncert = \"certs/vehicle.car.pem\"\nkey = \"certs/vehicle.car.key\"\n[peer]\ncommon_names = [\"station.desk\"]\n"
+            "side = \"vehicle\"\nlink = \"bench\"\n[zenoh]\nconnect = [\"quic/{station_addr}:{STREAM_PORT}\", \"quic/{station_addr}:{DATAGRAM_PORT}?rel=0\"]\n[tls]\nca = \"certs/ca.pem\"\ncert = \"certs/vehicle.car.pem\"\nkey = \"certs/vehicle.car.key\"\n[peer]\ncommon_names = [\"station.desk\"]\n[timing]\nsched_fifo_priority = {BRIDGE_FIFO_PRIORITY}\n"
         ),
     )?;
     Ok(Pki {
@@ -247,7 +252,9 @@ struct PairResult {
 }
 
 /// Starts both bridges, then a master stand-in (station prefix) sends 50 Hz commands and a slave
-/// stand-in (vehicle prefix) echoes each as a state; round trip on this process's clock.
+/// stand-in (vehicle prefix) echoes each as a state; round trip on this process's clock. Both
+/// stand-ins sleep on their receive service's wake-up event (`hsc_ipc::wake`), which the
+/// bridges' local senders notify, as the bridges' uplinks do on the stand-ins' sends.
 #[allow(clippy::too_many_arguments)]
 fn bridge_pair(
     link: &Path,
@@ -296,7 +303,13 @@ fn bridge_pair(
         let (vp, stop) = (vp.clone(), stop.clone());
         std::thread::spawn(move || echo_slave(&vp, &stop, injected_ms))
     };
-    let result = ping_master(&sp, pings);
+    let result = {
+        let sp = sp.clone();
+        std::thread::spawn(move || ping_master(&sp, pings))
+            .join()
+            .map_err(|_| anyhow::anyhow!("master thread panicked"))
+            .and_then(|r| r)
+    };
     stop.store(true, Ordering::SeqCst);
     let mut errors_ms = echo
         .join()
@@ -345,14 +358,17 @@ fn echo_slave(
     stop: &AtomicBool,
     injected_ms: Option<f64>,
 ) -> anyhow::Result<Vec<f64>> {
+    let _rt = crate::rt::enter_realtime();
     let c = shared::config::Config::default();
     let node = IpcNode::new(prefix, "bench_slave")?;
+    let cmd_qos = link_qos(&c.link, c.rates.master_hz);
     let mut rx = node.receiver::<OperatorCommand>(
         OPERATOR_COMMAND_SERVICE,
-        &link_qos(&c.link, c.rates.master_hz),
+        &cmd_qos,
         DelayProfile::default(),
         0,
     )?;
+    let wake = node.wake_listener(OPERATOR_COMMAND_SERVICE, &cmd_qos)?;
     let mut tx =
         node.sender::<VehicleState>(VEHICLE_STATE_SERVICE, &link_qos(&c.link, c.rates.slave_hz))?;
     let mut errors = Vec::new();
@@ -374,7 +390,8 @@ fn echo_slave(
             })?;
             seq += 1;
         }
-        sleep_until_ns(monotonic_ns() + 50_000);
+        // Until the station bridge publishes the next command (50 ms bounds the stop).
+        wake.wait_ns(STOP_CHECK_NS)?;
     }
     Ok(errors)
 }
@@ -383,18 +400,21 @@ fn echo_slave(
 /// commands at 50 Hz and matches the echoed states by sequence number (round trips may be longer
 /// than the period).
 fn ping_master(prefix: &str, pings: u64) -> anyhow::Result<(Option<Summary>, u64)> {
+    let _rt = crate::rt::enter_realtime();
     let c = shared::config::Config::default();
     let node = IpcNode::new(prefix, "bench_master")?;
     let mut tx = node.sender::<OperatorCommand>(
         OPERATOR_COMMAND_SERVICE,
         &link_qos(&c.link, c.rates.master_hz),
     )?;
+    let state_qos = link_qos(&c.link, c.rates.slave_hz);
     let mut rx = node.receiver::<VehicleState>(
         VEHICLE_STATE_SERVICE,
-        &link_qos(&c.link, c.rates.slave_hz),
+        &state_qos,
         DelayProfile::default(),
         0,
     )?;
+    let wake = node.wake_listener(VEHICLE_STATE_SERVICE, &state_qos)?;
     let period = (1e9 / RATE_HZ) as u64;
     const RING: usize = 1 << 14;
     let mut sent_at = vec![0u64; RING];
@@ -412,7 +432,7 @@ fn ping_master(prefix: &str, pings: u64) -> anyhow::Result<(Option<Summary>, u64
         *seq += 1;
         r
     };
-    // Replies (seq, arrival) until `until`, polling every 50 us.
+    // Replies (seq, arrival) until `until`, woken by each state the vehicle bridge publishes.
     let poll = |rx: &mut hsc_ipc::node::LinkReceiver<VehicleState>,
                 until: u64,
                 out: &mut Vec<(u64, u64)>|
@@ -422,10 +442,11 @@ fn ping_master(prefix: &str, pings: u64) -> anyhow::Result<(Option<Summary>, u64
             while let Some(r) = rx.pop_due(u64::MAX) {
                 out.push((r.item.payload().applied_command_seq, monotonic_ns()));
             }
-            if monotonic_ns() >= until {
+            let now = monotonic_ns();
+            if now >= until {
                 return Ok(());
             }
-            sleep_until_ns((monotonic_ns() + 50_000).min(until));
+            wake.wait_ns(until - now)?;
         }
     };
     let mut replies = Vec::new();
@@ -504,19 +525,20 @@ fn place_rows(place: Place, link: &Path, pings: u64, progress: &mut dyn FnMut(&s
             Err(e) => failed(&zid, &zname, e),
         }
         .as_baseline()
-        .note("hsc-link probe: QUIC stream + datagram links, mTLS, ACL, best effort/Drop/RealTime/express; echo from the callback"),
+        .note(format!("hsc-link probe: QUIC stream + datagram links, mTLS, ACL, best effort/Drop/RealTime/express; echo from the callback; SCHED_FIFO {BRIDGE_FIFO_PRIORITY}")),
     );
     progress(&pid);
     rows.push(
         match bridge_pair(link, hosts.as_ref(), &pki, pings, &[], None) {
             Ok(r) => match r.rtt {
                 Some(s) => Row::measured(&pid, GROUP, &pname, s).note(format!(
-                    "iceoryx2 -> hsc-link -> zenoh -> hsc-link -> iceoryx2 and back; {} lost; inside the bridges p50: local stamp -> put {} / {}, arrival -> local publish {} / {} (station / vehicle); bridges poll their local service every 200 us, the stand-ins every 50 us",
+                    "iceoryx2 -> hsc-link -> zenoh -> hsc-link -> iceoryx2 and back; {} lost; inside the bridges p50: local stamp -> put {} / {}, arrival -> local publish {} / {} (station / vehicle); bridges and stand-ins wake on each local send (iceoryx2 event); bridges SCHED_FIFO {BRIDGE_FIFO_PRIORITY}, stand-ins {}",
                     r.lost,
                     crate::stats::format_ns(r.inside_ns[0].0),
                     crate::stats::format_ns(r.inside_ns[1].0),
                     crate::stats::format_ns(r.inside_ns[0].1),
                     crate::stats::format_ns(r.inside_ns[1].1),
+                    crate::rt::FIFO_PRIORITY,
                 )),
                 None => failed(&pid, &pname, "no round trip completed"),
             },
@@ -602,7 +624,8 @@ fn age_row(link: &Path, relay: Option<PathBuf>, pings: u64, progress: &mut dyn F
 
 /// Runs the group and returns its rows.
 pub fn run(settings: &Settings, progress: &mut dyn FnMut(&str)) -> Vec<Row> {
-    let pings = if settings.quick { 250 } else { 1_500 };
+    // --quick: 1000 round trips, so that a p99 is the 10th-largest sample rather than one outlier.
+    let pings = if settings.quick { 1_000 } else { 1_500 };
     let Some(link) = find_bin(&settings.bin_dir, "hsc-link") else {
         return [
             "bridge.zenoh.loopback",

@@ -51,9 +51,9 @@ pub fn run(settings: &Settings, progress: &mut dyn FnMut(&str)) -> Vec<Row> {
             Err(e) => Row::with_outcome(&id, GROUP, name, Outcome::Failed(e.to_string())),
         };
         let note = match wake {
-            Wake::BusyPoll => "hsc_ipc::node LinkSender/LinkReceiver + DelayLine (0 ms), link_qos",
+            Wake::BusyPoll => "hsc_ipc::node LinkSender (notifies its wake-up event, no listener)/LinkReceiver + DelayLine (0 ms), link_qos",
             Wake::Event => {
-                "as busy-poll + a bench-added iceoryx2 event per direction (the link has none)"
+                "as busy-poll, each side sleeping on the link's wake-up event (hsc_ipc::wake)"
             }
         };
         rows.push(row.vs(&format!("ipc.bare.{}", wake.id())).note(note));

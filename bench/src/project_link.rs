@@ -4,21 +4,19 @@
 //! `VehicleState` back.
 //!
 //! - [`round_trip`]: master -> slave -> master with zero injected delay; the "slave" thread echoes
-//!   the command's seq in `VehicleState::applied_command_seq`. Busy-poll, or event-driven: the
-//!   project link has no event service of its own, so the bench adds one iceoryx2 event service
-//!   per direction next to the project's service (same prefix) and notifies after each send.
+//!   the command's seq in `VehicleState::applied_command_seq`. Busy-poll, or event-driven: each
+//!   side sleeps on its receive service's wake-up event (`hsc_ipc::wake`), which the peer's
+//!   `LinkSender` notifies after each send.
 //! - [`delay_accuracy`]: a 50 Hz command stream through the receiver's DelayLine, drained at
 //!   the slave's receive-poll rate and at each held sample's release time; measured delay =
 //!   delivery time - source stamp.
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Barrier};
-use std::time::Duration;
 
-use hsc_ipc::node::{Ipc, IpcNode, LinkReceiver, LinkSender};
+use hsc_ipc::node::{IpcNode, LinkReceiver, LinkSender};
 use hsc_ipc::qos::link_qos;
-use iceoryx2::port::listener::Listener;
-use iceoryx2::port::notifier::Notifier;
+use hsc_ipc::wake::WakeListener;
 use iceoryx2::prelude::*;
 use shared::clock::monotonic_ns;
 use shared::config::Rates;
@@ -28,8 +26,11 @@ use shared::messages::{OperatorCommand, VehicleState};
 use shared::state::FullState;
 
 use crate::clock::sleep_until_ns;
-use crate::ipc_bare::{iox, IpcBenchError, Wake, REPLY_TIMEOUT};
+use crate::ipc_bare::{IpcBenchError, Wake, REPLY_TIMEOUT};
 use crate::stats::{Recorder, Summary};
+
+/// The longest an event-driven side sleeps before it checks its stop flag or timeout, ns.
+const WAKE_TIMEOUT_NS: u64 = 50_000_000;
 
 /// Bytes of `OperatorCommand` (the outbound payload).
 pub const COMMAND_BYTES: usize = std::mem::size_of::<OperatorCommand>();
@@ -58,73 +59,6 @@ fn map_ipc(e: hsc_ipc::node::IpcError) -> IpcBenchError {
     }
 }
 
-struct Events {
-    _node: Node<Ipc>,
-    notifier: Notifier<Ipc>,
-    listener: Listener<Ipc>,
-    waitset: WaitSet<Ipc>,
-}
-
-fn events(prefix: &str, out_service: &str, in_service: &str) -> Result<Events, IpcBenchError> {
-    let config = hsc_ipc::node::iox_config(prefix).map_err(map_ipc)?;
-    let node = NodeBuilder::new()
-        .config(&config)
-        .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<Ipc>()
-        .map_err(iox("event node"))?;
-    let ev = |name: String| -> Result<_, IpcBenchError> {
-        let sn = ServiceName::new(&name).map_err(iox(format!("service name {name}")))?;
-        node.service_builder(&sn)
-            .event()
-            .open_or_create()
-            .map_err(iox(format!("event {name}")))
-    };
-    let out_ev = ev(format!("{out_service}/bench_event"))?;
-    let in_ev = ev(format!("{in_service}/bench_event"))?;
-    let notifier = out_ev
-        .notifier_builder()
-        .create()
-        .map_err(iox("notifier"))?;
-    let listener = in_ev.listener_builder().create().map_err(iox("listener"))?;
-    let waitset = WaitSetBuilder::new()
-        .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<Ipc>()
-        .map_err(iox("waitset"))?;
-    Ok(Events {
-        _node: node,
-        notifier,
-        listener,
-        waitset,
-    })
-}
-
-impl Events {
-    fn notify(&self) -> Result<(), IpcBenchError> {
-        self.notifier.notify().map_err(iox("notify"))?;
-        Ok(())
-    }
-
-    /// Sleeps in the WaitSet (the listener must be attached, see [`Events::attach`]).
-    fn wait(&self, timeout: Duration) -> Result<(), IpcBenchError> {
-        self.waitset
-            .wait_and_process_once_with_timeout(
-                |_| {
-                    let _ = self.listener.try_wait(|_| {});
-                    CallbackProgression::Continue
-                },
-                timeout,
-            )
-            .map_err(iox("waitset wait"))?;
-        Ok(())
-    }
-
-    fn attach(&self) -> Result<WaitSetGuard<'_, '_, Ipc>, IpcBenchError> {
-        self.waitset
-            .attach_notification(&self.listener)
-            .map_err(iox("attach"))
-    }
-}
-
 struct Side<
     O: std::fmt::Debug + ZeroCopySend + 'static,
     I: std::fmt::Debug + ZeroCopySend + 'static,
@@ -132,7 +66,7 @@ struct Side<
     _node: IpcNode,
     tx: LinkSender<O>,
     rx: LinkReceiver<I>,
-    events: Option<Events>,
+    wake: Option<WakeListener>,
 }
 
 fn open_side<O, I>(
@@ -153,15 +87,15 @@ where
     let rx = node
         .receiver::<I>(in_service, &qos, in_profile, 1)
         .map_err(map_ipc)?;
-    let events = match wake {
+    let wake = match wake {
         Wake::BusyPoll => None,
-        Wake::Event => Some(events(prefix, out_service, in_service)?),
+        Wake::Event => Some(node.wake_listener(in_service, &qos).map_err(map_ipc)?),
     };
     Ok(Side {
         _node: node,
         tx,
         rx,
-        events,
+        wake,
     })
 }
 
@@ -183,7 +117,6 @@ pub fn round_trip(round_trips: u64, warmup: u64, wake: Wake) -> Result<Summary, 
             );
             ready.wait();
             let mut side = side?;
-            let _guard = side.events.as_ref().map(Events::attach).transpose()?;
             let mut seq = 0u64;
             while !stop.load(Ordering::Relaxed) {
                 side.rx.pump().map_err(map_ipc)?;
@@ -203,14 +136,13 @@ pub fn round_trip(round_trips: u64, warmup: u64, wake: Wake) -> Result<Summary, 
                             ..VehicleState::default()
                         })
                         .map_err(map_ipc)?;
-                    if let Some(ev) = &side.events {
-                        ev.notify()?;
-                    }
                     echoed = true;
                 }
                 if !echoed {
-                    match &side.events {
-                        Some(ev) => ev.wait(Duration::from_millis(50))?,
+                    match &side.wake {
+                        Some(w) => {
+                            w.wait_ns(WAKE_TIMEOUT_NS).map_err(map_ipc)?;
+                        }
                         None => std::hint::spin_loop(),
                     }
                 }
@@ -229,7 +161,6 @@ pub fn round_trip(round_trips: u64, warmup: u64, wake: Wake) -> Result<Summary, 
         );
         ready.wait();
         let mut side = side?;
-        let _guard = side.events.as_ref().map(Events::attach).transpose()?;
         let mut rec = Recorder::new();
         let timeout_ns = REPLY_TIMEOUT.as_nanos() as u64;
         for seq in 1..=warmup + round_trips {
@@ -243,9 +174,6 @@ pub fn round_trip(round_trips: u64, warmup: u64, wake: Wake) -> Result<Summary, 
                     ..OperatorCommand::default()
                 })
                 .map_err(map_ipc)?;
-            if let Some(ev) = &side.events {
-                ev.notify()?;
-            }
             'wait: loop {
                 side.rx.pump().map_err(map_ipc)?;
                 while let Some(r) = side.rx.pop_due(monotonic_ns()) {
@@ -260,8 +188,10 @@ pub fn round_trip(round_trips: u64, warmup: u64, wake: Wake) -> Result<Summary, 
                         what: format!("project round trip {}", wake.label()),
                     });
                 }
-                match &side.events {
-                    Some(ev) => ev.wait(Duration::from_millis(50))?,
+                match &side.wake {
+                    Some(w) => {
+                        w.wait_ns(WAKE_TIMEOUT_NS).map_err(map_ipc)?;
+                    }
                     None => std::hint::spin_loop(),
                 }
             }
