@@ -610,7 +610,7 @@ fn age_row(link: &Path, relay: Option<PathBuf>, pings: u64, progress: &mut dyn F
                 Some(s) => Row::measured(id, GROUP, name, s)
                     .baseline(Baseline::None)
                     .note(format!(
-                        "error p50 {:.2} ms, max {:.2} ms (includes the station bridge's local poll and both iceoryx2 hops){relay_note}; rtt p50 {}",
+                        "error p50 {:.2} ms, max {:.2} ms (includes the station bridge's local wake-up and both iceoryx2 hops){relay_note}; rtt p50 {}",
                         r.age_error_signed_ms.0,
                         r.age_error_signed_ms.1,
                         r.rtt.map_or("-".into(), |s| crate::stats::format_ns(s.p50_ns)),
