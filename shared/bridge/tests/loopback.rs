@@ -1,6 +1,7 @@
 //! The bridge pair on one host over loopback, as real `hsc-link` processes between iceoryx2
 //! probes that play master and slave: forwarding both ways, restamped ages, a synthetic peer
-//! clock (+-5 s, +-100 ppm) measured and removed, and recovery after `kill -9` of either bridge.
+//! clock (+-5 s, +-100 ppm) measured and removed, recovery after `kill -9` of either bridge, and
+//! uplinks that forward each local message on its wake-up rather than on their backstop poll.
 
 mod common;
 

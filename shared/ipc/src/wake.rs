@@ -11,7 +11,8 @@
 //! memory; with a listener, it sets a bit in shared memory and, only if the listener has no
 //! pending wake-up yet, sends one byte on a non-blocking unix datagram socket. No allocation,
 //! no lock (the ports are single-threaded), no blocking call. Only when listeners come or go
-//! does the next notify open or close their sockets (a fault or start-up transition).
+//! does the next notify allocate and open or close their sockets (a start-up or fault
+//! transition).
 
 use std::time::Duration;
 
