@@ -140,30 +140,25 @@ pub fn think<P: SplicePlanner + ?Sized>(
             )
         })
         .flatten();
-    if let Some(selection) = stitched {
-        return Ok(ThinkOutput {
-            intended_ms,
-            connectors_ms: t_connectors.elapsed().as_secs_f64() * 1e3,
-            intended_start: intended.start,
-            via_adjustment: intended.via_adjustment,
-            intended: intended.trajectory,
-            selection,
-        });
-    }
-    let arrival_s = first_via_planned(&job.via, &intended.via_adjustment)
-        .and_then(|p| arrival_time_s(&intended.trajectory, [p.x, p.y]));
-    let selection = select(
-        planner,
-        &job.current,
-        &intended.trajectory,
-        job.t0_s,
-        arrival_s,
-        &job.sampling,
-        &job.obstacles,
-        &job.bounds,
-        deadline,
-        cancelled,
-    )?;
+    let selection = match stitched {
+        Some(selection) => selection,
+        None => {
+            let arrival_s = first_via_planned(&job.via, &intended.via_adjustment)
+                .and_then(|p| arrival_time_s(&intended.trajectory, [p.x, p.y]));
+            select(
+                planner,
+                &job.current,
+                &intended.trajectory,
+                job.t0_s,
+                arrival_s,
+                &job.sampling,
+                &job.obstacles,
+                &job.bounds,
+                deadline,
+                cancelled,
+            )?
+        }
+    };
     Ok(ThinkOutput {
         intended_ms,
         connectors_ms: t_connectors.elapsed().as_secs_f64() * 1e3,
