@@ -160,7 +160,13 @@ pub fn plan_intended<P: SplicePlanner + ?Sized>(
     plan_intended_from(planner, req, via, goal, obstacles, bounds, deadline)
 }
 
-/// Plans the intended trajectory stitched at `t_stitch_s` (`t0 + t_think`),
+/// The stitch time of a job at `t0_s` with think budget `t_think_s`: `t0 + t_think`, at most the
+/// current trajectory's end (an event near the goal stitches at the end).
+pub fn stitch_time_s(current: &Trajectory, t0_s: f64, t_think_s: f64) -> f64 {
+    (t0_s + t_think_s).min(current.end_time_s())
+}
+
+/// Plans the intended trajectory stitched at `t_stitch_s` (`t0 + t_think`, [`stitch_time_s`]),
 /// [`IntendedStart::Stitched`]: from the current trajectory's exact state there
 /// ([`super::candidates::junction_at`]). `start_index` of the result is the node at or before
 /// the stitch.

@@ -33,7 +33,8 @@ use vehicle_model::trajectory::Trajectory;
 use super::candidates::{arrival_time_s, select, stitched_selection, SamplingSettings, Selection};
 use super::error::SpliceError;
 use super::intended::{
-    plan_intended, plan_intended_stitched, IntendedStart, StartRelaxation, ViaAdjustment,
+    plan_intended, plan_intended_stitched, stitch_time_s, IntendedStart, StartRelaxation,
+    ViaAdjustment,
 };
 use super::planner_api::SplicePlanner;
 
@@ -101,15 +102,10 @@ pub fn think<P: SplicePlanner + ?Sized>(
     // hands its best verified candidate back before the job's deadline.
     let deadline = deadline.map(|d| d.checked_sub(FINISH_RESERVE).unwrap_or(d));
     let t_intended = Instant::now();
-    // A stitch past the current trajectory's end (an event near the goal) is its end.
-    let t_stitch_s = (job.t0_s + job.sampling.t_think_s).min(job.current.end_time_s());
-    let plan = match job.sampling.intended_start {
-        IntendedStart::AtEvent => plan_intended,
-        IntendedStart::Stitched => plan_intended_stitched,
-    };
-    let start_s = match job.sampling.intended_start {
-        IntendedStart::AtEvent => job.t0_s,
-        IntendedStart::Stitched => t_stitch_s,
+    let t_stitch_s = stitch_time_s(&job.current, job.t0_s, job.sampling.t_think_s);
+    let (plan, start_s) = match job.sampling.intended_start {
+        IntendedStart::AtEvent => (plan_intended::<P> as PlanIntended<P>, job.t0_s),
+        IntendedStart::Stitched => (plan_intended_stitched::<P> as PlanIntended<P>, t_stitch_s),
     };
     let intended = plan(
         planner,
@@ -168,6 +164,18 @@ pub fn think<P: SplicePlanner + ?Sized>(
         selection,
     })
 }
+
+/// [`plan_intended`] and [`plan_intended_stitched`], which differ only in where they start.
+type PlanIntended<P> = fn(
+    &P,
+    &Trajectory,
+    f64,
+    &[Pose],
+    Pose,
+    &[Obstacle],
+    &Bounds,
+    Option<Instant>,
+) -> Result<super::intended::Intended, SpliceError>;
 
 /// The first pose the intended plan was planned through: the job's first via pose, as the push
 /// rule moved it, or the next one when the push dropped it.
