@@ -94,6 +94,10 @@ enum Cmd {
         /// the planner's).
         #[arg(long)]
         screen_corridor_rebuilds: Option<usize>,
+        /// SQP iteration cap of the exploration's screening solves (plans from rest; default:
+        /// the planner's).
+        #[arg(long)]
+        screen_max_sqp_iterations: Option<usize>,
         /// Only the first K of the exploration's warm starts (plans from rest).
         #[arg(long)]
         warm_starts: Option<usize>,
@@ -149,6 +153,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             intended_box_margin_m,
             intended_max_sqp_iterations,
             screen_corridor_rebuilds,
+            screen_max_sqp_iterations,
             warm_starts,
             plan_phases,
         } => replay_cmd(
@@ -178,6 +183,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 }
                 if let Some(n) = screen_corridor_rebuilds {
                     p.splice.plan_options.explore.screen_corridor_rebuilds = n;
+                }
+                if let Some(n) = screen_max_sqp_iterations {
+                    p.splice.plan_options.explore.screen_max_sqp_iterations = n;
                 }
                 if let Some(k) = warm_starts {
                     p.splice.plan_options.explore.warm_starts.truncate(k.max(1));

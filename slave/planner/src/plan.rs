@@ -4,16 +4,18 @@
 //!    collision (double-circle model) -> moved to the nearest free pose with the same heading
 //!    (and the distance reported) or refused, per [`PosePolicy`]; the clearance margin
 //!    ([`PlanOptions::clearance_margin_m`]) is capped by the room these poses have;
-//! 2. explore ([`ExploreOptions`], plans from rest by default): one candidate per warm-start
-//!    configuration, in parallel on the rayon pool: hybrid A* with Reeds-Shepp expansion for
-//!    each leg (start -> middle goals -> goal), the whole path time-parametrised with
+//! 2. explore ([`ExploreOptions`], plans from rest by default): one candidate per distinct
+//!    warm start, in parallel on the rayon pool: hybrid A* with Reeds-Shepp expansion for
+//!    each leg (start -> middle goals -> goal) under every configuration (configurations whose
+//!    searches return the same paths share one candidate), the whole path time-parametrised with
 //!    trapezoidal profiles (a middle goal is passed at the warm start's speed there, or at rest
 //!    when that fails), then per leg the LIOM-style loop (corridor around the warm start -> OCP
 //!    -> corridor rebuilt around the solution -> OCP ... while `t_f` improves) at a coarse
-//!    screening resolution;
-//! 3. refine: the best screened candidate(s) solved again at the full resolution from their
-//!    screened solutions; the best verified plan wins (without exploration: the one candidate
-//!    at the full resolution);
+//!    screening resolution, one attempt per leg;
+//! 3. refine: the best verified screened candidate(s), and the best unverified one when it
+//!    screened faster, solved again at the full resolution from their screened solutions; the
+//!    best verified plan wins (without exploration, or when nothing verified: the planner's own
+//!    candidate at the full resolution);
 //! 4. the independent verifier on every leg and on the result; when a leg fails, tighten (more
 //!    nodes, larger box margin) and retry; never hand out an unverified trajectory.
 //!
@@ -107,8 +109,9 @@ pub const DEFAULT_WARM_STARTS: [WarmStartVariant; 5] = [
 /// Explore-then-refine: several structurally different warm starts (hybrid A* under different
 /// preferences), each solved at a coarse screening resolution in parallel on the rayon pool,
 /// the best screened plans re-solved at the full resolution from their screened solutions; the
-/// best verified plan wins (ties: the earlier warm start). Every screened and refined plan is
-/// verified, so the refinement can only improve on the best screened plan.
+/// best verified plan wins (ties: the earlier warm start). A screened plan that fails
+/// verification at the coarse resolution is refined only when it screened faster than every
+/// verified one; a refinement that fails or is slower keeps the best verified screened plan.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ExploreOptions {
     /// Off: one warm start ([`PlanOptions::astar`]) solved at the full resolution.
@@ -125,8 +128,18 @@ pub struct ExploreOptions {
     pub screen_min_intervals: usize,
     /// ... with this many RK4 sub-steps per interval ...
     pub screen_rk4_substeps: usize,
-    /// ... and this many corridor rebuilds.
+    /// ... this many corridor rebuilds ...
     pub screen_corridor_rebuilds: usize,
+    /// ... this many attempts per leg (a screened leg that fails verification on its last
+    /// attempt is kept, unverified, as its refinement's guess: the refinement is the finer
+    /// solve) ...
+    pub screen_max_attempts: usize,
+    /// ... at most this many SQP iterations per OCP (a screening solve that has not
+    /// converged by then returns its feasible iterate, or fails) ...
+    pub screen_max_sqp_iterations: usize,
+    /// ... and this feasibility tolerance of the OCP (dynamics defects, state units; box
+    /// violations, m).
+    pub screen_tol_feasibility: f64,
     /// Screened plans refined at the full resolution, best first (0: keep the best screened
     /// plan).
     pub refine_top: usize,
@@ -145,6 +158,9 @@ impl Default for ExploreOptions {
             screen_min_intervals: 8,
             screen_rk4_substeps: 2,
             screen_corridor_rebuilds: 1,
+            screen_max_attempts: 1,
+            screen_max_sqp_iterations: 100,
+            screen_tol_feasibility: 1e-4,
             refine_top: 1,
             refine_within: 0.03,
         }
@@ -209,6 +225,9 @@ impl ExploreOptions {
         o.min_intervals = self.screen_min_intervals.clamp(1, o.max_intervals);
         o.corridor_rebuilds = self.screen_corridor_rebuilds;
         o.ocp.rk4_substeps = self.screen_rk4_substeps.max(1);
+        o.max_attempts = self.screen_max_attempts.clamp(1, full.max_attempts.max(1));
+        o.ocp.max_sqp_iterations = self.screen_max_sqp_iterations.max(1);
+        o.ocp.tol_feasibility = self.screen_tol_feasibility;
         o
     }
 
@@ -220,10 +239,22 @@ impl ExploreOptions {
                 self.screen_intervals_per_s
             ));
         }
-        if self.screen_min_intervals == 0 || self.screen_rk4_substeps == 0 {
+        if self.screen_min_intervals == 0
+            || self.screen_rk4_substeps == 0
+            || self.screen_max_attempts == 0
+            || self.screen_max_sqp_iterations == 0
+        {
             return Err(
-                "explore.screen_min_intervals and explore.screen_rk4_substeps must be >= 1".into(),
+                "explore.screen_min_intervals, screen_rk4_substeps, screen_max_attempts and \
+                 screen_max_sqp_iterations must be >= 1"
+                    .into(),
             );
+        }
+        if !(self.screen_tol_feasibility.is_finite() && self.screen_tol_feasibility > 0.0) {
+            return Err(format!(
+                "explore.screen_tol_feasibility must be finite and > 0, got {}",
+                self.screen_tol_feasibility
+            ));
         }
         if self.refine_within.is_nan() || self.refine_within < 0.0 {
             return Err(format!(
@@ -398,6 +429,9 @@ pub struct PlanReport {
     pub chosen_warm_start: usize,
     /// Screened t_f of every warm start, s (`None`: that one failed).
     pub screened_t_f_s: Vec<Option<f64>>,
+    /// Whether every warm start's screened plan passed verification (false where it failed or
+    /// kept a leg that did not verify at the screening resolution).
+    pub screened_verified: Vec<bool>,
     /// Whether the plan is a refinement at the full resolution (false: a screened plan, or
     /// no exploration).
     pub refined: bool,
@@ -431,6 +465,7 @@ impl PlanReport {
             explored_warm_starts: 0,
             chosen_warm_start: 0,
             screened_t_f_s: Vec::new(),
+            screened_verified: Vec::new(),
             refined: false,
         }
     }
@@ -797,28 +832,73 @@ pub fn plan(req: &PlanRequest) -> Result<PlanOutput, PlanError> {
         None => vec![opts.astar],
     };
     let screen_options = explore.map(|e| e.screening_options(opts));
-    let solved: Vec<Result<Candidate, PlanError>> = {
+    // Hybrid A* for every configuration first (cheap), then one OCP candidate per distinct set
+    // of warm paths: configurations whose searches return the same paths would solve alike, so
+    // a later one shares the earliest one's result (deterministic: by index).
+    let screen = screen_options.as_ref().unwrap_or(opts);
+    let searched: Vec<Result<WarmPaths, PlanError>> = {
         use rayon::prelude::*;
         configs
             .par_iter()
-            .map(|cfg| {
-                let o = screen_options.as_ref().unwrap_or(opts);
-                candidate(req, o, &field, &waypoints, &start, &vias, &goal, cfg)
-            })
+            .map(|cfg| warm_paths(req, screen, &field, &waypoints, cfg))
             .collect()
+    };
+    let same_as: Vec<usize> = (0..searched.len())
+        .map(|i| match &searched[i] {
+            Ok(p) => (0..i)
+                .find(|&j| matches!(&searched[j], Ok(q) if q.paths == p.paths))
+                .unwrap_or(i),
+            Err(_) => i,
+        })
+        .collect();
+    let distinct: Vec<usize> = (0..searched.len()).filter(|&i| same_as[i] == i).collect();
+    let mut solved: Vec<Option<Result<Candidate, PlanError>>> = {
+        use rayon::prelude::*;
+        let by_distinct: Vec<Result<Candidate, PlanError>> = distinct
+            .par_iter()
+            .map(|&i| match &searched[i] {
+                Ok(p) => candidate(
+                    req,
+                    screen,
+                    &field,
+                    p,
+                    &start,
+                    &vias,
+                    &goal,
+                    explore.is_some(),
+                ),
+                Err(e) => Err(e.clone()),
+            })
+            .collect();
+        let mut all: Vec<Option<Result<Candidate, PlanError>>> =
+            (0..searched.len()).map(|_| None).collect();
+        for (i, r) in distinct.iter().zip(by_distinct) {
+            all[*i] = Some(r);
+        }
+        all
     };
     report.explored_warm_starts = configs.len();
     let mut first_err = None;
-    let mut cands: Vec<(usize, Candidate)> = Vec::with_capacity(solved.len());
-    for (i, r) in solved.into_iter().enumerate() {
+    let mut cands: Vec<(usize, Candidate)> = Vec::with_capacity(distinct.len());
+    for i in 0..solved.len() {
+        let Some(r) = solved[i].take() else {
+            // A configuration that shares an earlier one's warm paths shares its result.
+            let shared = report.screened_t_f_s[same_as[i]];
+            report.screened_t_f_s.push(shared);
+            let shared = report.screened_verified[same_as[i]];
+            report.screened_verified.push(shared);
+            continue;
+        };
         match r {
             Ok(c) => {
                 c.report.add_counts_to(&mut report);
                 report.screened_t_f_s.push(Some(c.t_f_s));
+                report.screened_verified.push(c.verified);
                 cands.push((i, c));
             }
             Err(e) => {
                 report.screened_t_f_s.push(None);
+                report.screened_verified.push(false);
                 if matches!(e, PlanError::DeadlineExceeded { .. }) {
                     return Err(e);
                 }
@@ -826,28 +906,33 @@ pub fn plan(req: &PlanRequest) -> Result<PlanOutput, PlanError> {
             }
         }
     }
-    if cands.is_empty() {
-        return Err(first_err.unwrap_or(PlanError::InvalidRequest {
-            what: "no warm-start configuration".into(),
-        }));
-    }
     // Best first; ties by candidate index (deterministic).
     cands.sort_by(|a, b| a.1.t_f_s.total_cmp(&b.1.t_f_s).then(a.0.cmp(&b.0)));
     // Distinct candidates (the same warm start from two configurations solves alike).
     cands.dedup_by(|b, a| (a.1.t_f_s - b.1.t_f_s).abs() <= 1e-9 * a.1.t_f_s.max(1.0));
-    let (mut best_i, mut best) = cands.swap_remove(0);
+    // The best verified plan so far: the best verified screened plan (or, without exploration,
+    // the only one).
+    let mut best: Option<(usize, Candidate)> = cands
+        .iter()
+        .position(|(_, c)| c.verified)
+        .map(|k| cands.remove(k));
     if let Some(e) = explore.filter(|e| e.refine_top > 0) {
-        // Refine the best screened candidates (and those within `refine_within` of the best)
-        // at the full resolution, each from its screened solution.
-        let mut chosen = vec![(best_i, &best)];
-        cands.sort_by(|a, b| a.1.t_f_s.total_cmp(&b.1.t_f_s).then(a.0.cmp(&b.0)));
-        for (i, c) in &cands {
+        // Refine at the full resolution, each from its screened solution: the best verified
+        // screened plans (those within `refine_within` of the best, at most `refine_top`), and
+        // the best unverified one when it screened faster than every verified one (a coarse plan
+        // that cuts a corner between its nodes is still the finer plan's guess).
+        let best_t = best.as_ref().map_or(f64::INFINITY, |(_, c)| c.t_f_s);
+        let mut chosen: Vec<(usize, &Candidate)> = best.iter().map(|(i, c)| (*i, c)).collect();
+        for (i, c) in cands.iter().filter(|(_, c)| c.verified) {
             if chosen.len() >= e.refine_top {
                 break;
             }
-            if c.t_f_s <= best.t_f_s * (1.0 + e.refine_within) {
+            if c.t_f_s <= best_t * (1.0 + e.refine_within) {
                 chosen.push((*i, c));
             }
+        }
+        if let Some((i, c)) = cands.iter().find(|(_, c)| !c.verified && c.t_f_s < best_t) {
+            chosen.push((*i, c));
         }
         let refined: Vec<(usize, Result<Candidate, PlanError>)> = {
             use rayon::prelude::*;
@@ -872,13 +957,36 @@ pub fn plan(req: &PlanRequest) -> Result<PlanOutput, PlanError> {
                 Err(err) => tracing::debug!(candidate = i, error = %err, "refinement failed"),
             }
         }
-        // The screened plans are verified too: a refinement that fails or is slower keeps the
-        // best screened plan.
-        if let Some((i, c)) = best_refined.filter(|(_, c)| c.t_f_s <= best.t_f_s) {
-            (best_i, best) = (i, c);
+        // A refinement that fails or is slower keeps the best verified screened plan.
+        if let Some((i, c)) = best_refined.filter(|(_, c)| c.t_f_s <= best_t) {
+            best = Some((i, c));
             report.refined = true;
         }
     }
+    if best.is_none() && explore.is_some() {
+        // No screened plan verified and no refinement did (e.g. every coarse plan cuts a
+        // corner): the planner's own warm start at the full resolution, with all its attempts,
+        // as without exploration.
+        let full = warm_paths(req, opts, &field, &waypoints, &opts.astar)
+            .and_then(|p| candidate(req, opts, &field, &p, &start, &vias, &goal, false));
+        match full {
+            Ok(c) => {
+                c.report.add_counts_to(&mut report);
+                best = Some((0, c));
+            }
+            Err(e) => {
+                if matches!(e, PlanError::DeadlineExceeded { .. }) {
+                    return Err(e);
+                }
+                first_err = Some(e);
+            }
+        }
+    }
+    let Some((best_i, best)) = best else {
+        return Err(first_err.unwrap_or(PlanError::InvalidRequest {
+            what: "no warm-start configuration".into(),
+        }));
+    };
     report.chosen_warm_start = best_i;
     report.n_intervals = best.report.n_intervals.clone();
     report.attempts = best.report.attempts.clone();
@@ -938,26 +1046,35 @@ struct Candidate {
     leg_states: Vec<FullState>,
     /// Sum of the legs' durations, s.
     t_f_s: f64,
+    /// Every leg passed verification (a screening candidate may keep a leg that did not, as
+    /// the guess of its refinement).
+    verified: bool,
     /// The candidate's counts (stage times, iterations, intervals and attempts of its legs).
     report: PlanReport,
 }
 
-/// Hybrid A* per leg with `astar`, the whole-route time parametrisation, then the OCP per leg
-/// with `opts` (the screening or the full resolution).
-#[allow(clippy::too_many_arguments)]
-fn candidate(
+/// The hybrid A* paths of one warm-start configuration, one per leg.
+#[derive(Debug, Clone)]
+struct WarmPaths {
+    /// The geometric path of every leg (start -> middle goals -> goal).
+    paths: Vec<Vec<PathPose>>,
+    /// Search expansions over the legs.
+    expansions: usize,
+    /// Time of the searches, ms.
+    ms: f64,
+}
+
+/// Hybrid A* per leg with `astar`.
+fn warm_paths(
     req: &PlanRequest,
     opts: &PlanOptions,
     field: &ObstacleField,
     waypoints: &[[f64; 3]],
-    start: &Checked,
-    vias: &[Checked],
-    goal: &Checked,
     astar: &HybridAstarConfig,
-) -> Result<Candidate, PlanError> {
-    let mut report = PlanReport::empty();
+) -> Result<WarmPaths, PlanError> {
     let t_ws = Instant::now();
     let mut paths: Vec<Vec<PathPose>> = Vec::with_capacity(waypoints.len() - 1);
+    let mut expansions = 0;
     for (leg, w) in waypoints.windows(2).enumerate() {
         let p = search(
             req.vehicle,
@@ -974,9 +1091,37 @@ fn candidate(
             }
             source => PlanError::NoPath { leg, source },
         })?;
-        report.astar_expansions += p.expansions;
+        expansions += p.expansions;
         paths.push(p.poses);
     }
+    Ok(WarmPaths {
+        paths,
+        expansions,
+        ms: ms_since(t_ws),
+    })
+}
+
+/// One candidate from a configuration's warm paths: the whole-route time parametrisation, then
+/// the OCP per leg with `opts` (the screening or the full resolution). With `keep_unverified`,
+/// a leg whose last attempt fails verification keeps that solution (the candidate is then not
+/// verified).
+#[allow(clippy::too_many_arguments)]
+fn candidate(
+    req: &PlanRequest,
+    opts: &PlanOptions,
+    field: &ObstacleField,
+    warm: &WarmPaths,
+    start: &Checked,
+    vias: &[Checked],
+    goal: &Checked,
+    keep_unverified: bool,
+) -> Result<Candidate, PlanError> {
+    let mut report = PlanReport {
+        astar_expansions: warm.expansions,
+        ..PlanReport::empty()
+    };
+    let t_ws = Instant::now();
+    let paths = &warm.paths;
     // Whole-path timing gives the speed at each middle goal.
     let mut whole: Vec<PathPose> = Vec::new();
     for (i, p) in paths.iter().enumerate() {
@@ -1024,7 +1169,7 @@ fn candidate(
             })
             .collect()
     };
-    report.warm_start_ms = ms_since(t_ws);
+    report.warm_start_ms = warm.ms + ms_since(t_ws);
     // OCP per leg; when passing a middle goal at speed fails, all legs again with every middle
     // goal at rest.
     let legs = match solve_legs(
@@ -1033,6 +1178,7 @@ fn candidate(
         field,
         &warms(&leg_states),
         &leg_states,
+        keep_unverified,
         &mut report,
     ) {
         Ok(l) => l,
@@ -1054,17 +1200,20 @@ fn candidate(
                 field,
                 &warms(&leg_states),
                 &leg_states,
+                keep_unverified,
                 &mut report,
             )?
         }
         Err(e) => return Err(e),
     };
+    let (legs, verified) = legs;
     let t_f_s = legs.iter().map(|l| l.duration_s()).sum();
     Ok(Candidate {
         legs,
         whole_warm: whole_traj,
         leg_states,
         t_f_s,
+        verified,
         report,
     })
 }
@@ -1073,12 +1222,13 @@ fn candidate(
 /// screened solution as the guess.
 fn refine(req: &PlanRequest, field: &ObstacleField, c: &Candidate) -> Result<Candidate, PlanError> {
     let mut report = PlanReport::empty();
-    let legs = solve_legs(
+    let (legs, verified) = solve_legs(
         req,
         &req.options,
         field,
         &c.legs,
         &c.leg_states,
+        false,
         &mut report,
     )?;
     let t_f_s = legs.iter().map(|l| l.duration_s()).sum();
@@ -1087,6 +1237,7 @@ fn refine(req: &PlanRequest, field: &ObstacleField, c: &Candidate) -> Result<Can
         whole_warm: c.whole_warm.clone(),
         leg_states: c.leg_states.clone(),
         t_f_s,
+        verified,
         report,
     })
 }
@@ -1173,25 +1324,40 @@ fn solve_legs(
     field: &ObstacleField,
     warms: &[Trajectory],
     states: &[FullState],
+    keep_unverified: bool,
     report: &mut PlanReport,
-) -> Result<Vec<Trajectory>, PlanError> {
+) -> Result<(Vec<Trajectory>, bool), PlanError> {
     use rayon::prelude::*;
-    let solved: Vec<(Result<Trajectory, PlanError>, LegReport)> = warms
+    let solved: Vec<(Result<SolvedLeg, PlanError>, LegReport)> = warms
         .par_iter()
         .enumerate()
         .map(|(leg, warm)| {
             let (s0, s1) = (states[leg], states[leg + 1]);
             let mut lr = LegReport::default();
-            let r = solve_leg(req, opts, field, leg, s0, s1, warm, &mut lr);
+            let r = solve_leg(
+                req,
+                opts,
+                field,
+                leg,
+                s0,
+                s1,
+                warm,
+                keep_unverified,
+                &mut lr,
+            );
             (r, lr)
         })
         .collect();
     let mut legs = Vec::with_capacity(warms.len());
+    let mut verified = true;
     let mut first_err = None;
     for (r, lr) in solved {
         lr.merge_into(report);
         match r {
-            Ok(t) => legs.push(t),
+            Ok((t, v)) => {
+                legs.push(t);
+                verified &= v;
+            }
             Err(e) => {
                 first_err.get_or_insert(e);
             }
@@ -1199,9 +1365,12 @@ fn solve_legs(
     }
     match first_err {
         Some(e) => Err(e),
-        None => Ok(legs),
+        None => Ok((legs, verified)),
     }
 }
+
+/// A leg's trajectory and whether it passed verification.
+type SolvedLeg = (Trajectory, bool);
 
 /// What one leg adds to the [`PlanReport`] (kept per leg so the legs can run in parallel).
 #[derive(Debug, Default)]
@@ -1231,7 +1400,9 @@ impl LegReport {
     }
 }
 
-/// Warm start -> corridor -> OCP -> rebuilt corridor -> OCP ... -> verify, with retries.
+/// Warm start -> corridor -> OCP -> rebuilt corridor -> OCP ... -> verify, with retries. With
+/// `keep_unverified`, the last attempt's solution is returned (flagged `false`) when only its
+/// verification fails.
 #[allow(clippy::too_many_arguments)]
 fn solve_leg(
     req: &PlanRequest,
@@ -1241,8 +1412,9 @@ fn solve_leg(
     s0: FullState,
     s1: FullState,
     warm: &Trajectory,
+    keep_unverified: bool,
     report: &mut LegReport,
-) -> Result<Trajectory, PlanError> {
+) -> Result<SolvedLeg, PlanError> {
     let t_leg = Instant::now();
     let base_n = ((warm.duration_s() * opts.intervals_per_s).ceil() as usize)
         .clamp(opts.min_intervals, opts.max_intervals);
@@ -1287,6 +1459,18 @@ fn solve_leg(
         };
         let t_o = Instant::now();
         let sol = solve_ocp(&spec, &ocp_opts);
+        if let Ok(s) = &sol {
+            tracing::debug!(
+                leg,
+                attempt,
+                n,
+                t_f_s = s.t_f_s,
+                sqp_iterations = s.sqp_iterations,
+                optimal = s.optimal,
+                ms = ms_since(t_o),
+                "OCP solved"
+            );
+        }
         report.ocp_ms += ms_since(t_o);
         report.ocp_solves += 1;
         let mut sol = match sol {
@@ -1329,6 +1513,18 @@ fn solve_leg(
             };
             let t_o = Instant::now();
             let next = solve_ocp(&spec2, &ocp_opts);
+            if let Ok(s) = &next {
+                tracing::debug!(
+                    leg,
+                    attempt,
+                    n,
+                    t_f_s = s.t_f_s,
+                    sqp_iterations = s.sqp_iterations,
+                    optimal = s.optimal,
+                    ms = ms_since(t_o),
+                    "OCP on the rebuilt corridor solved"
+                );
+            }
             report.ocp_ms += ms_since(t_o);
             report.ocp_solves += 1;
             match next {
@@ -1369,9 +1565,13 @@ fn solve_leg(
                 "leg planned"
             );
             report.accepted = Some((n, attempt + 1));
-            return Ok(sol.trajectory);
+            return Ok((sol.trajectory, true));
         }
         tracing::debug!(leg, attempt, n, violations = ?&vr.violations[..vr.violations.len().min(4)], "verification failed");
+        if keep_unverified && attempt + 1 == opts.max_attempts {
+            report.accepted = Some((n, attempt + 1));
+            return Ok((sol.trajectory, false));
+        }
         last_err = Some(PlanError::VerificationFailed {
             leg,
             attempts: attempt + 1,

@@ -3,7 +3,9 @@
 //! subset of the random planning set against the stored exhaustive-mode results, and the same
 //! plan for any rayon pool width.
 
-use planner::plan::{plan, ExploreOptions, PlanOptions, PlanOutput, PlanRequest};
+use planner::plan::{
+    plan, ExploreOptions, PlanOptions, PlanOutput, PlanRequest, DEFAULT_WARM_STARTS,
+};
 use planner::scenes::{parse_reference, planning_set, ReferenceRow};
 use planner::verify::{verify, VerifyTolerances};
 use shared::scenario::{Bounds, Obstacle, Scenario};
@@ -163,4 +165,81 @@ fn exploration_applies_to_plans_from_rest_only_by_default() {
     bad.explore.screen_intervals_per_s = 0.0;
     req.options = bad;
     assert!(plan(&req).is_err());
+    let mut bad = PlanOptions::default();
+    bad.explore.screen_max_attempts = 0;
+    req.options = bad;
+    let err = plan(&req).unwrap_err().to_string();
+    assert!(err.contains("screen_max_attempts"), "{err}");
+}
+
+/// Configurations whose hybrid A* searches return the same paths share one screening solve:
+/// the default warm starts listed twice plan the same trajectory with the same OCP solves.
+#[test]
+fn configurations_with_the_same_warm_paths_share_one_solve() {
+    let s = Scenario::paper().unwrap();
+    let c = s.case(1).unwrap();
+    let once = plan_case(&s, &c.obstacles, c.start, c.goal, PlanOptions::default());
+    let mut twice = PlanOptions::default();
+    twice
+        .explore
+        .warm_starts
+        .extend_from_slice(&DEFAULT_WARM_STARTS);
+    let twice = plan_case(&s, &c.obstacles, c.start, c.goal, twice);
+    let n = DEFAULT_WARM_STARTS.len();
+    assert_eq!(twice.report.explored_warm_starts, 2 * n);
+    assert_eq!(twice.trajectory, once.trajectory);
+    assert_eq!(twice.report.ocp_solves, once.report.ocp_solves);
+    assert_eq!(
+        twice.report.screened_t_f_s[n..],
+        once.report.screened_t_f_s[..]
+    );
+    // Case 1's five searches return three distinct path sets.
+    let distinct = once
+        .report
+        .screened_t_f_s
+        .iter()
+        .enumerate()
+        .filter(|(i, t)| !once.report.screened_t_f_s[..*i].contains(t))
+        .count();
+    assert!(distinct < n, "{:?}", once.report.screened_t_f_s);
+}
+
+/// A screened plan that cuts a corner between its coarse nodes (it fails verification at the
+/// screening resolution) is still refined when it screened faster than every verified one:
+/// scene 3 of the planning set, whose best route comes from such a plan.
+#[test]
+fn a_screened_plan_that_fails_verification_is_refined_when_it_screened_fastest() {
+    let v = VehicleParams::default();
+    let reference: Vec<ReferenceRow> = parse_reference(REFERENCE).unwrap();
+    let sc = planning_set(4, &v)
+        .into_iter()
+        .find(|s| s.seed == 3)
+        .expect("scene 3");
+    let req = PlanRequest {
+        vehicle: &v,
+        bounds: sc.bounds,
+        obstacles: &sc.obstacles,
+        start: FullState::at_rest(sc.start.x, sc.start.y, sc.start.theta),
+        goal: FullState::at_rest(sc.goal.x, sc.goal.y, sc.goal.theta),
+        via: &[],
+        options: PlanOptions::default(),
+    };
+    let out = plan(&req).expect("plans");
+    let r = &out.report;
+    assert!(r.verified && r.refined, "{r:?}");
+    assert!(!r.screened_verified[r.chosen_warm_start], "{r:?}");
+    let best_verified_screen = r
+        .screened_t_f_s
+        .iter()
+        .zip(&r.screened_verified)
+        .filter_map(|(t, v)| t.filter(|_| *v))
+        .fold(f64::INFINITY, f64::min);
+    assert!(r.t_f_s < best_verified_screen, "{r:?}");
+    let row = reference.iter().find(|r| r.seed == 3).unwrap();
+    assert!(
+        r.t_f_s <= row.t_f_s * 1.01,
+        "t_f {} against {}",
+        r.t_f_s,
+        row.t_f_s
+    );
 }
