@@ -35,7 +35,7 @@ use vehicle_model::trajectory::Trajectory;
 use super::corridor::{build_corridor, CorridorConfig, CorridorError};
 use super::geometry::{disks_free, GeometryError, ObstacleField};
 use super::hybrid_astar::{search, HybridAstarConfig, HybridAstarError, PathPose};
-use super::ocp::{solve_ocp, OcpError, OcpOptions, OcpSpec};
+use super::ocp::{solve_ocp, OcpError, OcpOptions, OcpSolution, OcpSpec};
 use super::types::NodeBoxes;
 use super::verify::{verify_with_field, VerifyTolerances, Violation};
 use super::warm_start::{resample_uniform, time_parametrise, ProfileConfig};
@@ -1369,6 +1369,21 @@ fn solve_legs(
     }
 }
 
+/// Debug log of one solved OCP of a leg (`corridor`: around the warm start or rebuilt).
+fn log_solved(leg: usize, attempt: usize, n: usize, s: &OcpSolution, corridor: &str, ms: f64) {
+    tracing::debug!(
+        leg,
+        attempt,
+        n,
+        corridor,
+        t_f_s = s.t_f_s,
+        sqp_iterations = s.sqp_iterations,
+        optimal = s.optimal,
+        ms,
+        "OCP solved"
+    );
+}
+
 /// A leg's trajectory and whether it passed verification.
 type SolvedLeg = (Trajectory, bool);
 
@@ -1460,16 +1475,7 @@ fn solve_leg(
         let t_o = Instant::now();
         let sol = solve_ocp(&spec, &ocp_opts);
         if let Ok(s) = &sol {
-            tracing::debug!(
-                leg,
-                attempt,
-                n,
-                t_f_s = s.t_f_s,
-                sqp_iterations = s.sqp_iterations,
-                optimal = s.optimal,
-                ms = ms_since(t_o),
-                "OCP solved"
-            );
+            log_solved(leg, attempt, n, s, "warm start", ms_since(t_o));
         }
         report.ocp_ms += ms_since(t_o);
         report.ocp_solves += 1;
@@ -1514,16 +1520,7 @@ fn solve_leg(
             let t_o = Instant::now();
             let next = solve_ocp(&spec2, &ocp_opts);
             if let Ok(s) = &next {
-                tracing::debug!(
-                    leg,
-                    attempt,
-                    n,
-                    t_f_s = s.t_f_s,
-                    sqp_iterations = s.sqp_iterations,
-                    optimal = s.optimal,
-                    ms = ms_since(t_o),
-                    "OCP on the rebuilt corridor solved"
-                );
+                log_solved(leg, attempt, n, s, "rebuilt", ms_since(t_o));
             }
             report.ocp_ms += ms_since(t_o);
             report.ocp_solves += 1;
