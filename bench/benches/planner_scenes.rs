@@ -99,15 +99,7 @@ fn main() -> anyhow::Result<()> {
     let mut failures = Vec::new();
     for seed in 0..n as u64 {
         let sc = random_scene(seed, &spec, &v)?;
-        let req = PlanRequest {
-            vehicle: &v,
-            bounds: sc.bounds,
-            obstacles: &sc.obstacles,
-            start: FullState::at_rest(sc.start.x, sc.start.y, sc.start.theta),
-            goal: FullState::at_rest(sc.goal.x, sc.goal.y, sc.goal.theta),
-            via: &[],
-            options: PlanOptions::default(),
-        };
+        let req = sc.request(&v, PlanOptions::default());
         let (t, c0) = (Instant::now(), thread_cpu_s());
         let r = plan(&req);
         let w = t.elapsed().as_secs_f64() * 1e3;

@@ -418,15 +418,7 @@ fn planning_set_row(settings: &Settings, vehicle: &VehicleParams) -> Row {
     let mut cpu = Vec::new();
     let (mut ratios, mut failed) = (Vec::new(), 0);
     for sc in planner::scenes::planning_set(n, vehicle) {
-        let req = PlanRequest {
-            vehicle,
-            bounds: sc.bounds,
-            obstacles: &sc.obstacles,
-            start: FullState::at_rest(sc.start.x, sc.start.y, sc.start.theta),
-            goal: FullState::at_rest(sc.goal.x, sc.goal.y, sc.goal.theta),
-            via: &[],
-            options: PlanOptions::default(),
-        };
+        let req = sc.request(vehicle, PlanOptions::default());
         let (t0, c0) = (monotonic_ns(), process_cpu_ns());
         match pool.install(|| plan(&req)) {
             Ok(out) => {

@@ -11,9 +11,11 @@
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use shared::scenario::{Bounds, Obstacle, Pose};
+use shared::state::FullState;
 use shared::vehicle::VehicleParams;
 
 use super::geometry::{disks_free, ObstacleField};
+use super::plan::{PlanOptions, PlanRequest};
 
 /// Parameters of the generator.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -160,6 +162,25 @@ pub struct RandomScene {
     pub start: Pose,
     /// Goal pose (free).
     pub goal: Pose,
+}
+
+impl RandomScene {
+    /// The plan request from this scene's start to its goal, both at rest, with `options`.
+    pub fn request<'a>(
+        &'a self,
+        vehicle: &'a VehicleParams,
+        options: PlanOptions,
+    ) -> PlanRequest<'a> {
+        PlanRequest {
+            vehicle,
+            bounds: self.bounds,
+            obstacles: &self.obstacles,
+            start: FullState::at_rest(self.start.x, self.start.y, self.start.theta),
+            goal: FullState::at_rest(self.goal.x, self.goal.y, self.goal.theta),
+            via: &[],
+            options,
+        }
+    }
 }
 
 /// Why no scene was generated.

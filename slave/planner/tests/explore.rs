@@ -6,7 +6,7 @@
 use planner::plan::{
     plan, ExploreOptions, PlanOptions, PlanOutput, PlanRequest, DEFAULT_WARM_STARTS,
 };
-use planner::scenes::{parse_reference, planning_set, RandomScene, ReferenceRow};
+use planner::scenes::{parse_reference, planning_set, ReferenceRow};
 use planner::verify::{verify, VerifyTolerances};
 use shared::scenario::{Bounds, Obstacle, Scenario};
 use shared::state::FullState;
@@ -44,19 +44,6 @@ fn plan_case(
         options,
     };
     plan(&req).expect("plans")
-}
-
-/// The default plan request of a random scene, from rest to rest.
-fn scene_request<'a>(v: &'a VehicleParams, sc: &'a RandomScene) -> PlanRequest<'a> {
-    PlanRequest {
-        vehicle: v,
-        bounds: sc.bounds,
-        obstacles: &sc.obstacles,
-        start: FullState::at_rest(sc.start.x, sc.start.y, sc.start.theta),
-        goal: FullState::at_rest(sc.goal.x, sc.goal.y, sc.goal.theta),
-        via: &[],
-        options: PlanOptions::default(),
-    }
 }
 
 #[test]
@@ -99,7 +86,8 @@ fn the_default_planner_is_within_three_percent_of_the_stored_exhaustive_results(
             .iter()
             .find(|r| r.seed == sc.seed)
             .expect("every scene has a reference row");
-        let out = plan(&scene_request(&v, sc)).unwrap_or_else(|e| panic!("seed {}: {e}", sc.seed));
+        let out = plan(&sc.request(&v, PlanOptions::default()))
+            .unwrap_or_else(|e| panic!("seed {}: {e}", sc.seed));
         assert!(out.report.verified);
         let ratio = out.report.t_f_s / row.t_f_s;
         assert!(
@@ -219,7 +207,7 @@ fn a_screened_plan_that_fails_verification_is_refined_when_it_screened_fastest()
         .into_iter()
         .find(|s| s.seed == 3)
         .expect("scene 3");
-    let out = plan(&scene_request(&v, &sc)).expect("plans");
+    let out = plan(&sc.request(&v, PlanOptions::default())).expect("plans");
     let r = &out.report;
     assert!(r.verified && r.refined, "{r:?}");
     assert!(!r.screened_verified[r.chosen_warm_start], "{r:?}");

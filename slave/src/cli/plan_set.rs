@@ -8,10 +8,9 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Context};
 use planner::geometry::ObstacleField;
-use planner::plan::{plan, ExploreOptions, PlanOptions, PlanRequest};
+use planner::plan::{plan, ExploreOptions, PlanOptions};
 use planner::scenes::{parse_reference, planning_set, reversals, ReferenceRow, REFERENCE_HEADER};
 use shared::scenario::Scenario;
-use shared::state::FullState;
 
 /// Arguments of the `plan-set` subcommand.
 #[derive(Debug, clap::Args)]
@@ -103,15 +102,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     for sc in &scenes {
         let density = sc.obstacles.iter().map(|o| o.area_m2()).sum::<f64>() / map_area;
         let dist = (sc.start.x - sc.goal.x).hypot(sc.start.y - sc.goal.y);
-        let req = PlanRequest {
-            vehicle: &vehicle,
-            bounds: sc.bounds,
-            obstacles: &sc.obstacles,
-            start: FullState::at_rest(sc.start.x, sc.start.y, sc.start.theta),
-            goal: FullState::at_rest(sc.goal.x, sc.goal.y, sc.goal.theta),
-            via: &[],
-            options: options.clone(),
-        };
+        let req = sc.request(&vehicle, options.clone());
         // The scenes are valid by construction (checked again here for the record).
         ObstacleField::new(&sc.obstacles).context("scene obstacles")?;
         match pool.install(|| plan(&req)) {
