@@ -852,9 +852,9 @@ pub fn plan(req: &PlanRequest) -> Result<PlanOutput, PlanError> {
         })
         .collect();
     let distinct: Vec<usize> = (0..searched.len()).filter(|&i| same_as[i] == i).collect();
-    let mut solved: Vec<Option<Result<Candidate, PlanError>>> = {
+    let solved: Vec<Result<Candidate, PlanError>> = {
         use rayon::prelude::*;
-        let by_distinct: Vec<Result<Candidate, PlanError>> = distinct
+        distinct
             .par_iter()
             .map(|&i| match &searched[i] {
                 Ok(p) => candidate(
@@ -869,26 +869,23 @@ pub fn plan(req: &PlanRequest) -> Result<PlanOutput, PlanError> {
                 ),
                 Err(e) => Err(e.clone()),
             })
-            .collect();
-        let mut all: Vec<Option<Result<Candidate, PlanError>>> =
-            (0..searched.len()).map(|_| None).collect();
-        for (i, r) in distinct.iter().zip(by_distinct) {
-            all[*i] = Some(r);
-        }
-        all
+            .collect()
     };
     report.explored_warm_starts = configs.len();
     let mut first_err = None;
     let mut cands: Vec<(usize, Candidate)> = Vec::with_capacity(distinct.len());
-    for i in 0..solved.len() {
-        let Some(r) = solved[i].take() else {
+    // `distinct` is ascending, so the solved candidates come in configuration order.
+    let mut solved = solved.into_iter();
+    for (i, &first) in same_as.iter().enumerate() {
+        if first != i {
             // A configuration that shares an earlier one's warm paths shares its result.
-            let shared = report.screened_t_f_s[same_as[i]];
-            report.screened_t_f_s.push(shared);
-            let shared = report.screened_verified[same_as[i]];
-            report.screened_verified.push(shared);
+            report.screened_t_f_s.push(report.screened_t_f_s[first]);
+            report
+                .screened_verified
+                .push(report.screened_verified[first]);
             continue;
-        };
+        }
+        let Some(r) = solved.next() else { break };
         match r {
             Ok(c) => {
                 c.report.add_counts_to(&mut report);
@@ -908,7 +905,7 @@ pub fn plan(req: &PlanRequest) -> Result<PlanOutput, PlanError> {
     }
     // Best first; ties by candidate index (deterministic).
     cands.sort_by(|a, b| a.1.t_f_s.total_cmp(&b.1.t_f_s).then(a.0.cmp(&b.0)));
-    // Distinct candidates (the same warm start from two configurations solves alike).
+    // Distinct candidates (two warm paths may converge to the same plan).
     cands.dedup_by(|b, a| (a.1.t_f_s - b.1.t_f_s).abs() <= 1e-9 * a.1.t_f_s.max(1.0));
     // The best verified plan so far: the best verified screened plan (or, without exploration,
     // the only one).
