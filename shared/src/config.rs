@@ -170,7 +170,10 @@ pub struct Timeouts {
 #[serde(deny_unknown_fields, default)]
 pub struct LivePlanning {
     /// Clearance every plan of the session keeps from every known obstacle (initial plan,
-    /// restarts, the think's intended plans), m: covers the tracker's cross-track error.
+    /// restarts, the think's intended plans), m: covers the tracker's cross-track error. A plan
+    /// whose start, goal or middle goal has less room lowers it to half that room; a moving
+    /// start lowers it near the start only, by its braking room
+    /// (`planner::plan::PlanOptions::clearance_margin_m`).
     pub clearance_margin_m: f64,
     /// Clearance a splice candidate must keep from where the vehicle will be through its
     /// connector to 1 s past the seam with the intended trajectory, m (the intended trajectory

@@ -16,6 +16,7 @@ use vehicle_model::trajectory::Trajectory;
 
 use super::geometry::ObstacleField;
 use super::types::{Aabb, NodeBoxes};
+use super::verify::StartMargin;
 
 /// Tuning of the corridor.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -30,6 +31,9 @@ pub struct CorridorConfig {
     /// included, m (the plan's [`crate::plan::PlanOptions::clearance_margin_m`]; the end nodes'
     /// disk centres must keep it).
     pub clearance_margin_m: f64,
+    /// A lower clearance margin near the start, by node time from the first node
+    /// ([`StartMargin`]; `None`: `clearance_margin_m` at every node).
+    pub start_margin: Option<StartMargin>,
     /// Farthest a blocked seed may be moved, m.
     pub nudge_max_m: f64,
 }
@@ -41,6 +45,7 @@ impl Default for CorridorConfig {
             limit_m: 4.0,
             margin_m: 0.0,
             clearance_margin_m: 0.0,
+            start_margin: None,
             nudge_max_m: 2.0,
         }
     }
@@ -245,6 +250,7 @@ pub fn build_corridor(
     let mut stats = CorridorStats::default();
     let mut out = Vec::with_capacity(nodes.samples.len());
     let last = nodes.samples.len().saturating_sub(1);
+    let t_first_s = nodes.samples.first().map_or(0.0, |s| s.t_s);
     for (k, s) in nodes.samples.iter().enumerate() {
         let (f, rr) = vehicle.disk_centres(s.state.x_m, s.state.y_m, s.state.theta_rad);
         let mut boxes = [None, None];
@@ -252,7 +258,11 @@ pub fn build_corridor(
         // radius R plus the clearance margin only and never nudged, so they always contain the
         // boundary disk centres (the caller ensures those keep that clearance).
         let end = k == 0 || k == last;
-        g.set_clearance(if end { r_end } else { r });
+        // Near a moving start the margin is lowered (the node's time along the guess).
+        let lowered_m = cfg.start_margin.map_or(0.0, |m| {
+            cfg.clearance_margin_m - m.at_m(s.t_s - t_first_s, cfg.clearance_margin_m)
+        });
+        g.set_clearance(if end { r_end } else { r } - lowered_m);
         for (i, (c, name)) in [(f, "front"), (rr, "rear")].into_iter().enumerate() {
             let nudged = if end {
                 g.point_ok(c[0], c[1]).then_some(c)

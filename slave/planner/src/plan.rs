@@ -37,7 +37,7 @@ use super::geometry::{disks_free, GeometryError, ObstacleField};
 use super::hybrid_astar::{search, HybridAstarConfig, HybridAstarError, PathPose};
 use super::ocp::{solve_ocp, OcpError, OcpOptions, OcpSolution, OcpSpec};
 use super::types::NodeBoxes;
-use super::verify::{verify_with_field, VerifyTolerances, Violation};
+use super::verify::{verify_with_field, StartMargin, VerifyTolerances, Violation};
 use super::warm_start::{resample_uniform, time_parametrise, ProfileConfig};
 
 /// What to do with a start, goal or middle goal whose footprint disks touch an obstacle.
@@ -319,8 +319,13 @@ pub struct PlanOptions {
     /// ([`VerifyTolerances::clearance_margin_m`]). The start, goal and middle goals cap it: a
     /// boundary pose whose disks keep only `R + s` (`s < 2 margin`) lowers the margin of the
     /// whole plan to `s / 2` (the margin used is [`PlanReport::clearance_margin_m`]), so a
-    /// vehicle that already stands inside the margin can still be planned for. 0 (the default) plans at the
-    /// bare disk radius.
+    /// vehicle that already stands inside the margin can still be planned for. A moving start
+    /// that was not moved out of an obstacle also lowers it near the start only: to half the
+    /// smallest room along its braking rollout (full deceleration, steering held) for the
+    /// rollout's duration, rising back to the plan's margin over [`START_MARGIN_RAMP_S`]
+    /// ([`PlanReport::start_clearance_margin_m`]): a vehicle heading at speed toward an obstacle
+    /// passes that close to it whatever the plan does. 0 (the default) plans at the bare disk
+    /// radius.
     pub clearance_margin_m: f64,
     /// Explore-then-refine over several warm starts ([`ExploreOptions`]).
     pub explore: ExploreOptions,
@@ -399,6 +404,9 @@ pub struct PlanReport {
     /// Clearance margin the plan kept, m: [`PlanOptions::clearance_margin_m`], capped by half
     /// the clearance of the start, goal and middle goals beyond the disk radius.
     pub clearance_margin_m: f64,
+    /// Clearance margin the plan kept at its start, m: [`Self::clearance_margin_m`], or lower
+    /// near a moving start ([`PlanOptions::clearance_margin_m`]).
+    pub start_clearance_margin_m: f64,
     /// Verification result (always true for a returned plan).
     pub verified: bool,
     /// How far the start was moved to be collision-free, m.
@@ -450,6 +458,7 @@ impl PlanReport {
             max_defect: 0.0,
             min_clearance_m: f64::INFINITY,
             clearance_margin_m: 0.0,
+            start_clearance_margin_m: 0.0,
             verified: false,
             start_moved_m: 0.0,
             goal_moved_m: 0.0,
@@ -673,6 +682,50 @@ fn pose_slack_m(
         - vehicle.disk_radius_m()
 }
 
+/// Step of the stopping rollout of [`stopping_slack_m`], s.
+const STOPPING_STEP_S: f64 = 0.02;
+
+/// How long a moving start's lowered margin takes to rise back to the plan's margin after its
+/// braking rollout's duration, s ([`PlanOptions::clearance_margin_m`]).
+pub const START_MARGIN_RAMP_S: f64 = 1.0;
+
+/// Smallest [`pose_slack_m`] along the stopping rollout of a moving start (full deceleration
+/// `a_max` against the motion, steering held, until the speed reaches zero) and the rollout's
+/// duration, s; the start's own slack and 0 s when it is at rest.
+fn stopping_slack_m(
+    vehicle: &VehicleParams,
+    field: &ObstacleField,
+    bounds: &Bounds,
+    start: &FullState,
+) -> (f64, f64) {
+    let mut s = [
+        start.x_m,
+        start.y_m,
+        start.theta_rad,
+        start.v_mps,
+        start.phi_rad,
+    ];
+    let mut slack = pose_slack_m(vehicle, field, bounds, [s[0], s[1], s[2]]);
+    let a = vehicle.a_max_mps2;
+    if start.v_mps == 0.0 || !start.v_mps.is_finite() || !a.is_finite() || a <= 0.0 {
+        return (slack, 0.0);
+    }
+    let dir = start.v_mps.signum();
+    let steps = ((start.v_mps.abs() / a / STOPPING_STEP_S).ceil() as usize).min(10_000);
+    for _ in 0..steps {
+        let dt = (s[3].abs() / a).min(STOPPING_STEP_S);
+        if dt <= 0.0 {
+            break;
+        }
+        s = rk4_step(&s, &[-dir * a, 0.0], vehicle.wheelbase_m, dt);
+        slack = slack.min(pose_slack_m(vehicle, field, bounds, [s[0], s[1], s[2]]));
+        if s[3] * dir <= 0.0 {
+            break;
+        }
+    }
+    (slack, start.v_mps.abs() / a)
+}
+
 struct Checked {
     pose: [f64; 3],
     moved_m: f64,
@@ -805,11 +858,32 @@ pub fn plan(req: &PlanRequest) -> Result<PlanOutput, PlanError> {
         .map(|p| 0.5 * pose_slack_m(req.vehicle, &field, &req.bounds, *p) - MARGIN_ROUNDING_M)
         .fold(opts.clearance_margin_m, f64::min)
         .max(0.0);
+    // Near a moving start, half the room along its braking rollout.
+    let start_margin = (start.moved_m == 0.0)
+        .then(|| stopping_slack_m(req.vehicle, &field, &req.bounds, &req.start))
+        .map(|(room_m, hold_s)| StartMargin {
+            margin_m: (0.5 * room_m - MARGIN_ROUNDING_M).max(0.0),
+            hold_s,
+            ramp_s: START_MARGIN_RAMP_S,
+        })
+        .filter(|m| m.margin_m < margin_m);
     let mut with_margin = req.clone();
     with_margin.options.astar.margin_m += margin_m;
     with_margin.options.corridor.clearance_margin_m += margin_m;
     with_margin.options.verify.clearance_margin_m =
         with_margin.options.verify.clearance_margin_m.max(margin_m);
+    if let Some(m) = start_margin {
+        let verify_full = with_margin.options.verify.clearance_margin_m;
+        with_margin.options.corridor.start_margin = Some(StartMargin {
+            margin_m: m.margin_m + (with_margin.options.corridor.clearance_margin_m - margin_m),
+            ramp_s: 0.0,
+            ..m
+        });
+        with_margin.options.verify.start_margin = Some(StartMargin {
+            margin_m: m.margin_m.min(verify_full),
+            ..m
+        });
+    }
     let req = &with_margin;
     let opts = &req.options;
     let mut report = PlanReport {
@@ -817,6 +891,7 @@ pub fn plan(req: &PlanRequest) -> Result<PlanOutput, PlanError> {
         goal_moved_m: goal.moved_m,
         via_moved_m: vias.iter().map(|c| c.moved_m).collect(),
         clearance_margin_m: margin_m,
+        start_clearance_margin_m: start_margin.map_or(margin_m, |m| m.margin_m),
         ..PlanReport::empty()
     };
     // 2.-4. One candidate per warm-start configuration (hybrid A* per leg -> OCP per leg); when
@@ -1432,6 +1507,11 @@ fn solve_leg(
         .clamp(opts.min_intervals, opts.max_intervals);
     let mut ocp_opts = opts.ocp.clone();
     ocp_opts.deadline = opts.deadline;
+    // A moving start's lowered margin belongs to the first leg (times from the plan's start).
+    let leg_tolerances = VerifyTolerances {
+        start_margin: opts.verify.start_margin.filter(|_| leg == 0),
+        ..opts.verify
+    };
     let mut last_err: Option<PlanError> = None;
     for attempt in 0..opts.max_attempts {
         if deadline_passed(opts.deadline) {
@@ -1441,6 +1521,7 @@ fn solve_leg(
         let n = n.max(opts.min_intervals);
         let corridor_cfg = CorridorConfig {
             margin_m: opts.corridor.margin_m + opts.margin_step_m * attempt as f64,
+            start_margin: opts.corridor.start_margin.filter(|_| leg == 0),
             ..opts.corridor
         };
         let mut guess = resample_uniform(warm, n);
@@ -1545,7 +1626,7 @@ fn solve_leg(
             req.vehicle,
             field,
             &req.bounds,
-            &opts.verify,
+            &leg_tolerances,
         );
         report.verify_ms += ms_since(t_v);
         if vr.passed {

@@ -28,6 +28,9 @@ pub struct VerifyTolerances {
     /// Planning clearance margin, m: a footprint closer than this to an obstacle (but not in
     /// collision) is a [`Violation::BelowMargin`]. 0 = no margin check (only collisions).
     pub clearance_margin_m: f64,
+    /// A lower margin near the trajectory's start ([`StartMargin`]; `None`: the margin holds
+    /// everywhere).
+    pub start_margin: Option<StartMargin>,
     /// Largest travel between two collision checks along the re-integrated motion, m.
     pub check_spacing_m: f64,
     /// Fewest RK4 sub-steps per sample interval.
@@ -41,9 +44,45 @@ impl Default for VerifyTolerances {
             bound_rel_slack: 1e-6,
             min_clearance_m: 1e-3,
             clearance_margin_m: 0.0,
+            start_margin: None,
             check_spacing_m: 0.05,
             min_substeps: 8,
         }
+    }
+}
+
+/// A clearance margin lowered near the start of a trajectory (a moving start's braking room,
+/// see [`crate::plan::PlanOptions::clearance_margin_m`]): `margin_m` for the first `hold_s`
+/// seconds, then rising linearly to the full margin over `ramp_s`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StartMargin {
+    /// Margin at the start, m.
+    pub margin_m: f64,
+    /// How long the start margin holds, s from the trajectory's first sample.
+    pub hold_s: f64,
+    /// How long the margin then takes to reach the full margin, s.
+    pub ramp_s: f64,
+}
+
+impl StartMargin {
+    /// The margin at `t_s` seconds after the start, for a full margin of `full_m`.
+    pub fn at_m(&self, t_s: f64, full_m: f64) -> f64 {
+        if self.margin_m >= full_m || t_s >= self.hold_s + self.ramp_s {
+            return full_m;
+        }
+        if t_s <= self.hold_s || self.ramp_s <= 0.0 {
+            return self.margin_m.min(full_m);
+        }
+        self.margin_m + (full_m - self.margin_m) * (t_s - self.hold_s) / self.ramp_s
+    }
+}
+
+impl VerifyTolerances {
+    /// The clearance margin `t_s` seconds after the trajectory's start, m.
+    pub fn margin_at_m(&self, t_s: f64) -> f64 {
+        self.start_margin.map_or(self.clearance_margin_m, |m| {
+            m.at_m(t_s, self.clearance_margin_m)
+        })
     }
 }
 
@@ -218,6 +257,7 @@ pub fn verify_with_field(
         };
     }
     let slack = 1.0 + tol.bound_rel_slack;
+    let t_start_s = s[0].t_s;
     let bound = |c: &mut Collector, field: &'static str, t_s: f64, value: f64, limit: f64| {
         if value.abs() > limit * slack {
             c.push(Violation::BoundExceeded {
@@ -246,12 +286,12 @@ pub fn verify_with_field(
                 t_s,
                 clearance_m: d,
             });
-        } else if d < tol.clearance_margin_m {
+        } else if d < tol.margin_at_m(t_s - t_start_s) {
             c.push(Violation::BelowMargin {
                 obstacle: idx.unwrap_or(0),
                 t_s,
                 clearance_m: d,
-                margin_m: tol.clearance_margin_m,
+                margin_m: tol.margin_at_m(t_s - t_start_s),
             });
         }
     };

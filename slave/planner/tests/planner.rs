@@ -9,9 +9,10 @@ use planner::geometry::{disks_free, ObstacleField};
 use planner::hybrid_astar::{HybridAstarConfig, HybridAstarError};
 use planner::plan::{
     nearest_free, plan, PlanError, PlanOptions, PlanRequest, PosePolicy, MOVED_POSE_MARGIN_M,
+    START_MARGIN_RAMP_S,
 };
 use planner::scenes::{random_scene, SceneSpec};
-use planner::verify::{verify, VerifyTolerances};
+use planner::verify::{verify, StartMargin, VerifyTolerances};
 use shared::scenario::{Bounds, Obstacle, Pose, Scenario};
 use shared::state::FullState;
 use shared::vehicle::VehicleParams;
@@ -446,6 +447,106 @@ fn the_clearance_margin_is_kept_and_verified() {
 
 /// A start with less than twice the margin of room caps the margin of the whole plan at half its
 /// room (the vehicle can still be planned for); a negative or non-finite margin is refused.
+#[test]
+fn a_moving_start_lowers_the_margin_near_the_start_only() {
+    let v = VehicleParams::default();
+    let r = v.disk_radius_m();
+    // At v_max = 3 m/s the vehicle needs v^2 / (2 a_max) = 2.25 m (1.5 s) to stop. A post to
+    // the left, 2.0-2.6 m ahead of the front disk centre, leaves 0.4 m beside the disks'
+    // straight path: braking, the vehicle passes that close to it, while the start pose itself
+    // keeps more than twice the requested margin.
+    let (f, _) = v.disk_centres(0.0, 0.0, 0.0);
+    let gap_m = 0.4;
+    let post = Obstacle {
+        vertices: vec![
+            [f[0] + 2.0, f[1] + r + gap_m],
+            [f[0] + 2.6, f[1] + r + gap_m],
+            [f[0] + 2.6, f[1] + r + gap_m + 0.6],
+            [f[0] + 2.0, f[1] + r + gap_m + 0.6],
+        ],
+    };
+    let start_room_m = (2.0f64).hypot(r + gap_m) - r;
+    assert!(
+        0.5 * start_room_m > 0.5,
+        "the start pose alone must not cap the margin"
+    );
+    let obstacles = [post];
+    let moving = FullState {
+        v_mps: v.v_max_mps,
+        ..FullState::at_rest(0.0, 0.0, 0.0)
+    };
+    let mut req = request(
+        &v,
+        Bounds::square(25.0),
+        &obstacles,
+        moving,
+        FullState::at_rest(16.0, -2.0, 0.0),
+    );
+    req.options.clearance_margin_m = 0.5;
+    let out = plan(&req).expect("moving start plans");
+    let rep = &out.report;
+    assert_eq!(rep.clearance_margin_m, 0.5, "{rep:?}");
+    assert!(
+        (rep.start_clearance_margin_m - 0.5 * gap_m).abs() < 0.01,
+        "start margin {} vs {}: {rep:?}",
+        rep.start_clearance_margin_m,
+        0.5 * gap_m
+    );
+    assert!(
+        rep.min_clearance_m >= rep.start_clearance_margin_m,
+        "{rep:?}"
+    );
+    assert_eq!(rep.start_moved_m, 0.0);
+    // Past the braking time and the ramp the whole margin holds again.
+    let field = ObstacleField::new(&obstacles).expect("field");
+    let hold_s = v.v_max_mps / v.a_max_mps2;
+    for s in &out.trajectory.samples {
+        let (d, _) = field.footprint_clearance_m(&v, s.state.x_m, s.state.y_m, s.state.theta_rad);
+        if s.t_s >= hold_s + START_MARGIN_RAMP_S {
+            assert!(d >= 0.5 - 1e-6, "clearance {d} at {} s", s.t_s);
+        }
+    }
+    // The same start at rest has the room for the whole requested margin.
+    req.start = FullState::at_rest(0.0, 0.0, 0.0);
+    let out = plan(&req).expect("rest start plans");
+    assert_eq!(out.report.clearance_margin_m, 0.5, "{:?}", out.report);
+    assert_eq!(out.report.start_clearance_margin_m, 0.5, "{:?}", out.report);
+    assert!(out.report.min_clearance_m >= 0.5, "{:?}", out.report);
+}
+
+#[test]
+fn the_start_margin_holds_then_ramps_to_the_full_margin() {
+    let m = StartMargin {
+        margin_m: 0.1,
+        hold_s: 1.0,
+        ramp_s: 2.0,
+    };
+    assert_eq!(m.at_m(0.0, 0.5), 0.1);
+    assert_eq!(m.at_m(1.0, 0.5), 0.1);
+    assert!((m.at_m(2.0, 0.5) - 0.3).abs() < 1e-12);
+    assert_eq!(m.at_m(3.0, 0.5), 0.5);
+    assert_eq!(m.at_m(10.0, 0.5), 0.5);
+    // Never above the full margin, and no ramp means a step.
+    assert_eq!(m.at_m(0.0, 0.05), 0.05);
+    let step = StartMargin { ramp_s: 0.0, ..m };
+    assert_eq!(step.at_m(0.99, 0.5), 0.1);
+    assert_eq!(step.at_m(1.01, 0.5), 0.5);
+    let tol = VerifyTolerances {
+        clearance_margin_m: 0.5,
+        start_margin: Some(m),
+        ..VerifyTolerances::default()
+    };
+    assert_eq!(tol.margin_at_m(0.5), 0.1);
+    assert_eq!(
+        VerifyTolerances {
+            start_margin: None,
+            ..tol
+        }
+        .margin_at_m(0.5),
+        0.5
+    );
+}
+
 #[test]
 fn the_clearance_margin_is_capped_by_the_start_and_validated() {
     let v = VehicleParams::default();
