@@ -404,6 +404,9 @@ pub struct PlanReport {
     /// Clearance margin the plan kept, m: [`PlanOptions::clearance_margin_m`], capped by half
     /// the clearance of the start, goal and middle goals beyond the disk radius.
     pub clearance_margin_m: f64,
+    /// The plan came from the brake-first warm start (a moving start for which no search from
+    /// its pose led to a plan: the braking rollout, then the search from where it stops).
+    pub brake_first: bool,
     /// Clearance margin the plan kept at its start, m: [`Self::clearance_margin_m`], or lower
     /// near a moving start ([`PlanOptions::clearance_margin_m`]).
     pub start_clearance_margin_m: f64,
@@ -459,6 +462,7 @@ impl PlanReport {
             min_clearance_m: f64::INFINITY,
             clearance_margin_m: 0.0,
             start_clearance_margin_m: 0.0,
+            brake_first: false,
             verified: false,
             start_moved_m: 0.0,
             goal_moved_m: 0.0,
@@ -1054,6 +1058,25 @@ pub fn plan(req: &PlanRequest) -> Result<PlanOutput, PlanError> {
             }
         }
     }
+    if best.is_none() && req.start.v_mps != 0.0 && start.moved_m == 0.0 {
+        // A moving start that no warm start from its pose led to a plan: the search from where
+        // it stops, behind its braking rollout, at the full resolution.
+        let braked = brake_first_paths(req, opts, &field, &waypoints, &opts.astar)
+            .and_then(|p| candidate(req, opts, &field, &p, &start, &vias, &goal, false));
+        match braked {
+            Ok(c) => {
+                c.report.add_counts_to(&mut report);
+                report.brake_first = true;
+                best = Some((configs.len(), c));
+            }
+            Err(e) => {
+                if matches!(e, PlanError::DeadlineExceeded { .. }) {
+                    return Err(e);
+                }
+                tracing::debug!(error = %e, "brake-first warm start failed");
+            }
+        }
+    }
     let Some((best_i, best)) = best else {
         return Err(first_err.unwrap_or(PlanError::InvalidRequest {
             what: "no warm-start configuration".into(),
@@ -1171,6 +1194,64 @@ fn warm_paths(
         expansions,
         ms: ms_since(t_ws),
     })
+}
+
+/// Hybrid A* per leg, the first leg from where a moving start stops: the braking rollout of
+/// [`stopping_slack_m`] (full deceleration, steering held) as the path's first segment, then the
+/// search from the stopped pose. The warm start of a vehicle at speed toward an obstacle that it
+/// must stop short of (the search from the start pose ignores the speed). `NoPath` when the
+/// rollout itself touches an obstacle.
+fn brake_first_paths(
+    req: &PlanRequest,
+    opts: &PlanOptions,
+    field: &ObstacleField,
+    waypoints: &[[f64; 3]],
+    astar: &HybridAstarConfig,
+) -> Result<WarmPaths, PlanError> {
+    let t_ws = Instant::now();
+    let v = req.vehicle;
+    let a = v.a_max_mps2;
+    let st = &req.start;
+    let dir = st.v_mps.signum();
+    let mut s = [st.x_m, st.y_m, st.theta_rad, st.v_mps, st.phi_rad];
+    let pose = |s: &[f64; 5]| PathPose {
+        x_m: s[0],
+        y_m: s[1],
+        theta_rad: s[2],
+        direction: dir,
+        steer_rad: st.phi_rad,
+    };
+    let mut rollout = vec![pose(&s)];
+    let steps = ((st.v_mps.abs() / a / STOPPING_STEP_S).ceil() as usize).min(10_000);
+    for _ in 0..steps {
+        let dt = (s[3].abs() / a).min(STOPPING_STEP_S);
+        if dt <= 0.0 {
+            break;
+        }
+        s = rk4_step(&s, &[-dir * a, 0.0], v.wheelbase_m, dt);
+        if !disks_free(v, field, &req.bounds, [s[0], s[1], s[2]], 0.0) {
+            // Where the rollout touches (only logged: the caller keeps the searches' error).
+            return Err(PlanError::NoPath {
+                leg: 0,
+                source: HybridAstarError::StartBlocked {
+                    x_m: s[0],
+                    y_m: s[1],
+                },
+            });
+        }
+        rollout.push(pose(&s));
+        if s[3] * dir <= 0.0 {
+            break;
+        }
+    }
+    let mut stopped = waypoints.to_vec();
+    stopped[0] = [s[0], s[1], s[2]];
+    let mut warm = warm_paths(req, opts, field, &stopped, astar)?;
+    let first = &mut warm.paths[0];
+    rollout.extend_from_slice(first.get(1..).unwrap_or_default());
+    *first = rollout;
+    warm.ms = ms_since(t_ws);
+    Ok(warm)
 }
 
 /// One candidate from a configuration's warm paths: the whole-route time parametrisation, then

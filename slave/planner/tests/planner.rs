@@ -515,6 +515,76 @@ fn a_moving_start_lowers_the_margin_near_the_start_only() {
 }
 
 #[test]
+fn a_moving_start_that_must_stop_short_of_an_obstacle_plans_from_where_it_stops() {
+    let v = VehicleParams::default();
+    let r = v.disk_radius_m();
+    // A post 1.6 m ahead of the front disk, straight ahead; at 2 m/s the vehicle stops in
+    // 1.0 m, short of it, and must then pass it to reach the goal beyond.
+    let (f, _) = v.disk_centres(0.0, 0.0, 0.0);
+    let post_x = f[0] + r + 1.6;
+    let post = Obstacle {
+        vertices: vec![
+            [post_x, -0.3],
+            [post_x + 0.6, -0.3],
+            [post_x + 0.6, 0.3],
+            [post_x, 0.3],
+        ],
+    };
+    let obstacles = [post];
+    let at = |v_mps: f64| FullState {
+        v_mps,
+        ..FullState::at_rest(0.0, 0.0, 0.0)
+    };
+    let beyond = FullState::at_rest(16.0, 6.0, 0.0);
+    let out = plan(&request(
+        &v,
+        Bounds::square(25.0),
+        &obstacles,
+        at(2.0),
+        beyond,
+    ))
+    .expect("a moving start that can stop plans");
+    assert!(
+        out.report.verified && out.report.brake_first,
+        "{:?}",
+        out.report
+    );
+    assert!(out.report.min_clearance_m > 0.0, "{:?}", out.report);
+    let first = out.trajectory.samples[0].state;
+    assert!(
+        (first.v_mps - 2.0).abs() < 1e-9,
+        "starts at the start's speed"
+    );
+    // A goal behind needs no stop short of the post: the search from the start pose does.
+    let behind = FullState::at_rest(-10.0, 0.0, 0.0);
+    let out = plan(&request(
+        &v,
+        Bounds::square(25.0),
+        &obstacles,
+        at(2.0),
+        behind,
+    ))
+    .expect("goal behind plans");
+    assert!(!out.report.brake_first, "{:?}", out.report);
+    // At 3 m/s the braking distance (2.25 m) reaches the post: no plan, a typed error.
+    let e = plan(&request(
+        &v,
+        Bounds::square(25.0),
+        &obstacles,
+        at(3.0),
+        beyond,
+    ))
+    .unwrap_err();
+    assert!(
+        matches!(
+            e,
+            PlanError::Ocp { .. } | PlanError::VerificationFailed { .. }
+        ),
+        "{e}"
+    );
+}
+
+#[test]
 fn the_start_margin_holds_then_ramps_to_the_full_margin() {
     let m = StartMargin {
         margin_m: 0.1,
