@@ -693,15 +693,16 @@ const STOPPING_STEP_S: f64 = 0.02;
 /// braking rollout's duration, s ([`PlanOptions::clearance_margin_m`]).
 pub const START_MARGIN_RAMP_S: f64 = 1.0;
 
-/// Smallest [`pose_slack_m`] along the stopping rollout of a moving start (full deceleration
-/// `a_max` against the motion, steering held, until the speed reaches zero) and the rollout's
-/// duration, s; the start's own slack and 0 s when it is at rest.
-fn stopping_slack_m(
+/// The braking rollout of a moving start: full deceleration `a_max` against the motion with the
+/// steering held, RK4 steps of at most [`STOPPING_STEP_S`], until the speed reaches zero.
+/// `visit` sees every state after the start's (`[x, y, theta, v, phi]`) and stops the rollout by
+/// returning `false`; the result is the last state reached and whether the rollout ran to its
+/// end. A start at rest (or a non-finite speed or deceleration) has no rollout.
+fn braking_rollout(
     vehicle: &VehicleParams,
-    field: &ObstacleField,
-    bounds: &Bounds,
     start: &FullState,
-) -> (f64, f64) {
+    mut visit: impl FnMut(&[f64; 5]) -> bool,
+) -> ([f64; 5], bool) {
     let mut s = [
         start.x_m,
         start.y_m,
@@ -709,10 +710,9 @@ fn stopping_slack_m(
         start.v_mps,
         start.phi_rad,
     ];
-    let mut slack = pose_slack_m(vehicle, field, bounds, [s[0], s[1], s[2]]);
     let a = vehicle.a_max_mps2;
     if start.v_mps == 0.0 || !start.v_mps.is_finite() || !a.is_finite() || a <= 0.0 {
-        return (slack, 0.0);
+        return (s, true);
     }
     let dir = start.v_mps.signum();
     let steps = ((start.v_mps.abs() / a / STOPPING_STEP_S).ceil() as usize).min(10_000);
@@ -722,12 +722,37 @@ fn stopping_slack_m(
             break;
         }
         s = rk4_step(&s, &[-dir * a, 0.0], vehicle.wheelbase_m, dt);
-        slack = slack.min(pose_slack_m(vehicle, field, bounds, [s[0], s[1], s[2]]));
+        if !visit(&s) {
+            return (s, false);
+        }
         if s[3] * dir <= 0.0 {
             break;
         }
     }
-    (slack, start.v_mps.abs() / a)
+    (s, true)
+}
+
+/// Smallest [`pose_slack_m`] along the [`braking_rollout`] of a moving start and the rollout's
+/// duration, s; the start's own slack and 0 s when it is at rest.
+fn stopping_slack_m(
+    vehicle: &VehicleParams,
+    field: &ObstacleField,
+    bounds: &Bounds,
+    start: &FullState,
+) -> (f64, f64) {
+    let slack_at = |s: &[f64; 3]| pose_slack_m(vehicle, field, bounds, *s);
+    let mut slack = slack_at(&[start.x_m, start.y_m, start.theta_rad]);
+    braking_rollout(vehicle, start, |s| {
+        slack = slack.min(slack_at(&[s[0], s[1], s[2]]));
+        true
+    });
+    let a = vehicle.a_max_mps2;
+    let hold_s = if a.is_finite() && a > 0.0 && start.v_mps.is_finite() {
+        start.v_mps.abs() / a
+    } else {
+        0.0
+    };
+    (slack, hold_s)
 }
 
 struct Checked {
@@ -1210,39 +1235,31 @@ fn brake_first_paths(
 ) -> Result<WarmPaths, PlanError> {
     let t_ws = Instant::now();
     let v = req.vehicle;
-    let a = v.a_max_mps2;
     let st = &req.start;
-    let dir = st.v_mps.signum();
-    let mut s = [st.x_m, st.y_m, st.theta_rad, st.v_mps, st.phi_rad];
     let pose = |s: &[f64; 5]| PathPose {
         x_m: s[0],
         y_m: s[1],
         theta_rad: s[2],
-        direction: dir,
+        direction: st.v_mps.signum(),
         steer_rad: st.phi_rad,
     };
-    let mut rollout = vec![pose(&s)];
-    let steps = ((st.v_mps.abs() / a / STOPPING_STEP_S).ceil() as usize).min(10_000);
-    for _ in 0..steps {
-        let dt = (s[3].abs() / a).min(STOPPING_STEP_S);
-        if dt <= 0.0 {
-            break;
+    let mut rollout = vec![pose(&[st.x_m, st.y_m, st.theta_rad, st.v_mps, st.phi_rad])];
+    let (s, clear) = braking_rollout(v, st, |s| {
+        let free = disks_free(v, field, &req.bounds, [s[0], s[1], s[2]], 0.0);
+        if free {
+            rollout.push(pose(s));
         }
-        s = rk4_step(&s, &[-dir * a, 0.0], v.wheelbase_m, dt);
-        if !disks_free(v, field, &req.bounds, [s[0], s[1], s[2]], 0.0) {
-            // Where the rollout touches (only logged: the caller keeps the searches' error).
-            return Err(PlanError::NoPath {
-                leg: 0,
-                source: HybridAstarError::StartBlocked {
-                    x_m: s[0],
-                    y_m: s[1],
-                },
-            });
-        }
-        rollout.push(pose(&s));
-        if s[3] * dir <= 0.0 {
-            break;
-        }
+        free
+    });
+    if !clear {
+        // Where the rollout touches (only logged: the caller keeps the searches' error).
+        return Err(PlanError::NoPath {
+            leg: 0,
+            source: HybridAstarError::StartBlocked {
+                x_m: s[0],
+                y_m: s[1],
+            },
+        });
     }
     let mut stopped = waypoints.to_vec();
     stopped[0] = [s[0], s[1], s[2]];

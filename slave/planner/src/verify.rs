@@ -286,13 +286,16 @@ pub fn verify_with_field(
                 t_s,
                 clearance_m: d,
             });
-        } else if d < tol.margin_at_m(t_s - t_start_s) {
-            c.push(Violation::BelowMargin {
-                obstacle: idx.unwrap_or(0),
-                t_s,
-                clearance_m: d,
-                margin_m: tol.margin_at_m(t_s - t_start_s),
-            });
+        } else {
+            let margin_m = tol.margin_at_m(t_s - t_start_s);
+            if d < margin_m {
+                c.push(Violation::BelowMargin {
+                    obstacle: idx.unwrap_or(0),
+                    t_s,
+                    clearance_m: d,
+                    margin_m,
+                });
+            }
         }
     };
     for (k, p) in s.iter().enumerate() {
