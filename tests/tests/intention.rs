@@ -434,6 +434,62 @@ fn releasing_the_stick_clears_the_committed_intention() {
 }
 
 #[test]
+fn after_arriving_at_a_moved_goal_a_push_does_not_replan() {
+    // Straight to the goal, which the planner moves back out of the block; stopped there, a
+    // light push left: its temporary goal, a metre or so off, is nearer than the configured
+    // goal but beyond the goal the vehicle reached, so the vehicle stays.
+    const LIGHT: f64 = 0.175;
+    // ROAD with a block over the goal's front: the planner moves the goal back out of it.
+    let scene = ROAD.replace(
+        "{ x = [-5.0, -4.0, -4.0, -5.0], y = [20.0, 20.0, 21.0, 21.0] }",
+        "{ x = [16.5, 18.0, 18.0, 16.5], y = [-3.0, -3.0, 3.0, 3.0] }",
+    );
+    let (records, stats) = drive_scene("moved_goal", &scene, 0.5, 22.0, |t| {
+        if (18.0..19.5).contains(&t) {
+            let (f1, f2) = push(35.0);
+            (f1 * LIGHT, f2 * LIGHT)
+        } else if t < 16.0 {
+            push(0.0)
+        } else {
+            (0.0, 0.0)
+        }
+    });
+    let end = records
+        .iter()
+        .rev()
+        .find_map(|(_, r)| match r {
+            Record::Trajectory(t) => t.samples.last().copied(),
+            _ => None,
+        })
+        .expect("a trajectory");
+    // The goal moved back 1.86 m; the push's temporary goal lies 1.39 m off.
+    assert!(
+        14.0 - end.state.x_m > 1.5,
+        "the goal was moved back: {end:?}"
+    );
+    let late: Vec<IntentionChangeRec> = records
+        .iter()
+        .filter_map(|(_, r)| match r {
+            Record::IntentionChange(c) if c.t_s >= 18.0 => Some(*c),
+            _ => None,
+        })
+        .filter(|c| c.action != IntentionAction::StraightAhead)
+        .collect();
+    assert!(!late.is_empty(), "the push left is decoded");
+    for c in &late {
+        assert_eq!(c.action, IntentionAction::BeyondGoal, "{late:?}");
+    }
+    assert!(stats.beyond_goal_changes >= late.len() as u64);
+    assert!(
+        !records.iter().any(|(_, r)| matches!(
+            r,
+            Record::ThinkJob(j) if j.origin == AdoptionReason::OperatorSplice
+        )),
+        "no operator splice is submitted"
+    );
+}
+
+#[test]
 fn a_change_whose_temporary_goal_lies_beyond_the_goal_does_not_replan() {
     // Straight until the vehicle is a few metres from the goal, then a full push left: the
     // temporary goal (about 8 m ahead at 3 m/s) lies beyond the goal, so the approach stands.

@@ -104,6 +104,14 @@ enum Cmd {
         /// SQP iteration cap of a connector (default: the planner's).
         #[arg(long)]
         connector_max_sqp_iterations: Option<usize>,
+        /// Margin repairs per attempt of the think's intended plan
+        /// (`OcpSplicePlanner::splice_margin_repairs`; default: the planner's).
+        #[arg(long)]
+        margin_repairs: Option<usize>,
+        /// SQP iteration cap of an OCP on a rebuilt corridor, every plan, initial and intended
+        /// (`PlanOptions::rebuild_max_sqp_iterations`; default: the planner's).
+        #[arg(long)]
+        rebuild_max_sqp_iterations: Option<usize>,
         /// Also plan each plan from rest once more through `planner::plan` and print its report
         /// (warm starts, corridor, OCP and verification times, SQP iterations, intervals).
         #[arg(long)]
@@ -150,6 +158,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             connector_intervals_per_s,
             connector_interval_range,
             connector_max_sqp_iterations,
+            margin_repairs,
+            rebuild_max_sqp_iterations,
             intended_box_margin_m,
             intended_max_sqp_iterations,
             screen_corridor_rebuilds,
@@ -192,6 +202,12 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 }
                 if let Some(n) = connector_max_sqp_iterations {
                     p.splice.connector_options.max_sqp_iterations = n;
+                }
+                if let Some(n) = margin_repairs {
+                    p.splice.splice_margin_repairs = n;
+                }
+                if rebuild_max_sqp_iterations.is_some() {
+                    p.splice.plan_options.rebuild_max_sqp_iterations = rebuild_max_sqp_iterations;
                 }
             },
             plan_phases,

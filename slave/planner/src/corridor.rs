@@ -222,6 +222,26 @@ pub fn build_corridor(
     nodes: &Trajectory,
     cfg: &CorridorConfig,
 ) -> Result<(Vec<NodeBoxes>, CorridorStats), CorridorError> {
+    build_corridor_padded(vehicle, field, bounds, nodes, cfg, &[])
+}
+
+/// [`build_corridor`] with more clearance at some interior nodes: node `k`'s boxes keep
+/// `pad_m[k]` more from every obstacle (missing entries: 0; the end nodes are never padded).
+/// The plan's margin repair uses it to push the nodes around a stretch where the footprint dips
+/// below the margin between nodes.
+pub fn build_corridor_padded(
+    vehicle: &VehicleParams,
+    field: &ObstacleField,
+    bounds: &Bounds,
+    nodes: &Trajectory,
+    cfg: &CorridorConfig,
+    pad_m: &[f64],
+) -> Result<(Vec<NodeBoxes>, CorridorStats), CorridorError> {
+    if pad_m.iter().any(|p| !(p.is_finite() && *p >= 0.0)) {
+        return Err(CorridorError::InvalidConfig {
+            what: "node pads must be finite and >= 0",
+        });
+    }
     if !(cfg.step_m > 0.0
         && cfg.limit_m >= 0.0
         && cfg.margin_m >= 0.0
@@ -262,7 +282,12 @@ pub fn build_corridor(
         let lowered_m = cfg.start_margin.map_or(0.0, |m| {
             cfg.clearance_margin_m - m.at_m(s.t_s - t_first_s, cfg.clearance_margin_m)
         });
-        g.set_clearance(if end { r_end } else { r } - lowered_m);
+        let pad = if end {
+            0.0
+        } else {
+            pad_m.get(k).copied().unwrap_or(0.0)
+        };
+        g.set_clearance(if end { r_end } else { r + pad } - lowered_m);
         for (i, (c, name)) in [(f, "front"), (rr, "rear")].into_iter().enumerate() {
             let nudged = if end {
                 g.point_ok(c[0], c[1]).then_some(c)
@@ -312,6 +337,22 @@ mod tests {
                 },
                 ..Default::default()
             }],
+        }
+    }
+
+    /// Nodes at rest along the x axis, heading +x.
+    fn along_x(xs: &[f64]) -> Trajectory {
+        Trajectory {
+            samples: xs
+                .iter()
+                .map(|&x| TrajectorySample {
+                    state: FullState {
+                        x_m: x,
+                        ..Default::default()
+                    },
+                    ..Default::default()
+                })
+                .collect(),
         }
     }
 
@@ -391,6 +432,44 @@ mod tests {
     }
 
     #[test]
+    fn padded_nodes_keep_their_pad_and_the_end_nodes_are_never_padded() {
+        let v = VehicleParams::default();
+        let r = v.disk_radius_m();
+        // A wall 3 m above a straight line of three nodes.
+        let wall = Obstacle {
+            vertices: vec![[-20.0, 3.0], [20.0, 3.0], [20.0, 4.0], [-20.0, 4.0]],
+        };
+        let field = ObstacleField::new(std::slice::from_ref(&wall)).unwrap();
+        let three = along_x(&[-5.0, 0.0, 5.0]);
+        let cfg = CorridorConfig::default();
+        let top = |b: &[NodeBoxes], k: usize| b[k].front.y_max;
+        let (plain, _) = build_corridor(&v, &field, &bounds(), &three, &cfg).unwrap();
+        let pad = 0.6;
+        let (padded, _) =
+            build_corridor_padded(&v, &field, &bounds(), &three, &cfg, &[pad, pad, pad]).unwrap();
+        // The interior node's boxes stop `pad` lower (to within one growth step); the end nodes
+        // are unchanged.
+        assert!(top(&plain, 1) <= 3.0 - r + 1e-9 && top(&plain, 1) > 3.0 - r - cfg.step_m);
+        assert!(
+            top(&padded, 1) <= 3.0 - r - pad + 1e-9 && top(&padded, 1) > 3.0 - r - pad - cfg.step_m,
+            "{:?}",
+            padded[1]
+        );
+        assert!(field.box_clearance_m(&padded[1].front, 10.0) >= r + pad - 1e-9);
+        for k in [0, 2] {
+            assert_eq!(plain[k], padded[k], "end node {k}");
+        }
+        // Missing entries are 0; bad pads are refused.
+        let (short, _) = build_corridor_padded(&v, &field, &bounds(), &three, &cfg, &[]).unwrap();
+        assert_eq!(short, plain);
+        for bad in [-0.1, f64::NAN, f64::INFINITY] {
+            let e = build_corridor_padded(&v, &field, &bounds(), &three, &cfg, &[0.0, bad])
+                .unwrap_err();
+            assert!(matches!(e, CorridorError::InvalidConfig { .. }), "{e}");
+        }
+    }
+
+    #[test]
     fn blocked_seeds_are_nudged_or_refused() {
         let v = VehicleParams::default();
         let r = v.disk_radius_m();
@@ -398,18 +477,7 @@ mod tests {
             vertices: vec![[2.0, -0.5], [3.0, -0.5], [3.0, 0.5], [2.0, 0.5]],
         };
         let field = ObstacleField::new(&[post]).unwrap();
-        let three = Trajectory {
-            samples: [-10.0, 0.0, 10.0]
-                .iter()
-                .map(|&x| TrajectorySample {
-                    state: FullState {
-                        x_m: x,
-                        ..Default::default()
-                    },
-                    ..Default::default()
-                })
-                .collect(),
-        };
+        let three = along_x(&[-10.0, 0.0, 10.0]);
         let (b, stats) =
             build_corridor(&v, &field, &bounds(), &three, &CorridorConfig::default()).unwrap();
         assert_eq!(stats.nudged_seeds, 1, "{stats:?}");

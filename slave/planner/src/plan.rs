@@ -32,7 +32,7 @@ use shared::vehicle::VehicleParams;
 use vehicle_model::bicycle::rk4_step;
 use vehicle_model::trajectory::Trajectory;
 
-use super::corridor::{build_corridor, CorridorConfig, CorridorError};
+use super::corridor::{build_corridor, build_corridor_padded, CorridorConfig, CorridorError};
 use super::geometry::{disks_free, GeometryError, ObstacleField};
 use super::hybrid_astar::{search, HybridAstarConfig, HybridAstarError, PathPose};
 use super::ocp::{solve_ocp, OcpError, OcpOptions, OcpSolution, OcpSpec};
@@ -306,11 +306,27 @@ pub struct PlanOptions {
     pub corridor_rebuilds: usize,
     /// Stop rebuilding when `t_f` improves by less than this fraction.
     pub rebuild_min_gain: f64,
+    /// SQP iteration cap of an OCP on a rebuilt corridor (`None`, the default: the OCP's own
+    /// cap). A rebuild starts from a solution and is an improvement only; one that does not
+    /// converge keeps the solution it started from. Capping it saves the failing rebuilds' time
+    /// but also stops slow ones that gain (`docs/planner/README.md`, "Margin repair").
+    pub rebuild_max_sqp_iterations: Option<usize>,
     /// Attempts per leg (each retry after a failed verification or OCP uses 50 % more nodes and
     /// `margin_step_m` more box margin).
     pub max_attempts: usize,
     /// Box margin added per retry, m.
     pub margin_step_m: f64,
+    /// Margin repairs per attempt: when an attempt's solution fails verification only on
+    /// clearance (the footprint dips below the margin, or touches, between nodes where the
+    /// chord cuts an obstacle's corner), the corridor is rebuilt around it with the nodes on
+    /// each side of every dip kept [`MARGIN_REPAIR_EXTRA_M`] plus the dip's depth farther away,
+    /// and the OCP re-solved from it at the same nodes, before a retry with more nodes. A repair
+    /// slower than the unrepaired solution by more than [`MARGIN_REPAIR_MAX_LOSS`] ends the
+    /// repairs. 0 (the default) turns the repair off: it keeps the attempt's coarse grid, which
+    /// is faster but can settle in a slower plan than the retry's finer one (coarse random
+    /// scenes at a 0.3 m margin: 2 of 40 repaired, both slower, by 4 % and 9 %); the think's
+    /// intended plan turns it on (`splice::planner_api::SPLICE_INTENDED_MARGIN_REPAIRS`).
+    pub margin_repairs: usize,
     /// Handling of colliding start / goal / middle-goal poses.
     pub pose_policy: PosePolicy,
     /// Planning clearance margin, m (>= 0): the hybrid A* search and the corridor keep the
@@ -352,8 +368,10 @@ impl Default for PlanOptions {
             max_intervals: 120,
             corridor_rebuilds: 1,
             rebuild_min_gain: 0.01,
+            rebuild_max_sqp_iterations: None,
             max_attempts: 3,
             margin_step_m: 0.05,
+            margin_repairs: 0,
             pose_policy: PosePolicy::MoveToFree { max_move_m: 2.0 },
             clearance_margin_m: 0.0,
             explore: ExploreOptions::default(),
@@ -395,6 +413,8 @@ pub struct PlanReport {
     pub sqp_iterations: usize,
     /// QP solves over all OCP solves.
     pub qp_solves: usize,
+    /// Margin repairs solved ([`PlanOptions::margin_repairs`]; also counted in `ocp_solves`).
+    pub margin_repairs: usize,
     /// OCP solves (legs x attempts x corridor rebuilds).
     pub ocp_solves: usize,
     /// Largest defect found by the verifier.
@@ -458,6 +478,7 @@ impl PlanReport {
             sqp_iterations: 0,
             qp_solves: 0,
             ocp_solves: 0,
+            margin_repairs: 0,
             max_defect: 0.0,
             min_clearance_m: f64::INFINITY,
             clearance_margin_m: 0.0,
@@ -491,6 +512,7 @@ impl PlanReport {
         r.verify_ms += self.verify_ms;
         r.astar_expansions += self.astar_expansions;
         r.ocp_solves += self.ocp_solves;
+        r.margin_repairs += self.margin_repairs;
         r.sqp_iterations += self.sqp_iterations;
         r.qp_solves += self.qp_solves;
     }
@@ -692,6 +714,15 @@ const STOPPING_STEP_S: f64 = 0.02;
 /// How long a moving start's lowered margin takes to rise back to the plan's margin after its
 /// braking rollout's duration, s ([`PlanOptions::clearance_margin_m`]).
 pub const START_MARGIN_RAMP_S: f64 = 1.0;
+
+/// What a margin repair adds beyond a dip's depth to the clearance of the nodes around it, m
+/// ([`PlanOptions::margin_repairs`]).
+pub const MARGIN_REPAIR_EXTRA_M: f64 = 0.02;
+
+/// A margin repair whose t_f exceeds the unrepaired solution's by more than this fraction is
+/// discarded and the attempt retried with more nodes ([`PlanOptions::margin_repairs`]): a dip
+/// that a small change cannot fix is one the finer grid fixes better.
+pub const MARGIN_REPAIR_MAX_LOSS: f64 = 0.01;
 
 /// The braking rollout of a moving start: full deceleration `a_max` against the motion with the
 /// steering held, RK4 steps of at most [`STOPPING_STEP_S`], until the speed reaches zero.
@@ -1557,6 +1588,52 @@ fn log_solved(leg: usize, attempt: usize, n: usize, s: &OcpSolution, corridor: &
 /// A leg's trajectory and whether it passed verification.
 type SolvedLeg = (Trajectory, bool);
 
+/// Why [`resolve_around`] gave no solution.
+#[derive(Debug, thiserror::Error)]
+enum ResolveError {
+    /// The corridor around the solution could not be built.
+    #[error("{0}")]
+    Corridor(CorridorError),
+    /// The OCP on it failed.
+    #[error("{0}")]
+    Ocp(OcpError),
+}
+
+/// Rebuilds the corridor around `around` (its end samples set exactly to `spec`'s boundary
+/// states, which the solver meets only to its tolerance; node `k` kept `pads[k]` farther from
+/// the obstacles) and solves `spec` on it from `around`. The corridor and OCP times and the solve
+/// go into `report`; returns the solution and the OCP's time, ms.
+#[allow(clippy::too_many_arguments)]
+fn resolve_around(
+    req: &PlanRequest,
+    field: &ObstacleField,
+    cfg: &CorridorConfig,
+    pads: &[f64],
+    spec: &OcpSpec,
+    around: &Trajectory,
+    ocp_opts: &OcpOptions,
+    report: &mut LegReport,
+) -> Result<(OcpSolution, f64), ResolveError> {
+    let t_c = Instant::now();
+    let mut seeds = around.clone();
+    pin_ends(&mut seeds, &spec.start, &spec.goal);
+    let built = build_corridor_padded(req.vehicle, field, &req.bounds, &seeds, cfg, pads);
+    report.corridor_ms += ms_since(t_c);
+    let (mut boxes, _) = built.map_err(ResolveError::Corridor)?;
+    first_box_reaches_start(&mut boxes, &seeds, req.vehicle);
+    let spec = OcpSpec {
+        boxes: Some(&boxes),
+        guess: around,
+        ..*spec
+    };
+    let t_o = Instant::now();
+    let sol = solve_ocp(&spec, ocp_opts);
+    let ms = ms_since(t_o);
+    report.ocp_ms += ms;
+    report.ocp_solves += 1;
+    sol.map(|s| (s, ms)).map_err(ResolveError::Ocp)
+}
+
 /// What one leg adds to the [`PlanReport`] (kept per leg so the legs can run in parallel).
 #[derive(Debug, Default)]
 struct LegReport {
@@ -1564,6 +1641,7 @@ struct LegReport {
     ocp_ms: f64,
     verify_ms: f64,
     ocp_solves: usize,
+    margin_repairs: usize,
     sqp_iterations: usize,
     qp_solves: usize,
     /// Intervals and attempts of the accepted OCP (none when the leg failed).
@@ -1576,6 +1654,7 @@ impl LegReport {
         r.ocp_ms += self.ocp_ms;
         r.verify_ms += self.verify_ms;
         r.ocp_solves += self.ocp_solves;
+        r.margin_repairs += self.margin_repairs;
         r.sqp_iterations += self.sqp_iterations;
         r.qp_solves += self.qp_solves;
         if let Some((n, attempts)) = self.accepted {
@@ -1679,29 +1758,31 @@ fn solve_leg(
             {
                 break;
             }
-            let t_c = Instant::now();
-            // Seeds: the solution, with its end samples set exactly to the boundary states
-            // (the solver meets them only to its tolerance).
-            let mut seeds = sol.trajectory.clone();
-            pin_ends(&mut seeds, &s0, &s1);
-            let rebuilt = build_corridor(req.vehicle, field, &req.bounds, &seeds, &corridor_cfg);
-            report.corridor_ms += ms_since(t_c);
-            let Ok((mut boxes2, _)) = rebuilt else { break };
-            first_box_reaches_start(&mut boxes2, &seeds, req.vehicle);
-            let spec2 = OcpSpec {
-                boxes: Some(&boxes2),
-                guess: &sol.trajectory,
-                ..spec
+            let capped;
+            let rebuild_opts = match opts.rebuild_max_sqp_iterations {
+                Some(cap) => {
+                    capped = OcpOptions {
+                        max_sqp_iterations: cap.clamp(1, ocp_opts.max_sqp_iterations.max(1)),
+                        ..ocp_opts.clone()
+                    };
+                    &capped
+                }
+                None => &ocp_opts,
             };
-            let t_o = Instant::now();
-            let next = solve_ocp(&spec2, &ocp_opts);
-            if let Ok(s) = &next {
-                log_solved(leg, attempt, n, s, "rebuilt", ms_since(t_o));
-            }
-            report.ocp_ms += ms_since(t_o);
-            report.ocp_solves += 1;
+            let next = resolve_around(
+                req,
+                field,
+                &corridor_cfg,
+                &[],
+                &spec,
+                &sol.trajectory,
+                rebuild_opts,
+                report,
+            );
             match next {
-                Ok(s2) => {
+                Err(ResolveError::Corridor(_)) => break,
+                Ok((s2, ms)) => {
+                    log_solved(leg, attempt, n, &s2, "rebuilt", ms);
                     report.sqp_iterations += s2.sqp_iterations;
                     report.qp_solves += s2.qp_solves;
                     let gain = (sol.t_f_s - s2.t_f_s) / sol.t_f_s.max(1e-9);
@@ -1712,14 +1793,14 @@ fn solve_leg(
                         break;
                     }
                 }
-                Err(e) => {
+                Err(ResolveError::Ocp(e)) => {
                     tracing::debug!(leg, attempt, n, error = %e, "OCP on the rebuilt corridor failed");
                     break;
                 }
             }
         }
         let t_v = Instant::now();
-        let vr = verify_with_field(
+        let mut vr = verify_with_field(
             &sol.trajectory,
             req.vehicle,
             field,
@@ -1727,6 +1808,80 @@ fn solve_leg(
             &leg_tolerances,
         );
         report.verify_ms += ms_since(t_v);
+        // Margin repair: push the nodes around each dip out, re-solve from the solution.
+        let mut pads = vec![0.0; sol.trajectory.samples.len()];
+        let unrepaired_t_f_s = sol.t_f_s;
+        for _ in 0..opts.margin_repairs {
+            let clearance_only = vr.violations.iter().all(|v| {
+                matches!(
+                    v,
+                    Violation::BelowMargin { .. } | Violation::Collision { .. }
+                )
+            });
+            let deficit = &vr.margin_deficit_m;
+            if vr.passed
+                || !clearance_only
+                || deficit.len() + 1 != pads.len()
+                || deadline_passed(opts.deadline)
+            {
+                break;
+            }
+            for (k, pad) in pads.iter_mut().enumerate() {
+                let before = k.checked_sub(1).and_then(|j| deficit.get(j)).copied();
+                let dip = before
+                    .unwrap_or(0.0)
+                    .max(deficit.get(k).copied().unwrap_or(0.0));
+                if dip > 0.0 {
+                    *pad += dip + MARGIN_REPAIR_EXTRA_M;
+                }
+            }
+            let next = resolve_around(
+                req,
+                field,
+                &corridor_cfg,
+                &pads,
+                &spec,
+                &sol.trajectory,
+                &ocp_opts,
+                report,
+            );
+            let repaired = match next {
+                Ok((s3, ms)) => {
+                    report.margin_repairs += 1;
+                    log_solved(leg, attempt, n, &s3, "margin repair", ms);
+                    s3
+                }
+                Err(ResolveError::Ocp(OcpError::DeadlineExceeded { .. })) => {
+                    return Err(PlanError::DeadlineExceeded { stage: "OCP" })
+                }
+                Err(e) => {
+                    tracing::debug!(leg, attempt, n, error = %e, "margin repair failed");
+                    break;
+                }
+            };
+            report.sqp_iterations += repaired.sqp_iterations;
+            report.qp_solves += repaired.qp_solves;
+            if repaired.t_f_s > unrepaired_t_f_s * (1.0 + MARGIN_REPAIR_MAX_LOSS) {
+                tracing::debug!(
+                    leg,
+                    attempt,
+                    n,
+                    t_f_s = repaired.t_f_s,
+                    "margin repair too slow"
+                );
+                break;
+            }
+            let t_v = Instant::now();
+            vr = verify_with_field(
+                &repaired.trajectory,
+                req.vehicle,
+                field,
+                &req.bounds,
+                &leg_tolerances,
+            );
+            report.verify_ms += ms_since(t_v);
+            sol = repaired;
+        }
         if vr.passed {
             tracing::debug!(
                 leg,

@@ -165,6 +165,10 @@ pub struct VerifyReport {
     pub min_clearance_m: f64,
     /// The violations found (at most [`MAX_VIOLATIONS`], first ones in time).
     pub violations: Vec<Violation>,
+    /// Per interval (one fewer than the samples; empty when the trajectory is malformed): how
+    /// far the footprint comes inside the clearance margin over the interval's checked states,
+    /// its end samples included, m (`margin - clearance`; 0 when it keeps the margin).
+    pub margin_deficit_m: Vec<f64>,
 }
 
 /// Most violations kept in a report.
@@ -199,6 +203,7 @@ pub fn verify(
             max_defect: f64::NAN,
             min_clearance_m: f64::NAN,
             violations: vec![Violation::BadObstacle { index }],
+            margin_deficit_m: Vec::new(),
         },
     }
 }
@@ -254,6 +259,7 @@ pub fn verify_with_field(
             max_defect: f64::NAN,
             min_clearance_m: f64::NAN,
             violations: c.violations,
+            margin_deficit_m: Vec::new(),
         };
     }
     let slack = 1.0 + tol.bound_rel_slack;
@@ -280,27 +286,34 @@ pub fn verify_with_field(
         }
         let (d, idx) = field.footprint_clearance_m(vehicle, x[0], x[1], x[2]);
         min_clear = min_clear.min(d);
+        let margin_m = tol.margin_at_m(t_s - t_start_s);
         if d <= tol.min_clearance_m {
             c.push(Violation::Collision {
                 obstacle: idx.unwrap_or(0),
                 t_s,
                 clearance_m: d,
             });
-        } else {
-            let margin_m = tol.margin_at_m(t_s - t_start_s);
-            if d < margin_m {
-                c.push(Violation::BelowMargin {
-                    obstacle: idx.unwrap_or(0),
-                    t_s,
-                    clearance_m: d,
-                    margin_m,
-                });
-            }
+        } else if d < margin_m {
+            c.push(Violation::BelowMargin {
+                obstacle: idx.unwrap_or(0),
+                t_s,
+                clearance_m: d,
+                margin_m,
+            });
         }
+        // How far inside the margin (or the contact tolerance, whichever is larger).
+        (margin_m.max(tol.min_clearance_m) - d).max(0.0)
     };
+    let mut deficit = vec![0.0_f64; s.len().saturating_sub(1)];
     for (k, p) in s.iter().enumerate() {
         let x0 = BicycleState::from(p.state).to_array();
-        check_state(&mut c, p.t_s, &x0);
+        let at_sample = check_state(&mut c, p.t_s, &x0);
+        if let Some(d) = k.checked_sub(1).and_then(|j| deficit.get_mut(j)) {
+            *d = d.max(at_sample);
+        }
+        if let Some(d) = deficit.get_mut(k) {
+            *d = d.max(at_sample);
+        }
         // The last sample's control is informative only (see `trajectory`), so it is checked
         // only when it drives an interval.
         let Some(q) = s.get(k + 1) else { break };
@@ -322,7 +335,8 @@ pub fn verify_with_field(
         for j in 1..=m {
             x = rk4_step(&x, &u, vehicle.wheelbase_m, dt);
             if j < m {
-                check_state(&mut c, p.t_s + j as f64 * dt, &x);
+                let inside = check_state(&mut c, p.t_s + j as f64 * dt, &x);
+                deficit[k] = deficit[k].max(inside);
             }
         }
         let xq = BicycleState::from(q.state).to_array();
@@ -350,6 +364,7 @@ pub fn verify_with_field(
         max_defect,
         min_clearance_m: min_clear,
         violations: c.violations,
+        margin_deficit_m: deficit,
     }
 }
 
@@ -502,6 +517,58 @@ mod tests {
             &[square(-8.0, 10.0, 2.0)],
             &bounds()
         ));
+    }
+
+    #[test]
+    fn margin_deficit_is_reported_per_interval() {
+        let v = VehicleParams::default();
+        // Accelerating along +x, 2 s; the footprint's top edge is at y = 0.971. A post 0.3 m
+        // above it far ahead: the late samples pass it at 0.3 m, the early ones far from it.
+        let t = straight(20, 0.1, 1.0);
+        let post = Obstacle {
+            vertices: vec![[-4.0, 1.271], [-3.6, 1.271], [-3.6, 1.671], [-4.0, 1.671]],
+        };
+        let field = ObstacleField::new(std::slice::from_ref(&post)).unwrap();
+        let tol = VerifyTolerances {
+            clearance_margin_m: 0.5,
+            ..Default::default()
+        };
+        let r = verify_with_field(&t, &v, &field, &bounds(), &tol);
+        assert_eq!(r.margin_deficit_m.len(), t.samples.len() - 1);
+        assert!(!r.passed);
+        assert!(r
+            .violations
+            .iter()
+            .all(|x| matches!(x, Violation::BelowMargin { .. })));
+        let clearance = |k: usize| {
+            let s = &t.samples[k].state;
+            field.footprint_clearance_m(&v, s.x_m, s.y_m, s.theta_rad).0
+        };
+        let (mut dips, mut clear) = (0, 0);
+        for (k, d) in r.margin_deficit_m.iter().enumerate() {
+            // At least what the end samples show.
+            let ends = (0.5 - clearance(k)).max(0.5 - clearance(k + 1)).max(0.0);
+            assert!(*d >= ends - 1e-12, "interval {k}: {d} < {ends}");
+            assert!(*d <= 0.5 - r.min_clearance_m + 1e-12, "interval {k}: {d}");
+            if clearance(k).min(clearance(k + 1)) >= 0.6 {
+                // Parallel motion far from the post: no dip in between either.
+                assert_eq!(*d, 0.0, "interval {k}");
+                clear += 1;
+            }
+            if *d > 0.0 {
+                dips += 1;
+            }
+        }
+        assert!(dips > 0 && clear > 0, "dips {dips}, clear {clear}");
+        assert!(
+            (r.margin_deficit_m.iter().copied().fold(0.0, f64::max) - (0.5 - r.min_clearance_m))
+                .abs()
+                < 1e-12
+        );
+        // Without a margin nothing is inside it.
+        let r0 = verify_with_field(&t, &v, &field, &bounds(), &VerifyTolerances::default());
+        assert!(r0.passed, "{r0:?}");
+        assert!(r0.margin_deficit_m.iter().all(|d| *d == 0.0));
     }
 
     #[test]

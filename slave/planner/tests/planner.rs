@@ -656,3 +656,79 @@ fn the_clearance_margin_is_capped_by_the_start_and_validated() {
         );
     }
 }
+
+/// A coarse single-warm-start plan at a 0.3 m margin on random scene `seed`.
+fn coarse_margin_request<'a>(
+    v: &'a VehicleParams,
+    sc: &'a planner::scenes::RandomScene,
+    margin_repairs: usize,
+) -> PlanRequest<'a> {
+    let mut req = request(
+        v,
+        sc.bounds,
+        &sc.obstacles,
+        at_rest(sc.start),
+        at_rest(sc.goal),
+    );
+    req.options.explore = planner::plan::ExploreOptions::off();
+    req.options.clearance_margin_m = 0.3;
+    req.options.intervals_per_s = 1.0;
+    req.options.min_intervals = 8;
+    req.options.ocp.rk4_substeps = 2;
+    req.options.margin_repairs = margin_repairs;
+    req
+}
+
+/// Finds random scenes where the coarse plan dips below its margin between nodes (run with
+/// `--ignored --nocapture`; the seed of `a_dip_below_the_margin_is_repaired_at_the_same_nodes`
+/// comes from it). Of seeds 0-39, 10 and 33 are repaired.
+#[test]
+#[ignore]
+fn scan_for_margin_dips() {
+    let v = VehicleParams::default();
+    let spec = SceneSpec::default();
+    for seed in 0..40 {
+        let sc = random_scene(seed, &spec, &v).unwrap();
+        let with = plan(&coarse_margin_request(&v, &sc, 2));
+        let without = plan(&coarse_margin_request(&v, &sc, 0));
+        let show = |r: &Result<planner::plan::PlanOutput, PlanError>| match r {
+            Ok(o) => format!(
+                "t_f {:.3} attempts {:?} repairs {}",
+                o.report.t_f_s, o.report.attempts, o.report.margin_repairs
+            ),
+            Err(e) => format!("{e}"),
+        };
+        println!(
+            "seed {seed}: with {} | without {}",
+            show(&with),
+            show(&without)
+        );
+    }
+}
+
+#[test]
+fn a_dip_below_the_margin_is_repaired_at_the_same_nodes() {
+    let v = VehicleParams::default();
+    let sc = random_scene(10, &SceneSpec::default(), &v).unwrap();
+    // Without the repair the first attempt's solution dips below the margin between nodes and
+    // the retry with 50 % more nodes passes.
+    let plain = plan(&coarse_margin_request(&v, &sc, 0)).expect("plans without repair");
+    assert_eq!(plain.report.attempts, vec![2], "{:?}", plain.report);
+    assert_eq!(plain.report.margin_repairs, 0);
+    // With it the first attempt passes at its own nodes, after pushing the nodes around the dip.
+    let req = coarse_margin_request(&v, &sc, 2);
+    let out = plan(&req).expect("plans with repair");
+    let rep = &out.report;
+    assert_eq!(rep.attempts, vec![1], "{rep:?}");
+    assert!(rep.margin_repairs >= 1, "{rep:?}");
+    assert!(rep.n_intervals[0] < plain.report.n_intervals[0], "{rep:?}");
+    assert!(rep.verified && rep.min_clearance_m >= 0.3, "{rep:?}");
+    // An independent check at the margin.
+    let tol = VerifyTolerances {
+        clearance_margin_m: 0.3,
+        ..Default::default()
+    };
+    let r = verify(&out.trajectory, &v, &sc.obstacles, &sc.bounds, &tol);
+    assert!(r.passed, "{r:?}");
+    assert!(r.margin_deficit_m.iter().all(|d| *d == 0.0));
+}

@@ -1095,13 +1095,21 @@ impl Session {
     }
 
     /// Whether `temp` lies farther from the plan's start ([`Self::plan_start_state`], else the
-    /// vehicle) than the final goal.
+    /// vehicle) than the final goal: where the current trajectory ends (every adopted
+    /// trajectory ends at the goal the planner reached, which it moves out of an obstacle when
+    /// the published pose overlaps one, as in case 3), else the configured goal.
     fn beyond_goal(&self, temp: &Pose) -> bool {
         let (x, y) = self
             .plan_start_state()
             .map_or((self.state.x_m, self.state.y_m), |s| (s.x_m, s.y_m));
-        let goal = self.p.goal;
-        (goal.x - x).hypot(goal.y - y) < (temp.x - x).hypot(temp.y - y)
+        let (gx, gy) = self
+            .traj
+            .as_ref()
+            .and_then(|t| t.samples.last())
+            .map_or((self.p.goal.x, self.p.goal.y), |s| {
+                (s.state.x_m, s.state.y_m)
+            });
+        (gx - x).hypot(gy - y) < (temp.x - x).hypot(temp.y - y)
     }
 
     /// Phase 6: while blocked and the operator timeout has passed without an operator job,

@@ -257,6 +257,9 @@ pub struct OcpSplicePlanner {
     /// SQP iteration cap of each OCP of the think's intended plan (`plan_options.ocp`
     /// otherwise). Default [`SPLICE_INTENDED_MAX_SQP_ITERATIONS`].
     pub splice_max_sqp_iterations: usize,
+    /// Margin repairs per attempt of the think's intended plan (`plan_options.margin_repairs`
+    /// otherwise). Default [`SPLICE_INTENDED_MARGIN_REPAIRS`].
+    pub splice_margin_repairs: usize,
     /// Options of the connector OCPs (deadline replaced by the job's).
     pub connector_options: planner::ocp::OcpOptions,
     /// Intervals of each connector OCP.
@@ -309,6 +312,7 @@ impl OcpSplicePlanner {
             splice_corridor_rebuilds: planner::plan::PlanOptions::default().corridor_rebuilds,
             splice_box_margin_m: SPLICE_INTENDED_BOX_MARGIN_M,
             splice_max_sqp_iterations: SPLICE_INTENDED_MAX_SQP_ITERATIONS,
+            splice_margin_repairs: SPLICE_INTENDED_MARGIN_REPAIRS,
         }
     }
 
@@ -358,6 +362,14 @@ pub const SPLICE_INTENDED_BOX_MARGIN_M: f64 = 0.0;
 /// `docs/splice/README.md`).
 pub const SPLICE_INTENDED_MAX_SQP_ITERATIONS: usize = 100;
 
+/// Margin repairs per attempt of the think's intended plan
+/// ([`planner::plan::PlanOptions::margin_repairs`]). The stitched case-2 intended plans mostly
+/// fail their first verification by a dip below the margin beside obstacle 3, between nodes
+/// 0.7 s apart. Replayed over 52 recorded splice jobs (`docs/planner/README.md`, "Margin
+/// repair"), 2 repairs gave 7 jobs a shorter t_f (x0.937-0.981), 1 a longer one (x1.022), and
+/// the same t_f to the other 44, in 6 % less wall time; the repaired jobs took 30-50 % less.
+pub const SPLICE_INTENDED_MARGIN_REPAIRS: usize = 2;
+
 /// Smallest intervals per leg of the think's intended plan (the planner's default is 20, which
 /// over-resolves the short leg to a temporary goal); see [`SPLICE_INTENDED_INTERVALS_PER_S`].
 pub const SPLICE_INTENDED_MIN_INTERVALS: usize = 8;
@@ -383,6 +395,7 @@ impl SplicePlanner for OcpSplicePlanner {
         options.ocp.rk4_substeps = self.splice_rk4_substeps.max(1);
         options.corridor.margin_m += self.splice_box_margin_m.max(0.0);
         options.ocp.max_sqp_iterations = self.splice_max_sqp_iterations.max(1);
+        options.margin_repairs = self.splice_margin_repairs;
         // From the moving vehicle the first leg's first interval holds the original's control:
         // its own step length keeps it feasible (see `OcpOptions::free_boundary_steps`).
         options.ocp.free_boundary_steps = true;

@@ -93,6 +93,9 @@ pub struct Args {
     /// middle goals).
     #[arg(long, default_value_t = 0.0)]
     pub clearance_margin_m: f64,
+    /// Margin repairs per attempt (`PlanOptions::margin_repairs`; default: the planner's).
+    #[arg(long)]
+    pub margin_repairs: Option<usize>,
 }
 
 /// Runs the `plan` subcommand.
@@ -172,6 +175,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         intervals_per_s: args.intervals_per_s.unwrap_or(defaults.intervals_per_s),
         corridor_rebuilds: args.corridor_rebuilds.unwrap_or(defaults.corridor_rebuilds),
         clearance_margin_m: args.clearance_margin_m,
+        margin_repairs: args.margin_repairs.unwrap_or(defaults.margin_repairs),
         explore,
         pose_policy: match args.colliding_pose {
             PoseHandling::Move => PosePolicy::MoveToFree {

@@ -30,6 +30,9 @@ pub struct Args {
     /// Planning clearance margin, m.
     #[arg(long, default_value_t = 0.0)]
     pub clearance_margin_m: f64,
+    /// Margin repairs per attempt (`PlanOptions::margin_repairs`; default: the planner's).
+    #[arg(long)]
+    pub margin_repairs: Option<usize>,
     /// Reference file to compare t_f with (`seed,t_f_s,reversals`).
     #[arg(long)]
     pub against: Option<PathBuf>,
@@ -75,6 +78,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             defaults.explore.clone()
         },
         clearance_margin_m: args.clearance_margin_m,
+        margin_repairs: args.margin_repairs.unwrap_or(defaults.margin_repairs),
         ..defaults
     };
     let pool = rayon::ThreadPoolBuilder::new()
