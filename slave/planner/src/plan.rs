@@ -324,8 +324,8 @@ pub struct PlanOptions {
     /// slower than the unrepaired solution by more than [`MARGIN_REPAIR_MAX_LOSS`] ends the
     /// repairs. 0 (the default) turns the repair off: it keeps the attempt's coarse grid, which
     /// is faster but can settle in a slower plan than the retry's finer one (coarse random
-    /// scenes at a 0.3 m margin: 2 of 40 repaired, both slower, by 4 % and 9 %); the think's
-    /// intended plan turns it on (`splice::planner_api::SPLICE_INTENDED_MARGIN_REPAIRS`).
+    /// scenes at a 0.3 m margin: 2 of 40 repaired, both slower, by 4 % and 9 %), and it keeps
+    /// less room than the retry's extra box margin (`docs/planner/README.md`, "Margin repair").
     pub margin_repairs: usize,
     /// Handling of colliding start / goal / middle-goal poses.
     pub pose_policy: PosePolicy,

@@ -363,12 +363,15 @@ pub const SPLICE_INTENDED_BOX_MARGIN_M: f64 = 0.0;
 pub const SPLICE_INTENDED_MAX_SQP_ITERATIONS: usize = 100;
 
 /// Margin repairs per attempt of the think's intended plan
-/// ([`planner::plan::PlanOptions::margin_repairs`]). The stitched case-2 intended plans mostly
-/// fail their first verification by a dip below the margin beside obstacle 3, between nodes
-/// 0.7 s apart. Replayed over 52 recorded splice jobs (`docs/planner/README.md`, "Margin
-/// repair"), 2 repairs gave 7 jobs a shorter t_f (x0.937-0.981), 1 a longer one (x1.022), and
-/// the same t_f to the other 44, in 6 % less wall time; the repaired jobs took 30-50 % less.
-pub const SPLICE_INTENDED_MARGIN_REPAIRS: usize = 2;
+/// ([`planner::plan::PlanOptions::margin_repairs`]): none. The stitched case-2 intended plans
+/// mostly fail their first verification by a dip below the margin beside obstacle 3, between
+/// nodes 0.7 s apart, and 2 repairs make those splices faster (52 recorded splice jobs: case-2
+/// p50 213 -> 138 ms; t_f shorter in 7, longer in 1). But the repaired plan keeps only the
+/// verifier's margin where the retry's finer grid kept 0.05 m more box margin, and in the live
+/// demo (case 2, 100 ms, seeds 1-10, twice) 2 of 20 runs with the repair touched obstacle 3 on
+/// the southern route, against 0 of 10 without it in the same hour (`docs/planner/README.md`,
+/// "Margin repair").
+pub const SPLICE_INTENDED_MARGIN_REPAIRS: usize = 0;
 
 /// Smallest intervals per leg of the think's intended plan (the planner's default is 20, which
 /// over-resolves the short leg to a temporary goal); see [`SPLICE_INTENDED_INTERVALS_PER_S`].
