@@ -467,10 +467,17 @@ fn after_arriving_at_a_moved_goal_a_push_does_not_replan() {
         14.0 - end.state.x_m > 1.5,
         "the goal was moved back: {end:?}"
     );
+    let late = only_beyond_goal_changes_from(&records, 18.0);
+    assert!(stats.beyond_goal_changes >= late.len() as u64);
+}
+
+/// Asserts that from `t_s` on the operator's changes (other than straight ahead) are decoded,
+/// are all `beyond_goal`, and that no operator splice is ever submitted; returns them.
+fn only_beyond_goal_changes_from(records: &[(u64, Record)], t_s: f64) -> Vec<IntentionChangeRec> {
     let late: Vec<IntentionChangeRec> = records
         .iter()
         .filter_map(|(_, r)| match r {
-            Record::IntentionChange(c) if c.t_s >= 18.0 => Some(*c),
+            Record::IntentionChange(c) if c.t_s >= t_s => Some(*c),
             _ => None,
         })
         .filter(|c| c.action != IntentionAction::StraightAhead)
@@ -479,7 +486,6 @@ fn after_arriving_at_a_moved_goal_a_push_does_not_replan() {
     for c in &late {
         assert_eq!(c.action, IntentionAction::BeyondGoal, "{late:?}");
     }
-    assert!(stats.beyond_goal_changes >= late.len() as u64);
     assert!(
         !records.iter().any(|(_, r)| matches!(
             r,
@@ -487,6 +493,7 @@ fn after_arriving_at_a_moved_goal_a_push_does_not_replan() {
         )),
         "no operator splice is submitted"
     );
+    late
 }
 
 #[test]
@@ -500,26 +507,8 @@ fn a_change_whose_temporary_goal_lies_beyond_the_goal_does_not_replan() {
             push(0.0)
         }
     });
-    let late: Vec<IntentionChangeRec> = records
-        .iter()
-        .filter_map(|(_, r)| match r {
-            Record::IntentionChange(c) if c.t_s >= 10.0 => Some(*c),
-            _ => None,
-        })
-        .filter(|c| c.action != IntentionAction::StraightAhead)
-        .collect();
-    assert!(!late.is_empty(), "the push left is decoded");
-    for c in &late {
-        assert_eq!(c.action, IntentionAction::BeyondGoal, "{late:?}");
-    }
+    let late = only_beyond_goal_changes_from(&records, 10.0);
     assert_eq!(stats.beyond_goal_changes, late.len() as u64);
-    assert!(
-        !records.iter().any(|(_, r)| matches!(
-            r,
-            Record::ThinkJob(j) if j.origin == AdoptionReason::OperatorSplice
-        )),
-        "no operator splice is submitted"
-    );
     // The vehicle was within the temporary goal's reach of the goal when it pushed.
     let goal_x = 14.0;
     let v = records
