@@ -1106,12 +1106,8 @@ pub fn plan(req: &PlanRequest) -> Result<PlanOutput, PlanError> {
                 c.report.add_counts_to(&mut report);
                 best = Some((0, c));
             }
-            Err(e) => {
-                if matches!(e, PlanError::DeadlineExceeded { .. }) {
-                    return Err(e);
-                }
-                first_err = Some(e);
-            }
+            Err(e @ PlanError::DeadlineExceeded { .. }) => return Err(e),
+            Err(e) => first_err = Some(e),
         }
     }
     if best.is_none() && req.start.v_mps != 0.0 && start.moved_m == 0.0 {
@@ -1125,12 +1121,8 @@ pub fn plan(req: &PlanRequest) -> Result<PlanOutput, PlanError> {
                 report.brake_first = true;
                 best = Some((configs.len(), c));
             }
-            Err(e) => {
-                if matches!(e, PlanError::DeadlineExceeded { .. }) {
-                    return Err(e);
-                }
-                tracing::debug!(error = %e, "brake-first warm start failed");
-            }
+            Err(e @ PlanError::DeadlineExceeded { .. }) => return Err(e),
+            Err(e) => tracing::debug!(error = %e, "brake-first warm start failed"),
         }
     }
     let Some((best_i, best)) = best else {
@@ -1684,10 +1676,24 @@ fn solve_leg(
         .clamp(opts.min_intervals, opts.max_intervals);
     let mut ocp_opts = opts.ocp.clone();
     ocp_opts.deadline = opts.deadline;
+    let rebuild_opts = OcpOptions {
+        max_sqp_iterations: opts
+            .rebuild_max_sqp_iterations
+            .map_or(ocp_opts.max_sqp_iterations, |cap| {
+                cap.clamp(1, ocp_opts.max_sqp_iterations.max(1))
+            }),
+        ..ocp_opts.clone()
+    };
     // A moving start's lowered margin belongs to the first leg (times from the plan's start).
     let leg_tolerances = VerifyTolerances {
         start_margin: opts.verify.start_margin.filter(|_| leg == 0),
         ..opts.verify
+    };
+    let verify_leg = |t: &Trajectory, report: &mut LegReport| {
+        let t_v = Instant::now();
+        let vr = verify_with_field(t, req.vehicle, field, &req.bounds, &leg_tolerances);
+        report.verify_ms += ms_since(t_v);
+        vr
     };
     let mut last_err: Option<PlanError> = None;
     for attempt in 0..opts.max_attempts {
@@ -1758,17 +1764,6 @@ fn solve_leg(
             {
                 break;
             }
-            let capped;
-            let rebuild_opts = match opts.rebuild_max_sqp_iterations {
-                Some(cap) => {
-                    capped = OcpOptions {
-                        max_sqp_iterations: cap.clamp(1, ocp_opts.max_sqp_iterations.max(1)),
-                        ..ocp_opts.clone()
-                    };
-                    &capped
-                }
-                None => &ocp_opts,
-            };
             let next = resolve_around(
                 req,
                 field,
@@ -1776,7 +1771,7 @@ fn solve_leg(
                 &[],
                 &spec,
                 &sol.trajectory,
-                rebuild_opts,
+                &rebuild_opts,
                 report,
             );
             match next {
@@ -1799,17 +1794,9 @@ fn solve_leg(
                 }
             }
         }
-        let t_v = Instant::now();
-        let mut vr = verify_with_field(
-            &sol.trajectory,
-            req.vehicle,
-            field,
-            &req.bounds,
-            &leg_tolerances,
-        );
-        report.verify_ms += ms_since(t_v);
+        let mut vr = verify_leg(&sol.trajectory, report);
         // Margin repair: push the nodes around each dip out, re-solve from the solution.
-        let mut pads = vec![0.0; sol.trajectory.samples.len()];
+        let mut pads: Vec<f64> = Vec::new();
         let unrepaired_t_f_s = sol.t_f_s;
         for _ in 0..opts.margin_repairs {
             let clearance_only = vr.violations.iter().all(|v| {
@@ -1821,11 +1808,12 @@ fn solve_leg(
             let deficit = &vr.margin_deficit_m;
             if vr.passed
                 || !clearance_only
-                || deficit.len() + 1 != pads.len()
+                || deficit.len() + 1 != sol.trajectory.samples.len()
                 || deadline_passed(opts.deadline)
             {
                 break;
             }
+            pads.resize(sol.trajectory.samples.len(), 0.0);
             for (k, pad) in pads.iter_mut().enumerate() {
                 let before = k.checked_sub(1).and_then(|j| deficit.get(j)).copied();
                 let dip = before
@@ -1871,15 +1859,7 @@ fn solve_leg(
                 );
                 break;
             }
-            let t_v = Instant::now();
-            vr = verify_with_field(
-                &repaired.trajectory,
-                req.vehicle,
-                field,
-                &req.bounds,
-                &leg_tolerances,
-            );
-            report.verify_ms += ms_since(t_v);
+            vr = verify_leg(&repaired.trajectory, report);
             sol = repaired;
         }
         if vr.passed {

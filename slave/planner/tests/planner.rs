@@ -683,7 +683,7 @@ fn coarse_margin_request<'a>(
 /// `--ignored --nocapture`; the seed of `a_dip_below_the_margin_is_repaired_at_the_same_nodes`
 /// comes from it). Of seeds 0-39, 10 and 33 are repaired.
 #[test]
-#[ignore]
+#[ignore = "an exploratory scan of 40 scenes: it prints and asserts nothing (about 1 min)"]
 fn scan_for_margin_dips() {
     let v = VehicleParams::default();
     let spec = SceneSpec::default();
