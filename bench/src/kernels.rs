@@ -101,10 +101,21 @@ fn baum_welch(settings: &Settings) -> Row {
     }
 }
 
-/// The online decoder step (forward filter + online Viterbi + change detector), N = 8.
-fn online_step(settings: &Settings) -> Row {
-    let id = "kernels.hir.online_step";
-    let name = "HMM online step (forward + Viterbi + detector, N = 8)";
+/// The online decoder step (forward filter + online Viterbi + change detector), N = 8, with the
+/// online adaptation of A and B off or on ([`hir::AdaptOptions::default`]), on the same
+/// generated stream.
+fn online_step(settings: &Settings, adapt: bool) -> Row {
+    let (id, name) = if adapt {
+        (
+            "kernels.hir.online_step_adapting",
+            "HMM online step with adaptation (A and B, rollback check; N = 8)",
+        )
+    } else {
+        (
+            "kernels.hir.online_step",
+            "HMM online step (forward + Viterbi + detector, N = 8)",
+        )
+    };
     let run = || -> Result<Summary, String> {
         let gen = GeneratorOptions::default();
         let model = true_model(&gen).map_err(|e| e.to_string())?;
@@ -113,8 +124,11 @@ fn online_step(settings: &Settings) -> Row {
         if forces.is_empty() {
             return Err("generator produced no samples".into());
         }
-        let mut dec =
-            OnlineDecoder::new(&model, DecoderOptions::default()).map_err(|e| e.to_string())?;
+        let options = DecoderOptions {
+            adaptation: adapt.then(hir::AdaptOptions::default),
+            ..DecoderOptions::default()
+        };
+        let mut dec = OnlineDecoder::new(&model, options).map_err(|e| e.to_string())?;
         let mut rec = Recorder::new();
         let batches = (settings.kernel_reps_fast / ONLINE_BATCH).max(1);
         let mut k = 0usize;
@@ -546,7 +560,9 @@ pub fn run(settings: &Settings, progress: &mut dyn FnMut(&str)) -> Vec<Row> {
     progress("kernels.hir.baum_welch_iter");
     rows.push(baum_welch(settings));
     progress("kernels.hir.online_step");
-    rows.push(online_step(settings));
+    rows.push(online_step(settings, false));
+    progress("kernels.hir.online_step_adapting");
+    rows.push(online_step(settings, true));
     let scenario = Scenario::paper();
     let vehicle = scenario.as_ref().map(|s| s.vehicle).unwrap_or_default();
     progress("kernels.ipopt.setup");

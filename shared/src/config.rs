@@ -41,6 +41,8 @@
 //! clearance_margin_m = 0.25            # initial plan, restarts, the think's intended plans
 //! connector_clearance_margin_m = 0.20  # the splice's connectors, to 1 s past the seam
 //! steering_reserve = 0.10              # fraction of phi_max the plans leave to the tracker
+//! [intention]                  # the slave's intention recognition
+//! adapt = false                # adapt the HMM's A and B online (paper Algorithm 1)
 //! ```
 
 use std::path::{Path, PathBuf};
@@ -240,6 +242,16 @@ impl LivePlanning {
     }
 }
 
+/// The slave's intention recognition.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct IntentionConfig {
+    /// Adapt the HMM's transitions A and emissions B online while the operator drives (paper
+    /// Algorithm 1; `hir::adapt`, its default options). Off by default: the model stays as
+    /// trained.
+    pub adapt: bool,
+}
+
 /// Base of the default timeouts, ms (the configured delay is added).
 pub const DEFAULT_TIMEOUT_BASE_MS: f64 = 250.0;
 
@@ -263,6 +275,8 @@ pub struct Config {
     pub timeouts: Timeouts,
     /// Margins and reserves of the live session's plans.
     pub planning: LivePlanning,
+    /// Intention recognition.
+    pub intention: IntentionConfig,
 }
 
 impl Default for Config {
@@ -276,6 +290,7 @@ impl Default for Config {
             link: LinkConfig::default(),
             timeouts: Timeouts::default(),
             planning: LivePlanning::default(),
+            intention: IntentionConfig::default(),
         }
     }
 }
@@ -584,6 +599,21 @@ state_timeout_ms = 500.0
         // Default command timeout = 250 + 100 + 3 x 5 (normal jitter spread).
         assert!((c.command_timeout_ms() - 365.0).abs() < 1e-9);
         assert!((c.state_timeout_ms() - 500.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn intention_adaptation_is_off_unless_asked_and_its_table_is_checked() {
+        assert!(!parse("").unwrap().intention.adapt);
+        assert!(
+            parse("[intention]\nadapt = true\n")
+                .unwrap()
+                .intention
+                .adapt
+        );
+        let e = parse("[intention]\nadapt = true\nadapt_rate = 2.0\n").unwrap_err();
+        assert!(e.to_string().starts_with("run.toml:3:"), "{e}");
+        assert!(e.to_string().contains("adapt_rate"), "{e}");
+        assert!(parse("[intention]\nadapt = \"yes\"\n").is_err());
     }
 
     #[test]

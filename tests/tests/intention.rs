@@ -224,6 +224,25 @@ fn drive_scene(
     duration_s: f64,
     force: impl Fn(f64) -> (f64, f64),
 ) -> (Vec<(u64, Record)>, session::SessionStats) {
+    let (records, stats, _) =
+        drive_scene_adapting(name, scene_toml, latency_s, duration_s, force, None);
+    (records, stats)
+}
+
+/// [`drive_scene`] with the intention model's online adaptation set to `adaptation`; also
+/// returns what the adaptation did.
+fn drive_scene_adapting(
+    name: &str,
+    scene_toml: &str,
+    latency_s: f64,
+    duration_s: f64,
+    force: impl Fn(f64) -> (f64, f64),
+    adaptation: Option<hir::AdaptOptions>,
+) -> (
+    Vec<(u64, Record)>,
+    session::SessionStats,
+    Option<hir::AdaptStats>,
+) {
     let dir = std::env::temp_dir().join(format!("hsc_intent_{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let scene = dir.join(format!("{name}.toml"));
@@ -233,7 +252,9 @@ fn drive_scene(
         ..SetupOptions::paper(1)
     })
     .expect("road");
-    let mut s = Session::new(setup.session.clone(), &model(), START_NS).expect("session");
+    let mut params = setup.session.clone();
+    params.intent.adaptation = adaptation;
+    let mut s = Session::new(params, &model(), START_NS).expect("session");
     let mut think = SimThink::new(
         SessionPlanner::with_planning(setup.config.vehicle, &setup.config.planning),
         latency_s,
@@ -256,7 +277,7 @@ fn drive_scene(
         };
         s.step(now, Some(&cmd), None, &mut think, &mut records);
     }
-    (records, s.stats())
+    (records, s.stats(), s.intention_adaptation())
 }
 
 /// A full-scale push toward `alpha_deg` (left positive).
@@ -762,4 +783,42 @@ fn eq18_reach_ends_at_the_next_middle_goal() {
     // Without a middle goal ahead the same push keeps its reach.
     let (_, stats) = drive_scene("reach_free", ROAD, 0.5, 5.0, left);
     assert_eq!(stats.reach_capped_changes, 0, "{stats:?}");
+}
+
+/// With `[intention] adapt` on, the session's decoder adapts to the operator while it drives
+/// (a push 3 degrees off a sector's trained direction) and commits the same intentions as
+/// without; off (the default) it reports nothing.
+#[test]
+fn the_sessions_intention_model_adapts_only_when_asked() {
+    let force = |t: f64| {
+        if t < 3.0 {
+            push(0.0)
+        } else {
+            push(18.0)
+        }
+    };
+    let actions = |records: &[(u64, Record)]| -> Vec<(u32, u32, IntentionAction)> {
+        records
+            .iter()
+            .filter_map(|(_, r)| match r {
+                Record::IntentionChange(c) => Some((c.from_state, c.to_state, c.action)),
+                _ => None,
+            })
+            .collect()
+    };
+    let (plain, _, off) = drive_scene_adapting("adapt_off", ROAD, 0.2, 12.0, force, None);
+    let (adapting, _, on) = drive_scene_adapting(
+        "adapt_on",
+        ROAD,
+        0.2,
+        12.0,
+        force,
+        Some(hir::AdaptOptions::default()),
+    );
+    assert!(off.is_none());
+    let on = on.expect("adaptation on");
+    assert!(on.emission_updates > 300, "{on:?}");
+    assert!(on.max_mean_shift_n > 0.1, "{on:?}");
+    assert_eq!(actions(&adapting), actions(&plain));
+    assert!(!actions(&plain).is_empty());
 }

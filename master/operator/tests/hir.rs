@@ -465,3 +465,124 @@ mod online {
         }
     }
 }
+
+mod adaptation {
+    //! Online adaptation (Algorithm 1's updates of A and B, `hir::adapt`): a model trained on
+    //! the human-like preset follows an operator whose pushes are biased by 3 degrees and wobble
+    //! more (what the magnitude-invariant direction feature cannot absorb), and does not harm an
+    //! operator the model already fits. Seeds 7001.. are used here only.
+
+    use hir::metrics::{evaluate, DecodeMetrics, MetricOptions, ScoredSequence};
+    use hir::{AdaptOptions, DecoderOptions, GaussianHmm, LabelledSequence, OnlineDecoder};
+    use operator_model::generator::{generate_human, HumanOptions};
+    use operator_model::hand::HandParams;
+
+    fn preset(shifted: bool, n_sequences: usize, seed: u64) -> Vec<LabelledSequence> {
+        let hand = if shifted {
+            HandParams {
+                direction_bias_rad: 3f64.to_radians(),
+                angle_noise_rad: 2.5f64.to_radians(),
+                ..HandParams::default()
+            }
+        } else {
+            HandParams::default()
+        };
+        let o = HumanOptions {
+            n_sequences,
+            samples_per_sequence: 1500,
+            hand,
+            ..Default::default()
+        };
+        generate_human(&o, seed).unwrap()
+    }
+
+    /// Decodes `data` in order with one decoder (adaptation carries over between sequences) and
+    /// scores it; returns the metrics and the model as the decoder left it.
+    fn decode(
+        model: &GaussianHmm,
+        adaptation: Option<AdaptOptions>,
+        data: &[LabelledSequence],
+    ) -> (DecodeMetrics, GaussianHmm) {
+        let mut d = OnlineDecoder::new(
+            model,
+            DecoderOptions {
+                adaptation,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        let decoded: Vec<_> = data
+            .iter()
+            .map(|s| d.decode_sequence(&s.forces_n))
+            .collect();
+        let scored: Vec<ScoredSequence<'_>> = data
+            .iter()
+            .zip(&decoded)
+            .map(|(s, x)| ScoredSequence {
+                labels: &s.labels,
+                forces_n: &s.forces_n,
+                decoded: &x.states,
+                committed: &x.committed,
+                events: &x.events,
+            })
+            .collect();
+        (
+            evaluate(&scored, &MetricOptions::default()),
+            d.model().clone(),
+        )
+    }
+
+    /// Measured (this test's seeds): on the held-out shifted operator the trained model scores
+    /// 83.2 % settled committed accuracy; frozen after 240 / 480 s of adaptation on other shifted
+    /// data, 87.0 / 89.1 % (a model trained on shifted data: 94 %). On the original operator,
+    /// decoding with adaptation on scores 96.4 % against 95.9 % without (8.2 against 7.4 false
+    /// changes per minute); after the 480 s on the shifted operator, adapting on the original
+    /// operator again recovers 92.8 % from the 90.7 % of the shifted model frozen.
+    #[test]
+    fn a_shifted_operator_is_learned_and_the_original_one_is_not_harmed() {
+        let trained = GaussianHmm::shipped().unwrap();
+        let on = Some(AdaptOptions::default());
+        let shifted_test = preset(true, 10, 7001);
+        let original_test = preset(false, 10, 7002);
+        let (before, _) = decode(&trained, None, &shifted_test);
+        let (_, adapted_240) = decode(&trained, on, &preset(true, 8, 7003));
+        let (_, adapted_480) = decode(&trained, on, &preset(true, 16, 7003));
+        let (after_240, _) = decode(&adapted_240, None, &shifted_test);
+        let (after_480, _) = decode(&adapted_480, None, &shifted_test);
+        let (plain, _) = decode(&trained, None, &original_test);
+        let (adapting, _) = decode(&trained, on, &original_test);
+        let (frozen_back, _) = decode(&adapted_480, None, &original_test);
+        let (back, _) = decode(&adapted_480, on, &original_test);
+        let acc = |m: &DecodeMetrics| m.committed_accuracy_settled;
+        let report = format!(
+            "shifted: trained {:.4}, adapted 240 s {:.4}, 480 s {:.4}\n\
+             original: trained {:.4} ({:.1}/min), adapting {:.4} ({:.1}/min), \
+             480 s shifted model frozen {:.4}, back (adapting) {:.4}",
+            acc(&before),
+            acc(&after_240),
+            acc(&after_480),
+            acc(&plain),
+            plain.false_changes_per_min,
+            acc(&adapting),
+            adapting.false_changes_per_min,
+            acc(&frozen_back),
+            acc(&back),
+        );
+        println!("{report}");
+        assert!(acc(&after_240) >= acc(&before) + 0.03, "{report}");
+        assert!(acc(&after_480) >= acc(&before) + 0.05, "{report}");
+        assert!(acc(&after_480) > acc(&after_240), "{report}");
+        // Adapting never costs the operator the model fits more than half a point, nor more
+        // than 1.5 false changes per minute.
+        assert!(acc(&adapting) >= acc(&plain) - 0.005, "{report}");
+        assert!(
+            adapting.false_changes_per_min <= plain.false_changes_per_min + 1.5,
+            "{report}"
+        );
+        // Back on the original operator, adapting recovers what the frozen shifted model lost.
+        assert!(acc(&back) > acc(&frozen_back), "{report}");
+        // Deterministic.
+        let (_, again) = decode(&trained, on, &preset(true, 8, 7003));
+        assert_eq!(again, adapted_240);
+    }
+}

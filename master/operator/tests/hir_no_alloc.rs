@@ -71,3 +71,52 @@ fn online_step_does_not_allocate() {
     let v = vec![1u8; 16];
     assert!(allocations() > before, "{v:?}");
 }
+
+/// With online adaptation on, a step still does not allocate: emission and transition updates,
+/// the reference filter, rollback checks and a rollback all work in the buffers allocated when
+/// the decoder was built.
+#[test]
+fn online_step_with_adaptation_does_not_allocate() {
+    use operator_model::generator::{generate_human, HumanOptions};
+    let options = HumanOptions {
+        n_sequences: 2,
+        samples_per_sequence: 3000,
+        ..Default::default()
+    };
+    let streams = generate_human(&options, 77).unwrap();
+    let model = hir::GaussianHmm::shipped().unwrap();
+    let mut decoder = OnlineDecoder::new(
+        &model,
+        DecoderOptions {
+            // Checks every 50 samples with no tolerance, so that rollbacks happen too.
+            adaptation: Some(hir::AdaptOptions {
+                check_samples: 50,
+                rollback_nats_per_sample: 0.0,
+                ..Default::default()
+            }),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let before = allocations();
+    for s in &streams {
+        for x in &s.forces_n {
+            decoder.step(x[0], x[1]);
+        }
+        decoder.reset();
+    }
+    let stats = decoder.adaptation_stats().unwrap();
+    decoder.reset_adaptation();
+    decoder.step(8.0, 1.0);
+    let during = allocations() - before;
+    assert_eq!(during, 0, "{during} allocations");
+    // The run exercised every part of the adaptation.
+    assert!(stats.emission_updates > 1000, "{stats:?}");
+    assert!(stats.transition_updates > 10, "{stats:?}");
+    assert!(stats.checks > 10 && stats.rollbacks > 0, "{stats:?}");
+    assert_eq!(
+        decoder.model(),
+        &model,
+        "reset_adaptation restores the trained model"
+    );
+}

@@ -31,7 +31,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
-use super::hmm::{check_sequence, predict, GaussianHmm, TrainingInfo, MAX_STATES};
+use super::hmm::{check_sequence, GaussianHmm, TrainingInfo, MAX_STATES};
 use super::sectors::{
     force_angle_rad, force_magnitude_n, sector_centre_rad, sector_of_angle,
     DEFAULT_FAN_HALF_ANGLE_RAD,
@@ -372,15 +372,56 @@ fn e_step(model: &GaussianHmm, sequences: &[Vec<[f64; 2]>], parallel: bool) -> S
     total
 }
 
+/// Forward terms below this (the filtered posterior sums to 1) are skipped: they change no
+/// sum by more than the rounding of a sum of probabilities of order 1.
+const NEGLIGIBLE: f64 = 1e-18;
+
+/// Per-thread work buffers of the forward-backward pass (emissions, forward variables, inverse
+/// scales), reused across sequences and iterations: a fresh `T x N` allocation per sequence is
+/// a fresh mapping of zeroed pages every iteration.
+#[derive(Default)]
+struct Scratch {
+    b: Vec<f64>,
+    alpha: Vec<f64>,
+    inv_scale: Vec<f64>,
+}
+
+thread_local! {
+    static SCRATCH: std::cell::RefCell<Scratch> = std::cell::RefCell::new(Scratch::default());
+}
+
 /// Scaled forward-backward over one (non-empty, finite) sequence.
 fn e_step_sequence(model: &GaussianHmm, seq: &[[f64; 2]]) -> Stats {
+    SCRATCH.with(|s| {
+        let mut s = s.borrow_mut();
+        let Scratch {
+            b,
+            alpha,
+            inv_scale,
+        } = &mut *s;
+        let n = model.n_states();
+        // Every entry is written before it is read.
+        b.resize(seq.len() * n, 0.0);
+        alpha.resize(seq.len() * n, 0.0);
+        inv_scale.resize(seq.len(), 0.0);
+        forward_backward(model, seq, b, alpha, inv_scale)
+    })
+}
+
+/// [`e_step_sequence`] in the given buffers (`T x N`, `T x N`, `T`).
+fn forward_backward(
+    model: &GaussianHmm,
+    seq: &[[f64; 2]],
+    b: &mut [f64],
+    alpha: &mut [f64],
+    inv_scale: &mut [f64],
+) -> Stats {
     let n = model.n_states();
     let t_len = seq.len();
     let a = model.transitions_row_major();
-    let mut b = vec![0.0; t_len * n];
-    let mut alpha = vec![0.0; t_len * n];
-    let mut scale = vec![0.0; t_len];
     let mut stats = Stats::zeros(n);
+    let mut scale_product = 1.0f64;
+    let mut shift_sum = 0.0;
     // Forward.
     for t in 0..t_len {
         let shift = model.relative_emissions(seq[t], &mut b[t * n..(t + 1) * n]);
@@ -389,17 +430,39 @@ fn e_step_sequence(model: &GaussianHmm, seq: &[[f64; 2]]) -> Stats {
         if t == 0 {
             cur.copy_from_slice(model.pi());
         } else {
-            predict(&done[(t - 1) * n..], a, cur);
+            cur.iter_mut().for_each(|v| *v = 0.0);
+            for (i, &ai) in done[(t - 1) * n..].iter().enumerate() {
+                if ai < NEGLIGIBLE {
+                    continue;
+                }
+                for (cj, &aij) in cur.iter_mut().zip(&a[i * n..(i + 1) * n]) {
+                    *cj += ai * aij;
+                }
+            }
         }
         let mut c = 0.0;
         for (aj, bj) in cur.iter_mut().zip(&b[t * n..(t + 1) * n]) {
             *aj *= bj;
             c += *aj;
         }
-        cur.iter_mut().for_each(|v| *v /= c);
-        scale[t] = c;
-        stats.log_likelihood += c.ln() + shift;
+        let inv_c = 1.0 / c;
+        cur.iter_mut().for_each(|v| *v *= inv_c);
+        inv_scale[t] = inv_c;
+        // ln c_t summed as the log of a running product (one `ln` per many samples). c_t <= 1
+        // (the prediction sums to 1, the relative emissions are at most 1); the product stays
+        // above 1e-300, far from underflow.
+        shift_sum += shift;
+        if c > 1e-100 {
+            scale_product *= c;
+            if scale_product < 1e-200 {
+                stats.log_likelihood += scale_product.ln();
+                scale_product = 1.0;
+            }
+        } else {
+            stats.log_likelihood += c.ln();
+        }
     }
+    stats.log_likelihood += scale_product.ln() + shift_sum;
     // Backward, accumulating gamma and xi as we go.
     let mut beta = vec![1.0; n];
     let mut beta_prev = vec![0.0; n];
@@ -411,44 +474,66 @@ fn e_step_sequence(model: &GaussianHmm, seq: &[[f64; 2]]) -> Stats {
         for i in 0..n {
             g_sum += al[i] * beta[i];
         }
+        let inv_g = 1.0 / g_sum;
         let x = seq[t];
+        let (xx, xy, yy) = (x[0] * x[0], x[0] * x[1], x[1] * x[1]);
         for i in 0..n {
-            let g = al[i] * beta[i] / g_sum;
-            stats.occupancy[i] += g;
-            stats.first_moment[i][0] += g * x[0];
-            stats.first_moment[i][1] += g * x[1];
-            stats.second_moment[i][0] += g * x[0] * x[0];
-            stats.second_moment[i][1] += g * x[0] * x[1];
-            stats.second_moment[i][2] += g * x[1] * x[1];
+            let g = al[i] * beta[i] * inv_g;
             if t == 0 {
                 stats.gamma_first[i] += g;
             }
+            if g < NEGLIGIBLE {
+                continue;
+            }
+            stats.occupancy[i] += g;
+            stats.first_moment[i][0] += g * x[0];
+            stats.first_moment[i][1] += g * x[1];
+            stats.second_moment[i][0] += g * xx;
+            stats.second_moment[i][1] += g * xy;
+            stats.second_moment[i][2] += g * yy;
         }
         if t == 0 {
             break;
         }
         // xi_{t-1}(i, j) = alpha_{t-1}(i) a_ij b_t(j) beta_t(j) / c_t, and beta_{t-1}.
-        let c = scale[t];
+        let inv_c = inv_scale[t];
         let bt = &b[t * n..(t + 1) * n];
+        let mut wb_max = 0.0f64;
         for j in 0..n {
-            wb[j] = bt[j] * beta[j] / c;
+            wb[j] = bt[j] * beta[j] * inv_c;
+            wb_max = wb_max.max(wb[j]);
         }
+        // The states whose backward weight matters (the others are floored emissions).
+        let mut active = [0usize; MAX_STATES];
+        let mut n_active = 0;
+        for (j, &w) in wb.iter().enumerate() {
+            if w >= NEGLIGIBLE * wb_max {
+                active[n_active] = j;
+                n_active += 1;
+            }
+        }
+        let active = &active[..n_active];
         let ap = &alpha[(t - 1) * n..t * n];
         let mut xi_sum = 0.0;
         for i in 0..n {
             let row = &a[i * n..(i + 1) * n];
             let mut acc = 0.0;
-            for j in 0..n {
+            for &j in active {
                 acc += row[j] * wb[j];
             }
             beta_prev[i] = acc;
             xi_sum += ap[i] * acc;
         }
+        let inv_xi = 1.0 / xi_sum;
         for i in 0..n {
+            let w = ap[i] * inv_xi;
+            if w < NEGLIGIBLE {
+                continue;
+            }
             let row = &a[i * n..(i + 1) * n];
-            let w = ap[i] / xi_sum;
-            for j in 0..n {
-                stats.transitions[i * n + j] += w * row[j] * wb[j];
+            let acc = &mut stats.transitions[i * n..(i + 1) * n];
+            for &j in active {
+                acc[j] += w * row[j] * wb[j];
             }
         }
         std::mem::swap(&mut beta, &mut beta_prev);

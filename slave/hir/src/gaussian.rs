@@ -66,6 +66,30 @@ impl Gaussian2 {
         })
     }
 
+    /// Replaces mean and covariance in place when the covariance is finite, symmetric and
+    /// positive definite (it is symmetrised from its upper triangle); returns `false` and leaves
+    /// the density unchanged otherwise. Never allocates (online adaptation).
+    pub(crate) fn try_set(&mut self, mean_n: [f64; 2], covariance_n2: Matrix2<f64>) -> bool {
+        let (a, b, c) = (
+            covariance_n2[(0, 0)],
+            covariance_n2[(0, 1)],
+            covariance_n2[(1, 1)],
+        );
+        let det = a * c - b * b;
+        let finite = mean_n
+            .iter()
+            .chain([a, b, c, det].iter())
+            .all(|v| v.is_finite());
+        if !finite || a <= 0.0 || c <= 0.0 || det <= 0.0 {
+            return false;
+        }
+        self.mean_n = mean_n;
+        self.covariance_n2 = Matrix2::new(a, b, b, c);
+        self.precision = [c / det, -b / det, a / det];
+        self.log_norm = -(2.0 * std::f64::consts::PI).ln() - 0.5 * det.ln();
+        true
+    }
+
     /// Mean force (N).
     pub fn mean_n(&self) -> [f64; 2] {
         self.mean_n

@@ -244,6 +244,34 @@ impl GaussianHmm {
         self
     }
 
+    /// Replaces state `k`'s emission in place (see [`Gaussian2`]'s `try_set`); the sector angle,
+    /// the intention the state stands for, is kept. `false` (nothing changed) for an invalid
+    /// covariance or `k` out of range.
+    pub(crate) fn set_emission(
+        &mut self,
+        k: usize,
+        mean_n: [f64; 2],
+        covariance_n2: nalgebra::Matrix2<f64>,
+    ) -> bool {
+        self.states
+            .get_mut(k)
+            .is_some_and(|s| s.emission.try_set(mean_n, covariance_n2))
+    }
+
+    /// Row `i` of A, mutable (online adaptation keeps it stochastic).
+    pub(crate) fn transition_row_mut(&mut self, i: usize) -> &mut [f64] {
+        let n = self.n_states();
+        &mut self.transitions[i * n..(i + 1) * n]
+    }
+
+    /// Copies pi, A and the emissions of `other` (same state count) without allocating.
+    pub(crate) fn copy_parameters_from(&mut self, other: &GaussianHmm) {
+        debug_assert_eq!(self.n_states(), other.n_states());
+        self.pi.copy_from_slice(&other.pi);
+        self.transitions.copy_from_slice(&other.transitions);
+        self.states.clone_from_slice(&other.states);
+    }
+
     /// Max-shifted emissions: writes `exp(log b_j(x) - m)` (floored) into `out` and returns `m`.
     #[inline]
     pub(crate) fn relative_emissions(&self, x_n: [f64; 2], out: &mut [f64]) -> f64 {
@@ -257,8 +285,15 @@ impl GaussianHmm {
             out.iter_mut().for_each(|o| *o = 1.0);
             return f64::MIN;
         }
+        let ln_floor = EMISSION_FLOOR.ln();
         for o in out.iter_mut() {
-            *o = (*o - m).exp().max(EMISSION_FLOOR);
+            // Below the floor's log the exponential would be floored anyway: skip it.
+            let d = *o - m;
+            *o = if d <= ln_floor {
+                EMISSION_FLOOR
+            } else {
+                d.exp().max(EMISSION_FLOOR)
+            };
         }
         m
     }

@@ -57,6 +57,7 @@
 //! - [`bic`]: the BIC sweep over the number of states (eqs. 10-12).
 //! - [`sectors`]: fan geometry and the state-to-sector ordering.
 //! - [`online`]: the allocation-free per-sample decoder and change detector.
+//! - [`adapt`]: online adaptation of A and B while decoding (Algorithm 1), guarded, with rollback.
 //! - [`metrics`]: the one set of metrics: state and committed-intention accuracy, latency from
 //!   sector entry, false and missed changes, precision and recall.
 //! - [`model_io`]: the model file (TOML or JSON).
@@ -65,6 +66,7 @@
 //! The synthetic operator that generates labelled training data from the same sector model is
 //! the `operator-model` crate's `generator`.
 
+pub mod adapt;
 pub mod baum_welch;
 pub mod bic;
 pub mod csv_io;
@@ -77,6 +79,7 @@ pub mod model_io;
 pub mod online;
 pub mod sectors;
 
+pub use adapt::{AdaptOptions, AdaptStats};
 pub use baum_welch::{train, TrainOptions, TrainResult};
 pub use bic::{select_by_bic, BicRow, BicSelection};
 pub use csv_io::LabelledSequence;

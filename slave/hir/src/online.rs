@@ -37,6 +37,7 @@
 //! `MAX_ABS_FORCE_N`) carry no information about the sector: for them only the time update runs,
 //! the candidate is cleared and no change fires.
 
+use super::adapt::{AdaptOptions, AdaptStats, Adaptation};
 use super::features::{Feature, FeatureOptions, FeaturePipeline};
 use super::hmm::{argmax, predict, GaussianHmm};
 use super::sectors::force_angle_rad;
@@ -76,6 +77,9 @@ pub struct DecoderOptions {
     /// around the boundary of two neighbouring sectors keeps its committed intention; a real
     /// change, which moves to the new sector's centre, passes at the dwell.
     pub boundary_margin_rad: f64,
+    /// Online adaptation of A and B while decoding (paper Algorithm 1; [`super::adapt`]);
+    /// `None`: the model stays as trained.
+    pub adaptation: Option<AdaptOptions>,
 }
 
 impl Default for DecoderOptions {
@@ -88,6 +92,7 @@ impl Default for DecoderOptions {
             max_turn_rate_rad_per_s: f64::INFINITY,
             sample_rate_hz: 50.0,
             boundary_margin_rad: 3f64.to_radians(),
+            adaptation: None,
         }
     }
 }
@@ -135,6 +140,9 @@ impl DecoderOptions {
                 self.sample_rate_hz,
                 "must be finite and > 0",
             );
+        }
+        if let Some(a) = &self.adaptation {
+            a.validate()?;
         }
         Ok(())
     }
@@ -211,6 +219,8 @@ pub struct OnlineDecoder {
     /// Sum over the candidate's samples of their angle from the committed sector's centre
     /// toward the candidate's, rad (angular hysteresis).
     candidate_angle_sum_rad: f64,
+    /// Online adaptation, when [`DecoderOptions::adaptation`] is set.
+    adaptation: Option<Box<Adaptation>>,
 }
 
 impl OnlineDecoder {
@@ -229,6 +239,10 @@ impl OnlineDecoder {
         options.validate()?;
         let pipeline = FeaturePipeline::new(features)?;
         let n = model.n_states();
+        let adaptation = match options.adaptation {
+            Some(a) => Some(Box::new(Adaptation::new(model, a)?)),
+            None => None,
+        };
         let start = match options.start {
             StartDistribution::Uniform => vec![1.0 / n as f64; n],
             StartDistribution::ModelPi => model.pi().to_vec(),
@@ -254,13 +268,18 @@ impl OnlineDecoder {
             candidate: None,
             candidate_count: 0,
             candidate_angle_sum_rad: 0.0,
+            adaptation,
             model: model.clone(),
             options,
         })
     }
 
-    /// Forgets the stream (start of a new sequence); keeps the model and options.
+    /// Forgets the stream (start of a new sequence); keeps the model (as adapted so far) and
+    /// options.
     pub fn reset(&mut self) {
+        if let Some(a) = self.adaptation.as_mut() {
+            a.restart_stream();
+        }
         self.samples = 0;
         self.fresh = true;
         self.pipeline.reset();
@@ -270,9 +289,39 @@ impl OnlineDecoder {
         self.candidate_count = 0;
     }
 
-    /// The model being decoded.
+    /// The model being decoded (as adapted so far, with adaptation on).
     pub fn model(&self) -> &GaussianHmm {
         &self.model
+    }
+
+    /// What the online adaptation has done, `None` with adaptation off.
+    pub fn adaptation_stats(&self) -> Option<AdaptStats> {
+        self.adaptation.as_ref().map(|a| a.stats())
+    }
+
+    /// The adaptation options, `None` with adaptation off.
+    pub fn adaptation_options(&self) -> Option<&AdaptOptions> {
+        self.adaptation.as_ref().map(|a| a.options())
+    }
+
+    /// Returns to the trained model and forgets what the adaptation learned (the stream is
+    /// restarted too). Nothing happens with adaptation off.
+    pub fn reset_adaptation(&mut self) {
+        if let Some(a) = self.adaptation.as_mut() {
+            a.reset(&mut self.model);
+            self.rebuild_log_transitions(u64::MAX);
+            self.reset();
+        }
+    }
+
+    /// Recomputes `log_a_t` for the rows of A in the bit set `rows`.
+    fn rebuild_log_transitions(&mut self, rows: u64) {
+        let n = self.alpha.len();
+        for i in (0..n).filter(|&i| rows & (1 << i) != 0) {
+            for j in 0..n {
+                self.log_a_t[j * n + i] = self.model.transition(i, j).ln();
+            }
+        }
     }
 
     /// Filtered posterior over all states after the last step.
@@ -323,6 +372,9 @@ impl OnlineDecoder {
             Feature::Observed(x) => (true, x),
             Feature::Hold => (false, [0.0; 2]),
             Feature::Released => {
+                if let Some(a) = self.adaptation.as_mut() {
+                    a.restart_stream();
+                }
                 self.committed = None;
                 self.candidate = None;
                 self.candidate_count = 0;
@@ -342,9 +394,11 @@ impl OnlineDecoder {
         } else {
             0.0
         };
+        let mut log_shift = 0.0;
         if observed {
-            self.model
-                .relative_log_emissions(x, &mut self.log_emissions, &mut self.emissions);
+            log_shift =
+                self.model
+                    .relative_log_emissions(x, &mut self.log_emissions, &mut self.emissions);
         } else {
             self.emissions.iter_mut().for_each(|e| *e = 1.0);
             self.log_emissions.iter_mut().for_each(|e| *e = 0.0);
@@ -367,6 +421,11 @@ impl OnlineDecoder {
             c += *s;
         }
         let inv_c = 1.0 / c;
+        if let Some(a) = self.adaptation.as_mut() {
+            if observed && !first {
+                a.add_two_slice(&self.model, &self.alpha, &self.emissions, inv_c);
+            }
+        }
         for (a, s) in self.alpha.iter_mut().zip(&self.scratch) {
             *a = s * inv_c;
         }
@@ -397,6 +456,9 @@ impl OnlineDecoder {
         let posterior = self.alpha[state];
         let turning = turn_rate > self.options.max_turn_rate_rad_per_s;
         let change = self.detect(observed && !turning, state, posterior, angle_rad);
+        if self.adaptation.is_some() {
+            self.adapt(observed, x, angle_rad, c.ln() + log_shift, state);
+        }
         self.samples += 1;
         DecodeStep {
             state,
@@ -409,15 +471,45 @@ impl OnlineDecoder {
         }
     }
 
+    /// One sample of online adaptation after the detector ran: score (rollback check), the
+    /// emission at the lag (labelled by the online Viterbi state `state`), the transitions at
+    /// their refresh.
+    fn adapt(
+        &mut self,
+        observed: bool,
+        x: [f64; 2],
+        angle_rad: f64,
+        ln_predictive: f64,
+        state: usize,
+    ) {
+        let Some(a) = self.adaptation.as_mut() else {
+            return;
+        };
+        if !observed {
+            a.skip(&self.start_p);
+            return;
+        }
+        let rolled_back = a.score(&mut self.model, &self.start_p, x, ln_predictive);
+        a.push_observed(&mut self.model, x, angle_rad, state);
+        let rows = a.refresh_transitions(&mut self.model);
+        self.rebuild_log_transitions(if rolled_back { u64::MAX } else { rows });
+    }
+
     /// Signed angle of `angle_rad` from the committed sector's centre toward the candidate
     /// `state`'s, and the angle it must reach on average (midpoint + margin); `None` without a
     /// committed intention or without a margin.
     fn toward_candidate(&self, state: usize, angle_rad: f64) -> Option<(f64, f64)> {
         let margin = self.options.boundary_margin_rad;
         let c = self.committed.filter(|_| margin > 0.0)?;
+        // The directions of the emission means: the sector centres as trained, the operator's
+        // own directions once adaptation has moved them.
         let states = self.model.states();
-        let gap = wrap_pi(states[state].sector_angle_rad - states[c].sector_angle_rad);
-        let toward = wrap_pi(angle_rad - states[c].sector_angle_rad) * gap.signum();
+        let (to, from) = (
+            force_angle_rad(states[state].emission.mean_n()),
+            force_angle_rad(states[c].emission.mean_n()),
+        );
+        let gap = wrap_pi(to - from);
+        let toward = wrap_pi(angle_rad - from) * gap.signum();
         Some((toward, 0.5 * gap.abs() + margin))
     }
 
@@ -566,5 +658,55 @@ mod tests {
             }
         )
         .is_err());
+    }
+}
+
+#[cfg(test)]
+mod adaptation_tests {
+    use super::*;
+    use crate::sectors::force_angle_rad;
+
+    fn push(deg: f64) -> (f64, f64) {
+        let a = deg.to_radians();
+        (12.0 * a.cos(), 12.0 * a.sin())
+    }
+
+    /// A steady push 3 degrees left of a sector's trained direction moves that state's mean
+    /// towards it, and only that state's.
+    #[test]
+    fn a_steady_biased_push_moves_its_state_towards_it() {
+        let model = GaussianHmm::shipped().unwrap();
+        let k = 3;
+        let trained_deg = force_angle_rad(model.states()[k].emission.mean_n()).to_degrees();
+        let target = trained_deg + 3.0;
+        let mut d = OnlineDecoder::new(
+            &model,
+            DecoderOptions {
+                adaptation: Some(AdaptOptions::default()),
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        for t in 0..2000 {
+            // A deterministic +-1 degree wobble.
+            let (f1, f2) = push(target + ((t % 7) as f64 - 3.0) / 3.0);
+            d.step(f1, f2);
+        }
+        assert_eq!(d.intention(), Some(k));
+        let adapted = d.model();
+        let now = force_angle_rad(adapted.states()[k].emission.mean_n()).to_degrees();
+        assert!(
+            (now - target).abs() < 0.5,
+            "state {k}: {trained_deg:.2} -> {now:.2}, operator {target:.2}"
+        );
+        for j in (0..model.n_states()).filter(|&j| j != k) {
+            assert_eq!(
+                adapted.states()[j],
+                model.states()[j],
+                "state {j} untouched"
+            );
+        }
+        let st = d.adaptation_stats().unwrap();
+        assert!(st.emission_updates > 1900, "{st:?}");
     }
 }

@@ -326,11 +326,23 @@ impl SubmittedChange {
 }
 
 impl Session {
-    /// A session at `start_ns` with the HMM `model` (decoder options default). Checks the
-    /// parameters and the model first.
+    /// What the online adaptation of the intention model has done (`None`: adaptation off,
+    /// `SessionParams::intent.adaptation`).
+    pub fn intention_adaptation(&self) -> Option<hir::AdaptStats> {
+        self.decoder.adaptation_stats()
+    }
+
+    /// A session at `start_ns` with the HMM `model` (decoder options default, online adaptation
+    /// as `p.intent.adaptation` says). Checks the parameters and the model first.
     pub fn new(p: SessionParams, model: &GaussianHmm, start_ns: u64) -> Result<Self, SessionError> {
         p.validate()?;
-        let decoder = OnlineDecoder::new(model, DecoderOptions::default())?;
+        let decoder = OnlineDecoder::new(
+            model,
+            DecoderOptions {
+                adaptation: p.intent.adaptation,
+                ..DecoderOptions::default()
+            },
+        )?;
         let states = model.states();
         let model_magnitude_n = if states.is_empty() {
             0.0

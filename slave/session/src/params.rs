@@ -86,6 +86,9 @@ pub struct IntentParams {
     /// past it and turn back (case 3 at 300 ms each way: a 46.9 s splice). Without middle goals
     /// ahead the beyond-goal rule applies instead (`IntentionAction::BeyondGoal`).
     pub reach_to_next_middle_goal: bool,
+    /// Online adaptation of the HMM (paper Algorithm 1; `[intention] adapt` of the run
+    /// configuration); `None` (the default): the model stays as trained.
+    pub adaptation: Option<hir::AdaptOptions>,
 }
 
 /// Default floor of eq. 18's dt, s ([`IntentParams::min_intent_dt_s`]).
@@ -110,6 +113,7 @@ impl Default for IntentParams {
             middle_goal_pass_radius_m: 1.0,
             withdraw_within_s: 0.5,
             reach_to_next_middle_goal: true,
+            adaptation: None,
         }
     }
 }

@@ -178,6 +178,7 @@ pub fn setup_case(o: &SetupOptions) -> Result<CaseSetup, SetupError> {
                         d.min_intent_dt_s,
                     )
                 }),
+                adaptation: config.intention.adapt.then(hir::AdaptOptions::default),
                 ..d
             }
         },

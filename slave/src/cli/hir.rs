@@ -268,6 +268,19 @@ pub struct DecodeArgs {
     /// Angular hysteresis between neighbouring sectors (deg; 0: off).
     #[arg(long, default_value_t = DecoderOptions::default().boundary_margin_rad.to_degrees())]
     pub boundary_margin_deg: f64,
+    /// Adapt A and B online while decoding (paper Algorithm 1; `hir::adapt`); the adaptation
+    /// carries over from one sequence to the next, as over one operator's session.
+    #[arg(long)]
+    pub adapt: bool,
+    /// With `--adapt`: weight of the trained model per state, samples.
+    #[arg(long, default_value_t = hir::AdaptOptions::default().prior_samples)]
+    pub adapt_prior_samples: f64,
+    /// With `--adapt`: memory of a state, samples (exponential forgetting beyond it).
+    #[arg(long, default_value_t = hir::AdaptOptions::default().memory_samples)]
+    pub adapt_memory_samples: f64,
+    /// With `--adapt`: leave A as trained (adapt the emissions B only).
+    #[arg(long)]
+    pub adapt_emissions_only: bool,
     /// Matching window: a change detected later than this after sector entry is a false change (s).
     #[arg(long, default_value_t = MetricOptions::default().max_latency_s)]
     pub max_latency_s: f64,
@@ -491,6 +504,12 @@ fn run_decode(a: DecodeArgs) -> anyhow::Result<()> {
             .map_or(defaults.max_turn_rate_rad_per_s, f64::to_radians),
         sample_rate_hz: rate_hz,
         boundary_margin_rad: a.boundary_margin_deg.to_radians(),
+        adaptation: a.adapt.then(|| hir::AdaptOptions {
+            prior_samples: a.adapt_prior_samples,
+            memory_samples: a.adapt_memory_samples,
+            update_transitions: !a.adapt_emissions_only,
+            ..Default::default()
+        }),
     };
     let mut features = *model.features();
     if let Some(d) = a.deadband_n {
@@ -516,6 +535,17 @@ fn run_decode(a: DecodeArgs) -> anyhow::Result<()> {
         decoded.push(d);
     }
     write_decoded_csv(&a.out, &rows)?;
+    if let Some(st) = decoder.adaptation_stats() {
+        println!(
+            "adaptation: {} emission updates, {} updates of A, {} checks, {} rollbacks, last window gain {:.4} nats/sample, largest mean shift {:.3} N",
+            st.emission_updates,
+            st.transition_updates,
+            st.checks,
+            st.rollbacks,
+            st.last_gain_nats_per_sample,
+            st.max_mean_shift_n
+        );
+    }
     let n_events: usize = decoded.iter().map(|d| d.events.len()).sum();
     println!(
         "decoded {} sequences, {} samples with a {}-state model ({:?} features, deadband {} N, press {} N); {n_events} change events; written to {}",
