@@ -67,6 +67,7 @@ impl Wired {
         setup.session.vehicle = config.vehicle;
         setup.session.dt_s = 1.0 / config.rates.slave_hz;
         setup.session.command_timeout_ns = config.command_timeout_ns();
+        setup.session.intent.adaptation = config.intention.adapt.then(hir::AdaptOptions::default);
         // The deadline follows the splice's geometry (see `session`): the time until the
         // earliest junction minus this margin.
         setup.session.think.deadline_margin_s = Some(THINK_DEADLINE_MARGIN_S);

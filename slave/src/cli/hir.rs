@@ -28,7 +28,7 @@ use clap::{Parser, Subcommand};
 use hir::baum_welch::TrainOptions;
 use hir::bic::{select_by_bic, BicSelection};
 use hir::csv_io::{
-    read_force_csv, write_decoded_csv, write_force_csv, DecodedRow, RecordedSequence,
+    write_decoded_csv, write_force_csv, DecodedRow, RecordedSequence,
 };
 use hir::features::{FeatureKind, FeatureOptions, FeaturePipeline};
 use hir::metrics::{evaluate, DecodeMetrics, MetricOptions, ScoredSequence};
@@ -175,9 +175,10 @@ fn run_generate(a: GenerateArgs) -> anyhow::Result<()> {
 /// Options of `hir train`.
 #[derive(Debug, Parser)]
 pub struct TrainArgs {
-    /// Input CSV (`seq_id,t_s,f1_n,f2_n[,label]`).
-    #[arg(long)]
-    pub data: PathBuf,
+    /// Input: a force CSV (`seq_id,t_s,f1_n,f2_n[,label]`) or a session recording (`.mcap`: the
+    /// operator commands the slave used); repeat for several files.
+    #[arg(long, required = true)]
+    pub data: Vec<PathBuf>,
     /// State counts to try: `A..B` (inclusive), `A..=B` or a single number.
     #[arg(long, default_value = "2..12", value_parser = parse_state_range)]
     pub states: StateRange,
@@ -241,7 +242,8 @@ pub struct DecodeArgs {
     /// Model file written by `hir train`.
     #[arg(long)]
     pub model: PathBuf,
-    /// Input CSV (`seq_id,t_s,f1_n,f2_n[,label]`).
+    /// Input: a force CSV (`seq_id,t_s,f1_n,f2_n[,label]`) or a session recording (`.mcap`;
+    /// scored when it has the simulation's intention truth).
     #[arg(long)]
     pub data: PathBuf,
     /// Output CSV (`seq_id,t_s,state,sector_deg,posterior,change`).
@@ -341,14 +343,24 @@ fn observations(
 }
 
 fn run_train(a: TrainArgs) -> anyhow::Result<()> {
-    let data = read_force_csv(&a.data)?;
-    if data.is_empty() {
-        bail!("{}: no data rows", a.data.display());
+    let mut data = Vec::new();
+    for path in &a.data {
+        let seqs = super::hir_data::read_force_data(path)?;
+        if seqs.is_empty() {
+            bail!("{}: no data rows", path.display());
+        }
+        data.extend(seqs);
     }
+    let files = a
+        .data
+        .iter()
+        .map(|p| p.display().to_string())
+        .collect::<Vec<_>>()
+        .join(", ");
     let features = a.features.options();
     let seqs = observations(&data, features)?;
     if seqs.is_empty() {
-        bail!("{}: no pushes in the data", a.data.display());
+        bail!("{files}: no pushes in the data");
     }
     let options = TrainOptions {
         max_iterations: a.max_iterations,
@@ -395,7 +407,7 @@ fn run_train(a: TrainArgs) -> anyhow::Result<()> {
          Training data: {} ({} sequences, {} push runs, {n_samples} observed samples, {:?} features); log-likelihood {:.3}.",
         sel.best_n_states,
         command,
-        a.data.display(),
+        files,
         data.len(),
         seqs.len(),
         features.kind,
@@ -487,7 +499,7 @@ fn sample_rate_hz(data: &[RecordedSequence]) -> f64 {
 
 fn run_decode(a: DecodeArgs) -> anyhow::Result<()> {
     let model = GaussianHmm::load(&a.model)?;
-    let data = read_force_csv(&a.data)?;
+    let data = super::hir_data::read_force_data(&a.data)?;
     let rate_hz = sample_rate_hz(&data);
     let defaults = DecoderOptions::default();
     let options = DecoderOptions {
@@ -739,6 +751,116 @@ mod tests {
             decoded.lines().skip(1).any(|l| l.ends_with(",1")),
             "some change events"
         );
+    }
+
+    /// A session recording as the slave writes it (meta, the operator commands it used, and the
+    /// simulation's intention truth), trained on and decoded like a CSV.
+    #[test]
+    fn train_and_decode_from_a_session_recording() {
+        use shared::record::{IntentionTruthRec, OperatorCommandRec, Record, SessionMeta};
+        use shared::scenario::{Bounds, Pose};
+        let dir = tempfile::tempdir().unwrap();
+        let rec_path = dir.path().join("run.mcap");
+        let human = operator_model::generator::HumanOptions {
+            n_sequences: 2,
+            samples_per_sequence: 1500,
+            ..Default::default()
+        };
+        let seqs = operator_model::generator::generate_human(&human, 5).unwrap();
+        let mut w = hsc_record::McapRecorder::create(&rec_path).unwrap();
+        let pose = Pose {
+            x: 0.0,
+            y: 0.0,
+            theta: 0.0,
+        };
+        let meta = SessionMeta {
+            writer: "sim".into(),
+            case_id: 1,
+            seed: 5,
+            delay_fwd_ms: 0.0,
+            delay_back_ms: 0.0,
+            rate_hz: 50.0,
+            vehicle: shared::vehicle::VehicleParams::default(),
+            bounds: Bounds {
+                x_min: -25.0,
+                x_max: 25.0,
+                y_min: -25.0,
+                y_max: 25.0,
+            },
+            start: pose,
+            goal: pose,
+            middle_goals: vec![],
+            obstacles: vec![],
+            revealed_at_t0: vec![],
+            t0_s: None,
+        };
+        w.write(0, &Record::Meta(Box::new(meta))).unwrap();
+        // The two sequences back to back, 100 sequence numbers apart (an outage).
+        for (k, s) in seqs.iter().enumerate() {
+            for (t, (f, l)) in s.forces_n.iter().zip(&s.labels).enumerate() {
+                let seq = (k * 1600 + t) as u64;
+                let t_s = seq as f64 * 0.02;
+                let ns = seq * 20_000_000;
+                w.write(
+                    ns,
+                    &Record::IntentionTruth(IntentionTruthRec {
+                        t_s,
+                        stamp_ns: ns,
+                        seq,
+                        sector: if *l == hir::sectors::NO_INTENTION {
+                            shared::messages::INTENTION_NONE
+                        } else {
+                            *l as u32
+                        },
+                    }),
+                )
+                .unwrap();
+                w.write(
+                    ns,
+                    &Record::Operator(OperatorCommandRec {
+                        t_s,
+                        seq,
+                        f1_n: f[0],
+                        f2_n: f[1],
+                        ..OperatorCommandRec::default()
+                    }),
+                )
+                .unwrap();
+            }
+        }
+        w.finish().unwrap();
+        let read = super::super::hir_data::read_force_data(&rec_path).unwrap();
+        assert_eq!(read.len(), 2);
+        assert_eq!(read[1].forces_n, seqs[1].forces_n);
+        assert_eq!(read[1].labels.as_ref(), Some(&seqs[1].labels));
+        let p = |n: &str| dir.path().join(n).to_string_lossy().into_owned();
+        let (model, out) = (p("model.toml"), p("decoded.csv"));
+        let data = rec_path.to_string_lossy().into_owned();
+        run_cli(&[
+            "train",
+            "--data",
+            &data,
+            "--states",
+            "8",
+            "--restarts",
+            "1",
+            "--out",
+            &model,
+        ])
+        .unwrap();
+        let m = GaussianHmm::load(&model).unwrap();
+        assert_eq!(m.n_states(), 8);
+        let header = std::fs::read_to_string(&model).unwrap();
+        assert!(header.contains("run.mcap (2 sequences"), "{header}");
+        run_cli(&["decode", "--model", &model, "--data", &data, "--out", &out]).unwrap();
+        assert_eq!(std::fs::read_to_string(&out).unwrap().lines().count(), 3001);
+        // A recording without operator commands is refused, naming the file.
+        let empty = dir.path().join("empty.mcap");
+        let mut w = hsc_record::McapRecorder::create(&empty).unwrap();
+        w.finish().unwrap();
+        let e = run_cli(&["train", "--data", &empty.to_string_lossy(), "--out", &model])
+            .unwrap_err();
+        assert!(format!("{e:#}").contains("empty.mcap"), "{e:#}");
     }
 
     #[test]

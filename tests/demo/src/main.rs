@@ -52,6 +52,10 @@ struct Args {
     /// HMM model file (default: the built-in copy of models/hir_default.toml).
     #[arg(long)]
     hir_model: Option<PathBuf>,
+    /// Adapt the intention model online while the operator drives (`[intention] adapt = true`;
+    /// process mode: in a configuration file the slave reads).
+    #[arg(long)]
+    adapt_intention: bool,
     /// Parent folder of the run folders.
     #[arg(long, default_value = "runs")]
     runs_dir: PathBuf,
@@ -305,7 +309,7 @@ fn run_one(
                 None => "cannot load the shipped HMM model".into(),
             }
         })?;
-    let setup = setup_case(&SetupOptions {
+    let mut setup = setup_case(&SetupOptions {
         scenario: args.scenario.clone(),
         case_id: spec.case,
         seed: spec.seed,
@@ -314,6 +318,10 @@ fn run_one(
         reveal: None,
         writer: if args.sim { "sim" } else { "slave" }.into(),
     })?;
+    if args.adapt_intention {
+        setup.config.intention.adapt = true;
+        setup.session.intent.adaptation = Some(hir::AdaptOptions::default());
+    }
     let dir = run_folder(args, spec, batch)?;
     if !args.sim {
         return run_processes(args, spec, build, batch, &setup, &model, &dir);
@@ -456,6 +464,14 @@ fn run_processes(
         (a, args.session_s.unwrap_or(default_s))
     };
     let recording = dir.join("recording.mcap");
+    let slave_config = if setup.config.intention.adapt {
+        let path = dir.join("slave-config.toml");
+        std::fs::write(&path, "[intention]\nadapt = true\n")
+            .with_context(|| format!("writing {}", path.display()))?;
+        Some(path)
+    } else {
+        None
+    };
     let mut slave = Command::new(bins.join("slave"))
         .args(["--scenario"])
         .arg(&scenario)
@@ -470,6 +486,7 @@ fn run_processes(
         ])
         .arg("--summary-json")
         .arg(dir.join("slave.json"))
+        .args(slave_config.iter().flat_map(|c| [std::ffi::OsStr::new("--config"), c.as_os_str()]))
         .args(
             args.hir_model
                 .iter()
