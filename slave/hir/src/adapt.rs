@@ -204,7 +204,7 @@ impl AdaptOptions {
 
 /// What the adaptation has done since the decoder was built (or since
 /// [`super::OnlineDecoder::reset_adaptation`]).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
 pub struct AdaptStats {
     /// Samples that updated an emission.
     pub emission_updates: u64,

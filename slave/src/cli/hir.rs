@@ -27,9 +27,7 @@ use anyhow::{bail, Context};
 use clap::{Parser, Subcommand};
 use hir::baum_welch::TrainOptions;
 use hir::bic::{select_by_bic, BicSelection};
-use hir::csv_io::{
-    write_decoded_csv, write_force_csv, DecodedRow, RecordedSequence,
-};
+use hir::csv_io::{write_decoded_csv, write_force_csv, DecodedRow, RecordedSequence};
 use hir::features::{FeatureKind, FeatureOptions, FeaturePipeline};
 use hir::metrics::{evaluate, DecodeMetrics, MetricOptions, ScoredSequence};
 use hir::online::{DecodedSequence, DecoderOptions, OnlineDecoder, StartDistribution};
@@ -858,8 +856,8 @@ mod tests {
         let empty = dir.path().join("empty.mcap");
         let mut w = hsc_record::McapRecorder::create(&empty).unwrap();
         w.finish().unwrap();
-        let e = run_cli(&["train", "--data", &empty.to_string_lossy(), "--out", &model])
-            .unwrap_err();
+        let e =
+            run_cli(&["train", "--data", &empty.to_string_lossy(), "--out", &model]).unwrap_err();
         assert!(format!("{e:#}").contains("empty.mcap"), "{e:#}");
     }
 

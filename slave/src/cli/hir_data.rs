@@ -127,7 +127,11 @@ mod tests {
         let s = sequences_of_commands(&commands, &truth);
         assert_eq!(s.len(), 2);
         assert_eq!(s[0].forces_n.len(), 13);
-        assert_eq!(s[0].forces_n[9], [9.0, 0.5], "the first use of seq 9 is kept");
+        assert_eq!(
+            s[0].forces_n[9],
+            [9.0, 0.5],
+            "the first use of seq 9 is kept"
+        );
         assert_eq!(s[0].t_s[0], 0.0);
         assert!((s[0].t_s[12] - 0.30).abs() < 1e-9);
         let labels = s[0].labels.as_ref().expect("truth covers 0..16");

@@ -120,6 +120,9 @@ pub struct SlaveSummary {
     pub link: Option<crate::link::LinkSummary>,
     /// Session counters (`--session` mode, once the first command started it).
     pub session: Option<SessionStats>,
+    /// What the online adaptation of the intention model did (`[intention] adapt = true`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub intention_adaptation: Option<hir::AdaptStats>,
     /// The effective configuration.
     pub config: Config,
 }
@@ -295,6 +298,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 
     let session = wired.as_ref().and_then(|w| w.session());
     let session_stats = session.map(|s| s.stats());
+    let intention_adaptation = session.and_then(|s| s.intention_adaptation());
     let s = *session.map_or(core.state(), |s| s.state());
     let cycles = core.stats().cycles + session_stats.map_or(0, |s| s.cycles);
     let distance_m = core.stats().distance_m + session_stats.map_or(0.0, |s| s.distance_m);
@@ -333,6 +337,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         core: core.stats(),
         link: link.summary(clock.now_ns()),
         session: session_stats,
+        intention_adaptation,
         config,
     };
     if let Some(path) = &args.common.summary_json {

@@ -486,7 +486,11 @@ fn run_processes(
         ])
         .arg("--summary-json")
         .arg(dir.join("slave.json"))
-        .args(slave_config.iter().flat_map(|c| [std::ffi::OsStr::new("--config"), c.as_os_str()]))
+        .args(
+            slave_config
+                .iter()
+                .flat_map(|c| [std::ffi::OsStr::new("--config"), c.as_os_str()]),
+        )
         .args(
             args.hir_model
                 .iter()
