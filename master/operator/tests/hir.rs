@@ -408,13 +408,7 @@ mod online {
         let scored: Vec<ScoredSequence<'_>> = data
             .iter()
             .zip(&decoded)
-            .map(|(s, x)| ScoredSequence {
-                labels: &s.labels,
-                forces_n: &s.forces_n,
-                decoded: &x.states,
-                committed: &x.committed,
-                events: &x.events,
-            })
+            .map(|(s, x)| ScoredSequence::of(&s.labels, &s.forces_n, x))
             .collect();
         let m = evaluate(&scored, &MetricOptions::default());
         assert!(m.state_accuracy >= 0.97, "{m:?}");
@@ -518,13 +512,7 @@ mod adaptation {
         let scored: Vec<ScoredSequence<'_>> = data
             .iter()
             .zip(&decoded)
-            .map(|(s, x)| ScoredSequence {
-                labels: &s.labels,
-                forces_n: &s.forces_n,
-                decoded: &x.states,
-                committed: &x.committed,
-                events: &x.events,
-            })
+            .map(|(s, x)| ScoredSequence::of(&s.labels, &s.forces_n, x))
             .collect();
         (
             evaluate(&scored, &MetricOptions::default()),

@@ -360,8 +360,14 @@ impl Adaptation {
     /// A sample the pipeline does not observe (held inside the deadband): the reference filter
     /// runs its time update only, as the decoder's does.
     pub(crate) fn skip(&mut self, start_p: &[f64]) {
+        self.ref_predict(start_p);
+        self.ref_alpha.copy_from_slice(&self.ref_scratch);
+    }
+
+    /// The reference filter's time update into `ref_scratch` (`start_p` on a fresh stream).
+    fn ref_predict(&mut self, start_p: &[f64]) {
         if self.ref_fresh {
-            self.ref_alpha.copy_from_slice(start_p);
+            self.ref_scratch.copy_from_slice(start_p);
             self.ref_fresh = false;
         } else {
             predict(
@@ -369,7 +375,6 @@ impl Adaptation {
                 self.accepted.transitions_row_major(),
                 &mut self.ref_scratch,
             );
-            self.ref_alpha.copy_from_slice(&self.ref_scratch);
         }
     }
 
@@ -438,16 +443,7 @@ impl Adaptation {
         ll_adapted: f64,
     ) -> bool {
         let m = self.accepted.relative_emissions(x, &mut self.ref_emissions);
-        if self.ref_fresh {
-            self.ref_scratch.copy_from_slice(start_p);
-            self.ref_fresh = false;
-        } else {
-            predict(
-                &self.ref_alpha,
-                self.accepted.transitions_row_major(),
-                &mut self.ref_scratch,
-            );
-        }
+        self.ref_predict(start_p);
         let mut c = 0.0;
         for (s, e) in self.ref_scratch.iter_mut().zip(&self.ref_emissions) {
             *s *= e;

@@ -40,6 +40,24 @@ pub struct ScoredSequence<'a> {
     pub events: &'a [(usize, usize)],
 }
 
+impl<'a> ScoredSequence<'a> {
+    /// The scorer's view of a sequence decoded by
+    /// [`super::online::OnlineDecoder::decode_sequence`], against its `labels`.
+    pub fn of(
+        labels: &'a [usize],
+        forces_n: &'a [[f64; 2]],
+        decoded: &'a super::online::DecodedSequence,
+    ) -> Self {
+        Self {
+            labels,
+            forces_n,
+            decoded: &decoded.states,
+            committed: &decoded.committed,
+            events: &decoded.events,
+        }
+    }
+}
+
 /// How to score.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MetricOptions {

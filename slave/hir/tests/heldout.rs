@@ -28,13 +28,7 @@ fn shipped_model_on_the_frozen_human_like_fixture() {
     let scored: Vec<ScoredSequence<'_>> = data
         .iter()
         .zip(&decoded)
-        .map(|(s, x)| ScoredSequence {
-            labels: s.labels.as_deref().unwrap_or(&[]),
-            forces_n: &s.forces_n,
-            decoded: &x.states,
-            committed: &x.committed,
-            events: &x.events,
-        })
+        .map(|(s, x)| ScoredSequence::of(s.labels.as_deref().unwrap_or(&[]), &s.forces_n, x))
         .collect();
     let m = evaluate(&scored, &MetricOptions::default());
     assert_eq!(m.samples, 30_000);

@@ -571,13 +571,7 @@ fn run_decode(a: DecodeArgs) -> anyhow::Result<()> {
         let scored: Vec<ScoredSequence<'_>> = data
             .iter()
             .zip(&decoded)
-            .map(|(s, d)| ScoredSequence {
-                labels: s.labels.as_deref().unwrap_or(&[]),
-                forces_n: &s.forces_n,
-                decoded: &d.states,
-                committed: &d.committed,
-                events: &d.events,
-            })
+            .map(|(s, d)| ScoredSequence::of(s.labels.as_deref().unwrap_or(&[]), &s.forces_n, d))
             .collect();
         let max_label = data
             .iter()
