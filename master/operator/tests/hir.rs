@@ -390,7 +390,7 @@ mod online {
     }
     #[test]
     fn jump_preset_keeps_its_numbers_on_held_out_data() {
-        use hir::metrics::{evaluate, MetricOptions, ScoredSequence};
+        use hir::metrics::{decode_and_evaluate, MetricOptions};
         // The generating model of the jump preset, raw features: the model-class reference.
         let model = true_model(&GeneratorOptions::default()).unwrap();
         let o = GeneratorOptions::default();
@@ -401,16 +401,10 @@ mod online {
             ..Default::default()
         };
         let mut d = OnlineDecoder::new(&model, options).unwrap();
-        let decoded: Vec<_> = data
+        let sequences = data
             .iter()
-            .map(|s| d.decode_sequence(&s.forces_n))
-            .collect();
-        let scored: Vec<ScoredSequence<'_>> = data
-            .iter()
-            .zip(&decoded)
-            .map(|(s, x)| ScoredSequence::of(&s.labels, &s.forces_n, x))
-            .collect();
-        let m = evaluate(&scored, &MetricOptions::default());
+            .map(|s| (s.labels.as_slice(), s.forces_n.as_slice()));
+        let m = decode_and_evaluate(&mut d, sequences, &MetricOptions::default());
         assert!(m.state_accuracy >= 0.97, "{m:?}");
         assert!(m.p90_latency_s.unwrap() <= 0.12, "{m:?}");
         assert!(m.false_changes_per_min <= 0.5, "{m:?}");
@@ -466,7 +460,7 @@ mod adaptation {
     //! more (what the magnitude-invariant direction feature cannot absorb), and does not harm an
     //! operator the model already fits. Seeds 7001.. are used here only.
 
-    use hir::metrics::{evaluate, DecodeMetrics, MetricOptions, ScoredSequence};
+    use hir::metrics::{decode_and_evaluate, DecodeMetrics, MetricOptions};
     use hir::{AdaptOptions, DecoderOptions, GaussianHmm, LabelledSequence, OnlineDecoder};
     use operator_model::generator::{generate_human, HumanOptions};
     use operator_model::hand::HandParams;
@@ -505,17 +499,11 @@ mod adaptation {
             },
         )
         .unwrap();
-        let decoded: Vec<_> = data
+        let sequences = data
             .iter()
-            .map(|s| d.decode_sequence(&s.forces_n))
-            .collect();
-        let scored: Vec<ScoredSequence<'_>> = data
-            .iter()
-            .zip(&decoded)
-            .map(|(s, x)| ScoredSequence::of(&s.labels, &s.forces_n, x))
-            .collect();
+            .map(|s| (s.labels.as_slice(), s.forces_n.as_slice()));
         (
-            evaluate(&scored, &MetricOptions::default()),
+            decode_and_evaluate(&mut d, sequences, &MetricOptions::default()),
             d.model().clone(),
         )
     }

@@ -52,6 +52,7 @@
 use nalgebra::Matrix2;
 
 use super::hmm::{predict, GaussianHmm};
+use super::online::wrap_pi;
 use super::sectors::force_angle_rad;
 use super::HirError;
 
@@ -217,7 +218,8 @@ pub struct AdaptStats {
     /// Prequential log-likelihood gain of the adapted over the accepted model in the last
     /// check window, nats per sample.
     pub last_gain_nats_per_sample: f64,
-    /// Largest distance of an adapted mean from its trained mean now, N.
+    /// Largest distance an adapted mean has reached from its trained mean since the adaptation
+    /// started or the last rollback (a rollback restarts it at the restored model's), N.
     pub max_mean_shift_n: f64,
 }
 
@@ -277,28 +279,31 @@ impl Adaptation {
         options.validate()?;
         let n = model.n_states();
         let means: Vec<[f64; 2]> = model.states().iter().map(|s| s.emission.mean_n()).collect();
+        let angles: Vec<f64> = means.iter().map(|m| force_angle_rad(*m)).collect();
+        // The smallest `dist(k, j)` over the other states `j` (infinite for a single state).
+        let nearest = |k: usize, dist: &dyn Fn(usize) -> f64| {
+            (0..n)
+                .filter(|&j| j != k)
+                .map(dist)
+                .fold(f64::INFINITY, f64::min)
+        };
         let max_shift_n = (0..n)
             .map(|k| {
-                let nearest = (0..n)
-                    .filter(|&j| j != k)
-                    .map(|j| (means[j][0] - means[k][0]).hypot(means[j][1] - means[k][1]))
-                    .fold(f64::INFINITY, f64::min);
-                if nearest.is_finite() {
-                    0.5 * nearest * options.max_mean_shift_fraction
+                let d = nearest(k, &|j| {
+                    (means[j][0] - means[k][0]).hypot(means[j][1] - means[k][1])
+                });
+                if d.is_finite() {
+                    0.5 * d * options.max_mean_shift_fraction
                 } else {
                     0.0
                 }
             })
             .collect();
-        let angles: Vec<f64> = means.iter().map(|m| force_angle_rad(*m)).collect();
         let gate_rad = (0..n)
             .map(|k| {
-                let nearest = (0..n)
-                    .filter(|&j| j != k)
-                    .map(|j| wrap_pi(angles[j] - angles[k]).abs())
-                    .fold(f64::INFINITY, f64::min);
-                if nearest.is_finite() {
-                    nearest * options.gate_fraction
+                let d = nearest(k, &|j| wrap_pi(angles[j] - angles[k]).abs());
+                if d.is_finite() {
+                    d * options.gate_fraction
                 } else {
                     std::f64::consts::PI
                 }
@@ -340,10 +345,6 @@ impl Adaptation {
             ring_len: 0,
             stats: AdaptStats::default(),
         })
-    }
-
-    pub(crate) fn options(&self) -> &AdaptOptions {
-        &self.options
     }
 
     pub(crate) fn stats(&self) -> AdaptStats {
@@ -626,13 +627,8 @@ impl Adaptation {
     }
 }
 
-/// `a` wrapped into `[-pi, pi)`.
-fn wrap_pi(a: f64) -> f64 {
-    (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
-}
-
 /// The difference `d` of two angles in `[-pi, pi)` wrapped into `[-pi, pi)` (one step is
-/// enough; cheaper than [`wrap_pi`] in the per-sample window scan).
+/// enough; cheaper than `wrap_pi`'s remainder in the per-sample window scan).
 #[inline]
 fn wrap_once(d: f64) -> f64 {
     use std::f64::consts::{PI, TAU};

@@ -31,7 +31,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
-use super::hmm::{check_sequence, GaussianHmm, TrainingInfo, MAX_STATES};
+use super::hmm::{check_sequence, predict, GaussianHmm, TrainingInfo, MAX_STATES, NEGLIGIBLE};
 use super::sectors::{
     force_angle_rad, force_magnitude_n, sector_centre_rad, sector_of_angle,
     DEFAULT_FAN_HALF_ANGLE_RAD,
@@ -372,10 +372,6 @@ fn e_step(model: &GaussianHmm, sequences: &[Vec<[f64; 2]>], parallel: bool) -> S
     total
 }
 
-/// Forward terms below this (the filtered posterior sums to 1) are skipped: they change no
-/// sum by more than the rounding of a sum of probabilities of order 1.
-const NEGLIGIBLE: f64 = 1e-18;
-
 /// Per-thread work buffers of the forward-backward pass (emissions, forward variables, inverse
 /// scales), reused across sequences and iterations: a fresh `T x N` allocation per sequence is
 /// a fresh mapping of zeroed pages every iteration.
@@ -430,15 +426,7 @@ fn forward_backward(
         if t == 0 {
             cur.copy_from_slice(model.pi());
         } else {
-            cur.iter_mut().for_each(|v| *v = 0.0);
-            for (i, &ai) in done[(t - 1) * n..].iter().enumerate() {
-                if ai < NEGLIGIBLE {
-                    continue;
-                }
-                for (cj, &aij) in cur.iter_mut().zip(&a[i * n..(i + 1) * n]) {
-                    *cj += ai * aij;
-                }
-            }
+            predict(&done[(t - 1) * n..], a, cur);
         }
         let mut c = 0.0;
         for (aj, bj) in cur.iter_mut().zip(&b[t * n..(t + 1) * n]) {

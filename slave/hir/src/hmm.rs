@@ -251,7 +251,7 @@ impl GaussianHmm {
         &mut self,
         k: usize,
         mean_n: [f64; 2],
-        covariance_n2: nalgebra::Matrix2<f64>,
+        covariance_n2: Matrix2<f64>,
     ) -> bool {
         self.states
             .get_mut(k)
@@ -390,13 +390,18 @@ impl GaussianHmm {
     }
 }
 
-/// `next_j = sum_i alpha_i a_ij` (time update of the forward filter).
+/// Terms of a normalised distribution (it sums to 1) below this are negligible: skipping them
+/// changes no sum of probabilities of order 1 by more than its rounding.
+pub(crate) const NEGLIGIBLE: f64 = 1e-18;
+
+/// `next_j = sum_i alpha_i a_ij` (time update of the forward filter). Rows of a normalised
+/// `alpha` below [`NEGLIGIBLE`] are skipped: their terms change no sum by more than its rounding.
 #[inline]
 pub(crate) fn predict(alpha: &[f64], a: &[f64], next: &mut [f64]) {
     let n = alpha.len();
     next.iter_mut().for_each(|v| *v = 0.0);
     for (i, &ai) in alpha.iter().enumerate() {
-        if ai == 0.0 {
+        if ai < NEGLIGIBLE {
             continue;
         }
         let row = &a[i * n..(i + 1) * n];

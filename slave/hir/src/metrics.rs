@@ -58,6 +58,27 @@ impl<'a> ScoredSequence<'a> {
     }
 }
 
+/// Decodes each `(labels, forces)` sequence in order with `decoder`
+/// ([`super::online::OnlineDecoder::decode_sequence`]: the stream restarts per sequence, an
+/// adapting model carries over) and scores them together with [`evaluate`].
+pub fn decode_and_evaluate<'a>(
+    decoder: &mut super::online::OnlineDecoder,
+    sequences: impl IntoIterator<Item = (&'a [usize], &'a [[f64; 2]])>,
+    o: &MetricOptions,
+) -> DecodeMetrics {
+    let inputs: Vec<(&[usize], &[[f64; 2]])> = sequences.into_iter().collect();
+    let decoded: Vec<_> = inputs
+        .iter()
+        .map(|(_, f)| decoder.decode_sequence(f))
+        .collect();
+    let scored: Vec<ScoredSequence<'_>> = inputs
+        .iter()
+        .zip(&decoded)
+        .map(|((l, f), d)| ScoredSequence::of(l, f, d))
+        .collect();
+    evaluate(&scored, o)
+}
+
 /// How to score.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MetricOptions {

@@ -299,11 +299,6 @@ impl OnlineDecoder {
         self.adaptation.as_ref().map(|a| a.stats())
     }
 
-    /// The adaptation options, `None` with adaptation off.
-    pub fn adaptation_options(&self) -> Option<&AdaptOptions> {
-        self.adaptation.as_ref().map(|a| a.options())
-    }
-
     /// Returns to the trained model and forgets what the adaptation learned (the stream is
     /// restarted too). Nothing happens with adaptation off.
     pub fn reset_adaptation(&mut self) {
@@ -567,7 +562,7 @@ impl OnlineDecoder {
 }
 
 /// `a` wrapped into `[-pi, pi)`.
-fn wrap_pi(a: f64) -> f64 {
+pub(crate) fn wrap_pi(a: f64) -> f64 {
     (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
 }
 
@@ -664,7 +659,6 @@ mod tests {
 #[cfg(test)]
 mod adaptation_tests {
     use super::*;
-    use crate::sectors::force_angle_rad;
 
     fn push(deg: f64) -> (f64, f64) {
         let a = deg.to_radians();

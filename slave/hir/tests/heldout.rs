@@ -11,7 +11,7 @@
 use std::path::Path;
 
 use hir::csv_io::read_force_csv;
-use hir::metrics::{evaluate, MetricOptions, ScoredSequence};
+use hir::metrics::{decode_and_evaluate, MetricOptions};
 use hir::{DecoderOptions, GaussianHmm, OnlineDecoder};
 
 #[test]
@@ -21,16 +21,10 @@ fn shipped_model_on_the_frozen_human_like_fixture() {
     let data = read_force_csv(ws.join("models/fixtures/hir_human_heldout.csv")).unwrap();
     assert_eq!(data.len(), 20);
     let mut d = OnlineDecoder::new(&model, DecoderOptions::default()).unwrap();
-    let decoded: Vec<_> = data
+    let sequences = data
         .iter()
-        .map(|s| d.decode_sequence(&s.forces_n))
-        .collect();
-    let scored: Vec<ScoredSequence<'_>> = data
-        .iter()
-        .zip(&decoded)
-        .map(|(s, x)| ScoredSequence::of(s.labels.as_deref().unwrap_or(&[]), &s.forces_n, x))
-        .collect();
-    let m = evaluate(&scored, &MetricOptions::default());
+        .map(|s| (s.labels.as_deref().unwrap_or(&[]), s.forces_n.as_slice()));
+    let m = decode_and_evaluate(&mut d, sequences, &MetricOptions::default());
     assert_eq!(m.samples, 30_000);
     assert!(m.committed_accuracy_settled >= 0.95, "{m:?}");
     assert!(m.missed_fraction() <= 0.045, "{m:?}");
