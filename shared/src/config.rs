@@ -43,6 +43,11 @@
 //! steering_reserve = 0.10              # fraction of phi_max the plans leave to the tracker
 //! [intention]                  # the slave's intention recognition
 //! adapt = false                # adapt the HMM's A and B online (paper Algorithm 1)
+//! [arrival]                    # the slave's correction of an arrival off the goal's pose
+//! correct = true
+//! position_tolerance_m = 0.25
+//! heading_tolerance_rad = 0.1
+//! max_corrections = 2
 //! ```
 
 use std::path::{Path, PathBuf};
@@ -252,6 +257,61 @@ pub struct IntentionConfig {
     pub adapt: bool,
 }
 
+/// The slave's arrival at the goal: a trajectory played to its end with the vehicle standing
+/// outside this tolerance of its final pose gets a correction planned from where the vehicle
+/// stands (`session::params::ArrivalPolicy`, which documents the defaults).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ArrivalConfig {
+    /// Plan corrections at all.
+    pub correct: bool,
+    /// Arrival tolerance on the position, m, in (0, 5].
+    pub position_tolerance_m: f64,
+    /// Arrival tolerance on the heading, rad, in (0, pi].
+    pub heading_tolerance_rad: f64,
+    /// Corrections per session at most, <= 10.
+    pub max_corrections: u32,
+}
+
+impl Default for ArrivalConfig {
+    fn default() -> Self {
+        Self {
+            correct: true,
+            position_tolerance_m: 0.25,
+            heading_tolerance_rad: 0.1,
+            max_corrections: 2,
+        }
+    }
+}
+
+impl ArrivalConfig {
+    /// Checks the ranges; the error is `(field, message)` with the field relative to
+    /// `[arrival]`.
+    pub fn validate(&self) -> Result<(), (String, String)> {
+        let p = self.position_tolerance_m;
+        if !(p.is_finite() && p > 0.0 && p <= 5.0) {
+            return Err((
+                "position_tolerance_m".into(),
+                format!("must be in (0, 5] m, got {p}"),
+            ));
+        }
+        let h = self.heading_tolerance_rad;
+        if !(h.is_finite() && h > 0.0 && h <= std::f64::consts::PI) {
+            return Err((
+                "heading_tolerance_rad".into(),
+                format!("must be in (0, pi] rad, got {h}"),
+            ));
+        }
+        if self.max_corrections > 10 {
+            return Err((
+                "max_corrections".into(),
+                format!("must be at most 10, got {}", self.max_corrections),
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// Base of the default timeouts, ms (the configured delay is added).
 pub const DEFAULT_TIMEOUT_BASE_MS: f64 = 250.0;
 
@@ -277,6 +337,8 @@ pub struct Config {
     pub planning: LivePlanning,
     /// Intention recognition.
     pub intention: IntentionConfig,
+    /// The arrival at the goal.
+    pub arrival: ArrivalConfig,
 }
 
 impl Default for Config {
@@ -291,6 +353,7 @@ impl Default for Config {
             timeouts: Timeouts::default(),
             planning: LivePlanning::default(),
             intention: IntentionConfig::default(),
+            arrival: ArrivalConfig::default(),
         }
     }
 }
@@ -497,6 +560,9 @@ impl Config {
         self.planning
             .validate()
             .map_err(|(f, m)| (format!("planning.{f}"), m))?;
+        self.arrival
+            .validate()
+            .map_err(|(f, m)| (format!("arrival.{f}"), m))?;
         Ok(())
     }
 
@@ -614,6 +680,33 @@ state_timeout_ms = 500.0
         assert!(e.to_string().starts_with("run.toml:3:"), "{e}");
         assert!(e.to_string().contains("adapt_rate"), "{e}");
         assert!(parse("[intention]\nadapt = \"yes\"\n").is_err());
+    }
+
+    #[test]
+    fn the_arrival_table_is_read_and_checked() {
+        let d = parse("").unwrap().arrival;
+        assert_eq!(d, ArrivalConfig::default());
+        assert!(d.correct);
+        let c = parse("[arrival]\ncorrect = false\nmax_corrections = 1\n")
+            .unwrap()
+            .arrival;
+        assert!(!c.correct);
+        assert_eq!(c.max_corrections, 1);
+        let e = parse("[arrival]\nposition_tolerance_m = -0.1\n").unwrap_err();
+        assert!(e.to_string().starts_with("run.toml:2:"), "{e}");
+        assert!(
+            e.to_string().contains("arrival.position_tolerance_m"),
+            "{e}"
+        );
+        let e = parse("[arrival]\nheading_tolerance_rad = nan\n").unwrap_err();
+        assert!(
+            e.to_string().contains("arrival.heading_tolerance_rad"),
+            "{e}"
+        );
+        let e = parse("[arrival]\nmax_corrections = 11\n").unwrap_err();
+        assert!(e.to_string().contains("arrival.max_corrections"), "{e}");
+        let e = parse("[arrival]\ntolerance = 1.0\n").unwrap_err();
+        assert!(e.to_string().contains("tolerance"), "{e}");
     }
 
     #[test]

@@ -288,6 +288,10 @@ pub enum AdoptionReason {
     /// change back (`IntentParams::withdraw_within_s`) before the vehicle reached the splice's
     /// first junction (up to there both are the same trajectory).
     TakenBack,
+    /// A fresh plan from the standing vehicle to the goal after the tracker finished the
+    /// trajectory with the vehicle outside the arrival tolerance (the final approach left it
+    /// off the goal's pose).
+    GoalCorrection,
 }
 
 impl AdoptionReason {
@@ -299,6 +303,7 @@ impl AdoptionReason {
             Self::FallbackSplice => "fallback_splice",
             Self::Restart => "restart",
             Self::TakenBack => "taken_back",
+            Self::GoalCorrection => "goal_correction",
         }
     }
 
@@ -339,6 +344,9 @@ pub enum FaultCode {
     OperatorTimeout,
     /// The command link went stale (no fresh command within the timeout).
     CommandStale,
+    /// The vehicle finished its trajectory outside the arrival tolerance: the session plans
+    /// a correction from where it stands.
+    GoalCorrection,
 }
 
 impl FaultCode {
@@ -354,6 +362,7 @@ impl FaultCode {
             Self::SubmitFailed => "submit_failed",
             Self::OperatorTimeout => "operator_timeout",
             Self::CommandStale => "command_stale",
+            Self::GoalCorrection => "goal_correction",
         }
     }
 }
@@ -695,6 +704,7 @@ mod tests {
             SubmitFailed,
             OperatorTimeout,
             CommandStale,
+            GoalCorrection,
         ] {
             let json = serde_json::to_string(&c).unwrap();
             assert_eq!(json, format!("\"{}\"", c.as_str()));
@@ -706,6 +716,7 @@ mod tests {
             AdoptionReason::FallbackSplice,
             AdoptionReason::Restart,
             AdoptionReason::TakenBack,
+            AdoptionReason::GoalCorrection,
         ] {
             let json = serde_json::to_string(&r).unwrap();
             assert_eq!(json, format!("\"{}\"", r.as_str()));

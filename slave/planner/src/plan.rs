@@ -466,6 +466,9 @@ pub struct PlanReport {
     /// Whether the plan is a refinement at the full resolution (false: a screened plan, or
     /// no exploration).
     pub refined: bool,
+    /// Whether the deadline cut the exploration short: some screened candidates ran out of
+    /// time, and the plan is the best verified one of those that finished (no refinement).
+    pub deadline_cut: bool,
 }
 
 impl PlanReport {
@@ -501,6 +504,7 @@ impl PlanReport {
             screened_t_f_s: Vec::new(),
             screened_verified: Vec::new(),
             refined: false,
+            deadline_cut: false,
         }
     }
 
@@ -1008,6 +1012,9 @@ pub fn plan(req: &PlanRequest) -> Result<PlanOutput, PlanError> {
     };
     report.explored_warm_starts = configs.len();
     let mut first_err = None;
+    // A candidate that ran out of time does not end the plan: the best verified candidate that
+    // finished is the answer (a typed deadline error only when none did).
+    let mut deadline_hit: Option<PlanError> = None;
     let mut cands: Vec<(usize, Candidate)> = Vec::with_capacity(distinct.len());
     // `distinct` is ascending, so the solved candidates come in configuration order.
     let mut solved = solved.into_iter();
@@ -1032,9 +1039,10 @@ pub fn plan(req: &PlanRequest) -> Result<PlanOutput, PlanError> {
                 report.screened_t_f_s.push(None);
                 report.screened_verified.push(false);
                 if matches!(e, PlanError::DeadlineExceeded { .. }) {
-                    return Err(e);
+                    deadline_hit.get_or_insert(e);
+                } else {
+                    first_err.get_or_insert(e);
                 }
-                first_err.get_or_insert(e);
             }
         }
     }
@@ -1048,7 +1056,14 @@ pub fn plan(req: &PlanRequest) -> Result<PlanOutput, PlanError> {
         .iter()
         .position(|(_, c)| c.verified)
         .map(|k| cands.remove(k));
-    if let Some(e) = explore.filter(|e| e.refine_top > 0) {
+    if let Some(e) = deadline_hit {
+        // Out of time: no refinement and no further search.
+        if best.is_none() {
+            return Err(e);
+        }
+        report.deadline_cut = true;
+    }
+    if let Some(e) = explore.filter(|e| e.refine_top > 0 && !report.deadline_cut) {
         // Refine at the full resolution, each from its screened solution: the best verified
         // screened plans (those within `refine_within` of the best, at most `refine_top`), and
         // the best unverified one when it screened faster than every verified one (a coarse plan

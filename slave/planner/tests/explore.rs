@@ -226,3 +226,73 @@ fn a_screened_plan_that_fails_verification_is_refined_when_it_screened_fastest()
         row.t_f_s
     );
 }
+
+/// A deadline that passes while the candidates are screened gives the best verified candidate
+/// that finished (`PlanReport::deadline_cut`, never refined and never better than the whole
+/// exploration), or the typed deadline error when none finished; never another error and
+/// never an unverified plan. Deadlines at fractions of the unhurried plan's time, on one
+/// thread so the candidates finish one after another.
+#[test]
+fn a_deadline_during_screening_keeps_the_best_candidate_that_finished() {
+    use std::time::{Duration, Instant};
+    let s = Scenario::paper().unwrap();
+    let c = s.case(1).unwrap();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
+    let t = Instant::now();
+    let full =
+        pool.install(|| plan_case(&s, &c.obstacles, c.start, c.goal, PlanOptions::default()));
+    let full_s = t.elapsed().as_secs_f64();
+    assert!(full.report.verified && !full.report.deadline_cut);
+    let mut outcomes = Vec::new();
+    for k in 1..=24 {
+        let fraction = k as f64 / 20.0;
+        let options = PlanOptions {
+            deadline: Some(Instant::now() + Duration::from_secs_f64(fraction * full_s)),
+            ..PlanOptions::default()
+        };
+        let req = PlanRequest {
+            vehicle: &s.vehicle,
+            bounds: s.bounds,
+            obstacles: &c.obstacles,
+            start: FullState::at_rest(c.start.x, c.start.y, c.start.theta),
+            goal: FullState::at_rest(c.goal.x, c.goal.y, c.goal.theta),
+            via: &[],
+            options,
+        };
+        match pool.install(|| plan(&req)) {
+            Ok(out) => {
+                assert!(out.report.verified, "fraction {fraction}");
+                let v = verify(
+                    &out.trajectory,
+                    &s.vehicle,
+                    &c.obstacles,
+                    &s.bounds,
+                    &VerifyTolerances::default(),
+                );
+                assert!(v.passed, "fraction {fraction}: {v:?}");
+                if out.report.deadline_cut {
+                    assert!(!out.report.refined, "fraction {fraction}");
+                    assert!(
+                        out.report.t_f_s >= full.report.t_f_s - 1e-6,
+                        "fraction {fraction}"
+                    );
+                }
+                outcomes.push((fraction, Some(out.report.deadline_cut), out.report.t_f_s));
+            }
+            Err(planner::plan::PlanError::DeadlineExceeded { .. }) => {
+                outcomes.push((fraction, None, f64::NAN))
+            }
+            Err(e) => panic!("fraction {fraction}: {e}"),
+        }
+    }
+    // Between "nothing finished" and "everything finished" some deadline falls while the
+    // candidates are screened (on this machine 0.2-0.5 of the unhurried time): there the plan
+    // is cut, not failed.
+    assert!(
+        outcomes.iter().any(|(_, cut, _)| *cut == Some(true)),
+        "unhurried {full_s:.3} s; (fraction, deadline_cut, t_f): {outcomes:?}"
+    );
+}

@@ -186,6 +186,10 @@ fn draw_scene<DB: DrawingBackend>(
                 (_, AdoptionReason::Restart) => {
                     ("restart from rest", RGBColor(150, 60, 170).stroke_width(3))
                 }
+                (_, AdoptionReason::GoalCorrection) => (
+                    "goal correction from rest",
+                    RGBColor(200, 40, 40).stroke_width(2),
+                ),
                 (_, AdoptionReason::TakenBack) => (
                     "restored (splice taken back)",
                     RGBColor(120, 120, 120).stroke_width(2),

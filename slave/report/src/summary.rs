@@ -110,6 +110,10 @@ pub struct Summary {
     /// junction (`taken_back`: the trajectory before was restored).
     #[serde(default)]
     pub taken_back_splices: usize,
+    /// Fresh plans from the standing vehicle adopted because it finished its trajectory
+    /// outside the arrival tolerance (`goal_correction`).
+    #[serde(default)]
+    pub goal_corrections: usize,
     /// Splices re-requested after an overrun or a passed junction.
     pub think_retries: usize,
     /// Intention changes whose temporary goal of eq. 18 lay closer than the braking distance
@@ -155,7 +159,7 @@ impl Summary {
         format!(
             "{}: case {} seed {}: goal {} ({:.3} m, {:.3} rad){middle}, clearance {:.3} m, \
              collisions {}, tracking max {:.2} m, splices {} operator / {} fallback, restarts {}, \
-             {:.1} s",
+             goal corrections {}, {:.1} s",
             if self.passed() { "PASS" } else { "FAIL" },
             self.case_id,
             self.seed,
@@ -172,6 +176,7 @@ impl Summary {
             self.operator_splices,
             self.fallback_splices,
             self.restarts,
+            self.goal_corrections,
             self.time_to_goal_s.unwrap_or(self.duration_s),
         )
     }
@@ -310,9 +315,13 @@ pub fn summarise_with_truth(rec: &Recording, truth_log: Option<&Path>) -> Summar
     for w in trajs.windows(2) {
         let (old, new) = (to_trajectory(&w[0]), to_trajectory(&w[1]));
         let tau = w[1].tau_at_adoption_s;
-        // A restart (fresh plan from the standing vehicle while blocked) begins where the
-        // vehicle stands, not on its predecessor: no junction to compare.
-        let junction = (w[1].reason != AdoptionReason::Restart)
+        // A restart or a goal correction (fresh plans from the standing vehicle) begins where
+        // the vehicle stands, not on its predecessor: no junction to compare.
+        let from_rest = matches!(
+            w[1].reason,
+            AdoptionReason::Restart | AdoptionReason::GoalCorrection
+        );
+        let junction = (!from_rest)
             .then(|| old.sample_at(tau).zip(new.sample_at(tau)))
             .flatten();
         if let Some((a, b)) = junction {
@@ -484,6 +493,10 @@ pub fn summarise_with_truth(rec: &Recording, truth_log: Option<&Path>) -> Summar
         taken_back_splices: trajs
             .iter()
             .filter(|t| t.reason == AdoptionReason::TakenBack)
+            .count(),
+        goal_corrections: trajs
+            .iter()
+            .filter(|t| t.reason == AdoptionReason::GoalCorrection)
             .count(),
         think_retries: rec
             .faults()

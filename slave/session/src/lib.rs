@@ -21,8 +21,8 @@
 //! Phases of one step, in order: [`Session::receive_command`], [`Session::perceive`] (the
 //! reveal at t0), [`Session::plan_initial`], [`Session::collect_think_results`] (adoption,
 //! retries, deferred intentions), [`Session::decode_intention`] (HIR and the intention's job),
-//! [`Session::blocked_fallback`] (the operator timeout), [`Session::control`] (tracking and the
-//! vehicle step).
+//! [`Session::blocked_fallback`] (the operator timeout), [`Session::correct_arrival`] (the final
+//! pose), [`Session::control`] (tracking and the vehicle step).
 //!
 //! Decisions (documented here because the paper leaves them open):
 //! - **Perception stand-in**: obstacles listed in `revealed_at_t0` are unknown to the slave until
@@ -65,6 +65,13 @@
 //!   `/hir/change` records eq. 18's reach, the push reach and `eq18_pushed`, and
 //!   `SessionStats::temp_goal_pushes` counts the overrides.
 //! - **Stale commands**: the vehicle brakes to a stop at a_max and the trajectory clock stops.
+//! - **Arrival**: a trajectory played to its end with the vehicle standing outside the arrival
+//!   tolerance of its final pose (`params::ArrivalPolicy`: 0.25 m, 0.1 rad, half the goal
+//!   verdict's) gets a correction: a fresh plan from the standing vehicle to the goal
+//!   (`goal_correction`, at most `max_corrections` per session), driven at the operator's
+//!   speed like any trajectory. The minimum-time plan may end on a full-lock arc, where the
+//!   steering has no authority left to correct an outward drift, and a standing car cannot
+//!   remove a lateral offset by feedback.
 //! - **Blocked trajectory** (safety): whenever an obstacle is revealed or a trajectory adopted,
 //!   the rest of the current trajectory is checked against the known obstacles
 //!   ([`tracking::StopPlan`]). If it is blocked, the speed reference along it is capped by
@@ -139,6 +146,36 @@ pub fn time_to_cover_s(plan_s: f64, sigma: f64, rate_per_s: f64) -> f64 {
     } else {
         t1 + (d - p1)
     }
+}
+
+/// How far the standing vehicle `x` is from the final pose `end` of its trajectory, `(position
+/// m, heading rad)`, when it is outside the arrival tolerance of `policy`; `None` inside it.
+///
+/// ```
+/// use session::arrival_error;
+/// use session::params::ArrivalPolicy;
+/// use shared::state::FullState;
+/// use vehicle_model::bicycle::BicycleState;
+///
+/// let end = FullState { x_m: 10.0, theta_rad: 0.4, ..Default::default() };
+/// let p = ArrivalPolicy::default();
+/// let near = BicycleState { x_m: 10.1, theta_rad: 0.45, ..Default::default() };
+/// assert_eq!(arrival_error(&near, &end, &p), None);
+/// let beside = BicycleState { x_m: 10.0, y_m: 0.4, theta_rad: 0.4, ..Default::default() };
+/// let (off_m, off_rad) = arrival_error(&beside, &end, &p).unwrap();
+/// assert!((off_m - 0.4).abs() < 1e-12 && off_rad.abs() < 1e-12);
+/// ```
+pub fn arrival_error(
+    x: &BicycleState,
+    end: &FullState,
+    policy: &params::ArrivalPolicy,
+) -> Option<(f64, f64)> {
+    let off_m = (x.x_m - end.x_m).hypot(x.y_m - end.y_m);
+    let off_rad = shared::angle::wrap_to_pi(x.theta_rad - end.theta_rad).abs();
+    let inside = off_m <= policy.position_tolerance_m && off_rad <= policy.heading_tolerance_rad;
+    // NaN compares false: a non-finite state is never "inside" (nor corrected: the planner
+    // refuses it with a typed error).
+    (!inside && off_m.is_finite() && off_rad.is_finite()).then_some((off_m, off_rad))
 }
 
 /// Why a session cannot start.
@@ -227,6 +264,11 @@ pub struct SessionStats {
     pub think_retries: u64,
     /// Temporary goals of eq. 18 closer than the push reach (the push rule overrides eq. 18).
     pub temp_goal_pushes: u64,
+    /// Corrections of the arrival requested (the vehicle finished its trajectory outside the
+    /// arrival tolerance, `params::ArrivalPolicy`).
+    pub goal_correction_requests: u64,
+    /// Corrections of the arrival adopted.
+    pub goal_corrections: u64,
 }
 
 /// Eq. 18's numbers for one intention change (recorded in `/hir/change`).
@@ -294,6 +336,8 @@ pub struct Session {
     /// The latest adopted operator splice while it can still be undone: a quick return to its
     /// change's `from` before its first junction restores the trajectory it replaced.
     undoable: Option<UndoableSplice>,
+    /// When the latest arrival correction was requested.
+    last_correction_request_ns: Option<u64>,
 }
 
 /// An adopted operator splice and what it replaced.
@@ -411,6 +455,7 @@ impl Session {
             submitted_change: None,
             withdrawn_version: None,
             undoable: None,
+            last_correction_request_ns: None,
         })
     }
 
@@ -533,6 +578,7 @@ impl Session {
             self.decode_intention(now_ns, t_s, &c, think, sink);
         }
         self.blocked_fallback(now_ns, t_s, measured_rtt_ns, think, sink);
+        self.correct_arrival(now_ns, t_s, think, sink);
         self.control(now_ns, t_s, faults, sink)
     }
 
@@ -754,21 +800,26 @@ impl Session {
     ) -> Option<(Trajectory, AdoptionReason)> {
         match job.origin {
             AdoptionReason::Initial if self.traj.is_none() => Some((traj, AdoptionReason::Initial)),
-            AdoptionReason::Restart => {
+            origin @ (AdoptionReason::Restart | AdoptionReason::GoalCorrection) => {
                 let from = traj
                     .samples
                     .first()
                     .map_or([f64::NAN; 2], |f| [f.state.x_m, f.state.y_m]);
                 let moved = (from[0] - self.state.x_m).hypot(from[1] - self.state.y_m);
                 let b = &self.p.blocked;
-                if self.blocked.is_some()
+                // A restart replaces a blocked trajectory; a correction a finished, free one.
+                let applies = match origin {
+                    AdoptionReason::Restart => self.blocked.is_some(),
+                    _ => self.blocked.is_none(),
+                };
+                if applies
                     && self.state.v_mps.abs() < b.restart_max_speed_mps
                     && moved < b.restart_max_offset_m
                 {
-                    Some((traj, AdoptionReason::Restart))
+                    Some((traj, origin))
                 } else {
                     rec.message = format!(
-                        "restart plan dropped: blocked {}, speed {:.3} m/s, {moved:.3} m from its start",
+                        "{origin} plan dropped: blocked {}, speed {:.3} m/s, {moved:.3} m from its start",
                         self.blocked.is_some(),
                         self.state.v_mps
                     );
@@ -795,6 +846,11 @@ impl Session {
             AdoptionReason::Restart => {
                 self.traj_version += 1;
                 self.stats.restarts += 1;
+                self.tracker = TrackerState::default();
+            }
+            AdoptionReason::GoalCorrection => {
+                self.traj_version += 1;
+                self.stats.goal_corrections += 1;
                 self.tracker = TrackerState::default();
             }
             AdoptionReason::Initial => {
@@ -1176,6 +1232,70 @@ impl Session {
         }
     }
 
+    /// Phase 6b: the arrival. When the tracker has played the trajectory to its end, the
+    /// vehicle stands, nothing is blocked, pending or outstanding, and the vehicle is outside
+    /// the arrival tolerance of the trajectory's final pose, plans a correction from where it
+    /// stands to the goal (`params::ArrivalPolicy`; at most `max_corrections` requests).
+    fn correct_arrival(
+        &mut self,
+        now_ns: u64,
+        t_s: f64,
+        think: &mut dyn ThinkPort,
+        sink: &mut dyn RecordSink,
+    ) {
+        let ap = self.p.arrival;
+        if !ap.correct
+            || self.stats.goal_correction_requests >= u64::from(ap.max_corrections)
+            || self.blocked.is_some()
+            || self.outstanding.is_some()
+            || self.deferred.is_some()
+            || !self.middle_goals_ahead().is_empty()
+            || self.state.v_mps.abs() >= ap.at_rest_speed_mps
+        {
+            return;
+        }
+        let Some(end) = self.traj.as_deref().and_then(|t| t.samples.last()) else {
+            return;
+        };
+        if self.tracker.tau_s < end.t_s - 1e-9 {
+            return;
+        }
+        let Some((off_m, off_rad)) = arrival_error(&self.state, &end.state, &ap) else {
+            return;
+        };
+        let due = self
+            .last_correction_request_ns
+            .is_none_or(|l| now_ns.saturating_sub(l) as f64 * 1e-9 >= ap.retry_interval_s);
+        if !due {
+            return;
+        }
+        self.last_correction_request_ns = Some(now_ns);
+        self.stats.goal_correction_requests += 1;
+        Self::fault(
+            sink,
+            now_ns,
+            t_s,
+            FaultCode::GoalCorrection,
+            format!(
+                "trajectory v{} finished {off_m:.3} m and {off_rad:.3} rad off its final pose (arrival tolerance {:.2} m, {:.2} rad): correction {} of at most {} planned from the standing vehicle",
+                self.traj_version,
+                ap.position_tolerance_m,
+                ap.heading_tolerance_rad,
+                self.stats.goal_correction_requests,
+                ap.max_corrections
+            ),
+        );
+        let job = self.plan_from_rest_job(self.tracker.tau_s, self.state.phi_rad, None);
+        self.submit(
+            now_ns,
+            job,
+            AdoptionReason::GoalCorrection,
+            None,
+            think,
+            sink,
+        );
+    }
+
     /// Phase 7: tracking at the operator's speed under the stop cap (or braking for a stale
     /// link), the vehicle step, the recorded state and the state sent back.
     fn control(
@@ -1226,7 +1346,11 @@ impl Session {
                 brake(&self.state, &self.p.vehicle, dt)
             }
         };
-        let (next, u) = vehicle_step(&self.state, demand, &self.p.vehicle, dt);
+        let plant = shared::vehicle::VehicleParams {
+            wheelbase_m: self.p.vehicle.wheelbase_m * self.p.plant.wheelbase_scale,
+            ..self.p.vehicle
+        };
+        let (next, u) = vehicle_step(&self.state, demand, &plant, dt);
         let now_state = self.state;
         self.stats.distance_m += (next.x_m - now_state.x_m).hypot(next.y_m - now_state.y_m);
         self.state = next;

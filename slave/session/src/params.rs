@@ -232,6 +232,63 @@ impl Default for BlockedPolicy {
     }
 }
 
+/// The arrival at the goal: when the tracker has played the trajectory to its end and the
+/// vehicle stands outside the arrival tolerance of the trajectory's final pose, the session
+/// plans a correction from where the vehicle stands (`AdoptionReason::GoalCorrection`), as a
+/// driver backs up and straightens out. A full-lock arc (the minimum-time plan ends on one
+/// when the goal's heading demands it) leaves the steering no authority to correct an
+/// outward drift, so the tracker can end up to about 0.4 m beside the goal; standing still,
+/// no feedback removes a lateral offset.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ArrivalPolicy {
+    /// Plan corrections at all (default true).
+    pub correct: bool,
+    /// Arrival tolerance on the position, m (default 0.25: half the goal verdict's 0.5 m, so a
+    /// correction starts before the verdict fails and its own tracking error has room).
+    pub position_tolerance_m: f64,
+    /// Arrival tolerance on the heading, rad (default 0.1: half the verdict's 0.2 rad).
+    pub heading_tolerance_rad: f64,
+    /// Corrections per session at most (default 2): a correction is a short manoeuvre whose
+    /// own tracking error is far smaller; a third would mean the tolerance cannot be met.
+    pub max_corrections: u32,
+    /// Below this speed the vehicle at the trajectory's end counts as standing, m/s (default
+    /// 0.02).
+    pub at_rest_speed_mps: f64,
+    /// Interval between correction requests when one fails, s (default 0.5).
+    pub retry_interval_s: f64,
+}
+
+impl Default for ArrivalPolicy {
+    fn default() -> Self {
+        Self {
+            correct: true,
+            position_tolerance_m: 0.25,
+            heading_tolerance_rad: 0.1,
+            max_corrections: 2,
+            at_rest_speed_mps: 0.02,
+            retry_interval_s: 0.5,
+        }
+    }
+}
+
+/// How the simulated vehicle differs from the planner's model (a robustness knob of the
+/// simulation: the session's vehicle step integrates the bicycle with these values while the
+/// planner and the tracker keep `SessionParams::vehicle`). The default is no mismatch.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlantMismatch {
+    /// The simulated wheelbase over the planner's (default 1: none). Above 1 the vehicle turns
+    /// wider than planned at the same steering angle, as an under-steering car does.
+    pub wheelbase_scale: f64,
+}
+
+impl Default for PlantMismatch {
+    fn default() -> Self {
+        Self {
+            wheelbase_scale: 1.0,
+        }
+    }
+}
+
 /// Everything a session needs to know.
 #[derive(Debug, Clone)]
 pub struct SessionParams {
@@ -267,6 +324,10 @@ pub struct SessionParams {
     pub blocked: BlockedPolicy,
     /// Where and how the vehicle stops before an obstacle that blocks its trajectory.
     pub stop: StopSettings,
+    /// The arrival at the goal and its correction.
+    pub arrival: ArrivalPolicy,
+    /// The simulated vehicle's mismatch with the planner's model (default none).
+    pub plant: PlantMismatch,
 }
 
 impl SessionParams {
@@ -288,6 +349,16 @@ impl SessionParams {
             ("think.max_budget_s", self.think.max_budget_s),
             ("think.max_deadline_s", self.think.max_deadline_s),
             ("blocked.retry_interval_s", self.blocked.retry_interval_s),
+            ("arrival.retry_interval_s", self.arrival.retry_interval_s),
+            (
+                "arrival.position_tolerance_m",
+                self.arrival.position_tolerance_m,
+            ),
+            (
+                "arrival.heading_tolerance_rad",
+                self.arrival.heading_tolerance_rad,
+            ),
+            ("arrival.at_rest_speed_mps", self.arrival.at_rest_speed_mps),
             (
                 "intent.middle_goal_pass_radius_m",
                 self.intent.middle_goal_pass_radius_m,
@@ -326,6 +397,14 @@ impl SessionParams {
                 "must be finite and >= 1",
             );
         }
+        let scale = self.plant.wheelbase_scale;
+        if !(scale.is_finite() && (0.5..=2.0).contains(&scale)) {
+            return bad(
+                "plant.wheelbase_scale",
+                scale,
+                "must be finite and in [0.5, 2]",
+            );
+        }
         if self.command_timeout_ns == 0 {
             return bad("command_timeout_ns", 0.0, "must be > 0");
         }
@@ -341,6 +420,31 @@ impl SessionParams {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_plant_mismatch_and_the_arrival_policy_are_checked() {
+        let setup = crate::setup::setup_case(&crate::setup::SetupOptions::paper(1)).unwrap();
+        let ok = setup.session;
+        assert!(ok.validate().is_ok());
+        let field_of = |p: &SessionParams| match p.validate() {
+            Err(SessionError::InvalidParams { field, .. }) => field,
+            other => panic!("expected InvalidParams, got {other:?}"),
+        };
+        for scale in [0.0, 0.4, 2.5, f64::NAN, f64::INFINITY] {
+            let mut p = ok.clone();
+            p.plant.wheelbase_scale = scale;
+            assert_eq!(field_of(&p), "plant.wheelbase_scale", "{scale}");
+        }
+        let mut p = ok.clone();
+        p.arrival.position_tolerance_m = 0.0;
+        assert_eq!(field_of(&p), "arrival.position_tolerance_m");
+        let mut p = ok.clone();
+        p.arrival.heading_tolerance_rad = f64::NAN;
+        assert_eq!(field_of(&p), "arrival.heading_tolerance_rad");
+        let mut p = ok;
+        p.arrival.at_rest_speed_mps = -1.0;
+        assert_eq!(field_of(&p), "arrival.at_rest_speed_mps");
+    }
 
     #[test]
     fn default_k_f_reaches_past_the_push_reach_at_full_scale_for_any_force_scale() {

@@ -16,7 +16,9 @@ use splice::intended::IntendedStart;
 use splice::SamplingSettings;
 use tracking::TrackerGains;
 
-use crate::params::{BlockedPolicy, IntentParams, SessionParams, ThinkPolicy};
+use crate::params::{
+    ArrivalPolicy, BlockedPolicy, IntentParams, PlantMismatch, SessionParams, ThinkPolicy,
+};
 
 /// What to set up.
 #[derive(Debug, Clone, PartialEq)]
@@ -198,6 +200,14 @@ pub fn setup_case(o: &SetupOptions) -> Result<CaseSetup, SetupError> {
         think: ThinkPolicy::default(),
         blocked: BlockedPolicy::default(),
         stop: tracking::StopSettings::default(),
+        arrival: ArrivalPolicy {
+            correct: config.arrival.correct,
+            position_tolerance_m: config.arrival.position_tolerance_m,
+            heading_tolerance_rad: config.arrival.heading_tolerance_rad,
+            max_corrections: config.arrival.max_corrections,
+            ..ArrivalPolicy::default()
+        },
+        plant: PlantMismatch::default(),
     };
     let meta = SessionMeta {
         writer: o.writer.clone(),

@@ -196,11 +196,13 @@ pub fn run_with_think(
                 }),
             ));
         }
-        // End: at rest at the end of an adopted trajectory for `settle_s`.
+        // End: at rest at the end of an adopted trajectory for `settle_s`, with no think
+        // outstanding (a correction of the arrival may be on its way).
         let at_end = session
             .trajectory()
             .is_some_and(|t| session.tau_s() >= t.end_time_s() - 1e-9);
-        if at_end && state.state.v_mps.abs() < 1e-3 {
+        let thinking = state.planner_status == shared::messages::planner_status::THINKING;
+        if at_end && !thinking && state.state.v_mps.abs() < 1e-3 {
             at_rest_cycles += 1;
             if at_rest_cycles >= settle_cycles {
                 k += 1;
