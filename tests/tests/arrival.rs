@@ -75,6 +75,8 @@ fn a_vehicle_that_ends_off_the_goal_gets_a_correction_and_reaches_it() {
         s_off.verdict_line()
     );
     assert_eq!(correction_jobs(&out_off), 0);
+    // A run that does not end at the goal has no arrival time.
+    assert_eq!(s_off.time_to_goal_s, None);
     assert_eq!(s_off.goal_corrections, 0);
 
     let (out, s) = run(2, 1.25, ArrivalPolicy::default());
@@ -90,6 +92,20 @@ fn a_vehicle_that_ends_off_the_goal_gets_a_correction_and_reaches_it() {
     let faults = correction_faults(&out);
     assert_eq!(faults.len(), 1, "{faults:?}");
     assert!(faults[0].contains("off its final pose"), "{}", faults[0]);
+    // The arrival counts when the vehicle is at the goal for good: after the correction began.
+    let corrected_at = out
+        .records
+        .iter()
+        .find_map(|(_, r)| match r {
+            Record::Fault(f) if f.code == FaultCode::GoalCorrection => Some(f.t_s),
+            _ => None,
+        })
+        .expect("correction fault");
+    let arrived = s.time_to_goal_s.expect("arrived");
+    assert!(
+        arrived > corrected_at,
+        "arrived {arrived} s, corrected at {corrected_at} s"
+    );
     // The correction starts where the vehicle stood: the splice continuity check skips it and
     // still holds for the operator's splice.
     assert!(s.splice_continuous);

@@ -36,7 +36,9 @@ pub struct Summary {
     pub writer: String,
     /// True when the final state is at the goal (pose and speed tolerances above).
     pub reached_goal: bool,
-    /// First session time at the goal, s.
+    /// Session time of the arrival for good: the first state of the final stretch of states at
+    /// the goal, s (a vehicle that passed through the tolerance and was corrected arrives when
+    /// the correction ends); `None` when the run did not end at the goal.
     pub time_to_goal_s: Option<f64>,
     /// Recorded duration, s.
     pub duration_s: f64,
@@ -309,7 +311,15 @@ pub fn summarise_with_truth(rec: &Recording, truth_log: Option<&Path>) -> Summar
         .unwrap_or(meta.goal);
     let goal_moved_m = (goal.x - meta.goal.x).hypot(goal.y - meta.goal.y);
     let reached_goal = !states.is_empty() && at_goal(&last, &goal);
-    let time_to_goal_s = states.iter().find(|s| at_goal(s, &goal)).map(|s| s.t_s);
+    let time_to_goal_s = reached_goal
+        .then(|| {
+            let k = states
+                .iter()
+                .rposition(|s| !at_goal(s, &goal))
+                .map_or(0, |k| k + 1);
+            states.get(k).map(|s| s.t_s)
+        })
+        .flatten();
     let mut splice_continuous = true;
     let mut splice_max_jump = 0.0f64;
     for w in trajs.windows(2) {
