@@ -27,14 +27,15 @@ const IPOPT_CASE3_REPAIRED_S: f64 = 9.627;
 /// 16.23 s (x1.686), so this bound guards the gain while the last 5 % are open.
 const CASE3_BOUND: f64 = 1.07;
 
-fn plan_case(
-    s: &Scenario,
-    obstacles: &[Obstacle],
+/// The request from `start` to `goal` (both at rest) in scenario `s`.
+fn case_request<'a>(
+    s: &'a Scenario,
+    obstacles: &'a [Obstacle],
     start: shared::scenario::Pose,
     goal: shared::scenario::Pose,
     options: PlanOptions,
-) -> PlanOutput {
-    let req = PlanRequest {
+) -> PlanRequest<'a> {
+    PlanRequest {
         vehicle: &s.vehicle,
         bounds: s.bounds,
         obstacles,
@@ -42,8 +43,17 @@ fn plan_case(
         goal: FullState::at_rest(goal.x, goal.y, goal.theta),
         via: &[],
         options,
-    };
-    plan(&req).expect("plans")
+    }
+}
+
+fn plan_case(
+    s: &Scenario,
+    obstacles: &[Obstacle],
+    start: shared::scenario::Pose,
+    goal: shared::scenario::Pose,
+    options: PlanOptions,
+) -> PlanOutput {
+    plan(&case_request(s, obstacles, start, goal, options)).expect("plans")
 }
 
 #[test]
@@ -253,15 +263,7 @@ fn a_deadline_during_screening_keeps_the_best_candidate_that_finished() {
             deadline: Some(Instant::now() + Duration::from_secs_f64(fraction * full_s)),
             ..PlanOptions::default()
         };
-        let req = PlanRequest {
-            vehicle: &s.vehicle,
-            bounds: s.bounds,
-            obstacles: &c.obstacles,
-            start: FullState::at_rest(c.start.x, c.start.y, c.start.theta),
-            goal: FullState::at_rest(c.goal.x, c.goal.y, c.goal.theta),
-            via: &[],
-            options,
-        };
+        let req = case_request(&s, &c.obstacles, c.start, c.goal, options);
         match pool.install(|| plan(&req)) {
             Ok(out) => {
                 assert!(out.report.verified, "fraction {fraction}");

@@ -258,16 +258,25 @@ pub struct ArrivalPolicy {
     pub retry_interval_s: f64,
 }
 
-impl Default for ArrivalPolicy {
-    fn default() -> Self {
+impl ArrivalPolicy {
+    /// The policy the run configuration's `[arrival]` table gives (the tolerances, the count
+    /// and the switch; the standing speed and the retry interval keep their defaults).
+    pub fn from_config(c: &shared::config::ArrivalConfig) -> Self {
         Self {
-            correct: true,
-            position_tolerance_m: 0.25,
-            heading_tolerance_rad: 0.1,
-            max_corrections: 2,
+            correct: c.correct,
+            position_tolerance_m: c.position_tolerance_m,
+            heading_tolerance_rad: c.heading_tolerance_rad,
+            max_corrections: c.max_corrections,
             at_rest_speed_mps: 0.02,
             retry_interval_s: 0.5,
         }
+    }
+}
+
+impl Default for ArrivalPolicy {
+    /// The defaults of `[arrival]` (`shared::config::ArrivalConfig::default`).
+    fn default() -> Self {
+        Self::from_config(&shared::config::ArrivalConfig::default())
     }
 }
 

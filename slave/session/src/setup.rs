@@ -200,13 +200,7 @@ pub fn setup_case(o: &SetupOptions) -> Result<CaseSetup, SetupError> {
         think: ThinkPolicy::default(),
         blocked: BlockedPolicy::default(),
         stop: tracking::StopSettings::default(),
-        arrival: ArrivalPolicy {
-            correct: config.arrival.correct,
-            position_tolerance_m: config.arrival.position_tolerance_m,
-            heading_tolerance_rad: config.arrival.heading_tolerance_rad,
-            max_corrections: config.arrival.max_corrections,
-            ..ArrivalPolicy::default()
-        },
+        arrival: ArrivalPolicy::from_config(&config.arrival),
         plant: PlantMismatch::default(),
     };
     let meta = SessionMeta {
