@@ -311,6 +311,12 @@ impl AdoptionReason {
     pub fn is_splice(self) -> bool {
         matches!(self, Self::OperatorSplice | Self::FallbackSplice)
     }
+
+    /// Whether the trajectory is a fresh plan from the standing vehicle (it begins where the
+    /// vehicle stands, not on its predecessor: no junction).
+    pub fn is_from_rest(self) -> bool {
+        matches!(self, Self::Initial | Self::Restart | Self::GoalCorrection)
+    }
 }
 
 impl std::fmt::Display for AdoptionReason {
@@ -725,6 +731,21 @@ mod tests {
         // The names the reports and older recordings use.
         assert_eq!(StopBeforeObstacle.as_str(), "stop_before_obstacle");
         assert_eq!(AdoptionReason::Restart.as_str(), "restart");
+        // Plans from rest have no junction with their predecessor; splices do.
+        for r in [
+            AdoptionReason::Initial,
+            AdoptionReason::Restart,
+            AdoptionReason::GoalCorrection,
+        ] {
+            assert!(r.is_from_rest() && !r.is_splice(), "{r}");
+        }
+        for r in [
+            AdoptionReason::OperatorSplice,
+            AdoptionReason::FallbackSplice,
+        ] {
+            assert!(!r.is_from_rest() && r.is_splice(), "{r}");
+        }
+        assert!(!AdoptionReason::TakenBack.is_from_rest());
     }
 
     #[test]

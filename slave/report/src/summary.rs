@@ -327,11 +327,7 @@ pub fn summarise_with_truth(rec: &Recording, truth_log: Option<&Path>) -> Summar
         let tau = w[1].tau_at_adoption_s;
         // A restart or a goal correction (fresh plans from the standing vehicle) begins where
         // the vehicle stands, not on its predecessor: no junction to compare.
-        let from_rest = matches!(
-            w[1].reason,
-            AdoptionReason::Restart | AdoptionReason::GoalCorrection
-        );
-        let junction = (!from_rest)
+        let junction = (!w[1].reason.is_from_rest())
             .then(|| old.sample_at(tau).zip(new.sample_at(tau)))
             .flatten();
         if let Some((a, b)) = junction {

@@ -843,14 +843,13 @@ impl Session {
         sink: &mut dyn RecordSink,
     ) {
         match reason {
-            AdoptionReason::Restart => {
+            AdoptionReason::Restart | AdoptionReason::GoalCorrection => {
                 self.traj_version += 1;
-                self.stats.restarts += 1;
-                self.tracker = TrackerState::default();
-            }
-            AdoptionReason::GoalCorrection => {
-                self.traj_version += 1;
-                self.stats.goal_corrections += 1;
+                if reason == AdoptionReason::Restart {
+                    self.stats.restarts += 1;
+                } else {
+                    self.stats.goal_corrections += 1;
+                }
                 self.tracker = TrackerState::default();
             }
             AdoptionReason::Initial => {
@@ -1226,7 +1225,7 @@ impl Session {
         }
         self.last_blocked_request_ns = Some(now_ns);
         if at_stop && self.state.v_mps.abs() < self.p.blocked.at_rest_speed_mps {
-            self.request_restart(now_ns, think, sink);
+            self.request_plan_from_rest(now_ns, AdoptionReason::Restart, think, sink);
         } else {
             self.request_splice(now_ns, None, AdoptionReason::FallbackSplice, think, sink);
         }
@@ -1285,15 +1284,7 @@ impl Session {
                 ap.max_corrections
             ),
         );
-        let job = self.plan_from_rest_job(self.tracker.tau_s, self.state.phi_rad, None);
-        self.submit(
-            now_ns,
-            job,
-            AdoptionReason::GoalCorrection,
-            None,
-            think,
-            sink,
-        );
+        self.request_plan_from_rest(now_ns, AdoptionReason::GoalCorrection, think, sink);
     }
 
     /// Phase 7: tracking at the operator's speed under the stop cap (or braking for a stale
@@ -1570,15 +1561,17 @@ impl Session {
         self.submit(now_ns, job, origin, temp, think, sink);
     }
 
-    /// Submits a fresh plan from the standing vehicle to the goal (blocked and at rest).
-    fn request_restart(
+    /// Submits a fresh plan from the standing vehicle to the goal, adopted as `origin` (a
+    /// restart while blocked at the stop, a goal correction after the arrival).
+    fn request_plan_from_rest(
         &mut self,
         now_ns: u64,
+        origin: AdoptionReason,
         think: &mut dyn ThinkPort,
         sink: &mut dyn RecordSink,
     ) {
         let job = self.plan_from_rest_job(self.tracker.tau_s, self.state.phi_rad, None);
-        self.submit(now_ns, job, AdoptionReason::Restart, None, think, sink);
+        self.submit(now_ns, job, origin, None, think, sink);
     }
 
     /// A think job that plans from the standing vehicle (steering angle `phi_rad`) to the goal
