@@ -38,7 +38,7 @@ use super::hybrid_astar::{search, HybridAstarConfig, HybridAstarError, PathPose}
 use super::ocp::{solve_ocp, OcpError, OcpOptions, OcpSolution, OcpSpec};
 use super::types::NodeBoxes;
 use super::verify::{verify_with_field, StartMargin, VerifyTolerances, Violation};
-use super::warm_start::{resample_uniform, time_parametrise, ProfileConfig};
+use super::warm_start::{resample_integrated, resample_uniform, time_parametrise, ProfileConfig};
 
 /// What to do with a start, goal or middle goal whose footprint disks touch an obstacle.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -146,6 +146,13 @@ pub struct ExploreOptions {
     /// Only screened plans within this fraction of the best screened t_f are refined (the best
     /// always is).
     pub refine_within: f64,
+    /// The first iterates the refinements start from, tried in order: the chosen plans are
+    /// refined (in parallel) from the first, and from the next only when no refinement beat the
+    /// best screened plan. The default: the screened solution interpolated between its nodes,
+    /// then integrated with its held controls, which rescues refinements that the interpolated
+    /// guess leads into a slower local optimum (`docs/planner/README.md`, "Refinement
+    /// guesses").
+    pub refine_guesses: Vec<GuessResampling>,
 }
 
 impl Default for ExploreOptions {
@@ -163,6 +170,7 @@ impl Default for ExploreOptions {
             screen_tol_feasibility: 1e-4,
             refine_top: 1,
             refine_within: 0.03,
+            refine_guesses: vec![GuessResampling::Interpolated, GuessResampling::Integrated],
         }
     }
 }
@@ -255,6 +263,9 @@ impl ExploreOptions {
                 "explore.screen_tol_feasibility must be finite and > 0, got {}",
                 self.screen_tol_feasibility
             ));
+        }
+        if self.refine_guesses.is_empty() {
+            return Err("explore.refine_guesses must not be empty".into());
         }
         if self.refine_within.is_nan() || self.refine_within < 0.0 {
             return Err(format!(
@@ -466,6 +477,9 @@ pub struct PlanReport {
     /// Whether the plan is a refinement at the full resolution (false: a screened plan, or
     /// no exploration).
     pub refined: bool,
+    /// The guess the refinement started from ([`ExploreOptions::refine_guesses`]; `None`: not
+    /// a refinement).
+    pub refine_guess: Option<GuessResampling>,
     /// Whether the deadline cut the exploration short: some screened candidates ran out of
     /// time, and the plan is the best verified one of those that finished (no refinement).
     pub deadline_cut: bool,
@@ -504,6 +518,7 @@ impl PlanReport {
             screened_t_f_s: Vec::new(),
             screened_verified: Vec::new(),
             refined: false,
+            refine_guess: None,
             deadline_cut: false,
         }
     }
@@ -1081,33 +1096,49 @@ pub fn plan(req: &PlanRequest) -> Result<PlanOutput, PlanError> {
         if let Some((i, c)) = cands.iter().find(|(_, c)| !c.verified && c.t_f_s < best_t) {
             chosen.push((*i, c));
         }
-        let refined: Vec<(usize, Result<Candidate, PlanError>)> = {
-            use rayon::prelude::*;
-            chosen
-                .par_iter()
-                .map(|(i, c)| (*i, refine(req, &field, c)))
-                .collect()
-        };
-        let mut best_refined: Option<(usize, Candidate)> = None;
-        for (i, r) in refined {
-            match r {
-                Ok(c) => {
-                    c.report.add_counts_to(&mut report);
-                    let better = best_refined
-                        .as_ref()
-                        .is_none_or(|(bi, b)| c.t_f_s < b.t_f_s || (c.t_f_s == b.t_f_s && i < *bi));
-                    if better {
-                        best_refined = Some((i, c));
+        // The chosen plans are refined in parallel from the first refinement guess; the next
+        // guess only when no refinement beat the best screened plan (a refinement that fails
+        // or is slower keeps it).
+        for &guess in &e.refine_guesses {
+            let refined: Vec<(usize, Result<Candidate, PlanError>)> = {
+                use rayon::prelude::*;
+                chosen
+                    .par_iter()
+                    .map(|(i, c)| (*i, refine(req, &field, c, guess)))
+                    .collect()
+            };
+            let mut best_refined: Option<(usize, Candidate)> = None;
+            let mut out_of_time = false;
+            for (i, r) in refined {
+                match r {
+                    Ok(c) => {
+                        c.report.add_counts_to(&mut report);
+                        let better = best_refined.as_ref().is_none_or(|(bi, b)| {
+                            c.t_f_s < b.t_f_s || (c.t_f_s == b.t_f_s && i < *bi)
+                        });
+                        if better {
+                            best_refined = Some((i, c));
+                        }
+                    }
+                    Err(PlanError::DeadlineExceeded { .. }) => {
+                        out_of_time = true;
+                        break;
+                    }
+                    Err(err) => {
+                        tracing::debug!(candidate = i, ?guess, error = %err, "refinement failed")
                     }
                 }
-                Err(PlanError::DeadlineExceeded { .. }) => break,
-                Err(err) => tracing::debug!(candidate = i, error = %err, "refinement failed"),
             }
-        }
-        // A refinement that fails or is slower keeps the best verified screened plan.
-        if let Some((i, c)) = best_refined.filter(|(_, c)| c.t_f_s <= best_t) {
-            best = Some((i, c));
-            report.refined = true;
+            if let Some((i, c)) = best_refined.filter(|(_, c)| c.t_f_s <= best_t) {
+                best = Some((i, c));
+                report.refined = true;
+                report.refine_guess = Some(guess);
+                break;
+            }
+            if out_of_time {
+                break;
+            }
+            tracing::debug!(?guess, "no refinement beat the best screened plan");
         }
     }
     if best.is_none() && explore.is_some() {
@@ -1386,6 +1417,7 @@ fn candidate(
         field,
         &warms(&leg_states),
         &leg_states,
+        GuessResampling::Interpolated,
         keep_unverified,
         &mut report,
     ) {
@@ -1408,6 +1440,7 @@ fn candidate(
                 field,
                 &warms(&leg_states),
                 &leg_states,
+                GuessResampling::Interpolated,
                 keep_unverified,
                 &mut report,
             )?
@@ -1428,7 +1461,12 @@ fn candidate(
 
 /// Re-solves a screened candidate's legs at the full resolution of `req.options`, each from its
 /// screened solution as the guess.
-fn refine(req: &PlanRequest, field: &ObstacleField, c: &Candidate) -> Result<Candidate, PlanError> {
+fn refine(
+    req: &PlanRequest,
+    field: &ObstacleField,
+    c: &Candidate,
+    resampling: GuessResampling,
+) -> Result<Candidate, PlanError> {
     let mut report = PlanReport::empty();
     let (legs, verified) = solve_legs(
         req,
@@ -1436,6 +1474,7 @@ fn refine(req: &PlanRequest, field: &ObstacleField, c: &Candidate) -> Result<Can
         field,
         &c.legs,
         &c.leg_states,
+        resampling,
         false,
         &mut report,
     )?;
@@ -1526,12 +1565,14 @@ fn first_box_reaches_start(boxes: &mut [NodeBoxes], guess: &Trajectory, vehicle:
 /// the current rayon pool (the think worker's own pool inside a think); the result and the report
 /// do not depend on the schedule: the legs are merged in order and the first failing leg's error
 /// is returned. The report's stage times are summed over the legs (thread time, not wall time).
+#[allow(clippy::too_many_arguments)]
 fn solve_legs(
     req: &PlanRequest,
     opts: &PlanOptions,
     field: &ObstacleField,
     warms: &[Trajectory],
     states: &[FullState],
+    resampling: GuessResampling,
     keep_unverified: bool,
     report: &mut PlanReport,
 ) -> Result<(Vec<Trajectory>, bool), PlanError> {
@@ -1550,6 +1591,7 @@ fn solve_legs(
                 s0,
                 s1,
                 warm,
+                resampling,
                 keep_unverified,
                 &mut lr,
             );
@@ -1671,6 +1713,49 @@ impl LegReport {
     }
 }
 
+/// Intervals of attempt `attempt` (from 0) of a leg whose first attempt has `base_n`: 50 % more
+/// per retry, at least `min_intervals`.
+fn attempt_intervals(base_n: usize, attempt: usize, min_intervals: usize) -> usize {
+    let n = ((base_n as f64) * 1.5f64.powi(attempt as i32)).round() as usize;
+    n.max(min_intervals)
+}
+
+/// Adds to `pads[k]` (one per node) the depth of the deepest dip below the clearance margin on
+/// the intervals on either side of node `k` plus [`MARGIN_REPAIR_EXTRA_M`] (`deficit`: one per
+/// interval, as [`crate::verify::VerifyReport::margin_deficit_m`]).
+fn add_dip_pads(deficit: &[f64], pads: &mut [f64]) {
+    for (k, pad) in pads.iter_mut().enumerate() {
+        let before = k.checked_sub(1).and_then(|j| deficit.get(j)).copied();
+        let dip = before
+            .unwrap_or(0.0)
+            .max(deficit.get(k).copied().unwrap_or(0.0));
+        if dip > 0.0 {
+            *pad += dip + MARGIN_REPAIR_EXTRA_M;
+        }
+    }
+}
+
+/// How a leg's warm trajectory becomes the first iterate at an attempt's nodes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub enum GuessResampling {
+    /// Interpolated between its samples ([`resample_uniform`]): a hybrid A* warm start, whose
+    /// controls are only its profile's.
+    Interpolated,
+    /// Integrated with its held controls ([`resample_integrated`]): a solved trajectory (the
+    /// screened plan a refinement starts from), whose samples the controls connect.
+    Integrated,
+}
+
+/// What one attempt of a leg gave ([`solve_attempt`]).
+enum Attempt {
+    /// A solution that passed verification.
+    Verified(Trajectory),
+    /// A solution the verifier refused, with why.
+    Refused(Trajectory, PlanError),
+    /// No solution: the corridor or the OCP failed.
+    Failed(PlanError),
+}
+
 /// Warm start -> corridor -> OCP -> rebuilt corridor -> OCP ... -> verify, with retries. With
 /// `keep_unverified`, the last attempt's solution is returned (flagged `false`) when only its
 /// verification fails.
@@ -1683,12 +1768,65 @@ fn solve_leg(
     s0: FullState,
     s1: FullState,
     warm: &Trajectory,
+    resampling: GuessResampling,
     keep_unverified: bool,
     report: &mut LegReport,
 ) -> Result<SolvedLeg, PlanError> {
     let t_leg = Instant::now();
     let base_n = ((warm.duration_s() * opts.intervals_per_s).ceil() as usize)
         .clamp(opts.min_intervals, opts.max_intervals);
+    let mut last_err: Option<PlanError> = None;
+    for attempt in 0..opts.max_attempts {
+        if deadline_passed(opts.deadline) {
+            return Err(PlanError::DeadlineExceeded { stage: "OCP" });
+        }
+        let n = attempt_intervals(base_n, attempt, opts.min_intervals);
+        match solve_attempt(
+            req, opts, field, leg, s0, s1, warm, resampling, base_n, attempt, report,
+        )? {
+            Attempt::Verified(t) => {
+                tracing::debug!(
+                    leg,
+                    attempt,
+                    n,
+                    t_f_s = t.duration_s(),
+                    ms = ms_since(t_leg),
+                    "leg planned"
+                );
+                report.accepted = Some((n, attempt + 1));
+                return Ok((t, true));
+            }
+            Attempt::Refused(t, e) => {
+                if keep_unverified && attempt + 1 == opts.max_attempts {
+                    report.accepted = Some((n, attempt + 1));
+                    return Ok((t, false));
+                }
+                last_err = Some(e);
+            }
+            Attempt::Failed(e) => last_err = Some(e),
+        }
+    }
+    Err(last_err.unwrap_or(PlanError::InvalidRequest {
+        what: "no attempt was made".into(),
+    }))
+}
+
+/// Attempt `attempt` of a leg (see [`solve_leg`]): its intervals and box margin, corridor, OCP,
+/// corridor rebuilds, margin repairs and verification. A passed deadline is the only error.
+#[allow(clippy::too_many_arguments)]
+fn solve_attempt(
+    req: &PlanRequest,
+    opts: &PlanOptions,
+    field: &ObstacleField,
+    leg: usize,
+    s0: FullState,
+    s1: FullState,
+    warm: &Trajectory,
+    resampling: GuessResampling,
+    base_n: usize,
+    attempt: usize,
+    report: &mut LegReport,
+) -> Result<Attempt, PlanError> {
     let mut ocp_opts = opts.ocp.clone();
     ocp_opts.deadline = opts.deadline;
     let rebuild_opts = OcpOptions {
@@ -1710,198 +1848,177 @@ fn solve_leg(
         report.verify_ms += ms_since(t_v);
         vr
     };
-    let mut last_err: Option<PlanError> = None;
-    for attempt in 0..opts.max_attempts {
-        if deadline_passed(opts.deadline) {
-            return Err(PlanError::DeadlineExceeded { stage: "OCP" });
-        }
-        let n = ((base_n as f64) * 1.5f64.powi(attempt as i32)).round() as usize;
-        let n = n.max(opts.min_intervals);
-        let corridor_cfg = CorridorConfig {
-            margin_m: opts.corridor.margin_m + opts.margin_step_m * attempt as f64,
-            start_margin: opts.corridor.start_margin.filter(|_| leg == 0),
-            ..opts.corridor
-        };
-        let mut guess = resample_uniform(warm, n);
-        pin_ends(&mut guess, &s0, &s1);
-        pin_first_interval(&mut guess, &s0, req.vehicle.wheelbase_m);
-        let t_c = Instant::now();
-        let boxes = build_corridor(req.vehicle, field, &req.bounds, &guess, &corridor_cfg)
-            .map_err(|source| PlanError::Corridor { leg, source });
-        report.corridor_ms += ms_since(t_c);
-        let boxes = match boxes {
-            Ok((mut b, _)) => {
-                first_box_reaches_start(&mut b, &guess, req.vehicle);
-                b
-            }
-            Err(e) => {
-                tracing::debug!(leg, attempt, n, error = %e, "corridor failed");
-                last_err = Some(e);
-                continue;
-            }
-        };
-        let spec = OcpSpec {
-            vehicle: req.vehicle,
-            start: s0,
-            goal: s1,
-            boxes: Some(&boxes),
-            guess: &guess,
-            n_intervals: n,
-        };
-        let t_o = Instant::now();
-        let sol = solve_ocp(&spec, &ocp_opts);
-        if let Ok(s) = &sol {
-            log_solved(leg, attempt, n, s, "warm start", ms_since(t_o));
-        }
-        report.ocp_ms += ms_since(t_o);
-        report.ocp_solves += 1;
-        let mut sol = match sol {
-            Ok(s) => s,
-            Err(OcpError::DeadlineExceeded { .. }) => {
-                return Err(PlanError::DeadlineExceeded { stage: "OCP" })
-            }
-            Err(source) => {
-                tracing::debug!(leg, attempt, n, error = %source, "OCP failed");
-                last_err = Some(PlanError::Ocp {
-                    leg,
-                    attempts: attempt + 1,
-                    source,
-                });
-                continue;
-            }
-        };
-        report.sqp_iterations += sol.sqp_iterations;
-        report.qp_solves += sol.qp_solves;
-        // LIOM outer loop: rebuild the corridor around the solution while t_f improves.
-        for _ in 0..opts.corridor_rebuilds {
-            // Rebuilding helps only when the corridor limits the solution.
-            if deadline_passed(opts.deadline) || !boxes_active(req.vehicle, &sol.trajectory, &boxes)
-            {
-                break;
-            }
-            let next = resolve_around(
-                req,
-                field,
-                &corridor_cfg,
-                &[],
-                &spec,
-                &sol.trajectory,
-                &rebuild_opts,
-                report,
-            );
-            match next {
-                Err(ResolveError::Corridor(_)) => break,
-                Ok((s2, ms)) => {
-                    log_solved(leg, attempt, n, &s2, "rebuilt", ms);
-                    report.sqp_iterations += s2.sqp_iterations;
-                    report.qp_solves += s2.qp_solves;
-                    let gain = (sol.t_f_s - s2.t_f_s) / sol.t_f_s.max(1e-9);
-                    if s2.t_f_s < sol.t_f_s {
-                        sol = s2;
-                    }
-                    if gain < opts.rebuild_min_gain {
-                        break;
-                    }
-                }
-                Err(ResolveError::Ocp(e)) => {
-                    tracing::debug!(leg, attempt, n, error = %e, "OCP on the rebuilt corridor failed");
-                    break;
-                }
-            }
-        }
-        let mut vr = verify_leg(&sol.trajectory, report);
-        // Margin repair: push the nodes around each dip out, re-solve from the solution.
-        let mut pads: Vec<f64> = Vec::new();
-        let unrepaired_t_f_s = sol.t_f_s;
-        for _ in 0..opts.margin_repairs {
-            let clearance_only = vr.violations.iter().all(|v| {
-                matches!(
-                    v,
-                    Violation::BelowMargin { .. } | Violation::Collision { .. }
-                )
-            });
-            let deficit = &vr.margin_deficit_m;
-            if vr.passed
-                || !clearance_only
-                || deficit.len() + 1 != sol.trajectory.samples.len()
-                || deadline_passed(opts.deadline)
-            {
-                break;
-            }
-            pads.resize(sol.trajectory.samples.len(), 0.0);
-            for (k, pad) in pads.iter_mut().enumerate() {
-                let before = k.checked_sub(1).and_then(|j| deficit.get(j)).copied();
-                let dip = before
-                    .unwrap_or(0.0)
-                    .max(deficit.get(k).copied().unwrap_or(0.0));
-                if dip > 0.0 {
-                    *pad += dip + MARGIN_REPAIR_EXTRA_M;
-                }
-            }
-            let next = resolve_around(
-                req,
-                field,
-                &corridor_cfg,
-                &pads,
-                &spec,
-                &sol.trajectory,
-                &ocp_opts,
-                report,
-            );
-            let repaired = match next {
-                Ok((s3, ms)) => {
-                    report.margin_repairs += 1;
-                    log_solved(leg, attempt, n, &s3, "margin repair", ms);
-                    s3
-                }
-                Err(ResolveError::Ocp(OcpError::DeadlineExceeded { .. })) => {
-                    return Err(PlanError::DeadlineExceeded { stage: "OCP" })
-                }
-                Err(e) => {
-                    tracing::debug!(leg, attempt, n, error = %e, "margin repair failed");
-                    break;
-                }
-            };
-            report.sqp_iterations += repaired.sqp_iterations;
-            report.qp_solves += repaired.qp_solves;
-            if repaired.t_f_s > unrepaired_t_f_s * (1.0 + MARGIN_REPAIR_MAX_LOSS) {
+    let n = attempt_intervals(base_n, attempt, opts.min_intervals);
+    let corridor_cfg = CorridorConfig {
+        margin_m: opts.corridor.margin_m + opts.margin_step_m * attempt as f64,
+        start_margin: opts.corridor.start_margin.filter(|_| leg == 0),
+        ..opts.corridor
+    };
+    let mut guess = match resampling {
+        GuessResampling::Interpolated => resample_uniform(warm, n),
+        GuessResampling::Integrated => resample_integrated(warm, n, req.vehicle.wheelbase_m),
+    };
+    pin_ends(&mut guess, &s0, &s1);
+    pin_first_interval(&mut guess, &s0, req.vehicle.wheelbase_m);
+    let t_c = Instant::now();
+    let boxes = build_corridor(req.vehicle, field, &req.bounds, &guess, &corridor_cfg)
+        .map_err(|source| PlanError::Corridor { leg, source });
+    report.corridor_ms += ms_since(t_c);
+    let boxes = match boxes {
+        Ok((mut b, stats)) => {
+            if stats.nudged_seeds > 0 {
                 tracing::debug!(
                     leg,
                     attempt,
                     n,
-                    t_f_s = repaired.t_f_s,
-                    "margin repair too slow"
+                    nudged_seeds = stats.nudged_seeds,
+                    max_nudge_m = stats.max_nudge_m,
+                    "corridor seeds nudged"
                 );
+            }
+            first_box_reaches_start(&mut b, &guess, req.vehicle);
+            b
+        }
+        Err(e) => {
+            tracing::debug!(leg, attempt, n, error = %e, "corridor failed");
+            return Ok(Attempt::Failed(e));
+        }
+    };
+    let spec = OcpSpec {
+        vehicle: req.vehicle,
+        start: s0,
+        goal: s1,
+        boxes: Some(&boxes),
+        guess: &guess,
+        n_intervals: n,
+    };
+    let t_o = Instant::now();
+    let sol = solve_ocp(&spec, &ocp_opts);
+    if let Ok(s) = &sol {
+        log_solved(leg, attempt, n, s, "warm start", ms_since(t_o));
+    }
+    report.ocp_ms += ms_since(t_o);
+    report.ocp_solves += 1;
+    let mut sol = match sol {
+        Ok(s) => s,
+        Err(OcpError::DeadlineExceeded { .. }) => {
+            return Err(PlanError::DeadlineExceeded { stage: "OCP" })
+        }
+        Err(source) => {
+            tracing::debug!(leg, attempt, n, error = %source, "OCP failed");
+            return Ok(Attempt::Failed(PlanError::Ocp {
+                leg,
+                attempts: attempt + 1,
+                source,
+            }));
+        }
+    };
+    report.sqp_iterations += sol.sqp_iterations;
+    report.qp_solves += sol.qp_solves;
+    // LIOM outer loop: rebuild the corridor around the solution while t_f improves.
+    for _ in 0..opts.corridor_rebuilds {
+        // Rebuilding helps only when the corridor limits the solution.
+        if deadline_passed(opts.deadline) || !boxes_active(req.vehicle, &sol.trajectory, &boxes) {
+            break;
+        }
+        let next = resolve_around(
+            req,
+            field,
+            &corridor_cfg,
+            &[],
+            &spec,
+            &sol.trajectory,
+            &rebuild_opts,
+            report,
+        );
+        match next {
+            Err(ResolveError::Corridor(_)) => break,
+            Ok((s2, ms)) => {
+                log_solved(leg, attempt, n, &s2, "rebuilt", ms);
+                report.sqp_iterations += s2.sqp_iterations;
+                report.qp_solves += s2.qp_solves;
+                let gain = (sol.t_f_s - s2.t_f_s) / sol.t_f_s.max(1e-9);
+                if s2.t_f_s < sol.t_f_s {
+                    sol = s2;
+                }
+                if gain < opts.rebuild_min_gain {
+                    break;
+                }
+            }
+            Err(ResolveError::Ocp(e)) => {
+                tracing::debug!(leg, attempt, n, error = %e, "OCP on the rebuilt corridor failed");
                 break;
             }
-            vr = verify_leg(&repaired.trajectory, report);
-            sol = repaired;
         }
-        if vr.passed {
+    }
+    let mut vr = verify_leg(&sol.trajectory, report);
+    // Margin repair: push the nodes around each dip out, re-solve from the solution.
+    let mut pads: Vec<f64> = Vec::new();
+    let unrepaired_t_f_s = sol.t_f_s;
+    for _ in 0..opts.margin_repairs {
+        let clearance_only = vr.violations.iter().all(|v| {
+            matches!(
+                v,
+                Violation::BelowMargin { .. } | Violation::Collision { .. }
+            )
+        });
+        let deficit = &vr.margin_deficit_m;
+        if vr.passed
+            || !clearance_only
+            || deficit.len() + 1 != sol.trajectory.samples.len()
+            || deadline_passed(opts.deadline)
+        {
+            break;
+        }
+        pads.resize(sol.trajectory.samples.len(), 0.0);
+        add_dip_pads(deficit, &mut pads);
+        let next = resolve_around(
+            req,
+            field,
+            &corridor_cfg,
+            &pads,
+            &spec,
+            &sol.trajectory,
+            &ocp_opts,
+            report,
+        );
+        let repaired = match next {
+            Ok((s3, ms)) => {
+                report.margin_repairs += 1;
+                log_solved(leg, attempt, n, &s3, "margin repair", ms);
+                s3
+            }
+            Err(ResolveError::Ocp(OcpError::DeadlineExceeded { .. })) => {
+                return Err(PlanError::DeadlineExceeded { stage: "OCP" })
+            }
+            Err(e) => {
+                tracing::debug!(leg, attempt, n, error = %e, "margin repair failed");
+                break;
+            }
+        };
+        report.sqp_iterations += repaired.sqp_iterations;
+        report.qp_solves += repaired.qp_solves;
+        if repaired.t_f_s > unrepaired_t_f_s * (1.0 + MARGIN_REPAIR_MAX_LOSS) {
             tracing::debug!(
                 leg,
                 attempt,
                 n,
-                t_f_s = sol.t_f_s,
-                sqp_iterations = sol.sqp_iterations,
-                ms = ms_since(t_leg),
-                "leg planned"
+                t_f_s = repaired.t_f_s,
+                "margin repair too slow"
             );
-            report.accepted = Some((n, attempt + 1));
-            return Ok((sol.trajectory, true));
+            break;
         }
-        tracing::debug!(leg, attempt, n, violations = ?&vr.violations[..vr.violations.len().min(4)], "verification failed");
-        if keep_unverified && attempt + 1 == opts.max_attempts {
-            report.accepted = Some((n, attempt + 1));
-            return Ok((sol.trajectory, false));
-        }
-        last_err = Some(PlanError::VerificationFailed {
-            leg,
-            attempts: attempt + 1,
-            violations: vr.violations.into_iter().take(8).collect(),
-        });
+        vr = verify_leg(&repaired.trajectory, report);
+        sol = repaired;
     }
-    Err(last_err.unwrap_or(PlanError::InvalidRequest {
-        what: "no attempt was made".into(),
-    }))
+    if vr.passed {
+        return Ok(Attempt::Verified(sol.trajectory));
+    }
+    tracing::debug!(leg, attempt, n, violations = ?&vr.violations[..vr.violations.len().min(4)], "verification failed");
+    let refused = PlanError::VerificationFailed {
+        leg,
+        attempts: attempt + 1,
+        violations: vr.violations.into_iter().take(8).collect(),
+    };
+    Ok(Attempt::Refused(sol.trajectory, refused))
 }

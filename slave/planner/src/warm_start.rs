@@ -2,11 +2,14 @@
 //! at its direction changes, each piece gets a trapezoidal speed profile (accelerate, cruise,
 //! brake; at rest at every change of direction) that also slows down where the smoothed steering
 //! changes faster than `omega_max` allows, and the result is a [`Trajectory`] that the OCP takes
-//! as its initial guess. Also uniform resampling to the OCP's node times.
+//! as its initial guess. Also uniform resampling to the OCP's node times: by interpolation (the
+//! warm start's controls are only the profile's) or, for a solved trajectory whose samples
+//! hold their controls over the interval that follows, by integrating those controls.
 
 use shared::angle::wrap_to_pi;
 use shared::state::{FullState, TrajectorySample};
 use shared::vehicle::VehicleParams;
+use vehicle_model::bicycle::rk4_step;
 use vehicle_model::trajectory::Trajectory;
 
 use super::hybrid_astar::PathPose;
@@ -191,9 +194,152 @@ pub fn resample_uniform(traj: &Trajectory, n_intervals: usize) -> Trajectory {
     Trajectory { samples }
 }
 
+/// Largest RK4 step of [`resample_integrated`], s.
+const RESAMPLE_RK4_STEP_S: f64 = 0.05;
+
+/// `n_intervals + 1` samples of `traj` uniformly spaced in time from its start to its end, as
+/// [`resample_uniform`], but each state integrated (RK4, steps of at most 0.05 s) from the
+/// sample before it with that sample's held control `(a, omega)`: the samples lie on the
+/// trajectory the controls drive, not on the chords between its samples. For a solved
+/// trajectory (zero-order-hold controls, as the OCP returns and the verifier integrates) the
+/// resampled guess is then dynamically consistent wherever its intervals do not straddle a
+/// control switch; the last sample is `traj`'s own end. Empty for an empty trajectory.
+pub fn resample_integrated(traj: &Trajectory, n_intervals: usize, wheelbase_m: f64) -> Trajectory {
+    let n = n_intervals.max(1);
+    let (Some(first), Some(last)) = (traj.samples.first(), traj.samples.last()) else {
+        return Trajectory::default();
+    };
+    let (t0, t1) = (first.t_s, last.t_s);
+    let mut samples = Vec::with_capacity(n + 1);
+    for k in 0..=n {
+        let t_s = t0 + (t1 - t0) * k as f64 / n as f64;
+        if k == n {
+            samples.push(TrajectorySample { t_s, ..*last });
+            continue;
+        }
+        let j = traj.samples.partition_point(|s| s.t_s <= t_s).max(1) - 1;
+        let base = &traj.samples[j];
+        let b = &base.state;
+        let u = [b.a_mps2, b.omega_radps];
+        let mut x = [b.x_m, b.y_m, b.theta_rad, b.v_mps, b.phi_rad];
+        let span = (t_s - base.t_s).max(0.0);
+        let steps = (span / RESAMPLE_RK4_STEP_S).ceil() as usize;
+        for _ in 0..steps {
+            x = rk4_step(&x, &u, wheelbase_m, span / steps as f64);
+        }
+        samples.push(TrajectorySample {
+            t_s,
+            state: FullState {
+                x_m: x[0],
+                y_m: x[1],
+                theta_rad: x[2],
+                v_mps: x[3],
+                phi_rad: x[4],
+                a_mps2: u[0],
+                omega_radps: u[1],
+            },
+        });
+    }
+    Trajectory { samples }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A solved-looking trajectory: `n` intervals of `h_s`, each control held over its
+    /// interval, states integrated finely (what the verifier would find).
+    fn zoh_trajectory(controls: &[[f64; 2]], h_s: f64, wheelbase_m: f64) -> Trajectory {
+        let mut x = [1.0, -2.0, 0.3, 0.5, 0.0];
+        let mut samples = Vec::new();
+        for (k, u) in controls.iter().enumerate() {
+            samples.push(sample_of(k as f64 * h_s, &x, u));
+            for _ in 0..200 {
+                x = rk4_step(&x, u, wheelbase_m, h_s / 200.0);
+            }
+        }
+        samples.push(sample_of(controls.len() as f64 * h_s, &x, &[0.0, 0.0]));
+        Trajectory { samples }
+    }
+
+    fn sample_of(t_s: f64, x: &[f64; 5], u: &[f64; 2]) -> TrajectorySample {
+        TrajectorySample {
+            t_s,
+            state: FullState {
+                x_m: x[0],
+                y_m: x[1],
+                theta_rad: x[2],
+                v_mps: x[3],
+                phi_rad: x[4],
+                a_mps2: u[0],
+                omega_radps: u[1],
+            },
+        }
+    }
+
+    /// Largest gap between a resampled node integrated over one interval with its own
+    /// control and the next node (the OCP's dynamics defect of the first iterate).
+    fn max_defect(t: &Trajectory, wheelbase_m: f64) -> f64 {
+        t.samples
+            .windows(2)
+            .map(|w| {
+                let s = &w[0].state;
+                let mut x = [s.x_m, s.y_m, s.theta_rad, s.v_mps, s.phi_rad];
+                let u = [s.a_mps2, s.omega_radps];
+                let h = w[1].t_s - w[0].t_s;
+                for _ in 0..50 {
+                    x = rk4_step(&x, &u, wheelbase_m, h / 50.0);
+                }
+                let e = &w[1].state;
+                [e.x_m, e.y_m, e.theta_rad, e.v_mps, e.phi_rad]
+                    .iter()
+                    .zip(&x)
+                    .fold(0.0f64, |m, (p, q)| m.max((p - q).abs()))
+            })
+            .fold(0.0, f64::max)
+    }
+
+    #[test]
+    fn integrated_resampling_keeps_a_solved_trajectory_consistent_where_interpolation_cuts_chords()
+    {
+        let l = VehicleParams::default().wheelbase_m;
+        // Accelerate while steering in, cruise on the arc, brake while steering out: 1 s
+        // intervals, as a screened plan has.
+        let controls = [
+            [1.0, 0.3],
+            [0.5, 0.0],
+            [0.0, 0.0],
+            [-0.5, -0.3],
+            [-1.0, 0.0],
+        ];
+        let coarse = zoh_trajectory(&controls, 1.0, l);
+        // Three fine intervals per coarse one: no fine interval straddles a control switch.
+        let integrated = resample_integrated(&coarse, 15, l);
+        let interpolated = resample_uniform(&coarse, 15);
+        assert_eq!(integrated.samples.len(), 16);
+        assert!(
+            max_defect(&integrated, l) < 1e-6,
+            "{}",
+            max_defect(&integrated, l)
+        );
+        assert!(
+            max_defect(&interpolated, l) > 1e-3,
+            "{}",
+            max_defect(&interpolated, l)
+        );
+        // The nodes it shares with the coarse trajectory are the coarse samples.
+        for (k, c) in coarse.samples.iter().enumerate() {
+            let f = &integrated.samples[3 * k].state;
+            assert!(
+                (f.x_m - c.state.x_m).abs() < 1e-9
+                    && (f.theta_rad - c.state.theta_rad).abs() < 1e-9
+            );
+            assert_eq!(integrated.samples[3 * k].t_s, c.t_s);
+        }
+        assert!(resample_integrated(&Trajectory::default(), 4, l)
+            .samples
+            .is_empty());
+    }
 
     fn line(n: usize, dir: f64) -> Vec<PathPose> {
         (0..=n)

@@ -4,7 +4,8 @@
 //! plan for any rayon pool width.
 
 use planner::plan::{
-    plan, ExploreOptions, PlanOptions, PlanOutput, PlanRequest, DEFAULT_WARM_STARTS,
+    plan, ExploreOptions, GuessResampling, PlanOptions, PlanOutput, PlanRequest,
+    DEFAULT_WARM_STARTS,
 };
 use planner::scenes::{parse_reference, planning_set, ReferenceRow};
 use planner::verify::{verify, VerifyTolerances};
@@ -23,9 +24,10 @@ const REFERENCE: &str = include_str!("data/random_set_exhaustive.csv");
 const IPOPT_CASE3_REPAIRED_S: f64 = 9.627;
 
 /// How far above the IPOPT optimum the default planner's case-3 t_f may be. The target is 1 %;
-/// the explore-then-refine planner reaches 10.248 s (x1.064), the planner without exploration
-/// 16.23 s (x1.686), so this bound guards the gain while the last 5 % are open.
-const CASE3_BOUND: f64 = 1.07;
+/// the explore-then-refine planner reaches 10.095 s (x1.049; 10.248 s, x1.064, without the
+/// integrated refinement guess), the planner without exploration 16.23 s (x1.686), so this
+/// bound guards the gain while the last 4 % are open.
+const CASE3_BOUND: f64 = 1.055;
 
 /// The request from `start` to `goal` (both at rest) in scenario `s`.
 fn case_request<'a>(
@@ -82,6 +84,40 @@ fn paper_case_3_repaired_is_near_the_ipopt_optimum_and_verified() {
         IPOPT_CASE3_REPAIRED_S
     );
     assert!(r.explored_warm_starts > 1, "{r:?}");
+}
+
+/// Case 3's best screened plan (13 intervals of 0.79 s), interpolated to the refinement's 31
+/// nodes, leads the refinement to 12.6 s, slower than the screened 10.248 s; integrated with its
+/// held controls it refines to 10.095 s. The fallback guess is tried only then.
+#[test]
+fn a_refinement_slower_than_the_screened_plan_is_retried_from_the_integrated_guess() {
+    let s = Scenario::paper().unwrap();
+    let c = s.case(3).unwrap().repaired_case().unwrap();
+    let only_interpolated = PlanOptions {
+        explore: ExploreOptions {
+            refine_guesses: vec![GuessResampling::Interpolated],
+            ..ExploreOptions::default()
+        },
+        ..PlanOptions::default()
+    };
+    let first = plan_case(&s, &c.obstacles, c.start, c.goal, only_interpolated);
+    assert!(!first.report.refined, "{:?}", first.report);
+    let default = plan_case(&s, &c.obstacles, c.start, c.goal, PlanOptions::default());
+    assert!(default.report.refined, "{:?}", default.report);
+    assert_eq!(
+        default.report.refine_guess,
+        Some(GuessResampling::Integrated)
+    );
+    assert!(
+        default.report.t_f_s < first.report.t_f_s - 0.1,
+        "{} against {}",
+        default.report.t_f_s,
+        first.report.t_f_s
+    );
+    // Where the interpolated refinement beats its screened plan (case 1), it is kept.
+    let c1 = s.case(1).unwrap();
+    let one = plan_case(&s, &c1.obstacles, c1.start, c1.goal, PlanOptions::default());
+    assert_eq!(one.report.refine_guess, Some(GuessResampling::Interpolated));
 }
 
 #[test]

@@ -54,6 +54,11 @@ fn percentile(sorted: &[f64], q: f64) -> f64 {
 
 /// Runs the `plan-set` subcommand.
 pub fn run(args: Args) -> anyhow::Result<()> {
+    // Diagnostics of the planner's retries: RUST_LOG=planner=debug.
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(tracing_subscriber::EnvFilter::from_default_env())
+        .with_writer(std::io::stderr)
+        .try_init();
     if !(args.clearance_margin_m.is_finite() && args.clearance_margin_m >= 0.0) {
         bail!(
             "--clearance-margin-m must be finite and >= 0, got {}",
