@@ -9,8 +9,7 @@
 use shared::angle::wrap_to_pi;
 use shared::state::{FullState, TrajectorySample};
 use shared::vehicle::VehicleParams;
-use vehicle_model::bicycle::rk4_step;
-use vehicle_model::trajectory::Trajectory;
+use vehicle_model::trajectory::{advance_held, Trajectory};
 
 use super::hybrid_astar::PathPose;
 
@@ -218,27 +217,12 @@ pub fn resample_integrated(traj: &Trajectory, n_intervals: usize, wheelbase_m: f
             continue;
         }
         let j = traj.samples.partition_point(|s| s.t_s <= t_s).max(1) - 1;
-        let base = &traj.samples[j];
-        let b = &base.state;
-        let u = [b.a_mps2, b.omega_radps];
-        let mut x = [b.x_m, b.y_m, b.theta_rad, b.v_mps, b.phi_rad];
-        let span = (t_s - base.t_s).max(0.0);
-        let steps = (span / RESAMPLE_RK4_STEP_S).ceil() as usize;
-        for _ in 0..steps {
-            x = rk4_step(&x, &u, wheelbase_m, span / steps as f64);
-        }
-        samples.push(TrajectorySample {
+        samples.push(advance_held(
+            &traj.samples[j],
             t_s,
-            state: FullState {
-                x_m: x[0],
-                y_m: x[1],
-                theta_rad: x[2],
-                v_mps: x[3],
-                phi_rad: x[4],
-                a_mps2: u[0],
-                omega_radps: u[1],
-            },
-        });
+            wheelbase_m,
+            RESAMPLE_RK4_STEP_S,
+        ));
     }
     Trajectory { samples }
 }
@@ -246,6 +230,7 @@ pub fn resample_integrated(traj: &Trajectory, n_intervals: usize, wheelbase_m: f
 #[cfg(test)]
 mod tests {
     use super::*;
+    use vehicle_model::bicycle::rk4_step;
 
     /// A solved-looking trajectory: `n` intervals of `h_s`, each control held over its
     /// interval, states integrated finely (what the verifier would find).

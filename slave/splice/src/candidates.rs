@@ -52,9 +52,8 @@ use std::time::Instant;
 
 use rayon::prelude::*;
 use shared::scenario::{Bounds, Obstacle};
-use shared::state::{FullState, TrajectorySample};
-use vehicle_model::bicycle::rk4_step;
-use vehicle_model::trajectory::Trajectory;
+use shared::state::TrajectorySample;
+use vehicle_model::trajectory::{advance_held, Trajectory};
 
 use super::bound::min_connector_time_s;
 use super::error::SpliceError;
@@ -124,33 +123,10 @@ pub fn junction_at(traj: &Trajectory, t_s: f64, wheelbase_m: f64) -> Option<Junc
             sample: *node,
         });
     }
-    let n = (h / JUNCTION_RK4_STEP_S).ceil().max(1.0) as usize;
-    let u = [node.state.a_mps2, node.state.omega_radps];
-    let mut x = [
-        node.state.x_m,
-        node.state.y_m,
-        node.state.theta_rad,
-        node.state.v_mps,
-        node.state.phi_rad,
-    ];
-    for _ in 0..n {
-        x = rk4_step(&x, &u, wheelbase_m, h / n as f64);
-    }
     Some(Junction {
         node: k,
         at_node: false,
-        sample: TrajectorySample {
-            t_s,
-            state: FullState {
-                x_m: x[0],
-                y_m: x[1],
-                theta_rad: x[2],
-                v_mps: x[3],
-                phi_rad: x[4],
-                a_mps2: u[0],
-                omega_radps: u[1],
-            },
-        },
+        sample: advance_held(node, t_s, wheelbase_m, JUNCTION_RK4_STEP_S),
     })
 }
 

@@ -11,8 +11,55 @@ use std::path::Path;
 
 use shared::state::{FullState, TrajectorySample};
 
+use crate::bicycle::rk4_step;
+
 /// CSV header of trajectory files.
 pub const CSV_HEADER: &str = "t_s,x_m,y_m,theta_rad,v_mps,phi_rad,a_mps2,omega_radps";
+
+/// The sample at `t_s` (at or after `from.t_s`) that `from` reaches by holding its control
+/// `(a, omega)`, the zero-order hold of a [`Trajectory`]: RK4 in equal steps of at most
+/// `max_step_s`. The control is kept; `t_s` at or before `from.t_s` gives `from`'s state.
+///
+/// ```
+/// use shared::state::{FullState, TrajectorySample};
+/// use vehicle_model::trajectory::advance_held;
+///
+/// let mut state = FullState::at_rest(0.0, 0.0, 0.0);
+/// state.a_mps2 = 1.0; // accelerate straight ahead
+/// let from = TrajectorySample { t_s: 1.0, state };
+/// let later = advance_held(&from, 3.0, 2.7, 0.05);
+/// assert_eq!(later.t_s, 3.0);
+/// assert!((later.state.v_mps - 2.0).abs() < 1e-9 && (later.state.x_m - 2.0).abs() < 1e-9);
+/// ```
+pub fn advance_held(
+    from: &TrajectorySample,
+    t_s: f64,
+    wheelbase_m: f64,
+    max_step_s: f64,
+) -> TrajectorySample {
+    let s = &from.state;
+    let u = [s.a_mps2, s.omega_radps];
+    let mut x = [s.x_m, s.y_m, s.theta_rad, s.v_mps, s.phi_rad];
+    let span = (t_s - from.t_s).max(0.0);
+    if span > 0.0 {
+        let steps = (span / max_step_s.max(1e-6)).ceil().max(1.0) as usize;
+        for _ in 0..steps {
+            x = rk4_step(&x, &u, wheelbase_m, span / steps as f64);
+        }
+    }
+    TrajectorySample {
+        t_s,
+        state: FullState {
+            x_m: x[0],
+            y_m: x[1],
+            theta_rad: x[2],
+            v_mps: x[3],
+            phi_rad: x[4],
+            a_mps2: u[0],
+            omega_radps: u[1],
+        },
+    }
+}
 
 /// A time-stamped trajectory.
 #[derive(Debug, Clone, PartialEq, Default, serde::Serialize, serde::Deserialize)]
