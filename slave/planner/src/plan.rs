@@ -1738,11 +1738,12 @@ fn add_dip_pads(deficit: &[f64], pads: &mut [f64]) {
 /// How a leg's warm trajectory becomes the first iterate at an attempt's nodes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 pub enum GuessResampling {
-    /// Interpolated between its samples ([`resample_uniform`]): a hybrid A* warm start, whose
-    /// controls are only its profile's.
+    /// Interpolated between its samples ([`resample_uniform`]): every hybrid A* warm start
+    /// (whose controls are only its profile's) and, by default, a refinement's first guess.
     Interpolated,
-    /// Integrated with its held controls ([`resample_integrated`]): a solved trajectory (the
-    /// screened plan a refinement starts from), whose samples the controls connect.
+    /// Integrated with its held controls ([`resample_integrated`]): a solved trajectory, whose
+    /// samples its controls connect (by default, the screened plan of a refinement that the
+    /// interpolated guess did not improve).
     Integrated,
 }
 
