@@ -44,6 +44,33 @@ impl FullState {
         }
     }
 
+    /// The full state of the bicycle model's state `x = [x, y, theta, v, phi]` and control
+    /// `u = [a, omega]` (the model's array order, as `vehicle_model::bicycle::rk4_step` takes it).
+    ///
+    /// ```
+    /// use shared::state::FullState;
+    ///
+    /// let s = FullState::from_model([1.0, 2.0, 0.5, 3.0, 0.1], [0.2, -0.3]);
+    /// assert_eq!(s.model_state(), [1.0, 2.0, 0.5, 3.0, 0.1]);
+    /// assert_eq!((s.a_mps2, s.omega_radps), (0.2, -0.3));
+    /// ```
+    pub fn from_model(x: [f64; 5], u: [f64; 2]) -> Self {
+        Self {
+            x_m: x[0],
+            y_m: x[1],
+            theta_rad: x[2],
+            v_mps: x[3],
+            phi_rad: x[4],
+            a_mps2: u[0],
+            omega_radps: u[1],
+        }
+    }
+
+    /// The bicycle model's state `[x, y, theta, v, phi]`.
+    pub fn model_state(&self) -> [f64; 5] {
+        [self.x_m, self.y_m, self.theta_rad, self.v_mps, self.phi_rad]
+    }
+
     /// As an array `[x, y, theta, v, phi, a, omega]`.
     pub fn to_array(&self) -> [f64; 7] {
         [

@@ -464,15 +464,7 @@ mod tests {
         for k in 0..=n {
             samples.push(TrajectorySample {
                 t_s: k as f64 * dt,
-                state: FullState {
-                    x_m: x[0],
-                    y_m: x[1],
-                    theta_rad: x[2],
-                    v_mps: x[3],
-                    phi_rad: x[4],
-                    a_mps2: a,
-                    omega_radps: 0.0,
-                },
+                state: FullState::from_model(x, [a, 0.0]),
             });
             for _ in 0..50 {
                 x = rk4_step(&x, &[a, 0.0], v.wheelbase_m, dt / 50.0);

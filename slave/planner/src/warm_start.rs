@@ -250,15 +250,7 @@ mod tests {
     fn sample_of(t_s: f64, x: &[f64; 5], u: &[f64; 2]) -> TrajectorySample {
         TrajectorySample {
             t_s,
-            state: FullState {
-                x_m: x[0],
-                y_m: x[1],
-                theta_rad: x[2],
-                v_mps: x[3],
-                phi_rad: x[4],
-                a_mps2: u[0],
-                omega_radps: u[1],
-            },
+            state: FullState::from_model(*x, *u),
         }
     }
 
@@ -269,14 +261,14 @@ mod tests {
             .windows(2)
             .map(|w| {
                 let s = &w[0].state;
-                let mut x = [s.x_m, s.y_m, s.theta_rad, s.v_mps, s.phi_rad];
+                let mut x = s.model_state();
                 let u = [s.a_mps2, s.omega_radps];
                 let h = w[1].t_s - w[0].t_s;
                 for _ in 0..50 {
                     x = rk4_step(&x, &u, wheelbase_m, h / 50.0);
                 }
                 let e = &w[1].state;
-                [e.x_m, e.y_m, e.theta_rad, e.v_mps, e.phi_rad]
+                e.model_state()
                     .iter()
                     .zip(&x)
                     .fold(0.0f64, |m, (p, q)| m.max((p - q).abs()))

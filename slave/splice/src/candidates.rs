@@ -1356,15 +1356,7 @@ mod tests {
         };
         let node = |t: f64, x: [f64; 5]| TrajectorySample {
             t_s: t,
-            state: FullState {
-                x_m: x[0],
-                y_m: x[1],
-                theta_rad: x[2],
-                v_mps: x[3],
-                phi_rad: x[4],
-                a_mps2: u[0],
-                omega_radps: u[1],
-            },
+            state: FullState::from_model(x, u),
         };
         let traj = Trajectory {
             samples: vec![node(1.0, s0), node(1.8, fine(0.8))],

@@ -37,9 +37,8 @@ pub fn advance_held(
     wheelbase_m: f64,
     max_step_s: f64,
 ) -> TrajectorySample {
-    let s = &from.state;
-    let u = [s.a_mps2, s.omega_radps];
-    let mut x = [s.x_m, s.y_m, s.theta_rad, s.v_mps, s.phi_rad];
+    let u = [from.state.a_mps2, from.state.omega_radps];
+    let mut x = from.state.model_state();
     let span = (t_s - from.t_s).max(0.0);
     if span > 0.0 {
         let steps = (span / max_step_s.max(1e-6)).ceil().max(1.0) as usize;
@@ -49,15 +48,7 @@ pub fn advance_held(
     }
     TrajectorySample {
         t_s,
-        state: FullState {
-            x_m: x[0],
-            y_m: x[1],
-            theta_rad: x[2],
-            v_mps: x[3],
-            phi_rad: x[4],
-            a_mps2: u[0],
-            omega_radps: u[1],
-        },
+        state: FullState::from_model(x, u),
     }
 }
 
