@@ -50,11 +50,13 @@ fn correction_jobs(out: &SimOutcome) -> usize {
         .count()
 }
 
-fn correction_faults(out: &SimOutcome) -> Vec<String> {
+fn correction_faults(out: &SimOutcome) -> Vec<(f64, String)> {
     out.records
         .iter()
         .filter_map(|(_, r)| match r {
-            Record::Fault(f) if f.code == FaultCode::GoalCorrection => Some(f.message.clone()),
+            Record::Fault(f) if f.code == FaultCode::GoalCorrection => {
+                Some((f.t_s, f.message.clone()))
+            }
             _ => None,
         })
         .collect()
@@ -91,19 +93,12 @@ fn a_vehicle_that_ends_off_the_goal_gets_a_correction_and_reaches_it() {
     assert_eq!(correction_jobs(&out), 1);
     let faults = correction_faults(&out);
     assert_eq!(faults.len(), 1, "{faults:?}");
-    assert!(faults[0].contains("off its final pose"), "{}", faults[0]);
+    let (corrected_at, message) = &faults[0];
+    assert!(message.contains("off its final pose"), "{message}");
     // The arrival counts when the vehicle is at the goal for good: after the correction began.
-    let corrected_at = out
-        .records
-        .iter()
-        .find_map(|(_, r)| match r {
-            Record::Fault(f) if f.code == FaultCode::GoalCorrection => Some(f.t_s),
-            _ => None,
-        })
-        .expect("correction fault");
     let arrived = s.time_to_goal_s.expect("arrived");
     assert!(
-        arrived > corrected_at,
+        arrived > *corrected_at,
         "arrived {arrived} s, corrected at {corrected_at} s"
     );
     // The correction starts where the vehicle stood: the splice continuity check skips it and

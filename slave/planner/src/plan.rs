@@ -1583,7 +1583,7 @@ fn solve_legs(
         .map(|(leg, warm)| {
             let (s0, s1) = (states[leg], states[leg + 1]);
             let mut lr = LegReport::default();
-            let r = solve_leg(
+            let inputs = LegInputs {
                 req,
                 opts,
                 field,
@@ -1592,9 +1592,8 @@ fn solve_legs(
                 s1,
                 warm,
                 resampling,
-                keep_unverified,
-                &mut lr,
-            );
+            };
+            let r = solve_leg(&inputs, keep_unverified, &mut lr);
             (r, lr)
         })
         .collect();
@@ -1747,6 +1746,20 @@ pub enum GuessResampling {
     Integrated,
 }
 
+/// What every attempt of one leg solves: the request and options, the leg's index, its
+/// boundary states and its warm trajectory with how it is resampled.
+#[derive(Clone, Copy)]
+struct LegInputs<'a> {
+    req: &'a PlanRequest<'a>,
+    opts: &'a PlanOptions,
+    field: &'a ObstacleField,
+    leg: usize,
+    s0: FullState,
+    s1: FullState,
+    warm: &'a Trajectory,
+    resampling: GuessResampling,
+}
+
 /// What one attempt of a leg gave ([`solve_attempt`]).
 enum Attempt {
     /// A solution that passed verification.
@@ -1760,19 +1773,14 @@ enum Attempt {
 /// Warm start -> corridor -> OCP -> rebuilt corridor -> OCP ... -> verify, with retries. With
 /// `keep_unverified`, the last attempt's solution is returned (flagged `false`) when only its
 /// verification fails.
-#[allow(clippy::too_many_arguments)]
 fn solve_leg(
-    req: &PlanRequest,
-    opts: &PlanOptions,
-    field: &ObstacleField,
-    leg: usize,
-    s0: FullState,
-    s1: FullState,
-    warm: &Trajectory,
-    resampling: GuessResampling,
+    inputs: &LegInputs,
     keep_unverified: bool,
     report: &mut LegReport,
 ) -> Result<SolvedLeg, PlanError> {
+    let LegInputs {
+        opts, leg, warm, ..
+    } = *inputs;
     let t_leg = Instant::now();
     let base_n = ((warm.duration_s() * opts.intervals_per_s).ceil() as usize)
         .clamp(opts.min_intervals, opts.max_intervals);
@@ -1782,9 +1790,7 @@ fn solve_leg(
             return Err(PlanError::DeadlineExceeded { stage: "OCP" });
         }
         let n = attempt_intervals(base_n, attempt, opts.min_intervals);
-        match solve_attempt(
-            req, opts, field, leg, s0, s1, warm, resampling, base_n, attempt, report,
-        )? {
+        match solve_attempt(inputs, attempt, n, report)? {
             Attempt::Verified(t) => {
                 tracing::debug!(
                     leg,
@@ -1812,22 +1818,24 @@ fn solve_leg(
     }))
 }
 
-/// Attempt `attempt` of a leg (see [`solve_leg`]): its intervals and box margin, corridor, OCP,
-/// corridor rebuilds, margin repairs and verification. A passed deadline is the only error.
-#[allow(clippy::too_many_arguments)]
+/// Attempt `attempt` of a leg (see [`solve_leg`]) at `n` intervals: its box margin, corridor,
+/// OCP, corridor rebuilds, margin repairs and verification. A passed deadline is the only error.
 fn solve_attempt(
-    req: &PlanRequest,
-    opts: &PlanOptions,
-    field: &ObstacleField,
-    leg: usize,
-    s0: FullState,
-    s1: FullState,
-    warm: &Trajectory,
-    resampling: GuessResampling,
-    base_n: usize,
+    inputs: &LegInputs,
     attempt: usize,
+    n: usize,
     report: &mut LegReport,
 ) -> Result<Attempt, PlanError> {
+    let LegInputs {
+        req,
+        opts,
+        field,
+        leg,
+        s0,
+        s1,
+        warm,
+        resampling,
+    } = *inputs;
     let mut ocp_opts = opts.ocp.clone();
     ocp_opts.deadline = opts.deadline;
     let rebuild_opts = OcpOptions {
@@ -1849,7 +1857,6 @@ fn solve_attempt(
         report.verify_ms += ms_since(t_v);
         vr
     };
-    let n = attempt_intervals(base_n, attempt, opts.min_intervals);
     let corridor_cfg = CorridorConfig {
         margin_m: opts.corridor.margin_m + opts.margin_step_m * attempt as f64,
         start_margin: opts.corridor.start_margin.filter(|_| leg == 0),
