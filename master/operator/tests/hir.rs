@@ -510,10 +510,10 @@ mod adaptation {
 
     /// Measured (this test's seeds): on the held-out shifted operator the trained model scores
     /// 83.2 % settled committed accuracy; frozen after 240 / 480 s of adaptation on other shifted
-    /// data, 87.0 / 89.1 % (a model trained on shifted data: 94 %). On the original operator,
-    /// decoding with adaptation on scores 96.4 % against 95.9 % without (8.2 against 7.4 false
-    /// changes per minute); after the 480 s on the shifted operator, adapting on the original
-    /// operator again recovers 92.8 % from the 90.7 % of the shifted model frozen.
+    /// data, 87.3 / 88.7 % (a model trained on shifted data: 94 %). On the original operator,
+    /// decoding with adaptation on scores 96.4 % against 95.8 % without (8.6 false changes per
+    /// minute either way); after the 480 s on the shifted operator, adapting on the original
+    /// operator again recovers 93.1 % from the 90.7 % of the shifted model frozen.
     #[test]
     fn a_shifted_operator_is_learned_and_the_original_one_is_not_harmed() {
         let trained = GaussianHmm::shipped().unwrap();

@@ -14,24 +14,39 @@
 //!    from the committed intention and the force direction is not turning faster than
 //!    [`DecoderOptions::max_turn_rate_rad_per_s`] (a hand in mid-turn passes through the sectors
 //!    between its old and new direction: those are not intentions). It becomes the
-//!    committed intention (an [`IntentionChange`] is emitted) once its filtered posterior has been
-//!    at least [`DecoderOptions::enter_posterior`] for [`DecoderOptions::dwell_samples`] consecutive
-//!    samples while the posterior of the committed intention is at most
-//!    [`DecoderOptions::exit_posterior`] (hysteresis), and once the force directions of the
-//!    candidate's samples lie, on average, beyond the midpoint between the committed and the
-//!    candidate sector's centres by at least [`DecoderOptions::boundary_margin_rad`] (angular
-//!    hysteresis; until then the candidate keeps counting). The very first commitment is emitted
-//!    with `from: None`.
+//!    committed intention (an [`IntentionChange`] is emitted) once it has been the decoded state
+//!    for [`DecoderOptions::dwell_samples`] consecutive observed samples and, at the firing
+//!    sample, its filtered posterior is at least [`DecoderOptions::enter_posterior`] while the
+//!    posterior of the committed intention is at most [`DecoderOptions::exit_posterior`]
+//!    (hysteresis; a sample that misses them holds the firing back but keeps the count), and
+//!    once the force directions of the candidate's samples lie, on average, beyond the midpoint
+//!    between the committed and the candidate sector's centres by at least
+//!    [`DecoderOptions::boundary_margin_rad`] (angular hysteresis; until then the candidate keeps
+//!    counting). The very first commitment is emitted with `from: None`.
 //!
 //! The angular hysteresis (default 3 degrees) is for a hand whose direction drifts slowly by a
 //! few degrees: with the paper's 8 sectors of 10 degrees every push lies within 5 degrees of a
 //! boundary, and such a hand crosses it for longer than any dwell that keeps the latency low.
 //! On the frozen held-out human-like fixture (`slave hir decode --boundary-margin-deg M`) a
-//! margin of 0 / 2 / 3 / 4 degrees gives 21.8 / 15.4 / 8.3 / 4.7 false changes per minute,
-//! 93.0 / 94.3 / 95.5 / 93.5 % settled committed accuracy, p90 latency 260 / 240 / 280 / 380 ms
-//! and 2.5 / 4.0 / 4.0 / 9.6 % missed changes; the jump preset (seed 1002) keeps 99.2 %, p90
-//! 180 ms, 0 false changes up to 3.5 degrees. In a live session a false change into a
+//! margin of 0 / 2 / 3 / 4 degrees gives 25.2 / 16.1 / 7.5 / 4.0 false changes per minute,
+//! 92.9 / 94.5 / 95.7 / 93.6 % settled committed accuracy, p90 latency 240 / 220 / 260 / 340 ms
+//! and 2.5 / 4.5 / 4.0 / 10.1 % missed changes; the jump preset (seed 1002) keeps 99.5 %, p90
+//! 140 ms, 0 false changes up to 4 degrees. In a live session a false change into a
 //! neighbouring sector is a spurious replan.
+//!
+//! Why the posterior gates only the firing sample: the posterior of a candidate that is the
+//! held Viterbi state dips below `enter_posterior` for a sample whenever the noisy direction
+//! falls back towards the boundary, and restarting the dwell there delays real changes and lets
+//! the candidate's angles be averaged over its latest samples only. Keeping the count, on the
+//! training data (`slave hir generate --preset human --sequences 16 --samples 1500 --seed 1`, and
+//! seed 2 with 20 sequences; not the fixture) false changes per minute fall from 6.62 / 6.50 to
+//! 6.12 / 5.90 with settled accuracy 96.61 / 95.00 -> 96.70 / 95.44 %, missed 3 / 7 -> 4 / 6
+//! changes, p90 latency 260 / 280 -> 240 / 280 ms; on five more human-like sets (seeds 3-7, 20 x
+//! 1500 samples each) settled accuracy rises on all five (by 0.18-0.42 points), false changes
+//! fall on four (by 0.3-0.5 per minute; +0.1 on one) and p90 latency is equal or lower; on the
+//! adaptation test's original operator (seed 7002) false changes rise from 7.4 to 8.6 per
+//! minute. With the margin at 0 it would add false changes instead (the margin is what holds
+//! a drift back).
 //!
 //! Samples the pipeline does not observe (released, inside the deadband, non-finite, beyond
 //! `MAX_ABS_FORCE_N`) carry no information about the sector: for them only the time update runs,
@@ -520,14 +535,6 @@ impl OnlineDecoder {
             self.candidate_count = 0;
             return None;
         }
-        let committed_low = self
-            .committed
-            .is_none_or(|c| self.alpha[c] <= self.options.exit_posterior);
-        if posterior < self.options.enter_posterior || !committed_low {
-            self.candidate = None;
-            self.candidate_count = 0;
-            return None;
-        }
         let toward = self.toward_candidate(state, angle_rad);
         let step = toward.map_or(0.0, |(t, _)| t);
         if self.candidate == Some(state) {
@@ -538,7 +545,15 @@ impl OnlineDecoder {
             self.candidate_count = 1;
             self.candidate_angle_sum_rad = step;
         }
-        if self.candidate_count < self.options.dwell_samples {
+        // The posterior hysteresis gates the firing sample only: a candidate whose posterior
+        // dips for a sample keeps its count and its angles.
+        let committed_low = self
+            .committed
+            .is_none_or(|c| self.alpha[c] <= self.options.exit_posterior);
+        if posterior < self.options.enter_posterior
+            || !committed_low
+            || self.candidate_count < self.options.dwell_samples
+        {
             return None;
         }
         // Angular hysteresis: the candidate's samples must lie beyond the midpoint by the margin
@@ -653,6 +668,52 @@ mod tests {
             }
         )
         .is_err());
+    }
+
+    /// A candidate whose posterior dips below `enter_posterior` for one sample while its
+    /// Viterbi state holds keeps its count: the change fires at the same sample as without the
+    /// dip (the count restarting would delay it by a dwell).
+    #[test]
+    fn a_one_sample_posterior_dip_does_not_restart_the_dwell() {
+        let ws = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+        let model = GaussianHmm::load(ws.join("models/hir_default.toml")).unwrap();
+        let push = |deg: f64| {
+            let a = f64::to_radians(deg);
+            (15.0 * a.cos(), 15.0 * a.sin())
+        };
+        // 1 s at 5 degrees, then -5 degrees, with sample `dip_at` at `dip_deg`; returns the
+        // sample of the change and, at the dip, the state and its posterior.
+        let run = |dip_at: u64, dip_deg: f64| {
+            let mut d = OnlineDecoder::new(&model, DecoderOptions::default()).unwrap();
+            let (mut changed_at, mut at_dip) = (None, None);
+            for k in 0..100u64 {
+                let deg = match k {
+                    _ if k == dip_at => dip_deg,
+                    0..50 => 5.0,
+                    _ => -5.0,
+                };
+                let (f1, f2) = push(deg);
+                let step = d.step(f1, f2);
+                if k == dip_at {
+                    at_dip = Some((step.state, step.posterior));
+                }
+                if k >= 50 && changed_at.is_none() && step.change.is_some() {
+                    changed_at = Some((k, step.state));
+                }
+            }
+            (changed_at, at_dip)
+        };
+        let (plain, _) = run(u64::MAX, 0.0);
+        let (plain_at, to) = plain.expect("the push to the neighbour's centre commits");
+        // 2 degrees: 2 degrees short of the 3-degree margin past the boundary at 0.
+        let (dipped, at_dip) = run(plain_at - 2, 2.0);
+        let (state, posterior) = at_dip.unwrap();
+        assert_eq!(state, to, "the Viterbi state holds through the dip");
+        assert!(
+            posterior < DecoderOptions::default().enter_posterior,
+            "{posterior}"
+        );
+        assert_eq!(dipped, Some((plain_at, to)));
     }
 }
 

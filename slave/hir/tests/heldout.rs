@@ -26,8 +26,9 @@ fn shipped_model_on_the_frozen_human_like_fixture() {
         .map(|s| (s.labels.as_deref().unwrap_or(&[]), s.forces_n.as_slice()));
     let m = decode_and_evaluate(&mut d, sequences, &MetricOptions::default());
     assert_eq!(m.samples, 30_000);
-    assert!(m.committed_accuracy_settled >= 0.95, "{m:?}");
+    // Measured: 95.71 % settled, 4.04 % missed, p90 260 ms, 7.5 false changes per minute.
+    assert!(m.committed_accuracy_settled >= 0.955, "{m:?}");
     assert!(m.missed_fraction() <= 0.045, "{m:?}");
-    assert!(m.p90_latency_s.unwrap() <= 0.3, "{m:?}");
-    assert!(m.false_changes_per_min <= 9.0, "{m:?}");
+    assert!(m.p90_latency_s.unwrap() <= 0.27, "{m:?}");
+    assert!(m.false_changes_per_min <= 8.0, "{m:?}");
 }
