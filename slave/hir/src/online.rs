@@ -36,8 +36,8 @@
 //!
 //! Why the posterior gates only the firing sample: the posterior of a candidate that is the
 //! held Viterbi state dips below `enter_posterior` for a sample whenever the noisy direction
-//! falls back towards the boundary, and restarting the dwell there delays real changes and lets
-//! the candidate's angles be averaged over its latest samples only. Keeping the count, on the
+//! falls back towards the boundary, and restarting the dwell there delays a real change by up
+//! to a dwell. Keeping the count, on the
 //! training data (`slave hir generate --preset human --sequences 16 --samples 1500 --seed 1`, and
 //! seed 2 with 20 sequences; not the fixture) false changes per minute fall from 6.62 / 6.50 to
 //! 6.12 / 5.90 with settled accuracy 96.61 / 95.00 -> 96.70 / 95.44 %, missed 3 / 7 -> 4 / 6
@@ -614,17 +614,18 @@ mod tests {
         );
     }
 
+    /// A 15 N push at `deg` degrees (left positive).
+    fn push(deg: f64) -> (f64, f64) {
+        let a = deg.to_radians();
+        (15.0 * a.cos(), 15.0 * a.sin())
+    }
+
     /// A push that drifts just past the boundary into the neighbouring sector keeps the
     /// committed intention with the angular hysteresis and changes it without; a push to the
     /// neighbour's centre changes it either way, at the same sample.
     #[test]
     fn angular_hysteresis_holds_a_drift_across_the_boundary_not_a_real_change() {
-        let ws = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
-        let model = GaussianHmm::load(ws.join("models/hir_default.toml")).unwrap();
-        let push = |deg: f64| {
-            let a = f64::to_radians(deg);
-            (15.0 * a.cos(), 15.0 * a.sin())
-        };
+        let model = GaussianHmm::shipped().unwrap();
         // 1 s at 5 degrees (the cruise sector's centre), then 1 s at `then_deg`; the sample of
         // the change away from the cruise sector, if any.
         let run = |margin_deg: f64, then_deg: f64| -> (Option<usize>, Option<u64>) {
@@ -675,12 +676,7 @@ mod tests {
     /// dip (the count restarting would delay it by a dwell).
     #[test]
     fn a_one_sample_posterior_dip_does_not_restart_the_dwell() {
-        let ws = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
-        let model = GaussianHmm::load(ws.join("models/hir_default.toml")).unwrap();
-        let push = |deg: f64| {
-            let a = f64::to_radians(deg);
-            (15.0 * a.cos(), 15.0 * a.sin())
-        };
+        let model = GaussianHmm::shipped().unwrap();
         // 1 s at 5 degrees, then -5 degrees, with sample `dip_at` at `dip_deg`; returns the
         // sample of the change and, at the dip, the state and its posterior.
         let run = |dip_at: u64, dip_deg: f64| {
