@@ -260,13 +260,10 @@ mod tests {
         t.samples
             .windows(2)
             .map(|w| {
-                let s = &w[0].state;
-                let mut x = s.model_state();
-                let u = [s.a_mps2, s.omega_radps];
                 let h = w[1].t_s - w[0].t_s;
-                for _ in 0..50 {
-                    x = rk4_step(&x, &u, wheelbase_m, h / 50.0);
-                }
+                let x = advance_held(&w[0], w[1].t_s, wheelbase_m, h / 50.0)
+                    .state
+                    .model_state();
                 let e = &w[1].state;
                 e.model_state()
                     .iter()

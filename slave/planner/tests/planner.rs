@@ -679,31 +679,38 @@ fn coarse_margin_request<'a>(
     req
 }
 
-/// Finds random scenes where the coarse plan dips below its margin between nodes (run with
-/// `--ignored --nocapture`; the seed of `a_dip_below_the_margin_is_repaired_at_the_same_nodes`
-/// comes from it). Of seeds 0-39, 10 and 33 are repaired.
+/// Over random scenes 0-39 (coarse plans at a 0.3 m margin), the margin repair changes only
+/// the plans whose first attempt dips below the margin between nodes, and saves each of them a
+/// retry at more nodes; every other plan is the same with and without it. Seeds 10 and 33 are
+/// repaired (the seed of `a_dip_below_the_margin_is_repaired_at_the_same_nodes` comes from
+/// here). About 3 s in a release build.
 #[test]
-#[ignore = "an exploratory scan of 40 scenes: it prints and asserts nothing (about 1 min)"]
-fn scan_for_margin_dips() {
+fn the_margin_repair_changes_only_plans_that_dip_and_saves_them_a_retry() {
     let v = VehicleParams::default();
     let spec = SceneSpec::default();
+    let mut repaired = Vec::new();
     for seed in 0..40 {
         let sc = random_scene(seed, &spec, &v).unwrap();
-        let with = plan(&coarse_margin_request(&v, &sc, 2));
-        let without = plan(&coarse_margin_request(&v, &sc, 0));
-        let show = |r: &Result<planner::plan::PlanOutput, PlanError>| match r {
-            Ok(o) => format!(
-                "t_f {:.3} attempts {:?} repairs {}",
-                o.report.t_f_s, o.report.attempts, o.report.margin_repairs
-            ),
-            Err(e) => format!("{e}"),
-        };
-        println!(
-            "seed {seed}: with {} | without {}",
-            show(&with),
-            show(&without)
-        );
+        let with = plan(&coarse_margin_request(&v, &sc, 2))
+            .unwrap_or_else(|e| panic!("seed {seed}: with the repair: {e}"));
+        let without = plan(&coarse_margin_request(&v, &sc, 0))
+            .unwrap_or_else(|e| panic!("seed {seed}: without the repair: {e}"));
+        let (w, o) = (&with.report, &without.report);
+        assert!(w.verified && o.verified, "seed {seed}: {w:?} / {o:?}");
+        if w.margin_repairs == 0 {
+            assert_eq!(w.t_f_s, o.t_f_s, "seed {seed}");
+            assert_eq!(w.attempts, o.attempts, "seed {seed}");
+        } else {
+            repaired.push(seed);
+            assert!(
+                w.attempts.iter().sum::<usize>() < o.attempts.iter().sum::<usize>(),
+                "seed {seed}: {:?} / {:?}",
+                w.attempts,
+                o.attempts
+            );
+        }
     }
+    assert_eq!(repaired, vec![10, 33]);
 }
 
 #[test]
